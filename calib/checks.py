@@ -1,0 +1,97 @@
+"""Validators used at the public boundary (``check_*``, as in pytransform3d).
+
+Each returns a float64 copy of its argument in the expected shape, or raises
+:class:`calib.errors.InputError` with a message of the form
+"Expected `x` to have shape (N, 3), got (4,)".
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from .errors import InputError
+
+
+def check_array(x, name: str, shape: tuple) -> np.ndarray:
+    """Return ``x`` as a finite float64 array of the given shape.
+
+    Parameters
+    ----------
+    x : array_like
+    name : str
+        Name used in messages.
+    shape : tuple
+        Expected shape; ``None`` entries match any length (shown as N).
+    """
+    try:
+        a = np.array(x, dtype=np.float64)
+    except (TypeError, ValueError) as exc:
+        raise InputError(f"Expected `{name}` to be numeric, got {type(x).__name__} ({exc})") from None
+    want = "(" + ", ".join("N" if s is None else str(s) for s in shape) + ("," if len(shape) == 1 else "") + ")"
+    if a.ndim != len(shape) or any(s is not None and s != d for s, d in zip(shape, a.shape)):
+        raise InputError(f"Expected `{name}` to have shape {want}, got {a.shape}")
+    bad = ~np.isfinite(a)
+    if bad.any():
+        idx = np.argwhere(bad)[0]
+        raise InputError(f"`{name}` has a non-finite value ({a[tuple(idx)]}) at index {tuple(int(i) for i in idx)}")
+    return a
+
+
+def check_correspondences(p_world, uv_px) -> tuple[np.ndarray, np.ndarray]:
+    """Validate matched world points and pixels.
+
+    Parameters
+    ----------
+    p_world : array_like, shape (N, 3)
+        Points in the world frame, mm.
+    uv_px : array_like, shape (N, 2)
+        Their frame-buffer coordinates, px.
+
+    Returns
+    -------
+    p_world : ndarray, shape (N, 3)
+    uv_px : ndarray, shape (N, 2)
+
+    Raises
+    ------
+    InputError
+        Wrong shapes, different N, non-finite values, or a repeated world point
+        or pixel (a repeated point makes a line of zero length).
+    """
+    p = check_array(p_world, "p_world", (None, 3))
+    uv = check_array(uv_px, "uv_px", (None, 2))
+    if len(p) != len(uv):
+        raise InputError(f"Expected `p_world` and `uv_px` to have the same N, got {len(p)} and {len(uv)}")
+    for arr, what in ((p, "world point"), (uv, "pixel")):
+        _check_unique(arr, what)
+    return p, uv
+
+
+def _check_unique(a: np.ndarray, what: str) -> None:
+    _, first, counts = np.unique(a, axis=0, return_index=True, return_counts=True)
+    if (counts > 1).any():
+        dup_value = a[first[counts > 1][0]]
+        rows = np.flatnonzero((a == dup_value).all(axis=1))
+        raise InputError(
+            f"duplicate {what} {np.array2string(dup_value, separator=', ')} at points {rows[0]} and {rows[1]} "
+            "(0-based): every point must be distinct")
+
+
+def check_transform(T, name: str = "transform", tol: float = 1e-6) -> np.ndarray:
+    """Validate a 4×4 rigid transform ``a_from_b``.
+
+    Raises
+    ------
+    InputError
+        Wrong shape, a last row other than (0, 0, 0, 1), or a rotation block that
+        is not orthonormal with det +1 (to ``tol``).
+    """
+    T = check_array(T, name, (4, 4))
+    if not np.allclose(T[3], [0, 0, 0, 1], atol=tol):
+        raise InputError(f"Expected `{name}` to have last row (0, 0, 0, 1), got {T[3].tolist()}")
+    R = T[:3, :3]
+    err = np.abs(R.T @ R - np.eye(3)).max()
+    if err > tol or np.linalg.det(R) < 0:
+        raise InputError(f"Expected the rotation of `{name}` to be orthonormal with det +1 "
+                         f"(max |RᵀR − I| = {err:.2g}, det = {np.linalg.det(R):.6g})")
+    return T

@@ -1,0 +1,54 @@
+"""Exceptions raised by calib.
+
+Every error that a user can cause derives from :class:`CalibrationError`, so a
+robot script can catch one type.  The command line turns each of them into a
+single line on stderr and a documented exit code (see ``calib.cli``).
+"""
+
+from __future__ import annotations
+
+
+class CalibrationError(Exception):
+    """Base class of every error that calib raises on purpose."""
+
+
+class InputError(CalibrationError, ValueError):
+    """An argument or a file has the wrong shape, type or value.
+
+    Parameters
+    ----------
+    message : str
+        What is wrong, in one line.
+    source : str, optional
+        The file or argument the problem is in; it is put in front of the message.
+    """
+
+    def __init__(self, message: str, source: str | None = None):
+        self.source = source
+        self.detail = message
+        super().__init__(f"{source}: {message}" if source else message)
+
+    def with_source(self, source: str) -> "InputError":
+        """Return the same error, naming ``source`` as the input it came from."""
+        if self.source:
+            return self
+        return type(self)(self.detail, source)
+
+
+class DegenerateConfigurationError(CalibrationError):
+    """The data cannot determine the unknowns: too few points, rank loss, or a
+    near-singular system.
+
+    Attributes
+    ----------
+    rank : int or None
+        Numerical rank of the linear system, where one was formed.
+    condition_number : float or None
+        Its 2-norm condition number (after column equilibration), where formed.
+    """
+
+    def __init__(self, message: str, *, rank: int | None = None,
+                 condition_number: float | None = None):
+        self.rank = rank
+        self.condition_number = condition_number
+        super().__init__(message)

@@ -1,0 +1,242 @@
+"""One view's pose, focal length and S_x from points: paper 2's pipeline.
+
+1. Pixels → undistorted image-plane mm (eq 2 inverted, distortion removed).
+2. A line through every pair of points (eqs 3–8).
+3. R, f and S_x from the 8-unknown system (eq 9), or from the coplanar reduced
+   system when the points lie in one plane (DESIGN §3), chosen automatically.
+4. The translation by point least squares (eqs 11–16).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from .camera import Camera
+from .checks import check_correspondences
+from .errors import DegenerateConfigurationError, InputError
+from .lines import LineCorrespondences, lines_from_points
+from .result import Result
+from .solvers import RotationSolution, rotation_from_lines
+from .transforms import apply_transform, invert_transform, make_transform
+from .translation import translation_from_lines, translation_from_points
+
+METHODS = ("linear",)
+#: Relative thickness (smallest over largest singular value of the centred points)
+#: below which a point set is treated as planar.
+PLANAR_TOL = 1e-9
+
+
+def classify_points(p_world: np.ndarray) -> str:
+    """"collinear", "coplanar" or "general" from the spread of the points.
+
+    Parameters
+    ----------
+    p_world : ndarray, shape (N, 3), mm
+    """
+    if len(p_world) < 3:
+        return "collinear"
+    s = np.linalg.svd(p_world - p_world.mean(axis=0), compute_uv=False)
+    if s[1] <= PLANAR_TOL * s[0]:
+        return "collinear"
+    return "coplanar" if s[2] <= PLANAR_TOL * s[0] else "general"
+
+
+def plane_frame(p_world: np.ndarray) -> np.ndarray:
+    """world_from_plane (4, 4) for coplanar points: the points have z = 0 in it.
+
+    When the points already share one world z, only a translation in z is used, so
+    that the rotation unknowns (and the paper's pivot r22) stay those of the world
+    frame.
+    """
+    c = p_world.mean(axis=0)
+    if np.ptp(p_world[:, 2]) <= PLANAR_TOL * max(np.ptp(p_world[:, :2]), 1.0):
+        return make_transform(np.eye(3), [0.0, 0.0, c[2]])
+    _, _, Vt = np.linalg.svd(p_world - c)
+    axes = Vt.copy()
+    if np.linalg.det(axes) < 0:
+        axes[2] = -axes[2]
+    return make_transform(axes.T, c)
+
+
+def solve_extrinsics(world_mm, pixels, camera: Camera, *, method: str = "linear", fix_focal: bool = False,
+                     fix_sx: bool = False, pivot: int | str = "auto") -> Result:
+    """world_from_camera, f and S_x of one view from point correspondences.
+
+    Parameters
+    ----------
+    world_mm : array_like, shape (N, 3)
+        Points in the world frame, mm.
+    pixels : array_like, shape (N, 2)
+        Their observed frame-buffer coordinates (x_f, y_f), px, with distortion.
+    camera : Camera
+        Intrinsics; its f and S_x are starting values unless fixed.
+    method : {"linear"}
+        "linear" is paper 2's method (line system, then translation).
+    fix_focal : bool
+        Keep f from the camera file (``camera.focal_mm`` must be set).
+    fix_sx : bool
+        Keep S_x from the camera file. A coplanar target always keeps it: the linear
+        coplanar system cannot measure S_x (as in Tsai's coplanar method).
+    pivot : "auto", "r22" or int
+        Normalisation of the line system (see :mod:`calib.solvers`); "r22" is eq 9.
+
+    Returns
+    -------
+    Result
+
+    Raises
+    ------
+    InputError
+        Bad shapes, NaN, duplicate points, unknown method, fix_focal without f.
+    DegenerateConfigurationError
+        Too few points, collinear points, rank loss or near-singularity, or a
+        planar mask parallel to the image plane with f unknown.
+    """
+    p, uv = check_correspondences(world_mm, pixels)
+    focal = _check_options(camera, method, fix_focal)
+    kind, world_from_plane = prepare_geometry(p)
+    n = len(p)
+    xy = camera.pixels_to_image_mm(uv)
+    if kind == "general":
+        lines = lines_from_points(p, xy)
+        hint = (f" from {n} non-coplanar points: too few points, at least 6 in general position are needed "
+                "(the abstract's five give rank 7)") if n < 6 else f" from {n} points"
+    else:
+        lines = lines_from_points(apply_transform(invert_transform(world_from_plane), p), xy)
+        hint = f" from {n} coplanar points"
+    sol = rotation_from_lines(lines, kind, focal_mm=focal, pivot=pivot, what=hint)
+    return finish_extrinsics(sol, p, uv, camera, world_from_plane, fix_focal=fix_focal, fix_sx=fix_sx,
+                             method=method, n_lines=len(lines))
+
+
+def prepare_geometry(p_world: np.ndarray) -> tuple[str, np.ndarray | None]:
+    """Classify the points and check there are enough of them.
+
+    Returns
+    -------
+    kind : {"general", "coplanar"}
+    world_from_plane : ndarray (4, 4) for coplanar points, else None
+
+    Raises
+    ------
+    DegenerateConfigurationError
+        Collinear points, or fewer than 4 coplanar points.
+    """
+    n = len(p_world)
+    kind = classify_points(p_world)
+    if kind == "collinear":
+        raise DegenerateConfigurationError(
+            f"the {n} world points are collinear (or fewer than 3): they fix no rotation about their line; "
+            "add points off that line (at least 4 coplanar or 6 in general position)", rank=0)
+    if kind == "coplanar":
+        if n < 4:
+            raise DegenerateConfigurationError(f"too few points: {n} coplanar points; at least 4 are needed")
+        return kind, plane_frame(p_world)
+    return kind, None
+
+
+def finish_extrinsics(sol: RotationSolution, p: np.ndarray, uv: np.ndarray, camera: Camera,
+                      world_from_plane: np.ndarray | None, *, fix_focal: bool, fix_sx: bool, method: str,
+                      n_lines: int) -> Result:
+    """From a rotation solution to a Result: S_x, the translation (eqs 11–16) and residuals.
+
+    Parameters
+    ----------
+    sol : RotationSolution
+        R in the plane frame when ``world_from_plane`` is given (coplanar).
+    p : ndarray, shape (N, 3), world mm
+    uv : ndarray, shape (N, 2), observed px
+    camera : Camera
+    world_from_plane : ndarray, shape (4, 4), or None
+    """
+    coplanar = sol.kind == "coplanar"
+    sx = camera.sx if (fix_sx or coplanar) else camera.sx * sol.sx_ratio
+    xy = camera.pixels_to_image_mm(uv, sx=sx)
+    if coplanar:
+        R, t = _pick_coplanar(sol, world_from_plane[:3, :3], p, xy)
+    else:
+        R = sol.R
+        t = translation_from_points(R, sol.focal_mm, p, xy)
+    fixed = tuple(name for name, on in (("focal", fix_focal), ("sx", fix_sx or coplanar)) if on)
+    solved = camera.replace(focal_mm=sol.focal_mm, sx=sx)
+    world_from_camera = make_transform(R, t)
+    residuals = reprojection_residuals(solved, world_from_camera, p, uv)
+    return Result(world_from_camera=world_from_camera, focal_length_mm=sol.focal_mm, sx=float(sx), camera=solved,
+                  rms_px=_rms(residuals), n_points=len(p), n_lines=n_lines, method=method, system=sol.kind,
+                  condition_number=sol.condition_number, pivot=sol.pivot, fixed=fixed, residuals_px=residuals)
+
+
+def solve_extrinsics_from_lines(lines: LineCorrespondences, camera: Camera, *, fix_focal: bool = False,
+                                pivot: int | str = "auto") -> Result:
+    """world_from_camera and f from explicit 2-D/3-D line correspondences.
+
+    The rotation and f come from eq 9; the position from the lines' interpretation
+    planes (:func:`calib.translation.translation_from_lines`). S_x is kept from the
+    camera, since the image lines were converted to mm with it.
+
+    Parameters
+    ----------
+    lines : LineCorrespondences
+        From :func:`calib.lines.lines_from_explicit`; image lines in undistorted mm.
+    camera : Camera
+    fix_focal : bool
+
+    Returns
+    -------
+    Result
+        ``rms_px`` is the RMS distance, in px along y, of each projected world-line
+        point from its measured image line; ``n_points`` is 0.
+    """
+    focal = _check_options(camera, "linear", fix_focal)
+    if lines.points_world is None:
+        raise InputError("the line correspondences need a point on each world line for the translation")
+    sol = rotation_from_lines(lines, "general", focal_mm=focal, pivot=pivot, what=f" from {len(lines)} lines")
+    t = translation_from_lines(sol.R, sol.focal_mm, lines.points_world, lines.lines_image)
+    world_from_camera = make_transform(sol.R, t)
+    p_cam = apply_transform(invert_transform(world_from_camera), lines.points_world)
+    xy = sol.focal_mm * p_cam[:, :2] / p_cam[:, 2:3]
+    dist_px = (np.sum(lines.lines_image[:, :2] * xy, axis=1) + lines.lines_image[:, 2]) / camera.sensor_dy_mm
+    solved = camera.replace(focal_mm=sol.focal_mm)
+    return Result(world_from_camera=world_from_camera, focal_length_mm=sol.focal_mm, sx=camera.sx, camera=solved,
+                  rms_px=float(np.sqrt(np.mean(dist_px**2))), n_points=0, n_lines=len(lines), method="linear",
+                  system="general", condition_number=sol.condition_number, pivot=sol.pivot,
+                  fixed=("sx",) + (("focal",) if fix_focal else ()))
+
+
+def reprojection_residuals(camera: Camera, world_from_camera: np.ndarray, p_world: np.ndarray,
+                           uv_px: np.ndarray) -> np.ndarray:
+    """Projected minus observed pixels, shape (N, 2), px (distortion applied)."""
+    p_cam = apply_transform(invert_transform(world_from_camera), p_world)
+    return camera.project(p_cam) - uv_px
+
+
+def _check_options(camera: Camera, method: str, fix_focal: bool) -> float | None:
+    if not isinstance(camera, Camera):
+        raise InputError(f"Expected `camera` to be a calib.Camera (see calib.load_camera), got {type(camera).__name__}")
+    if method not in METHODS:
+        raise InputError(f"unknown method {method!r}: expected one of {', '.join(METHODS)}")
+    if fix_focal and camera.focal_mm is None:
+        raise InputError("fix_focal needs a focal length in the camera file (focal_mm)")
+    return camera.focal_mm if fix_focal else None
+
+
+def _rms(residuals: np.ndarray) -> float:
+    return float(np.sqrt(np.mean(np.sum(residuals**2, axis=1)))) if len(residuals) else float("nan")
+
+
+def _pick_coplanar(sol: RotationSolution, world_from_plane_R: np.ndarray, p: np.ndarray,
+                   xy: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Of R and Rz(π)·R, keep the one whose translation puts the points in front of the
+    camera with the smaller image-plane residual (DESIGN §3)."""
+    best = None
+    for Rp in sol.candidates:
+        R = world_from_plane_R @ Rp
+        t = translation_from_points(R, sol.focal_mm, p, xy)
+        p_cam = (p - t) @ R
+        proj = sol.focal_mm * p_cam[:, :2] / p_cam[:, 2:3]
+        score = (np.count_nonzero(p_cam[:, 2] <= 0), float(np.sum((proj - xy) ** 2)))
+        if best is None or score < best[0]:
+            best = (score, R, t)
+    if best[0][0] == len(p):
+        raise DegenerateConfigurationError("no solution puts the points in front of the camera")
+    return best[1], best[2]

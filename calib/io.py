@@ -1,0 +1,149 @@
+"""Reading points files and writing output files atomically (DESIGN §6).
+
+Points file forms:
+
+- Tsai's text format: one point a line, ``xw yw zw Xf Yf`` (mm, mm, mm, px, px),
+  separated by spaces, tabs or commas; ``#`` starts a comment.
+- CSV whose first line is the header ``x,y,z,u,v`` (extra columns such as ``id``
+  are allowed and ignored).
+"""
+
+from __future__ import annotations
+
+import csv
+import json
+import os
+import tempfile
+
+import numpy as np
+
+from .errors import InputError
+
+_CSV_COLUMNS = ("x", "y", "z", "u", "v")
+
+
+def load_points(path: str | os.PathLike) -> tuple[np.ndarray, np.ndarray]:
+    """Read a points file.
+
+    Parameters
+    ----------
+    path : str or path-like
+
+    Returns
+    -------
+    p_world : ndarray, shape (N, 3)
+        World points, mm.
+    uv_px : ndarray, shape (N, 2)
+        Observed pixels, px.
+
+    Raises
+    ------
+    InputError
+        Missing or empty file, a wrong column count, a non-number or a non-finite
+        value; the message names the file and the line.
+    """
+    path = os.fspath(path)
+    try:
+        with open(path, "r", encoding="utf-8", errors="replace", newline="") as fh:
+            text = fh.read()
+    except OSError as exc:
+        raise InputError(f"cannot read points file: {exc.strerror}", f"points file {path}") from None
+    try:
+        rows = _parse(text)
+    except InputError as exc:
+        raise exc.with_source(f"points file {path}") from None
+    data = np.array(rows, dtype=float).reshape(-1, 5)
+    return data[:, :3].copy(), data[:, 3:].copy()
+
+
+def _parse(text: str) -> list:
+    lines = [(i + 1, line.split("#", 1)[0].strip()) for i, line in enumerate(text.splitlines())]
+    lines = [(no, line) for no, line in lines if line]
+    if not lines:
+        raise InputError("no points (the file is empty)")
+    if not all(_is_number(f) for f in lines[0][1].replace(",", " ").split()):
+        return _parse_csv(lines)
+    rows = []
+    for no, line in lines:
+        fields = line.replace(",", " ").split()
+        if len(fields) != 5:
+            raise InputError(f"line {no}: expected 5 columns (xw yw zw Xf Yf), got {len(fields)}")
+        rows.append(_numbers(fields, no))
+    return rows
+
+
+def _parse_csv(lines: list) -> list:
+    header_no, header = lines[0]
+    names = [h.strip().lower() for h in next(csv.reader([header]))]
+    missing = [c for c in _CSV_COLUMNS if c not in names]
+    if missing:
+        raise InputError(f"line {header_no}: CSV header must name the columns x,y,z,u,v; "
+                         f"missing {','.join(missing)} in {header!r}")
+    idx = [names.index(c) for c in _CSV_COLUMNS]
+    rows = []
+    for no, line in lines[1:]:
+        fields = next(csv.reader([line]))
+        if len(fields) != len(names):
+            raise InputError(f"line {no}: expected {len(names)} columns as in the header, got {len(fields)}")
+        rows.append(_numbers([fields[i] for i in idx], no))
+    if not rows:
+        raise InputError("no points (only a header)")
+    return rows
+
+
+def _is_number(s: str) -> bool:
+    try:
+        float(s)
+    except ValueError:
+        return False
+    return True
+
+
+def _numbers(fields: list, no: int) -> list:
+    out = []
+    for f in fields:
+        try:
+            v = float(f)
+        except ValueError:
+            raise InputError(f"line {no}: {f.strip()!r} is not a number") from None
+        if not np.isfinite(v):
+            raise InputError(f"line {no}: non-finite value {f.strip()!r}")
+        out.append(v)
+    return out
+
+
+def save_points(path: str | os.PathLike, p_world: np.ndarray, uv_px: np.ndarray, *, header: str = "") -> None:
+    """Write a points file in Tsai's ``xw yw zw Xf Yf`` format, atomically.
+
+    Parameters
+    ----------
+    path : str or path-like
+    p_world : ndarray, shape (N, 3), mm
+    uv_px : ndarray, shape (N, 2), px
+    header : str
+        Comment lines to put first (each is prefixed with ``#``).
+    """
+    lines = [f"# {h}" for h in header.splitlines()] + ["# xw_mm yw_mm zw_mm Xf_px Yf_px"]
+    lines += [" ".join(f"{v:.10e}" for v in row) for row in np.hstack([p_world, uv_px])]
+    write_atomic(path, "\n".join(lines) + "\n")
+
+
+def write_atomic(path: str | os.PathLike, text: str) -> None:
+    """Write ``text`` to ``path`` through a temporary file in the same folder and a
+    rename, so that a reader never sees a partial file."""
+    path = os.fspath(path)
+    folder = os.path.dirname(os.path.abspath(path))
+    fd, tmp = tempfile.mkstemp(prefix=".calib-", suffix=".tmp", dir=folder)
+    try:
+        with os.fdopen(fd, "w", encoding="utf-8") as fh:
+            fh.write(text)
+        os.replace(tmp, path)
+    except BaseException:
+        if os.path.exists(tmp):
+            os.unlink(tmp)
+        raise
+
+
+def write_json(path: str | os.PathLike, data) -> None:
+    """Write ``data`` as indented JSON, atomically."""
+    write_atomic(path, json.dumps(data, indent=2) + "\n")

@@ -1,0 +1,168 @@
+"""2-D/3-D line correspondences (paper 2, eqs 3–8).
+
+A world line r has a unit direction ``(l, m, n)`` in the world frame. Its image L is
+``D x_i + E y_i + F = 0`` on the image plane (mm). The plane through the camera
+centre and L has the camera-frame normal ``N = (D, E, F / f)`` (eqs 6–7), and
+``r_wᵀ R N = 0`` (eq 4, with R the rotation of world_from_camera).
+
+Image lines are stored normalised so that ``D² + E² = 1``; F is then the signed
+distance of the line from the principal point, mm. This scaling is the only
+row weighting of the linear system.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from .checks import check_array
+from .errors import InputError
+
+
+@dataclass(frozen=True)
+class LineCorrespondences:
+    """Matched world and image lines.
+
+    Attributes
+    ----------
+    directions_world : ndarray, shape (M, 3)
+        Unit directions (l, m, n) of the world lines, world frame.
+    lines_image : ndarray, shape (M, 3)
+        (D, E, F) of the image lines on the image plane (mm), with D² + E² = 1.
+    points_world : ndarray, shape (M, 3) or None
+        A point on each world line, world mm (used by the translation from lines).
+    pairs : ndarray, shape (M, 2) or None
+        For lines built from points, the indices (i, j) of the two points.
+    """
+
+    directions_world: np.ndarray
+    lines_image: np.ndarray
+    points_world: np.ndarray | None = None
+    pairs: np.ndarray | None = None
+
+    def __len__(self) -> int:
+        return len(self.directions_world)
+
+
+def image_lines_through(a_mm: np.ndarray, b_mm: np.ndarray) -> np.ndarray:
+    """Image lines through pairs of image points.
+
+    Parameters
+    ----------
+    a_mm, b_mm : ndarray, shape (M, 2)
+        Two distinct points of each line on the image plane, mm.
+
+    Returns
+    -------
+    lines : ndarray, shape (M, 3)
+        (D, E, F) with D² + E² = 1: ``(D, E, F) ∝ (a, 1) × (b, 1)``.
+    """
+    ones = np.ones((len(a_mm), 1))
+    lines = np.cross(np.hstack([a_mm, ones]), np.hstack([b_mm, ones]))
+    return _normalise_lines(lines)
+
+
+def _normalise_lines(lines: np.ndarray) -> np.ndarray:
+    norm = np.hypot(lines[:, 0], lines[:, 1])
+    if np.any(norm == 0):
+        raise InputError(f"image line {int(np.argmin(norm))} is undefined (its two points coincide, "
+                         "or D = E = 0)")
+    return lines / norm[:, None]
+
+
+def pair_indices(n: int) -> np.ndarray:
+    """All pairs i < j of n points, shape (n(n−1)/2, 2), in the order (0,1), (0,2), …"""
+    i, j = np.triu_indices(n, 1)
+    return np.column_stack([i, j])
+
+
+def lines_from_points(p_world: np.ndarray, xy_mm: np.ndarray, pairs: np.ndarray | None = None) -> LineCorrespondences:
+    """The line through every pair of points, in the world and on the image (eqs 3–8).
+
+    Parameters
+    ----------
+    p_world : ndarray, shape (N, 3)
+        World points, mm.
+    xy_mm : ndarray, shape (N, 2)
+        Their undistorted image-plane coordinates (x_i, y_i), mm.
+    pairs : ndarray, shape (M, 2), optional
+        Which pairs to use; default all N(N−1)/2 pairs (:func:`pair_indices`).
+
+    Returns
+    -------
+    LineCorrespondences
+        One line per pair, built without a Python loop.
+    """
+    pairs = pair_indices(len(p_world)) if pairs is None else np.asarray(pairs, dtype=int).reshape(-1, 2)
+    i, j = pairs[:, 0], pairs[:, 1]
+    d = p_world[j] - p_world[i]
+    length = np.linalg.norm(d, axis=1)
+    if np.any(length == 0):
+        k = int(np.argmin(length))
+        raise InputError(f"world points {i[k]} and {j[k]} coincide: every point must be distinct")
+    return LineCorrespondences(d / length[:, None], image_lines_through(xy_mm[i], xy_mm[j]), p_world[i], pairs)
+
+
+def lines_from_explicit(points_world, directions_world, *, image_points_a=None, image_points_b=None,
+                        image_lines=None) -> LineCorrespondences:
+    """Line correspondences given directly, for users who measured edges rather than dots.
+
+    Parameters
+    ----------
+    points_world : array_like, shape (M, 3)
+        A point on each world line, world mm.
+    directions_world : array_like, shape (M, 3)
+        Direction of each world line (any length > 0), world frame.
+    image_points_a, image_points_b : array_like, shape (M, 2), optional
+        Two points of each image line, on the image plane, mm (undistorted; see
+        :meth:`calib.camera.Camera.pixels_to_image_mm`).
+    image_lines : array_like, shape (M, 3), optional
+        (D, E, F) of each image line on the image plane, mm: ``D x_i + E y_i + F = 0``.
+        Give either this or the two point arrays.
+
+    Returns
+    -------
+    LineCorrespondences
+    """
+    P = check_array(points_world, "points_world", (None, 3))
+    d = check_array(directions_world, "directions_world", (len(P), 3))
+    norm = np.linalg.norm(d, axis=1)
+    if np.any(norm == 0):
+        raise InputError(f"world line {int(np.argmin(norm))} has a zero direction vector")
+    if image_lines is not None:
+        if image_points_a is not None or image_points_b is not None:
+            raise InputError("give image lines either as (D, E, F) or as two points each, not both")
+        lines = _normalise_lines(check_array(image_lines, "image_lines", (len(P), 3)))
+    else:
+        if image_points_a is None or image_points_b is None:
+            raise InputError("give the image lines as `image_lines` (D, E, F) or as `image_points_a` and `image_points_b`")
+        lines = image_lines_through(check_array(image_points_a, "image_points_a", (len(P), 2)),
+                                    check_array(image_points_b, "image_points_b", (len(P), 2)))
+    return LineCorrespondences(d / norm[:, None], lines, P)
+
+
+def image_lines_px_to_mm(lines_px, camera) -> np.ndarray:
+    """Convert image lines ``D u + E v + F = 0`` in pixels to image-plane mm (eq 2).
+
+    Parameters
+    ----------
+    lines_px : array_like, shape (M, 3)
+        (D, E, F) in frame-buffer pixels.
+    camera : calib.camera.Camera
+        Must have no lens distortion (a straight line in pixels is not straight on
+        the undistorted image plane): give two points per line instead.
+
+    Returns
+    -------
+    lines_mm : ndarray, shape (M, 3), normalised so that D² + E² = 1.
+    """
+    L = check_array(lines_px, "lines_px", (None, 3))
+    if camera.has_distortion:
+        raise InputError("the camera has lens distortion, so a pixel line is curved on the image plane: "
+                         "give two image points per line instead")
+    # u = S_x x / d_x + C_x, v = y / d_y + C_y
+    D = L[:, 0] * camera.sx / camera.dx_mm
+    E = L[:, 1] / camera.sensor_dy_mm
+    F = L[:, 0] * camera.cx + L[:, 1] * camera.cy + L[:, 2]
+    return _normalise_lines(np.column_stack([D, E, F]))

@@ -1,0 +1,135 @@
+"""The result of an extrinsics solve, and its JSON form (DESIGN §6)."""
+
+from __future__ import annotations
+
+import json
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from .camera import Camera
+from .transforms import euler_zyx_from_matrix, invert_transform, rvec_from_matrix
+
+
+@dataclass
+class Result:
+    """Pose, focal length and scale factor of one view.
+
+    Attributes
+    ----------
+    world_from_camera : ndarray, shape (4, 4)
+        ʷₛT of paper 2 (eq 17): ``p_world = world_from_camera @ p_camera``, mm.
+    focal_length_mm : float
+        Effective focal length f, mm (px when the camera file gave no pixel pitch).
+    sx : float
+        Horizontal scale factor S_x.
+    camera : Camera
+        The camera with the solved f and S_x.
+    rms_px : float
+        RMS reprojection error over all points, px (distorted pixel space).
+    n_points : int
+    n_lines : int
+        Line equations used by the rotation solver.
+    method : str
+        "linear" (the paper's method).
+    system : str
+        "general" (eq 9, 8 unknowns) or "coplanar" (the reduced system).
+    condition_number : float
+        Of the column-equilibrated line system.
+    pivot : str
+        The unknown the line system was divided by (the paper uses r22).
+    fixed : tuple of str
+        Parameters held at the camera file's value ("focal", "sx").
+    residuals_px : ndarray, shape (N, 2)
+        Reprojected minus observed pixels.
+    uncertainty : dict or None
+        Standard deviations (filled by the refinement, once it exists).
+    """
+
+    world_from_camera: np.ndarray
+    focal_length_mm: float
+    sx: float
+    camera: Camera
+    rms_px: float
+    n_points: int
+    n_lines: int
+    method: str
+    system: str
+    condition_number: float
+    pivot: str
+    fixed: tuple = ()
+    residuals_px: np.ndarray = field(default_factory=lambda: np.zeros((0, 2)), repr=False)
+    uncertainty: dict | None = None
+
+    @property
+    def camera_from_world(self) -> np.ndarray:
+        """Inverse of world_from_camera, shape (4, 4): OpenCV's [R | t]."""
+        return invert_transform(self.world_from_camera)
+
+    @property
+    def rvec(self) -> np.ndarray:
+        """OpenCV rotation vector of camera_from_world, shape (3,), rad."""
+        return rvec_from_matrix(self.camera_from_world[:3, :3])
+
+    @property
+    def tvec(self) -> np.ndarray:
+        """OpenCV translation of camera_from_world, shape (3,), mm."""
+        return self.camera_from_world[:3, 3].copy()
+
+    @property
+    def euler_zyx_deg(self) -> dict:
+        """z-y-x Euler angles of world_from_camera's rotation, degrees:
+        ``R = Rz(tilt) Ry(swing) Rx(spin)`` (paper 2, eq 5)."""
+        a, b, g = np.degrees(euler_zyx_from_matrix(self.world_from_camera[:3, :3]))
+        return {"tilt": float(a), "swing": float(b), "spin": float(g)}
+
+    @property
+    def camera_matrix(self) -> np.ndarray:
+        """OpenCV matrix of the solved camera, shape (3, 3), px."""
+        return self.camera.camera_matrix()
+
+    def to_dict(self) -> dict:
+        """The JSON mapping of DESIGN §6 (plus ``system``, ``condition_number``,
+        ``pivot``, ``fixed`` and ``focal_units``)."""
+        d = {
+            "world_from_camera": self.world_from_camera.tolist(),
+            "camera_from_world": {"rvec": self.rvec.tolist(), "tvec": self.tvec.tolist()},
+            "focal_length_mm": float(self.focal_length_mm),
+            "sx": float(self.sx),
+            "euler_zyx_deg": self.euler_zyx_deg,
+            "camera_matrix": self.camera_matrix.tolist(),
+            "rms_px": float(self.rms_px),
+            "n_points": int(self.n_points),
+            "n_lines": int(self.n_lines),
+            "method": self.method,
+            "uncertainty": self.uncertainty,
+            "system": self.system,
+            "condition_number": float(self.condition_number),
+            "pivot": self.pivot,
+            "fixed": list(self.fixed),
+            "focal_units": "mm" if self.camera.pitch_known else "px",
+        }
+        return d
+
+    def to_json(self, indent: int = 2) -> str:
+        return json.dumps(self.to_dict(), indent=indent, allow_nan=True)
+
+    def summary(self) -> str:
+        """A human-readable, multi-line summary."""
+        T = self.world_from_camera
+        e = self.euler_zyx_deg
+        unit = "mm" if self.camera.pitch_known else "px"
+        fx = " (fixed)" if "focal" in self.fixed else ""
+        sxf = " (fixed)" if "sx" in self.fixed else ""
+        lines = [
+            f"method {self.method} ({self.system} system, {self.n_points} points, {self.n_lines} lines, "
+            f"pivot {self.pivot}, condition {self.condition_number:.3g})",
+            f"focal length   f  = {self.focal_length_mm:.6f} {unit}{fx}",
+            f"scale factor   sx = {self.sx:.6f}{sxf}",
+            "camera position in world (mm):  " + "  ".join(f"{v:.4f}" for v in T[:3, 3]),
+            f"world_from_camera z-y-x Euler (deg): tilt {e['tilt']:.5f}  swing {e['swing']:.5f}  spin {e['spin']:.5f}",
+            "world_from_camera:",
+            *("  [" + "  ".join(f"{v:12.6f}" for v in row) + "]" for row in T),
+            f"rms reprojection error: {self.rms_px:.4f} px",
+        ]
+        return "\n".join(lines)

@@ -1,0 +1,322 @@
+"""Rotation, focal length and S_x from line correspondences (paper 2, eq 9).
+
+The line constraint ``r_wᵀ M N' = 0`` with ``N' = (D, E, F)`` and
+``M = R diag(k, 1, 1/f)`` (k = S_x / S_x assumed) is linear in the nine entries of
+M. Written in the column-major order of eq 9 they are::
+
+    m = (r11, r21, r31, r12, r22, r32, r13/f, r23/f, r33/f)
+    row = [lD, mD, nD, lE, mE, nE, lF, mF, nF]
+
+Eq 9 fixes the scale by dividing by r22 (the *pivot*) and solves the remaining
+8 unknowns ``q`` by least squares. r22 is a poor pivot when it is near zero (a
+camera rolled by about 90°; Willson's coplanar data has r22 = 0.06), so with
+``pivot="auto"`` the pivot stays r22 unless |r22| is below 0.3 times the largest
+rotation entry, in which case the largest entry is used. ``pivot="r22"`` is the
+paper's method exactly.
+
+A planar target (z = 0 in its own frame) has n = 0 on every line: q3, q5, q8
+drop out and the system has rank 5 in the six unknowns
+``(r11, r21, r12, r22, r13/f, r23/f)`` (DESIGN §3). That reduced system is solved
+instead, and the rest of R follows from orthonormality, as in Tsai's coplanar
+method.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from .errors import DegenerateConfigurationError, InputError
+from .lines import LineCorrespondences
+from .transforms import nearest_rotation
+
+#: Relative singular-value threshold below which the line system is rank deficient;
+#: equivalently the largest condition number (after column equilibration) accepted.
+MAX_CONDITION = 1e10
+#: Smallest angle between the mask plane and the image plane (deg) at which a
+#: coplanar view can still tell f from depth.
+MIN_TILT_DEG = 0.5
+
+# Names of the homogeneous unknowns, column-major vec(M) as in eq 9.
+GENERAL_UNKNOWNS = ("r11", "r21", "r31", "r12", "r22", "r32", "r13/f", "r23/f", "r33/f")
+COPLANAR_UNKNOWNS = ("r11", "r21", "r12", "r22", "r13/f", "r23/f")
+_ROTATION_ENTRIES = {"general": (0, 1, 2, 3, 4, 5), "coplanar": (0, 1, 2, 3)}
+_R22 = {"general": 4, "coplanar": 3}
+
+
+@dataclass
+class LinearSystem:
+    """The pivoted system ``A q = b`` of eq 9 (or its coplanar reduction).
+
+    Attributes
+    ----------
+    kind : str
+        "general" (8 unknowns) or "coplanar" (5 unknowns).
+    A : ndarray, shape (M, 8) or (M, 5)
+    b : ndarray, shape (M,)
+    pivot : int
+        Index, in :data:`GENERAL_UNKNOWNS` or :data:`COPLANAR_UNKNOWNS`, of the
+        homogeneous unknown that was set to 1 (the paper's r22 is index 4 / 3).
+    """
+
+    kind: str
+    A: np.ndarray
+    b: np.ndarray
+    pivot: int
+
+    @property
+    def unknowns(self) -> tuple:
+        names = GENERAL_UNKNOWNS if self.kind == "general" else COPLANAR_UNKNOWNS
+        return tuple(f"{n}/{names[self.pivot]}" for i, n in enumerate(names) if i != self.pivot)
+
+
+
+@dataclass
+class RotationSolution:
+    """Result of the line solver.
+
+    Attributes
+    ----------
+    R : ndarray, shape (3, 3)
+        Rotation of world_from_camera (paper 2, eq 10: p_w = R p_s + p).
+        For a coplanar system, ``candidates`` holds the two-fold ambiguity.
+    focal_mm : float
+        Effective focal length, mm (the fixed one where f was fixed).
+    sx_ratio : float
+        Measured S_x over the S_x used to convert the pixels (1 where fixed or
+        not observable).
+    kind : str
+        "general" or "coplanar".
+    rank, condition_number : int, float
+        Of the column-equilibrated system.
+    pivot : str
+        Name of the unknown the system was divided by (paper: r22).
+    candidates : list of ndarray (3, 3)
+        All rotations consistent with the lines (two for a coplanar target).
+    """
+
+    R: np.ndarray
+    focal_mm: float
+    sx_ratio: float
+    kind: str
+    rank: int
+    condition_number: float
+    pivot: str
+    candidates: list = field(default_factory=list)
+
+
+def build_system(lines: LineCorrespondences, kind: str, pivot: int | str = "auto") -> LinearSystem:
+    """Form eq 9 (``kind="general"``) or its coplanar reduction from lines.
+
+    Parameters
+    ----------
+    lines : LineCorrespondences
+        For ``"coplanar"`` the world directions must have n = 0 (a plane frame).
+    kind : {"general", "coplanar"}
+    pivot : int, "auto" or "r22"
+        Which homogeneous unknown to set to 1 (see the module docstring).
+
+    Returns
+    -------
+    LinearSystem
+    """
+    l, m, n = lines.directions_world.T
+    D, E, F = lines.lines_image.T
+    if kind == "general":
+        H = np.column_stack([l * D, m * D, n * D, l * E, m * E, n * E, l * F, m * F, n * F])
+    elif kind == "coplanar":
+        H = np.column_stack([l * D, m * D, l * E, m * E, l * F, m * F])
+    else:
+        raise InputError(f"unknown system kind {kind!r}")
+    if pivot == "r22":
+        pivot = _R22[kind]
+    elif pivot == "auto":
+        pivot = _auto_pivot(H, kind)
+    return LinearSystem(kind, np.delete(H, pivot, axis=1), -H[:, pivot], int(pivot))
+
+
+def _auto_pivot(H: np.ndarray, kind: str) -> int:
+    """r22 unless it is small against the largest rotation entry of the homogeneous solution."""
+    scale = np.linalg.norm(H, axis=0)
+    scale[scale == 0] = 1.0
+    _, _, Vt = np.linalg.svd(H / scale, full_matrices=False)
+    h = Vt[-1] / scale
+    entries = np.abs(h[list(_ROTATION_ENTRIES[kind])])
+    r22 = _R22[kind]
+    return r22 if abs(h[r22]) >= 0.3 * entries.max() else int(np.argmax(entries))
+
+
+def analyse_system(A: np.ndarray) -> tuple[int, float]:
+    """Numerical rank and condition number of A after scaling its columns to unit norm.
+
+    Returns
+    -------
+    rank : int
+        Singular values above ``s_max / MAX_CONDITION``.
+    condition_number : float
+        ``s_max / s_min`` (inf when singular).
+    """
+    scale = np.linalg.norm(A, axis=0)
+    if np.any(scale == 0):
+        return int(np.count_nonzero(scale)), float("inf")
+    s = np.linalg.svd(A / scale, compute_uv=False)
+    rank = int(np.sum(s > s[0] / MAX_CONDITION))
+    cond = float(s[0] / s[-1]) if s[-1] > 0 else float("inf")
+    return rank, cond
+
+
+def solve_system(system: LinearSystem, what: str = "") -> tuple[np.ndarray, int, float]:
+    """Least-squares solution of ``A q = b`` with rank and conditioning checks (eq 19).
+
+    Raises
+    ------
+    DegenerateConfigurationError
+        Rank below the number of unknowns, or condition number above MAX_CONDITION.
+    """
+    k = system.A.shape[1]
+    if len(system.A) < k:
+        raise DegenerateConfigurationError(
+            f"{len(system.A)} line equations for the {k}-unknown {system.kind} system{what}: at least {k} are needed",
+            rank=len(system.A))
+    rank, cond = analyse_system(system.A)
+    if rank < k:
+        raise DegenerateConfigurationError(
+            f"the {k}-unknown {system.kind} line system has rank {rank} < {k} "
+            f"(condition number {cond:.3g}){what}", rank=rank, condition_number=cond)
+    scale = np.linalg.norm(system.A, axis=0)
+    q = np.linalg.lstsq(system.A / scale, system.b, rcond=None)[0] / scale
+    return q, rank, cond
+
+
+def recover_general(m: np.ndarray, *, focal_mm: float | None = None) -> tuple[np.ndarray, float, float]:
+    """R, f and the S_x ratio from the homogeneous unknowns of eq 9.
+
+    Columns of M = s R diag(k, 1, 1/f) are c1 = s k r1, c2 = s r2, c3 = s r3 / f, so
+    k = |c1| / |c2| and f = |c2| / |c3| (DESIGN §3). The sign of s is fixed by
+    det R = +1, and the column-normalised matrix is projected onto the nearest
+    rotation.
+
+    Parameters
+    ----------
+    m : ndarray, shape (9,)
+        (r11, r21, r31, r12, r22, r32, r13/f, r23/f, r33/f), any common scale.
+    focal_mm : float, optional
+        Known f, reported instead of the estimate.
+
+    Returns
+    -------
+    R : ndarray, shape (3, 3)
+    focal_mm : float
+    sx_ratio : float
+    """
+    M = m.reshape(3, 3, order="F")
+    norms = np.linalg.norm(M, axis=0)
+    R0 = M / norms
+    if np.linalg.det(R0) < 0:
+        R0 = -R0
+    f = norms[1] / norms[2] if focal_mm is None else focal_mm
+    return nearest_rotation(R0), float(f), float(norms[0] / norms[1])
+
+
+def recover_coplanar(m: np.ndarray, *, focal_mm: float | None = None) -> tuple[list, float]:
+    """The two rotations and f from the coplanar unknowns (plane frame, z = 0).
+
+    B = [[m11, m12], [m21, m22]] is s times the upper-left 2×2 block C of R. The
+    block of a rotation has singular values 1 and |r33|, so |s| = σ1(B) (this is
+    Tsai's identity ``r22² = (S − √(S² − 4Δ²)) / (2Δ²)`` for the scale), and the
+    angle between mask and image plane is arccos(σ2/σ1). The third column follows
+    from the row norms and the orthogonality of rows 1 and 2, which give f² by least
+    squares. s and −s give R and Rz(π)·R, which fit the lines equally well.
+
+    Parameters
+    ----------
+    m : ndarray, shape (6,)
+        (r11, r21, r12, r22, r13/f, r23/f), any common scale.
+    focal_mm : float, optional
+        Known f; required when the mask is nearly parallel to the image plane.
+
+    Returns
+    -------
+    candidates : list of two ndarray (3, 3)
+    focal_mm : float
+
+    Raises
+    ------
+    DegenerateConfigurationError
+        f unknown and the mask within MIN_TILT_DEG of parallel to the image plane.
+    """
+    B = np.array([[m[0], m[2]], [m[1], m[3]]])
+    sv = np.linalg.svd(B, compute_uv=False)
+    s = sv[0]
+    C = B / s
+    h = np.array([m[4], m[5]]) / s  # (r13, r23) / f
+    if focal_mm is None:
+        tilt_deg = np.degrees(np.arccos(np.clip(sv[1] / sv[0], 0.0, 1.0)))
+        u1, u2 = C
+        a = np.array([h[0] ** 2, h[1] ** 2, h[0] * h[1]])
+        rhs = np.array([1 - u1 @ u1, 1 - u2 @ u2, -(u1 @ u2)])
+        f2 = float(a @ rhs / (a @ a)) if a @ a > 0 else 0.0
+        if tilt_deg < MIN_TILT_DEG or not f2 > 0:
+            raise DegenerateConfigurationError(
+                f"the mask is within {tilt_deg:.2g}° of parallel to the image plane, so f and the distance "
+                "cannot be told apart: fix the focal length (--fix-focal / fix_focal=True with focal_mm in the "
+                "camera file), tilt the mask, or add points off its plane")
+        focal_mm = float(np.sqrt(f2))
+    rows = np.column_stack([C, focal_mm * h])
+    R = nearest_rotation(np.vstack([rows, np.cross(rows[0], rows[1])]))
+    flip = np.diag([-1.0, -1.0, 1.0])
+    return [R, flip @ R], float(focal_mm)
+
+
+def rotation_from_lines(lines: LineCorrespondences, kind: str, *, focal_mm: float | None = None,
+                        pivot: int | str = "auto", what: str = "") -> RotationSolution:
+    """Solve eq 9 (or the coplanar reduction) and recover R, f and S_x.
+
+    Parameters
+    ----------
+    lines : LineCorrespondences
+        Image lines in undistorted image-plane mm. For ``"coplanar"`` the world
+        directions must be given in a plane frame (n = 0).
+    kind : {"general", "coplanar"}
+    focal_mm : float, optional
+        Known f (fixed); otherwise f is estimated.
+    pivot : int, "auto" or "r22"
+    what : str
+        Text appended to error messages (e.g. which points).
+
+    Returns
+    -------
+    RotationSolution
+    """
+    if kind == "general":
+        _check_directions_span_3d(lines.directions_world)
+    system = build_system(lines, kind, pivot)
+    q, rank, cond = solve_system(system, what)
+    return recover(system.kind, system.pivot, q, rank, cond, focal_mm=focal_mm)
+
+
+def recover(kind: str, pivot: int, q: np.ndarray, rank: int, cond: float, *,
+            focal_mm: float | None = None) -> RotationSolution:
+    """RotationSolution from the solution ``q`` of a pivoted system (batch or RLS)."""
+    m = np.insert(q, pivot, 1.0)
+    names = GENERAL_UNKNOWNS if kind == "general" else COPLANAR_UNKNOWNS
+    if kind == "general":
+        R, f, ratio = recover_general(m, focal_mm=focal_mm)
+        candidates = [R]
+    else:
+        candidates, f = recover_coplanar(m, focal_mm=focal_mm)
+        R, ratio = candidates[0], 1.0
+    return RotationSolution(R, f, ratio, kind, rank, cond, names[pivot], candidates)
+
+
+def _check_directions_span_3d(d: np.ndarray) -> None:
+    """Raise when every world line direction is parallel to one plane (rank ≤ 7, DESIGN §3)."""
+    _, s, Vt = np.linalg.svd(d, full_matrices=False)
+    if len(s) < 3 or s[-1] <= 1e-9 * s[0]:
+        normal = Vt[-1] if len(s) == 3 else np.cross(*Vt[:2]) if len(s) == 2 else np.full(3, np.nan)
+        raise DegenerateConfigurationError(
+            "all world line directions are parallel to one plane (normal "
+            f"{np.array2string(normal, precision=3, separator=', ')}), which leaves the 8-unknown system "
+            "with rank ≤ 7: add lines that leave that plane, or give a planar target as points so that the "
+            "coplanar solver is used", rank=7)
