@@ -17,7 +17,6 @@ traceback is shown and no partial output file is left behind.
 from __future__ import annotations
 
 import argparse
-import json
 import sys
 from importlib import resources
 
@@ -84,7 +83,7 @@ def main(argv: list[str] | None = None) -> int:
     except InputError as exc:
         return _fail(str(exc), EXIT_INPUT)
     except DegenerateConfigurationError as exc:
-        return _fail(f"degenerate configuration: {exc}", EXIT_DEGENERATE)
+        return _fail(str(exc), EXIT_DEGENERATE)
     except CalibrationError as exc:
         return _fail(str(exc), EXIT_DEGENERATE)
     except KeyboardInterrupt:
@@ -105,7 +104,7 @@ def _cmd_extrinsics(args) -> int:
     except InputError as exc:
         raise exc.with_source(f"points file {args.points}") from None
     except DegenerateConfigurationError as exc:
-        raise DegenerateConfigurationError(f"{args.points}: {exc}", rank=exc.rank,
+        raise DegenerateConfigurationError(f"points file {args.points}: degenerate configuration: {exc}", rank=exc.rank,
                                            condition_number=exc.condition_number) from None
     if args.json == "-":
         print(result.to_json())

@@ -199,6 +199,5 @@ class IncrementalExtrinsics:
         cond = rls.condition_number()
         k = len(rls.x)
         sol = recover(self._kind, self._pivot, rls.x, k if cond < MAX_CONDITION else k - 1, cond, focal_mm=self._focal)
-        n = len(self._p)
         return finish_extrinsics(sol, self._p, self._uv, self.camera, self._world_from_plane, fix_focal=self.fix_focal,
                                  fix_sx=self.fix_sx, method="linear-rls", n_lines=rls.n_rows)

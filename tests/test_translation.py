@@ -4,7 +4,7 @@ import numpy as np
 import pytest
 
 from calib import DegenerateConfigurationError
-from calib.transforms import apply_transform, invert_transform, matrix_from_euler_zyx
+from calib.transforms import matrix_from_euler_zyx
 from calib.translation import translation_from_points, translation_system
 
 R = matrix_from_euler_zyx(0.4, -0.25, 2.7)
