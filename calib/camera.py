@@ -326,7 +326,7 @@ def load_camera(path: str | os.PathLike) -> Camera:
         with open(path, "rb") as fh:
             raw = fh.read()
     except OSError as exc:
-        raise InputError(f"cannot read camera file: {exc.strerror}", path) from None
+        raise InputError(f"cannot read: {exc.strerror}", f"camera file {path}") from None
     text = raw.decode("utf-8", errors="replace")
     if not text.strip():
         raise InputError("camera file is empty", path)

@@ -17,6 +17,7 @@ traceback is shown and no partial output file is left behind.
 from __future__ import annotations
 
 import argparse
+import os
 import sys
 from importlib import resources
 
@@ -95,8 +96,29 @@ def _fail(message: str, code: int) -> int:
     return code
 
 
+def _check_output(path: str | None) -> None:
+    """Fail before any work when an output file cannot be written."""
+    if path and path != "-":
+        folder = os.path.dirname(os.path.abspath(path))
+        if not os.path.isdir(folder):
+            raise InputError(f"folder {folder} does not exist", f"output {path}")
+        if not os.access(folder, os.W_OK):
+            raise InputError(f"folder {folder} is not writable", f"output {path}")
+
+
+def _write_json(path: str, data) -> None:
+    try:
+        write_json(path, data)
+    except OSError as exc:
+        raise InputError(f"cannot write: {exc.strerror}", f"output {path}") from None
+    print(f"wrote {path}")
+
+
 def _cmd_extrinsics(args) -> int:
+    _check_output(args.json)
     camera = load_camera(args.camera)
+    if args.fix_focal and camera.focal_mm is None:
+        raise InputError("--fix-focal needs focal_mm in the camera file", f"camera file {args.camera}")
     p_world, uv_px = load_points(args.points)
     try:
         result = solve_extrinsics(p_world, uv_px, camera, method=args.method, fix_focal=args.fix_focal,
@@ -111,8 +133,7 @@ def _cmd_extrinsics(args) -> int:
         return EXIT_OK
     print(result.summary())
     if args.json:
-        write_json(args.json, result.to_dict())
-        print(f"wrote {args.json}")
+        _write_json(args.json, result.to_dict())
     return EXIT_OK
 
 

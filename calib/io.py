@@ -47,7 +47,7 @@ def load_points(path: str | os.PathLike) -> tuple[np.ndarray, np.ndarray]:
         with open(path, "r", encoding="utf-8", errors="replace", newline="") as fh:
             text = fh.read()
     except OSError as exc:
-        raise InputError(f"cannot read points file: {exc.strerror}", f"points file {path}") from None
+        raise InputError(f"cannot read: {exc.strerror}", f"points file {path}") from None
     try:
         rows = _parse(text)
     except InputError as exc:
@@ -58,10 +58,11 @@ def load_points(path: str | os.PathLike) -> tuple[np.ndarray, np.ndarray]:
 
 def _parse(text: str) -> list:
     lines = [(i + 1, line.split("#", 1)[0].strip()) for i, line in enumerate(text.splitlines())]
+    if not any(line for _, line in lines):
+        raise InputError("no points (the file is empty)" if not text.strip() else "no points (only comments)")
     lines = [(no, line) for no, line in lines if line]
-    if not lines:
-        raise InputError("no points (the file is empty)")
-    if not all(_is_number(f) for f in lines[0][1].replace(",", " ").split()):
+    first = [f.strip().lower() for f in lines[0][1].split(",")]
+    if set(first) & set(_CSV_COLUMNS):
         return _parse_csv(lines)
     rows = []
     for no, line in lines:
@@ -69,7 +70,20 @@ def _parse(text: str) -> list:
         if len(fields) != 5:
             raise InputError(f"line {no}: expected 5 columns (xw yw zw Xf Yf), got {len(fields)}")
         rows.append(_numbers(fields, no))
+    _check_repeats(rows, [no for no, _ in lines])
     return rows
+
+
+def _check_repeats(rows: list, line_numbers: list) -> None:
+    """A repeated world point or pixel makes a zero-length line: name both lines."""
+    for cols, what in ((slice(0, 3), "world point"), (slice(3, 5), "pixel")):
+        seen = {}
+        for row, no in zip(rows, line_numbers):
+            key = tuple(row[cols])
+            if key in seen:
+                raise InputError(f"line {no}: duplicate {what} {list(key)} (also on line {seen[key]}): "
+                                 "every point must be distinct")
+            seen[key] = no
 
 
 def _parse_csv(lines: list) -> list:
@@ -88,15 +102,8 @@ def _parse_csv(lines: list) -> list:
         rows.append(_numbers([fields[i] for i in idx], no))
     if not rows:
         raise InputError("no points (only a header)")
+    _check_repeats(rows, [no for no, _ in lines[1:]])
     return rows
-
-
-def _is_number(s: str) -> bool:
-    try:
-        float(s)
-    except ValueError:
-        return False
-    return True
 
 
 def _numbers(fields: list, no: int) -> list:

@@ -115,7 +115,7 @@ def test_bad_camera_files_name_the_file(tmp_path, text, words):
 
 
 def test_missing_camera_file(tmp_path):
-    with pytest.raises(InputError, match="cannot read camera file"):
+    with pytest.raises(InputError, match="camera file .*nope.yaml: cannot read"):
         load_camera(tmp_path / "nope.yaml")
 
 
