@@ -89,6 +89,9 @@ def main(argv: list[str] | None = None) -> int:
         return _fail(str(exc), EXIT_DEGENERATE)
     except KeyboardInterrupt:
         return _fail("interrupted", 130)
+    except BrokenPipeError:  # e.g. `calib demo | head -1`: stop quietly
+        os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
+        return EXIT_OK
 
 
 def _fail(message: str, code: int) -> int:

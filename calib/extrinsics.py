@@ -132,7 +132,34 @@ def prepare_geometry(p_world: np.ndarray) -> tuple[str, np.ndarray | None]:
         if n < 4:
             raise DegenerateConfigurationError(f"too few points: {n} coplanar points; at least 4 are needed")
         return kind, plane_frame(p_world)
+    lone = lone_point_off_plane(p_world)
+    if lone is not None:
+        raise DegenerateConfigurationError(
+            f"only one of the {n} points (point {lone}, 0-based) lies off the plane of the others, which leaves "
+            "the 8-unknown line system with rank 7: add at least one more point off that plane, or drop it to "
+            "use the coplanar solver", rank=7)
     return kind, None
+
+
+def lone_point_off_plane(p_world: np.ndarray) -> int | None:
+    """Index of the one point without which the others are coplanar, else None.
+
+    Such a set has rank 7 in eq 9 however many points the plane holds (checked on
+    exact data); with noise the rank loss hides behind a moderate condition number,
+    so it is found from the geometry instead. Leave-one-out scatter matrices,
+    ``S − N/(N−1) (x_i − m)(x_i − m)ᵀ``, are tested all at once.
+    """
+    n = len(p_world)
+    if n < 5:
+        return None
+    d = p_world - p_world.mean(axis=0)
+    scatter = d.T @ d
+    loo = scatter[None] - (n / (n - 1)) * d[:, :, None] * d[:, None, :]
+    ev = np.linalg.eigvalsh(loo)  # ascending, squared singular values
+    # The rank-one downdate loses about 1e-16 of the scatter to rounding, so the test is
+    # on singular values below 1e-6 of the extent rather than PLANAR_TOL.
+    flat = ev[:, 0] <= 1e-12 * ev[:, 2]
+    return int(np.argmax(flat)) if flat.any() else None
 
 
 def finish_extrinsics(sol: RotationSolution, p: np.ndarray, uv: np.ndarray, camera: Camera,

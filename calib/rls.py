@@ -25,6 +25,16 @@ from .solvers import COPLANAR_UNKNOWNS, GENERAL_UNKNOWNS, MAX_CONDITION, build_s
 from .transforms import apply_transform, invert_transform
 
 
+_PIVOT_ENTRY = {"general": [(0, 0), (1, 0), (2, 0), (0, 1), (1, 1), (2, 1)],
+                "coplanar": [(0, 0), (1, 0), (0, 1), (1, 1)]}
+
+
+def _pivot_is_small(R: np.ndarray, kind: str, pivot: int) -> bool:
+    """The auto-pivot rule of calib.solvers: the pivot entry under 0.3 of the largest."""
+    entries = np.abs([R[ij] for ij in _PIVOT_ENTRY[kind]])
+    return entries[pivot] < 0.3 * entries.max()
+
+
 class RecursiveLeastSquares:
     """Recursive least squares for ``A x = b`` (eqs 19–20).
 
@@ -192,12 +202,17 @@ class IncrementalExtrinsics:
         self._kind, self._world_from_plane, self._pivot = kind, world_from_plane, names.index(first.pivot)
         system = build_system(self._lines(), kind, self._pivot)
         self._rls = RecursiveLeastSquares(system.A, system.b, self.forgetting)
-        return self._result()
+        return self._result(recheck_pivot=False)
 
-    def _result(self) -> Result:
+    def _result(self, recheck_pivot: bool = True) -> Result:
         rls = self._rls
         cond = rls.condition_number()
         k = len(rls.x)
         sol = recover(self._kind, self._pivot, rls.x, k if cond < MAX_CONDITION else k - 1, cond, focal_mm=self._focal)
+        if recheck_pivot and self.pivot == "auto" and _pivot_is_small(sol.R, self._kind, self._pivot):
+            # The pivot was fixed from a poorer estimate and is now near 0: restart from a
+            # batch solve, which picks a new one (and equals RLS with it, eq 19).
+            self._rls = None
+            return self._start()
         return finish_extrinsics(sol, self._p, self._uv, self.camera, self._world_from_plane, fix_focal=self.fix_focal,
                                  fix_sx=self.fix_sx, method="linear-rls", n_lines=rls.n_rows)

@@ -129,11 +129,21 @@ def build_system(lines: LineCorrespondences, kind: str, pivot: int | str = "auto
         H = np.column_stack([l * D, m * D, l * E, m * E, l * F, m * F])
     else:
         raise InputError(f"unknown system kind {kind!r}")
-    if pivot == "r22":
-        pivot = _R22[kind]
-    elif pivot == "auto":
-        pivot = _auto_pivot(H, kind)
+    pivot = _auto_pivot(H, kind) if pivot == "auto" else resolve_pivot(pivot, kind)
     return LinearSystem(kind, np.delete(H, pivot, axis=1), -H[:, pivot], int(pivot))
+
+
+def resolve_pivot(pivot: int | str, kind: str) -> int:
+    """Index of a pivot given as "r22", another rotation-entry name such as "r12"
+    (as reported in ``Result.pivot``), or an index into the unknowns of ``kind``."""
+    names = GENERAL_UNKNOWNS if kind == "general" else COPLANAR_UNKNOWNS
+    allowed = _ROTATION_ENTRIES[kind]
+    if isinstance(pivot, str) and pivot in names:
+        pivot = names.index(pivot)
+    if isinstance(pivot, (int, np.integer)) and not isinstance(pivot, bool) and pivot in allowed:
+        return int(pivot)
+    raise InputError(f"Expected `pivot` to be 'auto' or one of {', '.join(names[i] for i in allowed)} "
+                     f"for the {kind} system, got {pivot!r}")
 
 
 def _auto_pivot(H: np.ndarray, kind: str) -> int:

@@ -401,3 +401,14 @@ def test_console_script(tmp_path):
     assert proc.returncode == EXIT_INPUT
     assert offending.name in line and "line 7" in line
     assert not out.exists()
+
+
+def test_closed_stdout_pipe_gives_no_traceback():
+    """`calib demo | head -1`: a reader that goes away must not cause a BrokenPipeError traceback."""
+    proc = subprocess.Popen([sys.executable, "-m", "calib.cli", "demo"], stdout=subprocess.PIPE,
+                            stderr=subprocess.PIPE, cwd=REPO)
+    proc.stdout.close()  # the reader is gone before calib writes anything
+    stderr = proc.stderr.read().decode()
+    proc.wait(timeout=60)
+    assert "Traceback" not in stderr and stderr == ""
+    assert proc.returncode == EXIT_OK

@@ -72,3 +72,20 @@ def test_forgetting_factor_is_checked():
     from calib import InputError
     with pytest.raises(InputError, match="forgetting"):
         RecursiveLeastSquares(np.eye(3), np.ones(3), forgetting=1.5)
+
+
+def test_incremental_on_willsons_data_in_file_order_ends_equal_to_batch(data_dir):
+    from calib import load_camera
+    from calib.io import load_points
+    p, uv = load_points(data_dir / "NCC_CD.DAT")
+    cam = load_camera(data_dir.parent.parent / "samples" / "camera_star1.yaml").replace(focal_mm=None)
+    inc = IncrementalExtrinsics(cam)
+    results = [inc.add(pk, uvk) for pk, uvk in zip(p, uv)]
+    assert results[99].system == "coplanar"  # the z = 0 plane: 100 points
+    assert results[100].system == "coplanar"  # one point off it cannot start the general system (rank 7)
+    assert results[101].system == "general"
+    batch = solve_extrinsics(p, uv, cam)
+    last = results[-1]
+    assert last.pivot == batch.pivot == "r22"
+    np.testing.assert_allclose(last.world_from_camera, batch.world_from_camera, rtol=1e-9, atol=1e-8)
+    assert last.focal_length_mm == pytest.approx(batch.focal_length_mm, rel=1e-10)

@@ -199,3 +199,36 @@ def test_pixel_lines_convert_to_mm_lines():
     line_mm = image_lines_px_to_mm(line_px, cam)
     for p in (a_mm, b_mm):
         assert abs(line_mm[0, :2] @ p[0] + line_mm[0, 2]) < 1e-12
+
+
+@pytest.mark.parametrize("n_off, solvable", [(1, False), (2, True)])
+def test_a_plane_plus_one_point_is_rank_7_plus_two_is_solved(n_off, solvable):
+    rng = np.random.default_rng(33)
+    scene = make_scene(rng, n_points=40, coplanar=True)
+    off = scene.p_world[:n_off] + rng.normal(0, 30, (n_off, 3))
+    p = np.vstack([scene.p_world, off])
+    uv = scene.camera.project(apply_transform(invert_transform(scene.world_from_camera), p))
+    uv_noisy = uv + rng.normal(0, 0.2, uv.shape)  # noise would hide the rank loss from the SVD
+    xy = scene.camera.pixels_to_image_mm(uv)
+    assert analyse_system(build_system(lines_from_points(p, xy), "general").A)[0] == (8 if solvable else 7)
+    if solvable:
+        result = solve_extrinsics(p, uv, scene.camera.replace(focal_mm=None))
+        assert pose_errors(result, scene)[0] < 1e-8
+    else:
+        with pytest.raises(DegenerateConfigurationError, match=r"only one of the 41 points \(point 40"):
+            solve_extrinsics(p, uv_noisy, scene.camera.replace(focal_mm=None))
+
+
+@pytest.mark.parametrize("pivot", ["r33/f", "q7", 99, 2.0, True])
+def test_bad_pivot_is_an_input_error(pivot):
+    scene = make_scene(np.random.default_rng(34), n_points=10)
+    with pytest.raises(calib.InputError, match="Expected `pivot`"):
+        solve_extrinsics(scene.p_world, scene.uv_px, scene.camera, pivot=pivot)
+
+
+def test_reported_pivot_name_can_be_passed_back():
+    scene = make_scene(np.random.default_rng(35), n_points=10)
+    first = solve_extrinsics(scene.p_world, scene.uv_px, scene.camera, pivot="r12")
+    assert first.pivot == "r12"
+    again = solve_extrinsics(scene.p_world, scene.uv_px, scene.camera, pivot=first.pivot)
+    np.testing.assert_array_equal(again.world_from_camera, first.world_from_camera)
