@@ -20,6 +20,7 @@ import argparse
 import os
 import sys
 from importlib import resources
+from pathlib import Path
 
 import numpy as np
 import yaml
@@ -147,13 +148,20 @@ def _willson_pose(result) -> tuple[np.ndarray, np.ndarray]:
     return cam_from_world[:3, 3], np.array([g, b, a])
 
 
+def sample_path(name: str) -> Path:
+    """A bundled sample file: installed as the package ``calib.samples``, or the
+    repository's ``samples/`` folder when calib is imported from a source tree."""
+    try:
+        folder = Path(str(resources.files("calib.samples")))
+    except ModuleNotFoundError:
+        folder = Path(__file__).resolve().parent.parent / "samples"
+    return folder / name
+
+
 def _cmd_demo(args) -> int:
-    files = resources.files("calib.samples")
-    with resources.as_file(files / "camera_star1.yaml") as cam_path, \
-            resources.as_file(files / "NCC_CD.DAT") as pts_path:
-        camera = load_camera(cam_path)
-        p_world, uv_px = load_points(pts_path)
-    ref = yaml.safe_load((files / "willson_ncc.yaml").read_text())
+    camera = load_camera(sample_path("camera_star1.yaml"))
+    p_world, uv_px = load_points(sample_path("NCC_CD.DAT"))
+    ref = yaml.safe_load(sample_path("willson_ncc.yaml").read_text())
     gen, basic = ref["generating"], ref["basic"]
     plain = solve_extrinsics(p_world, uv_px, camera)
     with_k1 = solve_extrinsics(p_world, uv_px, camera.replace(kappa1=gen["kappa1"]))
