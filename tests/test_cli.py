@@ -387,8 +387,7 @@ def test_console_script(tmp_path):
     """The installed ``calib`` entry point (next to the interpreter) behaves like ``python -m calib.cli``."""
     bindir = Path(sys.executable).parent
     script = next((bindir / n for n in ("calib", "calib.exe") if (bindir / n).exists()), None)
-    if script is None:
-        pytest.skip(f"no calib console script in {bindir}")
+    assert script is not None, f"no calib console script in {bindir}: install the project (pip install '.[test]')"
     version = subprocess.run([str(script), "--version"], capture_output=True, text=True, timeout=120)
     assert version.returncode == EXIT_OK
     assert version.stdout.startswith("calib ")
