@@ -21,18 +21,8 @@ from .extrinsics import (_check_options, classify_points, finish_extrinsics, pre
                          solve_extrinsics)
 from .lines import lines_from_points
 from .result import Result
-from .solvers import COPLANAR_UNKNOWNS, GENERAL_UNKNOWNS, MAX_CONDITION, build_system, recover
+from .solvers import COPLANAR_UNKNOWNS, GENERAL_UNKNOWNS, MAX_CONDITION, build_system, pivot_is_small, recover
 from .transforms import apply_transform, invert_transform
-
-
-_PIVOT_ENTRY = {"general": [(0, 0), (1, 0), (2, 0), (0, 1), (1, 1), (2, 1)],
-                "coplanar": [(0, 0), (1, 0), (0, 1), (1, 1)]}
-
-
-def _pivot_is_small(R: np.ndarray, kind: str, pivot: int) -> bool:
-    """The auto-pivot rule of calib.solvers: the pivot entry under 0.3 of the largest."""
-    entries = np.abs([R[ij] for ij in _PIVOT_ENTRY[kind]])
-    return entries[pivot] < 0.3 * entries.max()
 
 
 class RecursiveLeastSquares:
@@ -209,7 +199,7 @@ class IncrementalExtrinsics:
         cond = rls.condition_number()
         k = len(rls.x)
         sol = recover(self._kind, self._pivot, rls.x, k if cond < MAX_CONDITION else k - 1, cond, focal_mm=self._focal)
-        if recheck_pivot and self.pivot == "auto" and _pivot_is_small(sol.R, self._kind, self._pivot):
+        if recheck_pivot and self.pivot == "auto" and pivot_is_small(sol.R, self._kind, self._pivot):
             # The pivot was fixed from a poorer estimate and is now near 0: restart from a
             # batch solve, which picks a new one (and equals RLS with it, eq 19).
             self._rls = None

@@ -37,11 +37,17 @@ MAX_CONDITION = 1e10
 #: Smallest angle between the mask plane and the image plane (deg) at which a
 #: coplanar view can still tell f from depth.
 MIN_TILT_DEG = 0.5
+#: With pivot="auto", r22 is kept unless |r22| is below this fraction of the largest
+#: rotation entry among the unknowns.
+AUTO_PIVOT_RATIO = 0.3
 
 # Names of the homogeneous unknowns, column-major vec(M) as in eq 9.
 GENERAL_UNKNOWNS = ("r11", "r21", "r31", "r12", "r22", "r32", "r13/f", "r23/f", "r33/f")
 COPLANAR_UNKNOWNS = ("r11", "r21", "r12", "r22", "r13/f", "r23/f")
 _ROTATION_ENTRIES = {"general": (0, 1, 2, 3, 4, 5), "coplanar": (0, 1, 2, 3)}
+# (row, column) in R of those unknowns
+_ENTRY_INDEX = {"general": ((0, 0), (1, 0), (2, 0), (0, 1), (1, 1), (2, 1)),
+                "coplanar": ((0, 0), (1, 0), (0, 1), (1, 1))}
 _R22 = {"general": 4, "coplanar": 3}
 
 
@@ -154,7 +160,14 @@ def _auto_pivot(H: np.ndarray, kind: str) -> int:
     h = Vt[-1] / scale
     entries = np.abs(h[list(_ROTATION_ENTRIES[kind])])
     r22 = _R22[kind]
-    return r22 if abs(h[r22]) >= 0.3 * entries.max() else int(np.argmax(entries))
+    return r22 if abs(h[r22]) >= AUTO_PIVOT_RATIO * entries.max() else int(np.argmax(entries))
+
+
+def pivot_is_small(R: np.ndarray, kind: str, pivot: int) -> bool:
+    """Whether the rotation entry used as pivot is below AUTO_PIVOT_RATIO of the largest
+    rotation entry among the unknowns of ``kind`` (R in the system's frame)."""
+    entries = np.abs([R[ij] for ij in _ENTRY_INDEX[kind]])
+    return bool(entries[pivot] < AUTO_PIVOT_RATIO * entries.max())
 
 
 def analyse_system(A: np.ndarray) -> tuple[int, float]:
