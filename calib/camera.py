@@ -329,7 +329,7 @@ def load_camera(path: str | os.PathLike) -> Camera:
         raise InputError(f"cannot read: {exc.strerror}", f"camera file {path}") from None
     text = raw.decode("utf-8", errors="replace")
     if not text.strip():
-        raise InputError("camera file is empty", path)
+        raise InputError("the file is empty", f"camera file {path}")
     try:
         if text.lstrip().startswith(("%YAML:1.0", "<?xml", "<opencv_storage")) or "!!opencv-matrix" in text:
             return _camera_from_filestorage(path)

@@ -105,7 +105,7 @@ def solve_extrinsics(world_mm, pixels, camera: Camera, *, method: str = "linear"
         lines = lines_from_points(apply_transform(invert_transform(world_from_plane), p), xy)
         hint = f" from {n} coplanar points"
     sol = rotation_from_lines(lines, kind, focal_mm=focal, pivot=pivot, what=hint)
-    return finish_extrinsics(sol, p, uv, camera, world_from_plane, fix_focal=fix_focal, fix_sx=fix_sx,
+    return finish_extrinsics(sol, p, uv, xy, camera, world_from_plane, fix_focal=fix_focal, fix_sx=fix_sx,
                              method=method, n_lines=len(lines))
 
 
@@ -162,7 +162,7 @@ def lone_point_off_plane(p_world: np.ndarray) -> int | None:
     return int(np.argmax(flat)) if flat.any() else None
 
 
-def finish_extrinsics(sol: RotationSolution, p: np.ndarray, uv: np.ndarray, camera: Camera,
+def finish_extrinsics(sol: RotationSolution, p: np.ndarray, uv: np.ndarray, xy: np.ndarray, camera: Camera,
                       world_from_plane: np.ndarray | None, *, fix_focal: bool, fix_sx: bool, method: str,
                       n_lines: int) -> Result:
     """From a rotation solution to a Result: S_x, the translation (eqs 11–16) and residuals.
@@ -173,12 +173,16 @@ def finish_extrinsics(sol: RotationSolution, p: np.ndarray, uv: np.ndarray, came
         R in the plane frame when ``world_from_plane`` is given (coplanar).
     p : ndarray, shape (N, 3), world mm
     uv : ndarray, shape (N, 2), observed px
+    xy : ndarray, shape (N, 2)
+        ``uv`` on the image plane (mm, undistorted) with the camera's own S_x; it is
+        recomputed only when S_x was solved to a different value.
     camera : Camera
     world_from_plane : ndarray, shape (4, 4), or None
     """
     coplanar = sol.kind == "coplanar"
     sx = camera.sx if (fix_sx or coplanar) else camera.sx * sol.sx_ratio
-    xy = camera.pixels_to_image_mm(uv, sx=sx)
+    if sx != camera.sx:
+        xy = camera.pixels_to_image_mm(uv, sx=sx)
     if coplanar:
         R, t = _pick_coplanar(sol, world_from_plane[:3, :3], p, xy)
     else:
