@@ -37,7 +37,7 @@ def check_array(x, name: str, shape: tuple) -> np.ndarray:
     return a
 
 
-def check_correspondences(p_world, uv_px) -> tuple[np.ndarray, np.ndarray]:
+def check_correspondences(p_world, uv_px, names: tuple[str, str] = ("p_world", "uv_px")) -> tuple[np.ndarray, np.ndarray]:
     """Validate matched world points and pixels.
 
     Parameters
@@ -46,6 +46,8 @@ def check_correspondences(p_world, uv_px) -> tuple[np.ndarray, np.ndarray]:
         Points in the world frame, mm.
     uv_px : array_like, shape (N, 2)
         Their frame-buffer coordinates, px.
+    names : (str, str)
+        The caller's argument names, used in messages.
 
     Returns
     -------
@@ -58,10 +60,10 @@ def check_correspondences(p_world, uv_px) -> tuple[np.ndarray, np.ndarray]:
         Wrong shapes, different N, non-finite values, or a repeated world point
         or pixel (a repeated point makes a line of zero length).
     """
-    p = check_array(p_world, "p_world", (None, 3))
-    uv = check_array(uv_px, "uv_px", (None, 2))
+    p = check_array(p_world, names[0], (None, 3))
+    uv = check_array(uv_px, names[1], (None, 2))
     if len(p) != len(uv):
-        raise InputError(f"Expected `p_world` and `uv_px` to have the same N, got {len(p)} and {len(uv)}")
+        raise InputError(f"Expected `{names[0]}` and `{names[1]}` to have the same N, got {len(p)} and {len(uv)}")
     for arr, what in ((p, "world point"), (uv, "pixel")):
         _check_unique(arr, what)
     return p, uv

@@ -92,7 +92,7 @@ def solve_extrinsics(world_mm, pixels, camera: Camera, *, method: str = "linear"
         Too few points, collinear points, rank loss or near-singularity, or a
         planar mask parallel to the image plane with f unknown.
     """
-    p, uv = check_correspondences(world_mm, pixels)
+    p, uv = check_correspondences(world_mm, pixels, ("world_mm", "pixels"))
     focal = _check_options(camera, method, fix_focal)
     kind, world_from_plane = prepare_geometry(p)
     n = len(p)
