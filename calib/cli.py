@@ -17,6 +17,7 @@ traceback is shown and no partial output file is left behind.
 from __future__ import annotations
 
 import argparse
+import json
 import os
 import sys
 from importlib import resources
@@ -27,16 +28,23 @@ import yaml
 
 from . import __version__
 from .camera import load_camera
-from .errors import CalibrationError, DegenerateConfigurationError, InputError
+from .errors import (EXIT_DEGENERATE, EXIT_INPUT, EXIT_OK, EXIT_PARTIAL, EXIT_USAGE, CalibrationError,
+                     DegenerateConfigurationError, InputError)
 from .extrinsics import METHODS, solve_extrinsics
-from .io import load_points, write_json
+from .io import load_points, save_points, write_json, write_opencv_yaml
+from .masks import load_mask
 from .transforms import euler_zyx_from_matrix
 
-EXIT_OK, EXIT_PARTIAL, EXIT_USAGE, EXIT_INPUT, EXIT_DEGENERATE = 0, 1, 2, 3, 4
 
-EXTRINSICS_EXAMPLE = """example:
+EXTRINSICS_EXAMPLE = """examples:
   calib extrinsics --camera camera.yaml --points NCC_CD.DAT
   calib extrinsics --camera camera.yaml --points pts.csv --fix-focal --json pose.json
+  calib extrinsics --camera left_intrinsics.yml --mask board.yaml left*.jpg --fix-focal \\
+                   --json poses.json --yaml poses.yml --overlay overlays/ --jobs 2
+
+With --mask, one image gives one view; images listed in the mask's `shots` together
+give one non-coplanar view; any other images are a batch, in which a failed image is
+reported and skipped (exit code 1).
 """
 
 
@@ -59,14 +67,24 @@ def build_parser() -> argparse.ArgumentParser:
                          epilog=EXTRINSICS_EXAMPLE, formatter_class=argparse.RawDescriptionHelpFormatter)
     ext.add_argument("--camera", required=True, metavar="CAMERA.yaml",
                      help="camera file: model tsai, model opencv, or an OpenCV FileStorage calibration")
-    ext.add_argument("--points", required=True, metavar="FILE",
-                     help="points file: 'xw yw zw Xf Yf' lines (Tsai) or CSV with header x,y,z,u,v")
+    source = ext.add_mutually_exclusive_group(required=True)
+    source.add_argument("--points", metavar="FILE",
+                        help="points file: 'xw yw zw Xf Yf' lines (Tsai) or CSV with header x,y,z,u,v")
+    source.add_argument("--mask", metavar="MASK.yaml", help="mask file; give the images after the options")
+    ext.add_argument("images", nargs="*", metavar="IMAGE", help="images of the mask (with --mask)")
     ext.add_argument("--method", choices=METHODS, default="linear", help="linear: the paper's method (default)")
     ext.add_argument("--fix-focal", action="store_true", help="keep f from the camera file (focal_mm)")
     ext.add_argument("--fix-sx", action="store_true", help="keep S_x from the camera file")
     ext.add_argument("--pivot", default="auto", choices=("auto", "r22"),
                      help="normalisation of eq 9: r22 as in the paper, or auto (r22 unless it is near 0)")
     ext.add_argument("--json", metavar="OUT", help="write the result as JSON to OUT ('-' for stdout)")
+    ext.add_argument("--yaml", metavar="OUT.yml",
+                     help="write camera_matrix, distortion_coefficients and per-view poses as OpenCV FileStorage")
+    ext.add_argument("--overlay", metavar="DIR", help="with --mask: write one PNG per image into DIR "
+                     "(detected, reprojected, residuals x20, world axes)")
+    ext.add_argument("--points-out", metavar="DIR",
+                     help="with --mask: write each view's detected correspondences as DIR/<image>.txt (Tsai format)")
+    ext.add_argument("--jobs", type=int, default=1, metavar="N", help="with --mask: detect in N processes (default 1)")
 
     sub.add_parser("demo", help="run the main job on the bundled sample (Willson's NCC_CD.DAT)",
                    description="Solve Willson's synthetic non-coplanar Tsai data with the paper's linear "
@@ -82,6 +100,8 @@ def main(argv: list[str] | None = None) -> int:
         return EXIT_USAGE
     try:
         return {"extrinsics": _cmd_extrinsics, "demo": _cmd_demo}[args.command](args)
+    except UsageError as exc:
+        return _fail(f"{exc} (see calib {args.command} --help)", EXIT_USAGE)
     except InputError as exc:
         return _fail(str(exc), EXIT_INPUT)
     except DegenerateConfigurationError as exc:
@@ -100,45 +120,117 @@ def _fail(message: str, code: int) -> int:
     return code
 
 
-def _check_output(path: str | None) -> None:
-    """Fail before any work when an output file cannot be written."""
-    if path and path != "-":
-        folder = os.path.dirname(os.path.abspath(path))
-        if not os.path.isdir(folder):
-            raise InputError(f"folder {folder} does not exist", f"output {path}")
-        if not os.access(folder, os.W_OK):
-            raise InputError(f"folder {folder} is not writable", f"output {path}")
+def _check_output(path: str | None, *, folder: bool = False) -> None:
+    """Fail before any work when an output cannot be written (an output folder is made)."""
+    if not path or path == "-":
+        return
+    if folder:
+        try:
+            os.makedirs(path, exist_ok=True)
+        except OSError as exc:
+            raise InputError(f"cannot make the folder: {exc.strerror}", f"output {path}") from None
+        parent = path
+    else:
+        parent = os.path.dirname(os.path.abspath(path))
+        if not os.path.isdir(parent):
+            raise InputError(f"folder {parent} does not exist", f"output {path}")
+    if not os.access(parent, os.W_OK):
+        raise InputError(f"folder {parent} is not writable", f"output {path}")
 
 
-def _write_json(path: str, data) -> None:
+class UsageError(Exception):
+    """Options that do not go together (exit code 2)."""
+
+
+def _write(path: str, writer, *args, quiet: bool = False) -> None:
+    """Run an atomic writer; an OSError becomes a one-line InputError. Prints "wrote PATH"
+    (on stderr when ``quiet``, so that ``--json -`` keeps stdout pure JSON)."""
     try:
-        write_json(path, data)
+        writer(path, *args)
     except OSError as exc:
         raise InputError(f"cannot write: {exc.strerror}", f"output {path}") from None
-    print(f"wrote {path}")
+    print(f"wrote {path}", file=sys.stderr if quiet else sys.stdout)
 
 
 def _cmd_extrinsics(args) -> int:
-    _check_output(args.json)
+    if args.points and args.images:
+        raise UsageError(f"images are given with --mask, not with --points (got {args.images[0]!r})")
+    if args.mask and not args.images:
+        raise UsageError("--mask needs at least one IMAGE after the options")
+    for name in ("overlay", "points_out", "jobs"):
+        if args.points and getattr(args, name) not in (None, 1):
+            raise UsageError(f"--{name.replace('_', '-')} applies to --mask images only")
+    if args.jobs < 1:
+        raise UsageError(f"--jobs must be at least 1, got {args.jobs}")
+    for path in (args.json, args.yaml):
+        _check_output(path)
+    for path in (args.overlay, args.points_out):
+        _check_output(path, folder=True)
     camera = load_camera(args.camera)
     if args.fix_focal and camera.focal_mm is None:
         raise InputError("--fix-focal needs focal_mm in the camera file", f"camera file {args.camera}")
+    options = dict(method=args.method, fix_focal=args.fix_focal, fix_sx=args.fix_sx, pivot=args.pivot)
+    if args.mask:
+        return _extrinsics_from_images(args, camera, options)
     p_world, uv_px = load_points(args.points)
     try:
-        result = solve_extrinsics(p_world, uv_px, camera, method=args.method, fix_focal=args.fix_focal,
-                                  fix_sx=args.fix_sx, pivot=args.pivot)
+        result = solve_extrinsics(p_world, uv_px, camera, **options)
     except InputError as exc:
         raise exc.with_source(f"points file {args.points}") from None
     except DegenerateConfigurationError as exc:
-        raise DegenerateConfigurationError(f"points file {args.points}: degenerate configuration: {exc}", rank=exc.rank,
-                                           condition_number=exc.condition_number) from None
+        raise DegenerateConfigurationError(f"points file {args.points}: degenerate configuration: {exc}",
+                                           rank=exc.rank, condition_number=exc.condition_number) from None
     if args.json == "-":
         print(result.to_json())
         return EXIT_OK
     print(result.summary())
     if args.json:
-        _write_json(args.json, result.to_dict())
+        _write(args.json, write_json, result.to_dict())
+    if args.yaml:
+        _write(args.yaml, write_opencv_yaml, camera.camera_matrix(result.focal_length_mm, result.sx),
+               camera.dist_coeffs, [(args.points, result)])
     return EXIT_OK
+
+
+def _extrinsics_from_images(args, camera, options) -> int:
+    from .overlay import write_overlays
+    from .views import detect_all, progress_bar, solve_views
+
+    mask = load_mask(args.mask)
+    single = len(args.images) == 1 or all(mask.shot_offset(p) is not None for p in args.images)
+    detected = detect_all(args.images, mask, jobs=args.jobs, progress=progress_bar())
+    batch = solve_views(detected, mask, camera, **options)
+    for _, message, _ in batch.errors:
+        print(f"calib: error: {' '.join(message.split())}", file=sys.stderr)
+    if single and not batch.views:
+        return batch.errors[0][2]
+    quiet = args.json == "-"
+    if not quiet:
+        for view in batch.views:
+            print(f"== {view.name}: {view.result.n_points} points detected")
+            print(view.result.summary())
+        if not single:
+            print(f"{len(batch.views)} views solved, {len(batch.errors)} failed")
+    data = batch.views[0].to_dict() if single else batch.to_dict()
+    if args.json == "-":
+        print(json.dumps(data, indent=2))
+    elif args.json:
+        _write(args.json, write_json, data)
+    if args.yaml and batch.views:
+        first = batch.views[0].result
+        K = camera.camera_matrix() if camera.focal_mm is not None else first.camera_matrix
+        _write(args.yaml, write_opencv_yaml, K, camera.dist_coeffs, [(v.name, v.result) for v in batch.views],
+               quiet=quiet)
+    if args.points_out:
+        for view in batch.views:
+            stem = "shots" if len(view.images) > 1 else os.path.splitext(os.path.basename(view.images[0]))[0]
+            uv = np.vstack([d.uv_px for d in view.detections])
+            _write(os.path.join(args.points_out, stem + ".txt"), save_points, view.world_points(mask), uv,
+                   quiet=quiet)
+    if args.overlay:
+        for path in write_overlays(args.overlay, batch.views, mask):
+            print(f"wrote {path}", file=sys.stderr if quiet else sys.stdout)
+    return EXIT_OK if not batch.errors else EXIT_PARTIAL
 
 
 def _willson_pose(result) -> tuple[np.ndarray, np.ndarray]:

@@ -52,3 +52,11 @@ class DegenerateConfigurationError(CalibrationError):
         self.rank = rank
         self.condition_number = condition_number
         super().__init__(message)
+
+
+# Exit codes of the command line (README, "Exit codes").
+EXIT_OK = 0          # success
+EXIT_PARTIAL = 1     # a batch in which some images failed; the others were written
+EXIT_USAGE = 2       # bad or missing options
+EXIT_INPUT = 3       # a missing, empty or malformed file, or an invalid value
+EXIT_DEGENERATE = 4  # the data cannot determine the pose (or the mask was not found)

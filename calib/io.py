@@ -15,6 +15,7 @@ import json
 import os
 import tempfile
 
+import cv2
 import numpy as np
 
 from .errors import InputError
@@ -135,15 +136,15 @@ def save_points(path: str | os.PathLike, p_world: np.ndarray, uv_px: np.ndarray,
     write_atomic(path, "\n".join(lines) + "\n")
 
 
-def write_atomic(path: str | os.PathLike, text: str) -> None:
-    """Write ``text`` to ``path`` through a temporary file in the same folder and a
-    rename, so that a reader never sees a partial file."""
+def write_atomic(path: str | os.PathLike, content: str | bytes) -> None:
+    """Write ``content`` (text or bytes) to ``path`` through a temporary file in the same
+    folder and a rename, so that a reader never sees a partial file."""
     path = os.fspath(path)
     folder = os.path.dirname(os.path.abspath(path))
     fd, tmp = tempfile.mkstemp(prefix=".calib-", suffix=".tmp", dir=folder)
     try:
-        with os.fdopen(fd, "w", encoding="utf-8") as fh:
-            fh.write(text)
+        with os.fdopen(fd, "wb") as fh:
+            fh.write(content if isinstance(content, bytes) else content.encode("utf-8"))
         os.replace(tmp, path)
     except BaseException:
         if os.path.exists(tmp):
@@ -154,3 +155,37 @@ def write_atomic(path: str | os.PathLike, text: str) -> None:
 def write_json(path: str | os.PathLike, data) -> None:
     """Write ``data`` as indented JSON, atomically."""
     write_atomic(path, json.dumps(data, indent=2) + "\n")
+
+
+def write_opencv_yaml(path: str | os.PathLike, camera_matrix: np.ndarray, dist_coeffs, views: list) -> None:
+    """Write poses as an OpenCV FileStorage YAML file, atomically.
+
+    Parameters
+    ----------
+    camera_matrix : ndarray, shape (3, 3)
+        Top-level ``camera_matrix`` (the input camera's, or the first view's).
+    dist_coeffs : array_like or None
+        Top-level ``distortion_coefficients`` (zeros when None).
+    views : list of (str, Result)
+        Written as the sequence ``views`` of maps with image, rvec, tvec (camera_from_world),
+        camera_matrix, focal_length_mm, sx, rms_px, n_points.
+    """
+    fs = cv2.FileStorage(os.fspath(path), cv2.FILE_STORAGE_WRITE | cv2.FILE_STORAGE_MEMORY)
+    fs.write("camera_matrix", np.asarray(camera_matrix, dtype=float))
+    dist = np.zeros(5) if dist_coeffs is None else np.asarray(dist_coeffs, dtype=float)
+    fs.write("distortion_coefficients", dist.reshape(-1, 1))
+    fs.write("n_views", len(views))
+    fs.startWriteStruct("views", cv2.FILE_NODE_SEQ)
+    for name, result in views:
+        fs.startWriteStruct("", cv2.FILE_NODE_MAP)
+        fs.write("image", name)
+        fs.write("rvec", result.rvec.reshape(3, 1))
+        fs.write("tvec", result.tvec.reshape(3, 1))
+        fs.write("camera_matrix", result.camera_matrix)
+        fs.write("focal_length_mm", float(result.focal_length_mm))
+        fs.write("sx", float(result.sx))
+        fs.write("rms_px", float(result.rms_px))
+        fs.write("n_points", int(result.n_points))
+        fs.endWriteStruct()
+    fs.endWriteStruct()
+    write_atomic(path, fs.releaseAndGetString())

@@ -1,0 +1,295 @@
+"""Finding mask points in images with OpenCV, in the order of :mod:`calib.masks`.
+
+- circles / acircles: ``cv2.findCirclesGrid`` with a tuned ``SimpleBlobDetector``,
+  tried for dark dots on a light ground and then light on dark;
+- chessboard: ``cv2.findChessboardCornersSB``, falling back to the classic
+  detector followed by ``cv2.cornerSubPix``;
+- charuco: ``cv2.aruco.CharucoDetector``; partial boards give the corners seen.
+
+Then the order is made unambiguous (see :mod:`calib.masks`): handedness first
+(a mirrored order is turned back), then the rotation fixed by the origin dot, the
+colour of the chessboard's first square, or the image's top-left.
+"""
+
+from __future__ import annotations
+
+import os
+from dataclasses import dataclass
+
+import cv2
+import numpy as np
+
+from .errors import CalibrationError, InputError
+from .masks import Mask
+
+#: Smallest number of ChArUco corners accepted from a partial board.
+MIN_CHARUCO_CORNERS = 6
+
+
+class ImageError(InputError):
+    """An image file cannot be read or decoded."""
+
+
+class MaskNotFoundError(CalibrationError):
+    """The mask was not found in an image."""
+
+
+@dataclass
+class Detection:
+    """Mask points found in one image.
+
+    Attributes
+    ----------
+    ids : ndarray, shape (N,), int
+        Indices into ``mask.points_mask()``.
+    uv_px : ndarray, shape (N, 2), px
+        Their pixel coordinates (distorted, as observed).
+    p_mask : ndarray, shape (N, 3), mm
+        Their mask-frame coordinates.
+    image_size : (int, int)
+        (width, height) of the image, px.
+    """
+
+    ids: np.ndarray
+    uv_px: np.ndarray
+    p_mask: np.ndarray
+    image_size: tuple
+
+
+def read_image(path: str) -> np.ndarray:
+    """Read an image as 8-bit greyscale.
+
+    Raises
+    ------
+    ImageError
+        Missing or empty file, a truncated PNG or JPEG, or a file that is not an image.
+    """
+    source = f"image {path}"
+    try:
+        with open(path, "rb") as fh:
+            data = fh.read()
+    except OSError as exc:
+        raise ImageError(f"cannot read: {exc.strerror}", source) from None
+    if not data:
+        raise ImageError("the file is empty (0 bytes)", source)
+    if data[:2] == b"\xff\xd8" and b"\xff\xd9" not in data[-64:]:
+        raise ImageError("truncated JPEG (no end-of-image marker)", source)
+    if data[:8] == b"\x89PNG\r\n\x1a\n" and b"IEND" not in data[-16:]:
+        raise ImageError("truncated PNG (no IEND chunk)", source)
+    image = cv2.imdecode(np.frombuffer(data, np.uint8), cv2.IMREAD_UNCHANGED)
+    if image is None:
+        raise ImageError("not an image OpenCV can decode", source)
+    if image.dtype != np.uint8:
+        image = cv2.normalize(image, None, 0, 255, cv2.NORM_MINMAX).astype(np.uint8)
+    if image.ndim == 3:
+        code = cv2.COLOR_BGRA2GRAY if image.shape[2] == 4 else cv2.COLOR_BGR2GRAY
+        image = cv2.cvtColor(image, code)
+    return image
+
+
+def detect(gray: np.ndarray, mask: Mask) -> Detection:
+    """Find the mask's points in a greyscale image.
+
+    Parameters
+    ----------
+    gray : ndarray, shape (H, W), uint8
+    mask : Mask
+
+    Returns
+    -------
+    Detection
+        Points in the canonical order of :mod:`calib.masks`.
+
+    Raises
+    ------
+    MaskNotFoundError
+    """
+    if mask.type == "charuco":
+        ids, uv = _detect_charuco(gray, mask)
+    else:
+        origin = None
+        if mask.type == "chessboard":
+            grid = _find_chessboard(gray, mask)
+        else:
+            grid, origin = _find_circles(gray, mask)
+        if grid is None:
+            raise MaskNotFoundError(f"no {mask.describe()} found")
+        if mask.type != "acircles":
+            grid = _canonical_grid(grid.reshape(mask.rows, mask.cols, 2), gray, mask, origin)
+        uv = grid.reshape(-1, 2)
+        ids = np.arange(len(uv))
+    return Detection(ids, uv.astype(float), mask.points_mask()[ids], (gray.shape[1], gray.shape[0]))
+
+
+def detect_file(path: str, mask: Mask) -> Detection:
+    """:func:`read_image` then :func:`detect`; a MaskNotFoundError names the image."""
+    gray = read_image(path)
+    try:
+        return detect(gray, mask)
+    except MaskNotFoundError as exc:
+        raise MaskNotFoundError(f"image {path}: {exc}") from None
+
+
+# -- circles -----------------------------------------------------------------------------
+
+def blob_detector(dark: bool, image_area: int) -> cv2.SimpleBlobDetector:
+    """A SimpleBlobDetector for printed dots: many thresholds, round and convex blobs,
+    from 8 px² up to 2% of the image (so that an origin dot is kept)."""
+    p = cv2.SimpleBlobDetector_Params()
+    p.minThreshold, p.maxThreshold, p.thresholdStep = 10, 230, 10
+    p.minRepeatability = 2
+    p.minDistBetweenBlobs = 3
+    p.filterByColor, p.blobColor = True, 0 if dark else 255
+    p.filterByArea, p.minArea, p.maxArea = True, 8, 0.02 * image_area
+    p.filterByCircularity, p.minCircularity = True, 0.6
+    p.filterByConvexity, p.minConvexity = True, 0.85
+    p.filterByInertia, p.minInertiaRatio = True, 0.2
+    return cv2.SimpleBlobDetector_create(p)
+
+
+def _find_circles(gray: np.ndarray, mask: Mask):
+    """(centres, origin_uv): the grid as OpenCV orders it, and for origin_dot masks the
+    pixel of the big dot (None otherwise); (None, None) when not found.
+
+    First ``cv2.findCirclesGrid`` on the image; if it fails, or returns a grid that is
+    not a plane's image (a homography misses a point by over a quarter pitch), or an
+    origin_dot grid without the big dot at a corner, it is run again on a clean
+    redrawing of the blobs: only those of about the dots' size, all drawn the same size
+    (so that text, the big dot's size and faint dots do not mislead the grid search),
+    and each found point is snapped back to its blob's centre.
+    """
+    flag = cv2.CALIB_CB_ASYMMETRIC_GRID if mask.type == "acircles" else cv2.CALIB_CB_SYMMETRIC_GRID
+    for dark in (True, False):
+        detector = blob_detector(dark, gray.size)
+        keypoints = detector.detect(gray)
+        if len(keypoints) < mask.n_points:
+            continue
+        pts = np.array([k.pt for k in keypoints])
+        sizes = np.array([k.size for k in keypoints])
+        found, centres = cv2.findCirclesGrid(gray, mask.pattern_size, flags=flag, blobDetector=detector)
+        result = _accept(found, centres, mask, pts, sizes)
+        if result is None:
+            result = _accept(*_find_on_redrawing(gray, mask, pts, sizes, flag), mask, pts, sizes)
+        if result is not None:
+            return result
+    return None, None
+
+
+def _accept(found, centres, mask: Mask, pts: np.ndarray, sizes: np.ndarray):
+    """(grid, origin_uv) when a findCirclesGrid result is plausible, else None."""
+    if not found:
+        return None
+    grid = centres.reshape(-1, 2).astype(float)
+    H, _ = cv2.findHomography(mask.points_mask()[:, :2], grid, 0)
+    if H is None:
+        return None
+    proj = cv2.perspectiveTransform(mask.points_mask()[None, :, :2], H)[0]
+    pitch = np.median(np.linalg.norm(np.diff(grid.reshape(mask.rows, mask.cols, 2), axis=1), axis=2))
+    if np.max(np.linalg.norm(proj - grid, axis=1)) > 0.25 * pitch:
+        return None
+    if not mask.origin_dot:
+        return grid, None
+    origin = _origin_dot(grid.reshape(mask.rows, mask.cols, 2), pts, sizes)
+    return None if origin is None else (grid, origin)
+
+
+def _find_on_redrawing(gray, mask: Mask, pts, sizes, flag):
+    """findCirclesGrid on uniform discs drawn at the blobs of about the dots' size."""
+    typical = np.median(np.sort(sizes)[-mask.n_points:])
+    keep = (sizes > 0.6 * typical) & (sizes < 3.0 * typical)
+    kept = pts[keep]
+    canvas = np.full_like(gray, 255)
+    for x, y in kept:  # coordinates in 1/16 px (shift = 4)
+        cv2.circle(canvas, (int(round(x * 16)), int(round(y * 16))), int(round(typical / 2 * 16)), 0, -1,
+                   cv2.LINE_AA, 4)
+    dark = blob_detector(True, gray.size)
+    found, centres = cv2.findCirclesGrid(canvas, mask.pattern_size, flags=flag, blobDetector=dark)
+    if not found:
+        return False, None
+    c = centres.reshape(-1, 2)
+    nearest = np.argmin(np.linalg.norm(c[:, None] - kept[None], axis=2), axis=1)
+    if len(set(nearest.tolist())) != len(c):
+        return False, None
+    return True, kept[nearest].astype(np.float32).reshape(-1, 1, 2)
+
+
+def _origin_dot(grid: np.ndarray, pts: np.ndarray, sizes: np.ndarray):
+    """Pixel of the corner dot that is clearly larger than the other three, or None."""
+    corners = [grid[0, 0], grid[0, -1], grid[-1, -1], grid[-1, 0]]
+    corner_sizes = np.array([sizes[np.argmin(np.linalg.norm(pts - c, axis=1))] for c in corners])
+    order = np.argsort(corner_sizes)
+    if corner_sizes[order[-1]] < 1.3 * corner_sizes[order[-2]]:
+        return None
+    return corners[order[-1]]
+
+
+# -- chessboard --------------------------------------------------------------------------
+
+def _find_chessboard(gray: np.ndarray, mask: Mask):
+    """findChessboardCornersSB (robust), else the classic detector; either way the
+    corners are then refined by cornerSubPix with a window of a quarter square."""
+    flags = cv2.CALIB_CB_NORMALIZE_IMAGE | cv2.CALIB_CB_EXHAUSTIVE | cv2.CALIB_CB_ACCURACY
+    found, corners = cv2.findChessboardCornersSB(gray, mask.pattern_size, flags=flags)
+    if not found:
+        found, corners = cv2.findChessboardCorners(
+            gray, mask.pattern_size, flags=cv2.CALIB_CB_ADAPTIVE_THRESH | cv2.CALIB_CB_NORMALIZE_IMAGE)
+    if not found:
+        return None
+    grid = corners.reshape(mask.rows, mask.cols, 2)
+    square_px = min(np.linalg.norm(np.diff(grid, axis=0), axis=2).min(), np.linalg.norm(np.diff(grid, axis=1),
+                                                                                           axis=2).min())
+    half = int(np.clip(square_px / 4, 2, 10))
+    criteria = (cv2.TERM_CRITERIA_EPS | cv2.TERM_CRITERIA_COUNT, 100, 1e-4)
+    return cv2.cornerSubPix(gray, corners.astype(np.float32), (half, half), (-1, -1), criteria)
+
+
+def _cell_brightness(gray: np.ndarray, quad: np.ndarray) -> float:
+    """Mean grey level in a small disc at the centre of a chessboard cell."""
+    centre = quad.reshape(-1, 2).mean(axis=0)
+    size = max(1.0, 0.15 * np.min(np.linalg.norm(quad[1:] - quad[0], axis=1)))
+    x0, y0 = np.clip(np.round(centre - size).astype(int), 0, [gray.shape[1] - 1, gray.shape[0] - 1])
+    x1, y1 = np.clip(np.round(centre + size).astype(int) + 1, 1, [gray.shape[1], gray.shape[0]])
+    return float(gray[y0:y1, x0:x1].mean())
+
+
+# -- common ordering ---------------------------------------------------------------------
+
+def _canonical_grid(grid: np.ndarray, gray: np.ndarray, mask: Mask, origin_uv=None) -> np.ndarray:
+    """The symmetry of the detected (rows, cols, 2) grid that gives the order of
+    :mod:`calib.masks`: the right handedness, then point 0 at the origin dot, on the dark
+    first square of a chessboard with rows + cols odd, or nearest the image's top-left."""
+    flips = [grid, grid[::-1], grid[:, ::-1], grid[::-1, ::-1]]
+    if mask.rows == mask.cols:
+        flips += [g.transpose(1, 0, 2) for g in flips]
+    candidates = [g for g in flips if _clockwise(g) != mask.origin_dot]
+    if origin_uv is not None:
+        return min(candidates, key=lambda g: np.linalg.norm(g[0, 0] - origin_uv))
+    if mask.type == "chessboard" and (mask.rows + mask.cols) % 2 == 1:
+        return min(candidates, key=lambda g: _cell_brightness(gray, g[:2, :2].reshape(4, 2)))
+    return min(candidates, key=lambda g: g[0, 0].sum())
+
+
+def _clockwise(grid: np.ndarray) -> bool:
+    """Whether x (along a row) → y (down the columns) turns clockwise in the image (v down)."""
+    a = grid[0, -1] - grid[0, 0]
+    b = grid[-1, 0] - grid[0, 0]
+    return a[0] * b[1] - a[1] * b[0] > 0
+
+
+# -- charuco -----------------------------------------------------------------------------
+
+def _detect_charuco(gray: np.ndarray, mask: Mask):
+    board = mask.charuco_board()
+    detector = cv2.aruco.CharucoDetector(board)
+    corners, ids, _, marker_ids = detector.detectBoard(gray)
+    n = 0 if ids is None else len(ids)
+    if n < MIN_CHARUCO_CORNERS:
+        markers = 0 if marker_ids is None else len(marker_ids)
+        raise MaskNotFoundError(f"no {mask.describe()} found ({markers} markers, {n} ChArUco corners; "
+                                f"at least {MIN_CHARUCO_CORNERS} corners are needed)")
+    return ids.ravel().astype(int), corners.reshape(-1, 2)
+
+
+def image_name(path: str) -> str:
+    """File name without folder, for messages and output names."""
+    return os.path.basename(path)

@@ -1,0 +1,235 @@
+"""Calibration masks (targets): the mask file and the mask-frame coordinates of every point.
+
+Mask file (YAML)::
+
+    type: circles        # circles | acircles | chessboard | charuco
+    rows: 7              # rows of dots / inner corners (charuco: rows of squares)
+    cols: 8              # dots / inner corners per row (charuco: columns of squares)
+    spacing_mm: 20.0     # centre-to-centre (acircles: as OpenCV's sample defines it, see below)
+    origin_dot: false    # circles only: a larger dot marks the origin (ROS-Industrial "modified circle grid")
+    world_from_mask: [[1,0,0,0],[0,1,0,0],[0,0,1,0],[0,0,0,1]]   # optional
+    shots:               # optional: image file name -> mask translation in world mm for that shot
+      z00.png: [0, 0, 0]
+      z20.png: [0, 0, 20]
+    # charuco only:
+    square_mm: 36.195
+    marker_mm: 18.256
+    dictionary: DICT_6X6_250
+
+Mask-frame coordinates (mm), point k, row r, column c, spacing s:
+
+===========================  ==========================  ===============================================
+type                         point k                     p_mask
+===========================  ==========================  ===============================================
+circles, chessboard          k = r·cols + c              (c·s, r·s, 0)
+circles with origin_dot      k = r·cols + c              (c·s, r·s, 0); point 0 is the big dot, x runs
+                                                         along the row through it, y away from it; z out
+                                                         of the printed face (ROS-Industrial's frame)
+acircles                     k = r·cols + c              ((2c + r mod 2)·s, r·s, 0), as OpenCV's
+                                                         calibration sample (same-row pitch is 2s)
+charuco                      k = ChArUco corner id       ((c+1)·q, (r+1)·q, 0), k = r·(cols−1) + c,
+                                                         q = square_mm (OpenCV ≥ 4.6 board frame)
+===========================  ==========================  ===============================================
+
+For every type but origin_dot the frame is OpenCV's: z points into the board, away
+from a camera that sees its printed face, so x → y turns clockwise in the image.
+The origin_dot frame has z out of the face (x → y anticlockwise in the image).
+
+Which physical point is point 0 (DESIGN §6: numbered row by row from the origin):
+
+- origin_dot: the big dot, so any view is unambiguous;
+- chessboard with rows + cols odd (e.g. 9×6): the first square, between points
+  0, 1, cols and cols+1, is dark; a 180° turn would make it light, so the order
+  is unambiguous. With rows + cols even the board looks the same turned by 180°:
+  point 0 is then the detected corner nearer the image's top-left;
+- charuco: the marker ids fix the order;
+- acircles: the pattern has no 180° symmetry (OpenCV orders it);
+- circles without origin_dot: symmetric under 180° (and 90° when square): point 0
+  is the one nearer the image's top-left. Use origin_dot for views from all sides.
+"""
+
+from __future__ import annotations
+
+import os
+from dataclasses import dataclass, field
+
+import cv2
+import numpy as np
+import yaml
+
+from .checks import check_transform
+from .errors import InputError
+
+TYPES = ("circles", "acircles", "chessboard", "charuco")
+_KEYS = {"type", "rows", "cols", "spacing_mm", "origin_dot", "world_from_mask", "shots", "square_mm",
+         "marker_mm", "dictionary", "name"}
+
+
+@dataclass(frozen=True)
+class Mask:
+    """A calibration target and where it is in the world.
+
+    Attributes
+    ----------
+    type : str
+        "circles", "acircles", "chessboard" or "charuco".
+    rows, cols : int
+        Dots or inner corners per column and per row (charuco: squares).
+    spacing_mm : float
+        Pitch s of the point grid, mm (charuco: square_mm).
+    origin_dot : bool
+        circles only: a larger dot marks point 0.
+    world_from_mask : ndarray, shape (4, 4)
+    shots : dict
+        Image file name → translation (3,) in world mm of the mask for that shot.
+    square_mm, marker_mm : float
+        charuco square and marker sides, mm.
+    dictionary : str
+        charuco ArUco dictionary name, e.g. "DICT_6X6_250".
+    """
+
+    type: str
+    rows: int
+    cols: int
+    spacing_mm: float
+    origin_dot: bool = False
+    world_from_mask: np.ndarray = field(default_factory=lambda: np.eye(4))
+    shots: dict = field(default_factory=dict)
+    square_mm: float | None = None
+    marker_mm: float | None = None
+    dictionary: str | None = None
+
+    @property
+    def n_points(self) -> int:
+        """Number of model points (charuco: inner corners)."""
+        if self.type == "charuco":
+            return (self.rows - 1) * (self.cols - 1)
+        return self.rows * self.cols
+
+    @property
+    def pattern_size(self) -> tuple[int, int]:
+        """OpenCV's patternSize (points per row, rows); charuco: (squaresX, squaresY)."""
+        return (self.cols, self.rows)
+
+    def describe(self) -> str:
+        """E.g. "chessboard 9x6 (cols x rows)"."""
+        extra = " with origin dot" if self.origin_dot else ""
+        what = "squares" if self.type == "charuco" else "points"
+        return f"{self.type} {self.cols}x{self.rows}{extra} ({what}: cols x rows)"
+
+    def points_mask(self) -> np.ndarray:
+        """Mask-frame coordinates of every point, shape (n_points, 3), mm (module docstring)."""
+        if self.type == "charuco":
+            return self.charuco_board().getChessboardCorners().astype(float).reshape(-1, 3)
+        r, c = np.divmod(np.arange(self.rows * self.cols), self.cols)
+        s = self.spacing_mm
+        if self.type == "acircles":
+            return np.column_stack([(2 * c + r % 2) * s, r * s, np.zeros(len(r))]).astype(float)
+        return np.column_stack([c * s, r * s, np.zeros(len(r))]).astype(float)
+
+    def charuco_board(self):
+        """The cv2.aruco.CharucoBoard of a charuco mask."""
+        if self.type != "charuco":
+            raise InputError(f"a {self.type} mask has no ChArUco board")
+        dictionary = cv2.aruco.getPredefinedDictionary(getattr(cv2.aruco, self.dictionary))
+        return cv2.aruco.CharucoBoard((self.cols, self.rows), self.square_mm, self.marker_mm, dictionary)
+
+    def shot_offset(self, image_path: str) -> np.ndarray | None:
+        """World translation (3,) of the mask for this image, or None when it is not a shot."""
+        name = os.path.basename(image_path)
+        for key in (image_path, name):
+            if key in self.shots:
+                return self.shots[key]
+        return None
+
+    def world_points(self, p_mask: np.ndarray, offset_mm=None) -> np.ndarray:
+        """World coordinates (N, 3) of mask points (N, 3), shifted by a shot's offset."""
+        p = p_mask @ self.world_from_mask[:3, :3].T + self.world_from_mask[:3, 3]
+        return p if offset_mm is None else p + offset_mm
+
+
+def load_mask(path: str | os.PathLike) -> Mask:
+    """Read a mask file (module docstring).
+
+    Raises
+    ------
+    InputError
+        Missing or unreadable file, bad YAML, unknown type or key, missing or invalid
+        values; the message names the file.
+    """
+    path = os.fspath(path)
+    source = f"mask file {path}"
+    try:
+        with open(path, encoding="utf-8", errors="replace") as fh:
+            text = fh.read()
+    except OSError as exc:
+        raise InputError(f"cannot read: {exc.strerror}", source) from None
+    try:
+        try:
+            data = yaml.safe_load(text)
+        except yaml.YAMLError as exc:
+            raise InputError(f"not valid YAML: {getattr(exc, 'problem', exc)}") from None
+        if not isinstance(data, dict):
+            raise InputError("expected a YAML mapping of mask keys" if text.strip() else "the file is empty")
+        return mask_from_dict(data)
+    except InputError as exc:
+        raise exc.with_source(source) from None
+
+
+def mask_from_dict(data: dict) -> Mask:
+    """Build a :class:`Mask` from a mask-file mapping."""
+    unknown = sorted(set(data) - _KEYS)
+    if unknown:
+        raise InputError(f"unknown key '{unknown[0]}' (allowed: {', '.join(sorted(_KEYS))})")
+    kind = data.get("type")
+    if kind not in TYPES:
+        raise InputError(f"unknown mask type {kind!r}: expected one of {', '.join(TYPES)}")
+    rows, cols = (_int(data.get(k), k, 2 if kind == "charuco" else 2) for k in ("rows", "cols"))
+    origin_dot = data.get("origin_dot", False)
+    if not isinstance(origin_dot, bool):
+        raise InputError(f"`origin_dot` must be true or false, got {origin_dot!r}")
+    if origin_dot and kind != "circles":
+        raise InputError(f"`origin_dot` applies to type circles only, not {kind}")
+    extra = {}
+    if kind == "charuco":
+        for k in ("square_mm", "marker_mm"):
+            extra[k] = _positive(data.get(k), k)
+        if extra["marker_mm"] >= extra["square_mm"]:
+            raise InputError("`marker_mm` must be smaller than `square_mm`")
+        name = data.get("dictionary", "DICT_6X6_250")
+        if not (isinstance(name, str) and name.startswith("DICT_") and hasattr(cv2.aruco, name)):
+            raise InputError(f"unknown ArUco `dictionary` {name!r} (e.g. DICT_6X6_250)")
+        extra["dictionary"] = name
+        spacing = float(data.get("spacing_mm", extra["square_mm"]))
+    else:
+        spacing = _positive(data.get("spacing_mm"), "spacing_mm")
+    T = np.eye(4) if data.get("world_from_mask") is None else check_transform(data["world_from_mask"], "world_from_mask")
+    shots = data.get("shots") or {}
+    if not isinstance(shots, dict):
+        raise InputError("`shots` must map image file names to [x, y, z] translations in mm")
+    parsed = {}
+    for name, t in shots.items():
+        try:
+            v = np.array(t, dtype=float)
+        except (TypeError, ValueError):
+            v = np.zeros(0)
+        if v.shape != (3,) or not np.all(np.isfinite(v)):
+            raise InputError(f"shot {name!r}: expected a translation [x, y, z] in mm, got {t!r}")
+        parsed[str(name)] = v
+    return Mask(kind, rows, cols, spacing, origin_dot, T, parsed, **extra)
+
+
+def _int(v, name, minimum):
+    if v is None:
+        raise InputError(f"missing key '{name}'")
+    if isinstance(v, bool) or not isinstance(v, int) or v < minimum:
+        raise InputError(f"`{name}` must be an integer ≥ {minimum}, got {v!r}")
+    return v
+
+
+def _positive(v, name):
+    if v is None:
+        raise InputError(f"missing key '{name}'")
+    if isinstance(v, bool) or not isinstance(v, (int, float)) or not np.isfinite(v) or v <= 0:
+        raise InputError(f"`{name}` must be a number > 0, got {v!r}")
+    return float(v)

@@ -1,0 +1,188 @@
+"""From mask images to views: detection (optionally in a process pool), grouping of
+z-stage shots into one view, and one solve per view (DESIGN §4, §6).
+
+- Images listed in the mask's ``shots`` together form **one** view: the points of
+  shot k are ``world_from_mask · p_mask + t_k``, a non-coplanar virtual target.
+- Every other image is an independent view (a batch).
+- A failed image is reported and skipped; it never loses the others.
+"""
+
+from __future__ import annotations
+
+import os
+import sys
+from concurrent.futures import ProcessPoolExecutor
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from .camera import Camera
+from .detection import detect_file
+from .errors import EXIT_DEGENERATE, EXIT_INPUT, CalibrationError, InputError
+from .extrinsics import solve_extrinsics
+from .masks import Mask
+from .result import Result
+
+
+@dataclass
+class View:
+    """One solved view.
+
+    Attributes
+    ----------
+    images : list of str
+        One image, or the shots that were combined.
+    detections : list of Detection
+        One per image, in the same order.
+    offsets_mm : list of ndarray (3,) or None
+        Shot translation of each image (None for a plain view).
+    result : Result
+    """
+
+    images: list
+    detections: list
+    offsets_mm: list
+    result: Result
+
+    @property
+    def name(self) -> str:
+        return self.images[0] if len(self.images) == 1 else "+".join(os.path.basename(i) for i in self.images)
+
+    def point_slices(self) -> list:
+        """Slice of each image's points in the view's stacked points."""
+        out, start = [], 0
+        for d in self.detections:
+            out.append(slice(start, start + len(d.ids)))
+            start += len(d.ids)
+        return out
+
+    def world_points(self, mask: Mask) -> np.ndarray:
+        return np.vstack([mask.world_points(d.p_mask, t) for d, t in zip(self.detections, self.offsets_mm)])
+
+    def to_dict(self) -> dict:
+        d = {"image": self.name}
+        if len(self.images) > 1:
+            d["images"] = list(self.images)
+        d.update(self.result.to_dict())
+        return d
+
+
+@dataclass
+class Batch:
+    """All views of one run, and the images that failed.
+
+    Attributes
+    ----------
+    views : list of View
+    errors : list of (str, str, int)
+        (image, one-line message, exit code: 3 unreadable input, 4 mask not found or
+        degenerate geometry) for every image or view that failed.
+    """
+
+    views: list = field(default_factory=list)
+    errors: list = field(default_factory=list)
+
+    def to_dict(self) -> dict:
+        """The batch JSON of DESIGN §6."""
+        return {"views": [v.to_dict() for v in self.views],
+                "errors": [{"image": image, "error": message} for image, message, _ in self.errors]}
+
+
+def _detect_job(args) -> tuple:
+    path, mask = args
+    try:
+        return path, detect_file(path, mask), None
+    except InputError as exc:
+        return path, None, (str(exc), EXIT_INPUT)
+    except CalibrationError as exc:
+        return path, None, (str(exc), EXIT_DEGENERATE)
+    except Exception as exc:  # an OpenCV failure on a strange image must not stop the batch
+        return path, None, (f"image {path}: {type(exc).__name__}: {' '.join(str(exc).split())}", EXIT_INPUT)
+
+
+def detect_all(paths: list, mask: Mask, *, jobs: int = 1, progress=None) -> list:
+    """Detect the mask in every image.
+
+    Parameters
+    ----------
+    paths : list of str
+    mask : Mask
+    jobs : int
+        Worker processes (1: in this process).
+    progress : callable(done, total) or None
+
+    Returns
+    -------
+    list of (path, Detection or None, (message, exit code) or None), in the order of ``paths``.
+    """
+    work = [(p, mask) for p in paths]
+    out = []
+    if jobs <= 1 or len(paths) <= 1:
+        for i, item in enumerate(work):
+            out.append(_detect_job(item))
+            if progress:
+                progress(i + 1, len(work))
+        return out
+    with ProcessPoolExecutor(max_workers=jobs) as pool:
+        for i, item in enumerate(pool.map(_detect_job, work, chunksize=1)):
+            out.append(item)
+            if progress:
+                progress(i + 1, len(work))
+    return out
+
+
+def solve_views(detected: list, mask: Mask, camera: Camera, **options) -> Batch:
+    """Group detections into views and solve each (DESIGN §4).
+
+    Parameters
+    ----------
+    detected : list of (path, Detection or None, (message, code) or None)
+        From :func:`detect_all`.
+    mask : Mask
+    camera : Camera
+    **options
+        Passed to :func:`calib.solve_extrinsics` (method, fix_focal, fix_sx).
+
+    Returns
+    -------
+    Batch
+    """
+    batch = Batch()
+    shots, singles = [], []
+    for path, detection, error in detected:
+        if error is not None:
+            batch.errors.append((path, *error))
+        elif mask.shot_offset(path) is not None:
+            shots.append((path, detection))
+        else:
+            singles.append((path, detection))
+    groups = ([[(p, d, mask.shot_offset(p)) for p, d in shots]] if shots else []) + \
+             [[(p, d, None)] for p, d in singles]
+    for group in groups:
+        images = [p for p, _, _ in group]
+        view = View(images, [d for _, d, _ in group], [t for _, _, t in group], result=None)
+        uv = np.vstack([d.uv_px for d in view.detections])
+        try:
+            view.result = solve_extrinsics(view.world_points(mask), uv, camera, **options)
+        except CalibrationError as exc:
+            what = "images " + ", ".join(images) if len(images) > 1 else f"image {images[0]}"
+            code = EXIT_INPUT if isinstance(exc, InputError) else EXIT_DEGENERATE
+            batch.errors.append((view.name, f"{what}: {exc}", code))
+            continue
+        batch.views.append(view)
+    return batch
+
+
+def progress_bar(stream=sys.stderr):
+    """A progress callback drawing ``detecting [#####     ] 5/10`` on a terminal, else None."""
+    if not stream.isatty():
+        return None
+
+    def show(done, total):
+        width = 30
+        filled = int(width * done / total)
+        stream.write(f"\rdetecting [{'#' * filled}{' ' * (width - filled)}] {done}/{total}")
+        if done == total:
+            stream.write("\n")
+        stream.flush()
+    return show

@@ -1,0 +1,120 @@
+"""Simple renders of calibration masks with OpenCV, with exact truth.
+
+The mask is drawn at high resolution in its own frame (``px_per_mm``) and mapped
+into the camera image through the exact homography of its plane
+(``K [r1 r2 t]`` of camera_from_mask), on a supersampled canvas that is then
+reduced by area averaging (anti-aliasing). Lens distortion is not rendered here.
+"""
+
+from __future__ import annotations
+
+import cv2
+import numpy as np
+
+from calib.camera import Camera
+from calib.masks import Mask
+from calib.transforms import apply_transform, invert_transform
+
+
+def draw_mask(mask: Mask, px_per_mm: float, *, light_on_dark: bool = False) -> tuple[np.ndarray, np.ndarray]:
+    """The printed mask as an image, and the mm → pixel map of that image.
+
+    Returns
+    -------
+    sheet : ndarray (h, w), uint8
+    sheet_from_mask : ndarray (3, 3)
+        Maps mask-plane (x, y, 1) in mm to sheet pixels.
+    """
+    s = mask.spacing_mm
+    p = mask.points_mask()[:, :2]
+    margin = 1.5 * s
+    if mask.type == "charuco":
+        w_mm, h_mm = mask.cols * mask.square_mm, mask.rows * mask.square_mm
+        w, h = int(round(w_mm * px_per_mm)), int(round(h_mm * px_per_mm))
+        board = mask.charuco_board().generateImage((w, h), marginSize=0, borderBits=1)
+        pad = int(round(margin * px_per_mm))
+        sheet = cv2.copyMakeBorder(board, pad, pad, pad, pad, cv2.BORDER_CONSTANT, value=255)
+        k = w / w_mm  # generateImage puts the board's edge (0 mm) on the first pixel's edge
+        return sheet, np.array([[k, 0, pad - 0.5], [0, k, pad - 0.5], [0, 0, 1]])
+    lo, hi = p.min(axis=0) - margin, p.max(axis=0) + margin
+    if mask.type == "chessboard":
+        lo, hi = p.min(axis=0) - s - margin / 2, p.max(axis=0) + s + margin / 2
+    size = np.ceil((hi - lo) * px_per_mm).astype(int)
+    sheet = np.full((size[1], size[0]), 255, np.uint8)
+    T = np.array([[px_per_mm, 0, -lo[0] * px_per_mm], [0, px_per_mm, -lo[1] * px_per_mm], [0, 0, 1]])
+    to_px = lambda xy: tuple(np.round((np.asarray(xy) * px_per_mm - lo * px_per_mm) * 16).astype(int))
+    if mask.type == "chessboard":
+        for i in range(-1, mask.cols):
+            for j in range(-1, mask.rows):
+                if (i + j) % 2 == 0:  # the first square, (0..s, 0..s), is dark
+                    # rectangle() fills the pixels whose centres lie in [pt1, pt2]: inset by
+                    # half a pixel (8/16) so that the square's edges fall where they should
+                    a, b = np.array(to_px((i * s, j * s))) + 8, np.array(to_px(((i + 1) * s, (j + 1) * s))) - 8
+                    cv2.rectangle(sheet, tuple(int(v) for v in a), tuple(int(v) for v in b), 0, -1, cv2.LINE_8, 4)
+    else:
+        radius = 0.25 * s if mask.type == "circles" else 0.35 * s
+        for k, xy in enumerate(p):
+            r = 2 * radius if (mask.origin_dot and k == 0) else radius
+            cv2.circle(sheet, to_px(xy), int(round(r * px_per_mm * 16)), 0, -1, cv2.LINE_AA, 4)
+    if light_on_dark:
+        sheet = 255 - sheet
+    return sheet, T
+
+
+def render_view(mask: Mask, camera: Camera, camera_from_mask: np.ndarray, image_size: tuple[int, int], *,
+                supersample: int = 4, px_per_mm: float | None = None, light_on_dark: bool = False,
+                noise: float = 0.0, rng: np.random.Generator | None = None, background: int = 128) -> tuple:
+    """Render a view of the mask.
+
+    Parameters
+    ----------
+    mask : Mask
+    camera : Camera
+        Pinhole intrinsics (``camera.focal_mm`` set); distortion is ignored here.
+    camera_from_mask : ndarray (4, 4)
+    image_size : (width, height), px
+    supersample : int
+        Canvas oversampling before area reduction.
+    noise : float
+        Standard deviation of added Gaussian grey-level noise.
+
+    Returns
+    -------
+    image : ndarray (height, width), uint8
+    uv_true : ndarray (N, 2)
+        Exact projections of ``mask.points_mask()``, px.
+    """
+    K = camera.camera_matrix()
+    R, t = camera_from_mask[:3, :3], camera_from_mask[:3, 3]
+    H_img_from_mask = K @ np.column_stack([R[:, 0], R[:, 1], t])
+    if px_per_mm is None:  # about 3 sheet pixels per output pixel at the nearest point
+        depth = apply_transform(camera_from_mask, mask.points_mask())[:, 2].min()
+        px_per_mm = 3.0 * supersample * K[1, 1] / depth
+    sheet, sheet_from_mask = draw_mask(mask, px_per_mm, light_on_dark=light_on_dark)
+    S = np.diag([supersample, supersample, 1.0])
+    # pixel centres: output pixel (u, v) covers supersampled pixels whose centres map back to it
+    shift = np.array([[1, 0, (supersample - 1) / 2], [0, 1, (supersample - 1) / 2], [0, 0, 1]])
+    H = shift @ S @ H_img_from_mask @ np.linalg.inv(sheet_from_mask)
+    w, h = image_size
+    big = cv2.warpPerspective(sheet, H, (w * supersample, h * supersample), flags=cv2.INTER_AREA,
+                              borderMode=cv2.BORDER_CONSTANT, borderValue=background)
+    image = cv2.resize(big, (w, h), interpolation=cv2.INTER_AREA).astype(float)
+    if noise > 0:
+        image += (rng or np.random.default_rng(0)).normal(0, noise, image.shape)
+    uv = camera.project(apply_transform(camera_from_mask, mask.points_mask()), distort=False)
+    return np.clip(np.round(image), 0, 255).astype(np.uint8), uv
+
+
+def camera_from_mask_looking_at(mask: Mask, distance_mm: float, tilt_deg: float, roll_deg: float,
+                                azimuth_deg: float = 0.0) -> np.ndarray:
+    """camera_from_mask (4, 4) of a camera at ``distance_mm`` from the mask centre, its
+    axis ``tilt_deg`` off the mask normal, seeing the printed face (z into the board
+    points away from the camera), rolled by ``roll_deg`` about its axis."""
+    from synth.scenes import look_at
+
+    centre = mask.points_mask().mean(axis=0)
+    tilt, az = np.radians(tilt_deg), np.radians(azimuth_deg)
+    normal_to_camera = -1.0 if not mask.origin_dot else 1.0  # side of the printed face
+    direction = np.array([np.sin(tilt) * np.cos(az), np.sin(tilt) * np.sin(az), normal_to_camera * np.cos(tilt)])
+    mask_from_camera = look_at(centre + distance_mm * direction, centre, np.radians(roll_deg))
+    return invert_transform(mask_from_camera)
