@@ -45,11 +45,10 @@ def test_write_atomic_leaves_old_file_on_failure(tmp_path):
     target = tmp_path / "out.json"
     target.write_text("old")
 
-    class Boom:
-        def __str__(self):
-            raise RuntimeError("boom")
+    class Boom:  # neither text nor bytes: fails while the temporary file is being written
+        pass
 
-    with pytest.raises(TypeError):
-        write_atomic(target, Boom())  # fails while writing the temporary file
+    with pytest.raises(AttributeError):
+        write_atomic(target, Boom())
     assert target.read_text() == "old"
     assert [p.name for p in tmp_path.iterdir()] == ["out.json"]
