@@ -9,7 +9,9 @@ in reports; Euler angles are z-y-x (tilt, swing, spin). See README.md.
 from .camera import Camera, camera_from_dict, load_camera
 from .errors import CalibrationError, DegenerateConfigurationError, InputError
 from .extrinsics import solve_extrinsics, solve_extrinsics_from_lines
+from .detection import Detection, ImageError, MaskNotFoundError, detect, detect_file, read_image
 from .lines import LineCorrespondences, lines_from_explicit, lines_from_points
+from .masks import Mask, load_mask
 from .result import Result
 from .rls import IncrementalExtrinsics, RecursiveLeastSquares
 
@@ -21,4 +23,5 @@ __all__ = [
     "solve_extrinsics", "solve_extrinsics_from_lines",
     "LineCorrespondences", "lines_from_points", "lines_from_explicit",
     "Result", "IncrementalExtrinsics", "RecursiveLeastSquares",
+    "Mask", "load_mask", "Detection", "detect", "detect_file", "read_image", "ImageError", "MaskNotFoundError",
 ]

@@ -194,7 +194,7 @@ def _cmd_extrinsics(args) -> int:
 
 def _extrinsics_from_images(args, camera, options) -> int:
     from .overlay import write_overlays
-    from .views import detect_all, progress_bar, solve_views
+    from .views import detect_all, output_stems, progress_bar, solve_views
 
     mask = load_mask(args.mask)
     single = len(args.images) == 1 or all(mask.shot_offset(p) is not None for p in args.images)
@@ -222,8 +222,9 @@ def _extrinsics_from_images(args, camera, options) -> int:
         _write(args.yaml, write_opencv_yaml, K, camera.dist_coeffs, [(v.name, v.result) for v in batch.views],
                quiet=quiet)
     if args.points_out:
+        stems = output_stems([v.images[0] for v in batch.views if len(v.images) == 1])
         for view in batch.views:
-            stem = "shots" if len(view.images) > 1 else os.path.splitext(os.path.basename(view.images[0]))[0]
+            stem = "shots" if len(view.images) > 1 else stems[view.images[0]]
             uv = np.vstack([d.uv_px for d in view.detections])
             _write(os.path.join(args.points_out, stem + ".txt"), save_points, view.world_points(mask), uv,
                    quiet=quiet)

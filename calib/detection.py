@@ -72,9 +72,12 @@ def read_image(path: str) -> np.ndarray:
         raise ImageError(f"cannot read: {exc.strerror}", source) from None
     if not data:
         raise ImageError("the file is empty (0 bytes)", source)
-    if data[:2] == b"\xff\xd8" and b"\xff\xd9" not in data[-64:]:
-        raise ImageError("truncated JPEG (no end-of-image marker)", source)
-    if data[:8] == b"\x89PNG\r\n\x1a\n" and b"IEND" not in data[-16:]:
+    # A truncated file decodes partly, with libjpeg's warnings on stderr, so check first.
+    # JPEG: the last end-of-image marker must follow the last start-of-scan (an EXIF
+    # thumbnail has its own EOI; bytes after the image's EOI are allowed). PNG: IEND.
+    if data[:2] == b"\xff\xd8" and data.rfind(b"\xff\xd9") < data.rfind(b"\xff\xda"):
+        raise ImageError("truncated JPEG (no end-of-image marker after the image data)", source)
+    if data[:8] == b"\x89PNG\r\n\x1a\n" and b"IEND" not in data:
         raise ImageError("truncated PNG (no IEND chunk)", source)
     image = cv2.imdecode(np.frombuffer(data, np.uint8), cv2.IMREAD_UNCHANGED)
     if image is None:
@@ -280,7 +283,9 @@ def _clockwise(grid: np.ndarray) -> bool:
 
 def _detect_charuco(gray: np.ndarray, mask: Mask):
     board = mask.charuco_board()
-    detector = cv2.aruco.CharucoDetector(board)
+    params = cv2.aruco.CharucoParameters()
+    params.tryRefineMarkers = True  # recovers markers the first pass misses (ROS-I set: 297 -> 382 corners)
+    detector = cv2.aruco.CharucoDetector(board, params)
     corners, ids, _, marker_ids = detector.detectBoard(gray)
     n = 0 if ids is None else len(ids)
     if n < MIN_CHARUCO_CORNERS:

@@ -132,7 +132,7 @@ def save_points(path: str | os.PathLike, p_world: np.ndarray, uv_px: np.ndarray,
         Comment lines to put first (each is prefixed with ``#``).
     """
     lines = [f"# {h}" for h in header.splitlines()] + ["# xw_mm yw_mm zw_mm Xf_px Yf_px"]
-    lines += [" ".join(f"{v:.10e}" for v in row) for row in np.hstack([p_world, uv_px])]
+    lines += [" ".join(f"{v:.17g}" for v in row) for row in np.hstack([p_world, uv_px])]  # round-trips exactly
     write_atomic(path, "\n".join(lines) + "\n")
 
 

@@ -41,11 +41,12 @@ Which physical point is point 0 (DESIGN §6: numbered row by row from the origin
 - chessboard with rows + cols odd (e.g. 9×6): the first square, between points
   0, 1, cols and cols+1, is dark; a 180° turn would make it light, so the order
   is unambiguous. With rows + cols even the board looks the same turned by 180°:
-  point 0 is then the detected corner nearer the image's top-left;
+  point 0 is then the candidate corner with the smallest u + v (the image's top-left);
 - charuco: the marker ids fix the order;
 - acircles: the pattern has no 180° symmetry (OpenCV orders it);
 - circles without origin_dot: symmetric under 180° (and 90° when square): point 0
-  is the one nearer the image's top-left. Use origin_dot for views from all sides.
+  is the candidate with the smallest u + v (the image's top-left). Use origin_dot for
+  views from all sides.
 """
 
 from __future__ import annotations

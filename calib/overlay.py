@@ -20,7 +20,7 @@ from .detection import read_image
 from .io import write_atomic
 from .masks import Mask
 from .transforms import apply_transform, invert_transform
-from .views import View
+from .views import View, output_stems
 
 GAIN = 20.0
 
@@ -63,14 +63,15 @@ def write_overlays(folder: str, views: list, mask: Mask, *, gain: float = GAIN) 
     Returns
     -------
     list of str
-        The paths written, ``folder/<image stem>.png``.
+        The paths written, ``folder/<image stem>.png`` (see :func:`calib.views.output_stems`).
     """
     written = []
+    stems = output_stems([p for view in views for p in view.images])
     for view in views:
         for index, path in enumerate(view.images):
             picture = draw_overlay(read_image(path), view, index, mask, gain=gain)
             ok, png = cv2.imencode(".png", picture)
-            out = os.path.join(folder, os.path.splitext(os.path.basename(path))[0] + ".png")
+            out = os.path.join(folder, stems[path] + ".png")
             write_atomic(out, png.tobytes())
             written.append(out)
     return written

@@ -173,6 +173,26 @@ def solve_views(detected: list, mask: Mask, camera: Camera, **options) -> Batch:
     return batch
 
 
+def output_stems(paths: list) -> dict:
+    """A distinct output file stem for every image path.
+
+    The image's own stem where it is unique; where two images share one (``a/x.png`` and
+    ``b/x.png``), their paths relative to the common folder with separators as ``__``
+    (``a__x``, ``b__x``).
+    """
+    stems = {p: os.path.splitext(os.path.basename(p))[0] for p in paths}
+    counts = {}
+    for stem in stems.values():
+        counts[stem] = counts.get(stem, 0) + 1
+    clashing = [p for p in paths if counts[stems[p]] > 1]
+    if clashing:
+        root = os.path.commonpath([os.path.abspath(p) for p in clashing])
+        for p in clashing:
+            rel = os.path.splitext(os.path.relpath(os.path.abspath(p), root))[0]
+            stems[p] = rel.replace(os.sep, "__")
+    return stems
+
+
 def progress_bar(stream=sys.stderr):
     """A progress callback drawing ``detecting [#####     ] 5/10`` on a terminal, else None."""
     if not stream.isatty():
