@@ -24,6 +24,9 @@ from .masks import Mask
 
 #: Smallest number of ChArUco corners accepted from a partial board.
 MIN_CHARUCO_CORNERS = 6
+#: More blobs than this (or 8 per dot) are not a circle-grid image: the grid search
+#: would take minutes on them (uniform noise gives thousands).
+MAX_BLOBS = 400
 
 
 class ImageError(InputError):
@@ -117,6 +120,8 @@ def detect(gray: np.ndarray, mask: Mask) -> Detection:
             grid, origin = _find_circles(gray, mask)
         if grid is None:
             raise MaskNotFoundError(f"no {mask.describe()} found")
+        if mask.type == "chessboard":
+            _check_chessboard_ends(gray, grid.reshape(-1, 2), mask)
         if mask.type != "acircles":
             grid = _canonical_grid(grid.reshape(mask.rows, mask.cols, 2), gray, mask, origin)
         uv = grid.reshape(-1, 2)
@@ -165,7 +170,7 @@ def _find_circles(gray: np.ndarray, mask: Mask):
     for dark in (True, False):
         detector = blob_detector(dark, gray.size)
         keypoints = detector.detect(gray)
-        if len(keypoints) < mask.n_points:
+        if not mask.n_points <= len(keypoints) <= max(MAX_BLOBS, 8 * mask.n_points):
             continue
         pts = np.array([k.pt for k in keypoints])
         sizes = np.array([k.size for k in keypoints])
@@ -190,6 +195,7 @@ def _accept(found, centres, mask: Mask, pts: np.ndarray, sizes: np.ndarray):
     pitch = np.median(np.linalg.norm(np.diff(grid.reshape(mask.rows, mask.cols, 2), axis=1), axis=2))
     if np.max(np.linalg.norm(proj - grid, axis=1)) > 0.25 * pitch:
         return None
+    _check_circles_end(grid, H, pitch, mask, pts, sizes)
     if not mask.origin_dot:
         return grid, None
     origin = _origin_dot(grid.reshape(mask.rows, mask.cols, 2), pts, sizes)
@@ -226,6 +232,37 @@ def _origin_dot(grid: np.ndarray, pts: np.ndarray, sizes: np.ndarray):
     return corners[order[-1]]
 
 
+def _ring(mask: Mask, step: int) -> list:
+    """Mask-plane (x, y) positions, mm, of the points ``step`` rows or columns beyond each
+    of the four sides of the grid, as the grid's layout would continue: one array a side."""
+    s = mask.spacing_mm
+    rows, cols = mask.rows, mask.cols
+
+    def xy(r, c):
+        r, c = np.asarray(r, float), np.asarray(c, float)
+        x = (2 * c + np.mod(r, 2)) * s if mask.type == "acircles" else c * s
+        return np.column_stack([np.broadcast_to(x, np.broadcast(r, c).shape), np.broadcast_to(r * s, np.broadcast(r, c).shape)])
+
+    c, r = np.arange(cols), np.arange(rows)
+    return [xy(-step, c), xy(rows - 1 + step, c), xy(r, -step), xy(r, cols - 1 + step)]
+
+
+def _check_circles_end(grid, H, pitch, mask: Mask, pts, sizes) -> None:
+    """Raise when dots like the grid's continue beyond one of its sides: the mask file's
+    rows × cols is then smaller than the printed grid, and a sub-grid was found."""
+    nearest = np.argmin(np.linalg.norm(grid[:, None] - pts[None], axis=2), axis=1)
+    typical = np.median(sizes[nearest])
+    similar = pts[(sizes > 0.5 * typical) & (sizes < 2.0 * typical)]
+    for side in _ring(mask, 1):
+        uv = cv2.perspectiveTransform(side[None], H)[0]
+        if len(similar) == 0:
+            return
+        d = np.min(np.linalg.norm(uv[:, None] - similar[None], axis=2), axis=1)
+        if np.mean(d < 0.3 * pitch) >= 0.5:
+            raise MaskNotFoundError(f"the {mask.describe()} found is part of a larger grid of dots: "
+                                    "check rows and cols in the mask file")
+
+
 # -- chessboard --------------------------------------------------------------------------
 
 def _find_chessboard(gray: np.ndarray, mask: Mask):
@@ -241,9 +278,76 @@ def _find_chessboard(gray: np.ndarray, mask: Mask):
     grid = corners.reshape(mask.rows, mask.cols, 2)
     square_px = min(np.linalg.norm(np.diff(grid, axis=0), axis=2).min(), np.linalg.norm(np.diff(grid, axis=1),
                                                                                            axis=2).min())
-    half = int(np.clip(square_px / 4, 2, 10))
+    pts = corners.reshape(-1, 2)
+    h, w = gray.shape
+    border = np.min(np.concatenate([pts.ravel(), w - 1 - pts[:, 0], h - 1 - pts[:, 1]]))
+    if border < 0:
+        return None  # a corner outside the image: not a real detection
+    half = int(min(np.clip(square_px / 4, 2, 10), np.floor(border) - 1))
+    if half < 1:
+        return corners
     criteria = (cv2.TERM_CRITERIA_EPS | cv2.TERM_CRITERIA_COUNT, 100, 1e-4)
     return cv2.cornerSubPix(gray, corners.astype(np.float32), (half, half), (-1, -1), criteria)
+
+
+def _check_chessboard_ends(gray: np.ndarray, corners: np.ndarray, mask: Mask) -> None:
+    """Raise when the corners are not the image of a plane grid (a homography misses one
+    by over a quarter square), or when the chessboard pattern goes on beyond the ring of
+    outer squares on some side: the mask file's rows × cols is then smaller than the
+    printed board.
+
+    Through the homography of the found corners, the cells one beyond the outer ring are
+    sampled; on a board of this size they are margin (one grey level), on a larger board
+    they keep the alternation of the inner cells."""
+    s = mask.spacing_mm
+    model = mask.points_mask()[:, :2]
+    H, _ = cv2.findHomography(model, corners.astype(float), 0)
+    grid = corners.reshape(mask.rows, mask.cols, 2)
+    square_px = np.median(np.linalg.norm(np.diff(grid, axis=1), axis=2))
+    if H is None or np.max(np.linalg.norm(cv2.perspectiveTransform(model[None], H)[0] - corners, axis=1)) \
+            > 0.25 * square_px:
+        raise MaskNotFoundError(f"no {mask.describe()} found (the corners found are not the image of a plane grid)")
+    h, w = gray.shape
+    # every found corner must be an X-junction: of the four quadrants around it, the two
+    # diagonal pairs differ in colour (an outer board corner against the margin does not)
+    offsets = np.array([[0.3, 0.3], [-0.3, 0.3], [-0.3, -0.3], [0.3, -0.3]]) * s
+    quads = cv2.perspectiveTransform((model[:, None, :] + offsets[None]).reshape(1, -1, 2), H)[0]
+    ix = np.clip(np.round(quads[:, 0]).astype(int), 0, w - 1)
+    iy = np.clip(np.round(quads[:, 1]).astype(int), 0, h - 1)
+    q = gray[iy, ix].astype(float).reshape(-1, 4)
+    a, b = np.minimum(q[:, 0], q[:, 2]) - np.maximum(q[:, 1], q[:, 3]), \
+        np.minimum(q[:, 1], q[:, 3]) - np.maximum(q[:, 0], q[:, 2])
+    if np.mean(np.maximum(a, b) > 0) < 0.9:
+        raise MaskNotFoundError(f"no {mask.describe()} found (the corners found are not all chessboard "
+                                "X-junctions: check rows and cols in the mask file)")
+
+    def levels(cells):  # cells: (N, 2) integer (c, r); brightness at their centres, NaN outside
+        centre = cv2.perspectiveTransform(((cells + 0.5) * s)[None].astype(float), H)[0]
+        out = np.full(len(cells), np.nan)
+        ok = (centre[:, 0] >= 2) & (centre[:, 0] < w - 2) & (centre[:, 1] >= 2) & (centre[:, 1] < h - 2)
+        ix, iy = np.round(centre[ok]).astype(int).T
+        patch = np.stack([gray[iy + dy, ix + dx] for dy in (-1, 0, 1) for dx in (-1, 0, 1)]).astype(float)
+        out[ok] = patch.mean(axis=0)
+        return out
+
+    ci, ri = np.meshgrid(np.arange(mask.cols - 1), np.arange(mask.rows - 1))
+    inner = np.column_stack([ci.ravel(), ri.ravel()])
+    b = levels(inner)
+    even = (inner.sum(axis=1) % 2 == 0)
+    dark_even = np.nanmean(b[even]) < np.nanmean(b[~even])
+    mid = 0.5 * (np.nanmean(b[even]) + np.nanmean(b[~even]))
+    c_all, r_all = np.arange(-1, mask.cols), np.arange(-1, mask.rows)
+    sides = [np.column_stack([c_all, np.full_like(c_all, -2)]), np.column_stack([c_all, np.full_like(c_all, mask.rows)]),
+             np.column_stack([np.full_like(r_all, -2), r_all]), np.column_stack([np.full_like(r_all, mask.cols), r_all])]
+    for cells in sides:
+        v = levels(cells)
+        inside = ~np.isnan(v)
+        if inside.sum() < 3:
+            continue
+        expect_dark = (cells[inside].sum(axis=1) % 2 == 0) == dark_even
+        if np.mean((v[inside] < mid) == expect_dark) >= 0.85:
+            raise MaskNotFoundError(f"the {mask.describe()} found is part of a larger chessboard: "
+                                    "check rows and cols in the mask file")
 
 
 def _cell_brightness(gray: np.ndarray, quad: np.ndarray) -> float:

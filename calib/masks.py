@@ -43,7 +43,8 @@ Which physical point is point 0 (DESIGN §6: numbered row by row from the origin
   is unambiguous. With rows + cols even the board looks the same turned by 180°:
   point 0 is then the candidate corner with the smallest u + v (the image's top-left);
 - charuco: the marker ids fix the order;
-- acircles: the pattern has no 180° symmetry (OpenCV orders it);
+- acircles: with an odd number of rows (as OpenCV's 4×11) the pattern has no 180°
+  symmetry and OpenCV's order is kept; an even number of rows is refused;
 - circles without origin_dot: symmetric under 180° (and 90° when square): point 0
   is the candidate with the smallest u + v (the image's top-left). Use origin_dot for
   views from all sides.
@@ -201,9 +202,14 @@ def mask_from_dict(data: dict) -> Mask:
         if not (isinstance(name, str) and name.startswith("DICT_") and hasattr(cv2.aruco, name)):
             raise InputError(f"unknown ArUco `dictionary` {name!r} (e.g. DICT_6X6_250)")
         extra["dictionary"] = name
-        spacing = float(data.get("spacing_mm", extra["square_mm"]))
+        spacing = extra["square_mm"]
+        if data.get("spacing_mm") is not None and _positive(data["spacing_mm"], "spacing_mm") != spacing:
+            raise InputError("for charuco the pitch is `square_mm`: omit `spacing_mm` or make it equal")
     else:
         spacing = _positive(data.get("spacing_mm"), "spacing_mm")
+        if kind == "acircles" and rows % 2 == 0:
+            raise InputError(f"acircles needs an odd number of rows (got {rows}): with an even number the "
+                             "pattern looks the same turned by 180°, so its points could not be told apart")
     T = np.eye(4) if data.get("world_from_mask") is None else check_transform(data["world_from_mask"], "world_from_mask")
     shots = data.get("shots") or {}
     if not isinstance(shots, dict):
