@@ -86,9 +86,30 @@ def build_parser() -> argparse.ArgumentParser:
                      help="with --mask: write each view's detected correspondences as DIR/<image>.txt (Tsai format)")
     ext.add_argument("--jobs", type=int, default=1, metavar="N", help="with --mask: detect in N processes (default 1)")
 
-    sub.add_parser("demo", help="run the main job on the bundled sample (Willson's NCC_CD.DAT)",
-                   description="Solve Willson's synthetic non-coplanar Tsai data with the paper's linear "
-                   "method and print the result beside Willson's generating values.")
+    ren = sub.add_parser("render", help="write a synthetic Tsai-like dataset with exact truth",
+                         description="Render a preset with OpenCV: images of the mask through the exact plane "
+                         "homography and the lens distortion, with blur, vignetting and sensor noise; plus "
+                         "camera.yaml, mask.yaml (with shots for z-stage presets), truth.json and points.txt.",
+                         epilog="example:\n  calib render --preset tsai-ncc --out ncc/ --seed 1\n"
+                         "  calib extrinsics --camera ncc/camera.yaml --mask ncc/mask.yaml ncc/*.png",
+                         formatter_class=argparse.RawDescriptionHelpFormatter)
+    ren.add_argument("--preset", required=True, help="tsai-ncc (z-stage, 3 images) or tsai-cc (coplanar)")
+    ren.add_argument("--out", required=True, metavar="DIR", help="output folder (made if missing)")
+    ren.add_argument("--seed", type=int, default=0, help="seed of the noise (default 0)")
+    ren.add_argument("--noise-px", type=float, default=0.0, metavar="S",
+                     help="Gaussian noise (px) added to points.txt (default 0: exact)")
+    ren.add_argument("--sensor-noise", type=float, default=None, metavar="G",
+                     help="Gaussian grey-level noise of the images (default 2)")
+    ren.add_argument("--blur", type=float, default=None, metavar="PX", help="Gaussian blur sigma, px (default 0.7)")
+    ren.add_argument("--vignetting", type=float, default=None, metavar="V",
+                     help="brightness loss at the corners, 0..1 (default 0.25)")
+    ren.add_argument("--supersample", type=int, default=None, metavar="N", help="anti-aliasing factor (default 4)")
+
+    sub.add_parser("demo", help="run the main job on the bundled sample (a rendered tsai-ncc z-stage set)",
+                   description="Find the mask in the bundled rendered images (three z-stage shots of "
+                   "Willson's non-coplanar Tsai setup), solve them as one view with the paper's linear "
+                   "method, and print the result beside the exact truth; then the same on Willson's "
+                   "own NCC_CD.DAT.")
     return parser
 
 
@@ -99,7 +120,7 @@ def main(argv: list[str] | None = None) -> int:
         parser.print_help()
         return EXIT_USAGE
     try:
-        return {"extrinsics": _cmd_extrinsics, "demo": _cmd_demo}[args.command](args)
+        return {"extrinsics": _cmd_extrinsics, "render": _cmd_render, "demo": _cmd_demo}[args.command](args)
     except UsageError as exc:
         return _fail(f"{exc} (see calib {args.command} --help)", EXIT_USAGE)
     except InputError as exc:
@@ -234,6 +255,26 @@ def _extrinsics_from_images(args, camera, options) -> int:
     return EXIT_OK if not batch.errors else EXIT_PARTIAL
 
 
+def _cmd_render(args) -> int:
+    from synth.presets import preset, render_dataset
+
+    p = preset(args.preset)
+    for name in ("noise_px", "sensor_noise", "blur", "vignetting"):
+        v = getattr(args, name)
+        if v is not None and not (np.isfinite(v) and v >= 0):
+            raise UsageError(f"--{name.replace('_', '-')} must be a number >= 0, got {v}")
+    if args.vignetting is not None and args.vignetting >= 1:
+        raise UsageError(f"--vignetting must be below 1, got {args.vignetting}")
+    if args.supersample is not None and not 1 <= args.supersample <= 16:
+        raise UsageError(f"--supersample must be 1..16, got {args.supersample}")
+    _check_output(args.out, folder=True)
+    for path in render_dataset(p, args.out, seed=args.seed, noise_px=args.noise_px, blur_px=args.blur,
+                               vignetting=args.vignetting, sensor_noise=args.sensor_noise,
+                               supersample=args.supersample):
+        print(f"wrote {path}")
+    return EXIT_OK
+
+
 def _willson_pose(result) -> tuple[np.ndarray, np.ndarray]:
     """T (mm) and (Rx, Ry, Rz) in degrees in Willson's convention P_cam = R P_world + T, R = Rz Ry Rx."""
     cam_from_world = result.camera_from_world
@@ -252,33 +293,60 @@ def sample_path(name: str) -> Path:
 
 
 def _cmd_demo(args) -> int:
-    camera = load_camera(sample_path("camera_star1.yaml"))
-    p_world, uv_px = load_points(sample_path("NCC_CD.DAT"))
-    ref = yaml.safe_load(sample_path("willson_ncc.yaml").read_text())
-    gen, basic = ref["generating"], ref["basic"]
-    plain = solve_extrinsics(p_world, uv_px, camera)
-    with_k1 = solve_extrinsics(p_world, uv_px, camera.replace(kappa1=gen["kappa1"]))
+    from .views import detect_all, solve_views
 
-    print("calib demo: Willson's synthetic Tsai data NCC_CD.DAT (300 points on 3 planes), Photometrics Star I")
-    print("paper 2's linear method: line system (eq 9) -> R, f, S_x; point least squares (eq 14) -> T")
-    print("convention of the table: P_cam = R P_world + T, R = Rz Ry Rx (Willson's)\n")
-    header = f"{'':34s}{'f mm':>9s}{'Tx mm':>10s}{'Ty mm':>10s}{'Tz mm':>10s}{'Rx deg':>9s}{'Ry deg':>9s}" \
+    folder = sample_path("ncc")
+    camera = load_camera(folder / "camera.yaml")
+    mask = load_mask(folder / "mask.yaml")
+    truth = json.loads((folder / "truth.json").read_text())
+    images = [str(folder / name) for name in truth["images"]]
+    free = camera.replace(focal_mm=None)
+    batch = solve_views(detect_all(images, mask), mask, free)
+    for _, message, _ in batch.errors:
+        print(f"calib: error: {message}", file=sys.stderr)
+    if not batch.views:
+        return EXIT_DEGENERATE
+
+    header = f"{'':36s}{'f mm':>9s}{'Tx mm':>10s}{'Ty mm':>10s}{'Tz mm':>10s}{'Rx deg':>9s}{'Ry deg':>9s}" \
              f"{'Rz deg':>9s}{'sx':>10s}{'rms px':>8s}"
-    print(header)
-    print("-" * len(header))
 
     def row(name, f, T, Rdeg, sx, rms=None):
         rms_s = f"{rms:8.3f}" if rms is not None else f"{'':8s}"
-        print(f"{name:34s}{f:9.3f}{T[0]:10.3f}{T[1]:10.3f}{T[2]:10.3f}{Rdeg[0]:9.4f}{Rdeg[1]:9.4f}{Rdeg[2]:9.4f}"
+        print(f"{name:36s}{f:9.3f}{T[0]:10.3f}{T[1]:10.3f}{T[2]:10.3f}{Rdeg[0]:9.4f}{Rdeg[1]:9.4f}{Rdeg[2]:9.4f}"
               f"{sx:10.6f}{rms_s}")
 
-    for name, res in (("calib linear (distortion ignored)", plain), ("calib linear (kappa1 known)", with_k1)):
-        T, Rdeg = _willson_pose(res)
-        row(name, res.focal_length_mm, T, Rdeg, res.sx, res.rms_px)
+    view = batch.views[0]
+    res = view.result
+    true_cw = np.linalg.inv(np.array(truth["world_from_camera"]))
+    a, b, g = np.degrees(euler_zyx_from_matrix(true_cw[:3, :3]))
+    print("calib demo: three rendered z-stage shots (samples/ncc, made by `calib render --preset tsai-ncc "
+          f"--seed {truth['seed']}`) of a 10x10 dot mask, Willson's Tsai setup with kappa1 = {truth['kappa1']:g}")
+    print(f"detected {', '.join(f'{len(d.ids)}' for d in view.detections)} dots in "
+          f"{', '.join(os.path.basename(i) for i in view.images)}; the shots make one non-coplanar view "
+          f"({res.n_points} points, {res.n_lines} lines); f free, kappa1 known (camera.yaml)")
+    print("paper 2's linear method; table in Willson's convention: P_cam = R P_world + T, R = Rz Ry Rx\n")
+    print(header)
+    print("-" * len(header))
+    T, Rdeg = _willson_pose(res)
+    row("calib, from the images", res.focal_length_mm, T, Rdeg, res.sx, res.rms_px)
+    row("truth (truth.json)", truth["focal_length_mm"], true_cw[:3, 3], [g, b, a], truth["sx"])
+
+    print("\nWillson's own synthetic data NCC_CD.DAT (300 points, with his noise), the same setup:\n")
+    ref = yaml.safe_load(sample_path("willson_ncc.yaml").read_text())
+    gen, basic = ref["generating"], ref["basic"]
+    p_world, uv_px = load_points(sample_path("NCC_CD.DAT"))
+    star = load_camera(sample_path("camera_star1.yaml"))
+    print(header)
+    print("-" * len(header))
+    for name, cam in (("calib linear (distortion ignored)", star), ("calib linear (kappa1 known)",
+                                                                    star.replace(kappa1=gen["kappa1"]))):
+        r = solve_extrinsics(p_world, uv_px, cam)
+        T, Rdeg = _willson_pose(r)
+        row(name, r.focal_length_mm, T, Rdeg, r.sx, r.rms_px)
     row("Willson generating values", gen["f_mm"], gen["T_mm"], gen["R_deg"], gen["sx"])
     row("Willson basic Tsai (Cx,Cy=258,204)", basic["f_mm"], basic["T_mm"], basic["R_deg"], basic["sx"])
-    print("\nworld_from_camera (distortion ignored), the camera pose in the world frame:")
-    print(plain.summary())
+    print("\nworld_from_camera from the images, the camera pose in the world frame:")
+    print(res.summary())
     return EXIT_OK
 
 

@@ -2,8 +2,9 @@
 
 The mask is drawn at high resolution in its own frame (``px_per_mm``) and mapped
 into the camera image through the exact homography of its plane
-(``K [r1 r2 t]`` of camera_from_mask), on a supersampled canvas that is then
-reduced by area averaging (anti-aliasing). Lens distortion is not rendered here.
+(``K [r1 r2 t]`` of camera_from_mask) and the camera's lens distortion, on a
+supersampled canvas that is then reduced by area averaging (anti-aliasing);
+blur, vignetting and sensor noise are optional (:func:`render_view`).
 """
 
 from __future__ import annotations
@@ -63,45 +64,78 @@ def draw_mask(mask: Mask, px_per_mm: float, *, light_on_dark: bool = False) -> t
 
 def render_view(mask: Mask, camera: Camera, camera_from_mask: np.ndarray, image_size: tuple[int, int], *,
                 supersample: int = 4, px_per_mm: float | None = None, light_on_dark: bool = False,
-                noise: float = 0.0, rng: np.random.Generator | None = None, background: int = 128) -> tuple:
-    """Render a view of the mask.
+                blur_px: float = 0.0, vignetting: float = 0.0, noise: float = 0.0,
+                rng: np.random.Generator | None = None, background: int = 128) -> tuple:
+    """Render a view of the mask, with the camera's lens distortion.
+
+    Every supersampled output pixel centre (distorted, as the camera records it) is
+    mapped to its ideal pinhole pixel by ``camera.undistort_pixels`` (Tsai κ1 in closed
+    form, OpenCV k1, k2, … iteratively), then through the inverse plane homography
+    ``K [r1 r2 t]`` to the drawn sheet, and sampled there (``cv2.remap``); the
+    supersampled image is reduced by area averaging. Then, in this order: Gaussian blur,
+    vignetting, Gaussian sensor noise, rounding to 8 bits.
 
     Parameters
     ----------
     mask : Mask
     camera : Camera
-        Pinhole intrinsics (``camera.focal_mm`` set); distortion is ignored here.
+        Intrinsics with ``focal_mm`` set; its ``kappa1`` or ``dist_coeffs`` are rendered.
     camera_from_mask : ndarray (4, 4)
     image_size : (width, height), px
     supersample : int
         Canvas oversampling before area reduction.
+    px_per_mm : float, optional
+        Resolution of the drawn sheet (default: about 3 sheet pixels per supersampled pixel).
+    light_on_dark : bool
+        Draw light dots/squares on a dark ground.
+    blur_px : float
+        Standard deviation of a Gaussian blur, px (optics and sensor).
+    vignetting : float
+        Brightness falls to ``1 − vignetting`` at the image corners, as ``1 − v (r / r_corner)²``
+        about the image centre (C_x, C_y).
     noise : float
-        Standard deviation of added Gaussian grey-level noise.
+        Standard deviation of Gaussian grey-level noise (0–255 scale).
+    rng : numpy.random.Generator, optional
+        For the noise (default: seed 0).
+    background : int
+        Grey level outside the sheet.
 
     Returns
     -------
     image : ndarray (height, width), uint8
     uv_true : ndarray (N, 2)
-        Exact projections of ``mask.points_mask()``, px.
+        Exact projections of ``mask.points_mask()`` with distortion, px.
     """
     K = camera.camera_matrix()
     R, t = camera_from_mask[:3, :3], camera_from_mask[:3, 3]
     H_img_from_mask = K @ np.column_stack([R[:, 0], R[:, 1], t])
-    if px_per_mm is None:  # about 3 sheet pixels per output pixel at the nearest point
+    if px_per_mm is None:  # about 3 sheet pixels per supersampled pixel at the nearest point
         depth = apply_transform(camera_from_mask, mask.points_mask())[:, 2].min()
         px_per_mm = 3.0 * supersample * K[1, 1] / depth
     sheet, sheet_from_mask = draw_mask(mask, px_per_mm, light_on_dark=light_on_dark)
-    S = np.diag([supersample, supersample, 1.0])
-    # pixel centres: output pixel (u, v) covers supersampled pixels whose centres map back to it
-    shift = np.array([[1, 0, (supersample - 1) / 2], [0, 1, (supersample - 1) / 2], [0, 0, 1]])
-    H = shift @ S @ H_img_from_mask @ np.linalg.inv(sheet_from_mask)
     w, h = image_size
-    big = cv2.warpPerspective(sheet, H, (w * supersample, h * supersample), flags=cv2.INTER_AREA,
-                              borderMode=cv2.BORDER_CONSTANT, borderValue=background)
+    ss = supersample
+    # centres of the supersampled pixels, in output pixel coordinates
+    u = (np.arange(w * ss) - (ss - 1) / 2) / ss
+    v = (np.arange(h * ss) - (ss - 1) / 2) / ss
+    uu, vv = np.meshgrid(u, v)
+    grid = np.column_stack([uu.ravel(), vv.ravel()])
+    ideal = camera.undistort_pixels(grid) if camera.has_distortion else grid
+    sheet_pts = cv2.perspectiveTransform(ideal[None], sheet_from_mask @ np.linalg.inv(H_img_from_mask))[0]
+    map_x = sheet_pts[:, 0].reshape(h * ss, w * ss).astype(np.float32)
+    map_y = sheet_pts[:, 1].reshape(h * ss, w * ss).astype(np.float32)
+    big = cv2.remap(sheet, map_x, map_y, cv2.INTER_LINEAR, borderMode=cv2.BORDER_CONSTANT, borderValue=background)
     image = cv2.resize(big, (w, h), interpolation=cv2.INTER_AREA).astype(float)
+    if blur_px > 0:
+        image = cv2.GaussianBlur(image, (0, 0), blur_px)
+    if vignetting > 0:
+        yy, xx = np.mgrid[0:h, 0:w]
+        r2 = (xx - camera.cx) ** 2 + (yy - camera.cy) ** 2
+        corner2 = max((cx - camera.cx) ** 2 + (cy - camera.cy) ** 2 for cx in (0, w - 1) for cy in (0, h - 1))
+        image *= 1.0 - vignetting * r2 / corner2
     if noise > 0:
         image += (rng or np.random.default_rng(0)).normal(0, noise, image.shape)
-    uv = camera.project(apply_transform(camera_from_mask, mask.points_mask()), distort=False)
+    uv = camera.project(apply_transform(camera_from_mask, mask.points_mask()))
     return np.clip(np.round(image), 0, 255).astype(np.uint8), uv
 
 
