@@ -22,6 +22,7 @@ import argparse
 import json
 import os
 import sys
+import textwrap
 import time
 from pathlib import Path
 
@@ -103,6 +104,395 @@ def _cmd_throughput(args) -> int:
     return 0
 
 
+# -- points --------------------------------------------------------------------------------
+
+#: Numbers of points of the ``points`` study (paper 2, §III: 5 to 100 of Tsai's points).
+POINTS_N = (5, 6, 7, 8, 9, 10, 12, 15, 20, 30, 50, 75, 100)
+POINTS_METHODS = ("batch", "rls")
+_ERRORS = ("rot_err_deg", "pos_err_rel", "f_err_rel")
+
+
+def points_target(name: str = "tsai-ncc"):
+    """The ``points`` study's target: (p_world (N, 3) mm, uv (N, 2) exact px, camera, world_from_camera).
+
+    The preset's world points (tsai-ncc: 300 on 3 planes) and their exact pixels from the
+    preset pose, with the preset camera's κ1 set to 0 (distortion-free, so that only the
+    pixel noise the study adds matters).
+    """
+    import dataclasses
+
+    import numpy as np
+
+    from synth.presets import exact_points, preset
+
+    p = preset(name)
+    free = dataclasses.replace(p, camera=p.camera.replace(kappa1=0.0))
+    per_image = exact_points(free)
+    p_world = np.vstack([pw for _, pw, _ in per_image])
+    uv = np.vstack([uv for _, _, uv in per_image])
+    return p_world, uv, free.camera, np.linalg.inv(free.camera_from_world)
+
+
+def pose_errors(result, world_from_camera_true, focal_true: float) -> tuple[float, float, float]:
+    """(rotation error deg, |p − p_true| / |p_true|, |f / f_true − 1|) of a Result; p is the
+    camera centre in the world."""
+    import numpy as np
+
+    from calib.transforms import rotation_angle_deg
+
+    T = result.world_from_camera
+    p_true = world_from_camera_true[:3, 3]
+    return (rotation_angle_deg(T[:3, :3], world_from_camera_true[:3, :3]),
+            float(np.linalg.norm(T[:3, 3] - p_true) / np.linalg.norm(p_true)),
+            abs(result.focal_length_mm / focal_true - 1.0))
+
+
+def _pose_difference(a, b) -> float:
+    """Largest relative difference of two Results' f, centre and rotation (rad)."""
+    import numpy as np
+
+    from calib.transforms import rotation_angle_deg
+
+    pa, pb = a.world_from_camera[:3, 3], b.world_from_camera[:3, 3]
+    return max(abs(a.focal_length_mm / b.focal_length_mm - 1.0), float(np.linalg.norm(pa - pb) / np.linalg.norm(pb)),
+               np.radians(rotation_angle_deg(a.world_from_camera[:3, :3], b.world_from_camera[:3, :3])))
+
+
+def points(draws: int = 200, noise_px: float = 0.1, seed: int = 0, n_list=POINTS_N, preset_name: str = "tsai-ncc",
+           progress=None) -> dict:
+    """Pose error against the number of points, batch least squares and RLS (paper 2, §III).
+
+    Each draw takes ``max(n_list)`` distinct points of the target in random order (a seeded
+    numpy Generator) and adds Gaussian noise of ``noise_px`` px to their exact pixels; for
+    every n, batch least squares (:func:`calib.solve_extrinsics`) solves the first n of
+    them, and :class:`calib.IncrementalExtrinsics`, fed the same sequence one point at a
+    time, is read after its n-th point, so that both methods see the same points. f is
+    unknown (``camera.replace(focal_mm=None)``) and S_x is solved too.
+
+    A draw whose first n points lie in one plane (classified as calib does) is solved by
+    the coplanar system: such draws are counted in ``coplanar`` and kept out of the other
+    statistics, which are those of the 8-unknown system that the paper's statement is about.
+
+    Returns
+    -------
+    dict
+        ``{"study": "points", "preset", "n_world_points", "draws", "noise_px", "seed", "kappa1",
+        "rows": [...], "batch_degenerate_ranks", "rls_batch_max_rel_diff", "comparison"}``. A row
+        (one per n and method) has ``n_points``, ``method`` ("batch" or "rls"), ``draws``,
+        ``coplanar`` (fraction of the draws that are coplanar), ``coplanar_determined`` (fraction
+        of those that the coplanar system solved, None without any), ``determined`` (fraction of
+        the non-coplanar draws that returned a pose; a DegenerateConfigurationError or None is
+        undetermined), and the medians ``rot_err_deg``, ``pos_err_rel``, ``f_err_rel`` and 90th
+        percentiles ``*_p90`` over the determined non-coplanar draws (None without any).
+        ``batch_degenerate_ranks`` maps n to {rank: count} of the batch solves that raised.
+    """
+    import numpy as np
+
+    from calib import DegenerateConfigurationError, IncrementalExtrinsics, solve_extrinsics
+    from calib.extrinsics import classify_points
+
+    n_list = sorted(set(int(n) for n in n_list))
+    p_all, uv_all, camera, world_from_camera = points_target(preset_name)
+    if n_list[0] < 1 or n_list[-1] > len(p_all):
+        raise SystemExit(f"synth.study: error: numbers of points must be in 1..{len(p_all)}, got {n_list}")
+    focal_true = camera.focal_mm
+    unknown_f = camera.replace(focal_mm=None)
+    rng = np.random.default_rng(seed)
+    m = n_list[-1]
+    wanted = set(n_list)
+    # per n: draws' classification, and per method a list of (errors or None)
+    kinds = {n: [] for n in n_list}
+    errors = {(n, method): [] for n in n_list for method in POINTS_METHODS}
+    ranks = {n: {} for n in n_list}
+    max_diff = 0.0
+    for d in range(draws):
+        order = rng.choice(len(p_all), m, replace=False)
+        p = p_all[order]
+        uv = uv_all[order] + (rng.normal(0.0, noise_px, (m, 2)) if noise_px > 0 else 0.0)
+        batch = {}
+        for n in n_list:
+            kinds[n].append(classify_points(p[:n]))
+            try:
+                batch[n] = solve_extrinsics(p[:n], uv[:n], unknown_f)
+            except DegenerateConfigurationError as exc:
+                batch[n] = None
+                key = str(exc.rank)
+                ranks[n][key] = ranks[n].get(key, 0) + 1
+            errors[n, "batch"].append(None if batch[n] is None else pose_errors(batch[n], world_from_camera, focal_true))
+        inc = IncrementalExtrinsics(unknown_f)
+        for k in range(m):
+            try:
+                result = inc.add(p[k], uv[k])
+            except DegenerateConfigurationError:
+                result = None
+            n = k + 1
+            if n not in wanted:
+                continue
+            if result is not None and result.n_points != n:
+                result = None  # the last estimate of an earlier, coplanar start: not a pose from n points
+            errors[n, "rls"].append(None if result is None else pose_errors(result, world_from_camera, focal_true))
+            if result is not None and batch[n] is not None:
+                max_diff = max(max_diff, _pose_difference(result, batch[n]))
+        if progress is not None:
+            progress(d + 1, draws)
+    rows = []
+    for n in n_list:
+        coplanar = np.array([k == "coplanar" for k in kinds[n]])
+        for method in POINTS_METHODS:
+            errs = errors[n, method]
+            general = [e for e, c in zip(errs, coplanar) if not c]
+            solved = np.array([e for e in general if e is not None], float).reshape(-1, 3)
+            flat = [e for e, c in zip(errs, coplanar) if c]
+            row = {"n_points": n, "method": method, "draws": len(errs), "coplanar": float(coplanar.mean()),
+                   "coplanar_determined": (sum(e is not None for e in flat) / len(flat)) if flat else None,
+                   "determined": (len(solved) / len(general)) if general else None}
+            for j, key in enumerate(_ERRORS):
+                row[key] = float(np.median(solved[:, j])) if len(solved) else None
+            for j, key in enumerate(_ERRORS):
+                row[key + "_p90"] = float(np.percentile(solved[:, j], 90)) if len(solved) else None
+            rows.append(row)
+    data = {"study": "points", "preset": preset_name, "n_world_points": len(p_all), "draws": draws,
+            "noise_px": noise_px, "seed": seed, "kappa1": camera.kappa1, "focal_true_mm": focal_true,
+            "rows": rows, "batch_degenerate_ranks": {str(n): ranks[n] for n in n_list},
+            "rls_batch_max_rel_diff": max_diff}
+    data["comparison"] = points_comparison(data)
+    return data
+
+
+def _row(data: dict, n: int, method: str = "batch") -> dict | None:
+    return next((r for r in data["rows"] if r["n_points"] == n and r["method"] == method), None)
+
+
+def points_comparison(data: dict) -> str:
+    """A short paragraph comparing the table with paper 2's §III, computed from its numbers."""
+    parts = ["Paper 2 (§III, Tsai's data): relative error large between 5 and 6 points, nearly flat from "
+             "6 to 7, close to the true values from 8 on."]
+    r5 = _row(data, 5)
+    if r5 is not None:
+        ranks = data["batch_degenerate_ranks"]["5"]
+        rank_text = ", ".join(f"rank {k} in {v}" for k, v in sorted(ranks.items()))
+        parts.append(f"Here 5 points are never enough: batch determined {r5['determined']:.0%} and RLS "
+                     f"{_row(data, 5, 'rls')['determined']:.0%} of the non-coplanar draws (batch: {rank_text or 'none'}; "
+                     "the 8-unknown system has rank 2n - 3 = 7 < 8), so the paper's 5-point solution cannot "
+                     "exist; 6 non-coplanar points are the minimum.")
+    ratios = []
+    for a, b in ((6, 7), (7, 8), (8, 10), (8, 20)):
+        ra, rb = _row(data, a), _row(data, b)
+        if ra is None or rb is None or ra["pos_err_rel"] is None or rb["pos_err_rel"] is None or not rb["pos_err_rel"]:
+            continue
+        ratios.append((a, b, {k: ra[k] / rb[k] if rb[k] else float("inf") for k in _ERRORS}))
+    if ratios:
+        text = "; ".join(f"{a}->{b}: rotation x{q['rot_err_deg']:.2f}, position x{q['pos_err_rel']:.2f}, "
+                         f"f x{q['f_err_rel']:.2f}" for a, b, q in ratios)
+        parts.append(f"Median errors fall by these factors (batch): {text}.")
+        q67 = next((q for a, b, q in ratios if (a, b) == (6, 7)), None)
+        if q67 is not None:
+            flat = max(q67.values()) < 1.5
+            parts.append("From 6 to 7 points the error is " + ("nearly flat, as the paper says."
+                         if flat else f"not flat (it falls by a factor up to {max(q67.values()):.1f}), unlike the "
+                         "paper's statement."))
+    r8, rlast = _row(data, 8), _row(data, max(r["n_points"] for r in data["rows"]))
+    if r8 is not None and r8["pos_err_rel"] is not None and rlast is not None and rlast["n_points"] > 8:
+        parts.append(f"At 8 points the median errors are {r8['rot_err_deg']:.3g} deg, {r8['pos_err_rel']:.2%} in "
+                     f"position and {r8['f_err_rel']:.2%} in f (p90 {r8['rot_err_deg_p90']:.3g} deg, "
+                     f"{r8['pos_err_rel_p90']:.2%}, {r8['f_err_rel_p90']:.2%}); at {rlast['n_points']} points "
+                     f"{rlast['rot_err_deg']:.3g} deg, {rlast['pos_err_rel']:.2%} and {rlast['f_err_rel']:.2%}, "
+                     f"with {data['noise_px']:g} px noise.")
+    parts.append(f"RLS equals batch least squares on the same points (largest relative difference "
+                 f"{data['rls_batch_max_rel_diff']:.1e}).")
+    return " ".join(parts)
+
+
+def _fmt(v, spec: str) -> str:
+    """``format(v, spec)``, or "-" right-aligned to the spec's width when v is None."""
+    return format(v, spec) if v is not None else "-".rjust(int(spec.split(".")[0] or 0))
+
+
+def points_table(data: dict) -> str:
+    lines = [f"points: {data['preset']} target ({data['n_world_points']} world points, 3 planes), true camera with "
+             f"kappa1 = 0 (distortion-free), f = {data['focal_true_mm']:g} mm unknown; exact pixels + Gaussian "
+             f"noise {data['noise_px']:g} px (about Willson's noise level); {data['draws']} draws, seed "
+             f"{data['seed']}",
+             "determined: fraction of the non-coplanar draws solved; errors: median (p90) over them; "
+             "coplanar: fraction of draws in one plane (coplanar system, left out of the errors)",
+             f"{'n':>3s}  {'method':6s}  {'determ.':>7s}  {'copl.':>5s}  {'rot deg':>9s} {'(p90)':>9s}  "
+             f"{'pos rel':>9s} {'(p90)':>9s}  {'f rel':>9s} {'(p90)':>9s}"]
+    for r in data["rows"]:
+        lines.append(f"{r['n_points']:3d}  {r['method']:6s}  {_fmt(r['determined'], '7.3f')}  {r['coplanar']:5.3f}  "
+                     + "  ".join(f"{_fmt(r[k], '9.2e')} {_fmt(r[k + '_p90'], '9.2e')}" for k in _ERRORS))
+    return "\n".join(lines) + "\n\n" + textwrap.fill(data["comparison"], 100)
+
+
+def points_plot(data: dict, path: str) -> None:
+    """Median error (batch and RLS) against n, log y, one panel per error."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    labels = {"rot_err_deg": "rotation error, deg", "pos_err_rel": "|p - p_true| / |p_true|",
+              "f_err_rel": "|f / f_true - 1|"}
+    fig, axes = plt.subplots(1, 3, figsize=(13, 4), constrained_layout=True)
+    for ax, key in zip(axes, _ERRORS):
+        for method, style in (("batch", "o-"), ("rls", "x--")):
+            rows = [r for r in data["rows"] if r["method"] == method and r[key] is not None and r[key] > 0]
+            ax.plot([r["n_points"] for r in rows], [r[key] for r in rows], style, label=f"{method} median")
+            ax.plot([r["n_points"] for r in rows], [r[key + "_p90"] for r in rows], style, alpha=0.4,
+                    label=f"{method} p90")
+        ax.set_xscale("log")
+        ax.set_yscale("log")
+        ax.set_xlabel("points")
+        ax.set_ylabel(labels[key])
+        ax.grid(True, which="both", alpha=0.3)
+    axes[0].legend()
+    fig.suptitle(f"{data['preset']}, f unknown, {data['noise_px']:g} px noise, {data['draws']} draws")
+    fig.savefig(path, dpi=120)
+    plt.close(fig)
+
+
+def _parse_n_list(text: str) -> list:
+    try:
+        values = [int(v) for v in text.split(",") if v.strip()]
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected comma-separated integers, got {text!r}") from None
+    if not values or min(values) < 1:
+        raise argparse.ArgumentTypeError(f"expected positive integers, got {text!r}")
+    return values
+
+
+def _cmd_points(args) -> int:
+    if args.draws < 1:
+        raise SystemExit(f"synth.study: error: --draws must be at least 1, got {args.draws}")
+    if not args.noise_px >= 0:
+        raise SystemExit(f"synth.study: error: --noise-px must be >= 0, got {args.noise_px}")
+    if args.plot:
+        try:
+            import matplotlib  # noqa: F401  (not a dependency of calib)
+        except ImportError:
+            print("synth.study: error: --plot needs matplotlib, which is not installed", file=sys.stderr)
+            return 2
+    data = points(draws=args.draws, noise_px=args.noise_px, seed=args.seed, n_list=args.n_list)
+    print(points_table(data), file=sys.stderr if args.json == "-" else sys.stdout)
+    _emit_json(data, args.json)
+    if args.plot:
+        points_plot(data, args.plot)
+        print(f"wrote {args.plot}", file=sys.stderr if args.json == "-" else sys.stdout)
+    return 0
+
+
+# -- ellipse-bias --------------------------------------------------------------------------
+
+#: Boundary samples of a dot for its projected area centroid.
+DOT_SAMPLES = 720
+
+
+def dot_centroid_bias(camera, camera_from_mask, centres_mask, radius_mm: float, n_samples: int = DOT_SAMPLES):
+    """Bias of the projected dots' area centroids from the projections of their centres.
+
+    Each dot is a circle of ``radius_mm`` about a centre in the mask plane (z = 0 of the
+    mask frame); ``n_samples`` points of its boundary are projected with
+    ``camera.project`` (lens distortion included when the camera has it) and the area
+    centroid of that polygon is compared with the projected centre.
+
+    Parameters
+    ----------
+    camera : Camera
+        With ``focal_mm``.
+    camera_from_mask : ndarray (4, 4)
+    centres_mask : ndarray (N, 3), mm
+    radius_mm : float
+
+    Returns
+    -------
+    bias : ndarray (N, 2), px
+        Centroid minus projected centre.
+    centre_uv : ndarray (N, 2), px
+        Projected centres.
+    area : ndarray (N,), px²
+        Area of each projected dot.
+    """
+    import numpy as np
+
+    from calib.transforms import apply_transform
+
+    centres = np.asarray(centres_mask, float).reshape(-1, 3)
+    theta = 2.0 * np.pi * np.arange(n_samples) / n_samples
+    ring = radius_mm * np.column_stack([np.cos(theta), np.sin(theta), np.zeros(n_samples)])
+    boundary = (centres[:, None, :] + ring[None]).reshape(-1, 3)
+    uv = camera.project(apply_transform(camera_from_mask, boundary)).reshape(len(centres), n_samples, 2)
+    centre_uv = camera.project(apply_transform(camera_from_mask, centres))
+    x, y = (uv - centre_uv[:, None, :]).transpose(2, 0, 1)  # about the projected centre, against cancellation
+    xn, yn = np.roll(x, -1, axis=1), np.roll(y, -1, axis=1)
+    cross = x * yn - xn * y
+    area = cross.sum(axis=1) / 2.0
+    bias = np.column_stack([((x + xn) * cross).sum(axis=1), ((y + yn) * cross).sum(axis=1)]) / (6.0 * area[:, None])
+    return bias, centre_uv, np.abs(area)
+
+
+def ellipse_bias(presets=("tsai-ncc", "tsai-cc")) -> dict:
+    """Centroid bias of every dot of each preset, with and without its lens distortion.
+
+    Dots are circles of radius 0.25 × spacing (as synth/render.py draws them) about the
+    mask points, at every shot offset (as :func:`synth.presets.exact_points`).
+
+    Returns
+    -------
+    dict
+        ``{"study": "ellipse-bias", "samples", "rows": [{"preset", "distortion", "kappa1",
+        "n_dots", "dot_diameter_px", "bias_mean_px", "bias_median_px", "bias_max_px",
+        "bias_mean_vec_px"}, ...]}``; bias magnitudes are |centroid − projected centre|, px,
+        and ``dot_diameter_px`` is the mean diameter of a circle of the dots' area.
+    """
+    import numpy as np
+
+    from calib.transforms import make_transform
+    from synth.presets import preset
+
+    rows = []
+    for name in presets:
+        p = preset(name)
+        radius = 0.25 * p.mask.spacing_mm
+        centres = p.mask.points_mask()
+        world_from_mask = p.mask.world_from_mask
+        for distortion in (True, False):
+            camera = p.camera if distortion else p.camera.replace(kappa1=0.0)
+            bias, area = [], []
+            for offset in p.offsets():
+                camera_from_mask = p.camera_from_world @ make_transform(world_from_mask[:3, :3],
+                                                                        world_from_mask[:3, 3] + offset)
+                b, _, a = dot_centroid_bias(camera, camera_from_mask, centres, radius)
+                bias.append(b)
+                area.append(a)
+            bias, area = np.vstack(bias), np.concatenate(area)
+            size = np.linalg.norm(bias, axis=1)
+            rows.append({"preset": name, "distortion": distortion, "kappa1": camera.kappa1, "n_dots": len(bias),
+                         "dot_diameter_px": float(np.mean(2.0 * np.sqrt(area / np.pi))),
+                         "bias_mean_px": float(size.mean()), "bias_median_px": float(np.median(size)),
+                         "bias_max_px": float(size.max()), "bias_mean_vec_px": bias.mean(axis=0).tolist()})
+    return {"study": "ellipse-bias", "samples": DOT_SAMPLES, "rows": rows}
+
+
+def ellipse_bias_table(data: dict) -> str:
+    lines = [f"ellipse-bias: area centroid of each projected dot (radius 0.25 x spacing, {data['samples']} boundary "
+             "points, camera.project) minus the projection of its centre, px",
+             f"{'preset':8s}  {'distortion':10s}  {'dots':>4s}  {'diam px':>7s}  {'mean':>8s}  {'median':>8s}  "
+             f"{'max':>8s}  {'mean vector (u, v)':>22s}"]
+    for r in data["rows"]:
+        du, dv = r["bias_mean_vec_px"]
+        dist = f"k1={r['kappa1']:g}" if r["distortion"] else "none"
+        lines.append(f"{r['preset']:8s}  {dist:10s}  {r['n_dots']:4d}  {r['dot_diameter_px']:7.2f}  "
+                     f"{r['bias_mean_px']:8.5f}  {r['bias_median_px']:8.5f}  {r['bias_max_px']:8.5f}  "
+                     f"({du:+9.5f}, {dv:+9.5f})")
+    return "\n".join(lines)
+
+
+def _cmd_ellipse_bias(args) -> int:
+    data = ellipse_bias()
+    print(ellipse_bias_table(data), file=sys.stderr if args.json == "-" else sys.stdout)
+    _emit_json(data, args.json)
+    return 0
+
+
 # -- common --------------------------------------------------------------------------------
 
 def _emit_json(data: dict, target: str | None) -> None:
@@ -127,6 +517,26 @@ def build_parser() -> argparse.ArgumentParser:
                     help="use the 13 photos N times (default 4: 52 images)")
     tp.add_argument("--json", metavar="OUT", help="write the rows and the ratio as JSON to OUT ('-' for stdout)")
     tp.set_defaults(func=_cmd_throughput)
+
+    pt = sub.add_parser("points", help="pose error against the number of points, batch LS and RLS (paper 2, §III)",
+                        description="Random subsets of the tsai-ncc preset's 300 points (true camera with kappa1 = 0, "
+                        "f unknown, Gaussian pixel noise), solved by batch least squares and by RLS on the same "
+                        "points: fraction determined and median / p90 errors for each number of points.")
+    pt.add_argument("--draws", type=int, default=200, metavar="N", help="random draws per number of points (default 200)")
+    pt.add_argument("--noise-px", type=float, default=0.1, metavar="S",
+                    help="standard deviation of the pixel noise, px (default 0.1, about Willson's)")
+    pt.add_argument("--seed", type=int, default=0, metavar="K", help="seed of the numpy Generator (default 0)")
+    pt.add_argument("--n-list", type=_parse_n_list, default=list(POINTS_N), metavar="N1,N2,...",
+                    help=f"numbers of points (default {','.join(map(str, POINTS_N))})")
+    pt.add_argument("--json", metavar="OUT", help="write the rows as JSON to OUT ('-' for stdout)")
+    pt.add_argument("--plot", metavar="PNG", help="plot the errors against n (needs matplotlib, not a dependency)")
+    pt.set_defaults(func=_cmd_points)
+
+    eb = sub.add_parser("ellipse-bias", help="centroid bias of the projected dots of the tsai presets",
+                        description="For every dot of the tsai-ncc and tsai-cc presets, the area centroid of the "
+                        "projected circle minus the projection of its centre, with and without lens distortion.")
+    eb.add_argument("--json", metavar="OUT", help="write the rows as JSON to OUT ('-' for stdout)")
+    eb.set_defaults(func=_cmd_ellipse_bias)
     return parser
 
 
