@@ -44,18 +44,21 @@ def classify_points(p_world: np.ndarray) -> str:
 def plane_frame(p_world: np.ndarray) -> np.ndarray:
     """world_from_plane (4, 4) for coplanar points: the points have z = 0 in it.
 
-    When the points already share one world z, only a translation in z is used, so
-    that the rotation unknowns (and the paper's pivot r22) stay those of the world
-    frame.
+    The frame depends on the plane alone, not on which of its points are given (so that
+    the recursive solver, which fixes it from its first points, and a batch solve of more
+    points use the same unknowns): z is the plane's normal, signed so that its largest
+    component is positive; x is the world x axis projected onto the plane (world y when x
+    is nearly normal to it); the origin is the plane's point nearest the world origin.
+    For a mask at constant world z this is the world frame shifted in z, so that the
+    rotation unknowns (and the paper's pivot r22) stay those of the world frame.
     """
     c = p_world.mean(axis=0)
-    if np.ptp(p_world[:, 2]) <= PLANAR_TOL * max(np.ptp(p_world[:, :2]), 1.0):
-        return make_transform(np.eye(3), [0.0, 0.0, c[2]])
-    _, _, Vt = np.linalg.svd(p_world - c)
-    axes = Vt.copy()
-    if np.linalg.det(axes) < 0:
-        axes[2] = -axes[2]
-    return make_transform(axes.T, c)
+    normal = np.linalg.svd(p_world - c)[2][2]
+    normal = normal if normal[np.argmax(np.abs(normal))] > 0 else -normal
+    axis = np.eye(3)[0] if abs(normal[0]) < 0.9 else np.eye(3)[1]
+    x = axis - (axis @ normal) * normal
+    x /= np.linalg.norm(x)
+    return make_transform(np.column_stack([x, np.cross(normal, x), normal]), (c @ normal) * normal)
 
 
 def solve_extrinsics(world_mm, pixels, camera: Camera, *, method: str = "linear", fix_focal: bool = False,

@@ -10,10 +10,26 @@ Commands:
   is timed twice, in the order 1, 2, 2, 1, so that neither profits from a warm
   cache or a quiet machine more than the other; a row reports the mean of its two
   runs. ``ratio`` is images/s with 2 jobs over images/s with 1 job (the speed-up).
+- ``points``: paper 2's simulation on Tsai's data (§III): pose error against the number of
+  points n = 5 … 100. Random draws of n of the tsai-ncc preset's 300 world points (3 planes),
+  exact pixels of the preset pose with its true camera but κ1 = 0 (distortion-free, so that
+  only the chosen Gaussian pixel noise matters, 0.1 px by default, about Willson's), f
+  unknown, solved by batch least squares (:func:`calib.solve_extrinsics`) and by RLS
+  (:class:`calib.IncrementalExtrinsics`) on the same points. Reports the fraction of draws
+  determined and the median and 90th-percentile rotation, position and f errors, and
+  compares them with the paper's statement (5 points give the 8-unknown system rank 7: no
+  solution; 6 non-coplanar points are the minimum). ``--plot`` needs matplotlib, which is
+  not a dependency.
+- ``ellipse-bias``: the area centroid of every projected dot of the tsai-ncc and tsai-cc
+  presets (radius 0.25 × spacing, as synth/render.py draws them; 720 boundary points
+  projected with ``camera.project``) against the projection of the dot's centre, with the
+  preset's lens distortion and without it (perspective alone).
 
-Later issues add ``points``, ``crlb`` and ``speed`` as further subcommands.
+Later issues add ``crlb`` and ``speed`` as further subcommands.
 
-Nothing here asserts a speed: the numbers depend on the machine.
+Each command prints a table and, with ``--json OUT``, writes its numbers as JSON (with
+``--json -`` the JSON goes to stdout and the table to stderr). Nothing here asserts a
+speed: the numbers depend on the machine.
 """
 
 from __future__ import annotations
@@ -159,7 +175,7 @@ def _pose_difference(a, b) -> float:
 
 
 def points(draws: int = 200, noise_px: float = 0.1, seed: int = 0, n_list=POINTS_N, preset_name: str = "tsai-ncc",
-           progress=None) -> dict:
+           pivot: str = "r22", progress=None) -> dict:
     """Pose error against the number of points, batch least squares and RLS (paper 2, §III).
 
     Each draw takes ``max(n_list)`` distinct points of the target in random order (a seeded
@@ -167,7 +183,12 @@ def points(draws: int = 200, noise_px: float = 0.1, seed: int = 0, n_list=POINTS
     every n, batch least squares (:func:`calib.solve_extrinsics`) solves the first n of
     them, and :class:`calib.IncrementalExtrinsics`, fed the same sequence one point at a
     time, is read after its n-th point, so that both methods see the same points. f is
-    unknown (``camera.replace(focal_mm=None)``) and S_x is solved too.
+    unknown (``camera.replace(focal_mm=None)``) and S_x is solved too. Both use ``pivot``:
+    "r22" (default) is eq 9 as the paper writes it, so that RLS and batch solve the same
+    normalised system and must agree to rounding; with "auto" each batch solve picks its
+    own pivot and may differ a little from RLS, whose pivot was fixed at its start (such
+    pairs are counted in ``rls_batch_pivot_mismatches`` and left out of
+    ``rls_batch_max_rel_diff``).
 
     A draw whose first n points lie in one plane (classified as calib does) is solved by
     the coplanar system: such draws are counted in ``coplanar`` and kept out of the other
@@ -176,20 +197,27 @@ def points(draws: int = 200, noise_px: float = 0.1, seed: int = 0, n_list=POINTS
     Returns
     -------
     dict
-        ``{"study": "points", "preset", "n_world_points", "draws", "noise_px", "seed", "kappa1",
-        "rows": [...], "batch_degenerate_ranks", "rls_batch_max_rel_diff", "comparison"}``. A row
+        ``{"study": "points", "preset", "n_world_points", "draws", "noise_px", "seed", "pivot", "kappa1",
+        "focal_true_mm", "rows": [...], "batch_degenerate_ranks", "batch_plane_plus_one", "rls_batch_max_rel_diff",
+        "rls_batch_max_rel_diff_coplanar", "rls_batch_pivot_mismatches", "comparison"}``. A row
         (one per n and method) has ``n_points``, ``method`` ("batch" or "rls"), ``draws``,
         ``coplanar`` (fraction of the draws that are coplanar), ``coplanar_determined`` (fraction
         of those that the coplanar system solved, None without any), ``determined`` (fraction of
         the non-coplanar draws that returned a pose; a DegenerateConfigurationError or None is
         undetermined), and the medians ``rot_err_deg``, ``pos_err_rel``, ``f_err_rel`` and 90th
         percentiles ``*_p90`` over the determined non-coplanar draws (None without any).
-        ``batch_degenerate_ranks`` maps n to {rank: count} of the batch solves that raised.
+        ``batch_degenerate_ranks`` maps n to {rank: count} of the batch solves that raised, and
+        ``batch_plane_plus_one`` to how many of those had all points but one in one plane;
+        ``rls_batch_max_rel_diff`` is the largest relative difference of f, camera centre and
+        rotation (rad) between RLS and batch on the same non-coplanar draw and n, and
+        ``rls_batch_max_rel_diff_coplanar`` the same on the coplanar draws (where they can differ:
+        on a plane that is not a world z plane, RLS keeps the plane frame of its first 4 points
+        and batch takes that of all n, so the same pivot names different normalisations).
     """
     import numpy as np
 
     from calib import DegenerateConfigurationError, IncrementalExtrinsics, solve_extrinsics
-    from calib.extrinsics import classify_points
+    from calib.extrinsics import classify_points, lone_point_off_plane
 
     n_list = sorted(set(int(n) for n in n_list))
     p_all, uv_all, camera, world_from_camera = points_target(preset_name)
@@ -204,7 +232,9 @@ def points(draws: int = 200, noise_px: float = 0.1, seed: int = 0, n_list=POINTS
     kinds = {n: [] for n in n_list}
     errors = {(n, method): [] for n in n_list for method in POINTS_METHODS}
     ranks = {n: {} for n in n_list}
-    max_diff = 0.0
+    lone = {n: 0 for n in n_list}
+    max_diff = {"general": 0.0, "coplanar": 0.0}
+    mismatches = 0
     for d in range(draws):
         order = rng.choice(len(p_all), m, replace=False)
         p = p_all[order]
@@ -213,13 +243,14 @@ def points(draws: int = 200, noise_px: float = 0.1, seed: int = 0, n_list=POINTS
         for n in n_list:
             kinds[n].append(classify_points(p[:n]))
             try:
-                batch[n] = solve_extrinsics(p[:n], uv[:n], unknown_f)
+                batch[n] = solve_extrinsics(p[:n], uv[:n], unknown_f, pivot=pivot)
             except DegenerateConfigurationError as exc:
                 batch[n] = None
                 key = str(exc.rank)
                 ranks[n][key] = ranks[n].get(key, 0) + 1
+                lone[n] += lone_point_off_plane(p[:n]) is not None
             errors[n, "batch"].append(None if batch[n] is None else pose_errors(batch[n], world_from_camera, focal_true))
-        inc = IncrementalExtrinsics(unknown_f)
+        inc = IncrementalExtrinsics(unknown_f, pivot=pivot)
         for k in range(m):
             try:
                 result = inc.add(p[k], uv[k])
@@ -232,7 +263,11 @@ def points(draws: int = 200, noise_px: float = 0.1, seed: int = 0, n_list=POINTS
                 result = None  # the last estimate of an earlier, coplanar start: not a pose from n points
             errors[n, "rls"].append(None if result is None else pose_errors(result, world_from_camera, focal_true))
             if result is not None and batch[n] is not None:
-                max_diff = max(max_diff, _pose_difference(result, batch[n]))
+                if result.pivot == batch[n].pivot:
+                    kind = "coplanar" if kinds[n][-1] == "coplanar" else "general"
+                    max_diff[kind] = max(max_diff[kind], _pose_difference(result, batch[n]))
+                else:
+                    mismatches += 1
         if progress is not None:
             progress(d + 1, draws)
     rows = []
@@ -252,9 +287,11 @@ def points(draws: int = 200, noise_px: float = 0.1, seed: int = 0, n_list=POINTS
                 row[key + "_p90"] = float(np.percentile(solved[:, j], 90)) if len(solved) else None
             rows.append(row)
     data = {"study": "points", "preset": preset_name, "n_world_points": len(p_all), "draws": draws,
-            "noise_px": noise_px, "seed": seed, "kappa1": camera.kappa1, "focal_true_mm": focal_true,
+            "noise_px": noise_px, "seed": seed, "pivot": pivot, "kappa1": camera.kappa1, "focal_true_mm": focal_true,
             "rows": rows, "batch_degenerate_ranks": {str(n): ranks[n] for n in n_list},
-            "rls_batch_max_rel_diff": max_diff}
+            "batch_plane_plus_one": {str(n): lone[n] for n in n_list},
+            "rls_batch_max_rel_diff": max_diff["general"], "rls_batch_max_rel_diff_coplanar": max_diff["coplanar"],
+            "rls_batch_pivot_mismatches": mismatches}
     data["comparison"] = points_comparison(data)
     return data
 
@@ -264,42 +301,68 @@ def _row(data: dict, n: int, method: str = "batch") -> dict | None:
 
 
 def points_comparison(data: dict) -> str:
-    """A short paragraph comparing the table with paper 2's §III, computed from its numbers."""
+    """A short paragraph comparing the table with paper 2's §III, computed from its numbers (batch rows;
+    RLS equals them)."""
     parts = ["Paper 2 (§III, Tsai's data): relative error large between 5 and 6 points, nearly flat from "
              "6 to 7, close to the true values from 8 on."]
-    r5 = _row(data, 5)
-    if r5 is not None:
-        ranks = data["batch_degenerate_ranks"]["5"]
-        rank_text = ", ".join(f"rank {k} in {v}" for k, v in sorted(ranks.items()))
-        parts.append(f"Here 5 points are never enough: batch determined {r5['determined']:.0%} and RLS "
-                     f"{_row(data, 5, 'rls')['determined']:.0%} of the non-coplanar draws (batch: {rank_text or 'none'}; "
-                     "the 8-unknown system has rank 2n - 3 = 7 < 8), so the paper's 5-point solution cannot "
-                     "exist; 6 non-coplanar points are the minimum.")
+    r5, r6 = _row(data, 5), _row(data, 6)
+    ranks = data["batch_degenerate_ranks"]
+    if r5 is not None and r5["determined"] is not None:
+        rank_text = ", ".join(f"rank {k} in {v}" for k, v in sorted(ranks["5"].items())) or "no rank loss"
+        never = r5["determined"] == 0 and _row(data, 5, "rls")["determined"] == 0
+        parts.append(f"Here 5 non-coplanar points were {'never' if never else 'sometimes'} solved: batch "
+                     f"{r5['determined']:.0%} and RLS {_row(data, 5, 'rls')['determined']:.0%} of those draws "
+                     f"(batch: {rank_text}); the 8-unknown system of n points has rank 2n - 3 = 7 < 8 at n = 5, "
+                     "so 6 non-coplanar points are the minimum and no 5-point result can come "
+                     "from eq 9.")
+    if r6 is not None and r6["determined"] is not None and r6["rot_err_deg"] is not None:
+        undetermined = 1.0 - r6["determined"]
+        rank_text = ", ".join(f"rank {k} in {v}" for k, v in sorted(ranks["6"].items()))
+        lone = data["batch_plane_plus_one"]["6"]
+        parts.append(f"At 6 points {undetermined:.1%} of the non-coplanar draws are still undetermined"
+                     + (f" ({rank_text}; {lone} of them with all points but one in one plane)" if rank_text else "")
+                     + (" and the errors are the largest" if all(r6[k] >= r[k] for r in data["rows"] for k in _ERRORS
+                                                                 if r["method"] == "batch" and r[k] is not None)
+                        else " and the errors are large")
+                     + f": median {r6['rot_err_deg']:.3g} deg, "
+                     f"{r6['pos_err_rel']:.1%} in position, {r6['f_err_rel']:.1%} in f.")
     ratios = []
     for a, b in ((6, 7), (7, 8), (8, 10), (8, 20)):
         ra, rb = _row(data, a), _row(data, b)
-        if ra is None or rb is None or ra["pos_err_rel"] is None or rb["pos_err_rel"] is None or not rb["pos_err_rel"]:
+        if ra is None or rb is None or any(ra[k] is None or not rb[k] for k in _ERRORS):
             continue
-        ratios.append((a, b, {k: ra[k] / rb[k] if rb[k] else float("inf") for k in _ERRORS}))
+        ratios.append((a, b, {k: ra[k] / rb[k] for k in _ERRORS}))
     if ratios:
         text = "; ".join(f"{a}->{b}: rotation x{q['rot_err_deg']:.2f}, position x{q['pos_err_rel']:.2f}, "
                          f"f x{q['f_err_rel']:.2f}" for a, b, q in ratios)
-        parts.append(f"Median errors fall by these factors (batch): {text}.")
+        parts.append(f"Median errors fall by these factors: {text}.")
         q67 = next((q for a, b, q in ratios if (a, b) == (6, 7)), None)
+        q78 = next((q for a, b, q in ratios if (a, b) == (7, 8)), None)
         if q67 is not None:
-            flat = max(q67.values()) < 1.5
-            parts.append("From 6 to 7 points the error is " + ("nearly flat, as the paper says."
-                         if flat else f"not flat (it falls by a factor up to {max(q67.values()):.1f}), unlike the "
-                         "paper's statement."))
+            drop = max(q67.values())
+            parts.append(f"From 6 to 7 points the error {'is nearly flat' if drop < 1.5 else 'is not flat'} "
+                         f"(largest factor {drop:.2f}; 'flat' taken as below 1.5)"
+                         + (f", and it falls {'more' if drop < max(q78.values()) else 'less'} from 7 to 8 "
+                            f"(largest factor {max(q78.values()):.2f})" if q78 is not None else "")
+                         + (": the paper's flat step is not reproduced." if drop >= 1.5 else "."))
     r8, rlast = _row(data, 8), _row(data, max(r["n_points"] for r in data["rows"]))
-    if r8 is not None and r8["pos_err_rel"] is not None and rlast is not None and rlast["n_points"] > 8:
+    if (r8 is not None and rlast is not None and rlast["n_points"] > 8
+            and all(r8[k] is not None and rlast[k] for k in _ERRORS)):
         parts.append(f"At 8 points the median errors are {r8['rot_err_deg']:.3g} deg, {r8['pos_err_rel']:.2%} in "
                      f"position and {r8['f_err_rel']:.2%} in f (p90 {r8['rot_err_deg_p90']:.3g} deg, "
-                     f"{r8['pos_err_rel_p90']:.2%}, {r8['f_err_rel_p90']:.2%}); at {rlast['n_points']} points "
-                     f"{rlast['rot_err_deg']:.3g} deg, {rlast['pos_err_rel']:.2%} and {rlast['f_err_rel']:.2%}, "
-                     f"with {data['noise_px']:g} px noise.")
-    parts.append(f"RLS equals batch least squares on the same points (largest relative difference "
-                 f"{data['rls_batch_max_rel_diff']:.1e}).")
+                     f"{r8['pos_err_rel_p90']:.2%}, {r8['f_err_rel_p90']:.2%}), "
+                     f"{min(r8[k] / rlast[k] for k in _ERRORS):.1f} to {max(r8[k] / rlast[k] for k in _ERRORS):.1f} "
+                     f"times those at {rlast['n_points']} points ({rlast['rot_err_deg']:.3g} deg, "
+                     f"{rlast['pos_err_rel']:.2%}, {rlast['f_err_rel']:.2%}), with {data['noise_px']:g} px noise"
+                     + (": the error keeps falling with n rather than settling at 8."
+                        if min(r8[k] / rlast[k] for k in _ERRORS) > 2 else ", close to them as the paper says."))
+    mismatch = data["rls_batch_pivot_mismatches"]
+    parts.append(f"RLS equals batch least squares on the same non-coplanar points (largest relative difference "
+                 f"{data['rls_batch_max_rel_diff']:.1e}" + (f"; {mismatch} solves with another pivot left out)."
+                                                           if mismatch else ")."))
+    if data["rls_batch_max_rel_diff_coplanar"] > 1e-6:
+        parts.append(f"On the coplanar draws they differ by up to {data['rls_batch_max_rel_diff_coplanar']:.1e}: "
+                     "on a tilted plane RLS keeps the plane frame of its first 4 points.")
     return " ".join(parts)
 
 
@@ -312,7 +375,7 @@ def points_table(data: dict) -> str:
     lines = [f"points: {data['preset']} target ({data['n_world_points']} world points, 3 planes), true camera with "
              f"kappa1 = 0 (distortion-free), f = {data['focal_true_mm']:g} mm unknown; exact pixels + Gaussian "
              f"noise {data['noise_px']:g} px (about Willson's noise level); {data['draws']} draws, seed "
-             f"{data['seed']}",
+             f"{data['seed']}, pivot {data['pivot']}",
              "determined: fraction of the non-coplanar draws solved; errors: median (p90) over them; "
              "coplanar: fraction of draws in one plane (coplanar system, left out of the errors)",
              f"{'n':>3s}  {'method':6s}  {'determ.':>7s}  {'copl.':>5s}  {'rot deg':>9s} {'(p90)':>9s}  "
@@ -371,7 +434,7 @@ def _cmd_points(args) -> int:
         except ImportError:
             print("synth.study: error: --plot needs matplotlib, which is not installed", file=sys.stderr)
             return 2
-    data = points(draws=args.draws, noise_px=args.noise_px, seed=args.seed, n_list=args.n_list)
+    data = points(draws=args.draws, noise_px=args.noise_px, seed=args.seed, n_list=args.n_list, pivot=args.pivot)
     print(points_table(data), file=sys.stderr if args.json == "-" else sys.stdout)
     _emit_json(data, args.json)
     if args.plot:
@@ -528,6 +591,8 @@ def build_parser() -> argparse.ArgumentParser:
     pt.add_argument("--seed", type=int, default=0, metavar="K", help="seed of the numpy Generator (default 0)")
     pt.add_argument("--n-list", type=_parse_n_list, default=list(POINTS_N), metavar="N1,N2,...",
                     help=f"numbers of points (default {','.join(map(str, POINTS_N))})")
+    pt.add_argument("--pivot", choices=("r22", "auto"), default="r22",
+                    help="normalisation of the line system for both methods (default r22: eq 9 as in the paper)")
     pt.add_argument("--json", metavar="OUT", help="write the rows as JSON to OUT ('-' for stdout)")
     pt.add_argument("--plot", metavar="PNG", help="plot the errors against n (needs matplotlib, not a dependency)")
     pt.set_defaults(func=_cmd_points)

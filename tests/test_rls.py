@@ -89,3 +89,20 @@ def test_incremental_on_willsons_data_in_file_order_ends_equal_to_batch(data_dir
     assert last.pivot == batch.pivot == "r22"
     np.testing.assert_allclose(last.world_from_camera, batch.world_from_camera, rtol=1e-9, atol=1e-8)
     assert last.focal_length_mm == pytest.approx(batch.focal_length_mm, rel=1e-10)
+
+
+def test_rls_equals_batch_on_a_tilted_plane():
+    """The plane frame depends on the plane only, so RLS (frame fixed by its first points)
+    and a batch solve of more points use the same unknowns."""
+    rng = np.random.default_rng(44)
+    scene = make_scene(rng, n_points=25, coplanar=True, noise_px=0.3)
+    cam = scene.camera.replace(focal_mm=None)
+    inc = IncrementalExtrinsics(cam, pivot="r22")
+    for k, (p, uv) in enumerate(zip(scene.p_world, scene.uv_px), start=1):
+        res = inc.add(p, uv)
+        if res is None:
+            continue
+        batch = solve_extrinsics(scene.p_world[:k], scene.uv_px[:k], cam, pivot="r22")
+        assert res.system == batch.system == "coplanar"
+        assert res.focal_length_mm == pytest.approx(batch.focal_length_mm, rel=1e-9)
+        np.testing.assert_allclose(res.world_from_camera, batch.world_from_camera, rtol=1e-9, atol=1e-7)
