@@ -79,7 +79,7 @@ def test_truth_json_round_trips(ncc):
 
 def test_detection_recovers_the_exact_projected_centres(ncc):
     """Rendered (blur 0.7 px, noise 2 grey levels, vignetting, κ1) then detected by OpenCV:
-    dot centres within 0.15 px of the exact projections of the dot centres (the projected
+    dot centres within 0.08 px of the exact projections of the dot centres (the projected
     dot's centroid differs from its centre's projection by the ellipse bias)."""
     truth = load_truth(ncc / "truth.json")
     mask = calib.load_mask(ncc / "mask.yaml")
@@ -87,7 +87,7 @@ def test_detection_recovers_the_exact_projected_centres(ncc):
         det = calib.detect_file(str(ncc / name), mask)
         err = np.linalg.norm(det.uv_px - im["uv_px"][det.ids], axis=1)
         np.testing.assert_array_equal(det.ids, np.arange(100))
-        assert err.max() < 0.15, (name, err.max())
+        assert err.max() < 0.08, (name, err.max())  # measured 0.036 (mean 0.015)
 
 
 def test_noise_free_render_detection_accuracy():
@@ -96,7 +96,7 @@ def test_noise_free_render_detection_accuracy():
     camera_from_mask = p.camera_from_world @ p.mask.world_from_mask
     image, uv = render_view(p.mask, p.camera, camera_from_mask, p.image_size, supersample=8, background=60)
     det = calib.detect(image, p.mask)
-    assert np.linalg.norm(det.uv_px - uv, axis=1).max() < 0.08
+    assert np.linalg.norm(det.uv_px - uv, axis=1).max() < 0.05  # measured 0.032
 
 
 @pytest.mark.parametrize("name", ["tsai-ncc", "tsai-cc"])
