@@ -100,7 +100,7 @@ class Camera:
             object.__setattr__(self, "dist_coeffs", d if any(d) else None)
             if self.dist_coeffs is not None and self.kappa1 != 0.0:
                 raise InputError("give either Tsai's kappa1 or OpenCV dist_coeffs, not both")
-            if self.dist_coeffs is not None and self.focal_mm is None:
+            if self.dist_coeffs is not None and self.focal_mm is None and self.distortion_matrix is None:
                 raise InputError("OpenCV dist_coeffs need the camera matrix they were calibrated with (focal_mm)")
             if self.dist_coeffs is not None and self.distortion_matrix is None:
                 # The coefficients belong to this file's matrix; keep it when f or S_x are re-solved.

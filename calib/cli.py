@@ -17,6 +17,7 @@ traceback is shown and no partial output file is left behind.
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import json
 import os
 import sys
@@ -104,6 +105,10 @@ def build_parser() -> argparse.ArgumentParser:
     ren.add_argument("--vignetting", type=float, default=None, metavar="V",
                      help="brightness loss at the corners, 0..1 (default 0.25)")
     ren.add_argument("--supersample", type=int, default=None, metavar="N", help="anti-aliasing factor (default 4)")
+    ren.add_argument("--kappa1", type=float, default=None, metavar="K",
+                     help="Tsai radial distortion, 1/mm^2 (default: the preset's, -6e-4)")
+    ren.add_argument("--k1", type=float, default=None, help="OpenCV radial k1 instead of kappa1 (rendered by remap)")
+    ren.add_argument("--k2", type=float, default=None, help="OpenCV radial k2 instead of kappa1")
 
     sub.add_parser("demo", help="run the main job on the bundled sample (a rendered tsai-ncc z-stage set)",
                    description="Find the mask in the bundled rendered images (three z-stage shots of "
@@ -267,6 +272,17 @@ def _cmd_render(args) -> int:
         raise UsageError(f"--vignetting must be below 1, got {args.vignetting}")
     if args.supersample is not None and not 1 <= args.supersample <= 16:
         raise UsageError(f"--supersample must be 1..16, got {args.supersample}")
+    if args.kappa1 is not None and (args.k1 is not None or args.k2 is not None):
+        raise UsageError("give --kappa1 or --k1/--k2, not both")
+    for name in ("kappa1", "k1", "k2"):
+        v = getattr(args, name)
+        if v is not None and not np.isfinite(v):
+            raise UsageError(f"--{name} must be a finite number, got {v}")
+    if args.kappa1 is not None:
+        p = dataclasses.replace(p, camera=p.camera.replace(kappa1=args.kappa1))
+    elif args.k1 is not None or args.k2 is not None:
+        dist = (args.k1 or 0.0, args.k2 or 0.0, 0.0, 0.0, 0.0)
+        p = dataclasses.replace(p, camera=p.camera.replace(kappa1=0.0, dist_coeffs=dist, distortion_matrix=None))
     _check_output(args.out, folder=True)
     for path in render_dataset(p, args.out, seed=args.seed, noise_px=args.noise_px, blur_px=args.blur,
                                vignetting=args.vignetting, sensor_noise=args.sensor_noise,

@@ -141,6 +141,8 @@ def render_dataset(p: Preset, out_dir: str, *, seed: int = 0, noise_px: float = 
     camera_doc = {"model": "tsai", "ncx": cam.ncx, "nfx": cam.nfx, "sensor_dx_mm": cam.sensor_dx_mm,
                   "sensor_dy_mm": cam.sensor_dy_mm, "sx": cam.sx, "cx": cam.cx, "cy": cam.cy,
                   "focal_mm": cam.focal_mm, "kappa1": cam.kappa1}
+    if cam.dist_coeffs is not None:
+        camera_doc["dist_coeffs"] = [float(v) for v in cam.dist_coeffs]
     mask_doc = {"type": p.mask.type, "rows": p.mask.rows, "cols": p.mask.cols, "spacing_mm": p.mask.spacing_mm,
                 "origin_dot": p.mask.origin_dot, "world_from_mask": world_from_mask.tolist()}
     if p.mask.shots:
@@ -157,6 +159,7 @@ def render_dataset(p: Preset, out_dir: str, *, seed: int = 0, noise_px: float = 
              "camera_from_world": {"rvec": rvec_from_matrix(p.camera_from_world[:3, :3]).tolist(),
                                    "tvec": p.camera_from_world[:3, 3].tolist()},
              "focal_length_mm": cam.focal_mm, "sx": cam.sx, "kappa1": cam.kappa1,
+             "dist_coeffs": None if cam.dist_coeffs is None else list(cam.dist_coeffs),
              "images": {name: {"ids": ids.tolist(), "p_world": pw.tolist(), "uv_px": uv.tolist()}
                         for name, (ids, pw, uv) in zip(p.images, points)}}
     path = os.path.join(out_dir, "truth.json")

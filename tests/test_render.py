@@ -12,6 +12,7 @@ import pytest
 from conftest import DATA, willson_log
 
 import calib
+import calib.views
 from calib.io import load_points
 from calib.transforms import rotation_angle_deg
 from synth.presets import PRESETS, exact_points, load_truth, render_dataset
@@ -146,3 +147,28 @@ def test_render_cli_bad_options(tmp_path):
         assert proc.returncode in (2, 3) and word in proc.stderr and len(proc.stderr.splitlines()) == 1
         assert "Traceback" not in proc.stderr
         assert not any((tmp_path / "o").glob("*.png")) if (tmp_path / "o").exists() else True
+
+
+def test_opencv_k1_k2_rendered_by_remap(tmp_path):
+    """--k1/--k2 replace κ1 with OpenCV's radial model: camera.yaml carries dist_coeffs, the
+    detected dots match the exact distorted projections, and the pose is recovered."""
+    out = tmp_path / "k"
+    subprocess.run([sys.executable, "-m", "calib.cli", "render", "--preset", "tsai-ncc", "--out", str(out),
+                    "--k1", "-6.0", "--k2", "60.0"], check=True, capture_output=True)
+    cam = calib.load_camera(out / "camera.yaml")
+    assert cam.kappa1 == 0.0 and cam.dist_coeffs == (-6.0, 60.0, 0.0, 0.0, 0.0)
+    truth = load_truth(out / "truth.json")
+    mask = calib.load_mask(out / "mask.yaml")
+    shift = 0.0
+    for name, im in truth["images"].items():
+        det = calib.detect_file(str(out / name), mask)
+        assert np.linalg.norm(det.uv_px - im["uv_px"], axis=1).max() < 0.08
+        ideal = cam.project(im["p_world"] @ PRESETS["tsai-ncc"].camera_from_world[:3, :3].T
+                            + PRESETS["tsai-ncc"].camera_from_world[:3, 3], distort=False)
+        shift = max(shift, np.linalg.norm(ideal - im["uv_px"], axis=1).max())
+    assert shift > 3.0  # the distortion moves the corner dots by several pixels
+    images = [str(out / n) for n in truth["images"]]
+    batch = calib.views.solve_views(calib.views.detect_all(images, mask), mask, cam.replace(focal_mm=None))
+    res = batch.views[0].result
+    assert rotation_angle_deg(res.world_from_camera[:3, :3], truth["world_from_camera"][:3, :3]) < 0.05
+    assert res.focal_length_mm == pytest.approx(70.0, rel=1e-3)
