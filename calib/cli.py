@@ -73,7 +73,13 @@ def build_parser() -> argparse.ArgumentParser:
                         help="points file: 'xw yw zw Xf Yf' lines (Tsai) or CSV with header x,y,z,u,v")
     source.add_argument("--mask", metavar="MASK.yaml", help="mask file; give the images after the options")
     ext.add_argument("images", nargs="*", metavar="IMAGE", help="images of the mask (with --mask)")
-    ext.add_argument("--method", choices=METHODS, default="linear", help="linear: the paper's method (default)")
+    ext.add_argument("--method", choices=METHODS, default="refined",
+                     help="refined (default): the paper's linear solution, then maximum-likelihood "
+                     "Levenberg-Marquardt with uncertainty; linear: the paper's method alone")
+    ext.add_argument("--estimate", default="", metavar="LIST",
+                     help="with refined: also estimate any of sx,center,kappa1,k1,k2 (comma-separated)")
+    ext.add_argument("--pixel-sigma", type=float, default=None, metavar="PX",
+                     help="known pixel noise for the covariance (default: from the residuals)")
     ext.add_argument("--fix-focal", action="store_true", help="keep f from the camera file (focal_mm)")
     ext.add_argument("--fix-sx", action="store_true", help="keep S_x from the camera file")
     ext.add_argument("--pivot", default="auto", choices=("auto", "r22"),
@@ -195,7 +201,13 @@ def _cmd_extrinsics(args) -> int:
     camera = load_camera(args.camera)
     if args.fix_focal and camera.focal_mm is None:
         raise InputError("--fix-focal needs focal_mm in the camera file", f"camera file {args.camera}")
-    options = dict(method=args.method, fix_focal=args.fix_focal, fix_sx=args.fix_sx, pivot=args.pivot)
+    if args.pixel_sigma is not None and not (np.isfinite(args.pixel_sigma) and args.pixel_sigma > 0):
+        raise UsageError(f"--pixel-sigma must be a number > 0, got {args.pixel_sigma}")
+    estimate = tuple(e.strip() for e in args.estimate.split(",") if e.strip())
+    if estimate and args.method != "refined":
+        raise UsageError("--estimate needs --method refined")
+    options = dict(method=args.method, fix_focal=args.fix_focal, fix_sx=args.fix_sx, pivot=args.pivot,
+                   estimate=estimate, pixel_sigma=args.pixel_sigma)
     if args.mask:
         return _extrinsics_from_images(args, camera, options)
     p_world, uv_px = load_points(args.points)
@@ -206,6 +218,8 @@ def _cmd_extrinsics(args) -> int:
     except DegenerateConfigurationError as exc:
         raise DegenerateConfigurationError(f"points file {args.points}: degenerate configuration: {exc}",
                                            rank=exc.rank, condition_number=exc.condition_number) from None
+    for w in result.warnings:
+        print(f"calib: warning: points file {args.points}: {w}", file=sys.stderr)
     if args.json == "-":
         print(result.to_json())
         return EXIT_OK
@@ -228,6 +242,9 @@ def _extrinsics_from_images(args, camera, options) -> int:
     batch = solve_views(detected, mask, camera, **options)
     for _, message, _ in batch.errors:
         print(f"calib: error: {' '.join(message.split())}", file=sys.stderr)
+    for view in batch.views:
+        for w in view.result.warnings:
+            print(f"calib: warning: {view.name}: {w}", file=sys.stderr)
     if single and not batch.views:
         return batch.errors[0][2]
     quiet = args.json == "-"

@@ -20,7 +20,11 @@ from .solvers import RotationSolution, rotation_from_lines
 from .transforms import apply_transform, invert_transform, make_transform
 from .translation import translation_from_lines, translation_from_points
 
-METHODS = ("linear",)
+METHODS = ("linear", "refined")
+#: Condition number of the linear system above which a result carries a warning.
+WARN_CONDITION = 1e6
+#: A coplanar view with f free closer than this to parallel with the image plane is warned about.
+WARN_TILT_DEG = 5.0
 #: Relative thickness (smallest over largest singular value of the centred points)
 #: below which a point set is treated as planar.
 PLANAR_TOL = 1e-9
@@ -62,7 +66,8 @@ def plane_frame(p_world: np.ndarray) -> np.ndarray:
 
 
 def solve_extrinsics(world_mm, pixels, camera: Camera, *, method: str = "linear", fix_focal: bool = False,
-                     fix_sx: bool = False, pivot: int | str = "auto") -> Result:
+                     fix_sx: bool = False, pivot: int | str = "auto", estimate=(),
+                     pixel_sigma: float | None = None) -> Result:
     """world_from_camera, f and S_x of one view from point correspondences.
 
     Parameters
@@ -73,8 +78,14 @@ def solve_extrinsics(world_mm, pixels, camera: Camera, *, method: str = "linear"
         Their observed frame-buffer coordinates (x_f, y_f), px, with distortion.
     camera : Camera
         Intrinsics; its f and S_x are starting values unless fixed.
-    method : {"linear"}
-        "linear" is paper 2's method (line system, then translation).
+    method : {"linear", "refined"}
+        "linear" is paper 2's method (line system, then translation); "refined" adds
+        maximum-likelihood Levenberg–Marquardt on pixel error over the pose and f
+        (:mod:`calib.refine`), with the uncertainty.
+    estimate : iterable of str
+        With "refined": also estimate any of "sx", "center", "kappa1", "k1", "k2".
+    pixel_sigma : float, optional
+        With "refined": the known pixel noise σ for the covariance.
     fix_focal : bool
         Keep f from the camera file (``camera.focal_mm`` must be set).
     fix_sx : bool
@@ -107,9 +118,38 @@ def solve_extrinsics(world_mm, pixels, camera: Camera, *, method: str = "linear"
     else:
         lines = lines_from_points(apply_transform(invert_transform(world_from_plane), p), xy)
         hint = f" from {n} coplanar points"
+    if method == "linear" and estimate:
+        raise InputError("`estimate` needs method='refined'")
     sol = rotation_from_lines(lines, kind, focal_mm=focal, pivot=pivot, what=hint)
-    return finish_extrinsics(sol, p, uv, xy, camera, world_from_plane, fix_focal=fix_focal, fix_sx=fix_sx,
-                             method=method, n_lines=len(lines))
+    linear = finish_extrinsics(sol, p, uv, xy, camera, world_from_plane, fix_focal=fix_focal, fix_sx=fix_sx,
+                               method="linear", n_lines=len(lines))
+    return linear if method == "linear" else refine_result(linear, p, uv, camera, fix_focal=fix_focal,
+                                                           estimate=estimate, pixel_sigma=pixel_sigma)
+
+
+def refine_result(linear: Result, p: np.ndarray, uv: np.ndarray, camera: Camera, *, fix_focal: bool,
+                  estimate=(), pixel_sigma: float | None = None) -> Result:
+    """The maximum-likelihood refinement of a linear Result (:mod:`calib.refine`).
+
+    It starts from the linear pose and f. S_x starts from the linear estimate when it is
+    estimated, and is otherwise held at the camera file's value (the linear S_x is a
+    noisy estimate, not a known constant).
+    """
+    from .refine import check_estimate, refine, uncertainty
+
+    estimate = check_estimate(estimate, linear.camera)
+    start = linear.camera if "sx" in estimate else linear.camera.replace(sx=camera.sx)
+    ref = refine(p, uv, start, linear.camera_from_world, fix_focal=fix_focal, estimate=estimate,
+                 pixel_sigma=pixel_sigma)
+    world_from_camera = invert_transform(ref.camera_from_world)
+    fixed = tuple(x for x in ("focal", "sx") if (x == "focal" and fix_focal) or (x == "sx" and "sx" not in estimate))
+    residuals = reprojection_residuals(ref.camera, world_from_camera, p, uv)
+    return Result(world_from_camera=world_from_camera, focal_length_mm=float(ref.camera.focal_mm),
+                  sx=float(ref.camera.sx), camera=ref.camera, rms_px=_rms(residuals), n_points=linear.n_points,
+                  n_lines=linear.n_lines, method="refined", system=linear.system,
+                  condition_number=linear.condition_number, pivot=linear.pivot, fixed=fixed,
+                  residuals_px=residuals, uncertainty=uncertainty(ref), warnings=list(linear.warnings),
+                  estimated=estimate)
 
 
 def prepare_geometry(p_world: np.ndarray) -> tuple[str, np.ndarray | None]:
@@ -195,9 +235,19 @@ def finish_extrinsics(sol: RotationSolution, p: np.ndarray, uv: np.ndarray, xy: 
     solved = camera.replace(focal_mm=sol.focal_mm, sx=sx)
     world_from_camera = make_transform(R, t)
     residuals = reprojection_residuals(solved, world_from_camera, p, uv)
+    warnings = []
+    if sol.condition_number > WARN_CONDITION:
+        warnings.append(f"the linear system is near-singular (condition number {sol.condition_number:.3g}): "
+                        "the pose is poorly determined; add points that spread the target in depth and across")
+    if coplanar and not fix_focal:
+        tilt = float(np.degrees(np.arccos(min(1.0, abs(R[:, 2] @ world_from_plane[:3, 2])))))
+        if tilt < WARN_TILT_DEG:
+            warnings.append(f"the mask is only {tilt:.2g}° from parallel to the image plane: f and the distance "
+                            "are poorly separated; fix the focal length or tilt the mask")
     return Result(world_from_camera=world_from_camera, focal_length_mm=sol.focal_mm, sx=float(sx), camera=solved,
                   rms_px=_rms(residuals), n_points=len(p), n_lines=n_lines, method=method, system=sol.kind,
-                  condition_number=sol.condition_number, pivot=sol.pivot, fixed=fixed, residuals_px=residuals)
+                  condition_number=sol.condition_number, pivot=sol.pivot, fixed=fixed, residuals_px=residuals,
+                  warnings=warnings)
 
 
 def solve_extrinsics_from_lines(lines: LineCorrespondences, camera: Camera, *, fix_focal: bool = False,

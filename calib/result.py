@@ -43,7 +43,14 @@ class Result:
     residuals_px : ndarray, shape (N, 2)
         Reprojected minus observed pixels.
     uncertainty : dict or None
-        Standard deviations (filled by the refinement, once it exists).
+        Standard deviations from the refinement (``method="refined"``): ``rotation_deg``
+        (3, of world_from_camera's rotation vector), ``position_mm`` (3, camera centre),
+        ``focal_length_mm`` and any other estimated parameter, ``pixel_sigma_px``, and
+        ``covariance`` {``parameters``, ``matrix``}.
+    warnings : list of str
+        E.g. a near-singular linear system, with its condition number.
+    estimated : tuple of str
+        Extra parameters the refinement estimated (``sx``, ``center``, ``kappa1``, ``k1``, ``k2``).
     """
 
     world_from_camera: np.ndarray
@@ -60,6 +67,8 @@ class Result:
     fixed: tuple = ()
     residuals_px: np.ndarray = field(default_factory=lambda: np.zeros((0, 2)), repr=False)
     uncertainty: dict | None = None
+    warnings: list = field(default_factory=list)
+    estimated: tuple = ()
 
     @property
     def camera_from_world(self) -> np.ndarray:
@@ -108,7 +117,15 @@ class Result:
             "pivot": self.pivot,
             "fixed": list(self.fixed),
             "focal_units": "mm" if self.camera.pitch_known else "px",
+            "warnings": list(self.warnings),
         }
+        if self.estimated:
+            d["estimated"] = list(self.estimated)
+            d["center_px"] = [float(self.camera.cx), float(self.camera.cy)]
+            if "kappa1" in self.estimated:
+                d["kappa1"] = float(self.camera.kappa1)
+            if {"k1", "k2"} & set(self.estimated):
+                d["dist_coeffs"] = list(self.camera.dist_coeffs)
         return d
 
     def to_json(self, indent: int = 2) -> str:
@@ -132,4 +149,14 @@ class Result:
             *("  [" + "  ".join(f"{v:12.6f}" for v in row) + "]" for row in T),
             f"rms reprojection error: {self.rms_px:.4f} px",
         ]
+        if self.uncertainty:
+            u = self.uncertainty
+            lines.append("1-sigma: rotation (deg) " + "  ".join(f"{v:.3g}" for v in u["rotation_deg"])
+                         + "   position (mm) " + "  ".join(f"{v:.3g}" for v in u["position_mm"])
+                         + (f"   f {u['focal_length_mm']:.3g} {unit}" if "focal_length_mm" in u else ""))
+        if self.estimated:
+            c = self.camera
+            lines.append(f"estimated: centre ({c.cx:.3f}, {c.cy:.3f}) px, kappa1 {c.kappa1:.6g}"
+                         + (f", dist_coeffs {list(np.round(c.dist_coeffs, 6))}" if c.dist_coeffs else ""))
+        lines += [f"warning: {w}" for w in self.warnings]
         return "\n".join(lines)

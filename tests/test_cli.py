@@ -320,14 +320,17 @@ def test_good_run_json_contract(good_run):
     np.testing.assert_allclose(K[2], [0, 0, 1])
     assert K[0, 2] == pytest.approx(262.0) and K[1, 2] == pytest.approx(212.0)
 
-    # Willson's generating values are f = 70 mm, S_x = 1 (the sample ignores kappa1).
-    assert d["focal_length_mm"] == pytest.approx(70.0, abs=1.0)
+    # Willson's generating values are f = 70 mm, S_x = 1. The default method is refined; with
+    # kappa1 ignored its maximum-likelihood f is 67.83 mm (the linear one 69.77).
+    assert d["focal_length_mm"] == pytest.approx(67.83, abs=0.01)
     assert d["sx"] == pytest.approx(1.0, abs=1e-2)
     assert 0 < d["rms_px"] < 1.0
     assert d["n_points"] == 300
     assert d["n_lines"] == 300 * 299 // 2
-    assert d["method"] == "linear"
-    assert "uncertainty" in d and d["uncertainty"] is None
+    assert d["method"] == "refined"
+    u = d["uncertainty"]
+    assert len(u["rotation_deg"]) == 3 and len(u["position_mm"]) == 3 and u["focal_length_mm"] > 0
+    assert u["covariance"]["parameters"] == ["rx", "ry", "rz", "tx", "ty", "tz", "f"]
     assert all(isinstance(v, float) for v in d["euler_zyx_deg"].values())
 
 

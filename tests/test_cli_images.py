@@ -338,7 +338,7 @@ def test_good_run_json_batch_format(good_run):
         assert set(v["euler_zyx_deg"]) == {"tilt", "swing", "spin"}
         assert v["n_points"] == N_CORNERS
         assert v["n_lines"] > 0
-        assert v["method"] == "linear"
+        assert v["method"] == "refined"
         T = np.array(v["world_from_camera"])
         assert T.shape == (4, 4)
         np.testing.assert_allclose(T[:3, :3].T @ T[:3, :3], np.eye(3), atol=1e-9)
@@ -437,7 +437,7 @@ def test_good_run_points_out(good_run):
         assert set(np.unique(p_world[:, 1])) == {25.0 * k for k in range(6)}
         assert np.all(p_world[:, 2] == 0)
         assert np.all((uv >= 0) & (uv < [640, 480]))
-        result = solve_extrinsics(p_world, uv, camera, fix_focal=True)
+        result = solve_extrinsics(p_world, uv, camera, fix_focal=True, method="refined")
         assert _pose_difference(v, result) <= 1e-9, v["image"]
         assert result.rms_px == pytest.approx(v["rms_px"], abs=1e-9)
 
