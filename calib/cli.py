@@ -357,11 +357,15 @@ def _cmd_demo(args) -> int:
     print(f"detected {', '.join(f'{len(d.ids)}' for d in view.detections)} dots in "
           f"{', '.join(os.path.basename(i) for i in view.images)}; the shots make one non-coplanar view "
           f"({res.n_points} points, {res.n_lines} lines); f free, kappa1 known (camera.yaml)")
-    print("paper 2's linear method; table in Willson's convention: P_cam = R P_world + T, R = Rz Ry Rx\n")
+    print("linear: paper 2's method; refined: maximum likelihood. Willson's convention: "
+          "P_cam = R P_world + T, R = Rz Ry Rx\n")
     print(header)
     print("-" * len(header))
     T, Rdeg = _willson_pose(res)
-    row("calib, from the images", res.focal_length_mm, T, Rdeg, res.sx, res.rms_px)
+    row("calib linear, from the images", res.focal_length_mm, T, Rdeg, res.sx, res.rms_px)
+    refined = solve_views(detect_all(images, mask), mask, free, method="refined").views[0].result
+    T, Rdeg = _willson_pose(refined)
+    row("calib refined, from the images", refined.focal_length_mm, T, Rdeg, refined.sx, refined.rms_px)
     row("truth (truth.json)", truth["focal_length_mm"], true_cw[:3, 3], [g, b, a], truth["sx"])
 
     print("\nWillson's own synthetic data NCC_CD.DAT (300 points, with his noise), the same setup:\n")
@@ -376,10 +380,15 @@ def _cmd_demo(args) -> int:
         r = solve_extrinsics(p_world, uv_px, cam)
         T, Rdeg = _willson_pose(r)
         row(name, r.focal_length_mm, T, Rdeg, r.sx, r.rms_px)
+    r = solve_extrinsics(p_world, uv_px, star, method="refined", estimate=("kappa1", "center", "sx"))
+    T, Rdeg = _willson_pose(r)
+    row("calib refined (kappa1, centre, sx)", r.focal_length_mm, T, Rdeg, r.sx, r.rms_px)
     row("Willson generating values", gen["f_mm"], gen["T_mm"], gen["R_deg"], gen["sx"])
     row("Willson basic Tsai (Cx,Cy=258,204)", basic["f_mm"], basic["T_mm"], basic["R_deg"], basic["sx"])
-    print("\nworld_from_camera from the images, the camera pose in the world frame:")
-    print(res.summary())
+    full = ref["full"]
+    row("Willson full optimisation", full["f_mm"], full["T_mm"], full["R_deg"], full["sx"])
+    print("\nworld_from_camera from the images (refined), the camera pose in the world frame:")
+    print(refined.summary())
     return EXIT_OK
 
 

@@ -11,3 +11,9 @@ basic:                            # "Non-coplanar calibration (Tz, f, kappa1 opt
   T_mm: [-97.408705, -79.794913, 1946.629897]
   R_deg: [29.843070, 1.103189, 2.001919]
   sx: 1.000158
+full:                             # "Non-coplanar calibration (full optimization)", Cx, Cy = 262.410939, 212.453329
+  f_mm: 69.974574
+  kappa1: -6.067097e-04
+  T_mm: [-100.268888, -85.323235, 1999.761873]
+  R_deg: [29.993684, 1.001943, 2.005366]
+  sx: 1.000175

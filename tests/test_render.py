@@ -132,8 +132,8 @@ def test_bundled_sample_is_a_render_and_the_demo_recovers_it():
     assert sum(f.stat().st_size for f in folder.iterdir()) < 2_000_000
     proc = subprocess.run([sys.executable, "-m", "calib.cli", "demo"], capture_output=True, text=True, cwd=REPO)
     assert proc.returncode == 0, proc.stderr
-    line = next(l for l in proc.stdout.splitlines() if l.startswith("calib, from the images"))
-    f, tx, ty, tz, rx, ry, rz = (float(v) for v in line.split()[4:11])
+    line = next(l for l in proc.stdout.splitlines() if l.startswith("calib refined, from the images"))
+    f, tx, ty, tz, rx, ry, rz = (float(v) for v in line.split()[5:12])
     assert f == pytest.approx(70.0, abs=0.05) and tz == pytest.approx(2000.0, abs=1.0)
     assert (rx, ry, rz) == pytest.approx((30.0, 1.0, 2.0), abs=0.02)
 
