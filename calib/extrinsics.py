@@ -14,7 +14,7 @@ import numpy as np
 from .camera import Camera
 from .checks import check_correspondences
 from .errors import DegenerateConfigurationError, InputError
-from .lines import LineCorrespondences, lines_from_points
+from .lines import LineCorrespondences, choose_pairs, lines_from_points
 from .result import Result
 from .solvers import RotationSolution, rotation_from_lines
 from .transforms import apply_transform, invert_transform, make_transform
@@ -67,7 +67,7 @@ def plane_frame(p_world: np.ndarray) -> np.ndarray:
 
 def solve_extrinsics(world_mm, pixels, camera: Camera, *, method: str = "linear", fix_focal: bool = False,
                      fix_sx: bool = False, pivot: int | str = "auto", estimate=(),
-                     pixel_sigma: float | None = None) -> Result:
+                     pixel_sigma: float | None = None, pairs: str | None = None) -> Result:
     """world_from_camera, f and S_x of one view from point correspondences.
 
     Parameters
@@ -86,6 +86,11 @@ def solve_extrinsics(world_mm, pixels, camera: Camera, *, method: str = "linear"
         With "refined": also estimate any of "sx", "center", "kappa1", "k1", "k2".
     pixel_sigma : float, optional
         With "refined": the known pixel noise σ for the covariance.
+    pairs : {"all", "sparse"}, optional
+        Which point pairs make the lines: "all" N(N−1)/2 as in the paper (O(N²)), or
+        "sparse", about 12 per point with short and long baselines (O(N);
+        :func:`calib.lines.sparse_pair_indices`). Default: "all" for the linear method
+        (the paper's), "sparse" for "refined" (the linear step only starts it).
     fix_focal : bool
         Keep f from the camera file (``camera.focal_mm`` must be set).
     fix_sx : bool
@@ -111,12 +116,13 @@ def solve_extrinsics(world_mm, pixels, camera: Camera, *, method: str = "linear"
     kind, world_from_plane = prepare_geometry(p)
     n = len(p)
     xy = camera.pixels_to_image_mm(uv)
+    chosen = choose_pairs(n, pairs or ("all" if method == "linear" else "sparse"))
     if kind == "general":
-        lines = lines_from_points(p, xy)
+        lines = lines_from_points(p, xy, chosen)
         hint = (f" from {n} non-coplanar points: too few points, at least 6 in general position are needed "
                 "(the abstract's five give rank 7)") if n < 6 else f" from {n} points"
     else:
-        lines = lines_from_points(apply_transform(invert_transform(world_from_plane), p), xy)
+        lines = lines_from_points(apply_transform(invert_transform(world_from_plane), p), xy, chosen)
         hint = f" from {n} coplanar points"
     if method == "linear" and estimate:
         raise InputError("`estimate` needs method='refined'")

@@ -77,6 +77,39 @@ def pair_indices(n: int) -> np.ndarray:
     return np.column_stack([i, j])
 
 
+#: Lines per point used by ``pairs="sparse"``.
+SPARSE_LINES_PER_POINT = 12
+
+
+def sparse_pair_indices(n: int, per_point: int = SPARSE_LINES_PER_POINT) -> np.ndarray:
+    """About ``per_point`` pairs for each of n points, O(n) in all (all pairs when that is fewer).
+
+    Point i is paired with i + s (mod n) for strides s spread geometrically from 1 to n/2,
+    so that every point has short and long baselines (long lines fix the directions best)
+    and the pairs do not depend on the point order's meaning beyond index distance.
+
+    Returns
+    -------
+    pairs : ndarray, shape (M, 2), each unordered pair once, M ≤ n · per_point / … ≈ n · per_point
+    """
+    if n * (n - 1) // 2 <= n * per_point:
+        return pair_indices(n)
+    strides = np.unique(np.round(np.geomspace(1, n // 2, per_point)).astype(int))
+    i = np.repeat(np.arange(n), len(strides))
+    j = (i + np.tile(strides, n)) % n
+    pairs = np.unique(np.sort(np.column_stack([i, j]), axis=1), axis=0)
+    return pairs
+
+
+def choose_pairs(n: int, pairs: str = "all") -> np.ndarray:
+    """Pair indices for ``pairs="all"`` (the paper: N(N−1)/2 lines) or ``"sparse"`` (O(N))."""
+    if pairs == "all":
+        return pair_indices(n)
+    if pairs == "sparse":
+        return sparse_pair_indices(n)
+    raise InputError(f"Expected `pairs` to be 'all' or 'sparse', got {pairs!r}")
+
+
 def lines_from_points(p_world: np.ndarray, xy_mm: np.ndarray, pairs: np.ndarray | None = None) -> LineCorrespondences:
     """The line through every pair of points, in the world and on the image (eqs 3–8).
 
