@@ -80,6 +80,10 @@ def build_parser() -> argparse.ArgumentParser:
                      help="with refined: also estimate any of sx,center,kappa1,k1,k2 (comma-separated)")
     ext.add_argument("--pixel-sigma", type=float, default=None, metavar="PX",
                      help="known pixel noise for the covariance (default: from the residuals)")
+    ext.add_argument("--robust", action="store_true",
+                     help="MSAC with minimal sets, then the method on the inliers (JSON key inliers)")
+    ext.add_argument("--ransac-threshold", type=float, default=2.0, metavar="PX",
+                     help="inlier threshold on the reprojection error with --robust (default 2 px)")
     ext.add_argument("--fix-focal", action="store_true", help="keep f from the camera file (focal_mm)")
     ext.add_argument("--fix-sx", action="store_true", help="keep S_x from the camera file")
     ext.add_argument("--pivot", default="auto", choices=("auto", "r22"),
@@ -206,8 +210,11 @@ def _cmd_extrinsics(args) -> int:
     estimate = tuple(e.strip() for e in args.estimate.split(",") if e.strip())
     if estimate and args.method != "refined":
         raise UsageError("--estimate needs --method refined")
+    if not (np.isfinite(args.ransac_threshold) and args.ransac_threshold > 0):
+        raise UsageError(f"--ransac-threshold must be a number > 0, got {args.ransac_threshold}")
     options = dict(method=args.method, fix_focal=args.fix_focal, fix_sx=args.fix_sx, pivot=args.pivot,
-                   estimate=estimate, pixel_sigma=args.pixel_sigma)
+                   estimate=estimate, pixel_sigma=args.pixel_sigma, robust=args.robust,
+                   ransac_threshold_px=args.ransac_threshold)
     if args.mask:
         return _extrinsics_from_images(args, camera, options)
     p_world, uv_px = load_points(args.points)

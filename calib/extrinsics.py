@@ -67,7 +67,8 @@ def plane_frame(p_world: np.ndarray) -> np.ndarray:
 
 def solve_extrinsics(world_mm, pixels, camera: Camera, *, method: str = "linear", fix_focal: bool = False,
                      fix_sx: bool = False, pivot: int | str = "auto", estimate=(),
-                     pixel_sigma: float | None = None, pairs: str | None = None) -> Result:
+                     pixel_sigma: float | None = None, pairs: str | None = None, robust: bool = False,
+                     ransac_threshold_px: float = 2.0) -> Result:
     """world_from_camera, f and S_x of one view from point correspondences.
 
     Parameters
@@ -91,6 +92,11 @@ def solve_extrinsics(world_mm, pixels, camera: Camera, *, method: str = "linear"
         "sparse", about 12 per point with short and long baselines (O(N);
         :func:`calib.lines.sparse_pair_indices`). Default: "all" for the linear method
         (the paper's), "sparse" for "refined" (the linear step only starts it).
+    robust : bool
+        MSAC with minimal sets (6 points, or 4 coplanar), then the chosen method on the
+        inliers (:mod:`calib.robust`); the Result has ``inliers``.
+    ransac_threshold_px : float
+        Inlier threshold on the reprojection error, px.
     fix_focal : bool
         Keep f from the camera file (``camera.focal_mm`` must be set).
     fix_sx : bool
@@ -113,6 +119,11 @@ def solve_extrinsics(world_mm, pixels, camera: Camera, *, method: str = "linear"
     """
     p, uv = check_correspondences(world_mm, pixels, ("world_mm", "pixels"))
     focal = _check_options(camera, method, fix_focal)
+    if robust:
+        from .robust import ransac_extrinsics
+        return ransac_extrinsics(p, uv, camera, threshold_px=ransac_threshold_px, method=method,
+                                 fix_focal=fix_focal, fix_sx=fix_sx, pivot=pivot, estimate=estimate,
+                                 pixel_sigma=pixel_sigma, pairs=pairs)
     kind, world_from_plane = prepare_geometry(p)
     n = len(p)
     xy = camera.pixels_to_image_mm(uv)

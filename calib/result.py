@@ -51,6 +51,9 @@ class Result:
         E.g. a near-singular linear system, with its condition number.
     estimated : tuple of str
         Extra parameters the refinement estimated (``sx``, ``center``, ``kappa1``, ``k1``, ``k2``).
+    inliers : ndarray (N,) of bool or None
+        With ``robust=True``: which points are inliers (``residuals_px`` then covers all N
+        points; ``rms_px`` and ``n_points`` the inliers).
     """
 
     world_from_camera: np.ndarray
@@ -69,6 +72,7 @@ class Result:
     uncertainty: dict | None = None
     warnings: list = field(default_factory=list)
     estimated: tuple = ()
+    inliers: np.ndarray | None = field(default=None, repr=False)
 
     @property
     def camera_from_world(self) -> np.ndarray:
@@ -119,6 +123,8 @@ class Result:
             "focal_units": "mm" if self.camera.pitch_known else "px",
             "warnings": list(self.warnings),
         }
+        if self.inliers is not None:
+            d["inliers"] = [bool(v) for v in self.inliers]
         if self.estimated:
             d["estimated"] = list(self.estimated)
             d["center_px"] = [float(self.camera.cx), float(self.camera.cy)]
