@@ -90,15 +90,14 @@ def sparse_pair_indices(n: int, per_point: int = SPARSE_LINES_PER_POINT) -> np.n
 
     Returns
     -------
-    pairs : ndarray, shape (M, 2), each unordered pair once, M ≤ n · per_point / … ≈ n · per_point
+    pairs : ndarray, shape (M, 2), each unordered pair once, M = n · (number of distinct strides) ≤ n · per_point
     """
     if n * (n - 1) // 2 <= n * per_point:
         return pair_indices(n)
-    strides = np.unique(np.round(np.geomspace(1, n // 2, per_point)).astype(int))
+    # strides below n/2: the pairs (i, i + s mod n) are then all distinct, no dedup needed
+    strides = np.unique(np.round(np.geomspace(1, (n - 1) // 2, per_point)).astype(int))
     i = np.repeat(np.arange(n), len(strides))
-    j = (i + np.tile(strides, n)) % n
-    pairs = np.unique(np.sort(np.column_stack([i, j]), axis=1), axis=0)
-    return pairs
+    return np.column_stack([i, (i + np.tile(strides, n)) % n])
 
 
 def choose_pairs(n: int, pairs: str = "all") -> np.ndarray:
