@@ -25,7 +25,34 @@ Commands:
   projected with ``camera.project``) against the projection of the dot's centre, with the
   preset's lens distortion and without it (perspective alone).
 
-Later issues add ``crlb`` and ``speed`` as further subcommands.
+- ``crlb``: every method's accuracy against the Cramér–Rao bound. The tsai-ncc camera
+  (f = 70 mm, κ1 set to 0 so that every method sees the same model) and pose (about 2 m
+  away) look at a Tsai-like 8 × 7 × 3 target (8 × 7 dots at 20 mm pitch on z = 0, 20, 40 mm,
+  centred where the preset's 10 × 10 grid is: 168 points). For each pixel noise σ, ``--trials``
+  noisy copies of the exact pixels are solved by calib's linear method (all pairs, the paper's,
+  and sparse pairs), calib refined (f free, and f fixed at the truth), cv2.solvePnP ITERATIVE and
+  SQPNP (true K) and cv2.calibrateCamera on the one view (only f and the pose free; it needs an
+  initial K, 1.1 × the true f, and CALIB_USE_INTRINSIC_GUESS, which OpenCV requires for a
+  non-planar rig). The bound at the truth is ``σ² (JᵀJ)⁻¹`` with J the analytic Jacobian of
+  the projections (:class:`calib.refine._Model`) with respect to (rvec, tvec, f) or (rvec,
+  tvec); from it the bounds on the RMSE of the rotation-vector error of camera_from_world
+  (sqrt of the trace of its block), of the camera centre ``c = −Rᵀ t`` (propagated with its
+  Jacobian) and of f. A row divides the method's RMSEs over the trials by the f-free bound
+  when it estimates f, by the f-known bound when it is given f. Also reported: the largest
+  pose difference between refined f fixed and solvePnP ITERATIVE (the same maximum-likelihood
+  problem), and between refined f free and calibrateCamera. Goals (stated, not asserted): the
+  refined methods within 1.10 × the bound; refined f fixed equal to solvePnP ITERATIVE.
+- ``speed``: per-view solve time of calib refined (f free, sparse pairs as is its default;
+  and f fixed), calib linear (all and sparse pairs), cv2.solvePnP ITERATIVE (true K) and
+  cv2.calibrateCamera on one view (f free, as in ``crlb``) on the same points in one process,
+  for N = 20, 50, 150, 500, 1000 random non-coplanar points in a 200 mm box seen by Willson's
+  Photometrics Star I (f = 25 mm, 0.5 px noise, fixed seed). Each sample times enough calls to
+  last at least 20 ms (``time.perf_counter``); the ``--repeat`` rounds interleave the methods;
+  a time is the median over the rounds. Reports ms per solve, the ratios of calib refined f free
+  to solvePnP and to calibrateCamera, and each method's log-log growth exponent between N = 150
+  and 1000 (1: linear cost, 2: quadratic). Goals (stated): at N = 150 refined f free at most 3 ×
+  solvePnP ITERATIVE and at most 0.5 × calibrateCamera. The load average is recorded: another
+  busy process on the machine disturbs the numbers (multithreaded BLAS most of all).
 
 Each command prints a table and, with ``--json OUT``, writes its numbers as JSON (with
 ``--json -`` the JSON goes to stdout and the table to stderr). Nothing here asserts a
@@ -35,6 +62,7 @@ speed: the numbers depend on the machine.
 from __future__ import annotations
 
 import argparse
+import contextlib
 import json
 import os
 import sys
@@ -597,7 +625,7 @@ def crlb_target(name: str = "tsai-ncc"):
     return p_world, camera.project(apply_transform(camera_from_world, p_world)), camera, camera_from_world
 
 
-def left_jacobian_so3(rvec) -> "np.ndarray":
+def left_jacobian_so3(rvec):
     """J_l (3, 3) of SO(3) at ``rvec``: Exp(rvec + d) = Exp(J_l d) Exp(rvec) to first order, so that
     the rotation error of an estimate with rotation-vector error d is J_l d."""
     import numpy as np
@@ -610,7 +638,7 @@ def left_jacobian_so3(rvec) -> "np.ndarray":
     return np.eye(3) + (1 - np.cos(theta)) / theta**2 * W + (theta - np.sin(theta)) / theta**3 * (W @ W)
 
 
-def centre_jacobian(x6) -> "np.ndarray":
+def centre_jacobian(x6):
     """d c / d (rvec, t), shape (3, 6), of the camera centre c = −Rᵀ t of camera_from_world (rvec, t)."""
     import cv2
     import numpy as np
@@ -711,7 +739,10 @@ def _solve(method: str, p_world, uv, ctx: dict):
         return r.camera_from_world, float(r.focal_length_mm)
     if method in ("solvePnP ITERATIVE", "solvePnP SQPNP"):
         flag = cv2.SOLVEPNP_ITERATIVE if method == "solvePnP ITERATIVE" else cv2.SOLVEPNP_SQPNP
-        ok, rvec, tvec = cv2.solvePnP(p_world, uv, ctx["K"], None, flags=flag)
+        try:
+            ok, rvec, tvec = cv2.solvePnP(p_world, uv, ctx["K"], None, flags=flag)
+        except cv2.error:
+            return None
         return (make_transform(matrix_from_rvec(rvec), tvec), None) if ok else None
     if method == "calibrateCamera":
         try:
@@ -760,7 +791,7 @@ def crlb(trials: int = 200, sigmas=CRLB_SIGMAS, seed: int = 0, preset_name: str 
     """
     import numpy as np
 
-    from calib.transforms import rvec_from_matrix
+    from calib.transforms import rotation_angle_deg, rvec_from_matrix
     from synth.presets import preset
 
     sigmas = [float(s) for s in sigmas]
@@ -788,7 +819,7 @@ def crlb(trials: int = 200, sigmas=CRLB_SIGMAS, seed: int = 0, preset_name: str 
                 cfw, f = solved[m]
                 R, t = cfw[:3, :3], cfw[:3, 3]
                 drot = rvec_from_matrix(R) - rvec_true
-                angle = np.radians(_rotation_angle(R, cfw_true[:3, :3]))
+                angle = np.radians(rotation_angle_deg(R, cfw_true[:3, :3]))
                 errs[m].append((float(drot @ drot), angle**2, float(np.sum((-R.T @ t - c_true) ** 2)),
                                 None if f is None else (f - f_true) ** 2))
             for a, c in pairs:
@@ -819,12 +850,6 @@ def crlb(trials: int = 200, sigmas=CRLB_SIGMAS, seed: int = 0, preset_name: str 
             "calibrate_f0": CALIBRATE_F0, "bounds": bounds, "rows": rows, "agreement": agreement}
     data["goals"] = crlb_goals(data)
     return data
-
-
-def _rotation_angle(R_a, R_b) -> float:
-    from calib.transforms import rotation_angle_deg
-
-    return rotation_angle_deg(R_a, R_b)
 
 
 def crlb_goals(data: dict) -> list:
@@ -920,7 +945,7 @@ def speed_scene(n: int, seed: int = 0):
                       camera=CAMERAS[SPEED_CAMERA], focal_mm=SPEED_FOCAL_MM, extent_mm=200.0)
 
 
-def speed(repeat: int = 15, n_list=SPEED_N, seed: int = 0) -> dict:
+def speed(repeat: int = 15, n_list=SPEED_N, seed: int = 0, threads: int | None = 1) -> dict:
     """Per-view solve time of each method on the same points, ms; see the module docstring.
 
     Before timing, one call of each (method, N) sets how many calls make a sample (enough
@@ -928,22 +953,94 @@ def speed(repeat: int = 15, n_list=SPEED_N, seed: int = 0) -> dict:
     (N, method), the methods in an order rotated from round to round. A row's ``ms`` is
     the median over the rounds of the sample's time per call.
 
+    ``threads`` limits OpenCV (``cv2.setNumThreads``) and the OpenBLAS libraries loaded by
+    numpy and scipy (:func:`_limited_blas_threads`) for the run, and restores them after: 1 by
+    default, so that every method solves a view on one core. Left alone (None), idle OpenBLAS
+    worker threads and OpenCV's parallel loops make times erratic on a 2-core machine (measured:
+    calibrateCamera at N = 500 took 22–25 ms against 3.3 ms on one thread, slower than at N = 1000).
+
     Returns
     -------
     dict
-        ``{"study": "speed", "repeat", "seed", "cpus", "camera", "focal_mm", "noise_px", "n_list",
-        "rows": [{"n_points", "method", "ms", "calls_per_sample", "rot_err_deg", "pos_err_rel"}],
-        "ratios": [{"n_points", "refined_over_solvepnp", "refined_over_calibrate"}],
-        "growth": {"from_n", "to_n", "exponents": {method: slope}}, "goals": [...]}``; the
-        errors are those of the warm-up solve against the truth, to show that each method solved
-        the view; ``growth`` is the log-log slope of time between N = 150 and 1000 (or the smallest
-        and largest N when those are not both in ``n_list``).
+        ``{"study": "speed", "repeat", "seed", "cpus", "threads", "blas_limited", "camera", "focal_mm",
+        "noise_px", "n_list", "rows": [{"n_points", "method", "ms", "calls_per_sample", "rot_err_deg",
+        "trans_err_rel"}], "ratios": [{"n_points", "refined_over_solvepnp", "refined_over_calibrate",
+        "fixed_over_solvepnp"}], "growth": {"from_n", "to_n", "exponents": {method: slope}},
+        "load_average": {"before", "after"}, "goals": [{"goal", "value", "met"}]}``; the errors
+        (rotation angle, deg, and |t − t_true| / |t_true| of camera_from_world) are those of the
+        warm-up solve against the truth, to show that each method solved the view; ``growth`` is the
+        log-log slope of time between N = 150 and 1000 (or the smallest and largest N when those are
+        not both in ``n_list``; None with one N); a goal's ``met`` is None when N = 150 was not
+        measured; ``blas_limited`` names the BLAS libraries whose threads were limited.
     """
+    import cv2
+
+    n_list = sorted(set(int(n) for n in n_list))
+    previous = cv2.getNumThreads()
+    if threads is not None:
+        cv2.setNumThreads(int(threads))
+    try:
+        with _limited_blas_threads(threads) as limited:
+            data = _speed_run(repeat, n_list, seed)
+    finally:
+        cv2.setNumThreads(previous)
+    data["threads"] = threads
+    data["blas_limited"] = limited
+    return data
+
+
+@contextlib.contextmanager
+def _limited_blas_threads(threads: int | None):
+    """Limit the OpenBLAS libraries mapped into this process to ``threads`` threads (None: leave
+    them), restoring their counts on exit; yields the names of the libraries limited.
+
+    numpy and scipy each load their own OpenBLAS before this can run, so the environment
+    variables would come too late; as threadpoolctl does, the libraries are found in
+    /proc/self/maps and their ``[scipy_]openblas_set_num_threads[64_]`` called. Elsewhere than
+    Linux, or for another BLAS, nothing is changed (an empty list)."""
+    import ctypes
+
+    changed = []
+    if threads is not None:
+        try:
+            with open("/proc/self/maps", encoding="utf-8") as fh:
+                paths = sorted({line.split()[-1] for line in fh
+                                if "openblas" in line.lower() and line.split()[-1].startswith("/")})
+        except OSError:
+            paths = []
+        for path in paths:
+            try:
+                lib = ctypes.CDLL(path)
+            except OSError:
+                continue
+            for prefix in ("scipy_openblas", "openblas"):
+                for suffix in ("64_", ""):
+                    get = getattr(lib, f"{prefix}_get_num_threads{suffix}", None)
+                    put = getattr(lib, f"{prefix}_set_num_threads{suffix}", None)
+                    if get is not None and put is not None:
+                        break
+                else:
+                    continue
+                break
+            else:
+                continue
+            get.restype = ctypes.c_int
+            before = int(get())
+            put(ctypes.c_int(int(threads)))
+            changed.append((os.path.basename(path), put, before))
+    try:
+        yield [name for name, _, _ in changed]
+    finally:
+        for _, put, before in changed:
+            put(ctypes.c_int(before))
+
+
+def _speed_run(repeat: int, n_list: list, seed: int) -> dict:
     import math
 
     import numpy as np
 
-    n_list = sorted(set(int(n) for n in n_list))
+    load_before = _load_average()
     cases = {}
     for n in n_list:
         scene = speed_scene(n, seed)
@@ -961,7 +1058,7 @@ def speed(repeat: int = 15, n_list=SPEED_N, seed: int = 0) -> dict:
             seconds = time.perf_counter() - start
             calls[n, m] = max(1, math.ceil(SPEED_MIN_BATCH_S / max(seconds, 1e-6)))
             rot, trans = _pose_diff(out[0], cfw_true) if out is not None else (None, None)
-            rows_extra[n, m] = {"rot_err_deg": None if rot is None else float(np.degrees(rot)), "pos_err_rel": trans}
+            rows_extra[n, m] = {"rot_err_deg": None if rot is None else float(np.degrees(rot)), "trans_err_rel": trans}
     samples = {key: [] for key in calls}
     for r in range(repeat):
         order = SPEED_METHODS[r % len(SPEED_METHODS):] + SPEED_METHODS[:r % len(SPEED_METHODS)]
@@ -977,14 +1074,16 @@ def speed(repeat: int = 15, n_list=SPEED_N, seed: int = 0) -> dict:
              **rows_extra[n, m]} for n in n_list for m in SPEED_METHODS]
     ms = {(r["n_points"], r["method"]): r["ms"] for r in rows}
     ratios = [{"n_points": n, "refined_over_solvepnp": ms[n, "calib refined f free"] / ms[n, "solvePnP ITERATIVE"],
-               "refined_over_calibrate": ms[n, "calib refined f free"] / ms[n, "calibrateCamera"]} for n in n_list]
+               "refined_over_calibrate": ms[n, "calib refined f free"] / ms[n, "calibrateCamera"],
+               "fixed_over_solvepnp": ms[n, "calib refined f fixed"] / ms[n, "solvePnP ITERATIVE"]} for n in n_list]
     a, b = (150, 1000) if {150, 1000} <= set(n_list) else (n_list[0], n_list[-1])
     growth = {"from_n": a, "to_n": b,
               "exponents": {m: (math.log(ms[b, m] / ms[a, m]) / math.log(b / a)) if b > a else None
                             for m in SPEED_METHODS}}
     data = {"study": "speed", "repeat": repeat, "seed": seed, "cpus": os.cpu_count(), "camera": SPEED_CAMERA,
             "focal_mm": SPEED_FOCAL_MM, "noise_px": SPEED_NOISE_PX, "calibrate_f0": CALIBRATE_F0, "n_list": n_list,
-            "rows": rows, "ratios": ratios, "growth": growth}
+            "rows": rows, "ratios": ratios, "growth": growth,
+            "load_average": {"before": load_before, "after": _load_average()}}
     goals = []
     at = next((q for q in ratios if q["n_points"] == 150), None)
     for key, limit, text in (("refined_over_solvepnp", 3.0, "solvePnP ITERATIVE"),
@@ -1002,10 +1101,12 @@ def speed_table(data: dict) -> str:
              f"{data['noise_px']:g} px noise, seed {data['seed']}, {data['cpus']} CPUs",
              "calib refined f free: sparse pairs (its default) then LM; solvePnP ITERATIVE: true K (f known); "
              f"calibrateCamera: one view, only f and the pose free, started at {data['calibrate_f0']:g} x the true f",
+             (f"threads: {data['threads']} (OpenCV and OpenBLAS: {', '.join(data['blas_limited']) or 'none found'})"
+              if data["threads"] is not None else "threads: the libraries' own settings"),
              ""]
     methods = list(dict.fromkeys(r["method"] for r in data["rows"]))
     ms = {(r["n_points"], r["method"]): r["ms"] for r in data["rows"]}
-    width = max(len(m) for m in methods)
+    width = max(len(m) for m in methods + ["refined f free / calibrateCamera"])
     lines.append(f"{'method':{width}s}  " + "  ".join(f"{'N=' + str(n):>9s}" for n in data["n_list"])
                  + f"  {'exponent':>8s}")
     for m in methods:
@@ -1016,19 +1117,35 @@ def speed_table(data: dict) -> str:
                  + "  ".join(f"{ratios[n]['refined_over_solvepnp']:9.2f}" for n in data["n_list"]))
     lines.append(f"{'refined f free / calibrateCamera':{width}s}  "
                  + "  ".join(f"{ratios[n]['refined_over_calibrate']:9.2f}" for n in data["n_list"]))
-    g = data["growth"]
+    lines.append(f"{'refined f fixed / solvePnP':{width}s}  "
+                 + "  ".join(f"{ratios[n]['fixed_over_solvepnp']:9.2f}" for n in data["n_list"]))
+    g, load = data["growth"], data["load_average"]
     lines += ["", f"exponent: log-log slope of time between N = {g['from_n']} and N = {g['to_n']} "
-              "(1: linear cost, 2: quadratic)", ""]
+              "(1: linear cost, 2: quadratic)",
+              f"load average (1 min) before / after: {_fmt(load['before'], '.2f')} / {_fmt(load['after'], '.2f')}"
+              + (" (the machine may have been busy before the run: other processes disturb these times)"
+                 if (load["before"] or 0.0) > 0.5 else ""), ""]
     for goal in data["goals"]:
         state = "not measured" if goal["met"] is None else ("met" if goal["met"] else "NOT met")
         lines.append(f"goal: {goal['goal']}: {state}" + ("" if goal["value"] is None else f" ({goal['value']:.2f}x)"))
     return "\n".join(lines)
 
 
+def _load_average() -> float | None:
+    """The 1-minute load average, or None where the system does not report it."""
+    try:
+        return float(os.getloadavg()[0])
+    except (AttributeError, OSError):
+        return None
+
+
 def _cmd_speed(args) -> int:
     if args.repeat < 1:
         raise SystemExit(f"synth.study: error: --repeat must be at least 1, got {args.repeat}")
-    data = speed(repeat=args.repeat, n_list=args.n_list, seed=args.seed)
+    if args.threads < 0:
+        raise SystemExit(f"synth.study: error: --threads must be >= 0, got {args.threads}")
+    data = speed(repeat=args.repeat, n_list=args.n_list, seed=args.seed,
+                 threads=None if args.threads == 0 else args.threads)
     print(speed_table(data), file=sys.stderr if args.json == "-" else sys.stdout)
     _emit_json(data, args.json)
     return 0
@@ -1101,6 +1218,9 @@ def build_parser() -> argparse.ArgumentParser:
     sp.add_argument("--n-list", type=_parse_n_list, default=list(SPEED_N), metavar="N1,N2,...",
                     help=f"numbers of points (default {','.join(map(str, SPEED_N))})")
     sp.add_argument("--seed", type=int, default=0, metavar="K", help="seed of the scenes (default 0)")
+    sp.add_argument("--threads", type=int, default=1, metavar="T",
+                    help="threads of OpenCV and of numpy's and scipy's OpenBLAS during the run (default 1: every "
+                    "method on one core; 0: leave the libraries' own settings)")
     sp.add_argument("--json", metavar="OUT", help="write the rows as JSON to OUT ('-' for stdout)")
     sp.set_defaults(func=_cmd_speed)
     return parser

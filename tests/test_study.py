@@ -1,6 +1,8 @@
-"""The studies of ``python -m synth.study`` (points, ellipse-bias): run as real subprocesses
-with small settings, and checked on the facts that hold whatever the noise; the dot-centroid
-helper is checked in-process against geometry and against a rendered dot."""
+"""The studies of ``python -m synth.study`` (points, ellipse-bias, crlb, speed): run as real
+subprocesses with small settings, and checked on the facts that hold whatever the noise; the
+dot-centroid helper is checked in-process against geometry and against a rendered dot, the
+Cramér–Rao bound against calib.refine's covariance. No test asserts a time or a ratio of
+times: they depend on the machine."""
 
 from __future__ import annotations
 
@@ -18,7 +20,8 @@ from calib.transforms import make_transform
 from synth.presets import PRESETS
 from synth.render import camera_from_mask_looking_at, render_view
 from synth.scenes import CAMERAS
-from synth.study import dot_centroid_bias
+from synth.study import (CRLB_METHODS, SPEED_METHODS, centre_jacobian, crlb, crlb_bounds, crlb_target,
+                         dot_centroid_bias, left_jacobian_so3)
 
 REPO = Path(__file__).resolve().parent.parent
 ERRORS = ("rot_err_deg", "pos_err_rel", "f_err_rel")
@@ -200,3 +203,203 @@ def test_centroid_matches_rendered_dot(kappa1, shift_mm):
     assert np.linalg.norm(bias[0]) > 0.5
     assert np.linalg.norm(rendered - analytic) < 0.05
     assert np.linalg.norm(rendered - centre_uv[0]) > 0.5
+
+
+# -- crlb ----------------------------------------------------------------------------------
+
+CRLB_ROW_KEYS = {"sigma", "method", "estimates_f", "bound", "trials", "failures", "rot_rmse_rad", "rot_ratio",
+                 "rot_angle_rmse_rad", "rot_angle_ratio", "pos_rmse_mm", "pos_ratio", "f_rmse_mm", "f_ratio"}
+
+
+@pytest.fixture(scope="module")
+def crlb_run() -> dict:
+    proc = run_study("crlb", "--trials", 5, "--sigmas", "0.5,1", "--seed", 2, "--json", "-")
+    assert proc.returncode == 0, proc.stderr
+    assert "crlb: tsai-ncc" in proc.stderr and "goal:" in proc.stderr  # the table goes to stderr
+    return json.loads(proc.stdout)  # stdout is the JSON alone
+
+
+def test_crlb_json_structure(crlb_run):
+    data = crlb_run
+    assert data["study"] == "crlb" and data["preset"] == "tsai-ncc"
+    assert data["n_points"] == 168 and data["trials"] == 5 and data["sigmas"] == [0.5, 1.0] and data["seed"] == 2
+    assert data["focal_true_mm"] == 70.0 and 1900 < data["distance_mm"] < 2200
+    names = [m for m, _ in CRLB_METHODS]
+    assert [(r["sigma"], r["method"]) for r in data["rows"]] == [(s, m) for s in (0.5, 1.0) for m in names]
+    bounds = {b["sigma"]: b for b in data["bounds"]}
+    for r in data["rows"]:
+        assert set(r) == CRLB_ROW_KEYS
+        assert r["trials"] == 5 and r["failures"] == 0
+        assert r["bound"] == ("f free" if r["estimates_f"] else "f known")
+        b = bounds[r["sigma"]]["f_free" if r["estimates_f"] else "f_known"]
+        assert r["rot_ratio"] == pytest.approx(r["rot_rmse_rad"] / b["rot_rad"])
+        assert r["rot_angle_ratio"] == pytest.approx(r["rot_angle_rmse_rad"] / b["rot_angle_rad"])
+        assert r["pos_ratio"] == pytest.approx(r["pos_rmse_mm"] / b["pos_mm"])
+        if r["estimates_f"]:
+            assert r["f_ratio"] == pytest.approx(r["f_rmse_mm"] / b["f_mm"])
+        else:
+            assert r["f_rmse_mm"] is None and r["f_ratio"] is None
+    assert {r["method"] for r in data["rows"] if r["estimates_f"]} == {
+        "linear (paper, all pairs)", "linear (sparse pairs)", "refined f free", "calibrateCamera"}
+    pairs = [(a["sigma"], tuple(a["methods"])) for a in data["agreement"]]
+    assert pairs == [(s, p) for s in (0.5, 1.0) for p in (("refined f fixed", "solvePnP ITERATIVE"),
+                                                          ("refined f free", "calibrateCamera"))]
+    for a in data["agreement"]:
+        assert a["compared"] == 5 and a["max_pose_diff"] == max(a["max_rot_rad"], a["max_trans_rel"])
+    assert len(data["goals"]) == 2 and all(isinstance(g["met"], bool) for g in data["goals"])
+
+
+def test_crlb_bounds_scale_with_sigma_and_knowing_f_helps(crlb_run):
+    """The bound is sigma times a fixed matrix; fixing f can only lower the pose bounds."""
+    b05, b1 = crlb_run["bounds"]
+    for key in ("f_free", "f_known"):
+        for q in ("rot_rad", "rot_angle_rad", "pos_mm", "f_mm"):
+            if b1[key][q] is not None:
+                assert b1[key][q] == pytest.approx(2 * b05[key][q], rel=1e-12)
+    for q in ("rot_rad", "rot_angle_rad", "pos_mm"):
+        assert b1["f_known"][q] <= b1["f_free"][q]
+
+
+def test_crlb_target_is_the_centred_8x7x3_grid():
+    p, uv, camera, cfw = crlb_target()
+    assert p.shape == (168, 3) and camera.kappa1 == 0.0 and camera.focal_mm == 70.0
+    np.testing.assert_array_equal(np.unique(p[:, 2]), [0.0, 20.0, 40.0])
+    np.testing.assert_array_equal(np.unique(p[:, 0]), 30.0 + 20.0 * np.arange(8))
+    np.testing.assert_array_equal(np.unique(p[:, 1]), 40.0 + 20.0 * np.arange(7))
+    np.testing.assert_allclose(p[:, :2].mean(axis=0), [100.0, 100.0])
+    np.testing.assert_array_equal(cfw, PRESETS["tsai-ncc"].camera_from_world)
+    assert np.all((uv > 0) & (uv < [576, 480]))
+
+
+@pytest.mark.parametrize("start", ["truth", "linear"])
+@pytest.mark.parametrize("fix_focal", [False, True])
+def test_crlb_equals_the_covariance_refine_reports(fix_focal, start):
+    """On exact pixels refine stops at the truth, where its covariance sigma^2 (J^T J)^-1 is the bound:
+    started there, or from the linear solution as solve_extrinsics(method="refined") does."""
+    from calib import solve_extrinsics
+    from calib.refine import refine, uncertainty
+
+    sigma = 0.37
+    p, uv, camera, cfw = crlb_target()
+    b = crlb_bounds(camera, cfw, p, sigma)["f_known" if fix_focal else "f_free"]
+    if start == "truth":
+        ref = refine(p, uv, camera, cfw, fix_focal=fix_focal, pixel_sigma=sigma)
+        names, cov, u = list(ref.names), ref.covariance, uncertainty(ref)
+    else:
+        r = solve_extrinsics(p, uv, camera if fix_focal else camera.replace(focal_mm=None), method="refined",
+                             fix_focal=fix_focal, pixel_sigma=sigma)
+        u = r.uncertainty
+        names, cov = u["covariance"]["parameters"], np.array(u["covariance"]["matrix"])
+    assert names == b["names"]
+    bound = b["covariance"]
+    scale = np.sqrt(np.outer(np.diag(bound), np.diag(bound)))
+    assert (np.abs(cov - bound) / scale).max() < 1e-6
+    np.testing.assert_allclose(u["position_mm"], b["position_sd_mm"], rtol=1e-6)
+    assert np.linalg.norm(np.radians(u["rotation_deg"])) == pytest.approx(b["rot_rad"], rel=1e-6)
+    assert np.linalg.norm(u["position_mm"]) == pytest.approx(b["pos_mm"], rel=1e-6)
+    if not fix_focal:
+        assert u["focal_length_mm"] == pytest.approx(b["f_mm"], rel=1e-6)
+
+
+def test_crlb_from_an_independent_jacobian():
+    """The bound from a finite-difference Jacobian of camera.project (not calib.refine's analytic one)."""
+    from calib.transforms import matrix_from_rvec, rvec_from_matrix
+
+    p, uv, camera, cfw = crlb_target()
+    x = np.concatenate([rvec_from_matrix(cfw[:3, :3]), cfw[:3, 3], [camera.focal_mm]])
+
+    def project(v):
+        return camera.project(p @ matrix_from_rvec(v[:3]).T + v[3:6], focal_mm=v[6]).ravel()
+
+    J = np.zeros((2 * len(p), 7))
+    for k in range(7):
+        h = 1e-6 * max(1.0, abs(x[k]))
+        e = np.zeros(7)
+        e[k] = h
+        J[:, k] = (project(x + e) - project(x - e)) / (2 * h)
+    b = crlb_bounds(camera, cfw, p, 1.0)
+    for key, cols in (("f_free", 7), ("f_known", 6)):
+        cov = np.linalg.inv(J[:, :cols].T @ J[:, :cols])
+        bound = b[key]["covariance"]
+        scale = np.sqrt(np.outer(np.diag(bound), np.diag(bound)))
+        assert (np.abs(cov - bound) / scale).max() < 1e-5, key
+
+
+def test_centre_and_rotation_jacobians_match_finite_differences():
+    from calib.transforms import matrix_from_rvec, rvec_from_matrix
+
+    x = np.array([0.52, 0.03, -0.4, -100.0, -85.0, 2000.0])
+
+    def centre(v):
+        return -matrix_from_rvec(v[:3]).T @ v[3:6]
+
+    def log_error(d):
+        return rvec_from_matrix(matrix_from_rvec(x[:3] + d) @ matrix_from_rvec(x[:3]).T)
+
+    G = np.zeros((3, 6))
+    Jl = np.zeros((3, 3))
+    for k in range(6):
+        e = np.zeros(6)
+        e[k] = 1e-6
+        G[:, k] = (centre(x + e) - centre(x - e)) / 2e-6
+        if k < 3:
+            Jl[:, k] = (log_error(e[:3]) - log_error(-e[:3])) / 2e-6
+    np.testing.assert_allclose(centre_jacobian(x), G, rtol=1e-6, atol=1e-6)
+    np.testing.assert_allclose(left_jacobian_so3(x[:3]), Jl, rtol=1e-6, atol=1e-8)
+
+
+def test_crlb_refined_f_fixed_equals_solvepnp_when_noise_is_tiny():
+    """Both are the maximum-likelihood pose with f known: with 1e-6 px of noise they agree to 1e-6."""
+    data = crlb(trials=3, sigmas=[1e-6], seed=5)
+    agree = {tuple(a["methods"]): a for a in data["agreement"]}
+    a = agree["refined f fixed", "solvePnP ITERATIVE"]
+    assert a["compared"] == 3 and a["max_pose_diff"] < 1e-6
+    assert next(g for g in data["goals"] if "solvePnP" in g["goal"])["met"]
+
+
+def test_crlb_bad_options():
+    assert run_study("crlb", "--sigmas", "0.5,x").returncode == 2
+    assert run_study("crlb", "--sigmas", "0").returncode == 2
+    proc = run_study("crlb", "--trials", 0)
+    assert proc.returncode != 0 and "--trials" in proc.stderr
+
+
+# -- speed ---------------------------------------------------------------------------------
+
+
+def test_speed_json_and_table(tmp_path):
+    out = tmp_path / "speed.json"
+    proc = run_study("speed", "--repeat", 1, "--n-list", "20,50", "--json", out)
+    assert proc.returncode == 0, proc.stderr
+    assert "speed: per-view solve time" in proc.stdout and f"wrote {out}" in proc.stdout
+    data = json.loads(out.read_text())
+    assert data["study"] == "speed" and data["repeat"] == 1 and data["n_list"] == [20, 50]
+    assert [(r["n_points"], r["method"]) for r in data["rows"]] == [(n, m) for n in (20, 50) for m in SPEED_METHODS]
+    ms = {(r["n_points"], r["method"]): r["ms"] for r in data["rows"]}
+    for r in data["rows"]:
+        assert r["ms"] > 0 and r["calls_per_sample"] >= 1
+        assert r["rot_err_deg"] is not None and r["trans_err_rel"] is not None  # every method solved the view
+    for q in data["ratios"]:
+        n = q["n_points"]
+        assert q["refined_over_solvepnp"] == pytest.approx(ms[n, "calib refined f free"] / ms[n, "solvePnP ITERATIVE"])
+        assert q["refined_over_calibrate"] == pytest.approx(ms[n, "calib refined f free"] / ms[n, "calibrateCamera"])
+    g = data["growth"]
+    assert (g["from_n"], g["to_n"]) == (20, 50)  # 150 and 1000 are not both in the list
+    for m in SPEED_METHODS:
+        assert g["exponents"][m] == pytest.approx(np.log(ms[50, m] / ms[20, m]) / np.log(50 / 20))
+    assert [goal["met"] for goal in data["goals"]] == [None, None]  # N = 150 not measured
+    assert set(data["load_average"]) == {"before", "after"}
+    assert data["threads"] == 1 and isinstance(data["blas_limited"], list)  # the default: every method on one core
+
+
+def test_speed_json_to_stdout_and_bad_options():
+    proc = run_study("speed", "--repeat", 1, "--n-list", "20", "--threads", 0, "--json", "-")
+    assert proc.returncode == 0, proc.stderr
+    assert "speed: per-view solve time" in proc.stderr and "threads: the libraries' own settings" in proc.stderr
+    data = json.loads(proc.stdout)
+    assert data["threads"] is None and data["blas_limited"] == []
+    assert data["growth"]["exponents"] == {m: None for m in SPEED_METHODS}  # one N: no slope
+    assert run_study("speed", "--threads", -1).returncode != 0
+    assert run_study("speed", "--n-list", "20,x").returncode == 2
+    proc = run_study("speed", "--repeat", 0)
+    assert proc.returncode != 0 and "--repeat" in proc.stderr
