@@ -403,3 +403,16 @@ def test_speed_json_to_stdout_and_bad_options():
     assert run_study("speed", "--n-list", "20,x").returncode == 2
     proc = run_study("speed", "--repeat", 0)
     assert proc.returncode != 0 and "--repeat" in proc.stderr
+
+
+def test_robust_study_structure_and_inliers():
+    import json as _json
+    import subprocess as _sp
+    import sys as _sys
+    proc = _sp.run([_sys.executable, "-m", "synth.study", "robust", "--trials", "2", "--fractions", "0.3",
+                    "--json", "-"], capture_output=True, text=True, timeout=300)
+    assert proc.returncode == 0, proc.stderr
+    rows = _json.loads(proc.stdout)["rows"]
+    assert {r["method"] for r in rows} == {"calib robust refined", "cv2.solvePnPRansac"}
+    ours = next(r for r in rows if r["method"] == "calib robust refined")
+    assert ours["inlier_agreement"] >= 0.98 and ours["rot_err_deg_max"] < 0.5
