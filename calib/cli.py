@@ -210,6 +210,10 @@ def _cmd_extrinsics(args) -> int:
     estimate = tuple(e.strip() for e in args.estimate.split(",") if e.strip())
     if estimate and args.method != "refined":
         raise UsageError("--estimate needs --method refined")
+    from .refine import ESTIMABLE
+    unknown = [e for e in estimate if e not in ESTIMABLE]
+    if unknown:
+        raise UsageError(f"--estimate: cannot estimate {unknown[0]!r}; expected any of {','.join(ESTIMABLE)}")
     if not (np.isfinite(args.ransac_threshold) and args.ransac_threshold > 0):
         raise UsageError(f"--ransac-threshold must be a number > 0, got {args.ransac_threshold}")
     options = dict(method=args.method, fix_focal=args.fix_focal, fix_sx=args.fix_sx, pivot=args.pivot,
