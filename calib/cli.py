@@ -48,6 +48,15 @@ give one non-coplanar view; any other images are a batch, in which a failed imag
 reported and skipped (exit code 1).
 """
 
+HANDEYE_EXAMPLE = """examples:
+  calib handeye --camera camera.yaml --mask mask.yaml --robot poses.csv --robot-units m --fix-focal \\
+                images/*.png --json handeye.json --yaml handeye.yaml
+  calib handeye --camera cam.yaml --mask board_on_flange.yaml --robot poses.csv --eye-to-hand img*.png
+
+Images are matched to POSES.csv rows by their path, file name or file stem. An image in
+which the mask is not found is reported and skipped (exit code 1 if the rest succeed).
+"""
+
 
 class _Parser(argparse.ArgumentParser):
     def error(self, message):  # one line, exit code 2
@@ -120,6 +129,35 @@ def build_parser() -> argparse.ArgumentParser:
     ren.add_argument("--k1", type=float, default=None, help="OpenCV radial k1 instead of kappa1 (rendered by remap)")
     ren.add_argument("--k2", type=float, default=None, help="OpenCV radial k2 instead of kappa1")
 
+    he = sub.add_parser("handeye", help="flange_from_camera (eye-in-hand) or base_from_camera (eye-to-hand) "
+                        "from robot poses and mask images",
+                        description="Robot hand-eye calibration (paper 2, eq 18). With the mask pose known "
+                        "(world_from_mask in the mask file; eye-to-hand: flange_from_mask) each station's camera "
+                        "pose gives flange_from_camera = inv(world_from_flange) @ world_from_camera, stations "
+                        "that differ by pure translations are stacked into one non-coplanar target (Cartesian "
+                        "mode), and all stations are then refined jointly on pixels. Without it the mask pose "
+                        "is estimated too, starting from OpenCV's hand-eye solvers.",
+                        epilog=HANDEYE_EXAMPLE, formatter_class=argparse.RawDescriptionHelpFormatter)
+    he.add_argument("--camera", required=True, metavar="CAMERA.yaml", help="camera file (as for extrinsics)")
+    he.add_argument("--mask", required=True, metavar="MASK.yaml",
+                    help="mask file; world_from_mask (eye-in-hand) or flange_from_mask (eye-to-hand) in it "
+                    "makes the mask pose known")
+    he.add_argument("--robot", required=True, metavar="POSES.csv",
+                    help="world_from_flange per image: CSV image,x,y,z,qx,qy,qz,qw or image,x,y,z,rz,ry,rx (deg)")
+    he.add_argument("images", nargs="+", metavar="IMAGE", help="images of the mask, one per robot station")
+    he.add_argument("--robot-units", choices=("mm", "m"), default="mm", help="unit of x, y, z in POSES.csv")
+    he.add_argument("--eye-to-hand", action="store_true", help="the camera is fixed and the mask is on the flange")
+    he.add_argument("--fix-focal", action="store_true", help="keep f from the camera file (focal_mm)")
+    he.add_argument("--estimate", default=None, metavar="LIST",
+                    help="also estimate any of sx,center,kappa1,k1,k2 (default: sx in Cartesian mode, else none)")
+    he.add_argument("--robot-sigma", default=None, metavar="DEG,MM",
+                    help="std of the robot's reported rotation (deg) and position (mm): model robot-pose noise")
+    he.add_argument("--pixel-sigma", type=float, default=None, metavar="PX",
+                    help="known pixel noise (default: from the residuals)")
+    he.add_argument("--json", metavar="OUT", help="write the result as JSON to OUT ('-' for stdout)")
+    he.add_argument("--yaml", metavar="OUT.yaml", help="write an easy_handeye-style YAML (metres, quaternion)")
+    he.add_argument("--jobs", type=int, default=1, metavar="N", help="detect in N processes (default 1)")
+
     sub.add_parser("demo", help="run the main job on the bundled sample (a rendered tsai-ncc z-stage set)",
                    description="Find the mask in the bundled rendered images (three z-stage shots of "
                    "Willson's non-coplanar Tsai setup), solve them as one view with the paper's linear "
@@ -135,7 +173,8 @@ def main(argv: list[str] | None = None) -> int:
         parser.print_help()
         return EXIT_USAGE
     try:
-        return {"extrinsics": _cmd_extrinsics, "render": _cmd_render, "demo": _cmd_demo}[args.command](args)
+        return {"extrinsics": _cmd_extrinsics, "render": _cmd_render, "demo": _cmd_demo,
+                "handeye": _cmd_handeye}[args.command](args)
     except UsageError as exc:
         return _fail(f"{exc} (see calib {args.command} --help)", EXIT_USAGE)
     except InputError as exc:
@@ -286,6 +325,113 @@ def _extrinsics_from_images(args, camera, options) -> int:
         for path in write_overlays(args.overlay, batch.views, mask):
             print(f"wrote {path}", file=sys.stderr if quiet else sys.stdout)
     return EXIT_OK if not batch.errors else EXIT_PARTIAL
+
+
+def _robot_pose_for(path: str, poses: dict, source: str) -> np.ndarray:
+    name = os.path.basename(path)
+    for key in (path, name, os.path.splitext(name)[0]):
+        if key in poses:
+            return poses[key]
+    raise InputError(f"no row for image {path!r} (rows name e.g. {next(iter(poses))!r})", source)
+
+
+def _cmd_handeye(args) -> int:
+    from .handeye import calibrate_hand_eye
+    from .io import load_robot_poses, write_atomic
+    from .views import detect_all, progress_bar
+
+    if args.jobs < 1:
+        raise UsageError(f"--jobs must be at least 1, got {args.jobs}")
+    robot_sigma = None
+    if args.robot_sigma is not None:
+        try:
+            robot_sigma = [float(v) for v in args.robot_sigma.split(",")]
+        except ValueError:
+            robot_sigma = []
+        if len(robot_sigma) != 2 or not all(np.isfinite(v) and v > 0 for v in robot_sigma):
+            raise UsageError(f"--robot-sigma must be two numbers > 0, DEG,MM (got {args.robot_sigma!r})")
+    for path in (args.json, args.yaml):
+        _check_output(path)
+    camera = load_camera(args.camera)
+    mask = load_mask(args.mask)
+    poses = load_robot_poses(args.robot, args.robot_units)
+    flanges = [_robot_pose_for(p, poses, f"robot poses {args.robot}") for p in args.images]
+    detected = detect_all(args.images, mask, jobs=args.jobs, progress=progress_bar())
+    views, world_from_flange, names, failed = [], [], [], 0
+    for (path, det, err), B in zip(detected, flanges):
+        if err is not None:
+            print(f"calib: error: {' '.join(err[0].split())}", file=sys.stderr)
+            failed += 1
+            continue
+        views.append((det.p_mask, det.uv_px))
+        world_from_flange.append(B)
+        names.append(path)
+    if not views:
+        raise DegenerateConfigurationError("the mask was found in none of the images")
+    known = {}
+    if args.eye_to_hand and mask.flange_from_mask is not None:
+        known["flange_from_mask"] = mask.flange_from_mask
+    if not args.eye_to_hand and mask.world_from_mask_known:
+        known["world_from_mask"] = mask.world_from_mask
+    result = calibrate_hand_eye(world_from_flange, views, camera, eye_to_hand=args.eye_to_hand,
+                                fix_focal=args.fix_focal, estimate=args.estimate, robot_sigma=robot_sigma,
+                                pixel_sigma=args.pixel_sigma, names=names, **known)
+    for w in result.warnings:
+        print(f"calib: warning: {' '.join(w.split())}", file=sys.stderr)
+    quiet = args.json == "-"
+    if not quiet:
+        print(handeye_summary(result))
+    data = result.to_dict()
+    data["robot_poses"] = args.robot
+    if args.json == "-":
+        print(json.dumps(data, indent=2))
+    elif args.json:
+        _write(args.json, write_json, data)
+    if args.yaml:
+        text = ("# calib handeye: easy_handeye-style calibration (transformation in metres, quaternion x y z w)\n"
+                + yaml.safe_dump(result.to_easy_handeye(), sort_keys=False))
+        _write(args.yaml, write_atomic, text, quiet=quiet)
+    return EXIT_OK if not failed else EXIT_PARTIAL
+
+
+def handeye_summary(result) -> str:
+    """Human-readable report of a HandEyeResult."""
+    from .handeye import pose_summary
+
+    name = "flange_from_camera" if result.eye_in_hand else "world_from_camera (robot base)"
+    s = pose_summary(result.hand_eye)
+    e = s["euler_zyx_deg"]
+    lines = [f"{'eye-in-hand' if result.eye_in_hand else 'eye-to-hand'}, {len(result.stations)} stations, "
+             f"{result.n_points} points; mask pose {'known' if result.mask_known else 'estimated'}; "
+             f"start: {result.initialisation}"]
+    if result.cartesian_groups:
+        lines.append("pure-translation groups (one virtual target each): " +
+                     "; ".join(",".join(str(k) for k in g) for g in result.cartesian_groups))
+    lines.append(f"{name} =")
+    lines += ["  " + " ".join(f"{v:12.6f}" for v in row) for row in result.hand_eye]
+    t = s["translation_mm"]
+    q = s["quaternion_xyzw"]
+    lines.append(f"  translation mm ({t[0]:.3f}, {t[1]:.3f}, {t[2]:.3f}); z-y-x deg rz {e['rz']:.4f} ry {e['ry']:.4f} "
+                 f"rx {e['rx']:.4f}; quaternion xyzw ({q[0]:.6f}, {q[1]:.6f}, {q[2]:.6f}, {q[3]:.6f})")
+    u = result.uncertainty.get("flange_from_camera" if result.eye_in_hand else "world_from_camera")
+    if u:
+        lines.append("  std: rotation deg " + ", ".join(f"{v:.4f}" for v in u["rotation_deg"]) +
+                     "; position mm " + ", ".join(f"{v:.3f}" for v in u["position_mm"]))
+    other = result.world_from_mask if result.eye_in_hand else result.flange_from_mask
+    if not result.mask_known:
+        o = pose_summary(other)
+        lines.append(f"{'world_from_mask' if result.eye_in_hand else 'flange_from_mask'} (estimated): translation mm "
+                     + ", ".join(f"{v:.3f}" for v in o["translation_mm"]))
+    if result.paper is not None and result.paper["spread"]:
+        sp = result.paper["spread"]
+        lines.append(f"per-station estimates (eq 18) spread: rotation rms {sp['rotation_deg_rms']:.4f} deg, "
+                     f"translation rms {sp['translation_mm_rms']:.3f} mm")
+    unit = "mm" if result.camera.pitch_known else "px (no pixel pitch in the camera file)"
+    lines.append(f"f = {result.focal_length_mm:.6g} {unit}, sx = {result.sx:.6g}, rms = {result.rms_px:.4f} px")
+    lines.append("station  rms px  max px  points  image")
+    for st in result.stations:
+        lines.append(f"{st['station']:7d} {st['rms_px']:7.3f} {st['max_px']:7.3f} {st['n_points']:7d}  {st['name']}")
+    return "\n".join(lines)
 
 
 def _cmd_render(args) -> int:

@@ -196,3 +196,88 @@ def write_opencv_yaml(path: str | os.PathLike, camera_matrix: np.ndarray, dist_c
         fs.endWriteStruct()
     fs.endWriteStruct()
     write_atomic(path, fs.releaseAndGetString())
+
+
+ROBOT_QUATERNION_COLUMNS = ("image", "x", "y", "z", "qx", "qy", "qz", "qw")
+ROBOT_EULER_COLUMNS = ("image", "x", "y", "z", "rz", "ry", "rx")
+ROBOT_UNITS = {"mm": 1.0, "m": 1000.0}
+
+
+def load_robot_poses(path: str | os.PathLike, units: str = "mm") -> dict:
+    """Read a robot-pose CSV: one world_from_flange per image (DESIGN §6).
+
+    Two header forms (column order free, extra columns ignored, ``#`` comments allowed):
+
+    - ``image,x,y,z,qx,qy,qz,qw``: position and unit quaternion (x, y, z, w);
+    - ``image,x,y,z,rz,ry,rx``: position and z-y-x Euler angles in degrees,
+      ``R = Rz(rz) Ry(ry) Rx(rx)``, as ABB and KUKA controllers report (KUKA's A, B, C).
+
+    Parameters
+    ----------
+    path : str or path-like
+    units : {"mm", "m"}
+        Unit of x, y, z in the file; poses are returned in mm.
+
+    Returns
+    -------
+    dict
+        Image name (as written in the file) → world_from_flange (4, 4), mm, in file order.
+
+    Raises
+    ------
+    InputError
+        Unreadable file, missing columns, a bad number, a quaternion that is not of unit
+        length (to 1e-3), or an image named twice; the message names the file and line.
+    """
+    from .transforms import matrix_from_euler_zyx, transform_from_quaternion
+
+    path = os.fspath(path)
+    source = f"robot poses {path}"
+    if units not in ROBOT_UNITS:
+        raise InputError(f"unknown unit {units!r}: expected mm or m", source)
+    try:
+        with open(path, encoding="utf-8", errors="replace", newline="") as fh:
+            text = fh.read()
+    except OSError as exc:
+        raise InputError(f"cannot read: {exc.strerror}", source) from None
+    lines = [(no, line) for no, line in enumerate(text.splitlines(), start=1)
+             if line.strip() and not line.lstrip().startswith("#")]
+    try:
+        if not lines:
+            raise InputError("no poses (the file is empty)")
+        header_no, header = lines[0]
+        names = [h.strip().lower() for h in next(csv.reader([header]))]
+        form = next((cols for cols in (ROBOT_QUATERNION_COLUMNS, ROBOT_EULER_COLUMNS)
+                     if all(c in names for c in cols)), None)
+        if form is None:
+            raise InputError(f"line {header_no}: expected a header image,x,y,z,qx,qy,qz,qw or image,x,y,z,rz,ry,rx, "
+                             f"got {header.strip()!r}")
+        idx = [names.index(c) for c in form]
+        poses = {}
+        for no, line in lines[1:]:
+            fields = next(csv.reader([line]))
+            if len(fields) != len(names):
+                raise InputError(f"line {no}: expected {len(names)} columns as in the header, got {len(fields)}")
+            image = fields[idx[0]].strip()
+            if not image:
+                raise InputError(f"line {no}: empty image name")
+            if image in poses:
+                raise InputError(f"line {no}: image {image!r} appears twice")
+            v = _numbers([fields[i] for i in idx[1:]], no)
+            t = np.array(v[:3]) * ROBOT_UNITS[units]
+            if form is ROBOT_QUATERNION_COLUMNS:
+                q = np.array(v[3:])
+                if abs(np.linalg.norm(q) - 1.0) > 1e-3:
+                    raise InputError(f"line {no}: quaternion (qx, qy, qz, qw) = {v[3:]} has length "
+                                     f"{np.linalg.norm(q):.6g}, expected 1")
+                poses[image] = transform_from_quaternion(t, q / np.linalg.norm(q))
+            else:
+                T = np.eye(4)
+                T[:3, :3] = matrix_from_euler_zyx(*np.radians(v[3:]))
+                T[:3, 3] = t
+                poses[image] = T
+        if not poses:
+            raise InputError("no poses (only a header)")
+        return poses
+    except InputError as exc:
+        raise exc.with_source(source) from None

@@ -7,7 +7,8 @@ Mask file (YAML)::
     cols: 8              # dots / inner corners per row (charuco: columns of squares)
     spacing_mm: 20.0     # centre-to-centre (acircles: as OpenCV's sample defines it, see below)
     origin_dot: false    # circles only: a larger dot marks the origin (ROS-Industrial "modified circle grid")
-    world_from_mask: [[1,0,0,0],[0,1,0,0],[0,0,1,0],[0,0,0,1]]   # optional
+    world_from_mask: [[1,0,0,0],[0,1,0,0],[0,0,1,0],[0,0,0,1]]   # optional (hand-eye: the known mask pose)
+    flange_from_mask: [[...]]  # optional, eye-to-hand hand-eye: the known mask pose on the flange
     shots:               # optional: image file name -> mask translation in world mm for that shot
       z00.png: [0, 0, 0]
       z20.png: [0, 0, 20]
@@ -64,7 +65,7 @@ from .errors import InputError
 
 TYPES = ("circles", "acircles", "chessboard", "charuco")
 _KEYS = {"type", "rows", "cols", "spacing_mm", "origin_dot", "world_from_mask", "shots", "square_mm",
-         "marker_mm", "dictionary", "name"}
+         "marker_mm", "dictionary", "name", "flange_from_mask"}
 
 
 @dataclass(frozen=True)
@@ -88,6 +89,11 @@ class Mask:
         charuco square and marker sides, mm.
     dictionary : str
         charuco ArUco dictionary name, e.g. "DICT_6X6_250".
+    world_from_mask_known : bool
+        The file gave ``world_from_mask`` (hand-eye: the paper's known mask pose);
+        otherwise it is the identity by default.
+    flange_from_mask : ndarray (4, 4) or None
+        Eye-to-hand hand-eye: the known pose of the mask on the robot flange, mm.
     """
 
     type: str
@@ -100,6 +106,8 @@ class Mask:
     square_mm: float | None = None
     marker_mm: float | None = None
     dictionary: str | None = None
+    world_from_mask_known: bool = False
+    flange_from_mask: np.ndarray | None = None
 
     @property
     def n_points(self) -> int:
@@ -223,7 +231,10 @@ def mask_from_dict(data: dict) -> Mask:
         if v.shape != (3,) or not np.all(np.isfinite(v)):
             raise InputError(f"shot {name!r}: expected a translation [x, y, z] in mm, got {t!r}")
         parsed[str(name)] = v
-    return Mask(kind, rows, cols, spacing, origin_dot, T, parsed, **extra)
+    if data.get("flange_from_mask") is not None:
+        extra["flange_from_mask"] = check_transform(data["flange_from_mask"], "flange_from_mask")
+    return Mask(kind, rows, cols, spacing, origin_dot, T, parsed, world_from_mask_known=data.get("world_from_mask")
+                is not None, **extra)
 
 
 def _int(v, name, minimum):

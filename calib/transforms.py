@@ -100,3 +100,78 @@ def matrix_from_rvec(rvec: np.ndarray) -> np.ndarray:
 def rotation_angle_deg(R_a: np.ndarray, R_b: np.ndarray) -> float:
     """Angle of the rotation ``R_a @ R_bᵀ`` in degrees: the distance between two rotations."""
     return float(np.degrees(Rotation.from_matrix(R_a @ R_b.T).magnitude()))
+
+
+def skew(v: np.ndarray) -> np.ndarray:
+    """Cross-product matrix (3, 3) of v (3,): ``skew(a) @ b == np.cross(a, b)``."""
+    return np.array([[0.0, -v[2], v[1]], [v[2], 0.0, -v[0]], [-v[1], v[0], 0.0]])
+
+
+def left_jacobian_so3(rvec: np.ndarray) -> np.ndarray:
+    """Left Jacobian J_l (3, 3) of SO(3) at ``rvec`` (rad).
+
+    ``Exp(rvec + d) = Exp(J_l d) Exp(rvec)`` to first order in d: a small change d of a
+    rotation vector rotates the matrix by ``J_l d`` on the left.
+    """
+    r = np.asarray(rvec, float)
+    theta = float(np.linalg.norm(r))
+    W = skew(r)
+    if theta < 1e-6:
+        return np.eye(3) + 0.5 * W + (W @ W) / 6.0
+    return np.eye(3) + (1 - np.cos(theta)) / theta**2 * W + (theta - np.sin(theta)) / theta**3 * (W @ W)
+
+
+def left_jacobian_so3_inv(rvec: np.ndarray) -> np.ndarray:
+    """Inverse of :func:`left_jacobian_so3` (3, 3): maps a left rotation increment φ to
+    the change of the rotation vector, ``d rvec = J_l⁻¹ φ`` (defined for |rvec| < π)."""
+    r = np.asarray(rvec, float)
+    theta = float(np.linalg.norm(r))
+    W = skew(r)
+    if theta < 1e-6:
+        return np.eye(3) - 0.5 * W + (W @ W) / 12.0
+    c = 1.0 / theta**2 - (1 + np.cos(theta)) / (2 * theta * np.sin(theta))
+    return np.eye(3) - 0.5 * W + c * (W @ W)
+
+
+def mean_transform(transforms) -> tuple[np.ndarray, dict]:
+    """Mean of rigid transforms on SE(3), and their spread about it.
+
+    The rotation is the Karcher (geodesic L2) mean on SO(3), started from the chordal
+    mean (the rotation nearest to the sum of the matrices); the translation is the
+    arithmetic mean. An average of the 4×4 matrices themselves is not a rotation.
+
+    Parameters
+    ----------
+    transforms : sequence of ndarray (4, 4)
+
+    Returns
+    -------
+    mean : ndarray (4, 4)
+    spread : dict
+        ``rotation_deg_rms``, ``rotation_deg_max``: angles of each rotation from the mean;
+        ``translation_mm_rms``, ``translation_mm_max``: distances of each translation from the mean.
+    """
+    T = np.asarray(transforms, float).reshape(-1, 4, 4)
+    R = nearest_rotation(T[:, :3, :3].sum(axis=0))
+    for _ in range(20):
+        d = Rotation.from_matrix(T[:, :3, :3] @ R.T).as_rotvec().mean(axis=0)
+        R = matrix_from_rvec(d) @ R
+        if np.linalg.norm(d) < 1e-15:
+            break
+    t = T[:, :3, 3].mean(axis=0)
+    angles = np.degrees(Rotation.from_matrix(T[:, :3, :3] @ R.T).magnitude())
+    dist = np.linalg.norm(T[:, :3, 3] - t, axis=1)
+    spread = {"rotation_deg_rms": float(np.sqrt(np.mean(angles**2))), "rotation_deg_max": float(angles.max()),
+              "translation_mm_rms": float(np.sqrt(np.mean(dist**2))), "translation_mm_max": float(dist.max())}
+    return make_transform(R, t), spread
+
+
+def transform_from_quaternion(t: np.ndarray, q_xyzw: np.ndarray) -> np.ndarray:
+    """4×4 transform from a translation (3,) and a unit quaternion (x, y, z, w)."""
+    return make_transform(Rotation.from_quat(np.asarray(q_xyzw, float)).as_matrix(), t)
+
+
+def quaternion_from_transform(T: np.ndarray) -> np.ndarray:
+    """Unit quaternion (x, y, z, w) of a transform's rotation, with w ≥ 0."""
+    q = Rotation.from_matrix(T[:3, :3]).as_quat()
+    return -q if q[3] < 0 else q

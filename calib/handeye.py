@@ -1,0 +1,736 @@
+"""Robot hand-eye calibration: paper 2's ⁶ₛT (eq 18) and beyond.
+
+Two set-ups, one model. At station k the robot reports ``world_from_flange_k``
+(``B_k``, world = robot base) and the camera sees the mask, giving pixels of known
+mask points:
+
+- **eye-in-hand** (paper 2: the camera on the 6th axis, the mask fixed in the world).
+  Unknowns ``X = flange_from_camera`` (⁶ₛT) and ``Y = world_from_mask``:
+  ``camera_from_mask_k = inv(X) @ inv(B_k) @ Y``.
+- **eye-to-hand** (the camera fixed, the mask on the flange). Unknowns
+  ``X = world_from_camera`` and ``Y = flange_from_mask``:
+  ``camera_from_mask_k = inv(X) @ B_k @ Y``.
+
+So ``camera_from_mask_k = inv(X) @ A_k @ Y`` with ``A_k = inv(B_k)`` or ``B_k``.
+
+Steps of :func:`calibrate_hand_eye`:
+
+1. **Paper mode** (the mask pose known, as in paper 2). Each station's camera pose is
+   solved (:func:`calib.solve_extrinsics`), and eq 18,
+   ``flange_from_camera = inv(world_from_flange) @ world_from_camera``, gives one
+   estimate per station; their SE(3) mean (:func:`calib.transforms.mean_transform`)
+   and spread are reported.
+2. **Cartesian mode** (DESIGN §4). Stations whose flange rotations agree (to
+   ``cartesian_tol_deg``) differ by a pure translation Δ_k. The camera then moved by
+   the same Δ_k, so the mask points of image k are the points ``P − Δ_k`` seen from the
+   group's first station: the group is **one** virtual target, non-coplanar when the
+   moves leave the mask plane, from which f and S_x come with the pose (paper 2's
+   application). AX = XB solvers (cv2.calibrateHandEye) are degenerate for such
+   stations; this mode is not. Eye-to-hand with ``flange_from_mask`` known stacks the
+   mask points of every station in the world in the same way.
+3. **Unknown mask pose.** X is initialised by every method of cv2.calibrateHandEye and
+   cv2.calibrateRobotWorldHandEye; a method that fails or returns NaN is skipped, and
+   the candidate with the smallest pixel RMS (Y by the SE(3) mean over stations) wins.
+   This needs rotations about two non-parallel axes.
+4. **Joint refinement** (beyond the paper): Levenberg–Marquardt on the pixels of all
+   stations over X, Y (when unknown), f (unless fixed) and any ``estimate`` extras, with
+   an analytic Jacobian. With ``robot_sigma`` the robot poses are not taken as exact:
+   each station gets a rotation and translation correction with a Gaussian prior of
+   that standard deviation (a MAP estimate; pixels are weighted by ``pixel_sigma``).
+
+Jacobian: poses are carried with their derivatives (:class:`_Pose`) as left rotation
+increments ``δR = [φ]× R`` and translation increments ``δt``, through products and
+inverses; the projection's derivative is :mod:`calib.refine`'s analytic one at a zero
+rotation vector on pre-rotated points, so no rotation-vector Jacobian is singular at
+180° (a camera looking down at a mask on a table sits near there).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import cv2
+import numpy as np
+from scipy.optimize import least_squares
+
+from .camera import Camera
+from .checks import check_array, check_transform
+from .errors import CalibrationError, DegenerateConfigurationError, InputError
+from .extrinsics import solve_extrinsics
+from .refine import ESTIMABLE, _Model, check_estimate
+from .transforms import (apply_transform, euler_zyx_from_matrix, invert_transform, left_jacobian_so3,
+                         make_transform, matrix_from_rvec, mean_transform, quaternion_from_transform,
+                         rotation_angle_deg, rvec_from_matrix, skew)
+
+#: OpenCV's AX = XB solvers, tried in this order.
+HAND_EYE_METHODS = {"TSAI": cv2.CALIB_HAND_EYE_TSAI, "PARK": cv2.CALIB_HAND_EYE_PARK,
+                    "HORAUD": cv2.CALIB_HAND_EYE_HORAUD, "ANDREFF": cv2.CALIB_HAND_EYE_ANDREFF,
+                    "DANIILIDIS": cv2.CALIB_HAND_EYE_DANIILIDIS}
+#: OpenCV's AX = ZB (robot-world) solvers.
+ROBOT_WORLD_METHODS = {"SHAH": cv2.CALIB_ROBOT_WORLD_HAND_EYE_SHAH, "LI": cv2.CALIB_ROBOT_WORLD_HAND_EYE_LI}
+
+#: Flange rotations closer than this (deg) count as equal: such stations differ by a pure translation.
+CARTESIAN_TOL_DEG = 0.05
+#: With the mask pose unknown, relative rotations below this angle (deg) carry no information.
+MIN_MOTION_DEG = 2.0
+#: Two rotation axes closer than this angle (deg) count as parallel.
+MIN_AXIS_ANGLE_DEG = 5.0
+#: A station whose RMS exceeds this multiple of the median is flagged in the warnings.
+OUTLIER_STATION_RATIO = 4.0
+
+
+class _Pose:
+    """A rigid pose (R, t) with its derivatives with respect to a parameter vector.
+
+    ``dphi`` (3, P): left rotation increment per parameter (δR = [dphi·δx]× R);
+    ``dt`` (3, P): translation increment per parameter.
+    """
+
+    def __init__(self, R, t, dphi, dt):
+        self.R, self.t, self.dphi, self.dt = R, t, dphi, dt
+
+    @classmethod
+    def constant(cls, T: np.ndarray, n_params: int) -> "_Pose":
+        return cls(T[:3, :3], T[:3, 3], np.zeros((3, n_params)), np.zeros((3, n_params)))
+
+    @classmethod
+    def leaf(cls, T0: np.ndarray, x: np.ndarray, start: int, n_params: int) -> "_Pose":
+        """``R = Exp(ω) R0``, ``t = t0 + τ`` with (ω, τ) = x[start:start+6]."""
+        w, tau = x[start:start + 3], x[start + 3:start + 6]
+        dphi, dt = np.zeros((3, n_params)), np.zeros((3, n_params))
+        dphi[:, start:start + 3] = left_jacobian_so3(w)
+        dt[:, start + 3:start + 6] = np.eye(3)
+        return cls(matrix_from_rvec(w) @ T0[:3, :3], T0[:3, 3] + tau, dphi, dt)
+
+    def __matmul__(self, other: "_Pose") -> "_Pose":
+        Rt2 = self.R @ other.t
+        return _Pose(self.R @ other.R, Rt2 + self.t, self.dphi + self.R @ other.dphi,
+                     -skew(Rt2) @ self.dphi + self.R @ other.dt + self.dt)
+
+    def inv(self) -> "_Pose":
+        Rt = self.R.T
+        return _Pose(Rt, -Rt @ self.t, -Rt @ self.dphi, -Rt @ skew(self.t) @ self.dphi - Rt @ self.dt)
+
+    def matrix(self) -> np.ndarray:
+        return make_transform(self.R, self.t)
+
+
+@dataclass
+class HandEyeResult:
+    """Outcome of :func:`calibrate_hand_eye`.
+
+    Attributes
+    ----------
+    eye_in_hand : bool
+        True: camera on the flange (paper 2). False: camera fixed, mask on the flange.
+    flange_from_camera : ndarray (4, 4) or None
+        ⁶ₛT of paper 2, mm (eye-in-hand).
+    world_from_mask : ndarray (4, 4) or None
+        The mask in the robot base frame, mm (eye-in-hand; given or estimated).
+    world_from_camera : ndarray (4, 4) or None
+        The fixed camera in the robot base frame, mm (eye-to-hand).
+    flange_from_mask : ndarray (4, 4) or None
+        The mask on the flange, mm (eye-to-hand; given or estimated).
+    camera : Camera
+        With the refined f, S_x and any estimated extras.
+    focal_length_mm, sx : float
+    rms_px : float
+        Over all points of all stations, px.
+    n_points : int
+    stations : list of dict
+        Per station: ``station`` (index), ``name``, ``n_points``, ``rms_px``, ``max_px``,
+        ``camera_from_mask`` (4×4, from the calibrated chain), and with robot noise
+        modelled ``robot_correction_deg`` / ``robot_correction_mm``.
+    mask_known : bool
+        The mask pose was given (paper mode) rather than estimated.
+    initialisation : str
+        "eq18-mean" (paper mode), "cartesian" (with pure-translation groups), "stacked"
+        (eye-to-hand, mask pose known: all stations as one target) or "cv2.<METHOD>".
+    cartesian_groups : list of list of int
+        Stations stacked into one virtual target (pure translations).
+    paper : dict or None
+        Mask pose known: the eq-18 estimate before the joint refinement (``transform``)
+        and the spread of the per-station estimates about it (``spread``).
+    candidates : dict
+        Mask pose unknown: pixel RMS of each OpenCV initialiser, or why it failed.
+    uncertainty : dict
+        Standard deviations (``rotation_deg``: small rotations about the frame axes of
+        the transform's left-hand frame; ``position_mm``) of the estimated transforms,
+        the intrinsics, ``pixel_sigma_px`` and ``covariance`` {``parameters``, ``matrix``}.
+    warnings : list of str
+    residuals_px : list of ndarray (N_k, 2)
+        Reprojected minus observed pixels per station.
+    """
+
+    eye_in_hand: bool
+    flange_from_camera: np.ndarray | None
+    world_from_mask: np.ndarray | None
+    world_from_camera: np.ndarray | None
+    flange_from_mask: np.ndarray | None
+    camera: Camera
+    focal_length_mm: float
+    sx: float
+    rms_px: float
+    n_points: int
+    stations: list
+    mask_known: bool
+    initialisation: str
+    cartesian_groups: list = field(default_factory=list)
+    paper: dict | None = None
+    candidates: dict = field(default_factory=dict)
+    uncertainty: dict = field(default_factory=dict)
+    warnings: list = field(default_factory=list)
+    residuals_px: list = field(default_factory=list, repr=False)
+
+    @property
+    def hand_eye(self) -> np.ndarray:
+        """The transform a robot program needs: flange_from_camera (eye-in-hand) or
+        world_from_camera (eye-to-hand), (4, 4)."""
+        return self.flange_from_camera if self.eye_in_hand else self.world_from_camera
+
+    def predict_camera_from_mask(self, world_from_flange: np.ndarray) -> np.ndarray:
+        """camera_from_mask (4, 4) predicted for a robot pose world_from_flange (4, 4)."""
+        B = check_transform(world_from_flange, "world_from_flange")
+        if self.eye_in_hand:
+            return invert_transform(self.flange_from_camera) @ invert_transform(B) @ self.world_from_mask
+        return invert_transform(self.world_from_camera) @ B @ self.flange_from_mask
+
+    def to_dict(self) -> dict:
+        """JSON-ready form (README, "Hand-eye")."""
+        def T(m):
+            return None if m is None else np.asarray(m).tolist()
+
+        out = {"eye_in_hand": self.eye_in_hand,
+               "flange_from_camera": T(self.flange_from_camera), "world_from_mask": T(self.world_from_mask),
+               "world_from_camera": T(self.world_from_camera), "flange_from_mask": T(self.flange_from_mask),
+               "focal_length_mm": self.focal_length_mm, "sx": self.sx,
+               "camera_matrix": self.camera.camera_matrix().tolist(), "rms_px": self.rms_px,
+               "n_points": self.n_points, "n_stations": len(self.stations), "mask_known": self.mask_known,
+               "initialisation": self.initialisation, "cartesian_groups": self.cartesian_groups,
+               "stations": [{k: (T(v) if isinstance(v, np.ndarray) else v) for k, v in s.items()}
+                            for s in self.stations],
+               "uncertainty": self.uncertainty, "warnings": list(self.warnings)}
+        out["hand_eye"] = {"transform": T(self.hand_eye), **pose_summary(self.hand_eye)}
+        if self.paper is not None:
+            out["paper"] = {"transform": T(self.paper["transform"]), "spread": self.paper["spread"]}
+        if self.candidates:
+            out["candidates"] = self.candidates
+        if self.camera.kappa1:
+            out["kappa1"] = self.camera.kappa1
+        return out
+
+    def to_easy_handeye(self, *, robot_base_frame: str = "base_link", robot_effector_frame: str = "tool0",
+                        tracking_base_frame: str = "camera", tracking_marker_frame: str = "mask") -> dict:
+        """The easy_handeye (ROS) calibration file as a mapping: ``transformation`` in
+        metres with a quaternion (x, y, z, w), from the effector (eye-in-hand) or the
+        robot base (eye-to-hand) to the camera."""
+        T = self.hand_eye
+        q = quaternion_from_transform(T)
+        x, y, z = (T[:3, 3] / 1000.0).tolist()
+        return {"eye_on_hand": self.eye_in_hand, "robot_base_frame": robot_base_frame,
+                "robot_effector_frame": robot_effector_frame, "tracking_base_frame": tracking_base_frame,
+                "tracking_marker_frame": tracking_marker_frame,
+                "transformation": {"x": x, "y": y, "z": z, "qx": float(q[0]), "qy": float(q[1]),
+                                   "qz": float(q[2]), "qw": float(q[3])}}
+
+
+def pose_summary(T: np.ndarray) -> dict:
+    """Translation (mm), z-y-x Euler angles (deg) and unit quaternion (x, y, z, w) of a transform."""
+    a, b, g = np.degrees(euler_zyx_from_matrix(T[:3, :3]))
+    return {"translation_mm": T[:3, 3].tolist(), "euler_zyx_deg": {"rz": float(a), "ry": float(b), "rx": float(g)},
+            "quaternion_xyzw": quaternion_from_transform(T).tolist()}
+
+
+@dataclass
+class _Station:
+    name: str
+    p_mask: np.ndarray
+    uv: np.ndarray
+    B: np.ndarray            # world_from_flange as given
+    A: np.ndarray            # inv(B) (eye-in-hand) or B
+    eye_in_hand: bool
+    camera_from_mask: np.ndarray | None = None
+    error: str | None = None
+
+
+def calibrate_hand_eye(world_from_flange, views, camera: Camera, *, world_from_mask=None, flange_from_mask=None,
+                       eye_to_hand: bool = False, fix_focal: bool = False, estimate=None,
+                       robot_sigma: tuple | None = None, pixel_sigma: float | None = None,
+                       names: list | None = None, cartesian_tol_deg: float = CARTESIAN_TOL_DEG) -> HandEyeResult:
+    """Hand-eye calibration from robot poses and mask views (module docstring).
+
+    Parameters
+    ----------
+    world_from_flange : sequence of ndarray (4, 4)
+        ʷ₆T at each station, mm (robot base = world).
+    views : sequence of (points_mask (N_k, 3), pixels (N_k, 2))
+        Mask points in the mask frame (mm) and their observed pixels at each station.
+    camera : Camera
+        Intrinsics; f is the starting value unless ``fix_focal``.
+    world_from_mask : ndarray (4, 4), optional
+        Eye-in-hand: the known mask pose (paper mode). Estimated when omitted.
+    flange_from_mask : ndarray (4, 4), optional
+        Eye-to-hand: the known mask pose on the flange. Estimated when omitted.
+    eye_to_hand : bool
+        The camera is fixed and the mask is on the flange.
+    fix_focal : bool
+        Keep f from the camera.
+    estimate : iterable of str, optional
+        Extra intrinsics for the joint refinement, among ``sx``, ``center``, ``kappa1``,
+        ``k1``, ``k2``. Default: ``sx`` when a Cartesian group forms a non-coplanar
+        target and f is free (paper 2's application), else none.
+    robot_sigma : (float, float), optional
+        Standard deviations of the robot's reported rotation (deg) and position (mm);
+        given, the poses get corrections with this prior.
+    pixel_sigma : float, optional
+        Pixel noise σ (px): weights pixels against the robot prior and scales the
+        covariance. Default: estimated from the residuals.
+    names : list of str, optional
+        Station names for messages (e.g. image files).
+    cartesian_tol_deg : float
+        Flange rotations that agree to this angle make a pure-translation group.
+
+    Returns
+    -------
+    HandEyeResult
+
+    Raises
+    ------
+    InputError
+        Mismatched lengths, bad shapes or transforms, a mask pose of the wrong kind.
+    DegenerateConfigurationError
+        Too few stations, stations without enough rotation when the mask pose is
+        unknown, or a singular joint problem (with its condition number).
+    """
+    stations, camera, known = _check_inputs(world_from_flange, views, camera, world_from_mask, flange_from_mask,
+                                            eye_to_hand, fix_focal, names)
+    eye_in_hand = not eye_to_hand
+    if robot_sigma is not None:
+        robot_sigma = check_array(robot_sigma, "robot_sigma", (2,))
+        if np.any(robot_sigma <= 0):
+            raise InputError(f"`robot_sigma` must be two positive numbers (deg, mm), got {robot_sigma.tolist()}")
+    if pixel_sigma is not None and not pixel_sigma > 0:
+        raise InputError(f"`pixel_sigma` must be > 0 px, got {pixel_sigma!r}")
+    warnings = []
+    groups = _cartesian_groups(stations, cartesian_tol_deg) if known is not None else []
+    paper, candidates, groups_used = None, {}, []
+    if known is not None:
+        X0, camera, paper, groups_used, auto_sx = _known_mask_start(stations, camera, known, eye_in_hand, groups,
+                                                                  fix_focal, warnings)
+        Y0 = known
+        initialisation = ("cartesian" if groups_used else "eq18-mean") if eye_in_hand else "stacked"
+    else:
+        auto_sx = False
+        camera = _single_view_poses(stations, camera, fix_focal, warnings)
+        X0, Y0, candidates, initialisation = _unknown_mask_start(stations, camera, warnings)
+    if estimate is None:
+        estimate = ("sx",) if auto_sx and not fix_focal else ()
+    estimate = check_estimate(estimate, camera)
+    fit = _refine(stations, camera, X0, Y0, fix_y=known is not None, fix_focal=fix_focal, estimate=estimate,
+                  robot_sigma=robot_sigma, pixel_sigma=pixel_sigma)
+    X, Y, camera = fit["X"], fit["Y"], fit["camera"]
+    residuals = fit["residuals"]
+    all_r = np.concatenate(residuals)
+    rms = float(np.sqrt(np.mean(np.sum(all_r**2, axis=1))))
+    rows = []
+    for k, (s, r) in enumerate(zip(stations, residuals)):
+        e = np.sqrt(np.sum(r**2, axis=1))
+        row = {"station": k, "name": s.name, "n_points": len(s.uv), "rms_px": float(np.sqrt(np.mean(e**2))),
+               "max_px": float(e.max()), "camera_from_mask": fit["camera_from_mask"][k]}
+        if robot_sigma is not None:
+            row["robot_correction_deg"] = float(np.degrees(np.linalg.norm(fit["robot"][k][:3])))
+            row["robot_correction_mm"] = float(np.linalg.norm(fit["robot"][k][3:]))
+        rows.append(row)
+    med = float(np.median([r["rms_px"] for r in rows]))
+    for r in rows:
+        if len(rows) >= 3 and r["rms_px"] > OUTLIER_STATION_RATIO * max(med, 0.05):
+            warnings.append(f"station {r['name']}: rms {r['rms_px']:.3g} px is over {OUTLIER_STATION_RATIO:g}× the "
+                            f"median {med:.3g} px: check its robot pose and detection")
+    return HandEyeResult(
+        eye_in_hand=eye_in_hand,
+        flange_from_camera=X if eye_in_hand else None, world_from_mask=Y if eye_in_hand else None,
+        world_from_camera=None if eye_in_hand else X, flange_from_mask=None if eye_in_hand else Y,
+        camera=camera, focal_length_mm=float(camera.focal_mm), sx=float(camera.sx), rms_px=rms,
+        n_points=int(len(all_r)), stations=rows, mask_known=known is not None, initialisation=initialisation,
+        cartesian_groups=groups_used, paper=paper, candidates=candidates,
+        uncertainty=fit["uncertainty"], warnings=warnings, residuals_px=residuals)
+
+
+def _check_inputs(world_from_flange, views, camera, world_from_mask, flange_from_mask, eye_to_hand, fix_focal,
+                  names):
+    if not isinstance(camera, Camera):
+        raise InputError(f"Expected `camera` to be a calib.Camera, got {type(camera).__name__}")
+    B = list(world_from_flange)
+    V = list(views)
+    if len(B) != len(V):
+        raise InputError(f"Expected one world_from_flange per view, got {len(B)} poses and {len(V)} views")
+    if not V:
+        raise DegenerateConfigurationError("no stations: hand-eye calibration needs at least 1 station with the "
+                                           "mask pose known, 3 without")
+    names = [str(n) for n in names] if names is not None else [f"#{k}" for k in range(len(V))]
+    if len(names) != len(V):
+        raise InputError(f"Expected {len(V)} station names, got {len(names)}")
+    if eye_to_hand and world_from_mask is not None:
+        raise InputError("eye-to-hand: the mask is on the flange, so give `flange_from_mask`, not `world_from_mask`")
+    if not eye_to_hand and flange_from_mask is not None:
+        raise InputError("eye-in-hand: the mask is fixed in the world, so give `world_from_mask`, not "
+                         "`flange_from_mask`")
+    known = world_from_mask if not eye_to_hand else flange_from_mask
+    if known is not None:
+        known = check_transform(known, "world_from_mask" if not eye_to_hand else "flange_from_mask")
+    if fix_focal and camera.focal_mm is None:
+        raise InputError("fix_focal needs the camera's focal_mm")
+    stations = []
+    for k, (T, view) in enumerate(zip(B, V)):
+        T = check_transform(T, f"world_from_flange[{k}]")
+        try:
+            p, uv = view
+        except (TypeError, ValueError):
+            raise InputError(f"Expected views[{k}] to be a pair (points_mask, pixels)") from None
+        p = check_array(p, f"views[{k}] points_mask", (None, 3))
+        uv = check_array(uv, f"views[{k}] pixels", (None, 2))
+        if len(p) != len(uv):
+            raise InputError(f"views[{k}] ({names[k]}): {len(p)} mask points but {len(uv)} pixels")
+        if len(p) < 4:
+            raise DegenerateConfigurationError(f"station {names[k]}: {len(p)} points; a station needs at least 4")
+        stations.append(_Station(names[k], p, uv, T, T if eye_to_hand else invert_transform(T), not eye_to_hand))
+    return stations, camera, known
+
+
+def _cartesian_groups(stations: list, tol_deg: float) -> list:
+    """Indices of stations whose flange rotations agree to ``tol_deg``, in groups of two or more."""
+    groups = []
+    for k, s in enumerate(stations):
+        for g in groups:
+            if rotation_angle_deg(s.B[:3, :3], stations[g[0]].B[:3, :3]) < tol_deg:
+                g.append(k)
+                break
+        else:
+            groups.append([k])
+    return [g for g in groups if len(g) >= 2]
+
+
+def _world_points(s: _Station, Y: np.ndarray, eye_in_hand: bool) -> np.ndarray:
+    """Mask points of a station in the world (eye-in-hand: Y = world_from_mask) or in the
+    flange-independent world of a fixed camera (eye-to-hand: B_k @ Y, Y = flange_from_mask)."""
+    return apply_transform(Y if eye_in_hand else s.B @ Y, s.p_mask)
+
+
+def _known_mask_start(stations, camera, Y, eye_in_hand, groups, fix_focal, warnings):
+    """Paper mode: X by eq 18 per station, or from stacked virtual targets; their SE(3) mean."""
+    estimates, used, auto_sx = [], [], False
+    if eye_in_hand:
+        targets = [(g, np.concatenate([_world_points(stations[k], Y, True) - (stations[k].B[:3, 3] -
+                                                                               stations[g[0]].B[:3, 3]) for k in g]))
+                   for g in groups]
+    else:  # the fixed camera sees the mask points of every station in the world: one target
+        targets = [(list(range(len(stations))), np.concatenate([_world_points(s, Y, False) for s in stations]))]
+    stacked = []
+    for g, p in targets:
+        what = ("Cartesian group " if eye_in_hand else "stations ") + ", ".join(stations[k].name for k in g)
+        try:
+            r = solve_extrinsics(p, np.concatenate([stations[k].uv for k in g]), camera, method="refined",
+                                 fix_focal=fix_focal)
+        except CalibrationError as exc:
+            warnings.append(f"{what}: {exc}")
+            continue
+        stacked.append((g, r))
+        auto_sx |= r.system == "general"
+        # eq 18 for the group's first station: its camera pose is that of the virtual target
+        estimates.append(stations[g[0]].A @ r.world_from_camera if eye_in_hand else r.world_from_camera)
+    if stacked:
+        camera = max(stacked, key=lambda gr: len(gr[0]))[1].camera
+        used = [g for g, _ in stacked if len(g) >= 2]
+    # with f from a stacked target, the stations' own poses use it; else they solve their own f
+    camera = _single_view_poses(stations, camera, fix_focal or bool(stacked), warnings)
+    per = {k: s.A @ Y @ invert_transform(s.camera_from_mask)
+           for k, s in enumerate(stations) if s.camera_from_mask is not None}
+    grouped = {k for g, _ in stacked for k in g}
+    estimates += [X for k, X in per.items() if k not in grouped]
+    if not estimates:
+        raise DegenerateConfigurationError("no station gave a camera pose: " + "; ".join(warnings))
+    X0, _ = mean_transform(estimates)
+    spread = mean_transform(list(per.values()))[1] if per else None
+    return X0, camera, {"transform": X0, "spread": spread}, used, auto_sx
+
+
+def _single_view_poses(stations, camera, fix_focal, warnings) -> Camera:
+    """camera_from_mask of each station from its own view (paper 2's per-station solve).
+
+    With f free each station solves its own f, and the median is returned as the common
+    start; a station that cannot (a mask parallel to the image plane determines no f)
+    is solved again with f fixed at that median.
+    """
+    retry, f = [], []
+    for s in stations:
+        try:
+            r = solve_extrinsics(s.p_mask, s.uv, camera, method="refined", fix_focal=fix_focal)
+            s.camera_from_mask, s.error = r.camera_from_world, None
+            f.append(r.focal_length_mm)
+        except CalibrationError as exc:
+            s.camera_from_mask, s.error = None, str(exc)
+            retry.append(s)
+    if not fix_focal:
+        if f:
+            camera = camera.replace(focal_mm=float(np.median(f)))
+        elif camera.focal_mm is None:
+            raise DegenerateConfigurationError("no station determines the focal length on its own: tilt the mask "
+                                               "in some views, or give focal_mm")
+    for s in retry:
+        try:
+            r = solve_extrinsics(s.p_mask, s.uv, camera, method="refined", fix_focal=True)
+            s.camera_from_mask, s.error = r.camera_from_world, None
+        except CalibrationError as exc:
+            s.error = str(exc)
+            warnings.append(f"station {s.name}: no single-view pose ({exc})")
+    return camera
+
+
+def rotation_diversity(A_list: list) -> tuple[int, float]:
+    """How many independent rotation axes the relative motions of the stations span.
+
+    Parameters
+    ----------
+    A_list : list of ndarray (4, 4)
+        The stations' A_k (module docstring).
+
+    Returns
+    -------
+    n_axes : int
+        0, 1 or 2+ (reported as 2): the rank of the set of rotation axes of the relative
+        motions ``inv(A_0) A_k`` that turn by more than MIN_MOTION_DEG.
+    max_angle_deg : float
+        The largest relative rotation.
+    """
+    axes, max_angle = [], 0.0
+    for i in range(len(A_list)):
+        for j in range(i + 1, len(A_list)):
+            rv = rvec_from_matrix(A_list[i][:3, :3].T @ A_list[j][:3, :3])
+            a = np.degrees(np.linalg.norm(rv))
+            max_angle = max(max_angle, a)
+            if a > MIN_MOTION_DEG:
+                axes.append(rv / np.linalg.norm(rv))
+    if not axes:
+        return 0, max_angle
+    sv = np.linalg.svd(np.array(axes), compute_uv=False)
+    return (2 if len(sv) > 1 and sv[1] / sv[0] > np.sin(np.radians(MIN_AXIS_ANGLE_DEG)) else 1), max_angle
+
+
+def _unknown_mask_start(stations, camera, warnings):
+    """X from OpenCV's hand-eye solvers (best pixel RMS), Y by the SE(3) mean."""
+    good = [s for s in stations if s.camera_from_mask is not None]
+    if len(good) < 3:
+        raise DegenerateConfigurationError(
+            f"{len(good)} station(s) with a camera pose: with the mask pose unknown, hand-eye calibration needs at "
+            "least 3 stations, turned about 2 non-parallel axes")
+    n_axes, max_angle = rotation_diversity([s.A for s in good])
+    if n_axes < 2:
+        what = ("the flange never turns (pure translations)" if n_axes == 0 else
+                "the flange turns about one axis only")
+        raise DegenerateConfigurationError(
+            f"{what} (largest relative rotation {max_angle:.2f}°): with the mask pose unknown the hand-eye "
+            f"transform needs rotations of over {MIN_MOTION_DEG:g}° about 2 non-parallel axes; add tilted stations, "
+            "or give the mask pose (world_from_mask) to use the paper's Cartesian mode", rank=n_axes)
+    Rg = [s.A[:3, :3].T for s in good]          # "gripper2base" of OpenCV: inv(A)
+    tg = [(-s.A[:3, :3].T @ s.A[:3, 3]).reshape(3, 1) for s in good]
+    Rc = [s.camera_from_mask[:3, :3] for s in good]
+    tc = [s.camera_from_mask[:3, 3].reshape(3, 1) for s in good]
+    candidates, results = {}, []
+    for name, flag in HAND_EYE_METHODS.items():
+        try:
+            R, t = cv2.calibrateHandEye(Rg, tg, Rc, tc, method=flag)
+            results.append(("cv2." + name, make_transform(R, t.ravel())))
+        except cv2.error as exc:
+            candidates["cv2." + name] = f"failed: {str(exc).strip().splitlines()[-1]}"
+    Rb = [s.A[:3, :3] for s in good]
+    tb = [s.A[:3, 3].reshape(3, 1) for s in good]
+    for name, flag in ROBOT_WORLD_METHODS.items():
+        try:
+            _, _, R, t = cv2.calibrateRobotWorldHandEye(Rc, tc, Rb, tb, method=flag)
+            results.append(("cv2." + name, invert_transform(make_transform(R, t.ravel()))))
+        except cv2.error as exc:
+            candidates["cv2." + name] = f"failed: {str(exc).strip().splitlines()[-1]}"
+    best = None
+    for name, X in results:
+        if not np.all(np.isfinite(X)) or abs(np.linalg.det(X[:3, :3]) - 1) > 1e-3:
+            candidates[name] = "failed: returned NaN or not a rotation"
+            continue
+        Y, _ = mean_transform([invert_transform(s.A) @ X @ s.camera_from_mask for s in good])
+        rms = _chain_rms(stations, camera, X, Y)
+        candidates[name] = rms
+        if best is None or rms < best[0]:
+            best = (rms, name, X, Y)
+    if best is None:
+        raise DegenerateConfigurationError("every OpenCV hand-eye initialiser failed: " +
+                                           "; ".join(f"{k}: {v}" for k, v in candidates.items()))
+    return best[2], best[3], candidates, best[1]
+
+
+def _chain_rms(stations, camera, X, Y) -> float:
+    r = [camera.project(apply_transform(invert_transform(X) @ s.A @ Y, s.p_mask)) - s.uv for s in stations]
+    r = np.concatenate(r)
+    return float(np.sqrt(np.mean(np.sum(r**2, axis=1))))
+
+
+def _intrinsic_names(fix_focal: bool, estimate: tuple) -> list:
+    names = [] if fix_focal else ["f"]
+    for e in ESTIMABLE:
+        if e in estimate:
+            names += ["cx", "cy"] if e == "center" else [e]
+    return names
+
+
+def _refine(stations, camera, X0, Y0, *, fix_y, fix_focal, estimate, robot_sigma, pixel_sigma) -> dict:
+    """Joint Levenberg–Marquardt over X, Y, intrinsics (and robot corrections)."""
+    intr = _intrinsic_names(fix_focal, estimate)
+    fit = _lm(stations, camera, X0, Y0, fix_y, intr, None, 1.0)
+    if robot_sigma is not None:
+        # MAP with the robot prior; an unknown pixel σ is re-estimated from the pixel residuals
+        # of each fit (the first, robot-exact fit overstates it: it absorbs the robot errors)
+        sigma = pixel_sigma if pixel_sigma is not None else fit["sigma_px"]
+        for _ in range(1 if pixel_sigma is not None else 4):
+            fit = _lm(stations, fit["camera"], fit["X"], fit["Y"], fix_y, intr, robot_sigma, sigma)
+            if pixel_sigma is not None or abs(fit["sigma_px"] / sigma - 1) < 0.02:
+                break
+            sigma = fit["sigma_px"]
+    elif pixel_sigma is not None:
+        fit = _lm(stations, fit["camera"], fit["X"], fit["Y"], fix_y, intr, None, pixel_sigma, given_sigma=True)
+    return fit
+
+
+def _layout(n_stations: int, fix_y: bool, intr: list, robot: bool) -> dict:
+    names = [f"X.{a}" for a in ("wx", "wy", "wz", "tx", "ty", "tz")]
+    if not fix_y:
+        names += [f"Y.{a}" for a in ("wx", "wy", "wz", "tx", "ty", "tz")]
+    i0 = len(names)
+    names += intr
+    r0 = len(names)
+    if robot:
+        for k in range(n_stations):
+            names += [f"robot{k}.{a}" for a in ("wx", "wy", "wz", "tx", "ty", "tz")]
+    return {"names": names, "y": None if fix_y else 6, "intr": i0, "robot": r0 if robot else None}
+
+
+def _chain(x, stations, X0, Y0, lay) -> list:
+    """camera_from_mask _Pose of every station at parameters x."""
+    P = len(x)
+    Xp = _Pose.leaf(X0, x, 0, P)
+    Xi = Xp.inv()
+    Yp = _Pose.constant(Y0, P) if lay["y"] is None else _Pose.leaf(Y0, x, lay["y"], P)
+    out = []
+    for k, s in enumerate(stations):
+        if lay["robot"] is None:
+            A = _Pose.constant(s.A, P)
+        else:
+            B = _Pose.leaf(s.B, x, lay["robot"] + 6 * k, P)
+            A = B.inv() if s.eye_in_hand else B
+        out.append(Xi @ A @ Yp)
+    return out
+
+
+def joint_residuals(x, stations, camera, X0, Y0, lay, intr, w_prior, sigma_px) -> tuple:
+    """Weighted residuals and their analytic Jacobian for the joint refinement.
+
+    Pixel residuals (projected − observed, px) of every station divided by ``sigma_px``,
+    then, with the robot prior (``w_prior`` (6K,) = 1/σ per correction), the prior
+    residuals. Returns r (M,) and J (M, P).
+    """
+    P = len(x)
+    i0, n_intr = lay["intr"], len(intr)
+    model_names = ("rx", "ry", "rz", "tx", "ty", "tz", *intr)
+    r_all, J_all = [], []
+    for s, C in zip(stations, _chain(x, stations, X0, Y0, lay)):
+        # the projection's derivative at a zero rotation vector on the pre-rotated points is
+        # its derivative with respect to a left rotation increment of C
+        m = _Model(camera, model_names, s.p_mask @ C.R.T)
+        r, Jm = m.residuals_and_jacobian(np.r_[0.0, 0.0, 0.0, C.t, x[i0:i0 + n_intr]], s.uv)
+        J = Jm[:, :3] @ C.dphi + Jm[:, 3:6] @ C.dt
+        J[:, i0:i0 + n_intr] += Jm[:, 6:]
+        r_all.append(r / sigma_px)
+        J_all.append(J / sigma_px)
+    if w_prior is not None:
+        Jr = np.zeros((len(w_prior), P))
+        Jr[:, lay["robot"]:] = np.diag(w_prior)
+        r_all.append(x[lay["robot"]:] * w_prior)
+        J_all.append(Jr)
+    return np.concatenate(r_all), np.vstack(J_all)
+
+
+def _lm(stations, camera, X0, Y0, fix_y, intr, robot_sigma, sigma_px, given_sigma=False) -> dict:
+    lay = _layout(len(stations), fix_y, intr, robot_sigma is not None)
+    names = lay["names"]
+    P = len(names)
+    model_names = ("rx", "ry", "rz", "tx", "ty", "tz", *intr)
+    start = {"f": camera.focal_mm, "sx": camera.sx, "cx": camera.cx, "cy": camera.cy, "kappa1": camera.kappa1,
+             "k1": camera.dist_coeffs[0] if camera.dist_coeffs else 0.0,
+             "k2": camera.dist_coeffs[1] if camera.dist_coeffs else 0.0}
+    x0 = np.zeros(P)
+    for i, n in enumerate(intr):
+        x0[lay["intr"] + i] = start[n]
+    eye_in_hand = stations[0].eye_in_hand
+    w_prior = None
+    if robot_sigma is not None:
+        w_prior = np.tile(np.r_[np.full(3, 1.0 / np.radians(robot_sigma[0])), np.full(3, 1.0 / robot_sigma[1])],
+                          len(stations))
+    n_obs = sum(2 * len(s.uv) for s in stations)
+    if n_obs <= P:
+        raise DegenerateConfigurationError(f"{n_obs} pixel coordinates for {P} parameters: add stations or points")
+    cache = {}
+
+    def evaluate(x):
+        if "x" not in cache or not np.array_equal(cache["x"], x):
+            cache["x"] = x.copy()
+            cache["r"], cache["J"] = joint_residuals(x, stations, camera, X0, Y0, lay, intr, w_prior, sigma_px)
+        return cache["r"], cache["J"]
+
+    scale = np.ones(P)
+    for i, n in enumerate(intr):
+        scale[lay["intr"] + i] = max(abs(start[n]), 1e-3) if n != "kappa1" else 1e-4
+    sol = least_squares(lambda x: evaluate(x)[0], x0, jac=lambda x: evaluate(x)[1], method="lm",
+                        x_scale=scale, xtol=1e-12, ftol=1e-12, gtol=1e-12, max_nfev=200)
+    x = sol.x
+    r, J = evaluate(x)
+    poses = _chain(x, stations, X0, Y0, lay)
+    X = _Pose.leaf(X0, x, 0, P).matrix()
+    Y = Y0 if lay["y"] is None else _Pose.leaf(Y0, x, lay["y"], P).matrix()
+    m0 = _Model(camera, model_names, stations[0].p_mask)
+    cam = m0.camera_for(np.r_[np.zeros(6), x[lay["intr"]:lay["intr"] + len(intr)]])
+    JtJ = J.T @ J
+    d = 1.0 / np.sqrt(np.maximum(np.diag(JtJ), 1e-300))
+    eq = JtJ * np.outer(d, d)
+    cond = float(np.linalg.cond(eq))
+    if not np.isfinite(cond) or cond > 1e14:
+        raise DegenerateConfigurationError(
+            f"the joint hand-eye problem is singular (condition number {cond:.3g}): the stations do not determine "
+            f"all of {', '.join(n for n in names if not n.startswith('robot'))}; add tilted stations or estimate "
+            "fewer parameters", condition_number=cond)
+    cov_unit = np.linalg.inv(eq) * np.outer(d, d)
+    sse_pix = float(np.sum(r[:n_obs] ** 2)) * sigma_px**2
+    # pixel degrees of freedom: n − tr(J_pixᵀJ_pix (JᵀJ)⁻¹), the parameters the pixels pay for
+    Jp = J[:n_obs]
+    dof = n_obs - float(np.sum((Jp.T @ Jp) * cov_unit))
+    est_sigma = float(np.sqrt(sse_pix / max(dof, 1.0)))
+    factor = 1.0 if (given_sigma or robot_sigma is not None) else (est_sigma / sigma_px) ** 2
+    cov = factor * cov_unit
+    residuals, i = [], 0
+    for s in stations:
+        n = 2 * len(s.uv)
+        residuals.append(r[i:i + n].reshape(-1, 2) * sigma_px)
+        i += n
+    keep = [i for i, n in enumerate(names) if not n.startswith("robot")]
+    sd = np.sqrt(np.maximum(np.diag(cov), 0.0))
+    X_name, Y_name = ("flange_from_camera", "world_from_mask") if eye_in_hand else \
+        ("world_from_camera", "flange_from_mask")
+    unc = {X_name: {"rotation_deg": np.degrees(sd[0:3]).tolist(), "position_mm": sd[3:6].tolist()}}
+    if lay["y"] is not None:
+        unc[Y_name] = {"rotation_deg": np.degrees(sd[6:9]).tolist(), "position_mm": sd[9:12].tolist()}
+    for i, n in enumerate(intr):
+        unc["focal_length_mm" if n == "f" else n] = float(sd[lay["intr"] + i])
+    unc["pixel_sigma_px"] = float(sigma_px if (given_sigma or robot_sigma is not None) else est_sigma)
+    unc["covariance"] = {"parameters": [names[i].replace("X.", X_name + ".").replace("Y.", Y_name + ".")
+                                        for i in keep], "matrix": cov[np.ix_(keep, keep)].tolist()}
+    robot = [x[lay["robot"] + 6 * k:lay["robot"] + 6 * k + 6] for k in range(len(stations))] \
+        if robot_sigma is not None else None
+    return {"X": X, "Y": Y, "camera": cam, "residuals": residuals, "sigma_px": est_sigma, "uncertainty": unc,
+            "camera_from_mask": [C.matrix() for C in poses], "robot": robot, "condition_number": cond,
+            "iterations": int(sol.nfev)}

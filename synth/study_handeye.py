@@ -1,0 +1,168 @@
+"""Hand-eye studies: calib against cv2.calibrateHandEye on simulated robot cells
+(``python -m synth.study handeye``), and pure-translation (Cartesian) stations.
+
+Each trial draws a cell (:func:`synth.cell.make_cell`), noisy detections (Gaussian
+pixel noise) and noisy robot poses, and solves it with
+
+- each of OpenCV's five AX = XB methods, given the per-station poses from
+  cv2.solvePnP (ITERATIVE) with the true intrinsics;
+- calib with the mask pose known (paper 2's set-up) and unknown, f fixed at the truth
+  as OpenCV's is, with and without the robot-noise model (``robot_sigma`` = the true σ).
+
+Errors are of the hand-eye transform: the rotation angle (deg) and the translation
+distance (mm) from the truth.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+import cv2
+
+from calib.errors import CalibrationError
+from calib.handeye import HAND_EYE_METHODS, calibrate_hand_eye
+from calib.transforms import invert_transform, make_transform, rotation_angle_deg
+from synth.cell import make_cell
+
+HANDEYE_DEFAULTS = {"trials": 100, "stations": 12, "noise_px": 0.3, "robot_deg": 0.02, "robot_mm": 0.1}
+
+
+def _errors(X, X_true) -> tuple[float, float]:
+    return rotation_angle_deg(X[:3, :3], X_true[:3, :3]), float(np.linalg.norm(X[:3, 3] - X_true[:3, 3]))
+
+
+def opencv_hand_eye(cell, views) -> dict:
+    """flange_from_camera from each cv2.calibrateHandEye method, on solvePnP poses with the true K."""
+    K = cell.camera.camera_matrix()
+    Rg, tg, Rc, tc = [], [], [], []
+    for B, (p, uv) in zip(cell.world_from_flange, views):
+        ok, rvec, tvec = cv2.solvePnP(p, uv, K, None, flags=cv2.SOLVEPNP_ITERATIVE)
+        Rg.append(B[:3, :3])
+        tg.append(B[:3, 3].reshape(3, 1))
+        Rc.append(cv2.Rodrigues(rvec)[0])
+        tc.append(tvec)
+    out = {}
+    for name, flag in HAND_EYE_METHODS.items():
+        try:
+            R, t = cv2.calibrateHandEye(Rg, tg, Rc, tc, method=flag)
+            X = make_transform(R, t.ravel())
+            out[name] = X if np.all(np.isfinite(X)) else None
+        except cv2.error:
+            out[name] = None
+    return out
+
+
+def handeye(trials: int = 100, stations: int = 12, noise_px: float = 0.3, robot_deg: float = 0.02,
+            robot_mm: float = 0.1, seed: int = 0) -> dict:
+    """Errors of calib and OpenCV over ``trials`` cells (module docstring)."""
+    methods = [f"cv2.{m}" for m in HAND_EYE_METHODS] + [
+        "calib, mask known", "calib, mask known, robot noise modelled",
+        "calib, mask unknown", "calib, mask unknown, robot noise modelled"]
+    errs = {m: [] for m in methods}
+    failures = {m: 0 for m in methods}
+    rng = np.random.default_rng(seed)
+    for _ in range(trials):
+        cell = make_cell(rng, stations, robot_noise=(robot_deg, robot_mm))
+        views = cell.views(noise_px, rng)
+        for name, X in opencv_hand_eye(cell, views).items():
+            if X is None:
+                failures[f"cv2.{name}"] += 1
+            else:
+                errs[f"cv2.{name}"].append(_errors(X, cell.X))
+        for label, known, model in (("calib, mask known", True, False),
+                                    ("calib, mask known, robot noise modelled", True, True),
+                                    ("calib, mask unknown", False, False),
+                                    ("calib, mask unknown, robot noise modelled", False, True)):
+            try:
+                r = calibrate_hand_eye(cell.world_from_flange, views, cell.camera, fix_focal=True,
+                                       world_from_mask=cell.Y if known else None,
+                                       robot_sigma=(robot_deg, robot_mm) if model else None)
+                errs[label].append(_errors(r.flange_from_camera, cell.X))
+            except CalibrationError:
+                failures[label] += 1
+    rows = {}
+    for m in methods:
+        e = np.array(errs[m]) if errs[m] else np.full((1, 2), np.nan)
+        rows[m] = {"rot_deg_median": float(np.median(e[:, 0])), "rot_deg_rms": float(np.sqrt(np.mean(e[:, 0]**2))),
+                   "trans_mm_median": float(np.median(e[:, 1])),
+                   "trans_mm_rms": float(np.sqrt(np.mean(e[:, 1]**2))), "failures": failures[m]}
+    best_rot = min(rows[f"cv2.{m}"]["rot_deg_rms"] for m in HAND_EYE_METHODS)
+    best_trans = min(rows[f"cv2.{m}"]["trans_mm_rms"] for m in HAND_EYE_METHODS)
+    for m in methods:
+        rows[m]["rot_vs_best_cv2"] = rows[m]["rot_deg_rms"] / best_rot
+        rows[m]["trans_vs_best_cv2"] = rows[m]["trans_mm_rms"] / best_trans
+    return {"study": "handeye", "trials": trials, "stations": stations, "noise_px": noise_px,
+            "robot_noise": {"rotation_deg": robot_deg, "translation_mm": robot_mm}, "seed": seed, "rows": rows,
+            "goals": handeye_goals(rows)}
+
+
+def handeye_goals(rows: dict) -> list:
+    """The issue's goals, checked on RMS errors (ratios to the best OpenCV method)."""
+    known = rows["calib, mask known, robot noise modelled"]
+    unknown = rows["calib, mask unknown, robot noise modelled"]
+    return [{"goal": "mask known: rotation <= 0.4x best cv2", "ratio": known["rot_vs_best_cv2"],
+             "met": known["rot_vs_best_cv2"] <= 0.4},
+            {"goal": "mask known: translation <= 0.5x best cv2", "ratio": known["trans_vs_best_cv2"],
+             "met": known["trans_vs_best_cv2"] <= 0.5},
+            {"goal": "mask unknown: rotation <= 1x best cv2", "ratio": unknown["rot_vs_best_cv2"],
+             "met": unknown["rot_vs_best_cv2"] <= 1.0},
+            {"goal": "mask unknown: translation <= 0.5x best cv2", "ratio": unknown["trans_vs_best_cv2"],
+             "met": unknown["trans_vs_best_cv2"] <= 0.5}]
+
+
+def handeye_table(data: dict) -> str:
+    """Markdown table of :func:`handeye`."""
+    rn = data["robot_noise"]
+    lines = [f"{data['trials']} cells, {data['stations']} stations, {data['noise_px']} px noise, robot noise "
+             f"{rn['rotation_deg']} deg / {rn['translation_mm']} mm per axis; f known to all methods", "",
+             "| method | rot median deg | rot rms deg | trans median mm | trans rms mm | rot / best cv2 | "
+             "trans / best cv2 | failed |", "|---|---|---|---|---|---|---|---|"]
+    for m, r in data["rows"].items():
+        lines.append(f"| {m} | {r['rot_deg_median']:.4f} | {r['rot_deg_rms']:.4f} | {r['trans_mm_median']:.3f} | "
+                     f"{r['trans_mm_rms']:.3f} | {r['rot_vs_best_cv2']:.2f} | {r['trans_vs_best_cv2']:.2f} | "
+                     f"{r['failures']} |")
+    lines.append("")
+    for g in data["goals"]:
+        lines.append(f"- {g['goal']}: {g['ratio']:.2f} ({'met' if g['met'] else 'NOT met'})")
+    return "\n".join(lines)
+
+
+def cartesian(trials: int = 50, stations: int = 6, noise_px: float = 0.3, seed: int = 0) -> dict:
+    """Pure-translation stations (paper 2's Cartesian mode), mask pose known, f and S_x free.
+
+    Station 0 looks straight down at the mask (so no single view determines f), the
+    others are pure translations of it. OpenCV's AX = XB methods get no rotation and
+    are degenerate here; calib stacks the stations into one non-coplanar target.
+    """
+    rng = np.random.default_rng(seed)
+    rot, trans, f_err, sx_err, cv_fail = [], [], [], [], 0
+    for _ in range(trials):
+        cell = make_cell(rng, stations, n_cartesian=stations - 1, max_tilt_deg=1e-6)
+        views = cell.views(noise_px, rng)
+        start = cell.camera.replace(focal_mm=cell.camera.focal_mm * 0.9, sx=1.02)
+        r = calibrate_hand_eye(cell.world_from_flange, views, start, world_from_mask=cell.Y)
+        a, b = _errors(r.flange_from_camera, cell.X)
+        rot.append(a)
+        trans.append(b)
+        f_err.append(abs(r.focal_length_mm - cell.camera.focal_mm))
+        sx_err.append(abs(r.sx - cell.camera.sx))
+        cv = opencv_hand_eye(cell, views)
+        cv_fail += sum(X is None or _errors(X, cell.X)[1] > 50 for X in cv.values())
+    q = {"rot_deg": rot, "trans_mm": trans, "f_mm": f_err, "sx": sx_err}
+    return {"study": "cartesian", "trials": trials, "stations": stations, "noise_px": noise_px, "seed": seed,
+            "median": {k: float(np.median(v)) for k, v in q.items()},
+            "rms": {k: float(np.sqrt(np.mean(np.square(v)))) for k, v in q.items()},
+            "cv2_failed_or_off_by_50mm": cv_fail, "cv2_runs": trials * len(HAND_EYE_METHODS)}
+
+
+def cartesian_table(data: dict) -> str:
+    lines = [f"{data['trials']} cells, {data['stations']} pure-translation stations (station 0 square to the mask), "
+             f"{data['noise_px']} px noise, mask pose known, f and S_x free (start f -10%, S_x +2%)", "",
+             "| | rotation deg | translation mm | abs f error mm | abs S_x error |", "|---|---|---|---|---|"]
+    for k in ("median", "rms"):
+        v = data[k]
+        lines.append(f"| {k} | {v['rot_deg']:.4f} | {v['trans_mm']:.3f} | {v['f_mm']:.4f} | {v['sx']:.2e} |")
+    lines.append("")
+    lines.append(f"cv2.calibrateHandEye on the same stations: {data['cv2_failed_or_off_by_50mm']} of "
+                 f"{data['cv2_runs']} runs failed or were more than 50 mm off")
+    return "\n".join(lines)
