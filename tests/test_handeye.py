@@ -381,3 +381,45 @@ def test_cli_handeye_errors(tmp_path):
     out = run_cli(*common, "--robot", ROSI / "poses.csv", "--robot-sigma", "0.1", *images)
     assert out.returncode == 2 and "--robot-sigma" in out.stderr
     assert not (tmp_path / "he.json").exists()
+
+
+# --- the real ROS-Industrial eye-to-hand ChArUco set ---------------------------------------
+
+CHARUCO = Path(__file__).parent / "data" / "images" / "rosi_charuco"
+
+
+def test_rosi_charuco_eye_to_hand(tmp_path):
+    """Static camera, board on the flange. Upstream (industrial_calibration, ChArUcoGridTarget)
+    asserts a mean |T_pnp − T_cal| under 6 mm and 1.5°; the shipped guesses (legacy board frame,
+    rounded, not converged) must agree to about 1 cm and 2°."""
+    images = sorted(CHARUCO.glob("*.jpg"), key=lambda p: int(p.stem))
+    out = run_cli("handeye", "--camera", CHARUCO / "camera.yaml", "--mask", CHARUCO / "mask.yaml", "--robot",
+                  CHARUCO / "poses.csv", "--robot-units", "m", "--eye-to-hand", "--fix-focal", *images,
+                  "--json", tmp_path / "he.json", "--yaml", tmp_path / "he.yaml")
+    assert out.returncode == 0, out.stderr
+    d = json.loads((tmp_path / "he.json").read_text())
+    assert d["eye_in_hand"] is False and d["flange_from_camera"] is None and len(d["stations"]) == 8
+    base_from_camera, flange_from_mask = np.array(d["world_from_camera"]), np.array(d["flange_from_mask"])
+    poses = load_robot_poses(CHARUCO / "poses.csv", "m")
+    camera, mask = calib.load_camera(CHARUCO / "camera.yaml"), calib.load_mask(CHARUCO / "mask.yaml")
+    rot, trans = [], []
+    for image in images:
+        det = detect_file(image, mask)
+        pred = invert_transform(base_from_camera) @ poses[image.name] @ flange_from_mask
+        obs = calib.solve_extrinsics(det.p_mask, det.uv_px, camera, method="refined",
+                                     fix_focal=True).camera_from_world
+        rot.append(rotation_angle_deg(pred[:3, :3], obs[:3, :3]))
+        trans.append(np.linalg.norm(pred[:3, 3] - obs[:3, 3]))
+    assert np.mean(trans) < 6.0 and np.mean(rot) < 1.5
+    from calib.transforms import transform_from_quaternion
+    guess_camera = transform_from_quaternion(np.array([-0.019646, 1.27843, 0.283965]) * 1000,
+                                             [-0.048080, -0.558686, 0.827604, -0.025104])
+    legacy = transform_from_quaternion(np.array([0.063314, 0.119958, 0.211056]) * 1000,
+                                       [-0.633597, 0.262427, 0.664998, 0.295794])
+    new_from_old = make_transform(np.diag([1.0, -1.0, -1.0]), [0, 7 * 36.195, 0])
+    guess_mask = legacy @ invert_transform(new_from_old)
+    assert errors(base_from_camera, guess_camera)[1] < 15 and errors(base_from_camera, guess_camera)[0] < 1.0
+    assert errors(flange_from_mask, guess_mask)[1] < 15 and errors(flange_from_mask, guess_mask)[0] < 2.5
+    y = yaml.safe_load((tmp_path / "he.yaml").read_text())
+    assert y["eye_on_hand"] is False
+    np.testing.assert_allclose(y["transformation"]["y"], base_from_camera[1, 3] / 1000, rtol=1e-12)
