@@ -47,6 +47,7 @@ rotation vector on pre-rotated points, so no rotation-vector Jacobian is singula
 
 from __future__ import annotations
 
+from contextlib import contextmanager
 from dataclasses import dataclass, field
 
 import cv2
@@ -77,6 +78,18 @@ MIN_MOTION_DEG = 2.0
 MIN_AXIS_ANGLE_DEG = 5.0
 #: A station whose RMS exceeds this multiple of the median is flagged in the warnings.
 OUTLIER_STATION_RATIO = 4.0
+
+
+@contextmanager
+def quiet_opencv():
+    """Silence OpenCV's own log lines (calibrateHandEye prints "[ERROR...] Not enough informative
+    motions" on stderr); calib reports failures itself, in one line."""
+    level = cv2.utils.logging.getLogLevel()
+    cv2.utils.logging.setLogLevel(cv2.utils.logging.LOG_LEVEL_SILENT)
+    try:
+        yield
+    finally:
+        cv2.utils.logging.setLogLevel(level)
 
 
 class _Pose:
@@ -540,7 +553,8 @@ def _unknown_mask_start(stations, camera, warnings):
     candidates, results = {}, []
     for name, flag in HAND_EYE_METHODS.items():
         try:
-            R, t = cv2.calibrateHandEye(Rg, tg, Rc, tc, method=flag)
+            with quiet_opencv():
+                R, t = cv2.calibrateHandEye(Rg, tg, Rc, tc, method=flag)
             results.append(("cv2." + name, make_transform(R, t.ravel())))
         except cv2.error as exc:
             candidates["cv2." + name] = f"failed: {str(exc).strip().splitlines()[-1]}"
@@ -548,7 +562,8 @@ def _unknown_mask_start(stations, camera, warnings):
     tb = [s.A[:3, 3].reshape(3, 1) for s in good]
     for name, flag in ROBOT_WORLD_METHODS.items():
         try:
-            _, _, R, t = cv2.calibrateRobotWorldHandEye(Rc, tc, Rb, tb, method=flag)
+            with quiet_opencv():
+                _, _, R, t = cv2.calibrateRobotWorldHandEye(Rc, tc, Rb, tb, method=flag)
             results.append(("cv2." + name, invert_transform(make_transform(R, t.ravel()))))
         except cv2.error as exc:
             candidates["cv2." + name] = f"failed: {str(exc).strip().splitlines()[-1]}"

@@ -85,10 +85,12 @@ class Cell:
         rng = rng or np.random.default_rng(0)
         return [self.pixels(k, noise_px, rng) for k in range(self.n_stations)]
 
-    def render(self, k: int, *, blur_px: float = 0.8, noise: float = 2.0, seed: int = 0) -> np.ndarray:
-        """The image (h, w) uint8 the camera takes at station k."""
+    def render(self, k: int, *, blur_px: float = 0.8, noise: float = 2.0, seed: int = 0,
+               supersample: int = 2) -> np.ndarray:
+        """The image (h, w) uint8 the camera takes at station k (synth.render.render_view)."""
         image, _ = render_view(self.mask, self.camera, self.camera_from_mask(k), self.image_size, blur_px=blur_px,
-                               vignetting=0.2, noise=noise, rng=np.random.default_rng(seed + 1000 * k))
+                               vignetting=0.2, noise=noise, rng=np.random.default_rng(seed + 1000 * k),
+                               supersample=supersample)
         return image
 
     def truth(self) -> dict:
@@ -109,7 +111,7 @@ def perturb_pose(T: np.ndarray, rot_deg: float, trans_mm: float, rng: np.random.
 
 
 def make_cell(rng: np.random.Generator, n_stations: int = 12, *, eye_in_hand: bool = True, n_cartesian: int = 0,
-              robot_noise: tuple = (0.0, 0.0), distance_mm: tuple = (450.0, 650.0), max_tilt_deg: float = 35.0,
+              robot_noise: tuple = (0.0, 0.0), distance_mm: tuple = (700.0, 950.0), max_tilt_deg: float = 35.0,
               camera: Camera = CELL_CAMERA, mask: Mask = CELL_MASK, image_size: tuple = CELL_IMAGE_SIZE,
               cartesian_step_mm: float = 60.0) -> Cell:
     """A random cell whose stations all see the whole mask.

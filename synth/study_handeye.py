@@ -20,11 +20,11 @@ import numpy as np
 import cv2
 
 from calib.errors import CalibrationError
-from calib.handeye import HAND_EYE_METHODS, calibrate_hand_eye
-from calib.transforms import invert_transform, make_transform, rotation_angle_deg
+from calib.handeye import HAND_EYE_METHODS, calibrate_hand_eye, quiet_opencv
+from calib.transforms import make_transform, rotation_angle_deg
 from synth.cell import make_cell
 
-HANDEYE_DEFAULTS = {"trials": 100, "stations": 12, "noise_px": 0.3, "robot_deg": 0.02, "robot_mm": 0.1}
+HANDEYE_DEFAULTS = {"trials": 100, "stations": 12, "noise_px": 0.3, "robot_deg": 0.002, "robot_mm": 0.01}
 
 
 def _errors(X, X_true) -> tuple[float, float]:
@@ -44,7 +44,8 @@ def opencv_hand_eye(cell, views) -> dict:
     out = {}
     for name, flag in HAND_EYE_METHODS.items():
         try:
-            R, t = cv2.calibrateHandEye(Rg, tg, Rc, tc, method=flag)
+            with quiet_opencv():
+                R, t = cv2.calibrateHandEye(Rg, tg, Rc, tc, method=flag)
             X = make_transform(R, t.ravel())
             out[name] = X if np.all(np.isfinite(X)) else None
         except cv2.error:
@@ -52,8 +53,8 @@ def opencv_hand_eye(cell, views) -> dict:
     return out
 
 
-def handeye(trials: int = 100, stations: int = 12, noise_px: float = 0.3, robot_deg: float = 0.02,
-            robot_mm: float = 0.1, seed: int = 0) -> dict:
+def handeye(trials: int = 100, stations: int = 12, noise_px: float = 0.3, robot_deg: float = 0.002,
+            robot_mm: float = 0.01, seed: int = 0) -> dict:
     """Errors of calib and OpenCV over ``trials`` cells (module docstring)."""
     methods = [f"cv2.{m}" for m in HAND_EYE_METHODS] + [
         "calib, mask known", "calib, mask known, robot noise modelled",
@@ -76,7 +77,7 @@ def handeye(trials: int = 100, stations: int = 12, noise_px: float = 0.3, robot_
             try:
                 r = calibrate_hand_eye(cell.world_from_flange, views, cell.camera, fix_focal=True,
                                        world_from_mask=cell.Y if known else None,
-                                       robot_sigma=(robot_deg, robot_mm) if model else None)
+                                       robot_sigma=(robot_deg, robot_mm) if model and robot_deg > 0 else None)
                 errs[label].append(_errors(r.flange_from_camera, cell.X))
             except CalibrationError:
                 failures[label] += 1
@@ -166,3 +167,66 @@ def cartesian_table(data: dict) -> str:
     lines.append(f"cv2.calibrateHandEye on the same stations: {data['cv2_failed_or_off_by_50mm']} of "
                  f"{data['cv2_runs']} runs failed or were more than 50 mm off")
     return "\n".join(lines)
+
+
+def _cmd_handeye(args) -> int:
+    from synth.study import _emit_json
+
+    levels = args.robot_noise or [(HANDEYE_DEFAULTS["robot_deg"], HANDEYE_DEFAULTS["robot_mm"])]
+    runs = []
+    for deg, mm in levels:
+        data = handeye(args.trials, args.stations, args.noise_px, deg, mm, args.seed)
+        print(handeye_table(data))
+        print()
+        runs.append(data)
+    _emit_json(runs[0] if len(runs) == 1 else {"study": "handeye", "runs": runs}, args.json)
+    return 0
+
+
+def _cmd_cartesian(args) -> int:
+    from synth.study import _emit_json
+
+    data = cartesian(args.trials, args.stations, args.noise_px, args.seed)
+    print(cartesian_table(data))
+    _emit_json(data, args.json)
+    return 0
+
+
+def _noise_levels(text: str) -> list:
+    try:
+        out = []
+        for item in text.split(";"):
+            deg, mm = (float(v) for v in item.split(","))
+            out.append((deg, mm))
+        return out
+    except ValueError:
+        import argparse
+        raise argparse.ArgumentTypeError(f"expected DEG,MM[;DEG,MM...], got {text!r}") from None
+
+
+def add_parsers(sub) -> None:
+    """Register the ``handeye`` and ``cartesian`` studies with synth.study's parser."""
+    he = sub.add_parser("handeye", help="hand-eye error of calib against the five cv2.calibrateHandEye methods",
+                        description="Simulated robot cells (eye-in-hand, 12 stations): rotation and translation "
+                        "error of flange_from_camera for cv2.calibrateHandEye (TSAI, PARK, HORAUD, ANDREFF, "
+                        "DANIILIDIS; per-station solvePnP, f known) and calib with the mask pose known and unknown, "
+                        "with and without the robot-noise model, on the same detections.")
+    he.add_argument("--trials", type=int, default=HANDEYE_DEFAULTS["trials"], metavar="N", help="cells (default 100)")
+    he.add_argument("--stations", type=int, default=HANDEYE_DEFAULTS["stations"], metavar="K",
+                    help="stations per cell (default 12)")
+    he.add_argument("--noise-px", type=float, default=HANDEYE_DEFAULTS["noise_px"], metavar="S",
+                    help="pixel noise (default 0.3)")
+    he.add_argument("--robot-noise", type=_noise_levels, default=None, metavar="DEG,MM[;DEG,MM]",
+                    help="robot pose noise per axis, one or more levels (default 0.002,0.01)")
+    he.add_argument("--seed", type=int, default=0, metavar="K", help="seed (default 0)")
+    he.add_argument("--json", metavar="OUT", help="write the rows as JSON to OUT ('-' for stdout)")
+    he.set_defaults(func=_cmd_handeye)
+    ca = sub.add_parser("cartesian", help="pure-translation stations (paper 2's Cartesian mode), mask pose known",
+                        description="Cells whose stations are pure translations of one view square to the mask: "
+                        "calib's error with f and S_x free, and how often cv2.calibrateHandEye fails on them.")
+    ca.add_argument("--trials", type=int, default=50, metavar="N", help="cells (default 50)")
+    ca.add_argument("--stations", type=int, default=6, metavar="K", help="stations per cell (default 6)")
+    ca.add_argument("--noise-px", type=float, default=0.3, metavar="S", help="pixel noise (default 0.3)")
+    ca.add_argument("--seed", type=int, default=0, metavar="K", help="seed (default 0)")
+    ca.add_argument("--json", metavar="OUT", help="write the rows as JSON to OUT ('-' for stdout)")
+    ca.set_defaults(func=_cmd_cartesian)

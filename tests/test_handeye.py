@@ -423,3 +423,19 @@ def test_rosi_charuco_eye_to_hand(tmp_path):
     y = yaml.safe_load((tmp_path / "he.yaml").read_text())
     assert y["eye_on_hand"] is False
     np.testing.assert_allclose(y["transformation"]["y"], base_from_camera[1, 3] / 1000, rtol=1e-12)
+
+
+def test_rendered_cell_end_to_end():
+    """Images rendered by synth.cell, found by calib.detection, calibrated: the truth to a small
+    fraction of a degree and a millimetre (eye-in-hand, mask pose known, f free from a wrong start)."""
+    from calib.detection import detect
+
+    cell = make_cell(np.random.default_rng(1), 5)
+    dets = [detect(cell.render(k), cell.mask) for k in range(cell.n_stations)]
+    for k, d in enumerate(dets):
+        assert len(d.ids) == 100
+        assert np.abs(d.uv_px - cell.pixels(k)[1][d.ids]).max() < 0.5
+    r = calibrate_hand_eye(cell.world_from_flange, [(d.p_mask, d.uv_px) for d in dets],
+                           cell.camera.replace(focal_mm=11.0), world_from_mask=cell.Y)
+    rot, trans = errors(r.flange_from_camera, cell.X)
+    assert rot < 0.03 and trans < 0.5 and abs(r.focal_length_mm - 12.0) < 0.02
