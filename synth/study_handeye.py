@@ -15,6 +15,8 @@ distance (mm) from the truth.
 
 from __future__ import annotations
 
+import sys
+
 import numpy as np
 
 import cv2
@@ -173,11 +175,11 @@ def _cmd_handeye(args) -> int:
     from synth.study import _emit_json
 
     levels = args.robot_noise or [(HANDEYE_DEFAULTS["robot_deg"], HANDEYE_DEFAULTS["robot_mm"])]
+    out = sys.stderr if args.json == "-" else sys.stdout  # keep stdout pure JSON with --json -
     runs = []
     for deg, mm in levels:
         data = handeye(args.trials, args.stations, args.noise_px, deg, mm, args.seed)
-        print(handeye_table(data))
-        print()
+        print(handeye_table(data) + "\n", file=out)
         runs.append(data)
     _emit_json(runs[0] if len(runs) == 1 else {"study": "handeye", "runs": runs}, args.json)
     return 0
@@ -187,7 +189,7 @@ def _cmd_cartesian(args) -> int:
     from synth.study import _emit_json
 
     data = cartesian(args.trials, args.stations, args.noise_px, args.seed)
-    print(cartesian_table(data))
+    print(cartesian_table(data), file=sys.stderr if args.json == "-" else sys.stdout)
     _emit_json(data, args.json)
     return 0
 
@@ -204,6 +206,17 @@ def _noise_levels(text: str) -> list:
         raise argparse.ArgumentTypeError(f"expected DEG,MM[;DEG,MM...], got {text!r}") from None
 
 
+def _positive_int(text: str) -> int:
+    import argparse
+    try:
+        v = int(text)
+    except ValueError:
+        v = 0
+    if v < 1:
+        raise argparse.ArgumentTypeError(f"expected an integer >= 1, got {text!r}")
+    return v
+
+
 def add_parsers(sub) -> None:
     """Register the ``handeye`` and ``cartesian`` studies with synth.study's parser."""
     he = sub.add_parser("handeye", help="hand-eye error of calib against the five cv2.calibrateHandEye methods",
@@ -211,8 +224,9 @@ def add_parsers(sub) -> None:
                         "error of flange_from_camera for cv2.calibrateHandEye (TSAI, PARK, HORAUD, ANDREFF, "
                         "DANIILIDIS; per-station solvePnP, f known) and calib with the mask pose known and unknown, "
                         "with and without the robot-noise model, on the same detections.")
-    he.add_argument("--trials", type=int, default=HANDEYE_DEFAULTS["trials"], metavar="N", help="cells (default 100)")
-    he.add_argument("--stations", type=int, default=HANDEYE_DEFAULTS["stations"], metavar="K",
+    he.add_argument("--trials", type=_positive_int, default=HANDEYE_DEFAULTS["trials"], metavar="N",
+                    help="cells (default 100)")
+    he.add_argument("--stations", type=_positive_int, default=HANDEYE_DEFAULTS["stations"], metavar="K",
                     help="stations per cell (default 12)")
     he.add_argument("--noise-px", type=float, default=HANDEYE_DEFAULTS["noise_px"], metavar="S",
                     help="pixel noise (default 0.3)")
@@ -224,8 +238,8 @@ def add_parsers(sub) -> None:
     ca = sub.add_parser("cartesian", help="pure-translation stations (paper 2's Cartesian mode), mask pose known",
                         description="Cells whose stations are pure translations of one view square to the mask: "
                         "calib's error with f and S_x free, and how often cv2.calibrateHandEye fails on them.")
-    ca.add_argument("--trials", type=int, default=50, metavar="N", help="cells (default 50)")
-    ca.add_argument("--stations", type=int, default=6, metavar="K", help="stations per cell (default 6)")
+    ca.add_argument("--trials", type=_positive_int, default=50, metavar="N", help="cells (default 50)")
+    ca.add_argument("--stations", type=_positive_int, default=6, metavar="K", help="stations per cell (default 6)")
     ca.add_argument("--noise-px", type=float, default=0.3, metavar="S", help="pixel noise (default 0.3)")
     ca.add_argument("--seed", type=int, default=0, metavar="K", help="seed (default 0)")
     ca.add_argument("--json", metavar="OUT", help="write the rows as JSON to OUT ('-' for stdout)")
