@@ -69,6 +69,7 @@ def build_parser() -> argparse.ArgumentParser:
                      epilog="run 'calib COMMAND --help' for the options of one command; 'calib demo' to try it")
     parser.add_argument("--version", action="version", version=f"calib {__version__}")
     sub = parser.add_subparsers(dest="command", metavar="COMMAND", parser_class=_Parser)
+    from . import cli_slit
 
     ext = sub.add_parser("extrinsics", help="pose, focal length and S_x of one view from a points file",
                          description="Estimate world_from_camera, the focal length f and the scale factor "
@@ -158,6 +159,8 @@ def build_parser() -> argparse.ArgumentParser:
     he.add_argument("--yaml", metavar="OUT.yaml", help="write an easy_handeye-style YAML (metres, quaternion)")
     he.add_argument("--jobs", type=int, default=1, metavar="N", help="detect in N processes (default 1)")
 
+    cli_slit.add_parser(sub)
+
     sub.add_parser("demo", help="run the main job on the bundled sample (a rendered tsai-ncc z-stage set)",
                    description="Find the mask in the bundled rendered images (three z-stage shots of "
                    "Willson's non-coplanar Tsai setup), solve them as one view with the paper's linear "
@@ -173,6 +176,8 @@ def main(argv: list[str] | None = None) -> int:
         parser.print_help()
         return EXIT_USAGE
     try:
+        if args.command == "slit":
+            return args.func(args)
         return {"extrinsics": _cmd_extrinsics, "render": _cmd_render, "demo": _cmd_demo,
                 "handeye": _cmd_handeye}[args.command](args)
     except UsageError as exc:
