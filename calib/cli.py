@@ -385,7 +385,7 @@ def _cmd_handeye(args) -> int:
         print(f"calib: warning: {' '.join(w.split())}", file=sys.stderr)
     quiet = args.json == "-"
     if not quiet:
-        print(handeye_summary(result))
+        print(result.summary())
     data = result.to_dict()
     data["robot_poses"] = args.robot
     if args.json == "-":
@@ -397,46 +397,6 @@ def _cmd_handeye(args) -> int:
                 + yaml.safe_dump(result.to_easy_handeye(), sort_keys=False))
         _write(args.yaml, write_atomic, text, quiet=quiet)
     return EXIT_OK if not failed else EXIT_PARTIAL
-
-
-def handeye_summary(result) -> str:
-    """Human-readable report of a HandEyeResult."""
-    from .handeye import pose_summary
-
-    name = "flange_from_camera" if result.eye_in_hand else "world_from_camera (robot base)"
-    s = pose_summary(result.hand_eye)
-    e = s["euler_zyx_deg"]
-    lines = [f"{'eye-in-hand' if result.eye_in_hand else 'eye-to-hand'}, {len(result.stations)} stations, "
-             f"{result.n_points} points; mask pose {'known' if result.mask_known else 'estimated'}; "
-             f"start: {result.initialisation}"]
-    if result.cartesian_groups:
-        lines.append("pure-translation groups (one virtual target each): " +
-                     "; ".join(",".join(str(k) for k in g) for g in result.cartesian_groups))
-    lines.append(f"{name} =")
-    lines += ["  " + " ".join(f"{v:12.6f}" for v in row) for row in result.hand_eye]
-    t = s["translation_mm"]
-    q = s["quaternion_xyzw"]
-    lines.append(f"  translation mm ({t[0]:.3f}, {t[1]:.3f}, {t[2]:.3f}); z-y-x deg rz {e['rz']:.4f} ry {e['ry']:.4f} "
-                 f"rx {e['rx']:.4f}; quaternion xyzw ({q[0]:.6f}, {q[1]:.6f}, {q[2]:.6f}, {q[3]:.6f})")
-    u = result.uncertainty.get("flange_from_camera" if result.eye_in_hand else "world_from_camera")
-    if u:
-        lines.append("  std: rotation deg " + ", ".join(f"{v:.4f}" for v in u["rotation_deg"]) +
-                     "; position mm " + ", ".join(f"{v:.3f}" for v in u["position_mm"]))
-    other = result.world_from_mask if result.eye_in_hand else result.flange_from_mask
-    if not result.mask_known:
-        o = pose_summary(other)
-        lines.append(f"{'world_from_mask' if result.eye_in_hand else 'flange_from_mask'} (estimated): translation mm "
-                     + ", ".join(f"{v:.3f}" for v in o["translation_mm"]))
-    if result.paper is not None and result.paper["spread"]:
-        sp = result.paper["spread"]
-        lines.append(f"per-station estimates (eq 18) spread: rotation rms {sp['rotation_deg_rms']:.4f} deg, "
-                     f"translation rms {sp['translation_mm_rms']:.3f} mm")
-    unit = "mm" if result.camera.pitch_known else "px (no pixel pitch in the camera file)"
-    lines.append(f"f = {result.focal_length_mm:.6g} {unit}, sx = {result.sx:.6g}, rms = {result.rms_px:.4f} px")
-    lines.append("station  rms px  max px  points  image")
-    for st in result.stations:
-        lines.append(f"{st['station']:7d} {st['rms_px']:7.3f} {st['max_px']:7.3f} {st['n_points']:7d}  {st['name']}")
-    return "\n".join(lines)
 
 
 def _cmd_render(args) -> int:

@@ -71,13 +71,16 @@ HAND_EYE_METHODS = {"TSAI": cv2.CALIB_HAND_EYE_TSAI, "PARK": cv2.CALIB_HAND_EYE_
 ROBOT_WORLD_METHODS = {"SHAH": cv2.CALIB_ROBOT_WORLD_HAND_EYE_SHAH, "LI": cv2.CALIB_ROBOT_WORLD_HAND_EYE_LI}
 
 #: Flange rotations closer than this (deg) count as equal: such stations differ by a pure translation.
-CARTESIAN_TOL_DEG = 0.05
+CARTESIAN_TOL_DEG = 0.1
 #: With the mask pose unknown, relative rotations below this angle (deg) carry no information.
 MIN_MOTION_DEG = 2.0
 #: Two rotation axes closer than this angle (deg) count as parallel.
 MIN_AXIS_ANGLE_DEG = 5.0
 #: A station whose RMS exceeds this multiple of the median is flagged in the warnings.
 OUTLIER_STATION_RATIO = 4.0
+#: Without robot_sigma, a joint RMS over this multiple of the single-view RMS is flagged: the
+#: robot's reported poses are then less exact than the camera's own measurements.
+ROBOT_EXACT_RATIO = 2.0
 
 
 @contextmanager
@@ -173,6 +176,9 @@ class HandEyeResult:
     warnings : list of str
     residuals_px : list of ndarray (N_k, 2)
         Reprojected minus observed pixels per station.
+    robot_exact_rms_px : float or None
+        With ``robot_sigma``: the RMS of the fit that takes the reported robot poses as
+        exact (``rms_px`` is then after the pose corrections, and smaller).
     """
 
     eye_in_hand: bool
@@ -194,6 +200,80 @@ class HandEyeResult:
     uncertainty: dict = field(default_factory=dict)
     warnings: list = field(default_factory=list)
     residuals_px: list = field(default_factory=list, repr=False)
+    robot_exact_rms_px: float | None = None
+
+    def summary(self) -> str:
+        """Human-readable report: the transform with its σ, the mask pose, f, and per-station residuals."""
+        result = self
+        name = "flange_from_camera" if result.eye_in_hand else "world_from_camera (robot base)"
+        s = pose_summary(result.hand_eye)
+        e = s["euler_zyx_deg"]
+        lines = [f"{'eye-in-hand' if result.eye_in_hand else 'eye-to-hand'}, {len(result.stations)} stations, "
+                 f"{result.n_points} points; mask pose {'known' if result.mask_known else 'estimated'}; "
+                 f"start: {result.initialisation}"]
+        if result.cartesian_groups:
+            lines.append("pure-translation groups (one virtual target each): " +
+                         "; ".join(",".join(str(k) for k in g) for g in result.cartesian_groups))
+        lines.append(f"{name} =")
+        lines += ["  " + " ".join(f"{v:12.6f}" for v in row) for row in result.hand_eye]
+        t = s["translation_mm"]
+        q = s["quaternion_xyzw"]
+        lines.append(f"  translation mm ({t[0]:.3f}, {t[1]:.3f}, {t[2]:.3f}); z-y-x deg rz {e['rz']:.4f} ry {e['ry']:.4f} "
+                     f"rx {e['rx']:.4f}; quaternion xyzw ({q[0]:.6f}, {q[1]:.6f}, {q[2]:.6f}, {q[3]:.6f})")
+        u = result.uncertainty.get("flange_from_camera" if result.eye_in_hand else "world_from_camera")
+        if u:
+            lines.append("  std: rotation deg " + ", ".join(f"{v:.4f}" for v in u["rotation_deg"]) +
+                         "; position mm " + ", ".join(f"{v:.3f}" for v in u["position_mm"]))
+        other = result.world_from_mask if result.eye_in_hand else result.flange_from_mask
+        if not result.mask_known:
+            o = pose_summary(other)
+            lines.append(f"{'world_from_mask' if result.eye_in_hand else 'flange_from_mask'} (estimated): translation mm "
+                         + ", ".join(f"{v:.3f}" for v in o["translation_mm"]))
+        if result.paper is not None and result.paper["spread"]:
+            sp = result.paper["spread"]
+            lines.append(f"per-station estimates (eq 18) spread: rotation rms {sp['rotation_deg_rms']:.4f} deg, "
+                         f"translation rms {sp['translation_mm_rms']:.3f} mm")
+        unit = "mm" if result.camera.pitch_known else "px (no pixel pitch in the camera file)"
+        lines.append(f"f = {result.focal_length_mm:.6g} {unit}, sx = {result.sx:.6g}, rms = {result.rms_px:.4f} px")
+        if result.robot_exact_rms_px is not None:
+            deg = [st["robot_correction_deg"] for st in result.stations]
+            mm = [st["robot_correction_mm"] for st in result.stations]
+            lines.append(f"robot poses corrected (robot_sigma): rms {np.sqrt(np.mean(np.square(deg))):.4f} deg, "
+                         f"{np.sqrt(np.mean(np.square(mm))):.3f} mm (max {max(deg):.4f} deg, {max(mm):.3f} mm); "
+                         f"with the reported poses taken as exact the rms is {result.robot_exact_rms_px:.4f} px")
+        lines.append("station  rms px  max px  points  image")
+        for st in result.stations:
+            lines.append(f"{st['station']:7d} {st['rms_px']:7.3f} {st['max_px']:7.3f} {st['n_points']:7d}  {st['name']}")
+        return "\n".join(lines)
+
+    def validate(self, world_from_flange: np.ndarray, points_mask: np.ndarray, pixels: np.ndarray) -> dict:
+        """Check the calibration on a held-out station.
+
+        Parameters
+        ----------
+        world_from_flange : ndarray (4, 4)
+            The robot's reported pose at that station, mm.
+        points_mask : ndarray (N, 3)
+            Detected mask points, mask frame, mm.
+        pixels : ndarray (N, 2)
+            Their observed pixels.
+
+        Returns
+        -------
+        dict
+            ``rms_px`` and ``max_px``: the pixels predicted through the calibrated chain
+            (robot pose, hand-eye, mask pose) against the observed ones; ``rotation_deg``
+            and ``translation_mm``: the predicted camera_from_mask against the station's own
+            single-view pose (f fixed at the calibrated value).
+        """
+        p = check_array(points_mask, "points_mask", (None, 3))
+        uv = check_array(pixels, "pixels", (None, 2))
+        predicted = self.predict_camera_from_mask(world_from_flange)
+        e = np.linalg.norm(self.camera.project(apply_transform(predicted, p)) - uv, axis=1)
+        observed = solve_extrinsics(p, uv, self.camera, method="refined", fix_focal=True).camera_from_world
+        return {"rms_px": float(np.sqrt(np.mean(e**2))), "max_px": float(e.max()),
+                "rotation_deg": rotation_angle_deg(predicted[:3, :3], observed[:3, :3]),
+                "translation_mm": float(np.linalg.norm(predicted[:3, 3] - observed[:3, 3]))}
 
     @property
     def hand_eye(self) -> np.ndarray:
@@ -356,6 +436,11 @@ def calibrate_hand_eye(world_from_flange, views, camera: Camera, *, world_from_m
             row["robot_correction_deg"] = float(np.degrees(np.linalg.norm(fit["robot"][k][:3])))
             row["robot_correction_mm"] = float(np.linalg.norm(fit["robot"][k][3:]))
         rows.append(row)
+    single = [_view_rms(s, camera) for s in stations if s.camera_from_mask is not None]
+    if robot_sigma is None and single and rms > ROBOT_EXACT_RATIO * float(np.median(single)) + 0.05:
+        warnings.append(f"the joint fit's rms {rms:.3g} px is over {ROBOT_EXACT_RATIO:g}× the median single-view rms "
+                        f"{np.median(single):.3g} px: the robot poses are not exact to this accuracy (or the camera "
+                        "model is off); give robot_sigma (--robot-sigma DEG,MM) to model the robot's errors")
     med = float(np.median([r["rms_px"] for r in rows]))
     for r in rows:
         if len(rows) >= 3 and r["rms_px"] > OUTLIER_STATION_RATIO * max(med, 0.05):
@@ -368,7 +453,8 @@ def calibrate_hand_eye(world_from_flange, views, camera: Camera, *, world_from_m
         camera=camera, focal_length_mm=float(camera.focal_mm), sx=float(camera.sx), rms_px=rms,
         n_points=int(len(all_r)), stations=rows, mask_known=known is not None, initialisation=initialisation,
         cartesian_groups=groups_used, paper=paper, candidates=candidates,
-        uncertainty=fit["uncertainty"], warnings=warnings, residuals_px=residuals)
+        uncertainty=fit["uncertainty"], warnings=warnings, residuals_px=residuals,
+        robot_exact_rms_px=fit["robot_exact_rms"] if robot_sigma is not None else None)
 
 
 def _check_inputs(world_from_flange, views, camera, world_from_mask, flange_from_mask, eye_to_hand, fix_focal,
@@ -583,6 +669,12 @@ def _unknown_mask_start(stations, camera, warnings):
     return best[2], best[3], candidates, best[1]
 
 
+def _view_rms(s: _Station, camera: Camera) -> float:
+    """RMS (px) of a station's own single-view fit."""
+    e = camera.project(apply_transform(s.camera_from_mask, s.p_mask)) - s.uv
+    return float(np.sqrt(np.mean(np.sum(e**2, axis=1))))
+
+
 def _chain_rms(stations, camera, X, Y) -> float:
     r = [camera.project(apply_transform(invert_transform(X) @ s.A @ Y, s.p_mask)) - s.uv for s in stations]
     r = np.concatenate(r)
@@ -601,6 +693,7 @@ def _refine(stations, camera, X0, Y0, *, fix_y, fix_focal, estimate, robot_sigma
     """Joint Levenberg–Marquardt over X, Y, intrinsics (and robot corrections)."""
     intr = _intrinsic_names(fix_focal, estimate)
     fit = _lm(stations, camera, X0, Y0, fix_y, intr, None, 1.0)
+    exact_rms = float(np.sqrt(np.mean(np.sum(np.concatenate(fit["residuals"]) ** 2, axis=1))))
     if robot_sigma is not None:
         # MAP with the robot prior; an unknown pixel σ is re-estimated from the pixel residuals
         # of each fit (the first, robot-exact fit overstates it: it absorbs the robot errors)
@@ -612,6 +705,7 @@ def _refine(stations, camera, X0, Y0, *, fix_y, fix_focal, estimate, robot_sigma
             sigma = fit["sigma_px"]
     elif pixel_sigma is not None:
         fit = _lm(stations, fit["camera"], fit["X"], fit["Y"], fix_y, intr, None, pixel_sigma, given_sigma=True)
+    fit["robot_exact_rms"] = exact_rms
     return fit
 
 

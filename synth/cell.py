@@ -136,9 +136,9 @@ def make_cell(rng: np.random.Generator, n_stations: int = 12, *, eye_in_hand: bo
     # the hand-eye transform: camera 80-120 mm out on the flange, looking roughly along flange z
     X_hand = make_transform(matrix_from_euler_zyx(*np.radians(rng.uniform(-15, 15, 3) + [90, 0, 0])),
                             rng.uniform([-60, -40, 80], [60, 40, 120]))
-    # the mask, somewhere in front of the robot, face up
+    # the mask, somewhere in front of the robot, face up (its z axis, out of the printed face, near world +z)
     Y_world = make_transform(matrix_from_euler_zyx(*np.radians([rng.uniform(-180, 180), rng.uniform(-5, 5),
-                                                                180 + rng.uniform(-5, 5)])),
+                                                                rng.uniform(-5, 5)])),
                              rng.uniform([700, -300, 0], [1000, 300, 100]))
     poses_cm = []
     for k in range(n_stations):
@@ -150,6 +150,8 @@ def make_cell(rng: np.random.Generator, n_stations: int = 12, *, eye_in_hand: bo
             margin = 40
             if (uv.min(axis=0) > margin).all() and (uv.max(axis=0) < np.array(image_size) - margin).all():
                 break
+        else:
+            raise ValueError(f"no view of the whole mask found for station {k} in 100 draws: widen distance_mm")
         poses_cm.append(cm)
     if eye_in_hand:
         X, Y = X_hand, Y_world
@@ -172,6 +174,8 @@ def make_cell(rng: np.random.Generator, n_stations: int = 12, *, eye_in_hand: bo
             uv = camera.project(apply_transform(cm, mask.points_mask()))
             if (uv.min(axis=0) > 20).all() and (uv.max(axis=0) < np.array(image_size) - 20).all():
                 break
+        else:
+            raise ValueError(f"no pure translation of station 0 keeps the mask in view (station {k})")
         B[k] = Bk
         cartesian.append(k)
     reported = [perturb_pose(T, robot_noise[0], robot_noise[1], rng) for T in B]

@@ -91,11 +91,17 @@ def test_cartesian_mode_recovers_f_and_sx():
 
 
 def test_cartesian_with_noise():
+    """0.3 px: with f free, f and the camera's distance along its axis trade off (the error is
+    along z, within the reported σ); with f known the translation is sub-millimetre."""
     cell = make_cell(np.random.default_rng(6), 6, n_cartesian=5, max_tilt_deg=1e-6)
-    r = calibrate_hand_eye(cell.world_from_flange, cell.views(0.3, np.random.default_rng(1)),
-                           cell.camera.replace(focal_mm=11.0), world_from_mask=cell.Y)
-    rot, trans = errors(r.flange_from_camera, cell.X)
-    assert rot < 0.05 and trans < 1.5 and abs(r.focal_length_mm - 12.0) < 0.05
+    views = cell.views(0.3, np.random.default_rng(1))
+    r = calibrate_hand_eye(cell.world_from_flange, views, cell.camera.replace(focal_mm=11.0), world_from_mask=cell.Y)
+    d = r.flange_from_camera[:3, 3] - cell.X[:3, 3]
+    sd = np.array(r.uncertainty["flange_from_camera"]["position_mm"])
+    assert errors(r.flange_from_camera, cell.X)[0] < 0.05 and abs(r.focal_length_mm - 12.0) < 0.1
+    assert np.all(np.abs(d) < 3.5 * sd) and sd[2] > 3 * max(sd[:2])
+    r = calibrate_hand_eye(cell.world_from_flange, views, cell.camera, world_from_mask=cell.Y, fix_focal=True)
+    assert errors(r.flange_from_camera, cell.X)[1] < 1.0
 
 
 def test_rotation_checks_with_unknown_mask():
@@ -439,3 +445,20 @@ def test_rendered_cell_end_to_end():
                            cell.camera.replace(focal_mm=11.0), world_from_mask=cell.Y)
     rot, trans = errors(r.flange_from_camera, cell.X)
     assert rot < 0.03 and trans < 0.5 and abs(r.focal_length_mm - 12.0) < 0.02
+
+
+def test_inexact_robot_poses_are_flagged():
+    cell = make_cell(np.random.default_rng(14), 8, robot_noise=(0.05, 0.3))
+    views = cell.views(0.1, np.random.default_rng(2))
+    a = calibrate_hand_eye(cell.world_from_flange, views, cell.camera, fix_focal=True, world_from_mask=cell.Y)
+    assert any("robot poses are not exact" in w for w in a.warnings) and a.robot_exact_rms_px is None
+    b = calibrate_hand_eye(cell.world_from_flange, views, cell.camera, fix_focal=True, world_from_mask=cell.Y,
+                           robot_sigma=(0.05, 0.3))
+    assert not any("robot poses are not exact" in w for w in b.warnings)
+    assert b.robot_exact_rms_px == pytest.approx(a.rms_px, rel=1e-6) and b.rms_px < 0.5 * b.robot_exact_rms_px
+    assert "robot poses corrected" in b.summary()
+    # exact robot: no warning
+    c = calibrate_hand_eye(cell.world_from_flange_true, views, cell.camera, fix_focal=True, world_from_mask=cell.Y)
+    assert not c.warnings
+    v = c.validate(cell.world_from_flange_true[0], *views[0])
+    assert v["rms_px"] < 0.2 and v["rotation_deg"] < 0.05 and v["translation_mm"] < 1.0

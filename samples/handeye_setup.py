@@ -1,0 +1,392 @@
+#!/usr/bin/env python
+"""Robot hand-eye setup: find where the camera sits on the robot flange.
+
+A sample of what a cell integrator writes around calib: plan the stations, drive the
+robot and take the pictures, calibrate flange_from_camera (paper 2's ⁶ₛT), check it on
+stations that the calibration did not see, and write the result files.
+
+The robot is reached through the small :class:`Robot` interface. Two backends:
+
+- :class:`SimulatedRobot` (the default, ``--simulate``): a cell from :mod:`synth.cell`
+  with a true hand-eye transform and mask pose; its reported poses are a little off the
+  true ones, and it renders the image its camera would take.
+- :class:`CsvRobot` (``--csv``): a controller export, one pose per image, replayed.
+
+For a real cell, write a backend whose methods call the robot controller and the camera
+driver; the rest of the script stays as it is.
+"""
+
+from __future__ import annotations
+
+import abc
+import argparse
+import os
+import sys
+
+import numpy as np
+import yaml
+
+from calib import load_camera, load_mask, solve_extrinsics
+from calib.detection import ImageError, MaskNotFoundError, detect, read_image
+from calib.errors import (
+    EXIT_DEGENERATE,
+    EXIT_INPUT,
+    EXIT_USAGE,
+    CalibrationError,
+    InputError,
+)
+from calib.handeye import calibrate_hand_eye
+from calib.io import load_robot_poses, write_atomic, write_json
+from calib.transforms import apply_transform, invert_transform, rotation_angle_deg
+
+EXAMPLES = """examples:
+  python samples/handeye_setup.py --simulate
+  python samples/handeye_setup.py --simulate --mask-known --stations 8 --holdout 2 --out /tmp/he
+  python samples/handeye_setup.py --csv tests/data/images/rosi_10x10/poses.csv \\
+      --images tests/data/images/rosi_10x10 --camera tests/data/images/rosi_10x10/camera.yaml \\
+      --mask tests/data/images/rosi_10x10/mask.yaml --robot-units m --holdout 3 --fix-focal
+"""
+
+#: Simulation: σ per axis (deg, mm) of the true flange pose about the one the robot reports.
+SIM_ROBOT_NOISE = (0.02, 0.1)
+#: Simulation: σ per axis (deg, mm) of the CAD hand-eye value and of the taught mask pose.
+SIM_CAD_ERROR, SIM_TEACH_ERROR = (1.0, 5.0), (1.0, 10.0)
+#: Planning: keep the nominal view of the mask this far inside the image (px); tilt range (deg).
+PLAN_MARGIN_PX, PLAN_TILT_DEG = 150, (15.0, 30.0)
+
+
+class Robot(abc.ABC):
+    """What the script needs from a robot cell (poses are world_from_flange, 4×4, mm)."""
+
+    @abc.abstractmethod
+    def move_to(self, world_from_flange: np.ndarray) -> None:
+        """Drive the flange to a pose and wait until the robot stands still."""
+
+    @abc.abstractmethod
+    def get_flange_pose(self) -> np.ndarray:
+        """The flange pose the controller reports."""
+
+    @abc.abstractmethod
+    def capture(self) -> np.ndarray:
+        """A greyscale image (H, W) uint8 from the camera at the current pose."""
+
+
+class SimulatedRobot(Robot):
+    """An eye-in-hand cell with exact truth.
+
+    Parameters
+    ----------
+    cell : synth.cell.Cell
+        Gives the camera, the mask and the truth: ``X`` (flange_from_camera) and ``Y``
+        (world_from_mask); its own stations are not used.
+    noise : (float, float)
+        σ (deg, mm) of the true flange pose about the reported one. The controller
+        reports the pose it was sent to, so pure translations are reported as such.
+    seed : int
+    """
+
+    def __init__(self, cell, noise=SIM_ROBOT_NOISE, seed: int = 0):
+        self.cell, self.noise, self._rng = cell, noise, np.random.default_rng(seed)
+        self._reported = self._true = cell.world_from_flange_true[0]
+
+    def move_to(self, world_from_flange):
+        from synth.cell import perturb_pose
+
+        self._reported = np.array(world_from_flange, float)
+        self._true = perturb_pose(self._reported, *self.noise, self._rng)
+
+    def get_flange_pose(self):
+        return self._reported.copy()
+
+    def true_camera_from_mask(self) -> np.ndarray:
+        return invert_transform(self.cell.X) @ invert_transform(self._true) @ self.cell.Y
+
+    def capture(self):
+        from synth.render import render_view
+
+        # supersample 2 renders 4x faster than synth's default of 4, with detections as accurate
+        image, _ = render_view(self.cell.mask, self.cell.camera, self.true_camera_from_mask(), self.cell.image_size,
+                               supersample=2, blur_px=0.8, vignetting=0.2, noise=2.0, rng=self._rng)
+        return image
+
+
+class CsvRobot(Robot):
+    """Replays a controller export: a robot-pose CSV (:func:`calib.io.load_robot_poses`)
+    and a folder holding the image of each row."""
+
+    def __init__(self, csv_path: str, image_dir: str, units: str = "mm"):
+        self.poses = load_robot_poses(csv_path, units)
+        if not os.path.isdir(image_dir):
+            raise InputError("not a folder", f"images {image_dir}")
+        self.image_dir, self._current = image_dir, None
+
+    def move_to(self, world_from_flange):
+        # a recording cannot move: select the station recorded at this pose
+        for name, B in self.poses.items():
+            if np.allclose(B, world_from_flange, atol=1e-6):
+                self._current = name
+                return
+        raise InputError("no recorded station at the requested pose: the CSV backend only replays its rows")
+
+    def get_flange_pose(self):
+        return self.poses[self._current].copy()
+
+    def capture(self):
+        return read_image(os.path.join(self.image_dir, self._current))
+
+
+def plan_stations(mask, camera, image_size, world_from_mask, flange_from_camera, n, n_cartesian, rng):
+    """Flange poses for ``n`` views of the mask, from nominal mask and hand-eye poses.
+
+    Station 0 looks at the mask nearly square on; the next ``n_cartesian`` are pure
+    translations of it (the paper's Cartesian mode: sideways and away from the mask, so
+    that together they make a non-coplanar target); the rest are tilted by PLAN_TILT_DEG
+    from all round (golden-angle azimuths) with the camera rolled by quarter turns. Each
+    view backs off until the mask fits in the image with PLAN_MARGIN_PX to spare.
+
+    Returns
+    -------
+    list of (kind, world_from_flange)
+    """
+    from synth.render import camera_from_mask_looking_at
+
+    high = np.subtract(image_size, PLAN_MARGIN_PX)
+
+    def fits(B):
+        cm = invert_transform(flange_from_camera) @ invert_transform(B) @ world_from_mask
+        uv = camera.project(apply_transform(cm, mask.points_mask()))
+        return bool((uv.min(axis=0) > PLAN_MARGIN_PX).all() and (uv.max(axis=0) < high).all())
+
+    def view(tilt, roll, azimuth):  # world_from_flange = world_from_mask @ mask_from_camera @ camera_from_flange
+        for distance in range(700, 1101, 25):
+            cm = camera_from_mask_looking_at(mask, distance, tilt, roll, azimuth)
+            B = world_from_mask @ invert_transform(cm) @ invert_transform(flange_from_camera)
+            if fits(B):
+                break
+        return B
+
+    plan = [("first", view(5.0, 0.0, 0.0))]
+    first = plan[0][1]
+    away = first[:3, 3] - apply_transform(world_from_mask, mask.points_mask().mean(axis=0))
+    away /= np.linalg.norm(away)
+    along = np.linalg.svd(away[None])[2][1:]  # two directions along the mask
+    for k in range(n_cartesian):
+        for _ in range(20):  # a random sideways step that keeps the mask in view
+            B = first.copy()
+            B[:3, 3] += 30.0 * rng.uniform(-1, 1, 2) @ along + 60.0 * (k + 1) * away
+            if fits(B):
+                break
+        plan.append(("cartesian", B))
+    for k in range(n - len(plan)):
+        plan.append(("tilted", view(rng.uniform(*PLAN_TILT_DEG), 90.0 * (k % 4) + rng.uniform(-5, 5), 137.5 * k)))
+    return plan
+
+
+def pose_errors(a, b, point=(0.0, 0.0, 0.0)) -> dict:
+    """Rotation angle (deg) between two transforms and the distance (mm) between their images of ``point``."""
+    point = np.asarray(point, float)
+    return {"rotation_deg": rotation_angle_deg(a[:3, :3], b[:3, :3]),
+            "translation_mm": float(np.linalg.norm(apply_transform(a, point) - apply_transform(b, point)))}
+
+
+
+def validate(result, held) -> dict:
+    """Predicted against observed mask pose on held-out stations.
+
+    ``held``: (name, world_from_flange, detection, true camera_from_mask or None). The
+    observed pose is the station's own single-view solve, the translation that of the
+    mask centre in the camera frame, and the rms that of the station's detections
+    reprojected through the calibrated chain.
+    """
+    rows, sq, n = [], 0.0, 0
+    for name, B, det, truth in held:
+        predicted = result.predict_camera_from_mask(B)
+        observed = solve_extrinsics(det.p_mask, det.uv_px, result.camera, method="refined", fix_focal=True,
+                                    fix_sx=True).camera_from_world
+        check = result.validate(B, det.p_mask, det.uv_px)  # reprojection through the calibrated chain
+        sq, n = sq + check["rms_px"] ** 2 * len(det.uv_px), n + len(det.uv_px)
+        centre = det.p_mask.mean(axis=0)
+        row = {"station": name, **pose_errors(predicted, observed, centre), "rms_px": check["rms_px"]}
+        line = (f"  {name:<14} rotation {row['rotation_deg']:.3f} deg  translation {row['translation_mm']:.2f} mm  "
+                f"rms {row['rms_px']:.2f} px")
+        if truth is not None:
+            row["truth"] = pose_errors(predicted, truth, centre)
+            line += "   (against the truth: {rotation_deg:.3f} deg, {translation_mm:.2f} mm)".format(**row["truth"])
+        print(line)
+        rows.append(row)
+    if not rows:
+        print("  no held-out station: nothing to validate (see --holdout)")
+        return {"stations": []}
+    out = {"stations": rows, "rms_px": float(np.sqrt(sq / n)),
+           "rotation_deg_max": max(r["rotation_deg"] for r in rows),
+           "translation_mm_max": max(r["translation_mm"] for r in rows)}
+    print(f"  held out: rms {out['rms_px']:.3f} px; predicted mask pose off the observed by up to "
+          f"{out['rotation_deg_max']:.3f} deg, {out['translation_mm_max']:.2f} mm")
+    return out
+
+
+def setup_simulation(args):
+    """A simulated cell, its robot, the stations planned from nominal values, and the truth."""
+    from synth.cell import make_cell, perturb_pose
+
+    rng = np.random.default_rng(args.seed)
+    cell = make_cell(rng, 1)
+    cad = perturb_pose(cell.X, *SIM_CAD_ERROR, rng)       # the hand-eye value from the CAD model
+    taught = perturb_pose(cell.Y, *SIM_TEACH_ERROR, rng)  # the mask pose, roughly taught with the robot
+    known = cell.Y if args.mask_known else None           # surveyed, as in paper 2
+    n = args.stations or 12
+    plan = plan_stations(cell.mask, cell.camera, cell.image_size, taught if known is None else known, cad,
+                         n + args.holdout, min(3, max(0, (n - 3) // 2)), rng)
+    stations = [(f"s{i:02d}-{kind}", B, i >= n) for i, (kind, B) in enumerate(plan)]  # the last (tilted) held out
+    truth = {"flange_from_camera": cell.X.tolist(), "world_from_mask": cell.Y.tolist(),
+             "focal_mm": cell.camera.focal_mm, "cad_flange_from_camera": cad.tolist(),
+             "robot_noise": dict(zip(("rotation_deg", "translation_mm"), SIM_ROBOT_NOISE))}
+    return SimulatedRobot(cell, seed=args.seed + 1), cell.camera, cell.mask, known, stations, truth
+
+
+def setup_csv(args):
+    """The recorded cell: its rows are the stations, the held-out ones spread over the file."""
+    for opt in ("camera", "mask"):
+        if getattr(args, opt) is None:
+            raise UsageError(f"--csv needs --{opt}")
+    camera, mask = load_camera(args.camera), load_mask(args.mask)
+    if args.mask_known and not mask.world_from_mask_known:
+        raise UsageError(f"--mask-known: the mask file {args.mask} gives no world_from_mask")
+    known = mask.world_from_mask if mask.world_from_mask_known and args.mask_known is not False else None
+    robot = CsvRobot(args.csv, args.images or os.path.dirname(args.csv) or ".", args.robot_units)
+    names = list(robot.poses)[:args.stations + args.holdout if args.stations else None]
+    held = {round(i) for i in np.linspace(0, len(names) - 1, args.holdout + 2)[1:-1]} if args.holdout else set()
+    return robot, camera, mask, known, [(n, robot.poses[n], i in held) for i, n in enumerate(names)], None
+
+
+class UsageError(Exception):
+    """Options that do not go together."""
+
+
+def run(args) -> int:
+    if os.path.exists(args.out) and not (os.path.isdir(args.out) and os.access(args.out, os.W_OK)):
+        raise InputError("not a writable folder", f"--out {args.out}")
+    robot, camera, mask, world_from_mask, stations, truth = (setup_csv if args.csv else setup_simulation)(args)
+
+    print(f"== 1. plan stations ({'simulated cell' if truth else 'controller export ' + args.csv}) ==")
+    for name, B, holdout in stations:
+        print(f"  {name:<14} flange at ({B[0, 3]:7.1f}, {B[1, 3]:7.1f}, {B[2, 3]:7.1f}) mm"
+              + ("  held out for validation" if holdout else ""))
+
+    print("\n== 2. capture ==")
+    calibration, held, skipped = [], [], []
+    for name, B_planned, holdout in stations:
+        robot.move_to(B_planned)
+        B = robot.get_flange_pose()
+        try:
+            det = detect(robot.capture(), mask)
+        except (MaskNotFoundError, ImageError) as exc:
+            print(f"  {name:<14} skipped: {exc}")
+            skipped.append({"station": name, "error": str(exc)})
+            continue
+        print(f"  {name:<14} {len(det.uv_px)} points")
+        (held if holdout else calibration).append((name, B, det, robot.true_camera_from_mask() if truth else None))
+
+    sigma = args.robot_sigma if args.robot_sigma is not None else (SIM_ROBOT_NOISE if truth else ())
+    print(f"\n== 3. calibrate on {len(calibration)} stations"
+          + (f", robot-pose errors modelled (σ {sigma[0]:g} deg, {sigma[1]:g} mm)" if sigma else "") + " ==")
+    result = calibrate_hand_eye([c[1] for c in calibration], [(c[2].p_mask, c[2].uv_px) for c in calibration],
+                                camera, world_from_mask=world_from_mask, fix_focal=args.fix_focal,
+                                robot_sigma=sigma or None, names=[c[0] for c in calibration])
+    print(result.summary())
+    for w in result.warnings:
+        print(f"  warning: {w}")
+
+    print(f"\n== 4. validate on {len(held)} held-out stations (predicted against observed mask pose) ==")
+    data = {**result.to_dict(), "validation": validate(result, held), "skipped": skipped}
+    if truth:
+        line = "  against the simulated truth:"
+        for key in ("flange_from_camera", "world_from_mask"):
+            e = truth[f"{key}_error"] = pose_errors(getattr(result, key), np.array(truth[key]))
+            line += f" {key} {e['rotation_deg']:.4f} deg, {e['translation_mm']:.3f} mm;"
+        print(line[:-1])
+        data["simulation"] = truth
+
+    print(f"\n== 5. write the results to {args.out} ==")
+    try:
+        os.makedirs(args.out, exist_ok=True)
+        path = os.path.join(args.out, "handeye.json")
+        write_json(path, data)
+        print(f"wrote {path}")
+        path = os.path.join(args.out, "handeye.yaml")
+        write_atomic(path, "# easy_handeye-style calibration (transformation in metres, quaternion x y z w)\n"
+                     + yaml.safe_dump(result.to_easy_handeye(), sort_keys=False))
+        print(f"wrote {path}")
+    except OSError as exc:
+        raise InputError(f"cannot write: {exc.strerror}", f"output {exc.filename or args.out}") from None
+    return 0
+
+
+def robot_sigma(text: str) -> tuple:
+    """``--robot-sigma``: "DEG,MM" → (deg, mm); "off" → ()."""
+    if text.strip().lower() == "off":
+        return ()
+    try:
+        v = tuple(float(x) for x in text.split(","))
+    except ValueError:
+        v = ()
+    if len(v) != 2 or not all(np.isfinite(x) and x > 0 for x in v):
+        raise argparse.ArgumentTypeError(f"expected DEG,MM (two numbers > 0) or off, got {text!r}")
+    return v
+
+
+class _Parser(argparse.ArgumentParser):
+    def error(self, message):  # one line, as calib's own command line
+        self.exit(EXIT_USAGE, f"handeye_setup: error: {message} (see --help)\n")
+
+
+def build_parser() -> argparse.ArgumentParser:
+    p = _Parser(prog="handeye_setup", description="Robot hand-eye setup: plan stations, capture, calibrate "
+                "flange_from_camera, validate on held-out stations, write handeye.json and handeye.yaml.",
+                epilog=EXAMPLES, formatter_class=argparse.RawDescriptionHelpFormatter)
+    src = p.add_mutually_exclusive_group()
+    src.add_argument("--simulate", action="store_true", help="a simulated robot cell (the default)")
+    src.add_argument("--csv", metavar="POSES.csv", help="replay a controller export: one flange pose per image")
+    p.add_argument("--images", metavar="DIR", help="with --csv: the folder of the images (default: the CSV's)")
+    p.add_argument("--camera", metavar="CAMERA.yaml", help="with --csv: the camera file")
+    p.add_argument("--mask", metavar="MASK.yaml", help="with --csv: the mask file")
+    p.add_argument("--robot-units", choices=("mm", "m"), default="mm", help="unit of x, y, z in the CSV (default mm)")
+    p.add_argument("--out", default="handeye_out", metavar="DIR", help="output folder (default: handeye_out/)")
+    p.add_argument("--stations", type=int, metavar="N",
+                   help="calibration stations (default: 12 in simulation, all rows but the held-out ones for --csv)")
+    p.add_argument("--holdout", type=int, default=3, metavar="K", help="stations kept for validation (default 3)")
+    p.add_argument("--seed", type=int, default=0, help="simulation: random seed (default 0)")
+    known = p.add_mutually_exclusive_group()
+    known.add_argument("--mask-known", dest="mask_known", action="store_true", default=None,
+                       help="the mask pose in the world is known, as in paper 2 (simulation: surveyed; --csv: "
+                       "world_from_mask in the mask file, used by default when there)")
+    known.add_argument("--mask-unknown", dest="mask_known", action="store_false",
+                       help="estimate the mask pose too (the default in simulation)")
+    p.add_argument("--fix-focal", action="store_true", help="keep f from the camera file (a calibrated camera)")
+    p.add_argument("--robot-sigma", metavar="DEG,MM", type=robot_sigma,
+                   help="model robot-pose errors of this σ, or 'off' (default: the simulated robot's "
+                   f"{SIM_ROBOT_NOISE[0]:g},{SIM_ROBOT_NOISE[1]:g} in simulation, off for --csv)")
+    return p
+
+
+def main(argv=None) -> int:
+    args = build_parser().parse_args(argv)
+    if (args.stations is not None and args.stations < 1) or args.holdout < 0:
+        return _fail("--stations must be at least 1 and --holdout at least 0 (see --help)", EXIT_USAGE)
+    try:
+        return run(args)
+    except UsageError as exc:
+        return _fail(f"{exc} (see --help)", EXIT_USAGE)
+    except InputError as exc:
+        return _fail(str(exc), EXIT_INPUT)
+    except CalibrationError as exc:
+        return _fail(str(exc), EXIT_DEGENERATE)
+
+
+def _fail(message: str, code: int) -> int:
+    print(f"handeye_setup: error: {' '.join(message.split())}", file=sys.stderr)
+    return code
+
+
+if __name__ == "__main__":
+    sys.exit(main())
