@@ -439,8 +439,10 @@ def calibrate_hand_eye(world_from_flange, views, camera: Camera, *, world_from_m
     single = [_view_rms(s, camera) for s in stations if s.camera_from_mask is not None]
     if robot_sigma is None and single and rms > ROBOT_EXACT_RATIO * float(np.median(single)) + 0.05:
         warnings.append(f"the joint fit's rms {rms:.3g} px is over {ROBOT_EXACT_RATIO:g}× the median single-view rms "
-                        f"{np.median(single):.3g} px: the robot poses are not exact to this accuracy (or the camera "
-                        "model is off); give robot_sigma (--robot-sigma DEG,MM) to model the robot's errors")
+                        f"{np.median(single):.3g} px: the robot poses and the camera model disagree at this level; "
+                        "check the poses' units and accuracy and the intrinsics (e.g. free f or distortion), or "
+                        "model robot-pose errors with robot_sigma (--robot-sigma DEG,MM) and compare on held-out "
+                        "stations")
     med = float(np.median([r["rms_px"] for r in rows]))
     for r in rows:
         if len(rows) >= 3 and r["rms_px"] > OUTLIER_STATION_RATIO * max(med, 0.05):

@@ -451,10 +451,10 @@ def test_inexact_robot_poses_are_flagged():
     cell = make_cell(np.random.default_rng(14), 8, robot_noise=(0.05, 0.3))
     views = cell.views(0.1, np.random.default_rng(2))
     a = calibrate_hand_eye(cell.world_from_flange, views, cell.camera, fix_focal=True, world_from_mask=cell.Y)
-    assert any("robot poses are not exact" in w for w in a.warnings) and a.robot_exact_rms_px is None
+    assert any("robot poses and the camera model disagree" in w for w in a.warnings) and a.robot_exact_rms_px is None
     b = calibrate_hand_eye(cell.world_from_flange, views, cell.camera, fix_focal=True, world_from_mask=cell.Y,
                            robot_sigma=(0.05, 0.3))
-    assert not any("robot poses are not exact" in w for w in b.warnings)
+    assert not any("disagree" in w for w in b.warnings)
     assert b.robot_exact_rms_px == pytest.approx(a.rms_px, rel=1e-6) and b.rms_px < 0.5 * b.robot_exact_rms_px
     assert "robot poses corrected" in b.summary()
     # exact robot: no warning
