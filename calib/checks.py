@@ -27,12 +27,11 @@ def check_array(x, name: str, shape: tuple) -> np.ndarray:
         a = np.array(x, dtype=np.float64)
     except (TypeError, ValueError) as exc:
         raise InputError(f"Expected `{name}` to be numeric, got {type(x).__name__} ({exc})") from None
-    want = "(" + ", ".join("N" if s is None else str(s) for s in shape) + ("," if len(shape) == 1 else "") + ")"
     if a.ndim != len(shape) or any(s is not None and s != d for s, d in zip(shape, a.shape)):
+        want = "(" + ", ".join("N" if s is None else str(s) for s in shape) + ("," if len(shape) == 1 else "") + ")"
         raise InputError(f"Expected `{name}` to have shape {want}, got {a.shape}")
-    bad = ~np.isfinite(a)
-    if bad.any():
-        idx = np.argwhere(bad)[0]
+    if not np.isfinite(a).all():
+        idx = np.argwhere(~np.isfinite(a))[0]
         raise InputError(f"`{name}` has a non-finite value ({a[tuple(idx)]}) at index {tuple(int(i) for i in idx)}")
     return a
 
@@ -70,13 +69,33 @@ def check_correspondences(p_world, uv_px, names: tuple[str, str] = ("p_world", "
 
 
 def _check_unique(a: np.ndarray, what: str) -> None:
-    _, first, counts = np.unique(a, axis=0, return_index=True, return_counts=True)
-    if (counts > 1).any():
-        dup_value = a[first[counts > 1][0]]
+    """Raise on a repeated row of ``a`` (N, k), finite.
+
+    Equal rows have equal keys ``Σ_j w_j a_ij`` (the same elementwise operations on the
+    same numbers; not a BLAS product, whose kernels may round rows differently), so when
+    the sorted keys are all distinct no row repeats; otherwise (a repeat, or keys that
+    collide) one lexicographic sort and a comparison of neighbours decide."""
+    if len(a) < 2:
+        return
+    keys = a[:, 0].copy()
+    for j in range(1, a.shape[1]):
+        keys += _KEY_WEIGHTS[j] * a[:, j]
+    keys.sort()
+    if not (keys[1:] == keys[:-1]).any():
+        return
+    order = np.lexsort(a.T[::-1])
+    s = a[order]
+    same = np.all(s[1:] == s[:-1], axis=1)
+    if same.any():
+        dup_value = s[int(np.argmax(same))]  # the smallest repeated row, as np.unique would find it
         rows = np.flatnonzero((a == dup_value).all(axis=1))
         raise InputError(
             f"duplicate {what} {np.array2string(dup_value, separator=', ')} at points {rows[0]} and {rows[1]} "
             "(0-based): every point must be distinct")
+
+
+#: Weights of the sort keys of :func:`_check_unique` (any fixed, unrelated numbers).
+_KEY_WEIGHTS = np.array([1.0, 0.7548776662466927, 0.5698402909980532, 0.4301597090019468])
 
 
 def check_transform(T, name: str = "transform", tol: float = 1e-6) -> np.ndarray:

@@ -9,6 +9,9 @@
 
 from __future__ import annotations
 
+from typing import NamedTuple
+
+import cv2
 import numpy as np
 
 from .camera import Camera
@@ -138,33 +141,52 @@ def solve_extrinsics(world_mm, pixels, camera: Camera, *, method: str = "linear"
     if method == "linear" and estimate:
         raise InputError("`estimate` needs method='refined'")
     sol = rotation_from_lines(lines, kind, focal_mm=focal, pivot=pivot, what=hint)
-    linear = finish_extrinsics(sol, p, uv, xy, camera, world_from_plane, fix_focal=fix_focal, fix_sx=fix_sx,
-                               method="linear", n_lines=len(lines))
-    return linear if method == "linear" else refine_result(linear, p, uv, camera, fix_focal=fix_focal,
-                                                           estimate=estimate, pixel_sigma=pixel_sigma)
+    if method == "linear":
+        return finish_extrinsics(sol, p, uv, xy, camera, world_from_plane, fix_focal=fix_focal, fix_sx=fix_sx,
+                                 method="linear", n_lines=len(lines))
+    from .refine import check_estimate
+
+    estimate = check_estimate(estimate, camera)
+    # S_x is held at the camera's value unless estimated: the start's translation then uses it too
+    linear = LinearPose(sol, *linear_pose(sol, p, uv, xy, camera, world_from_plane, fix_focal=fix_focal,
+                                          fix_sx=fix_sx or "sx" not in estimate), n_lines=len(lines))
+    return refine_result(linear, p, uv, camera, fix_focal=fix_focal, estimate=estimate, pixel_sigma=pixel_sigma)
 
 
-def refine_result(linear: Result, p: np.ndarray, uv: np.ndarray, camera: Camera, *, fix_focal: bool,
+class LinearPose(NamedTuple):
+    """The linear solution as the refinement starts from it (:func:`linear_pose`)."""
+
+    solution: RotationSolution
+    R: np.ndarray
+    t: np.ndarray
+    sx: float
+    warnings: list
+    n_lines: int
+
+
+def refine_result(linear: LinearPose, p: np.ndarray, uv: np.ndarray, camera: Camera, *, fix_focal: bool,
                   estimate=(), pixel_sigma: float | None = None) -> Result:
-    """The maximum-likelihood refinement of a linear Result (:mod:`calib.refine`).
+    """The maximum-likelihood refinement of the linear solution (:mod:`calib.refine`).
 
     It starts from the linear pose and f. S_x starts from the linear estimate when it is
     estimated, and is otherwise held at the camera file's value (the linear S_x is a
-    noisy estimate, not a known constant).
+    noisy estimate, not a known constant; :func:`solve_extrinsics` then solves the
+    starting translation with the camera's S_x as well).
     """
     from .refine import check_estimate, refine, uncertainty
 
-    estimate = check_estimate(estimate, linear.camera)
-    start = linear.camera if "sx" in estimate else linear.camera.replace(sx=camera.sx)
-    ref = refine(p, uv, start, linear.camera_from_world, fix_focal=fix_focal, estimate=estimate,
-                 pixel_sigma=pixel_sigma)
-    world_from_camera = invert_transform(ref.camera_from_world)
+    sol = linear.solution
+    estimate = check_estimate(estimate, camera)
+    camera_from_world = make_transform(linear.R.T, -(linear.R.T @ linear.t))
+    ref = refine(p, uv, camera, camera_from_world, fix_focal=fix_focal, estimate=estimate, pixel_sigma=pixel_sigma,
+                 focal_mm=sol.focal_mm, sx=linear.sx if "sx" in estimate else camera.sx)
+    Rc, tc = ref.camera_from_world[:3, :3], ref.camera_from_world[:3, 3]
     fixed = tuple(x for x in ("focal", "sx") if (x == "focal" and fix_focal) or (x == "sx" and "sx" not in estimate))
-    residuals = reprojection_residuals(ref.camera, world_from_camera, p, uv)
-    return Result(world_from_camera=world_from_camera, focal_length_mm=float(ref.camera.focal_mm),
-                  sx=float(ref.camera.sx), camera=ref.camera, rms_px=_rms(residuals), n_points=linear.n_points,
-                  n_lines=linear.n_lines, method="refined", system=linear.system,
-                  condition_number=linear.condition_number, pivot=linear.pivot, fixed=fixed,
+    residuals = ref.residuals_px  # projected minus observed, px, at the refined parameters
+    return Result(world_from_camera=make_transform(Rc.T, -(Rc.T @ tc)), focal_length_mm=float(ref.camera.focal_mm),
+                  sx=float(ref.camera.sx), camera=ref.camera, rms_px=_rms(residuals), n_points=len(p),
+                  n_lines=linear.n_lines, method="refined", system=sol.kind,
+                  condition_number=sol.condition_number, pivot=sol.pivot, fixed=fixed,
                   residuals_px=residuals, uncertainty=uncertainty(ref), warnings=list(linear.warnings),
                   estimated=estimate)
 
@@ -183,6 +205,8 @@ def prepare_geometry(p_world: np.ndarray) -> tuple[str, np.ndarray | None]:
         Collinear points, or fewer than 4 coplanar points.
     """
     n = len(p_world)
+    if n >= 5 and _no_lone_point(p_world - p_world.sum(axis=0) / n):
+        return "general", None  # far from planar, and no point alone off a plane: the common case
     kind = classify_points(p_world)
     if kind == "collinear":
         raise DegenerateConfigurationError(
@@ -213,6 +237,8 @@ def lone_point_off_plane(p_world: np.ndarray) -> int | None:
     if n < 5:
         return None
     d = p_world - p_world.mean(axis=0)
+    if _no_lone_point(d):
+        return None
     scatter = d.T @ d
     loo = scatter[None] - (n / (n - 1)) * d[:, :, None] * d[:, None, :]
     ev = np.linalg.eigvalsh(loo)  # ascending, squared singular values
@@ -220,6 +246,29 @@ def lone_point_off_plane(p_world: np.ndarray) -> int | None:
     # on singular values below 1e-6 of the extent rather than PLANAR_TOL.
     flat = ev[:, 0] <= 1e-12 * ev[:, 2]
     return int(np.argmax(flat)) if flat.any() else None
+
+
+def _no_lone_point(d: np.ndarray) -> bool:
+    """True when a bound shows at little cost that the centred points ``d`` (N ≥ 5, 3) are
+    far from planar (smallest over largest singular value above 1e-3, so "general" for
+    :func:`classify_points`) and that no point lies alone off the plane of the others.
+
+    With the scatter ``S = dᵀd`` (eigenvalues μ) and the leverage ``h_i = d_iᵀ S⁻¹ d_i``,
+    ``det(S_i) = det(S) (1 − c h_i)`` for the leave-one-out ``S_i = S − c d_i d_iᵀ``
+    (c = N/(N−1)), and S_i's eigenvalues are at most S's, so
+    ``e_min/e_max(S_i) ≥ (μ_min/μ_max)(1 − c h_i)``. :func:`lone_point_off_plane` flags
+    ``e_min ≤ 1e-12 e_max``; a bound above 1e-9 for every i rules that out. False only
+    means "not shown": the exact tests then decide. The 3 × 3 eigenproblem is accurate
+    here because it is used only when S is well conditioned (μ_min/μ_max > 1e-6).
+    """
+    n = len(d)
+    _, w, V = cv2.eigen(d.T @ d)  # descending eigenvalues, eigenvectors as rows
+    w = w.ravel()
+    if not w[2] > 1e-6 * w[0]:
+        return False
+    y = d @ V.T
+    h = (y * y) @ (1.0 / w)
+    return bool((w[2] / w[0]) * (1.0 - (n / (n - 1)) * h.max()) > 1e-9)
 
 
 def finish_extrinsics(sol: RotationSolution, p: np.ndarray, uv: np.ndarray, xy: np.ndarray, camera: Camera,
@@ -239,6 +288,31 @@ def finish_extrinsics(sol: RotationSolution, p: np.ndarray, uv: np.ndarray, xy: 
     camera : Camera
     world_from_plane : ndarray, shape (4, 4), or None
     """
+    R, t, sx, warnings = linear_pose(sol, p, uv, xy, camera, world_from_plane, fix_focal=fix_focal, fix_sx=fix_sx)
+    fixed = tuple(name for name, on in (("focal", fix_focal), ("sx", fix_sx or sol.kind == "coplanar")) if on)
+    solved = camera.replace(focal_mm=sol.focal_mm, sx=sx)
+    world_from_camera = make_transform(R, t)
+    residuals = reprojection_residuals(solved, world_from_camera, p, uv)
+    return Result(world_from_camera=world_from_camera, focal_length_mm=sol.focal_mm, sx=float(sx), camera=solved,
+                  rms_px=_rms(residuals), n_points=len(p), n_lines=n_lines, method=method, system=sol.kind,
+                  condition_number=sol.condition_number, pivot=sol.pivot, fixed=fixed, residuals_px=residuals,
+                  warnings=warnings)
+
+
+def linear_pose(sol: RotationSolution, p: np.ndarray, uv: np.ndarray, xy: np.ndarray, camera: Camera,
+                world_from_plane: np.ndarray | None, *, fix_focal: bool, fix_sx: bool):
+    """S_x, the translation (eqs 11–16) and the warnings of a rotation solution (see
+    :func:`finish_extrinsics`).
+
+    Returns
+    -------
+    R : ndarray (3, 3)
+        Rotation of world_from_camera.
+    t : ndarray (3,)
+        Camera centre in the world, mm.
+    sx : float
+    warnings : list of str
+    """
     coplanar = sol.kind == "coplanar"
     sx = camera.sx if (fix_sx or coplanar) else camera.sx * sol.sx_ratio
     if sx != camera.sx:
@@ -248,10 +322,6 @@ def finish_extrinsics(sol: RotationSolution, p: np.ndarray, uv: np.ndarray, xy: 
     else:
         R = sol.R
         t = translation_from_points(R, sol.focal_mm, p, xy)
-    fixed = tuple(name for name, on in (("focal", fix_focal), ("sx", fix_sx or coplanar)) if on)
-    solved = camera.replace(focal_mm=sol.focal_mm, sx=sx)
-    world_from_camera = make_transform(R, t)
-    residuals = reprojection_residuals(solved, world_from_camera, p, uv)
     warnings = []
     if sol.condition_number > WARN_CONDITION:
         warnings.append(f"the linear system is near-singular (condition number {sol.condition_number:.3g}): "
@@ -261,10 +331,7 @@ def finish_extrinsics(sol: RotationSolution, p: np.ndarray, uv: np.ndarray, xy: 
         if tilt < WARN_TILT_DEG:
             warnings.append(f"the mask is only {tilt:.2g}° from parallel to the image plane: f and the distance "
                             "are poorly separated; fix the focal length or tilt the mask")
-    return Result(world_from_camera=world_from_camera, focal_length_mm=sol.focal_mm, sx=float(sx), camera=solved,
-                  rms_px=_rms(residuals), n_points=len(p), n_lines=n_lines, method=method, system=sol.kind,
-                  condition_number=sol.condition_number, pivot=sol.pivot, fixed=fixed, residuals_px=residuals,
-                  warnings=warnings)
+    return R, t, float(sx), warnings
 
 
 def solve_extrinsics_from_lines(lines: LineCorrespondences, camera: Camera, *, fix_focal: bool = False,
@@ -322,7 +389,7 @@ def _check_options(camera: Camera, method: str, fix_focal: bool) -> float | None
 
 
 def _rms(residuals: np.ndarray) -> float:
-    return float(np.sqrt(np.mean(np.sum(residuals**2, axis=1)))) if len(residuals) else float("nan")
+    return float(np.sqrt(np.vdot(residuals, residuals) / len(residuals))) if len(residuals) else float("nan")
 
 
 def _pick_coplanar(sol: RotationSolution, world_from_plane_R: np.ndarray, p: np.ndarray,

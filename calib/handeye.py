@@ -418,8 +418,6 @@ def calibrate_hand_eye(world_from_flange, views, camera: Camera, *, world_from_m
         X0, Y0, candidates, initialisation = _unknown_mask_start(stations, camera, warnings)
     if estimate is None:
         estimate = ("sx",) if auto_sx and not fix_focal else ()
-    if {"k1", "k2"} & set(check_estimate(estimate, camera)) and camera.dist_coeffs is None and not camera.kappa1:
-        camera = camera.replace(dist_coeffs=(0.0,) * 5)  # estimate OpenCV's k1, k2 from zero
     estimate = check_estimate(estimate, camera)
     fit = _refine(stations, camera, X0, Y0, fix_y=known is not None, fix_focal=fix_focal, estimate=estimate,
                   robot_sigma=robot_sigma, pixel_sigma=pixel_sigma)

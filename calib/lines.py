@@ -12,6 +12,7 @@ row weighting of the linear system.
 
 from __future__ import annotations
 
+import functools
 from dataclasses import dataclass
 
 import numpy as np
@@ -58,15 +59,32 @@ def image_lines_through(a_mm: np.ndarray, b_mm: np.ndarray) -> np.ndarray:
     lines : ndarray, shape (M, 3)
         (D, E, F) with D² + E² = 1: ``(D, E, F) ∝ (a, 1) × (b, 1)``.
     """
-    ones = np.ones((len(a_mm), 1))
-    lines = np.cross(np.hstack([a_mm, ones]), np.hstack([b_mm, ones]))
-    return _normalise_lines(lines)
+    a_mm, b_mm = np.asarray(a_mm, dtype=float), np.asarray(b_mm, dtype=float)
+    return _lines_through(a_mm[:, 0], a_mm[:, 1], b_mm[:, 0], b_mm[:, 1])
+
+
+def _lines_through(ax, ay, bx, by) -> np.ndarray:
+    """(a, 1) × (b, 1) = (a_y − b_y, b_x − a_x, a_x b_y − a_y b_x), normalised; (M, 3),
+    a transposed view of a (3, M) array."""
+    out = np.empty((3, len(ax)))
+    np.subtract(ay, by, out=out[0])
+    np.subtract(bx, ax, out=out[1])
+    np.multiply(ax, by, out=out[2])
+    out[2] -= ay * bx
+    norm = out[0] * out[0]
+    norm += out[1] * out[1]
+    np.sqrt(norm, out=norm)  # not np.hypot, which costs 4× more: D, E are image-plane mm, far from overflow
+    if not norm.min() > 0:
+        raise InputError(f"image line {int(np.argmax(~(norm > 0)))} is undefined (its two points coincide, "
+                         "or D = E = 0)")
+    out /= norm
+    return out.T
 
 
 def _normalise_lines(lines: np.ndarray) -> np.ndarray:
     norm = np.hypot(lines[:, 0], lines[:, 1])
-    if np.any(norm == 0):
-        raise InputError(f"image line {int(np.argmin(norm))} is undefined (its two points coincide, "
+    if not np.all(norm > 0):
+        raise InputError(f"image line {int(np.argmax(~(norm > 0)))} is undefined (its two points coincide, "
                          "or D = E = 0)")
     return lines / norm[:, None]
 
@@ -91,13 +109,23 @@ def sparse_pair_indices(n: int, per_point: int = SPARSE_LINES_PER_POINT) -> np.n
     Returns
     -------
     pairs : ndarray, shape (M, 2), each unordered pair once, M = n · (number of distinct strides) ≤ n · per_point
+        Read-only: the same array is returned for the same n.
     """
+    return _sparse_pairs(int(n), int(per_point))
+
+
+@functools.lru_cache(maxsize=64)
+def _sparse_pairs(n: int, per_point: int) -> np.ndarray:
     if n * (n - 1) // 2 <= n * per_point:
-        return pair_indices(n)
-    # strides below n/2: the pairs (i, i + s mod n) are then all distinct, no dedup needed
-    strides = np.unique(np.round(np.geomspace(1, (n - 1) // 2, per_point)).astype(int))
-    i = np.repeat(np.arange(n), len(strides))
-    return np.column_stack([i, (i + np.tile(strides, n)) % n])
+        pairs = pair_indices(n)
+    else:
+        # strides below n/2: the pairs (i, i + s mod n) are then all distinct, no dedup needed
+        strides = np.unique(np.round(np.geomspace(1, (n - 1) // 2, per_point)).astype(int))
+        i = np.repeat(np.arange(n), len(strides))
+        pairs = np.column_stack([i, (i + np.tile(strides, n)) % n])
+    pairs = np.ascontiguousarray(pairs.T, dtype=np.intp).T  # (M, 2) with contiguous columns i and j
+    pairs.setflags(write=False)
+    return pairs
 
 
 def choose_pairs(n: int, pairs: str = "all") -> np.ndarray:
@@ -127,13 +155,21 @@ def lines_from_points(p_world: np.ndarray, xy_mm: np.ndarray, pairs: np.ndarray 
         One line per pair, built without a Python loop.
     """
     pairs = pair_indices(len(p_world)) if pairs is None else np.asarray(pairs, dtype=int).reshape(-1, 2)
-    i, j = pairs[:, 0], pairs[:, 1]
-    d = p_world[j] - p_world[i]
-    length = np.linalg.norm(d, axis=1)
-    if np.any(length == 0):
+    # Computed as (3, M) rows, so that every operation runs over contiguous lines; the
+    # (M, 3) fields are transposed views of them.
+    i, j = np.ascontiguousarray(pairs[:, 0]), np.ascontiguousarray(pairs[:, 1])
+    pT = np.ascontiguousarray(np.asarray(p_world, dtype=float).T)
+    p_i = np.take(pT, i, axis=1)
+    dT = np.take(pT, j, axis=1)
+    dT -= p_i
+    length = np.sqrt(np.einsum("ij,ij->j", dT, dT))
+    if not length.min() > 0:
         k = int(np.argmin(length))
         raise InputError(f"world points {i[k]} and {j[k]} coincide: every point must be distinct")
-    return LineCorrespondences(d / length[:, None], image_lines_through(xy_mm[i], xy_mm[j]), p_world[i], pairs)
+    dT /= length
+    xyT = np.ascontiguousarray(np.asarray(xy_mm, dtype=float).T)
+    a, b = np.take(xyT, i, axis=1), np.take(xyT, j, axis=1)
+    return LineCorrespondences(dT.T, _lines_through(a[0], a[1], b[0], b[1]), p_i.T, pairs)
 
 
 def lines_from_explicit(points_world, directions_world, *, image_points_a=None, image_points_b=None,

@@ -23,9 +23,12 @@ method.
 
 from __future__ import annotations
 
+import functools
 from dataclasses import dataclass, field
 
+import cv2
 import numpy as np
+from scipy.linalg.lapack import dgeqrf as _dgeqrf
 
 from .errors import DegenerateConfigurationError, InputError
 from .lines import LineCorrespondences
@@ -49,6 +52,8 @@ _ROTATION_ENTRIES = {"general": (0, 1, 2, 3, 4, 5), "coplanar": (0, 1, 2, 3)}
 _ENTRY_INDEX = {"general": ((0, 0), (1, 0), (2, 0), (0, 1), (1, 1), (2, 1)),
                 "coplanar": ((0, 0), (1, 0), (0, 1), (1, 1))}
 _R22 = {"general": 4, "coplanar": 3}
+_ROTATION_INDEX = {k: np.array(v) for k, v in _ROTATION_ENTRIES.items()}
+_OTHER_COLUMNS = {(n, p): np.array([k for k in range(n) if k != p]) for n in (6, 9) for p in range(n)}
 
 
 @dataclass
@@ -64,12 +69,22 @@ class LinearSystem:
     pivot : int
         Index, in :data:`GENERAL_UNKNOWNS` or :data:`COPLANAR_UNKNOWNS`, of the
         homogeneous unknown that was set to 1 (the paper's r22 is index 4 / 3).
+    n_equations : int or None
+        Line equations the system stands for: ``len(A)``, unless it was compressed
+        (``build_system(..., compress=True)``), when A and b are the rows of the
+        triangular factor of the equations (at most 9) with the same least-squares
+        solution, rank and condition number.
     """
 
     kind: str
     A: np.ndarray
     b: np.ndarray
     pivot: int
+    n_equations: int | None = None
+
+    def __post_init__(self):
+        if self.n_equations is None:
+            self.n_equations = len(self.A)
 
     @property
     def unknowns(self) -> tuple:
@@ -112,7 +127,8 @@ class RotationSolution:
     candidates: list = field(default_factory=list)
 
 
-def build_system(lines: LineCorrespondences, kind: str, pivot: int | str = "auto") -> LinearSystem:
+def build_system(lines: LineCorrespondences, kind: str, pivot: int | str = "auto", *,
+                 compress: bool = False) -> LinearSystem:
     """Form eq 9 (``kind="general"``) or its coplanar reduction from lines.
 
     Parameters
@@ -122,21 +138,56 @@ def build_system(lines: LineCorrespondences, kind: str, pivot: int | str = "auto
     kind : {"general", "coplanar"}
     pivot : int, "auto" or "r22"
         Which homogeneous unknown to set to 1 (see the module docstring).
+    compress : bool
+        Replace the M equations ``H`` (M × 9 or 6) by the upper-triangular ``R`` of
+        ``H = Q R`` (one Householder QR): since Q has orthonormal columns, ``H`` and ``R``
+        have the same column norms, singular values and least-squares solutions, so
+        every later step (the pivot, the rank and condition number, the solution) runs
+        on a 9 × 9 matrix. The result's ``n_equations`` is still M.
 
     Returns
     -------
     LinearSystem
     """
-    l, m, n = lines.directions_world.T
-    D, E, F = lines.lines_image.T
-    if kind == "general":
-        H = np.column_stack([l * D, m * D, n * D, l * E, m * E, n * E, l * F, m * F, n * F])
-    elif kind == "coplanar":
-        H = np.column_stack([l * D, m * D, l * E, m * E, l * F, m * F])
-    else:
-        raise InputError(f"unknown system kind {kind!r}")
+    H = system_matrix(lines, kind)
+    m = len(H)
+    if compress and m > H.shape[1]:
+        H = _triangular_factor(H)
     pivot = _auto_pivot(H, kind) if pivot == "auto" else resolve_pivot(pivot, kind)
-    return LinearSystem(kind, np.delete(H, pivot, axis=1), -H[:, pivot], int(pivot))
+    return LinearSystem(kind, H[:, _OTHER_COLUMNS[H.shape[1], pivot]], -H[:, pivot], int(pivot), m)
+
+
+def system_matrix(lines: LineCorrespondences, kind: str) -> np.ndarray:
+    """The homogeneous rows ``[lD, mD, nD, lE, mE, nE, lF, mF, nF]`` of eq 9 (M, 9), or
+    ``[lD, mD, lE, mE, lF, mF]`` (M, 6) for a plane frame; Fortran-ordered."""
+    if kind not in ("general", "coplanar"):
+        raise InputError(f"unknown system kind {kind!r}")
+    d = lines.directions_world.T if kind == "general" else lines.directions_world[:, :2].T
+    k, m = d.shape
+    # row of H = kron(line, direction): H[:, k a + b] = line_a direction_b
+    HT = np.empty((3, k, m))
+    np.multiply(lines.lines_image.T[:, None, :], d[None, :, :], out=HT)
+    return HT.reshape(3 * k, m).T
+
+
+def _triangular_factor(H: np.ndarray) -> np.ndarray:
+    """R (n, n) of the QR factorisation of H (M × n, M ≥ n), by LAPACK's dgeqrf."""
+    qr, _, _, info = _dgeqrf(np.asfortranarray(H), overwrite_a=True)
+    if info != 0:  # pragma: no cover - LAPACK argument error
+        raise np.linalg.LinAlgError(f"dgeqrf failed (info {info})")
+    n = H.shape[1]
+    return qr[:n] * _upper_mask(n)
+
+
+@functools.lru_cache(maxsize=8)
+def _upper_mask(n: int) -> np.ndarray:
+    mask = np.triu(np.ones((n, n)))
+    mask.setflags(write=False)
+    return mask
+
+
+def _column_norms(A: np.ndarray) -> np.ndarray:
+    return np.sqrt(np.einsum("ij,ij->j", A, A))
 
 
 def resolve_pivot(pivot: int | str, kind: str) -> int:
@@ -154,11 +205,10 @@ def resolve_pivot(pivot: int | str, kind: str) -> int:
 
 def _auto_pivot(H: np.ndarray, kind: str) -> int:
     """r22 unless it is small against the largest rotation entry of the homogeneous solution."""
-    scale = np.linalg.norm(H, axis=0)
+    scale = _column_norms(H)
     scale[scale == 0] = 1.0
-    _, _, Vt = np.linalg.svd(H / scale, full_matrices=False)
-    h = Vt[-1] / scale
-    entries = np.abs(h[list(_ROTATION_ENTRIES[kind])])
+    h = cv2.SVDecomp(H / scale)[2][-1] / scale  # right singular vector of the smallest singular value
+    entries = np.abs(h[_ROTATION_INDEX[kind]])
     r22 = _R22[kind]
     return r22 if abs(h[r22]) >= AUTO_PIVOT_RATIO * entries.max() else int(np.argmax(entries))
 
@@ -183,7 +233,10 @@ def analyse_system(A: np.ndarray) -> tuple[int, float]:
     scale = np.linalg.norm(A, axis=0)
     if np.any(scale == 0):
         return int(np.count_nonzero(scale)), float("inf")
-    s = np.linalg.svd(A / scale, compute_uv=False)
+    return _rank_and_condition(np.linalg.svd(A / scale, compute_uv=False))
+
+
+def _rank_and_condition(s: np.ndarray) -> tuple[int, float]:
     rank = int(np.sum(s > s[0] / MAX_CONDITION))
     cond = float(s[0] / s[-1]) if s[-1] > 0 else float("inf")
     return rank, cond
@@ -192,23 +245,31 @@ def analyse_system(A: np.ndarray) -> tuple[int, float]:
 def solve_system(system: LinearSystem, what: str = "") -> tuple[np.ndarray, int, float]:
     """Least-squares solution of ``A q = b`` with rank and conditioning checks (eq 19).
 
+    One SVD of the column-equilibrated A gives the rank, the condition number and the
+    solution (``q = V diag(1/s) Uᵀ b``, rescaled; as lstsq for a full-rank A).
+
     Raises
     ------
     DegenerateConfigurationError
         Rank below the number of unknowns, or condition number above MAX_CONDITION.
     """
     k = system.A.shape[1]
-    if len(system.A) < k:
+    if system.n_equations < k:
         raise DegenerateConfigurationError(
-            f"{len(system.A)} line equations for the {k}-unknown {system.kind} system{what}: at least {k} are needed",
-            rank=len(system.A))
-    rank, cond = analyse_system(system.A)
+            f"{system.n_equations} line equations for the {k}-unknown {system.kind} system{what}: at least {k} "
+            "are needed", rank=system.n_equations)
+    scale = _column_norms(system.A)
+    if not np.all(scale > 0):
+        rank, cond = int(np.count_nonzero(scale)), float("inf")
+    else:
+        sv, U, Vt = cv2.SVDecomp(system.A / scale)  # OpenCV's: the same numbers, a fraction of numpy's call cost
+        sv = sv.ravel()
+        rank, cond = _rank_and_condition(sv)
     if rank < k:
         raise DegenerateConfigurationError(
             f"the {k}-unknown {system.kind} line system has rank {rank} < {k} "
             f"(condition number {cond:.3g}){what}", rank=rank, condition_number=cond)
-    scale = np.linalg.norm(system.A, axis=0)
-    q = np.linalg.lstsq(system.A / scale, system.b, rcond=None)[0] / scale
+    q = (Vt.T @ ((U.T @ system.b) / sv)) / scale
     return q, rank, cond
 
 
@@ -234,9 +295,9 @@ def recover_general(m: np.ndarray, *, focal_mm: float | None = None) -> tuple[np
     sx_ratio : float
     """
     M = m.reshape(3, 3, order="F")
-    norms = np.linalg.norm(M, axis=0)
+    norms = _column_norms(M)
     R0 = M / norms
-    if np.linalg.det(R0) < 0:
+    if cv2.determinant(R0) < 0:
         R0 = -R0
     f = norms[1] / norms[2] if focal_mm is None else focal_mm
     return nearest_rotation(R0), float(f), float(norms[0] / norms[1])
@@ -314,7 +375,7 @@ def rotation_from_lines(lines: LineCorrespondences, kind: str, *, focal_mm: floa
     """
     if kind == "general":
         _check_directions_span_3d(lines.directions_world)
-    system = build_system(lines, kind, pivot)
+    system = build_system(lines, kind, pivot, compress=True)
     q, rank, cond = solve_system(system, what)
     return recover(system.kind, system.pivot, q, rank, cond, focal_mm=focal_mm)
 
@@ -322,7 +383,7 @@ def rotation_from_lines(lines: LineCorrespondences, kind: str, *, focal_mm: floa
 def recover(kind: str, pivot: int, q: np.ndarray, rank: int, cond: float, *,
             focal_mm: float | None = None) -> RotationSolution:
     """RotationSolution from the solution ``q`` of a pivoted system (batch or RLS)."""
-    m = np.insert(q, pivot, 1.0)
+    m = np.concatenate([q[:pivot], [1.0], q[pivot:]])
     names = GENERAL_UNKNOWNS if kind == "general" else COPLANAR_UNKNOWNS
     if kind == "general":
         R, f, ratio = recover_general(m, focal_mm=focal_mm)
@@ -334,7 +395,16 @@ def recover(kind: str, pivot: int, q: np.ndarray, rank: int, cond: float, *,
 
 
 def _check_directions_span_3d(d: np.ndarray) -> None:
-    """Raise when every world line direction is parallel to one plane (rank ≤ 7, DESIGN §3)."""
+    """Raise when every world line direction is parallel to one plane (rank ≤ 7, DESIGN §3).
+
+    The test is on the singular values of the (M, 3) directions; those of a well-spread
+    set are told apart from the 3 × 3 Gram matrix alone (its eigenvalues are the squared
+    singular values, to 1e-16 of the largest), and only a set within 1e-8 of flat is
+    decided by the SVD of all M directions."""
+    if len(d) >= 3:
+        w = cv2.eigen(d.T @ d)[1].ravel()  # descending
+        if w[2] > 1e-8 * w[0]:
+            return
     _, s, Vt = np.linalg.svd(d, full_matrices=False)
     if len(s) < 3 or s[-1] <= 1e-9 * s[0]:
         normal = Vt[-1] if len(s) == 3 else np.cross(*Vt[:2]) if len(s) == 2 else np.full(3, np.nan)

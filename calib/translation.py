@@ -12,6 +12,7 @@ Two distinct image points suffice: ``det(AᵀA) = 2 f⁴ [(x_i − x_i1)² + (y_
 from __future__ import annotations
 
 import numpy as np
+from scipy.linalg.lapack import dposv as _dposv
 
 from .errors import DegenerateConfigurationError
 
@@ -69,12 +70,23 @@ def translation_from_points(R: np.ndarray, focal_mm: float, p_world: np.ndarray,
     DegenerateConfigurationError
         Fewer than two distinct image points (det AᵀA = 0, eq 15).
     """
-    A, b = translation_system(R, focal_mm, p_world, xy_mm)
-    spread = np.ptp(xy_mm, axis=0) if len(xy_mm) else np.zeros(2)
-    if len(xy_mm) < 2 or not np.any(spread > 0):
+    if len(xy_mm) < 2 or not (xy_mm != xy_mm[0]).any():
         raise DegenerateConfigurationError(
             "the translation needs at least two distinct image points (eq 15: det AᵀA = 0)", rank=2)
-    p_prime = np.linalg.solve(A.T @ A, A.T @ b)
+    # The normal equations of eq 14 in closed form (A has the rows [-f, 0, x], [0, -f, y]).
+    f = focal_mm
+    q = R.T @ p_world.T  # (x', y', z') of every point, (3, N)
+    xyT = xy_mm.T
+    b = xyT * q[2] - f * q[:2]  # (2, N): x z' − f x', y z' − f y'
+    s = xyT.sum(axis=1)
+    bs = b.sum(axis=1)
+    nf2 = len(xy_mm) * f * f
+    AtA = np.array([[nf2, 0.0, -f * s[0]], [0.0, nf2, -f * s[1]], [-f * s[0], -f * s[1], np.vdot(xyT, xyT)]])
+    Atb = np.array([-f * bs[0], -f * bs[1], np.vdot(xyT, b)])
+    _, p_prime, info = _dposv(AtA, Atb)  # AᵀA is positive definite with two distinct points
+    if info != 0:
+        raise DegenerateConfigurationError(
+            "the translation's normal matrix is not positive definite (eq 15: det AᵀA ≈ 0)", rank=2)
     return R @ p_prime
 
 

@@ -168,3 +168,18 @@ def test_near_singular_warning_and_parallel_mask():
     r = solve_extrinsics(p, uv, cam.replace(focal_mm=None))
     assert any("from parallel" in w for w in r.warnings)
     assert "warnings" in r.to_dict() and r.to_dict()["warnings"]
+
+
+def test_k1_k2_estimated_from_a_camera_without_distortion():
+    """A camera file with no dist_coeffs: k1, k2 start at zero and come out exactly (noise-free)."""
+    from synth.scenes import make_scene
+
+    truth = calib.Camera(ncx=640, nfx=640, sensor_dx_mm=0.006, sensor_dy_mm=0.006, cx=322.0, cy=238.0,
+                         focal_mm=6.0, dist_coeffs=(-0.21, 0.09, 0.0, 0.0, 0.0))
+    scene = make_scene(np.random.default_rng(5), n_points=60, camera=truth, focal_mm=6.0)
+    start = truth.replace(dist_coeffs=None, distortion_matrix=None)
+    assert start.dist_coeffs is None
+    r = calib.solve_extrinsics(scene.p_world, scene.uv_px, start, method="refined", fix_focal=True,
+                               estimate="k1,k2")
+    np.testing.assert_allclose(r.camera.dist_coeffs[:2], [-0.21, 0.09], atol=1e-9)
+    assert r.rms_px < 1e-8 and r.uncertainty["k1"] >= 0
