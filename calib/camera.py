@@ -22,6 +22,7 @@ The OpenCV matrix equivalent to a Tsai camera is ``fx = f S_x / d_x``,
 from __future__ import annotations
 
 import dataclasses
+import math
 import os
 from dataclasses import dataclass
 
@@ -95,7 +96,7 @@ class Camera:
             _check_positive(self.focal_mm, "focal_mm")
         if self.dist_coeffs is not None:
             d = tuple(float(v) for v in np.ravel(self.dist_coeffs))
-            if len(d) not in (4, 5, 8, 12, 14) or not np.all(np.isfinite(d)):
+            if len(d) not in (4, 5, 8, 12, 14) or not all(map(math.isfinite, d)):
                 raise InputError(f"Expected `dist_coeffs` to have 4, 5, 8, 12 or 14 finite values, got {len(d)}")
             object.__setattr__(self, "dist_coeffs", d if any(d) else None)
             if self.dist_coeffs is not None and self.kappa1 != 0.0:
@@ -278,12 +279,12 @@ def _tsai_distortion_factor(r_u: np.ndarray, kappa1: float) -> np.ndarray:
 
 
 def _check_positive(v, name):
-    if not (isinstance(v, (int, float, np.floating, np.integer)) and np.isfinite(v) and v > 0):
+    if not (isinstance(v, (int, float, np.floating, np.integer)) and math.isfinite(v) and v > 0):
         raise InputError(f"`{name}` must be a number > 0, got {v!r}")
 
 
 def _check_finite(v, name):
-    if not (isinstance(v, (int, float, np.floating, np.integer)) and np.isfinite(v)):
+    if not (isinstance(v, (int, float, np.floating, np.integer)) and math.isfinite(v)):
         raise InputError(f"`{name}` must be a finite number, got {v!r}")
 
 
