@@ -41,7 +41,7 @@ from calib.transforms import apply_transform, invert_transform, rotation_angle_d
 
 EXAMPLES = """examples:
   python samples/handeye_setup.py --simulate
-  python samples/handeye_setup.py --simulate --mask-known --stations 8 --holdout 2 --out /tmp/he
+  python samples/handeye_setup.py --simulate --mask-known --stations 8 --holdout 2 --out he_out
   python samples/handeye_setup.py --csv tests/data/images/rosi_10x10/poses.csv \\
       --images tests/data/images/rosi_10x10 --camera tests/data/images/rosi_10x10/camera.yaml \\
       --mask tests/data/images/rosi_10x10/mask.yaml --robot-units m --holdout 3 --fix-focal
