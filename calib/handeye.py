@@ -58,7 +58,7 @@ from .camera import Camera
 from .checks import check_array, check_transform
 from .errors import CalibrationError, DegenerateConfigurationError, InputError
 from .extrinsics import solve_extrinsics
-from .refine import ESTIMABLE, _Model, check_estimate
+from .refine import _Model, _names, check_estimate
 from .transforms import (apply_transform, euler_zyx_from_matrix, invert_transform, left_jacobian_so3,
                          make_transform, matrix_from_rvec, mean_transform, quaternion_from_transform,
                          rotation_angle_deg, rvec_from_matrix, skew)
@@ -681,17 +681,9 @@ def _chain_rms(stations, camera, X, Y) -> float:
     return float(np.sqrt(np.mean(np.sum(r**2, axis=1))))
 
 
-def _intrinsic_names(fix_focal: bool, estimate: tuple) -> list:
-    names = [] if fix_focal else ["f"]
-    for e in ESTIMABLE:
-        if e in estimate:
-            names += ["cx", "cy"] if e == "center" else [e]
-    return names
-
-
 def _refine(stations, camera, X0, Y0, *, fix_y, fix_focal, estimate, robot_sigma, pixel_sigma) -> dict:
     """Joint Levenberg–Marquardt over X, Y, intrinsics (and robot corrections)."""
-    intr = _intrinsic_names(fix_focal, estimate)
+    intr = list(_names(fix_focal, estimate)[6:])
     fit = _lm(stations, camera, X0, Y0, fix_y, intr, None, 1.0)
     exact_rms = float(np.sqrt(np.mean(np.sum(np.concatenate(fit["residuals"]) ** 2, axis=1))))
     if robot_sigma is not None:
@@ -772,9 +764,7 @@ def _lm(stations, camera, X0, Y0, fix_y, intr, robot_sigma, sigma_px, given_sigm
     names = lay["names"]
     P = len(names)
     model_names = ("rx", "ry", "rz", "tx", "ty", "tz", *intr)
-    start = {"f": camera.focal_mm, "sx": camera.sx, "cx": camera.cx, "cy": camera.cy, "kappa1": camera.kappa1,
-             "k1": camera.dist_coeffs[0] if camera.dist_coeffs else 0.0,
-             "k2": camera.dist_coeffs[1] if camera.dist_coeffs else 0.0}
+    start = _Model(camera, model_names, stations[0].p_mask).camera_values
     x0 = np.zeros(P)
     for i, n in enumerate(intr):
         x0[lay["intr"] + i] = start[n]

@@ -158,6 +158,11 @@ class _Model:
         self._f, self._sx, self._kappa1 = self._base["f"], self._base["sx"], c.kappa1
         self.pT = np.ascontiguousarray(self.p.T)  # (3, N)
 
+    @property
+    def camera_values(self) -> dict:
+        """The camera's (start) value of every parameter name: f, sx, cx, cy, kappa1, k1, k2."""
+        return dict(self._base)
+
     def unpack(self, x: np.ndarray) -> dict:
         v = dict(self._base)
         for n, i in self._free:
