@@ -184,7 +184,7 @@ def refine_result(linear: LinearPose, p: np.ndarray, uv: np.ndarray, camera: Cam
     fixed = tuple(x for x in ("focal", "sx") if (x == "focal" and fix_focal) or (x == "sx" and "sx" not in estimate))
     residuals = ref.residuals_px  # projected minus observed, px, at the refined parameters
     return Result(world_from_camera=make_transform(Rc.T, -(Rc.T @ tc)), focal_length_mm=float(ref.camera.focal_mm),
-                  sx=float(ref.camera.sx), camera=ref.camera, rms_px=_rms(residuals), n_points=len(p),
+                  sx=float(ref.camera.sx), camera=ref.camera, rms_px=rms_px(residuals), n_points=len(p),
                   n_lines=linear.n_lines, method="refined", system=sol.kind,
                   condition_number=sol.condition_number, pivot=sol.pivot, fixed=fixed,
                   residuals_px=residuals, uncertainty=uncertainty(ref), warnings=list(linear.warnings),
@@ -294,7 +294,7 @@ def finish_extrinsics(sol: RotationSolution, p: np.ndarray, uv: np.ndarray, xy: 
     world_from_camera = make_transform(R, t)
     residuals = reprojection_residuals(solved, world_from_camera, p, uv)
     return Result(world_from_camera=world_from_camera, focal_length_mm=sol.focal_mm, sx=float(sx), camera=solved,
-                  rms_px=_rms(residuals), n_points=len(p), n_lines=n_lines, method=method, system=sol.kind,
+                  rms_px=rms_px(residuals), n_points=len(p), n_lines=n_lines, method=method, system=sol.kind,
                   condition_number=sol.condition_number, pivot=sol.pivot, fixed=fixed, residuals_px=residuals,
                   warnings=warnings)
 
@@ -388,7 +388,8 @@ def _check_options(camera: Camera, method: str, fix_focal: bool) -> float | None
     return camera.focal_mm if fix_focal else None
 
 
-def _rms(residuals: np.ndarray) -> float:
+def rms_px(residuals: np.ndarray) -> float:
+    """RMS length (px) of residual vectors (N, 2); NaN for none."""
     return float(np.sqrt(np.vdot(residuals, residuals) / len(residuals))) if len(residuals) else float("nan")
 
 

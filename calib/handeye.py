@@ -57,7 +57,7 @@ from scipy.optimize import least_squares
 from .camera import Camera
 from .checks import check_array, check_transform
 from .errors import CalibrationError, DegenerateConfigurationError, InputError
-from .extrinsics import solve_extrinsics
+from .extrinsics import reprojection_residuals, rms_px, solve_extrinsics
 from .refine import _Model, _names, check_estimate
 from .transforms import (apply_transform, euler_zyx_from_matrix, invert_transform, left_jacobian_so3,
                          make_transform, matrix_from_rvec, mean_transform, quaternion_from_transform,
@@ -269,9 +269,9 @@ class HandEyeResult:
         p = check_array(points_mask, "points_mask", (None, 3))
         uv = check_array(pixels, "pixels", (None, 2))
         predicted = self.predict_camera_from_mask(world_from_flange)
-        e = np.linalg.norm(self.camera.project(apply_transform(predicted, p)) - uv, axis=1)
+        r = reprojection_residuals(self.camera, invert_transform(predicted), p, uv)
         observed = solve_extrinsics(p, uv, self.camera, method="refined", fix_focal=True).camera_from_world
-        return {"rms_px": float(np.sqrt(np.mean(e**2))), "max_px": float(e.max()),
+        return {"rms_px": rms_px(r), "max_px": float(np.linalg.norm(r, axis=1).max()),
                 "rotation_deg": rotation_angle_deg(predicted[:3, :3], observed[:3, :3]),
                 "translation_mm": float(np.linalg.norm(predicted[:3, 3] - observed[:3, 3]))}
 
@@ -342,8 +342,7 @@ class _Station:
     B: np.ndarray            # world_from_flange as given
     A: np.ndarray            # inv(B) (eye-in-hand) or B
     eye_in_hand: bool
-    camera_from_mask: np.ndarray | None = None
-    error: str | None = None
+    camera_from_mask: np.ndarray | None = None  # its single-view pose, when it has one
 
 
 def calibrate_hand_eye(world_from_flange, views, camera: Camera, *, world_from_mask=None, flange_from_mask=None,
@@ -424,17 +423,16 @@ def calibrate_hand_eye(world_from_flange, views, camera: Camera, *, world_from_m
     X, Y, camera = fit["X"], fit["Y"], fit["camera"]
     residuals = fit["residuals"]
     all_r = np.concatenate(residuals)
-    rms = float(np.sqrt(np.mean(np.sum(all_r**2, axis=1))))
+    rms = rms_px(all_r)
     rows = []
     for k, (s, r) in enumerate(zip(stations, residuals)):
-        e = np.sqrt(np.sum(r**2, axis=1))
-        row = {"station": k, "name": s.name, "n_points": len(s.uv), "rms_px": float(np.sqrt(np.mean(e**2))),
-               "max_px": float(e.max()), "camera_from_mask": fit["camera_from_mask"][k]}
+        row = {"station": k, "name": s.name, "n_points": len(s.uv), "rms_px": rms_px(r),
+               "max_px": float(np.linalg.norm(r, axis=1).max()), "camera_from_mask": fit["camera_from_mask"][k]}
         if robot_sigma is not None:
             row["robot_correction_deg"] = float(np.degrees(np.linalg.norm(fit["robot"][k][:3])))
             row["robot_correction_mm"] = float(np.linalg.norm(fit["robot"][k][3:]))
         rows.append(row)
-    single = [_view_rms(s, camera) for s in stations if s.camera_from_mask is not None]
+    single = [rms_px(_residuals(camera, s.camera_from_mask, s)) for s in stations if s.camera_from_mask is not None]
     if robot_sigma is None and single and rms > ROBOT_EXACT_RATIO * float(np.median(single)) + 0.05:
         warnings.append(f"the joint fit's rms {rms:.3g} px is over {ROBOT_EXACT_RATIO:g}× the median single-view rms "
                         f"{np.median(single):.3g} px: the robot poses and the camera model disagree at this level; "
@@ -566,10 +564,10 @@ def _single_view_poses(stations, camera, fix_focal, warnings) -> Camera:
     for s in stations:
         try:
             r = solve_extrinsics(s.p_mask, s.uv, camera, method="refined", fix_focal=fix_focal)
-            s.camera_from_mask, s.error = r.camera_from_world, None
+            s.camera_from_mask = r.camera_from_world
             f.append(r.focal_length_mm)
-        except CalibrationError as exc:
-            s.camera_from_mask, s.error = None, str(exc)
+        except CalibrationError:
+            s.camera_from_mask = None
             retry.append(s)
     if not fix_focal:
         if f:
@@ -580,9 +578,8 @@ def _single_view_poses(stations, camera, fix_focal, warnings) -> Camera:
     for s in retry:
         try:
             r = solve_extrinsics(s.p_mask, s.uv, camera, method="refined", fix_focal=True)
-            s.camera_from_mask, s.error = r.camera_from_world, None
+            s.camera_from_mask = r.camera_from_world
         except CalibrationError as exc:
-            s.error = str(exc)
             warnings.append(f"station {s.name}: no single-view pose ({exc})")
     return camera
 
@@ -659,7 +656,7 @@ def _unknown_mask_start(stations, camera, warnings):
             candidates[name] = "failed: returned NaN or not a rotation"
             continue
         Y, _ = mean_transform([invert_transform(s.A) @ X @ s.camera_from_mask for s in good])
-        rms = _chain_rms(stations, camera, X, Y)
+        rms = rms_px(np.concatenate([_residuals(camera, invert_transform(X) @ s.A @ Y, s) for s in stations]))
         candidates[name] = rms
         if best is None or rms < best[0]:
             best = (rms, name, X, Y)
@@ -669,23 +666,17 @@ def _unknown_mask_start(stations, camera, warnings):
     return best[2], best[3], candidates, best[1]
 
 
-def _view_rms(s: _Station, camera: Camera) -> float:
-    """RMS (px) of a station's own single-view fit."""
-    e = camera.project(apply_transform(s.camera_from_mask, s.p_mask)) - s.uv
-    return float(np.sqrt(np.mean(np.sum(e**2, axis=1))))
-
-
-def _chain_rms(stations, camera, X, Y) -> float:
-    r = [camera.project(apply_transform(invert_transform(X) @ s.A @ Y, s.p_mask)) - s.uv for s in stations]
-    r = np.concatenate(r)
-    return float(np.sqrt(np.mean(np.sum(r**2, axis=1))))
+def _residuals(camera: Camera, camera_from_mask: np.ndarray, s: _Station) -> np.ndarray:
+    """Projected minus observed pixels (N, 2) of a station for a given camera_from_mask."""
+    return reprojection_residuals(camera, invert_transform(camera_from_mask), s.p_mask, s.uv)
 
 
 def _refine(stations, camera, X0, Y0, *, fix_y, fix_focal, estimate, robot_sigma, pixel_sigma) -> dict:
     """Joint Levenberg–Marquardt over X, Y, intrinsics (and robot corrections)."""
     intr = list(_names(fix_focal, estimate)[6:])
-    fit = _lm(stations, camera, X0, Y0, fix_y, intr, None, 1.0)
-    exact_rms = float(np.sqrt(np.mean(np.sum(np.concatenate(fit["residuals"]) ** 2, axis=1))))
+    # the robot poses taken as exact; a given pixel σ only scales the weights and the covariance
+    fit = _lm(stations, camera, X0, Y0, fix_y, intr, None, pixel_sigma or 1.0, given_sigma=pixel_sigma is not None)
+    exact_rms = rms_px(np.concatenate(fit["residuals"]))
     if robot_sigma is not None:
         # MAP with the robot prior; an unknown pixel σ is re-estimated from the pixel residuals
         # of each fit (the first, robot-exact fit overstates it: it absorbs the robot errors)
@@ -695,8 +686,6 @@ def _refine(stations, camera, X0, Y0, *, fix_y, fix_focal, estimate, robot_sigma
             if pixel_sigma is not None or abs(fit["sigma_px"] / sigma - 1) < 0.02:
                 break
             sigma = fit["sigma_px"]
-    elif pixel_sigma is not None:
-        fit = _lm(stations, fit["camera"], fit["X"], fit["Y"], fix_y, intr, None, pixel_sigma, given_sigma=True)
     fit["robot_exact_rms"] = exact_rms
     return fit
 
@@ -764,7 +753,8 @@ def _lm(stations, camera, X0, Y0, fix_y, intr, robot_sigma, sigma_px, given_sigm
     names = lay["names"]
     P = len(names)
     model_names = ("rx", "ry", "rz", "tx", "ty", "tz", *intr)
-    start = _Model(camera, model_names, stations[0].p_mask).camera_values
+    model0 = _Model(camera, model_names, stations[0].p_mask)  # start values and the result's Camera
+    start = model0.camera_values
     x0 = np.zeros(P)
     for i, n in enumerate(intr):
         x0[lay["intr"] + i] = start[n]
@@ -794,8 +784,7 @@ def _lm(stations, camera, X0, Y0, fix_y, intr, robot_sigma, sigma_px, given_sigm
     poses = _chain(x, stations, X0, Y0, lay)
     X = _Pose.leaf(X0, x, 0, P).matrix()
     Y = Y0 if lay["y"] is None else _Pose.leaf(Y0, x, lay["y"], P).matrix()
-    m0 = _Model(camera, model_names, stations[0].p_mask)
-    cam = m0.camera_for(np.r_[np.zeros(6), x[lay["intr"]:lay["intr"] + len(intr)]])
+    cam = model0.camera_for(np.r_[np.zeros(6), x[lay["intr"]:lay["intr"] + len(intr)]])
     JtJ = J.T @ J
     d = 1.0 / np.sqrt(np.maximum(np.diag(JtJ), 1e-300))
     eq = JtJ * np.outer(d, d)

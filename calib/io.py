@@ -229,7 +229,7 @@ def load_robot_poses(path: str | os.PathLike, units: str = "mm") -> dict:
         Unreadable file, missing columns, a bad number, a quaternion that is not of unit
         length (to 1e-3), or an image named twice; the message names the file and line.
     """
-    from .transforms import matrix_from_euler_zyx, transform_from_quaternion
+    from .transforms import make_transform, matrix_from_euler_zyx, transform_from_quaternion
 
     path = os.fspath(path)
     source = f"robot poses {path}"
@@ -272,10 +272,7 @@ def load_robot_poses(path: str | os.PathLike, units: str = "mm") -> dict:
                                      f"{np.linalg.norm(q):.6g}, expected 1")
                 poses[image] = transform_from_quaternion(t, q / np.linalg.norm(q))
             else:
-                T = np.eye(4)
-                T[:3, :3] = matrix_from_euler_zyx(*np.radians(v[3:]))
-                T[:3, 3] = t
-                poses[image] = T
+                poses[image] = make_transform(matrix_from_euler_zyx(*np.radians(v[3:])), t)
         if not poses:
             raise InputError("no poses (only a header)")
         return poses

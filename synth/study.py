@@ -70,6 +70,8 @@ import textwrap
 import time
 from pathlib import Path
 
+from calib.transforms import left_jacobian_so3
+
 REPO = Path(__file__).resolve().parent.parent
 CHESSBOARD = REPO / "tests" / "data" / "images" / "opencv_chessboard_9x6"
 
@@ -623,19 +625,6 @@ def crlb_target(name: str = "tsai-ncc"):
     p_world = grid + np.array([centre[0], centre[1], 0.0])
     camera_from_world = p.camera_from_world.copy()
     return p_world, camera.project(apply_transform(camera_from_world, p_world)), camera, camera_from_world
-
-
-def left_jacobian_so3(rvec):
-    """J_l (3, 3) of SO(3) at ``rvec``: Exp(rvec + d) = Exp(J_l d) Exp(rvec) to first order, so that
-    the rotation error of an estimate with rotation-vector error d is J_l d."""
-    import numpy as np
-
-    r = np.asarray(rvec, float)
-    theta = float(np.linalg.norm(r))
-    W = np.array([[0.0, -r[2], r[1]], [r[2], 0.0, -r[0]], [-r[1], r[0], 0.0]])
-    if theta < 1e-8:
-        return np.eye(3) + 0.5 * W
-    return np.eye(3) + (1 - np.cos(theta)) / theta**2 * W + (theta - np.sin(theta)) / theta**3 * (W @ W)
 
 
 def centre_jacobian(x6):
