@@ -21,11 +21,13 @@ The minimiser (:func:`levenberg_marquardt`) is a small dense Levenberg–Marquar
 numpy: Gauss–Newton steps while they lower the cost, Marquardt damping with Nielsen's
 update when they do not, the 6–12 normal equations solved by Cholesky (LAPACK dposv),
 one residual-and-Jacobian evaluation per step, and a stop when what is left after the
-next Gauss–Newton step is negligible in the residuals and in every parameter. It reaches
-the minimum that MINPACK's LM (``scipy.optimize.least_squares(method="lm")``, which calib
-used before) reaches, to 1e-10 of the parameters (tests/test_fastpath.py), closer than
-MINPACK itself does in flat valleys, at a fraction of its overhead: the problems are
-tiny and the time went into the calls around them.
+next Gauss–Newton step is below a thousandth of every parameter's standard deviation
+(SIGMA_TOL; measured: 2e-5 to 7e-5 of them) or, with noise-free data, negligible in the
+residuals and in every parameter. Run to the numerical minimum (``sigma_tol=0``) it
+reaches the minimum that MINPACK's LM (``scipy.optimize.least_squares(method="lm")``,
+which calib used before) reaches, to 1e-10 of the parameters (tests/test_fastpath.py),
+closer than MINPACK itself does in flat valleys, at a fraction of its overhead: the
+problems are tiny and the time went into the calls around them.
 
 Uncertainty: ``cov = σ² (JᵀJ)⁻¹`` with the analytic J at the minimum, σ the given pixel
 sigma or ``sqrt(SSE / (2N − p))``; the camera centre's covariance follows by the
@@ -59,6 +61,17 @@ PARAMETER_TOL = 1e-10
 #: the linear rate that follows (measured up to 2e-2 with f free), so that what they show
 #: would promise too much.
 ASSUMED_RATE = 0.01
+#: ... or, the statistical test, what is left after it, ρ h₀ (ρ at least ASSUMED_RATE), is
+#: below SIGMA_TOL standard deviations of every parameter: ``ρ ‖J h₀‖ ≤ SIGMA_TOL σ̂`` with
+#: ``σ̂² = ‖r‖² / (M − P)``, which bounds ``|δ_i| ≤ SIGMA_TOL σ_i`` for every parameter i
+#: (Cauchy–Schwarz in the metric JᵀJ; σ_i² = σ̂² ((JᵀJ)⁻¹)_ii is its reported variance).
+#: A thousandth of a standard deviation is below what any estimate can show (it changes
+#: an RMSE by 1e-6 of itself) and tighter than where scipy's least_squares stops by default
+#: (ftol = 1e-8 on the cost, ~2e-3 σ at 300 residuals) or cv2.solvePnP's ITERATIVE (steps
+#: below FLT_EPSILON of the parameters). With noise-free data σ̂ is at the rounding level,
+#: so the test never fires before the others and the minimum is reached to machine
+#: precision.
+SIGMA_TOL = 1e-3
 #: Absolute floor of the step test, px rms per residual: far below any pixel noise,
 #: far above the rounding of projected pixels (≈ 1e-13 px).
 STEP_FLOOR_PX = 1e-11
@@ -211,7 +224,11 @@ class _Model:
         :func:`levenberg_marquardt`)."""
         return self._opencv(x, obs) if self.opencv else self._tsai(x, obs)
 
-    def _opencv(self, x: np.ndarray, obs: np.ndarray):
+    def residuals(self, x: np.ndarray, obs: np.ndarray) -> np.ndarray:
+        """The residuals of :meth:`evaluate` alone (2N,), without the Jacobian."""
+        return self._opencv(x, obs, jacobian=False) if self.opencv else self._tsai(x, obs, jacobian=False)
+
+    def _opencv(self, x: np.ndarray, obs: np.ndarray, jacobian: bool = True):
         v = self.unpack(x)
         n, index = len(self.p), self.index
         f, sx = v["f"], v["sx"]
@@ -219,6 +236,8 @@ class _Model:
         dist = self._dist.copy()
         dist[0], dist[1] = v["k1"], v["k2"]
         uv, jac = cv2.projectPoints(self.p, x[0:3], x[3:6], K, dist)
+        if not jacobian:
+            return uv.reshape(2 * n) - obs
         J = np.zeros((2 * n, len(x)))
         J[:, 0:6] = jac[:, 0:6]
         dfx, dfy = jac[:, 6], jac[:, 7]
@@ -234,7 +253,7 @@ class _Model:
                 J[:, index[name]] = jac[:, k]
         return uv.reshape(2 * n) - obs, J
 
-    def _tsai(self, x: np.ndarray, obs: np.ndarray):
+    def _tsai(self, x: np.ndarray, obs: np.ndarray, jacobian: bool = True):
         # Arrays are (parameter, u|v, point): every operation runs over contiguous points,
         # u and v together, with the scale factors folded in (few, large numpy operations).
         n, npar, index = len(self.p), len(x), self.index
@@ -243,51 +262,59 @@ class _Model:
         pc += x[3:6, None]
         iz = 1.0 / pc[2]  # points behind the camera give large residuals; LM moves away
         xy = pc[0:2] * iz  # (2, N) normalised pinhole coordinates X/Z, Y/Z
-        # G[k, i] = d pc_i / d r_k = Σ_j dR[k, 3i + j] p_j
-        G = (dR.reshape(9, 3) @ self.pT).reshape(3, 3, n)
         i_f, i_sx = self._i_f, self._i_sx
         f = self._f if i_f is None else float(x[i_f])
         sx = self._sx if i_sx is None else float(x[i_sx])
         a = np.array([[sx / self._dx], [1.0 / self._dy]])  # image-plane mm to px, per axis
-        J = np.zeros((npar + 1, 2, n))  # the last row takes the residuals (see evaluate)
-        r = J[npar]
+        if jacobian:
+            J = np.zeros((npar + 1, 2, n))  # the last row takes the residuals (see evaluate)
+            r = J[npar]
+            # G[k, i] = d pc_i / d r_k = Σ_j dR[k, 3i + j] p_j
+            G = (dR.reshape(9, 3) @ self.pT).reshape(3, 3, n)
+        else:
+            r = np.empty((2, n))
         # d (X/Z, Y/Z) = (d(X, Y) − (X/Z, Y/Z) dZ) / Z, times s per axis
         if not self._tsai_distortion:  # u = a_x f X/Z + C_x, v = a_y f Y/Z + C_y
             fa = f * a
-            s = fa * iz
-            self._pose_jacobian(J, G, xy, s, s[0], s[1])
-            if i_f is not None:
-                np.multiply(xy, a, out=J[i_f])
-            if i_sx is not None:
-                np.multiply(xy[0], f / self._dx, out=J[i_sx, 0])
+            if jacobian:
+                s = fa * iz
+                self._pose_jacobian(J, G, xy, s, s[0], s[1])
+                if i_f is not None:
+                    np.multiply(xy, a, out=J[i_f])
+                if i_sx is not None:
+                    np.multiply(xy[0], f / self._dx, out=J[i_sx, 0])
             np.multiply(xy, fa, out=r)
         else:
             # d x_u (mm) first; the distorted point solves x_u = x_d (1 + κ1 r_d²), so
             # d x_d = A⁻¹ (d x_u − x_d r_d² dκ1) with A = a I + b x_d x_dᵀ, a = 1 + κ1 r_d², b = 2 κ1:
             # A⁻¹ = (I − b/(a + b r_d²) x_d x_dᵀ) / a
             k1 = self._kappa1 if self._i_kappa1 is None else float(x[self._i_kappa1])
-            s = f * iz
-            self._pose_jacobian(J, G, xy, s, s, s)
-            if i_f is not None:
-                J[i_f] = xy
             xd = f * xy  # undistorted image-plane mm, then distorted
             xd *= _tsai_distortion_factor(np.hypot(xd[0], xd[1]), k1)
-            rd2 = xd[0] * xd[0] + xd[1] * xd[1]
-            ad = 1.0 + k1 * rd2
-            if self._i_kappa1 is not None:
-                np.multiply(xd, -rd2, out=J[self._i_kappa1])
-            Jp = J[:npar]
-            proj = ((2.0 * k1) / (ad + 2.0 * k1 * rd2)) * (xd[0] * Jp[:, 0] + xd[1] * Jp[:, 1])
-            Jp -= xd * proj[:, None, :]
-            Jp *= a / ad
-            if i_sx is not None:
-                np.multiply(xd[0], 1.0 / self._dx, out=J[i_sx, 0])
+            if jacobian:
+                s = f * iz
+                self._pose_jacobian(J, G, xy, s, s, s)
+                if i_f is not None:
+                    J[i_f] = xy
+                rd2 = xd[0] * xd[0] + xd[1] * xd[1]
+                ad = 1.0 + k1 * rd2
+                if self._i_kappa1 is not None:
+                    np.multiply(xd, -rd2, out=J[self._i_kappa1])
+                Jp = J[:npar]
+                proj = ((2.0 * k1) / (ad + 2.0 * k1 * rd2)) * (xd[0] * Jp[:, 0] + xd[1] * Jp[:, 1])
+                Jp -= xd * proj[:, None, :]
+                Jp *= a / ad
+                if i_sx is not None:
+                    np.multiply(xd[0], 1.0 / self._dx, out=J[i_sx, 0])
             np.multiply(xd, a, out=r)
         if "cx" in index:
-            J[index["cx"], 0] = 1.0
-            J[index["cy"], 1] = 1.0
+            if jacobian:
+                J[index["cx"], 0] = 1.0
+                J[index["cy"], 1] = 1.0
             r += x[[index["cx"], index["cy"]], None]
         r -= obs.reshape(2, n)
+        if not jacobian:
+            return r.reshape(2 * n)
         B = J.reshape(npar + 1, 2 * n)
         return B[npar], B[:npar].T, B
 
@@ -303,7 +330,7 @@ class _Model:
 
 
 def levenberg_marquardt(fun, x0: np.ndarray, *, scale: np.ndarray | None = None,
-                        max_evaluations: int = MAX_EVALUATIONS):
+                        max_evaluations: int = MAX_EVALUATIONS, sigma_tol: float = SIGMA_TOL, residuals=None):
     """Minimise ``‖r(x)‖²`` by Levenberg–Marquardt.
 
     Parameters
@@ -317,12 +344,19 @@ def levenberg_marquardt(fun, x0: np.ndarray, *, scale: np.ndarray | None = None,
         Typical magnitude of each parameter (default 1): the early stop (Notes) also
         needs what is left of every parameter below PARAMETER_TOL of it.
     max_evaluations : int
+    sigma_tol : float
+        The statistical stop (SIGMA_TOL, Notes): what the iteration leaves is below this
+        many standard deviations of every parameter. 0 turns it off, so that the
+        iteration runs to the numerical minimum.
+    residuals : callable, optional
+        ``residuals(x)``, the residuals alone; it gives the returned ``r`` after a last
+        Gauss–Newton step (default ``r + J h₀``, exact to second order in h₀).
 
     Returns
     -------
     x : ndarray (P,)
     r : ndarray (M,)
-        Residuals at x (after a last Gauss–Newton step, ``r + J h₀``: see Notes).
+        Residuals at x (after a last Gauss–Newton step, ``residuals(x)`` or ``r + J h₀``: see Notes).
     J : ndarray (M, P)
         Jacobian at the point before the last Gauss–Newton step (Notes) when the
         iteration ended with one (x differs from it by that negligible step, J by as
@@ -344,12 +378,12 @@ def levenberg_marquardt(fun, x0: np.ndarray, *, scale: np.ndarray | None = None,
 
     Every iteration first solves the Gauss–Newton step h₀ (whatever λ). It is the last
     step when it is negligible (``‖J h₀‖ ≤ 0.1 STEP_TOL ‖r‖`` plus STEP_FLOOR_PX rms), or
-    when the iteration contracts so that what it leaves, about ρ h₀, is negligible: in
-    the residuals, ρ_r = ‖J h₀‖/‖J h_prev‖ ≤ 0.1 and ``ρ_r ‖J h₀‖ ≤ STEP_TOL ‖r‖``; in
-    the parameters, ρ = max(ρ_r, max|h₀/s| / max|h_prev/s|, ASSUMED_RATE) ≤ 0.1 and
+    when the iteration contracts (ρ_r = ‖J h₀‖/‖J h_prev‖ ≤ 0.1) so that what it leaves,
+    about ρ h₀, is negligible: statistically, ``max(ρ_r, ASSUMED_RATE) ‖J h₀‖ ≤ sigma_tol
+    σ̂`` (SIGMA_TOL); or numerically, in the residuals, ``ρ_r ‖J h₀‖ ≤ STEP_TOL ‖r‖``, and
+    in the parameters, ρ = max(ρ_r, max|h₀/s| / max|h_prev/s|, ASSUMED_RATE) ≤ 0.1 and
     ``ρ max|h₀/s| ≤ PARAMETER_TOL`` with s the parameters' scales. That step is taken
-    without evaluating ``fun`` again: the residuals after it are ``r + J h₀`` to second
-    order in h₀.
+    without evaluating ``fun`` again.
 
     Near the minimum of an ill-conditioned problem the predicted decrease can fall
     below what the cost's rounding resolves (RESOLVE_TOL): such steps are judged by
@@ -364,6 +398,8 @@ def levenberg_marquardt(fun, x0: np.ndarray, *, scale: np.ndarray | None = None,
     lam, nu, evaluations, tries, previous, h_prev = 0.0, 2.0, 1, 0, 0.0, None
     scale = np.ones(len(x)) if scale is None else np.maximum(np.asarray(scale, dtype=float), 1e-300)
     floor = len(r) * STEP_FLOOR_PX**2
+    dof = len(r) - len(x)
+    stat = sigma_tol**2 / dof if sigma_tol > 0 and dof > 0 else 0.0  # (sigma_tol σ̂)² = stat · cost
     diagonal = np.arange(len(x)) * (len(x) + 1)
     while evaluations < max_evaluations and tries < 2 * max_evaluations:
         tries += 1
@@ -372,11 +408,12 @@ def levenberg_marquardt(fun, x0: np.ndarray, *, scale: np.ndarray | None = None,
         # The last step: negligible, or the iteration contracts (ρ ≤ 0.1, in the residuals
         # and in the scaled parameters) so that what is left after it, about ρ h₀, is
         # negligible in the residuals and in every parameter.
-        if moved0 <= (0.1 * STEP_TOL) ** 2 * cost + floor or (
-                rho2 <= 1e-2 and rho2 * moved0 <= STEP_TOL**2 * cost and _parameters_settled(h0, h_prev, rho2, x, scale)):
-            # so small that the residuals after it are r + J h₀ to second order in h₀
-            # (below 1e-13 px for the pixel problems here): no evaluation is needed
-            x, r = x + h0, r + J @ h0
+        if moved0 <= (0.1 * STEP_TOL) ** 2 * cost + floor or rho2 <= 1e-2 and (
+                max(rho2, ASSUMED_RATE**2) * moved0 <= stat * cost
+                or rho2 * moved0 <= STEP_TOL**2 * cost and _parameters_settled(h0, h_prev, rho2, x, scale)):
+            # the last step, taken without evaluating the Jacobian again
+            x = x + h0
+            r = residuals(x) if residuals is not None else r + J @ h0
             break
         if moved0 <= RESOLVE_TOL * cost and rho2 > 0.25:
             break  # at the rounding floor: the Gauss–Newton steps no longer shrink
@@ -447,7 +484,7 @@ def _cholesky_solve(N: np.ndarray, g: np.ndarray):
 
 def refine(p_world: np.ndarray, uv_px: np.ndarray, camera: Camera, camera_from_world: np.ndarray, *,
            fix_focal: bool = False, estimate=(), pixel_sigma: float | None = None, focal_mm: float | None = None,
-           sx: float | None = None) -> Refinement:
+           sx: float | None = None, sigma_tol: float = SIGMA_TOL) -> Refinement:
     """Levenberg–Marquardt refinement from a starting pose (see the module docstring).
 
     Parameters
@@ -465,6 +502,9 @@ def refine(p_world: np.ndarray, uv_px: np.ndarray, camera: Camera, camera_from_w
         Known pixel noise σ for the covariance; default from the residuals.
     focal_mm, sx : float, optional
         Starting f and S_x in place of the camera's (saves building a Camera for them).
+    sigma_tol : float
+        Stop when what is left is below this many standard deviations of every parameter
+        (SIGMA_TOL; 0: run to the numerical minimum; see :func:`levenberg_marquardt`).
 
     Returns
     -------
@@ -491,7 +531,8 @@ def refine(p_world: np.ndarray, uv_px: np.ndarray, camera: Camera, camera_from_w
     scale = np.abs(x0)
     scale[0:3] = 1.0
     scale[3:6] = np.sqrt(x0[3:6] @ x0[3:6])
-    x, r, _, JtJ, evaluations = levenberg_marquardt(lambda v: model.evaluate(v, obs), x0, scale=scale)
+    x, r, _, JtJ, evaluations = levenberg_marquardt(lambda v: model.evaluate(v, obs), x0, scale=scale,
+                                                    sigma_tol=sigma_tol, residuals=lambda v: model.residuals(v, obs))
     d = 1.0 / np.sqrt(np.maximum(JtJ.diagonal(), 1e-300))
     dd = np.outer(d, d)
     _, w, V = cv2.eigen(JtJ * dd)  # equilibrated; descending eigenvalues, eigenvectors as rows

@@ -6,6 +6,21 @@ import pytest
 DATA = Path(__file__).parent / "data"
 
 
+def sd_distance(x, x_ref, covariance) -> float:
+    """Largest |x − x_ref| over the standard deviations sqrt(diag(covariance)): how far an
+    estimate is from a reference in units of its own uncertainty."""
+    sd = np.sqrt(np.diag(np.asarray(covariance)))
+    return float(np.max(np.abs(np.asarray(x) - np.asarray(x_ref)) / sd))
+
+
+def camera_from_world_vector(camera_from_world) -> np.ndarray:
+    """(rvec, t) of a camera_from_world (4, 4), the first six refined parameters."""
+    from calib.transforms import rvec_from_matrix
+
+    T = np.asarray(camera_from_world)
+    return np.concatenate([rvec_from_matrix(T[:3, :3]), T[:3, 3]])
+
+
 @pytest.fixture
 def data_dir() -> Path:
     return DATA

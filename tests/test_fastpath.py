@@ -10,11 +10,13 @@ import numpy as np
 import pytest
 from scipy.optimize import least_squares
 
+from conftest import camera_from_world_vector, sd_distance
+
 import calib
 from calib import DegenerateConfigurationError, InputError, solve_extrinsics
 from calib.extrinsics import lone_point_off_plane
 from calib.lines import choose_pairs, lines_from_points, sparse_pair_indices
-from calib.refine import _Model, _names, levenberg_marquardt, refine, uncertainty
+from calib.refine import SIGMA_TOL, _Model, _names, levenberg_marquardt, refine, uncertainty
 from calib.solvers import build_system, rotation_from_lines, solve_system
 from calib.transforms import (
     invert_transform,
@@ -112,13 +114,17 @@ def test_levenberg_marquardt_reaches_scipys_minimum(kind):
     """On 12 noisy scenes per case, calib's LM stops at the minimum found by scipy's MINPACK LM
     polished by Gauss–Newton (:func:`_reference_minimum`), on residuals computed independently
     by Camera.project with calib's analytic Jacobian (checked against finite differences in
-    test_refine): parameters within 1e-9 relative (absolute 1e-9 for the rotation vector),
-    and a cost no higher."""
-    worst = 0.0
+    test_refine). Run to the numerical minimum (sigma_tol=0): parameters within 1e-9 relative
+    (absolute 1e-9 for the rotation vector), and a cost no higher. With the default
+    statistical stop: within SIGMA_TOL standard deviations of every parameter, a cost within
+    SIGMA_TOL² of it, and residuals that are those of the returned parameters."""
+    worst = worst_sd = 0.0
     for seed in range(12):
         scene, camera, estimate, fix_focal = _problem(seed, kind)
         start, cfw = _start(scene, camera, estimate, fix_focal)
+        exact = refine(scene.p_world, scene.uv_px, start, cfw, fix_focal=fix_focal, estimate=estimate, sigma_tol=0)
         ours = refine(scene.p_world, scene.uv_px, start, cfw, fix_focal=fix_focal, estimate=estimate)
+        assert ours.iterations <= exact.iterations
         names = _names(fix_focal, estimate)
         model = _Model(start, names, scene.p_world)
         x0 = np.concatenate([rvec_from_matrix(cfw[:3, :3]), cfw[:3, 3], [model._base[n] for n in names[6:]]])
@@ -126,11 +132,16 @@ def test_levenberg_marquardt_reaches_scipys_minimum(kind):
         x_ref, r_ref = _reference_minimum(fun, _jacobian_of(model, scene.uv_px), x0)
         scale = np.maximum(np.abs(x_ref), 1.0)
         scale[:3] = 1.0
-        worst = max(worst, np.max(np.abs(ours.x - x_ref) / scale))
-        assert np.sum(fun(ours.x) ** 2) <= (r_ref @ r_ref) * (1 + 1e-12)
-        np.testing.assert_allclose(ours.residuals_px.ravel(), fun(ours.x), rtol=0, atol=1e-9)
-    print(f"\n{kind}: largest parameter difference from the reference {worst:.2e} (relative)")
+        worst = max(worst, np.max(np.abs(exact.x - x_ref) / scale))
+        assert np.sum(fun(exact.x) ** 2) <= (r_ref @ r_ref) * (1 + 1e-12)
+        worst_sd = max(worst_sd, sd_distance(ours.x, x_ref, ours.covariance))
+        assert np.sum(fun(ours.x) ** 2) <= (r_ref @ r_ref) * (1 + SIGMA_TOL**2)
+        for run in (exact, ours):
+            np.testing.assert_allclose(run.residuals_px.ravel(), fun(run.x), rtol=0, atol=1e-9)
+    print(f"\n{kind}: largest parameter difference from the reference {worst:.2e} (relative) with sigma_tol=0, "
+          f"{worst_sd:.2e} standard deviations with the default")
     assert worst < 1e-9, worst
+    assert worst_sd < SIGMA_TOL, worst_sd
 
 
 def test_levenberg_marquardt_on_an_ill_conditioned_problem_matches_the_reference_within_its_spread():
@@ -151,27 +162,36 @@ def test_levenberg_marquardt_on_an_ill_conditioned_problem_matches_the_reference
     fun = _reference_residuals(start, names, p, uv)
     x0 = np.concatenate([rvec_from_matrix(cfw[:3, :3]), cfw[:3, 3], [model._base[n] for n in names[6:]]])
     x_ref, r_ref = _reference_minimum(fun, lambda x: model.residuals_and_jacobian(x, uv)[1], x0)
-    sd = np.sqrt(np.diag(ours.covariance))
-    assert np.max(np.abs(ours.x - x_ref) / sd) < 1e-6
-    assert np.sum(fun(ours.x) ** 2) <= (r_ref @ r_ref) * (1 + 1e-12)
+    assert sd_distance(ours.x, x_ref, ours.covariance) < SIGMA_TOL
+    exact = refine(p, uv, start, cfw, estimate=estimate, sigma_tol=0)
+    assert sd_distance(exact.x, x_ref, exact.covariance) < 1e-6
+    assert np.sum(fun(exact.x) ** 2) <= (r_ref @ r_ref) * (1 + 1e-12)
 
 
 def test_refined_f_fixed_equals_solvepnp_refine_lm_to_1e7():
     """cv2.solvePnP ITERATIVE, then cv2.solvePnPRefineLM to machine-epsilon criteria: the same
-    maximum-likelihood pose as refined with f fixed, to 1e-7 (rotation, rad; translation, relative)."""
+    maximum-likelihood pose as refined with f fixed run to the numerical minimum, to 1e-7
+    (rotation, rad; translation, relative); and solve_extrinsics (the default statistical
+    stop) within SIGMA_TOL standard deviations of it."""
     crit = (cv2.TERM_CRITERIA_COUNT | cv2.TERM_CRITERIA_EPS, 100, np.finfo(float).eps)
-    worst = 0.0
+    worst = worst_sd = 0.0
     for seed in range(20):
         scene = make_scene(np.random.default_rng(700 + seed), n_points=int(10 + 10 * seed), noise_px=0.5, focal_mm=25.0)
+        start, cfw0 = _start(scene, scene.camera, (), True)
+        exact = refine(scene.p_world, scene.uv_px, start, cfw0, fix_focal=True, sigma_tol=0)
         ours = solve_extrinsics(scene.p_world, scene.uv_px, scene.camera, fix_focal=True, method="refined")
         K = scene.camera.camera_matrix()
         _, rvec, tvec = cv2.solvePnP(scene.p_world, scene.uv_px, K, None, flags=cv2.SOLVEPNP_ITERATIVE)
         rvec, tvec = cv2.solvePnPRefineLM(scene.p_world, scene.uv_px, K, None, rvec, tvec, criteria=crit)
-        cfw = ours.camera_from_world
+        cfw = exact.camera_from_world
         R = matrix_from_rvec(rvec.ravel())
         worst = max(worst, np.linalg.norm(rvec_from_matrix(cfw[:3, :3] @ R.T)),
                     np.linalg.norm(cfw[:3, 3] - tvec.ravel()) / np.linalg.norm(tvec))
+        x_cv = np.concatenate([rvec.ravel(), tvec.ravel()])
+        worst_sd = max(worst_sd, sd_distance(camera_from_world_vector(ours.camera_from_world), x_cv,
+                                             ours.uncertainty["covariance"]["matrix"]))
     assert worst < 1e-7, worst
+    assert worst_sd < SIGMA_TOL, worst_sd
 
 
 @pytest.mark.filterwarnings("ignore:divide by zero:RuntimeWarning", "ignore:invalid value:RuntimeWarning")
@@ -186,8 +206,11 @@ def test_levenberg_marquardt_from_a_poor_start_and_a_bad_one():
 
     far = make_transform(matrix_from_euler_zyx(0.1, -0.12, 0.15) @ cfw[:3, :3], cfw[:3, 3] * 1.1)
     poor = refine(scene.p_world, scene.uv_px, start.replace(focal_mm=start.focal_mm * 1.3), far)
-    np.testing.assert_allclose(poor.x, good.x, rtol=1e-9, atol=1e-11)
+    assert sd_distance(poor.x, good.x, good.covariance) < 2 * SIGMA_TOL  # each within SIGMA_TOL of the minimum
     assert poor.iterations > good.iterations
+    exact = [refine(scene.p_world, scene.uv_px, cam, T, sigma_tol=0)
+             for cam, T in ((start, cfw), (start.replace(focal_mm=start.focal_mm * 1.3), far))]
+    np.testing.assert_allclose(exact[1].x, exact[0].x, rtol=1e-9, atol=1e-11)
     on_plane = make_transform(np.eye(3), -scene.p_world[0])  # point 0 at the camera centre
     with pytest.raises(DegenerateConfigurationError, match="non-finite"):
         refine(scene.p_world, scene.uv_px, start, on_plane)
@@ -220,7 +243,8 @@ def test_analytic_covariance_and_centre_uncertainty_match_finite_differences(cas
         scene = make_scene(rng, n_points=50, noise_px=0.5, focal_mm=25.0)
         camera, estimate = scene.camera.replace(focal_mm=None), ()
     start, cfw = _start(scene, camera, estimate, False)
-    ref = refine(scene.p_world, scene.uv_px, start, cfw, estimate=estimate)
+    # at the numerical minimum, so that the finite differences are taken where J was
+    ref = refine(scene.p_world, scene.uv_px, start, cfw, estimate=estimate, sigma_tol=0)
     names = ref.names
     fun = _reference_residuals(start, names, scene.p_world, scene.uv_px)
     J = np.empty((2 * len(scene.p_world), len(names)))
@@ -398,5 +422,6 @@ def test_refined_minimum_does_not_depend_on_the_starting_line_set():
     assert sparse.n_lines == len(sparse_pair_indices(150)) < 12 * 150
     from_all = solve_extrinsics(scene.p_world, scene.uv_px, cam, method="refined", pairs="all")
     assert from_all.n_lines == 150 * 149 // 2
-    np.testing.assert_allclose(from_all.world_from_camera, sparse.world_from_camera, rtol=1e-9, atol=1e-9)
-    assert from_all.focal_length_mm == pytest.approx(sparse.focal_length_mm, rel=1e-10)
+    # each stops within SIGMA_TOL standard deviations of the minimum
+    x = [np.concatenate([camera_from_world_vector(r.camera_from_world), [r.focal_length_mm]]) for r in (sparse, from_all)]
+    assert sd_distance(x[1], x[0], sparse.uncertainty["covariance"]["matrix"]) < 2 * SIGMA_TOL

@@ -4,12 +4,12 @@ agreement with cv2.solvePnP and Willson's full optimisation."""
 import cv2
 import numpy as np
 import pytest
-from conftest import DATA, willson_log
+from conftest import DATA, camera_from_world_vector, sd_distance, willson_log
 
 import calib
 from calib import solve_extrinsics
 from calib.io import load_points
-from calib.refine import _Model, _names, refine
+from calib.refine import SIGMA_TOL, _Model, _names, refine
 from calib.transforms import apply_transform, euler_zyx_from_matrix, invert_transform, make_transform
 from calib.transforms import matrix_from_euler_zyx, matrix_from_rvec, rotation_angle_deg, rvec_from_matrix
 from synth import CAMERAS, make_scene
@@ -65,8 +65,11 @@ def test_noise_free_refinement_recovers_the_truth_from_a_perturbed_start(coplana
 
 
 def test_refined_with_f_fixed_equals_solvepnp_iterative():
-    """Both are maximum-likelihood on the same points: the same minimum."""
-    worst = 0.0
+    """Both are maximum-likelihood on the same points: the same minimum, up to where each stops
+    (calib within SIGMA_TOL standard deviations of every parameter; solvePnP when its steps fall
+    below FLT_EPSILON of the parameters): measured at most 1.1e-6 deg / 1e-6 relative here,
+    1.9e-5 standard deviations."""
+    worst = worst_sd = 0.0
     for seed in range(10):
         scene = make_scene(np.random.default_rng(10 + seed), n_points=40, noise_px=0.5, focal_mm=25.0)
         ours = solve_extrinsics(scene.p_world, scene.uv_px, scene.camera, fix_focal=True, method="refined")
@@ -75,7 +78,11 @@ def test_refined_with_f_fixed_equals_solvepnp_iterative():
         cfw = ours.camera_from_world
         worst = max(worst, rotation_angle_deg(cfw[:3, :3], matrix_from_rvec(rvec)),
                     np.linalg.norm(cfw[:3, 3] - tvec.ravel()) / np.linalg.norm(tvec))
-    assert worst < 1e-6, worst
+        worst_sd = max(worst_sd, sd_distance(camera_from_world_vector(cfw), np.concatenate([rvec.ravel(), tvec.ravel()]),
+                                             ours.uncertainty["covariance"]["matrix"]))
+    print(f"\nlargest difference from solvePnP: {worst:.2e} (deg, relative), {worst_sd:.2e} standard deviations")
+    assert worst < 1e-5, worst
+    assert worst_sd < 2 * SIGMA_TOL, worst_sd
 
 
 def test_monte_carlo_spread_matches_the_predicted_uncertainty():
