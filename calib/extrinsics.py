@@ -24,6 +24,10 @@ from .transforms import apply_transform, invert_transform, make_transform
 from .translation import translation_from_lines, translation_from_points
 
 METHODS = ("linear", "refined")
+#: Lines per point of the linear step that starts method="refined" (``pairs`` default):
+#: Levenberg–Marquardt reaches the same minimum from it as from all pairs, in as many
+#: steps (measured on the speed scene: 2.12 against 2.07 evaluations with 12 per point).
+START_LINES_PER_POINT = 4
 #: Condition number of the linear system above which a result carries a warning.
 WARN_CONDITION = 1e6
 #: A coplanar view with f free closer than this to parallel with the image plane is warned about.
@@ -90,11 +94,12 @@ def solve_extrinsics(world_mm, pixels, camera: Camera, *, method: str = "linear"
         With "refined": also estimate any of "sx", "center", "kappa1", "k1", "k2".
     pixel_sigma : float, optional
         With "refined": the known pixel noise σ for the covariance.
-    pairs : {"all", "sparse"}, optional
-        Which point pairs make the lines: "all" N(N−1)/2 as in the paper (O(N²)), or
+    pairs : {"all", "sparse"} or int, optional
+        Which point pairs make the lines: "all" N(N−1)/2 as in the paper (O(N²)),
         "sparse", about 12 per point with short and long baselines (O(N);
-        :func:`calib.lines.sparse_pair_indices`). Default: "all" for the linear method
-        (the paper's), "sparse" for "refined" (the linear step only starts it).
+        :func:`calib.lines.sparse_pair_indices`), or an int k, about k per point.
+        Default: "all" for the linear method (the paper's); START_LINES_PER_POINT (4)
+        for "refined", whose linear step only starts the refinement.
     robust : bool
         MSAC with minimal sets (6 points, or 4 coplanar), then the chosen method on the
         inliers (:mod:`calib.robust`); the Result has ``inliers``.
@@ -130,7 +135,7 @@ def solve_extrinsics(world_mm, pixels, camera: Camera, *, method: str = "linear"
     kind, world_from_plane = prepare_geometry(p)
     n = len(p)
     xy = camera.pixels_to_image_mm(uv)
-    chosen = choose_pairs(n, pairs or ("all" if method == "linear" else "sparse"))
+    chosen = choose_pairs(n, pairs if pairs is not None else "all" if method == "linear" else START_LINES_PER_POINT)
     if kind == "general":
         lines = lines_from_points(p, xy, chosen)
         hint = (f" from {n} non-coplanar points: too few points, at least 6 in general position are needed "

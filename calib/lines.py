@@ -128,13 +128,17 @@ def _sparse_pairs(n: int, per_point: int) -> np.ndarray:
     return pairs
 
 
-def choose_pairs(n: int, pairs: str = "all") -> np.ndarray:
-    """Pair indices for ``pairs="all"`` (the paper: N(N−1)/2 lines) or ``"sparse"`` (O(N))."""
-    if pairs == "all":
-        return pair_indices(n)
-    if pairs == "sparse":
-        return sparse_pair_indices(n)
-    raise InputError(f"Expected `pairs` to be 'all' or 'sparse', got {pairs!r}")
+def choose_pairs(n: int, pairs: str | int = "all") -> np.ndarray:
+    """Pair indices for ``pairs="all"`` (the paper: N(N−1)/2 lines), ``"sparse"`` (about
+    SPARSE_LINES_PER_POINT per point, O(N)) or an int k ≥ 1 (about k lines per point)."""
+    if isinstance(pairs, str):
+        if pairs == "all":
+            return pair_indices(n)
+        if pairs == "sparse":
+            return sparse_pair_indices(n)
+    elif isinstance(pairs, (int, np.integer)) and not isinstance(pairs, bool) and pairs >= 1:
+        return sparse_pair_indices(n, int(pairs))
+    raise InputError(f"Expected `pairs` to be 'all', 'sparse' or a number of lines per point ≥ 1, got {pairs!r}")
 
 
 def lines_from_points(p_world: np.ndarray, xy_mm: np.ndarray, pairs: np.ndarray | None = None) -> LineCorrespondences:

@@ -326,7 +326,7 @@ def test_good_run_json_contract(good_run):
     assert d["sx"] == pytest.approx(1.0, abs=1e-2)
     assert 0 < d["rms_px"] < 1.0
     assert d["n_points"] == 300
-    assert d["n_lines"] == 3300  # refined starts from the sparse line set, 11 per point (all pairs: 44850)
+    assert d["n_lines"] == 1200  # refined starts from 4 lines per point (START_LINES_PER_POINT; all pairs: 44850)
     assert d["method"] == "refined"
     u = d["uncertainty"]
     assert len(u["rotation_deg"]) == 3 and len(u["position_mm"]) == 3 and u["focal_length_mm"] > 0

@@ -14,7 +14,7 @@ from conftest import camera_from_world_vector, sd_distance
 
 import calib
 from calib import DegenerateConfigurationError, InputError, solve_extrinsics
-from calib.extrinsics import lone_point_off_plane
+from calib.extrinsics import START_LINES_PER_POINT, lone_point_off_plane
 from calib.lines import choose_pairs, lines_from_points, sparse_pair_indices
 from calib.refine import SIGMA_TOL, _Model, _names, levenberg_marquardt, refine, uncertainty
 from calib.solvers import build_system, rotation_from_lines, solve_system
@@ -411,17 +411,32 @@ def test_sparse_pairs_are_cached_read_only_and_linear_in_n():
     a, b = sparse_pair_indices(500), sparse_pair_indices(500)
     assert a is b and not a.flags.writeable
     assert len(sparse_pair_indices(1000)) <= 12 * 1000
+    assert len(choose_pairs(150, 4)) == 600 and len(choose_pairs(150, "sparse")) == len(sparse_pair_indices(150))
+    assert len(choose_pairs(7, 4)) == 21  # all pairs when they are fewer
+    for bad in (0, -2, True, 2.5, "some"):
+        with pytest.raises(InputError, match="Expected `pairs` to be 'all', 'sparse' or a number of lines per point"):
+            choose_pairs(150, bad)
 
 
-def test_refined_minimum_does_not_depend_on_the_starting_line_set():
-    """The linear step only starts the refinement: from all pairs and from the sparse pairs
-    (its default) it reaches the same maximum-likelihood minimum."""
-    scene = make_scene(np.random.default_rng(77), n_points=150, noise_px=0.5, focal_mm=25.0)
-    cam = scene.camera.replace(focal_mm=None)
-    sparse = solve_extrinsics(scene.p_world, scene.uv_px, cam, method="refined")
-    assert sparse.n_lines == len(sparse_pair_indices(150)) < 12 * 150
-    from_all = solve_extrinsics(scene.p_world, scene.uv_px, cam, method="refined", pairs="all")
-    assert from_all.n_lines == 150 * 149 // 2
-    # each stops within SIGMA_TOL standard deviations of the minimum
-    x = [np.concatenate([camera_from_world_vector(r.camera_from_world), [r.focal_length_mm]]) for r in (sparse, from_all)]
-    assert sd_distance(x[1], x[0], sparse.uncertainty["covariance"]["matrix"]) < 2 * SIGMA_TOL
+@pytest.mark.parametrize("coplanar", [False, True])
+def test_refined_minimum_does_not_depend_on_the_starting_line_set(coplanar):
+    """The linear step only starts the refinement: from 4 lines per point (its default), from
+    "sparse" (12) and from all pairs it reaches the same maximum-likelihood minimum (each
+    stops within SIGMA_TOL standard deviations of it), on 12 scenes of 8 to 200 points."""
+    worst = 0.0
+    for seed in range(12):
+        rng = np.random.default_rng(770 + seed)
+        n = int(rng.integers(8, 200))
+        scene = make_scene(rng, n_points=n, noise_px=0.5, focal_mm=25.0, coplanar=coplanar)
+        cam = scene.camera.replace(focal_mm=None)
+        default = solve_extrinsics(scene.p_world, scene.uv_px, cam, method="refined")
+        assert default.n_lines == len(sparse_pair_indices(n, START_LINES_PER_POINT))
+        cov = default.uncertainty["covariance"]["matrix"]
+        for pairs in ("sparse", "all"):
+            other = solve_extrinsics(scene.p_world, scene.uv_px, cam, method="refined", pairs=pairs)
+            assert other.n_lines == (n * (n - 1) // 2 if pairs == "all" else len(sparse_pair_indices(n)))
+            x = [np.concatenate([camera_from_world_vector(r.camera_from_world), [r.focal_length_mm]])
+                 for r in (default, other)]
+            worst = max(worst, sd_distance(x[1], x[0], cov))
+    print(f"\nlargest difference between the starts' minima: {worst:.2e} standard deviations")
+    assert worst < 2 * SIGMA_TOL
