@@ -166,7 +166,7 @@ class Camera:
         uv = np.asarray(uv_px, dtype=float).reshape(-1, 2)
         if self.dist_coeffs is not None:
             uv = self.undistort_pixels(uv)
-        xy = np.column_stack([(uv[:, 0] - self.cx) * self.dx_mm / s, (uv[:, 1] - self.cy) * self.sensor_dy_mm])
+        xy = (uv - (self.cx, self.cy)) * (self.dx_mm / s, self.sensor_dy_mm)
         if self.kappa1 != 0.0:
             xy = xy * (1.0 + self.kappa1 * np.sum(xy**2, axis=1))[:, None]
         return xy

@@ -18,6 +18,7 @@ from .camera import Camera
 from .checks import check_correspondences
 from .errors import DegenerateConfigurationError, InputError
 from .lines import LineCorrespondences, choose_pairs, lines_from_points
+from .refine import check_estimate, refine, uncertainty
 from .result import Result
 from .solvers import RotationSolution, rotation_from_lines
 from .transforms import apply_transform, invert_transform, make_transform
@@ -149,8 +150,6 @@ def solve_extrinsics(world_mm, pixels, camera: Camera, *, method: str = "linear"
     if method == "linear":
         return finish_extrinsics(sol, p, uv, xy, camera, world_from_plane, fix_focal=fix_focal, fix_sx=fix_sx,
                                  method="linear", n_lines=len(lines))
-    from .refine import check_estimate
-
     estimate = check_estimate(estimate, camera)
     # S_x is held at the camera's value unless estimated: the start's translation then uses it too
     linear = LinearPose(sol, *linear_pose(sol, p, uv, xy, camera, world_from_plane, fix_focal=fix_focal,
@@ -178,8 +177,6 @@ def refine_result(linear: LinearPose, p: np.ndarray, uv: np.ndarray, camera: Cam
     noisy estimate, not a known constant; :func:`solve_extrinsics` then solves the
     starting translation with the camera's S_x as well).
     """
-    from .refine import check_estimate, refine, uncertainty
-
     sol = linear.solution
     estimate = check_estimate(estimate, camera)
     camera_from_world = make_transform(linear.R.T, -(linear.R.T @ linear.t))

@@ -127,7 +127,7 @@ class Refinement:
 
 def check_estimate(estimate, camera: Camera) -> tuple:
     """Validate the ``estimate`` list (names in ESTIMABLE)."""
-    if estimate is None:
+    if not estimate:
         return ()
     if isinstance(estimate, str):
         estimate = [e.strip() for e in estimate.split(",") if e.strip()]
@@ -169,6 +169,7 @@ class _Model:
         self._tsai_distortion = c.kappa1 != 0.0 or "kappa1" in self.index
         self._i_f, self._i_sx, self._i_kappa1 = (self.index.get(k) for k in ("f", "sx", "kappa1"))
         self._f, self._sx, self._kappa1 = self._base["f"], self._base["sx"], c.kappa1
+        self._a = np.array([[self._sx / self._dx], [1.0 / self._dy]])  # image-plane mm to px, per axis
         self.pT = np.ascontiguousarray(self.p.T)  # (3, N)
 
     @property
@@ -265,7 +266,7 @@ class _Model:
         i_f, i_sx = self._i_f, self._i_sx
         f = self._f if i_f is None else float(x[i_f])
         sx = self._sx if i_sx is None else float(x[i_sx])
-        a = np.array([[sx / self._dx], [1.0 / self._dy]])  # image-plane mm to px, per axis
+        a = self._a if i_sx is None else np.array([[sx / self._dx], [1.0 / self._dy]])
         if jacobian:
             J = np.zeros((npar + 1, 2, n))  # the last row takes the residuals (see evaluate)
             r = J[npar]
@@ -400,7 +401,7 @@ def levenberg_marquardt(fun, x0: np.ndarray, *, scale: np.ndarray | None = None,
     floor = len(r) * STEP_FLOOR_PX**2
     dof = len(r) - len(x)
     stat = sigma_tol**2 / dof if sigma_tol > 0 and dof > 0 else 0.0  # (sigma_tol σ̂)² = stat · cost
-    diagonal = np.arange(len(x)) * (len(x) + 1)
+    diagonal = slice(None, None, len(x) + 1)  # of A.flat
     while evaluations < max_evaluations and tries < 2 * max_evaluations:
         tries += 1
         h0, moved0 = _cholesky_solve(A, g)  # the Gauss–Newton step and ‖J h₀‖²
