@@ -207,7 +207,7 @@ def prepare_geometry(p_world: np.ndarray) -> tuple[str, np.ndarray | None]:
         Collinear points, or fewer than 4 coplanar points.
     """
     n = len(p_world)
-    if n >= 5 and _no_lone_point(p_world - p_world.sum(axis=0) / n):
+    if n >= 5 and _no_lone_point(p_world - (np.ones(n) @ p_world) / n):
         return "general", None  # far from planar, and no point alone off a plane: the common case
     kind = classify_points(p_world)
     if kind == "collinear":

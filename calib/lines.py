@@ -163,8 +163,8 @@ def lines_from_points(p_world: np.ndarray, xy_mm: np.ndarray, pairs: np.ndarray 
     # (M, 3) fields are transposed views of them.
     i, j = np.ascontiguousarray(pairs[:, 0]), np.ascontiguousarray(pairs[:, 1])
     pT = np.ascontiguousarray(np.asarray(p_world, dtype=float).T)
-    p_i = np.take(pT, i, axis=1)
-    dT = np.take(pT, j, axis=1)
+    p_i = pT.take(i, axis=1)
+    dT = pT.take(j, axis=1)
     dT -= p_i
     length = np.sqrt(np.einsum("ij,ij->j", dT, dT))
     if not length.min() > 0:
@@ -172,7 +172,7 @@ def lines_from_points(p_world: np.ndarray, xy_mm: np.ndarray, pairs: np.ndarray 
         raise InputError(f"world points {i[k]} and {j[k]} coincide: every point must be distinct")
     dT /= length
     xyT = np.ascontiguousarray(np.asarray(xy_mm, dtype=float).T)
-    a, b = np.take(xyT, i, axis=1), np.take(xyT, j, axis=1)
+    a, b = xyT.take(i, axis=1), xyT.take(j, axis=1)
     return LineCorrespondences(dT.T, _lines_through(a[0], a[1], b[0], b[1]), p_i.T, pairs)
 
 

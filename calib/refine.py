@@ -36,6 +36,7 @@ analytic Jacobian of ``c = −Rᵀ t`` (:func:`uncertainty`).
 
 from __future__ import annotations
 
+import functools
 from dataclasses import dataclass
 
 import cv2
@@ -141,6 +142,7 @@ def check_estimate(estimate, camera: Camera) -> tuple:
     return tuple(dict.fromkeys(estimate))
 
 
+@functools.lru_cache(maxsize=64)
 def _names(fix_focal: bool, estimate: tuple) -> tuple:
     names = ["rx", "ry", "rz", "tx", "ty", "tz"] + ([] if fix_focal else ["f"])
     for e in ESTIMABLE:
@@ -535,7 +537,7 @@ def refine(p_world: np.ndarray, uv_px: np.ndarray, camera: Camera, camera_from_w
     x, r, _, JtJ, evaluations = levenberg_marquardt(lambda v: model.evaluate(v, obs), x0, scale=scale,
                                                     sigma_tol=sigma_tol, residuals=lambda v: model.residuals(v, obs))
     d = 1.0 / np.sqrt(np.maximum(JtJ.diagonal(), 1e-300))
-    dd = np.outer(d, d)
+    dd = d[:, None] * d
     _, w, V = cv2.eigen(JtJ * dd)  # equilibrated; descending eigenvalues, eigenvectors as rows
     w = w.ravel()
     cond = float(w[0] / w[-1]) if w[-1] > 0 else float("inf")

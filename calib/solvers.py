@@ -52,7 +52,6 @@ _ROTATION_ENTRIES = {"general": (0, 1, 2, 3, 4, 5), "coplanar": (0, 1, 2, 3)}
 _ENTRY_INDEX = {"general": ((0, 0), (1, 0), (2, 0), (0, 1), (1, 1), (2, 1)),
                 "coplanar": ((0, 0), (1, 0), (0, 1), (1, 1))}
 _R22 = {"general": 4, "coplanar": 3}
-_ROTATION_INDEX = {k: np.array(v) for k, v in _ROTATION_ENTRIES.items()}
 _OTHER_COLUMNS = {(n, p): np.array([k for k in range(n) if k != p]) for n in (6, 9) for p in range(n)}
 
 
@@ -206,11 +205,12 @@ def resolve_pivot(pivot: int | str, kind: str) -> int:
 def _auto_pivot(H: np.ndarray, kind: str) -> int:
     """r22 unless it is small against the largest rotation entry of the homogeneous solution."""
     scale = _column_norms(H)
-    scale[scale == 0] = 1.0
+    if not scale.all():
+        scale[scale == 0] = 1.0
     h = cv2.SVDecomp(H / scale)[2][-1] / scale  # right singular vector of the smallest singular value
-    entries = np.abs(h[_ROTATION_INDEX[kind]])
+    entries = np.abs(h[:len(_ROTATION_ENTRIES[kind])])  # the rotation entries come first
     r22 = _R22[kind]
-    return r22 if abs(h[r22]) >= AUTO_PIVOT_RATIO * entries.max() else int(np.argmax(entries))
+    return r22 if entries[r22] >= AUTO_PIVOT_RATIO * entries.max() else int(np.argmax(entries))
 
 
 def pivot_is_small(R: np.ndarray, kind: str, pivot: int) -> bool:
@@ -237,8 +237,8 @@ def analyse_system(A: np.ndarray) -> tuple[int, float]:
 
 
 def _rank_and_condition(s: np.ndarray) -> tuple[int, float]:
-    rank = int(np.sum(s > s[0] / MAX_CONDITION))
     cond = float(s[0] / s[-1]) if s[-1] > 0 else float("inf")
+    rank = len(s) if cond < MAX_CONDITION else int(np.sum(s > s[0] / MAX_CONDITION))
     return rank, cond
 
 
@@ -259,7 +259,7 @@ def solve_system(system: LinearSystem, what: str = "") -> tuple[np.ndarray, int,
             f"{system.n_equations} line equations for the {k}-unknown {system.kind} system{what}: at least {k} "
             "are needed", rank=system.n_equations)
     scale = _column_norms(system.A)
-    if not np.all(scale > 0):
+    if not scale.all():
         rank, cond = int(np.count_nonzero(scale)), float("inf")
     else:
         sv, U, Vt = cv2.SVDecomp(system.A / scale)  # OpenCV's: the same numbers, a fraction of numpy's call cost

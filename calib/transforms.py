@@ -72,9 +72,10 @@ def nearest_rotation(M: np.ndarray) -> np.ndarray:
 
 def make_transform(R: np.ndarray, t: np.ndarray) -> np.ndarray:
     """4×4 transform from rotation ``R`` (3, 3) and translation ``t`` (3,)."""
-    T = np.eye(4)
+    T = np.zeros((4, 4))
     T[:3, :3] = R
-    T[:3, 3] = np.ravel(t)
+    T[:3, 3] = np.asarray(t).reshape(3)
+    T[3, 3] = 1.0
     return T
 
 

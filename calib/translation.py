@@ -12,7 +12,6 @@ Two distinct image points suffice: ``det(AᵀA) = 2 f⁴ [(x_i − x_i1)² + (y_
 from __future__ import annotations
 
 import numpy as np
-from scipy.linalg.lapack import dposv as _dposv
 
 from .errors import DegenerateConfigurationError
 
@@ -70,23 +69,27 @@ def translation_from_points(R: np.ndarray, focal_mm: float, p_world: np.ndarray,
     DegenerateConfigurationError
         Fewer than two distinct image points (det AᵀA = 0, eq 15).
     """
-    if len(xy_mm) < 2 or not (xy_mm != xy_mm[0]).any():
-        raise DegenerateConfigurationError(
-            "the translation needs at least two distinct image points (eq 15: det AᵀA = 0)", rank=2)
-    # The normal equations of eq 14 in closed form (A has the rows [-f, 0, x], [0, -f, y]).
+    # The normal equations of eq 14 (A has the rows [-f, 0, x], [0, -f, y]; b = (u, v) with
+    # u = x z' − f x', v = y z' − f y') eliminated in closed form: the first two give
+    # p'_x = (x̄ p'_z − ū) / f and p'_y = (ȳ p'_z − v̄) / f, and the third then
+    # p'_z = Σ((x − x̄) u + (y − ȳ) v) / Σ((x − x̄)² + (y − ȳ)²), whose denominator is
+    # det(AᵀA) / (N f⁴) (eq 15): zero exactly when all image points coincide.
+    n = len(xy_mm)
     f = focal_mm
     q = R.T @ p_world.T  # (x', y', z') of every point, (3, N)
     xyT = xy_mm.T
-    b = xyT * q[2] - f * q[:2]  # (2, N): x z' − f x', y z' − f y'
-    s = xyT.sum(axis=1)
-    bs = b.sum(axis=1)
-    nf2 = len(xy_mm) * f * f
-    AtA = np.array([[nf2, 0.0, -f * s[0]], [0.0, nf2, -f * s[1]], [-f * s[0], -f * s[1], np.vdot(xyT, xyT)]])
-    Atb = np.array([-f * bs[0], -f * bs[1], np.vdot(xyT, b)])
-    _, p_prime, info = _dposv(AtA, Atb)  # AᵀA is positive definite with two distinct points
-    if info != 0:
+    b = xyT * q[2] - f * q[:2]  # (2, N): u, v
+    ones = np.ones(n)  # sums as products: numpy's axis reductions cost more at this size
+    mean = (xyT @ ones) / n
+    centred = xyT - mean[:, None]
+    spread = np.vdot(centred, centred)
+    if n < 2 or not spread > 0:
         raise DegenerateConfigurationError(
-            "the translation's normal matrix is not positive definite (eq 15: det AᵀA ≈ 0)", rank=2)
+            "the translation needs at least two distinct image points (eq 15: det AᵀA = 0)", rank=2)
+    z = np.vdot(centred, b) / spread
+    p_prime = np.empty(3)
+    p_prime[:2] = (mean * z - (b @ ones) / n) / f
+    p_prime[2] = z
     return R @ p_prime
 
 
