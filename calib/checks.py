@@ -81,7 +81,7 @@ def _check_unique(a: np.ndarray, what: str) -> None:
     for j in range(1, a.shape[1]):
         keys += _KEY_WEIGHTS[j] * a[:, j]
     keys.sort()
-    if not (keys[1:] == keys[:-1]).any():
+    if not np.count_nonzero(keys[1:] == keys[:-1]):
         return
     order = np.lexsort(a.T[::-1])
     s = a[order]
@@ -95,7 +95,7 @@ def _check_unique(a: np.ndarray, what: str) -> None:
 
 
 #: Weights of the sort keys of :func:`_check_unique` (any fixed, unrelated numbers).
-_KEY_WEIGHTS = np.array([1.0, 0.7548776662466927, 0.5698402909980532, 0.4301597090019468])
+_KEY_WEIGHTS = (1.0, 0.7548776662466927, 0.5698402909980532, 0.4301597090019468)
 
 
 def check_transform(T, name: str = "transform", tol: float = 1e-6) -> np.ndarray:
