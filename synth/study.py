@@ -42,7 +42,7 @@ Commands:
   pose difference between refined f fixed and solvePnP ITERATIVE (the same maximum-likelihood
   problem), and between refined f free and calibrateCamera. Goals (stated, not asserted): the
   refined methods within 1.10 × the bound; refined f fixed equal to solvePnP ITERATIVE.
-- ``speed``: per-view solve time of calib refined (f free, sparse pairs as is its default;
+- ``speed``: per-view solve time of calib refined (f free, its default start of 4 lines per point;
   and f fixed), calib linear (all and sparse pairs), cv2.solvePnP ITERATIVE (true K) and
   cv2.calibrateCamera on one view (f free, as in ``crlb``) on the same points in one process,
   for N = 20, 50, 150, 500, 1000 random non-coplanar points in a 200 mm box seen by Willson's
@@ -1088,7 +1088,8 @@ def speed_table(data: dict) -> str:
     lines = [f"speed: per-view solve time, ms (median of {data['repeat']} interleaved samples, time.perf_counter); "
              f"random non-coplanar points in a 200 mm box, {data['camera']} at f = {data['focal_mm']:g} mm, "
              f"{data['noise_px']:g} px noise, seed {data['seed']}, {data['cpus']} CPUs",
-             "calib refined f free: sparse pairs (its default) then LM; solvePnP ITERATIVE: true K (f known); "
+             "calib refined f free: 4 lines per point (its default start) then LM; linear sparse: 12 per point; "
+             "solvePnP ITERATIVE: true K (f known); "
              f"calibrateCamera: one view, only f and the pose free, started at {data['calibrate_f0']:g} x the true f",
              (f"threads: {data['threads']} (OpenCV and OpenBLAS: {', '.join(data['blas_limited']) or 'none found'})"
               if data["threads"] is not None else "threads: the libraries' own settings"),
