@@ -128,7 +128,7 @@ class Refinement:
 
 def check_estimate(estimate, camera: Camera) -> tuple:
     """Validate the ``estimate`` list (names in ESTIMABLE)."""
-    if not estimate:
+    if estimate is None or isinstance(estimate, (tuple, list, str)) and not estimate:
         return ()
     if isinstance(estimate, str):
         estimate = [e.strip() for e in estimate.split(",") if e.strip()]
