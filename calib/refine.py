@@ -411,9 +411,11 @@ def levenberg_marquardt(fun, x0: np.ndarray, *, scale: np.ndarray | None = None,
         # The last step: negligible, or the iteration contracts (ρ ≤ 0.1, in the residuals
         # and in the scaled parameters) so that what is left after it, about ρ h₀, is
         # negligible in the residuals and in every parameter.
-        if moved0 <= (0.1 * STEP_TOL) ** 2 * cost + floor or rho2 <= 1e-2 and (
-                max(rho2, ASSUMED_RATE**2) * moved0 <= stat * cost
-                or rho2 * moved0 <= STEP_TOL**2 * cost and _parameters_settled(h0, h_prev, rho2, x, scale)):
+        negligible = moved0 <= (0.1 * STEP_TOL) ** 2 * cost + floor
+        settled = rho2 <= 1e-2 and (
+            max(rho2, ASSUMED_RATE**2) * moved0 <= stat * cost  # statistically
+            or (rho2 * moved0 <= STEP_TOL**2 * cost and _parameters_settled(h0, h_prev, rho2, x, scale)))  # numerically
+        if negligible or settled:
             # the last step, taken without evaluating the Jacobian again
             x = x + h0
             r = residuals(x) if residuals is not None else r + J @ h0
