@@ -6,7 +6,6 @@ times: they depend on the machine."""
 
 from __future__ import annotations
 
-import importlib.util
 import json
 import subprocess
 import sys
@@ -108,10 +107,14 @@ def test_points_noise_free_errors_vanish(tmp_path):
             assert r[key] < 1e-8, (r["n_points"], r["method"], key, r[key])
 
 
-@pytest.mark.skipif(importlib.util.find_spec("matplotlib") is not None, reason="matplotlib is installed")
 def test_points_plot_without_matplotlib_is_a_one_line_error(tmp_path):
+    """matplotlib is hidden from the study (``sys.modules["matplotlib"] = None`` makes its
+    import fail), so that the test runs whether it is installed or not."""
     png = tmp_path / "points.png"
-    proc = run_study("points", "--draws", 1, "--n-list", "6", "--plot", png)
+    code = ("import runpy, sys; sys.modules['matplotlib'] = None; "
+            "sys.argv = ['synth.study', 'points', '--draws', '1', '--n-list', '6', '--plot', sys.argv[1]]; "
+            "runpy.run_module('synth.study', run_name='__main__')")
+    proc = subprocess.run([sys.executable, "-c", code, str(png)], cwd=REPO, capture_output=True, text=True, timeout=300)
     assert proc.returncode == 2
     assert proc.stdout == ""
     lines = proc.stderr.strip().splitlines()
