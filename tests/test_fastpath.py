@@ -440,3 +440,25 @@ def test_refined_minimum_does_not_depend_on_the_starting_line_set(coplanar):
             worst = max(worst, sd_distance(x[1], x[0], cov))
     print(f"\nlargest difference between the starts' minima: {worst:.2e} standard deviations")
     assert worst < 2 * SIGMA_TOL
+
+
+def test_statistical_stop_saves_jacobian_evaluations():
+    """The design that makes the per-view solve fast, pinned without timing anything: from
+    the 4-lines-per-point start, the default stop needs 2–3 residual-and-Jacobian evaluations
+    (measured on these 60 general and coplanar scenes of 20–500 points at 0.1–1 px: 2 in 27,
+    3 in 32, 5 in one), at least one fewer on average than running to the numerical minimum
+    (3–6)."""
+    default, exact = [], []
+    for seed in range(60):
+        rng = np.random.default_rng(1200 + seed)
+        scene = make_scene(rng, n_points=int(rng.integers(20, 500)), noise_px=float(rng.uniform(0.1, 1.0)),
+                           focal_mm=25.0, coplanar=seed % 3 == 0)
+        cam = scene.camera.replace(focal_mm=None)
+        lin = solve_extrinsics(scene.p_world, scene.uv_px, cam, pairs=START_LINES_PER_POINT)
+        for out, tol in ((default, SIGMA_TOL), (exact, 0)):
+            out.append(refine(scene.p_world, scene.uv_px, cam, lin.camera_from_world, focal_mm=lin.focal_length_mm,
+                              sigma_tol=tol).iterations)
+    default, exact = np.array(default), np.array(exact)
+    assert np.all(default <= exact)
+    assert np.mean(default <= 3) >= 0.95 and default.max() <= 5
+    assert exact.mean() - default.mean() >= 1.0, (default.mean(), exact.mean())
