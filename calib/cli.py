@@ -59,8 +59,8 @@ which the mask is not found is reported and skipped (exit code 1 if the rest suc
 
 
 class _Parser(argparse.ArgumentParser):
-    def error(self, message):  # one line, exit code 2
-        self.exit(EXIT_USAGE, f"calib: error: {message} (see calib {self.prog.split()[-1]} --help)\n")
+    def error(self, message):  # one line, exit code 2, naming the (sub)command's own help
+        self.exit(EXIT_USAGE, f"calib: error: {message} (see {self.prog} --help)\n")
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -171,7 +171,10 @@ def build_parser() -> argparse.ArgumentParser:
 
 def main(argv: list[str] | None = None) -> int:
     parser = build_parser()
-    args = parser.parse_args(argv)
+    args, extra = parser.parse_known_args(argv)
+    if extra:  # named with the command they were given to, not the top-level parser
+        command = " ".join(c for c in ("calib", args.command, getattr(args, "slit_command", None)) if c)
+        parser.exit(EXIT_USAGE, f"calib: error: unrecognized arguments: {' '.join(extra)} (see {command} --help)\n")
     if args.command is None:
         parser.print_help()
         return EXIT_USAGE

@@ -82,10 +82,6 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
     """
     from .cli import _Parser
 
-    class _SlitParser(_Parser):
-        def error(self, message):  # one line, exit code 2, naming the full subcommand
-            self.exit(EXIT_USAGE, f"calib: error: {message} (see {self.prog} --help)\n")
-
     slit = subparsers.add_parser(
         "slit", help="laser slit-light sensors: body pose and path correction (paper 1)",
         description="Pose of a body measured by laser slit-light sensors (paper 1): each sensor's light "
@@ -95,7 +91,7 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
         epilog="run 'calib slit COMMAND --help' for the options of one command; 'calib slit example' "
         "reproduces the paper's numerical example", formatter_class=argparse.RawDescriptionHelpFormatter)
     slit.set_defaults(func=lambda args: _no_subcommand(slit))
-    sub = slit.add_subparsers(dest="slit_command", metavar="COMMAND", parser_class=_SlitParser)
+    sub = slit.add_subparsers(dest="slit_command", metavar="COMMAND", parser_class=_Parser)
 
     ex = sub.add_parser("example", help="the paper's section 5: A, A+ and rank, against the printed tables",
                         description="Reproduce the paper's numerical example (section 5, Fig 6): A derived from "

@@ -257,6 +257,21 @@ def test_usage_error_is_one_line_exit_2(tmp_path):
     assert "--points" in line
 
 
+@pytest.mark.parametrize("args, hint", [
+    (("extrinsics", "-o", "x.json"), "see calib extrinsics --help"),
+    (("extrinsics", "--camera", "c.yaml", "--points", "p.txt", "--zzz"), "see calib extrinsics --help"),
+    (("slit", "example", "--zzz"), "see calib slit example --help"),
+    (("--bogus",), "see calib --help"),
+    (("slit", "pose", "--zzz", "1"), "see calib slit pose --help"),
+    (("extrinsics", "--method", "fast"), "see calib extrinsics --help"),
+])
+def test_usage_errors_name_the_help_of_the_command_given(tmp_path, args, hint):
+    proc = run_cli(*args, cwd=tmp_path)
+    line = assert_one_error_line(proc.stderr)
+    assert proc.returncode == EXIT_USAGE and proc.stdout == ""
+    assert line.endswith(f"({hint})"), line
+
+
 def test_unwritable_output_is_one_line_error(tmp_path):
     out = tmp_path / "no_such_folder" / "result.json"
     proc = run_cli("extrinsics", "--camera", good_camera(tmp_path), "--points", good_points(tmp_path),
