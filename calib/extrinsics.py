@@ -169,16 +169,16 @@ class LinearPose(NamedTuple):
 
 
 def refine_result(linear: LinearPose, p: np.ndarray, uv: np.ndarray, camera: Camera, *, fix_focal: bool,
-                  estimate=(), pixel_sigma: float | None = None) -> Result:
+                  estimate: tuple = (), pixel_sigma: float | None = None) -> Result:
     """The maximum-likelihood refinement of the linear solution (:mod:`calib.refine`).
 
     It starts from the linear pose and f. S_x starts from the linear estimate when it is
     estimated, and is otherwise held at the camera file's value (the linear S_x is a
     noisy estimate, not a known constant; :func:`solve_extrinsics` then solves the
-    starting translation with the camera's S_x as well).
+    starting translation with the camera's S_x as well). ``estimate`` is the tuple that
+    :func:`calib.refine.check_estimate` returned (:func:`solve_extrinsics` has checked it).
     """
     sol = linear.solution
-    estimate = check_estimate(estimate, camera)
     camera_from_world = make_transform(linear.R.T, -(linear.R.T @ linear.t))
     ref = refine(p, uv, camera, camera_from_world, fix_focal=fix_focal, estimate=estimate, pixel_sigma=pixel_sigma,
                  focal_mm=sol.focal_mm, sx=linear.sx if "sx" in estimate else camera.sx)
