@@ -123,7 +123,7 @@ def render() -> str:
     os.environ["COLUMNS"] = COLUMNS  # argparse reads it when it formats the help
     sys.path.insert(0, str(ROOT))
     try:
-        from calib.cli import build_parser as calib_parser
+        from calib.cli.main import build_parser as calib_parser
         from synth.study import build_parser as study_parser
     finally:
         sys.path.remove(str(ROOT))

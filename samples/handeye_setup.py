@@ -27,7 +27,7 @@ import numpy as np
 import yaml
 
 from calib import load_camera, load_mask, solve_extrinsics
-from calib.detection import ImageError, MaskNotFoundError, detect, read_image
+from calib.targets.detection import ImageError, MaskNotFoundError, detect, read_image
 from calib.errors import (
     EXIT_DEGENERATE,
     EXIT_INPUT,
@@ -35,8 +35,8 @@ from calib.errors import (
     CalibrationError,
     InputError,
 )
-from calib.handeye import calibrate_hand_eye
-from calib.io import ROBOT_ROTATIONS, load_robot_poses, write_atomic, write_json
+from calib.handeye.solver import calibrate_hand_eye
+from calib.io.files import ROBOT_ROTATIONS, load_robot_poses, write_atomic, write_json
 from calib.transforms import apply_transform, invert_transform, rotation_angle_deg
 
 EXAMPLES = """examples:

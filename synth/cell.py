@@ -25,8 +25,8 @@ from dataclasses import dataclass, field, replace
 
 import numpy as np
 
-from calib.camera import Camera
-from calib.masks import Mask
+from calib.camera.model import Camera
+from calib.targets.masks import Mask
 from calib.transforms import (
     apply_transform,
     invert_transform,

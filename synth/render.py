@@ -12,8 +12,8 @@ from __future__ import annotations
 import cv2
 import numpy as np
 
-from calib.camera import Camera
-from calib.masks import Mask
+from calib.camera.model import Camera
+from calib.targets.masks import Mask
 from calib.transforms import apply_transform, invert_transform
 
 

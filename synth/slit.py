@@ -41,7 +41,7 @@ import cv2
 import numpy as np
 
 from calib.errors import DegenerateConfigurationError
-from calib.slit import SlitSetup, corner_from_image, paper_example_setup, sensor_to_ref
+from calib.slit.core import SlitSetup, corner_from_image, paper_example_setup, sensor_to_ref
 from calib.transforms import (
     apply_transform,
     invert_transform,
@@ -120,7 +120,7 @@ def _make_scene(name, names, planes, lines, face_normals, size_mm) -> SlitScene:
 
 
 def _nominal_points(planes, lines) -> np.ndarray:
-    from calib.slit import intersect
+    from calib.slit.core import intersect
 
     return intersect(planes, lines)
 
@@ -206,7 +206,7 @@ def measure(scene: SlitScene, ref_from_body: np.ndarray, noise_mm: float = 0.0,
             rng: np.random.Generator | None = None) -> np.ndarray:
     """Measured points (S, 3), ref mm: the exact intersections plus Gaussian noise of
     ``noise_mm`` on each of the sensor's y and z (so the points stay in their planes)."""
-    from calib.slit import intersect
+    from calib.slit.core import intersect
 
     P = intersect(scene.planes, scene.lines, ref_from_body)
     if noise_mm > 0:
@@ -596,7 +596,7 @@ def write_samples(folder) -> list:
     import json
     import os
 
-    from calib.io import write_atomic
+    from calib.io.files import write_atomic
 
     written = []
 

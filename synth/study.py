@@ -34,7 +34,7 @@ Commands:
   SQPNP (true K) and cv2.calibrateCamera on the one view (only f and the pose free; it needs an
   initial K, 1.1 × the true f, and CALIB_USE_INTRINSIC_GUESS, which OpenCV requires for a
   non-planar rig). The bound at the truth is ``σ² (JᵀJ)⁻¹`` with J the analytic Jacobian of
-  the projections (:class:`calib.refine._Model`) with respect to (rvec, tvec, f) or (rvec,
+  the projections (:class:`calib.refine.ProjectionModel`) with respect to (rvec, tvec, f) or (rvec,
   tvec); from it the bounds on the RMSE of the rotation-vector error of camera_from_world
   (sqrt of the trace of its block), of the camera centre ``c = −Rᵀ t`` (propagated with its
   Jacobian) and of f. A row divides the method's RMSEs over the trials by the f-free bound
@@ -80,8 +80,8 @@ CHESSBOARD = REPO / "tests" / "data" / "images" / "opencv_chessboard_9x6"
 
 def chessboard_inputs(folder: Path = CHESSBOARD):
     """(image paths, mask, camera) of the OpenCV chessboard photos."""
-    from calib.camera import load_camera
-    from calib.masks import load_mask
+    from calib.camera.model import load_camera
+    from calib.targets.masks import load_mask
 
     images = sorted(str(p) for p in folder.glob("left*.jpg"))
     if not images:
@@ -91,7 +91,7 @@ def chessboard_inputs(folder: Path = CHESSBOARD):
 
 def time_batch(images: list, mask, camera, jobs: int) -> float:
     """Seconds to detect and solve every image as ``calib extrinsics --fix-focal --jobs N`` does."""
-    from calib.views import detect_all, solve_views
+    from calib.targets.views import detect_all, solve_views
 
     start = time.perf_counter()
     detected = detect_all(images, mask, jobs=jobs)
@@ -247,7 +247,7 @@ def points(draws: int = 200, noise_px: float = 0.1, seed: int = 0, n_list=POINTS
     import numpy as np
 
     from calib import DegenerateConfigurationError, IncrementalExtrinsics, solve_extrinsics
-    from calib.extrinsics import classify_points, lone_point_off_plane
+    from calib.extrinsics.solve import classify_points, lone_point_off_plane
 
     n_list = sorted(set(int(n) for n in n_list))
     p_all, uv_all, camera, world_from_camera = points_target(preset_name)
@@ -662,7 +662,7 @@ def crlb_bounds(camera, camera_from_world, p_world, sigma: float) -> dict:
     """
     import numpy as np
 
-    from calib.refine import _Model, _names
+    from calib.extrinsics.refine import ProjectionModel, parameter_names
     from calib.transforms import rvec_from_matrix
 
     p_world = np.asarray(p_world, float)
@@ -673,8 +673,8 @@ def crlb_bounds(camera, camera_from_world, p_world, sigma: float) -> dict:
     Jl = left_jacobian_so3(x_true[:3])
     out = {}
     for key, fix in (("f_free", False), ("f_known", True)):
-        names = _names(fix, ())
-        _, J = _Model(camera, names, p_world).residuals_and_jacobian(x_true[:len(names)], uv)
+        names = parameter_names(fix, ())
+        _, J = ProjectionModel(camera, names, p_world).residuals_and_jacobian(x_true[:len(names)], uv)
         JtJ = J.T @ J
         d = 1.0 / np.sqrt(np.diag(JtJ))
         cov = sigma**2 * (np.linalg.inv(JtJ * np.outer(d, d)) * np.outer(d, d))
@@ -1151,7 +1151,7 @@ def _emit_json(data: dict, target: str | None) -> None:
     if target == "-":
         print(json.dumps(data, indent=2))
         return
-    from calib.io import write_json
+    from calib.io.files import write_json
 
     write_json(target, data)
     print(f"wrote {target}")

@@ -24,7 +24,7 @@ import cv2
 import numpy as np
 
 from calib.errors import CalibrationError
-from calib.handeye import HAND_EYE_METHODS, calibrate_hand_eye, quiet_opencv
+from calib.handeye.solver import HAND_EYE_METHODS, calibrate_hand_eye, quiet_opencv
 from calib.transforms import (
     apply_transform,
     invert_transform,

@@ -41,8 +41,8 @@ CONFIGS = ("before", "exact", "default", "robot-sigma")
 def load_real_set(name: str, data: Path = TESTS_IMAGES):
     """(camera, world_from_flange list, views, image names, eye_to_hand) of a real set."""
     import calib
-    from calib.detection import detect_file
-    from calib.io import load_robot_poses
+    from calib.targets.detection import detect_file
+    from calib.io.files import load_robot_poses
     from calib.transforms import transform_from_quaternion
 
     folders, ref, eye_to_hand = REAL_SETS[name]
@@ -72,7 +72,7 @@ def _rms(v) -> float:
 
 def handeye_real(data: Path = TESTS_IMAGES, sets=tuple(REAL_SETS), robot_sigma=(0.02, 0.2)) -> dict:
     """Rows of the σ and held-out tables (module docstring)."""
-    from calib.handeye import calibrate_hand_eye
+    from calib.handeye.solver import calibrate_hand_eye
 
     out = {"study": "handeye-real", "data": str(data), "robot_sigma": list(robot_sigma), "sets": {}}
     kwargs = {"before": {"robot_model": "exact", "estimate": ("f",)}, "exact": {"robot_model": "exact"},

@@ -411,8 +411,8 @@ def test_good_run_overlays(good_run):
 
 
 def _points_files(good_run):
-    from calib.camera import load_camera
-    from calib.io import load_points
+    from calib.camera.model import load_camera
+    from calib.io.files import load_points
 
     _, _, out, data = good_run
     assert sorted(p.name for p in out["points"].iterdir()) == sorted(f"{p.stem}.txt" for p in GOOD)
@@ -556,7 +556,7 @@ def test_study_throughput_json_structure(tmp_path):
 def test_progress_bar_only_on_a_terminal():
     import io
 
-    from calib.views import progress_bar
+    from calib.targets.views import progress_bar
 
     class Terminal(io.StringIO):
         def isatty(self):

@@ -15,9 +15,9 @@ import pytest
 
 import calib
 from calib import Camera, IncrementalExtrinsics, InputError, solve_extrinsics
-from calib.detection import detect_file
+from calib.targets.detection import detect_file
 from calib.errors import PointsBehindCameraError
-from calib.masks import load_mask
+from calib.targets.masks import load_mask
 from calib.transforms import apply_transform, invert_transform, make_transform, matrix_from_rvec, rotation_angle_deg
 from synth import make_scene
 
@@ -190,7 +190,7 @@ def test_asymmetric_circle_view_f_ill_determined_with_estimate_f():
 
 def test_thin_target_linear_condition_warning():
     """A box 0.5% as deep as wide: the linear system's condition number exceeds WARN_CONDITION."""
-    from calib.extrinsics import WARN_CONDITION
+    from calib.extrinsics.solve import WARN_CONDITION
     scene = make_scene(np.random.default_rng(0), n_points=50, coplanar=True)
     normal = np.linalg.svd(scene.p_world - scene.p_world.mean(axis=0))[2][2]
     p = scene.p_world + np.outer(np.random.default_rng(1).uniform(-1, 1, 50) * 1.0, normal)
@@ -205,7 +205,7 @@ def test_thin_target_linear_condition_warning():
 
 
 def test_refined_normal_matrix_condition_warning():
-    from calib.refine import WARN_NORMAL_CONDITION
+    from calib.extrinsics.refine import WARN_NORMAL_CONDITION
     camera = Camera.from_camera_matrix(CIRCLE_K)
     mask = load_mask(ASYM / "mask.yaml")
     d = detect_file(str(ASYM / "Image__2018-02-12__15-11-38.png"), mask)
@@ -276,7 +276,7 @@ def test_incremental_points_behind():
 
 
 def test_cli_all_behind_exit_4(tmp_path):
-    from calib.io import save_points
+    from calib.io.files import save_points
     s, p = _behind(False, None)
     pts = tmp_path / "p.txt"
     save_points(pts, p, s.uv_px)

@@ -10,13 +10,13 @@ import cv2
 import numpy as np
 import pytest
 
-from calib.camera import Camera
-from calib.detection import Detection, ImageError, MaskNotFoundError, detect, detect_file, read_image
+from calib.camera.model import Camera
+from calib.targets.detection import Detection, ImageError, MaskNotFoundError, detect, detect_file, read_image
 from calib.errors import EXIT_DEGENERATE, EXIT_INPUT
-from calib.extrinsics import solve_extrinsics
-from calib.masks import Mask
+from calib.extrinsics.solve import solve_extrinsics
+from calib.targets.masks import Mask
 from calib.transforms import invert_transform, make_transform, matrix_from_rvec, rotation_angle_deg
-from calib.views import detect_all, solve_views
+from calib.targets.views import detect_all, solve_views
 from synth.render import camera_from_mask_looking_at, render_view
 
 K = [[800.0, 0.0, 322.5], [0.0, 800.0, 241.5], [0.0, 0.0, 1.0]]
@@ -528,7 +528,7 @@ def test_circle_grid_search_on_noise_stops_at_the_blob_bound(monkeypatch):
     """On noise, the grid search (which once ran for minutes) is started only for a polarity
     whose blob count is within the bound, and at most twice there (the image, then the clean
     redrawing of its blobs); the polarity with thousands of blobs is refused before it."""
-    import calib.detection as detection
+    import calib.targets.detection as detection
 
     calls = []
     monkeypatch.setattr(detection.cv2, "findCirclesGrid", lambda *a, **k: calls.append(1) or (False, None))

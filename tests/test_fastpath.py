@@ -13,17 +13,17 @@ from scipy.optimize import least_squares
 
 import calib
 from calib import DegenerateConfigurationError, InputError, solve_extrinsics
-from calib.extrinsics import START_LINES_PER_POINT, lone_point_off_plane
-from calib.lines import choose_pairs, lines_from_points, sparse_pair_indices
-from calib.refine import SIGMA_TOL, _Model, _names, levenberg_marquardt, refine, uncertainty
-from calib.solvers import build_system, rotation_from_lines, solve_system
+from calib.extrinsics.solve import START_LINES_PER_POINT, lone_point_off_plane
+from calib.extrinsics.lines import choose_pairs, lines_from_points, sparse_pair_indices
+from calib.extrinsics.refine import SIGMA_TOL, ProjectionModel, parameter_names, levenberg_marquardt, refine, uncertainty
+from calib.extrinsics.linear import build_system, rotation_from_lines, solve_system
 from calib.transforms import (
     invert_transform,
     make_transform,
     matrix_from_rvec,
     rvec_from_matrix,
 )
-from calib.translation import translation_from_points, translation_system
+from calib.extrinsics.translation import translation_from_points, translation_system
 from synth import CAMERAS, make_scene
 
 OPENCV_CAMERA = calib.Camera.from_camera_matrix([[810, 0, 322.5], [0, 790, 241.5], [0, 0, 1]],
@@ -124,8 +124,8 @@ def test_levenberg_marquardt_reaches_scipys_minimum(kind):
         exact = refine(scene.p_world, scene.uv_px, start, cfw, fix_focal=fix_focal, estimate=estimate, sigma_tol=0)
         ours = refine(scene.p_world, scene.uv_px, start, cfw, fix_focal=fix_focal, estimate=estimate)
         assert ours.iterations <= exact.iterations
-        names = _names(fix_focal, estimate)
-        model = _Model(start, names, scene.p_world)
+        names = parameter_names(fix_focal, estimate)
+        model = ProjectionModel(start, names, scene.p_world)
         x0 = np.concatenate([rvec_from_matrix(cfw[:3, :3]), cfw[:3, 3], [model._base[n] for n in names[6:]]])
         fun = _reference_residuals(start, names, scene.p_world, scene.uv_px)
         x_ref, r_ref = _reference_minimum(fun, _jacobian_of(model, scene.uv_px), x0)
@@ -149,15 +149,15 @@ def test_levenberg_marquardt_on_an_ill_conditioned_problem_matches_the_reference
     standard deviations."""
     from conftest import DATA
 
-    from calib.io import load_points
+    from calib.io.files import load_points
 
     p, uv = load_points(DATA / "NCC_CD.DAT")
     cam = calib.Camera(ncx=576, nfx=576, sensor_dx_mm=0.023, sensor_dy_mm=0.023, cx=262, cy=212)
     estimate = ("kappa1", "center", "sx")
     start, cfw = _start(type("S", (), {"p_world": p, "uv_px": uv})(), cam.replace(focal_mm=None), estimate, False)
     ours = refine(p, uv, start, cfw, estimate=estimate)
-    names = _names(False, estimate)
-    model = _Model(start, names, p)
+    names = parameter_names(False, estimate)
+    model = ProjectionModel(start, names, p)
     fun = _reference_residuals(start, names, p, uv)
     x0 = np.concatenate([rvec_from_matrix(cfw[:3, :3]), cfw[:3, 3], [model._base[n] for n in names[6:]]])
     x_ref, r_ref = _reference_minimum(fun, lambda x: model.residuals_and_jacobian(x, uv)[1], x0)
@@ -283,8 +283,8 @@ def test_model_row_orders_agree(backend):
         cam = CAMERAS["sony-xc75-matrox"].replace(kappa1=-3e-3 if backend == "tsai kappa1" else 0.0)
         scene = make_scene(rng, n_points=20, camera=cam, focal_mm=12.0)
         estimate = ("sx", "center") + (("kappa1",) if backend == "tsai kappa1" else ())
-    names = _names(False, estimate)
-    model = _Model(scene.camera, names, scene.p_world)
+    names = parameter_names(False, estimate)
+    model = ProjectionModel(scene.camera, names, scene.p_world)
     cfw = invert_transform(scene.world_from_camera)
     x = np.concatenate([rvec_from_matrix(cfw[:3, :3]) + 0.01, cfw[:3, 3] + 1.0,
                         [model._base[n] * 1.01 for n in names[6:]]])
@@ -314,7 +314,7 @@ def test_compressed_line_system_solves_as_the_full_one(kind):
         scene = make_scene(rng, n_points=int(rng.integers(8, 300)), noise_px=0.5, coplanar=kind == "coplanar")
         p = scene.p_world
         if kind == "coplanar":
-            from calib.extrinsics import plane_frame
+            from calib.extrinsics.solve import plane_frame
             from calib.transforms import apply_transform
 
             p = apply_transform(invert_transform(plane_frame(p)), p)

@@ -14,10 +14,10 @@ import pytest
 import yaml
 
 import calib
-from calib.detection import detect_file
+from calib.targets.detection import detect_file
 from calib.errors import DegenerateConfigurationError, InputError
-from calib.handeye import _layout, _Pose, _Station, calibrate_hand_eye, joint_residuals, rotation_diversity
-from calib.io import load_robot_poses
+from calib.handeye.solver import _layout, _Pose, _Station, calibrate_hand_eye, joint_residuals, rotation_diversity
+from calib.io.files import load_robot_poses
 from calib.transforms import (
     invert_transform,
     make_transform,
@@ -441,7 +441,7 @@ def test_rosi_charuco_eye_to_hand(tmp_path):
 def test_rendered_cell_end_to_end():
     """Images rendered by synth.cell, found by calib.detection, calibrated: the truth to a small
     fraction of a degree and a millimetre (eye-in-hand, mask pose known, f free from a wrong start)."""
-    from calib.detection import detect
+    from calib.targets.detection import detect
 
     cell = make_cell(np.random.default_rng(1), 5)
     dets = [detect(cell.render(k), cell.mask) for k in range(cell.n_stations)]

@@ -20,8 +20,8 @@ from scipy.spatial.transform import Rotation
 
 import calib
 from calib import InputError, load_camera, solve_extrinsics
-from calib.handeye import calibrate_hand_eye
-from calib.io import (
+from calib.handeye.solver import calibrate_hand_eye
+from calib.io.files import (
     load_points,
     load_robot_poses,
     opencv_distortion,
@@ -149,7 +149,7 @@ def test_yaml_round_trip_tsai_kappa1(tmp_path, estimate):
 
 def test_yaml_round_trip_opencv_with_distortion(tmp_path):
     cam = load_camera(CHESS / "left_intrinsics.yml")
-    from calib.detection import detect_file
+    from calib.targets.detection import detect_file
     mask = calib.load_mask(CHESS / "mask.yaml")
     d = detect_file(CHESS / "left01.jpg", mask)
     r = solve_extrinsics(d.p_mask, d.uv_px, cam, method="refined", estimate=("k1", "k2"))
@@ -202,7 +202,7 @@ def test_cli_yaml_keeps_estimated_centre(tmp_path):
 
 @pytest.fixture(scope="module")
 def rosi_views():
-    from calib.detection import detect_file
+    from calib.targets.detection import detect_file
     mask = calib.load_mask(ROSI / "mask.yaml")
     names = [f"{k}.png" for k in range(15)]
     return names, [(d.p_mask, d.uv_px) for d in (detect_file(ROSI / n, mask) for n in names)]
@@ -258,7 +258,7 @@ def test_correct_path_takes_the_setup_named_in_the_pose(tmp_path):
             SLIT / "fig6_setup.yaml", "--path", SLIT / "fig6_path.csv", "--out", "c.csv")
     assert c.returncode == 0 and (tmp_path / "c.csv").read_text() == (tmp_path / "a.csv").read_text()
     # ... and not what the identity robot_from_ref (the old silent default) gives
-    from calib.slit import correct_path, load_path, load_pose_json
+    from calib.slit.core import correct_path, load_path, load_pose_json
     pts, _, _ = load_path(SLIT / "fig6_path.csv")
     identity = correct_path(pts, load_pose_json(tmp_path / "pose.json"))
     got, _, _ = load_path(tmp_path / "a.csv")
@@ -267,7 +267,7 @@ def test_correct_path_takes_the_setup_named_in_the_pose(tmp_path):
 
 def test_mask_file_reads_yaml_1_2_numbers(tmp_path):
     """`spacing_mm: 2.5e1` is a number in YAML 1.2 (PyYAML's 1.1 resolver reads it as a string)."""
-    from calib.masks import load_mask
+    from calib.targets.masks import load_mask
 
     path = tmp_path / "mask.yaml"
     path.write_text("type: circles\nrows: 5\ncols: 6\nspacing_mm: 2.5e1\n")

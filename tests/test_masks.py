@@ -4,7 +4,7 @@ import numpy as np
 import pytest
 
 from calib.errors import InputError
-from calib.masks import Mask, load_mask, mask_from_dict
+from calib.targets.masks import Mask, load_mask, mask_from_dict
 
 # -- points_mask against the docstring table, written out -------------------------------
 

@@ -29,9 +29,9 @@ from badinput import device_kept
 from badinput import run_calib as run_calib_plain
 
 from calib.errors import InputError, UsageError
-from calib.io import write_atomic
-from calib.outputs import Outputs
-from calib.views import output_stems
+from calib.io.files import write_atomic
+from calib.cli._output import Outputs
+from calib.targets.views import output_stems
 
 TESTS = Path(__file__).resolve().parent
 REPO = TESTS.parent

@@ -20,8 +20,8 @@ import numpy as np
 import pytest
 
 import calib
-from calib.detection import detect_file, read_image
-from calib.masks import load_mask
+from calib.targets.detection import detect_file, read_image
+from calib.targets.masks import load_mask
 from calib.transforms import make_transform, matrix_from_rvec, rotation_angle_deg
 
 IMAGES = Path(__file__).parent / "data" / "images"

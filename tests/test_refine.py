@@ -8,8 +8,8 @@ from conftest import DATA, camera_from_world_vector, sd_distance, willson_log
 
 import calib
 from calib import solve_extrinsics
-from calib.io import load_points
-from calib.refine import SIGMA_TOL, _Model, _names, refine
+from calib.io.files import load_points
+from calib.extrinsics.refine import SIGMA_TOL, ProjectionModel, parameter_names, refine
 from calib.transforms import (
     apply_transform,
     euler_zyx_from_matrix,
@@ -46,8 +46,8 @@ def test_analytic_jacobian_matches_finite_differences(backend):
                                               [-0.21, 0.09, 0.001, -0.0007, 0.01], pixel_size_mm=0.0055)
         estimate = ("sx", "center", "k1", "k2")
     scene = make_scene(rng, n_points=30, camera=cam, focal_mm=cam.focal_mm, noise_px=0.3, distance_mm=700.0)
-    names = _names(False, estimate)
-    model = _Model(scene.camera, names, scene.p_world)
+    names = parameter_names(False, estimate)
+    model = ProjectionModel(scene.camera, names, scene.p_world)
     cfw = invert_transform(scene.world_from_camera)
     extra = {"f": cam.focal_mm, "sx": cam.sx, "cx": cam.cx + 1.3, "cy": cam.cy - 0.7, "kappa1": cam.kappa1,
              "k1": -0.2, "k2": 0.08}

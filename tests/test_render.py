@@ -11,8 +11,8 @@ import pytest
 from conftest import DATA, willson_log
 
 import calib
-import calib.views
-from calib.io import load_points
+import calib.targets.views
+from calib.io.files import load_points
 from calib.transforms import rotation_angle_deg
 from synth.presets import PRESETS, exact_points, load_truth, render_dataset
 from synth.render import render_view

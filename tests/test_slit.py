@@ -19,9 +19,9 @@ import numpy as np
 import pytest
 from scipy.spatial.transform import Rotation
 
-from calib import cli_slit
+from calib.cli import slit as cli_slit
 from calib.errors import EXIT_DEGENERATE, EXIT_INPUT, EXIT_USAGE, DegenerateConfigurationError, InputError
-from calib.slit import (
+from calib.slit.core import (
     PAPER_EQ66_A,
     PAPER_EQ67_A_PINV,
     HorizontalFeatureLineError,
@@ -494,7 +494,7 @@ def run_cli(argv, capsys):
     """``calib ARGV`` in-process: through calib.cli.main once the slit command is wired into
     calib/cli.py; until then, calib's parser plus cli_slit.add_parser with main()'s error
     mapping. Returns (exit code, stdout, stderr)."""
-    from calib import cli
+    from calib.cli import main as cli
 
     parser = cli.build_parser()
     sub = next(a for a in parser._actions if isinstance(a, argparse._SubParsersAction))

@@ -5,8 +5,8 @@ import pytest
 
 import calib
 from calib import DegenerateConfigurationError, solve_extrinsics
-from calib.lines import lines_from_explicit, lines_from_points, pair_indices
-from calib.solvers import analyse_system, build_system
+from calib.extrinsics.lines import lines_from_explicit, lines_from_points, pair_indices
+from calib.extrinsics.linear import analyse_system, build_system
 from calib.transforms import apply_transform, invert_transform, rotation_angle_deg
 from synth import CAMERAS, make_scene
 
@@ -194,7 +194,7 @@ def test_explicit_lines_all_parallel_to_one_plane_are_rejected():
 
 
 def test_pixel_lines_convert_to_mm_lines():
-    from calib.lines import image_lines_px_to_mm
+    from calib.extrinsics.lines import image_lines_px_to_mm
     cam = CAMERAS["sony-xc75-matrox"].replace(focal_mm=10.0, sx=1.03)
     a_mm, b_mm = np.array([[0.4, -0.3]]), np.array([[-0.2, 0.25]])
     a_px, b_px = cam.image_mm_to_pixels(a_mm), cam.image_mm_to_pixels(b_mm)

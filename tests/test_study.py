@@ -14,7 +14,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from calib.masks import Mask
+from calib.targets.masks import Mask
 from calib.transforms import make_transform
 from synth.presets import PRESETS
 from synth.render import camera_from_mask_looking_at, render_view
@@ -288,7 +288,7 @@ def test_crlb_equals_the_covariance_refine_reports(fix_focal, start):
     """On exact pixels refine stops at the truth, where its covariance sigma^2 (J^T J)^-1 is the bound:
     started there, or from the linear solution as solve_extrinsics(method="refined") does."""
     from calib import solve_extrinsics
-    from calib.refine import refine, uncertainty
+    from calib.extrinsics.refine import refine, uncertainty
 
     sigma = 0.37
     p, uv, camera, cfw = crlb_target()

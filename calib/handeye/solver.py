@@ -54,12 +54,12 @@ import cv2
 import numpy as np
 from scipy.optimize import least_squares
 
-from .camera import Camera
-from .checks import check_array, check_transform
-from .errors import CalibrationError, DegenerateConfigurationError, InputError
-from .extrinsics import reprojection_residuals, rms_px, solve_extrinsics
-from .refine import _Model, _names, check_estimate
-from .transforms import (
+from ..camera.model import Camera
+from ..checks import check_array, check_transform
+from ..errors import CalibrationError, DegenerateConfigurationError, InputError
+from ..extrinsics.solve import reprojection_residuals, rms_px, solve_extrinsics
+from ..extrinsics.refine import ProjectionModel, parameter_names, check_estimate
+from ..transforms import (
     apply_transform,
     euler_zyx_from_matrix,
     invert_transform,
@@ -515,7 +515,7 @@ def calibrate_hand_eye(world_from_flange, views, camera: Camera, *, world_from_m
         auto_sx = False
         camera = _single_view_poses(stations, camera, fix_focal, warnings)
         X0, Y0, candidates, initialisation = _unknown_mask_start(stations, camera, warnings)
-    from .io import robot_units_warning  # metres read as mm, or the reverse
+    from ..io.files import robot_units_warning  # metres read as mm, or the reverse
     warnings += robot_units_warning([s.B for s in stations], [s.camera_from_mask for s in stations], eye_in_hand)
     if estimate is None:
         estimate = ("sx",) if auto_sx and not fix_focal else ()
@@ -870,7 +870,7 @@ def _refine(stations, camera, X0, Y0, *, fix_y, fix_focal, estimate, robot_model
             validation) -> dict:
     """Joint Levenberg–Marquardt over X, Y, intrinsics (and robot corrections), the robot-pose
     error model, and the leave-one-station-out validation (:func:`calibrate_hand_eye`)."""
-    intr = list(_names(fix_focal, estimate)[6:])
+    intr = list(parameter_names(fix_focal, estimate)[6:])
     # the robot poses taken as exact; a given pixel σ only scales the weights and the covariance
     exact = _lm(stations, camera, X0, Y0, fix_y, intr, None, pixel_sigma or 1.0,
                 given_sigma=pixel_sigma is not None)
@@ -1060,7 +1060,7 @@ def joint_residuals(x, stations, camera, X0, Y0, lay, intr, w_prior, sigma_px) -
     for s, C in zip(stations, _chain(x, stations, X0, Y0, lay)):
         # the projection's derivative at a zero rotation vector on the pre-rotated points is
         # its derivative with respect to a left rotation increment of C
-        m = _Model(camera, model_names, s.p_mask @ C.R.T)
+        m = ProjectionModel(camera, model_names, s.p_mask @ C.R.T)
         r, Jm = m.residuals_and_jacobian(np.r_[0.0, 0.0, 0.0, C.t, x[i0:i0 + n_intr]], s.uv)
         J = Jm[:, :3] @ C.dphi + Jm[:, 3:6] @ C.dt
         J[:, i0:i0 + n_intr] += Jm[:, 6:]
@@ -1085,7 +1085,7 @@ def _lm(stations, camera, X0, Y0, fix_y, intr, robot_sigma, sigma_px, given_sigm
     names = lay["names"]
     P = len(names)
     model_names = ("rx", "ry", "rz", "tx", "ty", "tz", *intr)
-    model0 = _Model(camera, model_names, stations[0].p_mask)  # start values and the result's Camera
+    model0 = ProjectionModel(camera, model_names, stations[0].p_mask)  # start values and the result's Camera
     start = model0.camera_values
     x0 = np.zeros(P)
     for i, n in enumerate(intr):
@@ -1181,7 +1181,7 @@ def _linearise(stations, fit, fix_y, intr) -> dict:
     lay = _layout(1, fix_y, intr, True)
     P0 = lay["robot"]
     model_names = ("rx", "ry", "rz", "tx", "ty", "tz", *intr)
-    start = _Model(fit["camera"], model_names, stations[0].p_mask).camera_values
+    start = ProjectionModel(fit["camera"], model_names, stations[0].p_mask).camera_values
     x = np.zeros(P0 + 6)
     for i, n in enumerate(intr):
         x[lay["intr"] + i] = start[n]

@@ -19,7 +19,7 @@ Wiring into ``calib/cli.py`` (two lines):
 
 1. in ``build_parser()``, after ``sub = parser.add_subparsers(...)``::
 
-       from . import cli_slit; cli_slit.add_parser(sub)
+       from .. import cli_slit; cli_slit.add_parser(sub)
 
 2. in ``main()``, as the first line inside ``try:``::
 
@@ -42,10 +42,10 @@ import sys
 
 import numpy as np
 
-from .errors import EXIT_OK, EXIT_USAGE, DegenerateConfigurationError, InputError
-from .io import write_json
-from .outputs import Outputs
-from .slit import (
+from ..errors import EXIT_OK, EXIT_USAGE, DegenerateConfigurationError, InputError
+from ..io.files import write_json
+from ._output import Outputs
+from ..slit.core import (
     PAPER_EQ66_A,
     PAPER_EQ66_V,
     PARAMETERS,
@@ -98,7 +98,7 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
 
     Each subcommand sets ``func``: ``args.func(args)`` runs it and returns the exit code.
     """
-    from .cli import _Parser
+    from .main import _Parser
 
     slit = subparsers.add_parser(
         "slit", help="laser slit-light sensors: body pose and path correction (paper 1)",

@@ -27,8 +27,8 @@ from __future__ import annotations
 
 import numpy as np
 
-from .camera import Camera
-from .errors import CalibrationError, DegenerateConfigurationError, InputError, PointsBehindCameraError
+from ..camera.model import Camera
+from ..errors import CalibrationError, DegenerateConfigurationError, InputError, PointsBehindCameraError
 
 MAX_ITERATIONS = 5000
 #: The derived threshold, in robust standard deviations σ of the residuals per coordinate:
@@ -74,7 +74,7 @@ def ransac_extrinsics(p: np.ndarray, uv: np.ndarray, camera: Camera, *, threshol
         With ``inliers`` (N,) bool, ``inlier_threshold_px``, ``residuals_px`` for all N
         points, ``rms_px`` and ``n_points`` over the inliers.
     """
-    from .extrinsics import check_cheirality, classify_points, solve_extrinsics
+    from .solve import check_cheirality, classify_points, solve_extrinsics
 
     derived = threshold_px is None
     if not derived and not threshold_px > 0:
@@ -136,7 +136,7 @@ def ransac_extrinsics(p: np.ndarray, uv: np.ndarray, camera: Camera, *, threshol
 def _errors(result, p: np.ndarray, uv: np.ndarray):
     """Residuals (N, 2) px of a result on all points, and their squared lengths (N,), inf
     for points behind the camera."""
-    from .extrinsics import reprojection_residuals
+    from .solve import reprojection_residuals
     e = reprojection_residuals(result.camera, result.world_from_camera, p, uv)
     e2 = np.sum(e**2, axis=1)
     return e, np.where(np.isfinite(e2) & _in_front(result.camera_from_world, p), e2, np.inf)
@@ -144,7 +144,7 @@ def _errors(result, p: np.ndarray, uv: np.ndarray):
 
 def _msac(p, uv, camera, threshold, m, rng, confidence, minimal, derived) -> np.ndarray:
     """The inliers (N,) bool of the best MSAC hypothesis at ``threshold`` px."""
-    from .extrinsics import solve_extrinsics
+    from .solve import solve_extrinsics
     n = len(p)
     t2 = threshold**2
     best_cost, best, behind = np.inf, None, 0

@@ -16,12 +16,12 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from .camera import Camera
+from ..camera.model import Camera
 from .detection import detect_file
-from .errors import EXIT_DEGENERATE, EXIT_INPUT, CalibrationError, InputError
-from .extrinsics import solve_extrinsics
+from ..errors import EXIT_DEGENERATE, EXIT_INPUT, CalibrationError, InputError
+from ..extrinsics.solve import solve_extrinsics
 from .masks import Mask
-from .result import Result
+from ..extrinsics.result import Result
 
 
 @dataclass

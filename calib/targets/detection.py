@@ -19,7 +19,7 @@ from dataclasses import dataclass
 import cv2
 import numpy as np
 
-from .errors import CalibrationError, InputError
+from ..errors import CalibrationError, InputError
 from .masks import Mask
 
 #: Smallest number of ChArUco corners accepted from a partial board.

@@ -22,8 +22,8 @@ import cv2
 import numpy as np
 import yaml
 
-from .checks import COORDINATE_LIMIT
-from .errors import InputError
+from ..checks import COORDINATE_LIMIT
+from ..errors import InputError
 
 _CSV_COLUMNS = ("x", "y", "z", "u", "v")
 
@@ -456,7 +456,7 @@ def _robot_rotation(form: str, v: np.ndarray, no: int) -> np.ndarray:
     """Rotation matrix (3, 3) of one row's rotation values ``v`` in the file's form."""
     from scipy.spatial.transform import Rotation
 
-    from .transforms import matrix_from_euler_zyx, matrix_from_rvec, nearest_rotation
+    from ..transforms import matrix_from_euler_zyx, matrix_from_rvec, nearest_rotation
 
     if form == "quaternion":
         n = float(np.linalg.norm(v))
@@ -523,7 +523,7 @@ def load_robot_poses(path: str | os.PathLike, units: str = "mm", rotation: str |
         is not of unit length (to 1e-3), a matrix that is not rigid, radians over 2π, or an
         image named twice; the message names the file and line.
     """
-    from .transforms import make_transform
+    from ..transforms import make_transform
 
     path = os.fspath(path)
     source = f"robot poses {path}"

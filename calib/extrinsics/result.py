@@ -7,8 +7,8 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from .camera import Camera
-from .transforms import euler_zyx_from_matrix, invert_transform, rvec_from_matrix
+from ..camera.model import Camera
+from ..transforms import euler_zyx_from_matrix, invert_transform, rvec_from_matrix
 
 
 @dataclass

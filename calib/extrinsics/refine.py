@@ -43,9 +43,9 @@ import cv2
 import numpy as np
 from scipy.linalg.lapack import dposv as _dposv
 
-from .camera import Camera, _tsai_distortion_factor
-from .errors import DegenerateConfigurationError, InputError
-from .transforms import make_transform
+from ..camera.model import Camera, tsai_distortion_factor
+from ..errors import DegenerateConfigurationError, InputError
+from ..transforms import make_transform
 
 ESTIMABLE = ("sx", "center", "kappa1", "k1", "k2")
 #: Convergence (see :func:`levenberg_marquardt`): the Gauss–Newton step h₀ is the last
@@ -152,7 +152,23 @@ def check_estimate(estimate, camera: Camera) -> tuple:
 
 
 @functools.lru_cache(maxsize=64)
-def _names(fix_focal: bool, estimate: tuple) -> tuple:
+def parameter_names(fix_focal: bool, estimate: tuple) -> tuple:
+    """Names of the refined parameters, in the order of the parameter vector.
+
+    Parameters
+    ----------
+    fix_focal : bool
+        True: f is kept (not a parameter).
+    estimate : tuple of str
+        Intrinsics to estimate, any of :data:`ESTIMABLE`.
+
+    Returns
+    -------
+    tuple of str
+        ``rx, ry, rz`` (rotation vector of camera_from_world, rad), ``tx, ty, tz`` (mm), then
+        ``f`` (mm) unless fixed, then ``sx``, ``cx, cy`` (px), ``kappa1`` (1/mm²), ``k1``, ``k2``
+        as estimated.
+    """
     names = ["rx", "ry", "rz", "tx", "ty", "tz"] + ([] if fix_focal else ["f"])
     for e in ESTIMABLE:
         if e in estimate:
@@ -160,8 +176,20 @@ def _names(fix_focal: bool, estimate: tuple) -> tuple:
     return tuple(names)
 
 
-class _Model:
-    """Projection of world points as a function of the parameter vector, with its Jacobian."""
+class ProjectionModel:
+    """Projection of world points as a function of the parameter vector, with its analytic Jacobian.
+
+    Parameters
+    ----------
+    camera : Camera
+        The camera whose intrinsics are the values of the parameters not in ``names``.
+    names : tuple of str
+        The parameter vector's names, as :func:`parameter_names` gives them.
+    p_world : (N, 3) array, mm
+        The world points.
+    focal_mm, sx : float, optional
+        Values of f and S_x to use instead of the camera's, where they are not parameters.
+    """
 
     def __init__(self, camera: Camera, names: tuple, p_world: np.ndarray, *, focal_mm: float | None = None,
                  sx: float | None = None):
@@ -305,7 +333,7 @@ class _Model:
             # A⁻¹ = (I − b/(a + b r_d²) x_d x_dᵀ) / a
             k1 = self._kappa1 if self._i_kappa1 is None else float(x[self._i_kappa1])
             xd = f * xy  # undistorted image-plane mm, then distorted
-            xd *= _tsai_distortion_factor(np.hypot(xd[0], xd[1]), k1)
+            xd *= tsai_distortion_factor(np.hypot(xd[0], xd[1]), k1)
             if jacobian:
                 s = f * iz
                 self._pose_jacobian(J, G, xy, s, s, s)
@@ -533,10 +561,10 @@ def refine(p_world: np.ndarray, uv_px: np.ndarray, camera: Camera, camera_from_w
         Fewer residuals than parameters, or a singular JᵀJ at the minimum.
     """
     estimate = check_estimate(estimate, camera)
-    names = _names(fix_focal, estimate)
+    names = parameter_names(fix_focal, estimate)
     p_world = np.asarray(p_world, dtype=float)
     uv_px = np.asarray(uv_px, dtype=float)
-    model = _Model(camera, names, p_world, focal_mm=focal_mm, sx=sx)
+    model = ProjectionModel(camera, names, p_world, focal_mm=focal_mm, sx=sx)
     m = 2 * len(p_world)
     if m <= len(names):
         raise DegenerateConfigurationError(

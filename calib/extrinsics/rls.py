@@ -14,10 +14,10 @@ from __future__ import annotations
 
 import numpy as np
 
-from .camera import Camera
-from .checks import check_array, check_correspondences
-from .errors import DegenerateConfigurationError, InputError, PointsBehindCameraError
-from .extrinsics import (
+from ..camera.model import Camera
+from ..checks import check_array, check_correspondences
+from ..errors import DegenerateConfigurationError, InputError, PointsBehindCameraError
+from .solve import (
     _check_options,
     classify_points,
     finish_extrinsics,
@@ -27,8 +27,8 @@ from .extrinsics import (
 )
 from .lines import lines_from_points
 from .result import Result
-from .solvers import COPLANAR_UNKNOWNS, GENERAL_UNKNOWNS, MAX_CONDITION, build_system, pivot_is_small, recover
-from .transforms import apply_transform, invert_transform
+from .linear import COPLANAR_UNKNOWNS, GENERAL_UNKNOWNS, MAX_CONDITION, build_system, pivot_is_small, recover
+from ..transforms import apply_transform, invert_transform
 
 
 class RecursiveLeastSquares:

@@ -34,9 +34,9 @@ from pathlib import Path
 import numpy as np
 import yaml
 
-from . import __version__
-from .camera import load_camera
-from .errors import (
+from .. import __version__
+from ..camera.model import load_camera
+from ..errors import (
     EXIT_DEGENERATE,
     EXIT_INPUT,
     EXIT_OK,
@@ -47,11 +47,11 @@ from .errors import (
     InputError,
     UsageError,
 )
-from .extrinsics import METHODS, solve_extrinsics
-from .io import ROBOT_ROTATIONS, load_points, save_points, write_json, write_opencv_yaml
-from .masks import load_mask
-from .outputs import Outputs
-from .transforms import euler_zyx_from_matrix
+from ..extrinsics.solve import METHODS, solve_extrinsics
+from ..io.files import ROBOT_ROTATIONS, load_points, save_points, write_json, write_opencv_yaml
+from ..targets.masks import load_mask
+from ._output import Outputs
+from ..transforms import euler_zyx_from_matrix
 
 EXTRINSICS_EXAMPLE = """examples:
   calib extrinsics --camera camera.yaml --points NCC_CD.DAT
@@ -91,7 +91,7 @@ def build_parser() -> argparse.ArgumentParser:
                      epilog="run 'calib COMMAND --help' for the options of one command; 'calib demo' to try it")
     parser.add_argument("--version", action="version", version=f"calib {__version__}")
     sub = parser.add_subparsers(dest="command", metavar="COMMAND", parser_class=_Parser)
-    from . import cli_slit
+    from . import slit as cli_slit
 
     ext = sub.add_parser("extrinsics", help="pose, focal length and S_x of one view from a points file",
                          description="Estimate world_from_camera, the focal length f and the scale factor "
@@ -260,7 +260,7 @@ def _cmd_extrinsics(args) -> int:
     if args.pixel_sigma is not None and not (np.isfinite(args.pixel_sigma) and args.pixel_sigma > 0):
         raise UsageError(f"--pixel-sigma must be a number > 0, got {args.pixel_sigma}")
     estimate = tuple(e.strip() for e in args.estimate.split(",") if e.strip())
-    from .refine import ESTIMABLE
+    from ..extrinsics.refine import ESTIMABLE
     unknown = [e for e in estimate if e not in ("f", *ESTIMABLE)]
     if unknown:
         raise UsageError(f"--estimate: cannot estimate {unknown[0]!r}; expected any of f,{','.join(ESTIMABLE)}")
@@ -301,8 +301,8 @@ def _cmd_extrinsics(args) -> int:
 
 
 def _extrinsics_from_images(args, camera, options, outputs) -> int:
-    from .overlay import write_overlays
-    from .views import detect_all, output_stems, progress_bar, solve_views
+    from ..targets.overlay import write_overlays
+    from ..targets.views import detect_all, output_stems, progress_bar, solve_views
 
     mask = load_mask(args.mask)
     single = len(args.images) == 1 or all(mask.shot_offset(p) is not None for p in args.images)
@@ -371,9 +371,9 @@ def _robot_poses_for(paths: list, poses: dict, source: str) -> list:
 
 
 def _cmd_handeye(args) -> int:
-    from .handeye import calibrate_hand_eye
-    from .io import load_robot_poses, write_atomic
-    from .views import detect_all, progress_bar
+    from ..handeye.solver import calibrate_hand_eye
+    from ..io.files import load_robot_poses, write_atomic
+    from ..targets.views import detect_all, progress_bar
 
     if args.jobs < 1:
         raise UsageError(f"--jobs must be at least 1, got {args.jobs}")
@@ -389,7 +389,7 @@ def _cmd_handeye(args) -> int:
             raise UsageError("give --robot-sigma or --robot-exact, not both")
     estimate = None
     if args.estimate is not None:
-        from .refine import ESTIMABLE
+        from ..extrinsics.refine import ESTIMABLE
 
         estimate = tuple(e.strip() for e in args.estimate.split(",") if e.strip())
         unknown = [e for e in estimate if e not in ("f", *ESTIMABLE)]
@@ -493,7 +493,7 @@ def sample_path(name: str) -> Path:
 
 
 def _cmd_demo(args) -> int:
-    from .views import detect_all, solve_views
+    from ..targets.views import detect_all, solve_views
 
     folder = sample_path("ncc")
     camera = load_camera(folder / "camera.yaml")

@@ -51,10 +51,10 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from .checks import check_array, check_transform
-from .errors import DegenerateConfigurationError, InputError
-from .io import safe_load_yaml
-from .transforms import (
+from ..checks import check_array, check_transform
+from ..errors import DegenerateConfigurationError, InputError
+from ..io.files import safe_load_yaml
+from ..transforms import (
     apply_transform,
     euler_zyx_from_matrix,
     invert_transform,
@@ -1283,7 +1283,7 @@ def load_path(path) -> tuple[np.ndarray, list, list]:
 
 def save_path(path, points, header: list, rows: list) -> None:
     """Write a path CSV atomically: ``rows`` with their x, y, z replaced by ``points`` (N, 3) mm."""
-    from .io import write_atomic
+    from ..io.files import write_atomic
 
     idx = [header.index(c) for c in "xyz"]
     buf = io.StringIO()

@@ -13,7 +13,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from .errors import DegenerateConfigurationError
+from ..errors import DegenerateConfigurationError
 
 
 def translation_system(R: np.ndarray, focal_mm: float, p_world: np.ndarray, xy_mm: np.ndarray):

@@ -17,9 +17,9 @@ import cv2
 import numpy as np
 
 from .detection import read_image
-from .io import write_atomic
+from ..io.files import write_atomic
 from .masks import Mask
-from .transforms import apply_transform, invert_transform
+from ..transforms import apply_transform, invert_transform
 from .views import View, output_stems
 
 GAIN = 20.0

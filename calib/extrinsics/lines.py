@@ -17,8 +17,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .checks import check_array
-from .errors import InputError
+from ..checks import check_array
+from ..errors import InputError
 
 
 @dataclass(frozen=True)

@@ -31,8 +31,8 @@ import cv2
 import numpy as np
 import yaml
 
-from .checks import check_array
-from .errors import InputError
+from ..checks import check_array
+from ..errors import InputError
 
 _UNDISTORT_CRITERIA = (cv2.TERM_CRITERIA_COUNT | cv2.TERM_CRITERIA_EPS, 200, 1e-15)
 
@@ -202,7 +202,7 @@ class Camera:
         s = self.sx if sx is None else sx
         xy = np.asarray(xy_mm, dtype=float).reshape(-1, 2)
         if distort and self.kappa1 != 0.0:
-            xy = xy * _tsai_distortion_factor(np.hypot(xy[:, 0], xy[:, 1]), self.kappa1)[:, None]
+            xy = xy * tsai_distortion_factor(np.hypot(xy[:, 0], xy[:, 1]), self.kappa1)[:, None]
         uv = np.column_stack([xy[:, 0] * s / self.dx_mm + self.cx, xy[:, 1] / self.sensor_dy_mm + self.cy])
         if distort and self.dist_coeffs is not None:
             K = np.reshape(self.distortion_matrix, (3, 3))
@@ -279,7 +279,7 @@ class Camera:
         return {k: (float(v) if isinstance(v, (int, float, np.floating)) and k != "model" else v) for k, v in d.items()}
 
 
-def _tsai_distortion_factor(r_u: np.ndarray, kappa1: float) -> np.ndarray:
+def tsai_distortion_factor(r_u: np.ndarray, kappa1: float) -> np.ndarray:
     """r_d / r_u for Tsai's model r_u = r_d (1 + κ1 r_d²), solved by Newton's method."""
     r_d = r_u.copy()
     for _ in range(50):
@@ -340,7 +340,7 @@ def load_camera(path: str | os.PathLike) -> Camera:
         value out of its plausible range, a malformed FileStorage file. The message names
         the file (and the key).
     """
-    from .io import safe_load_yaml
+    from ..io.files import safe_load_yaml
 
     path = os.fspath(path)
     try:

@@ -1,0 +1,34 @@
+"""Camera extrinsics of one view (paper 2): image lines (:mod:`.lines`), the 8-unknown line
+system and its coplanar reduction (:mod:`.linear`, eq 9), the translation (:mod:`.translation`,
+eqs 11-16), recursive least squares (:mod:`.rls`, eqs 19-20), maximum-likelihood refinement
+(:mod:`.refine`), MSAC (:mod:`.robust`), the front door :func:`solve_extrinsics`
+(:mod:`.solve`) and its :class:`Result` (:mod:`.result`)."""
+
+from .lines import LineCorrespondences, lines_from_explicit, lines_from_points
+from .linear import LinearSystem, RotationSolution, rotation_from_lines
+from .refine import ESTIMABLE, ProjectionModel, Refinement, refine, uncertainty
+from .result import Result
+from .rls import IncrementalExtrinsics, RecursiveLeastSquares
+from .robust import ransac_extrinsics
+from .solve import (
+    METHODS,
+    check_cheirality,
+    classify_points,
+    lone_point_off_plane,
+    plane_frame,
+    reprojection_residuals,
+    solve_extrinsics,
+    solve_extrinsics_from_lines,
+)
+from .translation import translation_from_lines, translation_from_points
+
+__all__ = [
+    "LineCorrespondences", "lines_from_points", "lines_from_explicit",
+    "LinearSystem", "RotationSolution", "rotation_from_lines",
+    "translation_from_lines", "translation_from_points",
+    "IncrementalExtrinsics", "RecursiveLeastSquares",
+    "ESTIMABLE", "ProjectionModel", "Refinement", "refine", "uncertainty",
+    "ransac_extrinsics",
+    "METHODS", "solve_extrinsics", "solve_extrinsics_from_lines", "Result",
+    "classify_points", "plane_frame", "lone_point_off_plane", "check_cheirality", "reprojection_residuals",
+]

@@ -1,0 +1,43 @@
+"""Files: points files, robot poses, OpenCV FileStorage YAML, safe YAML reading and atomic writes."""
+
+from .files import (
+    DISTORTION_FIT_GRID,
+    MATRIX_LAST_ROW_TOL,
+    MATRIX_ORTHONORMAL_TOL,
+    ROBOT_EULER_COLUMNS,
+    ROBOT_QUATERNION_COLUMNS,
+    ROBOT_ROTATIONS,
+    ROBOT_UNITS,
+    UNITS_RATIO_RANGE,
+    load_points,
+    load_robot_poses,
+    opencv_distortion,
+    robot_units_warning,
+    safe_load_yaml,
+    save_points,
+    write_atomic,
+    write_in_place,
+    write_json,
+    write_opencv_yaml,
+)
+
+__all__ = [
+    "safe_load_yaml",
+    "load_points",
+    "save_points",
+    "write_atomic",
+    "write_in_place",
+    "write_json",
+    "DISTORTION_FIT_GRID",
+    "opencv_distortion",
+    "write_opencv_yaml",
+    "UNITS_RATIO_RANGE",
+    "robot_units_warning",
+    "ROBOT_QUATERNION_COLUMNS",
+    "ROBOT_EULER_COLUMNS",
+    "ROBOT_UNITS",
+    "ROBOT_ROTATIONS",
+    "MATRIX_LAST_ROW_TOL",
+    "MATRIX_ORTHONORMAL_TOL",
+    "load_robot_poses",
+]
