@@ -2,7 +2,8 @@
 
 Every error that a user can cause derives from :class:`CalibrationError`, so a
 robot script can catch one type.  The command line turns each of them into a
-single line on stderr and a documented exit code (see ``calib.cli``).
+single line on stderr and a documented exit code (see :mod:`calib.cli.main`, the only place
+the exit codes are defined).
 """
 
 from __future__ import annotations
@@ -59,15 +60,20 @@ class UsageError(Exception):
     one of the inputs. Raised by the command line only, never by the library's solvers."""
 
 
-# Exit codes of the command line (README, "Exit codes").
-EXIT_OK = 0          # success
-EXIT_PARTIAL = 1     # a batch in which some images failed; the others were written
-EXIT_USAGE = 2       # bad or missing options
-EXIT_INPUT = 3       # a missing, empty or malformed file, or an invalid value
-EXIT_DEGENERATE = 4  # the data cannot determine the pose (or the mask was not found)
-
-
 class PointsBehindCameraError(DegenerateConfigurationError):
     """Every point is behind the camera (camera-frame z ≤ 0) in the solved pose: the
     pixels cannot be images of these world points, usually through a sign or axis
     error in the world coordinates, or points paired with the wrong pixels."""
+
+
+def __getattr__(name: str):
+    """``calib.errors.EXIT_*`` of calib 0.1, deprecated: the exit codes live in :mod:`calib.cli.main`."""
+    if name.startswith("EXIT_"):
+        import importlib
+        import warnings
+
+        main = importlib.import_module("calib.cli.main")  # the module (calib.cli.main is also the function)
+        warnings.warn(f"calib.errors.{name} is deprecated: use calib.cli.main.{name}", DeprecationWarning,
+                      stacklevel=2)
+        return getattr(main, name)
+    raise AttributeError(f"module 'calib.errors' has no attribute {name!r}")

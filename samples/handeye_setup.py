@@ -27,16 +27,11 @@ import numpy as np
 import yaml
 
 from calib import load_camera, load_mask, solve_extrinsics
-from calib.targets.detection import ImageError, MaskNotFoundError, detect, read_image
-from calib.errors import (
-    EXIT_DEGENERATE,
-    EXIT_INPUT,
-    EXIT_USAGE,
-    CalibrationError,
-    InputError,
-)
-from calib.handeye.solver import calibrate_hand_eye
-from calib.io.files import ROBOT_ROTATIONS, load_robot_poses, write_atomic, write_json
+from calib.cli.main import EXIT_DEGENERATE, EXIT_INPUT, EXIT_USAGE
+from calib.errors import CalibrationError, InputError
+from calib.handeye import calibrate_hand_eye
+from calib.io import ROBOT_ROTATIONS, load_robot_poses, write_atomic, write_json
+from calib.targets import ImageError, MaskNotFoundError, detect, read_image
 from calib.transforms import apply_transform, invert_transform, rotation_angle_deg
 
 EXAMPLES = """examples:

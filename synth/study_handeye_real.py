@@ -41,8 +41,8 @@ CONFIGS = ("before", "exact", "default", "robot-sigma")
 def load_real_set(name: str, data: Path = TESTS_IMAGES):
     """(camera, world_from_flange list, views, image names, eye_to_hand) of a real set."""
     import calib
-    from calib.targets.detection import detect_file
     from calib.io.files import load_robot_poses
+    from calib.targets.detection import detect_file
     from calib.transforms import transform_from_quaternion
 
     folders, ref, eye_to_hand = REAL_SETS[name]

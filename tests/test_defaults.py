@@ -15,8 +15,8 @@ import pytest
 
 import calib
 from calib import Camera, IncrementalExtrinsics, InputError, solve_extrinsics
-from calib.targets.detection import detect_file
 from calib.errors import PointsBehindCameraError
+from calib.targets.detection import detect_file
 from calib.targets.masks import load_mask
 from calib.transforms import apply_transform, invert_transform, make_transform, matrix_from_rvec, rotation_angle_deg
 from synth import make_scene

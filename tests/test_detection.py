@@ -11,12 +11,11 @@ import numpy as np
 import pytest
 
 from calib.camera.model import Camera
-from calib.targets.detection import Detection, ImageError, MaskNotFoundError, detect, detect_file, read_image
-from calib.errors import EXIT_DEGENERATE, EXIT_INPUT
 from calib.extrinsics.solve import solve_extrinsics
+from calib.targets.detection import Detection, ImageError, MaskNotFoundError, detect, detect_file, read_image
 from calib.targets.masks import Mask
-from calib.transforms import invert_transform, make_transform, matrix_from_rvec, rotation_angle_deg
 from calib.targets.views import detect_all, solve_views
+from calib.transforms import invert_transform, make_transform, matrix_from_rvec, rotation_angle_deg
 from synth.render import camera_from_mask_looking_at, render_view
 
 K = [[800.0, 0.0, 322.5], [0.0, 800.0, 241.5], [0.0, 0.0, 1.0]]
@@ -501,11 +500,14 @@ def test_failed_images_are_reported_and_do_not_stop_the_others(zstage, tmp_path)
     cv2.imwrite(blank, smooth_noise(2))
     detected = detect_all([zstage["paths"][0], missing, blank, *zstage["paths"][1:]], mask)
     errors = {path: err for path, _, err in detected if err is not None}
-    assert errors[missing] == (f"image {missing}: cannot read: No such file or directory", EXIT_INPUT)
-    assert errors[blank] == (f"image {blank}: no circles 8x7 (points: cols x rows) found", EXIT_DEGENERATE)
+    assert isinstance(errors[missing], ImageError)
+    assert str(errors[missing]) == f"image {missing}: cannot read: No such file or directory"
+    assert isinstance(errors[blank], MaskNotFoundError)
+    assert str(errors[blank]) == f"image {blank}: no circles 8x7 (points: cols x rows) found"
     batch = solve_views(detected, mask, camera)
     assert len(batch.views) == 1 and batch.views[0].result.n_points == 3 * 56
-    assert sorted(e[0] for e in batch.errors) == sorted([missing, blank])
+    assert sorted(f.image for f in batch.errors) == sorted([missing, blank])
+    assert batch.to_dict()["errors"][0] == {"image": missing, "error": str(errors[missing])}
 
 
 # -- cases that once failed -------------------------------------------------------------------

@@ -13,17 +13,24 @@ from scipy.optimize import least_squares
 
 import calib
 from calib import DegenerateConfigurationError, InputError, solve_extrinsics
-from calib.extrinsics.solve import START_LINES_PER_POINT, lone_point_off_plane
-from calib.extrinsics.lines import choose_pairs, lines_from_points, sparse_pair_indices
-from calib.extrinsics.refine import SIGMA_TOL, ProjectionModel, parameter_names, levenberg_marquardt, refine, uncertainty
 from calib.extrinsics.linear import build_system, rotation_from_lines, solve_system
+from calib.extrinsics.lines import choose_pairs, lines_from_points, sparse_pair_indices
+from calib.extrinsics.refine import (
+    SIGMA_TOL,
+    ProjectionModel,
+    levenberg_marquardt,
+    parameter_names,
+    refine,
+    uncertainty,
+)
+from calib.extrinsics.solve import START_LINES_PER_POINT, lone_point_off_plane
+from calib.extrinsics.translation import translation_from_points, translation_system
 from calib.transforms import (
     invert_transform,
     make_transform,
     matrix_from_rvec,
     rvec_from_matrix,
 )
-from calib.extrinsics.translation import translation_from_points, translation_system
 from synth import CAMERAS, make_scene
 
 OPENCV_CAMERA = calib.Camera.from_camera_matrix([[810, 0, 322.5], [0, 790, 241.5], [0, 0, 1]],

@@ -14,10 +14,10 @@ import pytest
 import yaml
 
 import calib
-from calib.targets.detection import detect_file
 from calib.errors import DegenerateConfigurationError, InputError
 from calib.handeye.solver import _layout, _Pose, _Station, calibrate_hand_eye, joint_residuals, rotation_diversity
 from calib.io.files import load_robot_poses
+from calib.targets.detection import detect_file
 from calib.transforms import (
     invert_transform,
     make_transform,

@@ -12,10 +12,10 @@ import pytest
 from badinput import run_calib
 
 import calib
-from calib.targets.detection import detect_file
 from calib.errors import InputError
 from calib.handeye.solver import calibrate_hand_eye, cluster_covariance
 from calib.io.files import load_robot_poses
+from calib.targets.detection import detect_file
 from calib.transforms import invert_transform, make_transform, matrix_from_rvec
 from synth.cell import make_cell
 

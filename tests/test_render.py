@@ -11,8 +11,8 @@ import pytest
 from conftest import DATA, willson_log
 
 import calib
-import calib.targets.views
 from calib.io.files import load_points
+from calib.targets import detect_all, solve_views
 from calib.transforms import rotation_angle_deg
 from synth.presets import PRESETS, exact_points, load_truth, render_dataset
 from synth.render import render_view
@@ -168,7 +168,7 @@ def test_opencv_k1_k2_rendered_by_remap(tmp_path):
         shift = max(shift, np.linalg.norm(ideal - im["uv_px"], axis=1).max())
     assert shift > 3.0  # the distortion moves the corner dots by several pixels
     images = [str(out / n) for n in truth["images"]]
-    batch = calib.views.solve_views(calib.views.detect_all(images, mask), mask, cam.replace(focal_mm=None))
+    batch = solve_views(detect_all(images, mask), mask, cam.replace(focal_mm=None))
     res = batch.views[0].result
     assert rotation_angle_deg(res.world_from_camera[:3, :3], truth["world_from_camera"][:3, :3]) < 0.05
     assert res.focal_length_mm == pytest.approx(70.0, rel=1e-3)

@@ -8,7 +8,6 @@ printed example (with the printed entries that the derivation contradicts listed
 
 from __future__ import annotations
 
-import argparse
 import json
 import re
 import subprocess
@@ -19,8 +18,8 @@ import numpy as np
 import pytest
 from scipy.spatial.transform import Rotation
 
-from calib.cli import slit as cli_slit
-from calib.errors import EXIT_DEGENERATE, EXIT_INPUT, EXIT_USAGE, DegenerateConfigurationError, InputError
+from calib.cli.main import EXIT_DEGENERATE, EXIT_INPUT, EXIT_USAGE
+from calib.errors import DegenerateConfigurationError, InputError
 from calib.slit.core import (
     PAPER_EQ66_A,
     PAPER_EQ67_A_PINV,
@@ -491,28 +490,12 @@ def test_setup_validation(tmp_path):
 # -- command line ------------------------------------------------------------------------------------
 
 def run_cli(argv, capsys):
-    """``calib ARGV`` in-process: through calib.cli.main once the slit command is wired into
-    calib/cli.py; until then, calib's parser plus cli_slit.add_parser with main()'s error
-    mapping. Returns (exit code, stdout, stderr)."""
-    from calib.cli import main as cli
+    """``calib ARGV`` in-process, through :func:`calib.cli.main`. Returns (exit code, stdout, stderr)."""
+    from calib.cli import main
 
-    parser = cli.build_parser()
-    sub = next(a for a in parser._actions if isinstance(a, argparse._SubParsersAction))
     try:
-        if "slit" in sub.choices:
-            code = cli.main(list(argv))
-        else:
-            cli_slit.add_parser(sub)
-            args = parser.parse_args(list(argv))
-            try:
-                code = args.func(args)
-            except cli.UsageError as exc:
-                code = cli._fail(str(exc), EXIT_USAGE)
-            except InputError as exc:
-                code = cli._fail(str(exc), EXIT_INPUT)
-            except DegenerateConfigurationError as exc:
-                code = cli._fail(str(exc), EXIT_DEGENERATE)
-    except SystemExit as exc:  # argparse usage errors and --help
+        code = main(list(argv))
+    except SystemExit as exc:  # --help
         code = exc.code
     out = capsys.readouterr()
     return code, out.out, out.err

@@ -4,8 +4,8 @@ import numpy as np
 import pytest
 
 from calib import DegenerateConfigurationError
-from calib.transforms import matrix_from_euler_zyx
 from calib.extrinsics.translation import translation_from_points, translation_system
+from calib.transforms import matrix_from_euler_zyx
 
 R = matrix_from_euler_zyx(0.4, -0.25, 2.7)
 P_TRUE = np.array([120.0, -340.0, 910.0])

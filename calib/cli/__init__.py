@@ -1,5 +1,6 @@
 """The ``calib`` command line: :func:`main` dispatches to one module per command."""
 
-from .main import build_parser, main, sample_path
+from .demo import sample_path
+from .main import build_parser, main
 
 __all__ = ["build_parser", "main", "sample_path"]

@@ -1,36 +1,12 @@
-"""``calib slit ...``: paper 1 (laser slit-light sensors) on the command line.
+"""Laser slit-light sensors: body pose and path correction (paper 1).
 
-Subcommands:
+Pose of a body measured by laser slit-light sensors (paper 1): each sensor's light plane
+crosses a straight corner line of the body; the corner points give the body pose (linearised
+least squares, eq 63, or iterated to the exact model), and the pose corrects a taught robot
+path (eqs 64-65).
 
-- ``calib slit example [--json OUT|-]``: the paper's §5 (Fig 6): A, A⁺ and rank(A) derived
-  from the geometry, beside the printed eqs 66–67, with the entries it confirms and those it
-  contradicts.
-- ``calib slit pose --setup SETUP.yaml --measurements M.csv [--method linear|iterated] [--json OUT|-]``:
-  the body pose ref_from_body.
-- ``calib slit correct-path --path PATH.csv --out OUT.csv``
-  ``(--setup SETUP.yaml --measurements M.csv | --pose POSE.json [--setup SETUP.yaml])``:
-  the taught robot path corrected for the body pose (eqs 64–65).
-
-File formats: :func:`calib.slit.load_setup` (setup YAML), :func:`calib.slit.load_measurements`
-(``sensor,X,Y,Z`` or ``sensor,y,z``), :func:`calib.slit.load_path` (``x,y,z`` plus any other
-columns, which are copied through). Samples: ``samples/slit/``.
-
-Wiring into ``calib/cli.py`` (two lines):
-
-1. in ``build_parser()``, after ``sub = parser.add_subparsers(...)``::
-
-       from .. import cli_slit; cli_slit.add_parser(sub)
-
-2. in ``main()``, as the first line inside ``try:``::
-
-       if args.command == "slit": return args.func(args)
-
-Every handler returns an exit code and raises :class:`calib.errors.InputError` (exit 3),
-:class:`calib.errors.DegenerateConfigurationError` (exit 4) or ``calib.errors.UsageError``
-(exit 2), which ``calib.cli.main`` turns into one line on stderr. Outputs are planned before
-any work and put in place only when the command succeeds (:mod:`calib.outputs`), so that no
-partial file is left behind and no input is written over; ``-`` is standard output for
-``--json`` and ``--out``.
+Subcommands: example (the paper's section 5 numerical example, against its printed tables),
+pose (the body pose ref_from_body), correct-path (the taught path corrected for the pose).
 """
 
 from __future__ import annotations
@@ -42,9 +18,8 @@ import sys
 
 import numpy as np
 
-from ..errors import EXIT_OK, EXIT_USAGE, DegenerateConfigurationError, InputError
+from ..errors import DegenerateConfigurationError, InputError, UsageError
 from ..io.files import write_json
-from ._output import Outputs
 from ..slit.core import (
     PAPER_EQ66_A,
     PAPER_EQ66_V,
@@ -60,6 +35,8 @@ from ..slit.core import (
     row_labels,
     save_path,
 )
+from ._output import Outputs
+from ._parsing import CommandParser
 
 EXAMPLE_EPILOG = """example:
   calib slit example
@@ -96,20 +73,15 @@ in the current folder and beside POSE.json; without it the command refuses.
 def add_parser(subparsers) -> argparse.ArgumentParser:
     """Add the ``slit`` command and its subcommands to ``calib``'s subparsers.
 
-    Each subcommand sets ``func``: ``args.func(args)`` runs it and returns the exit code.
+    Each subcommand sets ``func``: ``args.func(args)`` runs it (see :func:`run`).
     """
-    from .main import _Parser
-
+    doc = sys.modules[__name__].__doc__.strip()
     slit = subparsers.add_parser(
-        "slit", help="laser slit-light sensors: body pose and path correction (paper 1)",
-        description="Pose of a body measured by laser slit-light sensors (paper 1): each sensor's light "
-        "plane crosses a straight corner line of the body; the corner points give the body pose "
-        "(linearised least squares, eq 63, or iterated to the exact model), and the pose corrects a "
-        "taught robot path (eqs 64-65).",
+        "slit", help=doc.splitlines()[0].rstrip("."), description=doc,
         epilog="run 'calib slit COMMAND --help' for the options of one command; 'calib slit example' "
         "reproduces the paper's numerical example", formatter_class=argparse.RawDescriptionHelpFormatter)
-    slit.set_defaults(func=lambda args: _no_subcommand(slit))
-    sub = slit.add_subparsers(dest="slit_command", metavar="COMMAND", parser_class=_Parser)
+    slit.set_defaults(subcommand_missing=slit)
+    sub = slit.add_subparsers(dest="slit_command", metavar="COMMAND", parser_class=CommandParser)
 
     ex = sub.add_parser("example", help="the paper's section 5: A, A+ and rank, against the printed tables",
                         description="Reproduce the paper's numerical example (section 5, Fig 6): A derived from "
@@ -117,7 +89,7 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
                         "eqs 66-67 the derivation confirms and which it contradicts.",
                         epilog=EXAMPLE_EPILOG, formatter_class=argparse.RawDescriptionHelpFormatter)
     ex.add_argument("--json", metavar="OUT", help="write A, A_pinv, rank and the comparison as JSON ('-' for stdout)")
-    ex.set_defaults(func=cmd_example)
+    ex.set_defaults(func=cmd_example, subcommand_missing=None)
 
     po = sub.add_parser("pose", help="body pose ref_from_body from one measurement per sensor",
                         description="Estimate the body pose ref_from_body from the sensors' measured corner "
@@ -129,7 +101,7 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
     po.add_argument("--method", choices=("linear", "iterated"), default="linear",
                     help="linear (default): the paper's method; iterated: exact to convergence")
     po.add_argument("--json", metavar="OUT", help="write the pose as JSON to OUT ('-' for stdout)")
-    po.set_defaults(func=cmd_pose)
+    po.set_defaults(func=cmd_pose, subcommand_missing=None)
 
     cp = sub.add_parser("correct-path", help="correct a taught robot path for the measured body pose",
                         description="Correct a robot path taught at the nominal body pose (eqs 64-65), with "
@@ -144,13 +116,13 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
                     help="with --measurements: linear (default) or iterated")
     cp.add_argument("--path", required=True, metavar="PATH.csv", help="taught path: columns x,y,z (robot, mm)")
     cp.add_argument("--out", required=True, metavar="OUT.csv", help="the corrected path (same columns; '-' for stdout)")
-    cp.set_defaults(func=cmd_correct_path, slit_parser=cp)
+    cp.set_defaults(func=cmd_correct_path, subcommand_missing=None)
     return slit
 
 
-def _no_subcommand(parser: argparse.ArgumentParser) -> int:
-    parser.print_help()
-    return EXIT_USAGE
+def run(args) -> bool:
+    """Run the ``calib slit`` subcommand that ``args`` names; True on success."""
+    return args.func(args)
 
 
 def _format_row(label: str, values, width: int = 8, decimals: int = 4) -> str:
@@ -221,7 +193,7 @@ def example_text(data: dict) -> str:
     return "\n".join(out)
 
 
-def cmd_example(args) -> int:
+def cmd_example(args) -> bool:
     """``calib slit example``."""
     outputs = Outputs.plan(args, [], files=("json",))
     data = example_data()
@@ -230,7 +202,7 @@ def cmd_example(args) -> int:
     with outputs:
         if args.json:
             outputs.write(args.json, write_json, data)
-    return EXIT_OK
+    return True
 
 
 def _estimate(setup_path: str, measurements_path: str, method: str):
@@ -242,7 +214,7 @@ def _estimate(setup_path: str, measurements_path: str, method: str):
     return setup, pose
 
 
-def cmd_pose(args) -> int:
+def cmd_pose(args) -> bool:
     """``calib slit pose``."""
     outputs = Outputs.plan(args, [("setup file", args.setup), ("measurements file", args.measurements)],
                            files=("json",))
@@ -254,7 +226,7 @@ def cmd_pose(args) -> int:
     with outputs:
         if args.json:
             outputs.write(args.json, write_json, data)
-    return EXIT_OK
+    return True
 
 
 def _setup_named_in(pose_path: str) -> str:
@@ -288,10 +260,10 @@ def _setup_named_in(pose_path: str) -> str:
     return found[0]
 
 
-def cmd_correct_path(args) -> int:
+def cmd_correct_path(args) -> bool:
     """``calib slit correct-path``."""
     if args.measurements and not args.setup:
-        args.slit_parser.error("--measurements needs --setup")
+        raise UsageError("--measurements needs --setup")
     outputs = Outputs.plan(args, [("setup file", args.setup), ("measurements file", args.measurements),
                                   ("pose file", args.pose), ("path file", args.path)], files=("out",))
     if args.measurements:
@@ -312,4 +284,4 @@ def cmd_correct_path(args) -> int:
         print(f"{len(points)} path points moved by {shift.min():.4f} to {shift.max():.4f} mm")
     with outputs:
         outputs.write(args.out, save_path, corrected, header, rows)
-    return EXIT_OK
+    return True

@@ -4,8 +4,8 @@ eqs 11-16), recursive least squares (:mod:`.rls`, eqs 19-20), maximum-likelihood
 (:mod:`.refine`), MSAC (:mod:`.robust`), the front door :func:`solve_extrinsics`
 (:mod:`.solve`) and its :class:`Result` (:mod:`.result`)."""
 
-from .lines import LineCorrespondences, lines_from_explicit, lines_from_points
 from .linear import LinearSystem, RotationSolution, rotation_from_lines
+from .lines import LineCorrespondences, lines_from_explicit, lines_from_points
 from .refine import ESTIMABLE, ProjectionModel, Refinement, refine, uncertainty
 from .result import Result
 from .rls import IncrementalExtrinsics, RecursiveLeastSquares

@@ -31,8 +31,8 @@ import numpy as np
 from scipy.linalg.lapack import dgeqrf as _dgeqrf
 
 from ..errors import DegenerateConfigurationError, InputError
-from .lines import LineCorrespondences
 from ..transforms import nearest_rotation
+from .lines import LineCorrespondences
 
 #: Relative singular-value threshold below which the line system is rank deficient;
 #: equivalently the largest condition number (after column equilibration) accepted.

@@ -17,6 +17,10 @@ import numpy as np
 from ..camera.model import Camera
 from ..checks import check_array, check_correspondences
 from ..errors import DegenerateConfigurationError, InputError, PointsBehindCameraError
+from ..transforms import apply_transform, invert_transform
+from .linear import COPLANAR_UNKNOWNS, GENERAL_UNKNOWNS, MAX_CONDITION, build_system, pivot_is_small, recover
+from .lines import lines_from_points
+from .result import Result
 from .solve import (
     _check_options,
     classify_points,
@@ -25,10 +29,6 @@ from .solve import (
     prepare_geometry,
     solve_extrinsics,
 )
-from .lines import lines_from_points
-from .result import Result
-from .linear import COPLANAR_UNKNOWNS, GENERAL_UNKNOWNS, MAX_CONDITION, build_system, pivot_is_small, recover
-from ..transforms import apply_transform, invert_transform
 
 
 class RecursiveLeastSquares:

@@ -17,11 +17,11 @@ import numpy as np
 from ..camera.model import Camera
 from ..checks import check_correspondences
 from ..errors import DegenerateConfigurationError, InputError, PointsBehindCameraError
+from ..transforms import apply_transform, invert_transform, make_transform
+from .linear import RotationSolution, rotation_from_lines
 from .lines import LineCorrespondences, choose_pairs, lines_from_points
 from .refine import WARN_NORMAL_CONDITION, check_estimate, refine, uncertainty
 from .result import Result
-from .linear import RotationSolution, rotation_from_lines
-from ..transforms import apply_transform, invert_transform, make_transform
 from .translation import translation_from_lines, translation_from_points
 
 METHODS = ("linear", "refined")

@@ -57,8 +57,8 @@ from scipy.optimize import least_squares
 from ..camera.model import Camera
 from ..checks import check_array, check_transform
 from ..errors import CalibrationError, DegenerateConfigurationError, InputError
+from ..extrinsics.refine import ProjectionModel, check_estimate, parameter_names
 from ..extrinsics.solve import reprojection_residuals, rms_px, solve_extrinsics
-from ..extrinsics.refine import ProjectionModel, parameter_names, check_estimate
 from ..transforms import (
     apply_transform,
     euler_zyx_from_matrix,

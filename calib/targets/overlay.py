@@ -16,10 +16,10 @@ import os
 import cv2
 import numpy as np
 
-from .detection import read_image
 from ..io.files import write_atomic
-from .masks import Mask
 from ..transforms import apply_transform, invert_transform
+from .detection import read_image
+from .masks import Mask
 from .views import View, output_stems
 
 GAIN = 20.0

@@ -17,11 +17,11 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from ..camera.model import Camera
-from .detection import detect_file
-from ..errors import EXIT_DEGENERATE, EXIT_INPUT, CalibrationError, InputError
-from ..extrinsics.solve import solve_extrinsics
-from .masks import Mask
+from ..errors import CalibrationError, DegenerateConfigurationError, InputError
 from ..extrinsics.result import Result
+from ..extrinsics.solve import solve_extrinsics
+from .detection import ImageError, detect_file
+from .masks import Mask
 
 
 @dataclass
@@ -67,6 +67,29 @@ class View:
         return d
 
 
+@dataclass(frozen=True)
+class Failure:
+    """An image (or a view of several shots) that gave no result.
+
+    Attributes
+    ----------
+    image : str
+        The image path, or the view's name (``a.png+b.png``) for shots solved together.
+    error : CalibrationError
+        Why: an :class:`~calib.errors.InputError` (the image cannot be read) or another
+        :class:`~calib.errors.CalibrationError` (the mask was not found, degenerate geometry).
+        Its message names the image.
+    """
+
+    image: str
+    error: CalibrationError
+
+    @property
+    def message(self) -> str:
+        """The error as one line."""
+        return " ".join(str(self.error).split())
+
+
 @dataclass
 class Batch:
     """All views of one run, and the images that failed.
@@ -74,9 +97,8 @@ class Batch:
     Attributes
     ----------
     views : list of View
-    errors : list of (str, str, int)
-        (image, one-line message, exit code: 3 unreadable input, 4 mask not found or
-        degenerate geometry) for every image or view that failed.
+    errors : list of Failure
+        Every image or view that failed, in input order.
     """
 
     views: list = field(default_factory=list)
@@ -85,19 +107,17 @@ class Batch:
     def to_dict(self) -> dict:
         """The batch JSON (README, "Command line")."""
         return {"views": [v.to_dict() for v in self.views],
-                "errors": [{"image": image, "error": message} for image, message, _ in self.errors]}
+                "errors": [{"image": f.image, "error": f.message} for f in self.errors]}
 
 
 def _detect_job(args) -> tuple:
     path, mask = args
     try:
         return path, detect_file(path, mask), None
-    except InputError as exc:
-        return path, None, (str(exc), EXIT_INPUT)
     except CalibrationError as exc:
-        return path, None, (str(exc), EXIT_DEGENERATE)
+        return path, None, exc
     except Exception as exc:  # an OpenCV failure on a strange image must not stop the batch
-        return path, None, (f"image {path}: {type(exc).__name__}: {' '.join(str(exc).split())}", EXIT_INPUT)
+        return path, None, ImageError(f"{type(exc).__name__}: {' '.join(str(exc).split())}", f"image {path}")
 
 
 def detect_all(paths: list, mask: Mask, *, jobs: int = 1, progress=None) -> list:
@@ -113,7 +133,7 @@ def detect_all(paths: list, mask: Mask, *, jobs: int = 1, progress=None) -> list
 
     Returns
     -------
-    list of (path, Detection or None, (message, exit code) or None), in the order of ``paths``.
+    list of (path, Detection or None, CalibrationError or None), in the order of ``paths``.
     """
     work = [(p, mask) for p in paths]
     out = []
@@ -136,7 +156,7 @@ def solve_views(detected: list, mask: Mask, camera: Camera, **options) -> Batch:
 
     Parameters
     ----------
-    detected : list of (path, Detection or None, (message, code) or None)
+    detected : list of (path, Detection or None, CalibrationError or None)
         From :func:`detect_all`.
     mask : Mask
     camera : Camera
@@ -153,7 +173,7 @@ def solve_views(detected: list, mask: Mask, camera: Camera, **options) -> Batch:
     shots, singles = [], []
     for path, detection, error in detected:
         if error is not None:
-            batch.errors.append((path, *error))
+            batch.errors.append(Failure(path, error))
         elif mask.shot_offset(path) is not None:
             shots.append((path, detection))
         else:
@@ -168,11 +188,19 @@ def solve_views(detected: list, mask: Mask, camera: Camera, **options) -> Batch:
             view.result = solve_extrinsics(view.world_points(mask), uv, camera, **options)
         except CalibrationError as exc:
             what = "images " + ", ".join(images) if len(images) > 1 else f"image {images[0]}"
-            code = EXIT_INPUT if isinstance(exc, InputError) else EXIT_DEGENERATE
-            batch.errors.append((view.name, f"{what}: {exc}", code))
+            batch.errors.append(Failure(view.name, named(exc, what)))
             continue
         batch.views.append(view)
     return batch
+
+
+def named(exc: CalibrationError, source: str) -> CalibrationError:
+    """The same error with ``source`` (the input it came from) in front of its message."""
+    if isinstance(exc, InputError):
+        return InputError(str(exc), source)
+    if isinstance(exc, DegenerateConfigurationError):
+        return type(exc)(f"{source}: {exc}", rank=exc.rank, condition_number=exc.condition_number)
+    return type(exc)(f"{source}: {exc}")
 
 
 def output_stems(paths: list, reserved: tuple = ()) -> dict:

@@ -1,0 +1,165 @@
+"""flange_from_camera (eye-in-hand) or world_from_camera (eye-to-hand) from robot poses and mask images.
+
+Robot hand-eye calibration (paper 2, eq 18). With the mask pose known (world_from_mask in the
+mask file; eye-to-hand: flange_from_mask) each station's camera pose gives
+flange_from_camera = inv(world_from_flange) @ world_from_camera, stations that differ by pure
+translations are stacked into one non-coplanar target (Cartesian mode), and all stations are
+then refined jointly on pixels. Without it the mask pose is estimated too, starting from
+OpenCV's hand-eye solvers.
+
+The robot's pose errors are estimated from the data (unless --robot-exact or --robot-sigma),
+and the result is validated by leaving each station out in turn: the summary says how well a
+new station is predicted.
+
+Images are matched to POSES.csv rows by their path, file name or file stem. An image in which
+the mask is not found is reported and skipped (exit code 1 if the rest succeed).
+"""
+
+from __future__ import annotations
+
+import os
+import sys
+
+import numpy as np
+import yaml
+
+from ..camera import load_camera
+from ..errors import DegenerateConfigurationError, InputError, UsageError
+from ..handeye import calibrate_hand_eye
+from ..io import ROBOT_ROTATIONS, load_robot_poses, write_atomic, write_json
+from ..targets import detect_all, load_mask
+from ..targets.views import progress_bar
+from ._output import Outputs
+from ._parsing import add_command, check_jobs, parse_estimate
+
+EPILOG = """examples:
+  calib handeye --camera camera.yaml --mask mask.yaml --robot poses.csv --robot-units m --fix-focal \\
+                images/*.png --json handeye.json --yaml handeye.yaml
+  calib handeye --camera cam.yaml --mask board_on_flange.yaml --robot poses.csv --eye-to-hand img*.png
+  calib handeye --camera cam.yaml --mask mask.yaml --robot ur_poses.csv --robot-units m \\
+                --robot-rotation rotvec images/*.png          # UR: image,x,y,z,rx,ry,rz (rotation vector, rad)
+"""
+
+
+def add_parser(sub) -> None:
+    """Add ``calib handeye`` to the subcommands ``sub``."""
+    he = add_command(sub, "handeye", sys.modules[__name__], epilog=EPILOG)
+    he.add_argument("--camera", required=True, metavar="CAMERA.yaml", help="camera file (as for extrinsics)")
+    he.add_argument("--mask", required=True, metavar="MASK.yaml",
+                    help="mask file; world_from_mask (eye-in-hand) or flange_from_mask (eye-to-hand) in it "
+                    "makes the mask pose known")
+    he.add_argument("--robot", required=True, metavar="POSES.csv",
+                    help="world_from_flange per image: CSV image,x,y,z,qx,qy,qz,qw; image,x,y,z,rz,ry,rx or "
+                    "image,x,y,z,a,b,c (z-y-x, deg); image,m00..m33; see --robot-rotation")
+    he.add_argument("images", nargs="+", metavar="IMAGE", help="images of the mask, one per robot station")
+    he.add_argument("--robot-units", choices=("mm", "m"), default="mm", help="unit of x, y, z in POSES.csv")
+    he.add_argument("--robot-rotation", choices=ROBOT_ROTATIONS, default=None,
+                    help="rotation form of POSES.csv, needed when the header does not say it (e.g. rx,ry,rz): "
+                    "quaternion (qx,qy,qz,qw), zyx-deg or zyx-rad (rz,ry,rx or a,b,c: R = Rz Ry Rx), "
+                    "rotvec (rx,ry,rz: UR rotation vector, rad), matrix (m00..m33, row-major)")
+    he.add_argument("--eye-to-hand", action="store_true", help="the camera is fixed and the mask is on the flange")
+    he.add_argument("--fix-focal", action="store_true",
+                    help="keep f from the camera file (the default for an opencv camera matrix; a tsai focal_mm is "
+                    "a start and f is estimated)")
+    he.add_argument("--estimate", default=None, metavar="LIST",
+                    help="also estimate any of f,sx,center,kappa1,k1,k2 (default: sx in Cartesian mode, else none; "
+                    "f follows the camera file)")
+    he.add_argument("--robot-sigma", default=None, metavar="DEG,MM",
+                    help="std of the robot's reported rotation (deg) and position (mm): impose this robot-pose "
+                    "error model (default: estimated from the data)")
+    he.add_argument("--robot-exact", action="store_true",
+                    help="take the robot poses as exact: pixel-only σ (default: robot-pose errors estimated)")
+    he.add_argument("--pixel-sigma", type=float, default=None, metavar="PX",
+                    help="known pixel noise (default: from the residuals)")
+    he.add_argument("--json", metavar="OUT", help="write the result as JSON to OUT ('-' for stdout)")
+    he.add_argument("--yaml", metavar="OUT.yaml",
+                    help="write an easy_handeye-style YAML (metres, quaternion; '-' for stdout)")
+    he.add_argument("--jobs", type=int, default=1, metavar="N", help="detect in N processes (default 1)")
+
+
+def robot_pose_for(path: str, poses: dict, source: str) -> tuple[str, np.ndarray]:
+    """(row name, world_from_flange) of the row that names image ``path``: by its path, file name or stem."""
+    name = os.path.basename(path)
+    for key in (path, name, os.path.splitext(name)[0]):
+        if key in poses:
+            return key, poses[key]
+    raise InputError(f"no row for image {path!r} (rows name e.g. {next(iter(poses))!r})", source)
+
+
+def robot_poses_for(paths: list, poses: dict, source: str) -> list:
+    """world_from_flange of each image; two images matched to one row (the same file name in two
+    folders, or an image given twice) are an error, not two stations at one pose."""
+    rows, out = {}, []
+    for path in paths:
+        key, pose = robot_pose_for(path, poses, source)
+        if key in rows:
+            raise InputError(f"images {rows[key]!r} and {path!r} both match the row {key!r}: one row is one "
+                             "station (name the rows by the images' paths to tell them apart)", source)
+        rows[key] = path
+        out.append(pose)
+    return out
+
+
+def parse_robot_sigma(text: str | None, robot_exact: bool) -> list | None:
+    """``--robot-sigma DEG,MM`` as two numbers, or None."""
+    if text is None:
+        return None
+    try:
+        sigma = [float(v) for v in text.split(",")]
+    except ValueError:
+        sigma = []
+    if len(sigma) != 2 or not all(np.isfinite(v) and v > 0 for v in sigma):
+        raise UsageError(f"--robot-sigma must be two numbers > 0, DEG,MM (got {text!r})")
+    if robot_exact:
+        raise UsageError("give --robot-sigma or --robot-exact, not both")
+    return sigma
+
+
+def run(args) -> bool:
+    """Run ``calib handeye``; True when every image gave a station."""
+    check_jobs(args.jobs)
+    robot_sigma = parse_robot_sigma(args.robot_sigma, args.robot_exact)
+    estimate = parse_estimate(args.estimate, fix_focal=args.fix_focal)
+    outputs = Outputs.plan(args, [("camera file", args.camera), ("mask file", args.mask),
+                                  ("robot poses", args.robot), *(("image", p) for p in args.images)],
+                           files=("json", "yaml"))
+    camera = load_camera(args.camera)
+    mask = load_mask(args.mask)
+    poses = load_robot_poses(args.robot, args.robot_units, args.robot_rotation)
+    flanges = robot_poses_for(args.images, poses, f"robot poses {args.robot}")
+    detected = detect_all(args.images, mask, jobs=args.jobs, progress=progress_bar())
+    views, world_from_flange, names, failed = [], [], [], 0
+    for (path, det, err), B in zip(detected, flanges):
+        if err is not None:
+            print(f"calib: error: {' '.join(str(err).split())}", file=sys.stderr)
+            failed += 1
+            continue
+        views.append((det.p_mask, det.uv_px))
+        world_from_flange.append(B)
+        names.append(path)
+    if not views:
+        raise DegenerateConfigurationError("the mask was found in none of the images")
+    known = {}
+    if args.eye_to_hand and mask.flange_from_mask is not None:
+        known["flange_from_mask"] = mask.flange_from_mask
+    if not args.eye_to_hand and mask.world_from_mask_known:
+        known["world_from_mask"] = mask.world_from_mask
+    result = calibrate_hand_eye(world_from_flange, views, camera, eye_to_hand=args.eye_to_hand,
+                                fix_focal=True if args.fix_focal else None, estimate=estimate,
+                                robot_model="exact" if args.robot_exact else "auto", robot_sigma=robot_sigma,
+                                pixel_sigma=args.pixel_sigma, names=names, **known)
+    if not outputs.to_stdout:
+        print(result.summary())
+    data = result.to_dict()
+    data["robot_poses"] = args.robot
+    with outputs:
+        if args.json:
+            outputs.write(args.json, write_json, data)
+        if args.yaml:
+            text = ("# calib handeye: easy_handeye-style calibration (transformation in metres, quaternion x y z w)\n"
+                    + yaml.safe_dump(result.to_easy_handeye(), sort_keys=False))
+            outputs.write(args.yaml, write_atomic, text)
+    # after the outputs: a run that fails to write prints its one error line and nothing else
+    for w in result.warnings:
+        print(f"calib: warning: {' '.join(w.split())}", file=sys.stderr)
+    return not failed
