@@ -25,7 +25,7 @@ next Gauss–Newton step is below a thousandth of every parameter's standard dev
 (SIGMA_TOL; measured: 2e-5 to 7e-5 of them) or, with noise-free data, negligible in the
 residuals and in every parameter. Run to the numerical minimum (``sigma_tol=0``) it
 reaches the minimum that MINPACK's LM (``scipy.optimize.least_squares(method="lm")``,
-which calib used before) reaches, to 1e-10 of the parameters (tests/test_fastpath.py),
+which calib used before) reaches, to 1e-10 of the parameters (tests/extrinsics/test_fastpath.py),
 closer than MINPACK itself does in flat valleys, at a fraction of its overhead: the
 problems are tiny and the time went into the calls around them.
 

@@ -21,7 +21,7 @@ from calib.targets.masks import load_mask
 from calib.transforms import apply_transform, invert_transform, make_transform, matrix_from_rvec, rotation_angle_deg
 from synth import make_scene
 
-IMAGES = Path(__file__).parent / "data" / "images"
+IMAGES = Path(__file__).parents[1] / "data" / "images"
 CHESS = IMAGES / "opencv_chessboard_9x6"
 ASYM = IMAGES / "circles_asymmetric_4x11"
 CIRCLE_K = [[2700.0, 0.0, 320.0], [0.0, 2700.0, 240.0], [0.0, 0.0, 1.0]]

@@ -22,7 +22,7 @@ import numpy as np
 import pytest
 import yaml
 
-TESTS = Path(__file__).resolve().parent
+TESTS = Path(__file__).resolve().parents[1]
 REPO = TESTS.parent
 SCRIPT = REPO / "samples" / "handeye_setup.py"
 ROSI = TESTS / "data" / "images" / "rosi_10x10"

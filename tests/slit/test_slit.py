@@ -62,7 +62,7 @@ from synth.slit import (
     stripe_rows,
 )
 
-REPO = Path(__file__).resolve().parent.parent
+REPO = Path(__file__).resolve().parents[2]
 SAMPLES = REPO / "samples" / "slit"
 
 

@@ -1,5 +1,5 @@
 """End-to-end tests of ``calib extrinsics --mask MASK IMAGE...`` on real photos, run as a
-real subprocess (as tests/test_cli.py does for points files).
+real subprocess (as tests/cli/test_cli.py does for points files).
 
 Photos: OpenCV's 13 ``left*.jpg`` chessboard samples (9x6 inner corners, 25 mm squares)
 with their OpenCV calibration ``left_intrinsics.yml``; ``--fix-focal`` keeps its focal
@@ -26,7 +26,7 @@ import cv2
 import numpy as np
 import pytest
 
-TESTS = Path(__file__).resolve().parent
+TESTS = Path(__file__).resolve().parents[1]
 REPO = TESTS.parent
 PHOTOS = TESTS / "data" / "images" / "opencv_chessboard_9x6"
 CAMERA = PHOTOS / "left_intrinsics.yml"

@@ -11,7 +11,7 @@ from pathlib import Path
 
 from badinput import EXIT_DEGENERATE, EXIT_INPUT, check_clean_failure
 
-TESTS = Path(__file__).resolve().parent
+TESTS = Path(__file__).resolve().parents[1]
 NCC = TESTS / "data" / "NCC_CD.DAT"
 CAMERA = TESTS.parent / "samples" / "camera_star1.yaml"
 

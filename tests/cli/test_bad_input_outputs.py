@@ -27,7 +27,7 @@ from badinput import (
     device_kept,
 )
 
-TESTS = Path(__file__).resolve().parent
+TESTS = Path(__file__).resolve().parents[1]
 REPO = TESTS.parent
 NCC = TESTS / "data" / "NCC_CD.DAT"
 CAMERA = REPO / "samples" / "camera_star1.yaml"

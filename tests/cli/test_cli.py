@@ -19,7 +19,7 @@ import numpy as np
 import pytest
 import yaml
 
-TESTS = Path(__file__).resolve().parent
+TESTS = Path(__file__).resolve().parents[1]
 REPO = TESTS.parent
 NCC = TESTS / "data" / "NCC_CD.DAT"
 CAMERA = REPO / "samples" / "camera_star1.yaml"

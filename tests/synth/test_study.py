@@ -30,7 +30,7 @@ from synth.study import (
     left_jacobian_so3,
 )
 
-REPO = Path(__file__).resolve().parent.parent
+REPO = Path(__file__).resolve().parents[2]
 ERRORS = ("rot_err_deg", "pos_err_rel", "f_err_rel")
 ROW_KEYS = {"n_points", "method", "draws", "determined", "coplanar", "coplanar_determined",
             *ERRORS, *(k + "_p90" for k in ERRORS)}

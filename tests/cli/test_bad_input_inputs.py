@@ -5,7 +5,7 @@ Each case builds its files in a fresh folder and runs ``calib`` through
 :func:`badinput.check_clean_failure`: the exit code, one stderr line naming the file and the
 problem, no traceback or Python warning, inputs unchanged, no output left.
 
-``python tests/test_bad_input_inputs.py`` prints the table of every case: input, exit code and
+``python tests/cli/test_bad_input_inputs.py`` prints the table of every case: input, exit code and
 the message calib gives.
 """
 
@@ -20,7 +20,7 @@ from pathlib import Path
 import pytest
 from badinput import EXIT_INPUT, check_clean_failure, run_calib
 
-TESTS = Path(__file__).resolve().parent
+TESTS = Path(__file__).resolve().parents[1]
 NCC = TESTS / "data" / "NCC_CD.DAT"
 STAR = TESTS.parent / "samples" / "camera_star1.yaml"
 ROSI = TESTS / "data" / "images" / "rosi_10x10"

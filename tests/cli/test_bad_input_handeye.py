@@ -7,7 +7,7 @@ from pathlib import Path
 import pytest
 from badinput import EXIT_USAGE, check_clean_failure
 
-ROSI = Path(__file__).resolve().parent / "data" / "images" / "rosi_10x10"
+ROSI = Path(__file__).resolve().parents[1] / "data" / "images" / "rosi_10x10"
 
 
 @pytest.mark.parametrize("options, names, problem", [

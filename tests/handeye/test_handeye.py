@@ -29,7 +29,7 @@ from calib.transforms import (
 from synth.cell import make_cell
 from synth.study_handeye import opencv_hand_eye
 
-ROSI = Path(__file__).parent / "data" / "images" / "rosi_10x10"
+ROSI = Path(__file__).parents[1] / "data" / "images" / "rosi_10x10"
 
 
 def errors(X, X_true):
@@ -398,7 +398,7 @@ def test_cli_handeye_errors(tmp_path):
 
 # --- the real ROS-Industrial eye-to-hand ChArUco set ---------------------------------------
 
-CHARUCO = Path(__file__).parent / "data" / "images" / "rosi_charuco"
+CHARUCO = Path(__file__).parents[1] / "data" / "images" / "rosi_charuco"
 
 
 def test_rosi_charuco_eye_to_hand(tmp_path):

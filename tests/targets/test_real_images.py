@@ -24,7 +24,7 @@ from calib.targets.detection import detect_file, read_image
 from calib.targets.masks import load_mask
 from calib.transforms import make_transform, matrix_from_rvec, rotation_angle_deg
 
-IMAGES = Path(__file__).parent / "data" / "images"
+IMAGES = Path(__file__).parents[1] / "data" / "images"
 CHESS = IMAGES / "opencv_chessboard_9x6"
 ROSI = IMAGES / "rosi_10x10"
 ASYM = IMAGES / "circles_asymmetric_4x11"

@@ -1,6 +1,6 @@
 """Outputs never destroy anything, and every output option can be '-': the good side of
 calib/outputs.py, calib/io.write_atomic and calib/views.output_stems (the refusals are in
-tests/test_bad_input_outputs.py).
+tests/cli/test_bad_input_outputs.py).
 
 - write_atomic writes through a symbolic link (the target changes, the link stays a link),
   into a FIFO or a device in place (never replacing the node), and keeps a file's mode;
@@ -33,7 +33,7 @@ from calib.errors import InputError, UsageError
 from calib.io.files import write_atomic
 from calib.targets.views import output_stems
 
-TESTS = Path(__file__).resolve().parent
+TESTS = Path(__file__).resolve().parents[1]
 REPO = TESTS.parent
 NCC = TESTS / "data" / "NCC_CD.DAT"
 CAMERA = REPO / "samples" / "camera_star1.yaml"

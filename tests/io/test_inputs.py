@@ -31,7 +31,7 @@ from calib.io.files import (
 )
 from calib.transforms import make_transform
 
-TESTS = Path(__file__).resolve().parent
+TESTS = Path(__file__).resolve().parents[1]
 NCC = TESTS / "data" / "NCC_CD.DAT"
 STAR = TESTS.parent / "samples" / "camera_star1.yaml"
 ROSI = TESTS / "data" / "images" / "rosi_10x10"

@@ -19,7 +19,7 @@ from calib.targets.detection import detect_file
 from calib.transforms import invert_transform, make_transform, matrix_from_rvec
 from synth.cell import make_cell
 
-IMAGES = Path(__file__).parent / "data" / "images"
+IMAGES = Path(__file__).parents[1] / "data" / "images"
 
 
 def _real(name, n, ext, eye_to_hand):

@@ -18,7 +18,7 @@ from calib.io.files import save_points
 from calib.transforms import apply_transform, invert_transform
 from synth import make_scene
 
-TESTS = Path(__file__).resolve().parent
+TESTS = Path(__file__).resolve().parents[1]
 NCC = TESTS / "data" / "NCC_CD.DAT"
 STAR = TESTS.parent / "samples" / "camera_star1.yaml"  # tsai, focal_mm 70 (a nominal start)
 CHESS = TESTS / "data" / "images" / "opencv_chessboard_9x6"
