@@ -1,21 +1,44 @@
 """Robot hand-eye calibration (paper 2, eq 18): flange_from_camera (eye-in-hand) or
-world_from_camera (eye-to-hand) from robot poses and views of a mask."""
+world_from_camera (eye-to-hand) from robot poses and views of a mask.
 
+Modules: :mod:`~calib.handeye.solver` (:func:`calibrate_hand_eye`), :mod:`~calib.handeye.starts`
+(paper mode, Cartesian groups, OpenCV's solvers), :mod:`~calib.handeye.model` (the joint model
+and its fit), :mod:`~calib.handeye.uncertainty` (robot-pose error model, cluster covariance),
+:mod:`~calib.handeye.validation` (leave one station out), :mod:`~calib.handeye.result`
+(:class:`HandEyeResult`).
+"""
+
+from .model import joint_residuals
+from .result import HandEyeResult, pose_summary
 from .solver import (
-    HAND_EYE_METHODS,
+    AUTO_MAP_MARGIN,
+    FOCAL_SHIFT_SIGMAS,
+    ILL_DETERMINED_FRACTION,
+    JACKKNIFE_RATIO,
+    NEAR_SINGULAR_CONDITION,
+    OUTLIER_STATION_RATIO,
+    ROBOT_EXACT_RATIO,
     ROBOT_MODELS,
-    HandEyeResult,
     calibrate_hand_eye,
-    cluster_covariance,
-    estimate_error_model,
-    joint_residuals,
-    pose_summary,
+)
+from .starts import (
+    CARTESIAN_TOL_DEG,
+    HAND_EYE_METHODS,
+    MIN_AXIS_ANGLE_DEG,
+    MIN_MOTION_DEG,
+    ROBOT_WORLD_METHODS,
     quiet_opencv,
     rotation_diversity,
 )
+from .uncertainty import ROBOT_LR_THRESHOLD, SIGMA_BOUNDS, cluster_covariance, estimate_error_model
+from .validation import MAX_LOO_FOLDS
 
 __all__ = [
     "HAND_EYE_METHODS", "ROBOT_MODELS", "HandEyeResult", "calibrate_hand_eye",
     "cluster_covariance", "estimate_error_model", "joint_residuals", "pose_summary", "quiet_opencv",
     "rotation_diversity",
+    # tuning constants of the solver (module-level in the single module they came from)
+    "AUTO_MAP_MARGIN", "CARTESIAN_TOL_DEG", "FOCAL_SHIFT_SIGMAS", "ILL_DETERMINED_FRACTION", "JACKKNIFE_RATIO",
+    "MAX_LOO_FOLDS", "MIN_AXIS_ANGLE_DEG", "MIN_MOTION_DEG", "NEAR_SINGULAR_CONDITION", "OUTLIER_STATION_RATIO",
+    "ROBOT_EXACT_RATIO", "ROBOT_LR_THRESHOLD", "ROBOT_WORLD_METHODS", "SIGMA_BOUNDS",
 ]

@@ -15,7 +15,8 @@ import yaml
 
 import calib
 from calib.errors import DegenerateConfigurationError, InputError
-from calib.handeye.solver import _layout, _Pose, _Station, calibrate_hand_eye, joint_residuals, rotation_diversity
+from calib.handeye import calibrate_hand_eye, joint_residuals, rotation_diversity
+from calib.handeye.model import DifferentiablePose, Station, parameter_layout
 from calib.io.files import load_robot_poses
 from calib.targets.detection import detect_file
 from calib.transforms import (
@@ -146,7 +147,7 @@ def test_input_errors():
 
 
 def test_pose_chain_derivatives():
-    """_Pose products and inverses carry the right derivatives (against central differences)."""
+    """DifferentiablePose products and inverses carry the right derivatives (against central differences)."""
     rng = np.random.default_rng(7)
     P = 12
     T1 = make_transform(matrix_from_rvec(rng.normal(size=3)), rng.normal(size=3) * 100)
@@ -154,7 +155,7 @@ def test_pose_chain_derivatives():
     x = rng.normal(size=P) * 0.1
 
     def chain(x):
-        a, b = _Pose.leaf(T1, x, 0, P), _Pose.leaf(T2, x, 6, P)
+        a, b = DifferentiablePose.leaf(T1, x, 0, P), DifferentiablePose.leaf(T2, x, 6, P)
         return a.inv() @ b @ a
 
     C = chain(x)
@@ -173,10 +174,10 @@ def test_joint_jacobian_against_finite_differences(eye_in_hand):
     """The joint refinement's analytic Jacobian (X, Y, f, S_x, centre, kappa1, robot corrections)."""
     cell = make_cell(np.random.default_rng(8), 3, eye_in_hand=eye_in_hand)
     cam = cell.camera.replace(kappa1=-2e-4)
-    stations = [_Station(f"#{k}", p, uv, B, invert_transform(B) if eye_in_hand else B, eye_in_hand)
+    stations = [Station(f"#{k}", p, uv, B, invert_transform(B) if eye_in_hand else B, eye_in_hand)
                 for k, ((p, uv), B) in enumerate(zip(cell.views(), cell.world_from_flange))]
     intr = ["f", "sx", "cx", "cy", "kappa1"]
-    lay = _layout(3, False, intr, True)
+    lay = parameter_layout(3, False, intr, True)
     rng = np.random.default_rng(0)
     x = rng.normal(size=len(lay["names"])) * 1e-3
     x[lay["intr"]:lay["intr"] + 5] = [12.1, 1.01, 650.0, 512.0, -2.2e-4]

@@ -1,0 +1,281 @@
+"""The joint hand-eye model: stations, the chain ``camera_from_mask_k = inv(X) @ A_k @ Y``
+with its analytic Jacobian, and the Levenberg–Marquardt fit over all stations' pixels.
+
+Jacobian: poses are carried with their derivatives (:class:`DifferentiablePose`) as left
+rotation increments ``δR = [φ]× R`` and translation increments ``δt``, through products and
+inverses; the projection's derivative is :class:`calib.extrinsics.refine.ProjectionModel`'s
+analytic one at a zero rotation vector on pre-rotated points, so no rotation-vector Jacobian
+is singular at 180° (a camera looking down at a mask on a table sits near there).
+
+Parameter vector (:func:`parameter_layout`): X's (ω, τ) increments (6), Y's (6, when Y is
+estimated), the intrinsics, then per station a correction (6) of the reported robot pose
+(with a robot-pose prior).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from scipy.optimize import least_squares
+
+from ..camera.model import Camera
+from ..errors import DegenerateConfigurationError
+from ..extrinsics.refine import ProjectionModel
+from ..extrinsics.solve import reprojection_residuals
+from ..transforms import invert_transform, left_jacobian_so3, make_transform, matrix_from_rvec, skew
+
+
+class DifferentiablePose:
+    """A rigid pose (R, t) with its derivatives with respect to a parameter vector.
+
+    ``dphi`` (3, P): left rotation increment per parameter (δR = [dphi·δx]× R);
+    ``dt`` (3, P): translation increment per parameter.
+    """
+
+    def __init__(self, R, t, dphi, dt):
+        self.R, self.t, self.dphi, self.dt = R, t, dphi, dt
+
+    @classmethod
+    def constant(cls, T: np.ndarray, n_params: int) -> DifferentiablePose:
+        """A pose T (4, 4) that does not depend on the P = ``n_params`` parameters."""
+        return cls(T[:3, :3], T[:3, 3], np.zeros((3, n_params)), np.zeros((3, n_params)))
+
+    @classmethod
+    def leaf(cls, T0: np.ndarray, x: np.ndarray, start: int, n_params: int) -> DifferentiablePose:
+        """``R = Exp(ω) R0``, ``t = t0 + τ`` with (ω, τ) = x[start:start+6]."""
+        w, tau = x[start:start + 3], x[start + 3:start + 6]
+        dphi, dt = np.zeros((3, n_params)), np.zeros((3, n_params))
+        dphi[:, start:start + 3] = left_jacobian_so3(w)
+        dt[:, start + 3:start + 6] = np.eye(3)
+        return cls(matrix_from_rvec(w) @ T0[:3, :3], T0[:3, 3] + tau, dphi, dt)
+
+    def __matmul__(self, other: DifferentiablePose) -> DifferentiablePose:
+        """The product ``self @ other``, with its derivatives."""
+        Rt2 = self.R @ other.t
+        return DifferentiablePose(self.R @ other.R, Rt2 + self.t, self.dphi + self.R @ other.dphi,
+                     -skew(Rt2) @ self.dphi + self.R @ other.dt + self.dt)
+
+    def inv(self) -> DifferentiablePose:
+        """The inverse pose, with its derivatives."""
+        Rt = self.R.T
+        return DifferentiablePose(Rt, -Rt @ self.t, -Rt @ self.dphi, -Rt @ skew(self.t) @ self.dphi - Rt @ self.dt)
+
+    def matrix(self) -> np.ndarray:
+        """The pose as a (4, 4) transform."""
+        return make_transform(self.R, self.t)
+
+
+@dataclass
+class Station:
+    """One robot station: a view of the mask and the robot's reported pose.
+
+    Attributes
+    ----------
+    name : str
+        For messages (e.g. the image path).
+    p_mask : ndarray (N, 3)
+        Detected mask points, mask frame, mm.
+    uv : ndarray (N, 2)
+        Their observed pixels.
+    B : ndarray (4, 4)
+        world_from_flange as reported, mm.
+    A : ndarray (4, 4)
+        The chain's A_k: inv(B) (eye-in-hand) or B (eye-to-hand).
+    eye_in_hand : bool
+    camera_from_mask : ndarray (4, 4) or None
+        The station's own single-view pose, when it has one (set by the starts).
+    """
+
+    name: str
+    p_mask: np.ndarray
+    uv: np.ndarray
+    B: np.ndarray            # world_from_flange as given
+    A: np.ndarray            # inv(B) (eye-in-hand) or B
+    eye_in_hand: bool
+    camera_from_mask: np.ndarray | None = None  # its single-view pose, when it has one
+
+
+def station_residuals(camera: Camera, camera_from_mask: np.ndarray, s: Station) -> np.ndarray:
+    """Projected minus observed pixels (N, 2) of a station for a given camera_from_mask."""
+    return reprojection_residuals(camera, invert_transform(camera_from_mask), s.p_mask, s.uv)
+
+
+def uncertainty_summary(cov, lay, intr, eye_in_hand, sigma_px) -> dict:
+    """σ of the transforms and intrinsics from a covariance over (X, Y, intrinsics) (module docstring)."""
+    sd = np.sqrt(np.maximum(np.diag(cov), 0.0))
+    X_name, Y_name = ("flange_from_camera", "world_from_mask") if eye_in_hand else \
+        ("world_from_camera", "flange_from_mask")
+    unc = {X_name: {"rotation_deg": np.degrees(sd[0:3]).tolist(), "position_mm": sd[3:6].tolist()}}
+    if lay["y"] is not None:
+        unc[Y_name] = {"rotation_deg": np.degrees(sd[6:9]).tolist(), "position_mm": sd[9:12].tolist()}
+    for i, n in enumerate(intr):
+        unc["focal_length_mm" if n == "f" else n] = float(sd[lay["intr"] + i])
+    if sigma_px is not None:
+        unc["pixel_sigma_px"] = float(sigma_px)
+        names = lay["names"][:len(cov)]
+        unc["covariance"] = {"parameters": [n.replace("X.", X_name + ".").replace("Y.", Y_name + ".")
+                                            for n in names], "matrix": np.asarray(cov).tolist()}
+    return unc
+
+
+def parameter_layout(n_stations: int, fix_y: bool, intr: list, robot: bool) -> dict:
+    """Where each unknown sits in the joint parameter vector.
+
+    Parameters
+    ----------
+    n_stations : int
+    fix_y : bool
+        Y (world_from_mask or flange_from_mask) is known: no Y parameters.
+    intr : list of str
+        Estimated intrinsics (names of :func:`calib.extrinsics.refine.parameter_names`).
+    robot : bool
+        A correction (6) of each station's robot pose follows.
+
+    Returns
+    -------
+    dict
+        ``names`` (P,) parameter names (``X.wx`` ... ``Y.tz``, the intrinsics,
+        ``robot<k>.wx`` ...), ``y`` (index of Y's first, or None), ``intr`` (index of the
+        first intrinsic), ``robot`` (index of station 0's correction, or None).
+    """
+    names = [f"X.{a}" for a in ("wx", "wy", "wz", "tx", "ty", "tz")]
+    if not fix_y:
+        names += [f"Y.{a}" for a in ("wx", "wy", "wz", "tx", "ty", "tz")]
+    i0 = len(names)
+    names += intr
+    r0 = len(names)
+    if robot:
+        for k in range(n_stations):
+            names += [f"robot{k}.{a}" for a in ("wx", "wy", "wz", "tx", "ty", "tz")]
+    return {"names": names, "y": None if fix_y else 6, "intr": i0, "robot": r0 if robot else None}
+
+
+def chain_poses(x, stations, X0, Y0, lay) -> list:
+    """camera_from_mask DifferentiablePose of every station at parameters x."""
+    P = len(x)
+    Xp = DifferentiablePose.leaf(X0, x, 0, P)
+    Xi = Xp.inv()
+    Yp = DifferentiablePose.constant(Y0, P) if lay["y"] is None else DifferentiablePose.leaf(Y0, x, lay["y"], P)
+    out = []
+    for k, s in enumerate(stations):
+        if lay["robot"] is None:
+            A = DifferentiablePose.constant(s.A, P)
+        else:
+            B = DifferentiablePose.leaf(s.B, x, lay["robot"] + 6 * k, P)
+            A = B.inv() if s.eye_in_hand else B
+        out.append(Xi @ A @ Yp)
+    return out
+
+
+def joint_residuals(x, stations, camera, X0, Y0, lay, intr, w_prior, sigma_px) -> tuple:
+    """Weighted residuals and their analytic Jacobian for the joint refinement.
+
+    Pixel residuals (projected − observed, px) of every station divided by ``sigma_px``,
+    then, with the robot prior (``w_prior`` (6K,) = 1/σ per correction), the prior
+    residuals. Returns r (M,) and J (M, P).
+    """
+    P = len(x)
+    i0, n_intr = lay["intr"], len(intr)
+    model_names = ("rx", "ry", "rz", "tx", "ty", "tz", *intr)
+    r_all, J_all = [], []
+    for s, C in zip(stations, chain_poses(x, stations, X0, Y0, lay)):
+        # the projection's derivative at a zero rotation vector on the pre-rotated points is
+        # its derivative with respect to a left rotation increment of C
+        m = ProjectionModel(camera, model_names, s.p_mask @ C.R.T)
+        r, Jm = m.residuals_and_jacobian(np.r_[0.0, 0.0, 0.0, C.t, x[i0:i0 + n_intr]], s.uv)
+        J = Jm[:, :3] @ C.dphi + Jm[:, 3:6] @ C.dt
+        J[:, i0:i0 + n_intr] += Jm[:, 6:]
+        r_all.append(r / sigma_px)
+        J_all.append(J / sigma_px)
+    if w_prior is not None:
+        Jr = np.zeros((len(w_prior), P))
+        Jr[:, lay["robot"]:] = np.diag(w_prior)
+        r_all.append(x[lay["robot"]:] * w_prior)
+        J_all.append(Jr)
+    return np.concatenate(r_all), np.vstack(J_all)
+
+
+def fit_joint(stations, camera, X0, Y0, fix_y, intr, robot_sigma, sigma_px, given_sigma=False, light=False,
+        whiten=None) -> dict:
+    """Levenberg–Marquardt of the joint problem from (X0, Y0, camera). ``light``: only the
+    solution (X, Y, camera), without the covariance, for leave-one-out refits. ``whiten``:
+    per station (U (2N_k, 6), c (6,)) of :func:`whitening`: the robot-pose errors integrated
+    out (generalised least squares with V_k fixed at a linearisation) instead of estimated
+    per station; it needs ``robot_sigma`` None and ``sigma_px`` = σ_p of the whitening."""
+    lay = parameter_layout(len(stations), fix_y, intr, robot_sigma is not None)
+    names = lay["names"]
+    P = len(names)
+    model_names = ("rx", "ry", "rz", "tx", "ty", "tz", *intr)
+    model0 = ProjectionModel(camera, model_names, stations[0].p_mask)  # start values and the result's Camera
+    start = model0.camera_values
+    x0 = np.zeros(P)
+    for i, n in enumerate(intr):
+        x0[lay["intr"] + i] = start[n]
+    eye_in_hand = stations[0].eye_in_hand
+    w_prior = None
+    if robot_sigma is not None:
+        w_prior = np.tile(np.r_[np.full(3, 1.0 / np.radians(robot_sigma[0])), np.full(3, 1.0 / robot_sigma[1])],
+                          len(stations))
+    n_obs = sum(2 * len(s.uv) for s in stations)
+    if n_obs <= P:
+        raise DegenerateConfigurationError(f"{n_obs} pixel coordinates for {P} parameters: add stations or points")
+    cache = {}
+
+    def evaluate(x):
+        if "x" not in cache or not np.array_equal(cache["x"], x):
+            cache["x"] = x.copy()
+            r, J = joint_residuals(x, stations, camera, X0, Y0, lay, intr, w_prior, sigma_px)
+            if whiten is not None:
+                i = 0
+                for s, (U, c) in zip(stations, whiten):
+                    n = 2 * len(s.uv)
+                    r[i:i + n] += U @ (c * (U.T @ r[i:i + n]))
+                    J[i:i + n] += U @ (c[:, None] * (U.T @ J[i:i + n]))
+                    i += n
+            cache["r"], cache["J"] = r, J
+        return cache["r"], cache["J"]
+
+    scale = np.ones(P)
+    for i, n in enumerate(intr):
+        scale[lay["intr"] + i] = max(abs(start[n]), 1e-3) if n != "kappa1" else 1e-4
+    sol = least_squares(lambda x: evaluate(x)[0], x0, jac=lambda x: evaluate(x)[1], method="lm",
+                        x_scale=scale, xtol=1e-12, ftol=1e-12, gtol=1e-12, max_nfev=200)
+    x = sol.x
+    r, J = evaluate(x)
+    poses = chain_poses(x, stations, X0, Y0, lay)
+    X = DifferentiablePose.leaf(X0, x, 0, P).matrix()
+    Y = Y0 if lay["y"] is None else DifferentiablePose.leaf(Y0, x, lay["y"], P).matrix()
+    cam = model0.camera_for(np.r_[np.zeros(6), x[lay["intr"]:lay["intr"] + len(intr)]])
+    if light:
+        return {"X": X, "Y": Y, "camera": cam}
+    JtJ = J.T @ J
+    d = 1.0 / np.sqrt(np.maximum(np.diag(JtJ), 1e-300))
+    eq = JtJ * np.outer(d, d)
+    cond = float(np.linalg.cond(eq))
+    if not np.isfinite(cond) or cond > 1e14:
+        raise DegenerateConfigurationError(
+            f"the joint hand-eye problem is singular (condition number {cond:.3g}): the stations do not determine "
+            f"all of {', '.join(n for n in names if not n.startswith('robot'))}; add tilted stations or estimate "
+            "fewer parameters", condition_number=cond)
+    cov_unit = np.linalg.inv(eq) * np.outer(d, d)
+    sse_pix = float(np.sum(r[:n_obs] ** 2)) * sigma_px**2
+    # pixel degrees of freedom: n − tr(J_pixᵀJ_pix (JᵀJ)⁻¹), the parameters the pixels pay for
+    Jp = J[:n_obs]
+    dof = n_obs - float(np.sum((Jp.T @ Jp) * cov_unit))
+    est_sigma = float(np.sqrt(sse_pix / max(dof, 1.0)))
+    factor = 1.0 if (given_sigma or robot_sigma is not None) else (est_sigma / sigma_px) ** 2
+    cov = factor * cov_unit
+    residuals, i = [], 0
+    for s in stations:
+        n = 2 * len(s.uv)
+        residuals.append(r[i:i + n].reshape(-1, 2) * sigma_px)
+        i += n
+    keep = [i for i, n in enumerate(names) if not n.startswith("robot")]
+    unc = uncertainty_summary(cov[np.ix_(keep, keep)], lay, intr, eye_in_hand,
+                       sigma_px if (given_sigma or robot_sigma is not None) else est_sigma)
+    robot = [x[lay["robot"] + 6 * k:lay["robot"] + 6 * k + 6] for k in range(len(stations))] \
+        if robot_sigma is not None else None
+    return {"X": X, "Y": Y, "camera": cam, "residuals": residuals, "sigma_px": est_sigma, "uncertainty": unc,
+            "camera_from_mask": [C.matrix() for C in poses], "robot": robot, "condition_number": cond,
+            "iterations": int(sol.nfev), "lay": lay}

@@ -1,0 +1,201 @@
+"""The robot-pose error model estimated from the data (REML), and the cluster-robust
+(sandwich) covariance with the stations as clusters.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from ..errors import InputError
+from ..extrinsics.refine import ProjectionModel
+from .model import joint_residuals, parameter_layout
+
+# --- the robot-pose error model, estimated from the data ------------------------------------
+#
+# Linearised at a fit, station k's pixel residuals r_k (2N_k,) are
+#     r_k = J_k δθ + G_k b_k + e_k,   e_k ~ N(0, σ_p² I),   b_k ~ N(0, D),  D = diag(σ_r² I₃, σ_t² I₃)
+# with J_k the Jacobian in the calibration's parameters θ (X, Y, intrinsics) and G_k the
+# Jacobian in a correction b_k of the station's reported robot pose (a rotation about the base
+# axes, rad, and a translation, mm). So r_k ~ N(J_k δθ, V_k), V_k = σ_p² I + G_k D G_kᵀ: the
+# variance components (σ_p, σ_r, σ_t) are estimated by restricted (marginal) maximum
+# likelihood, REML, which integrates δθ out as well. With Woodbury's identity every term is a
+# sum over stations of 6×6 and P×P products, so the estimate costs nothing next to one fit.
+
+
+def linearise(stations, fit, fix_y, intr) -> dict:
+    """Per-station blocks of the linear model above at a fit (robot poses as reported).
+
+    Returns a dict of stacked arrays: ``JtJ`` (K, P, P), ``GtJ`` (K, 6, P), ``GtG`` (K, 6, 6),
+    ``Jtr`` (K, P), ``Gtr`` (K, 6), ``rtr`` (K,), ``n`` (K,) pixel coordinates, and ``J``,
+    ``r`` (lists of the per-station (2N_k, P) and (2N_k,) arrays, px, unweighted).
+    """
+    lay = parameter_layout(1, fix_y, intr, True)
+    P0 = lay["robot"]
+    model_names = ("rx", "ry", "rz", "tx", "ty", "tz", *intr)
+    start = ProjectionModel(fit["camera"], model_names, stations[0].p_mask).camera_values
+    x = np.zeros(P0 + 6)
+    for i, n in enumerate(intr):
+        x[lay["intr"] + i] = start[n]
+    out = {k: [] for k in ("JtJ", "GtJ", "GtG", "Jtr", "Gtr", "rtr", "n", "J", "r", "G")}
+    for s in stations:
+        r, Jf = joint_residuals(x, [s], fit["camera"], fit["X"], fit["Y"], lay, intr, None, 1.0)
+        J, G = Jf[:, :P0], Jf[:, P0:]
+        for key, v in (("JtJ", J.T @ J), ("GtJ", G.T @ J), ("GtG", G.T @ G), ("Jtr", J.T @ r), ("Gtr", G.T @ r),
+                       ("rtr", r @ r), ("n", len(r)), ("J", J), ("r", r), ("G", G)):
+            out[key].append(v)
+    return {k: (v if k in ("J", "r", "G") else np.array(v)) for k, v in out.items()}
+
+
+def whitening(lin, sigma_px, deg, mm) -> list:
+    """Per station (U, c) with ``V_k^(-1/2) r = (r + U (c ⊙ Uᵀ r)) / σ_p``, ``V_k = σ_p² I + G_k D G_kᵀ``.
+
+    From the thin SVD ``G_k D^(1/2) = U S Wᵀ``: ``V_k = σ_p² (I − U Uᵀ) + U (σ_p² + S²) Uᵀ``, so
+    ``c = σ_p (σ_p² + S²)^(-1/2) − 1``, applied on top of the plain 1/σ_p weighting.
+    """
+    d = np.r_[np.full(3, np.radians(deg)), np.full(3, mm)]
+    out = []
+    for G in lin["G"]:
+        U, S, _ = np.linalg.svd(G * d, full_matrices=False)
+        out.append((U, sigma_px / np.sqrt(sigma_px**2 + S**2) - 1.0))
+    return out
+
+
+def scaled_blocks(lin, sigma_px, sigma_rad, sigma_mm):
+    """Per-station V_k⁻¹ products: JᵀV⁻¹J (K,P,P), JᵀV⁻¹r (K,P), rᵀV⁻¹r (K,), log|V_k| (K,)."""
+    sp = sigma_px**2
+    d = np.r_[np.full(3, sigma_rad), np.full(3, sigma_mm)]
+    GtG = lin["GtG"] * np.outer(d, d)
+    GtJ, Gtr = lin["GtJ"] * d[:, None], lin["Gtr"] * d
+    C = np.eye(6) + GtG / sp                                    # I + Gsᵀ Gs / σ_p²
+    Ci = np.linalg.inv(C)
+    CiGJ, CiGr = Ci @ GtJ, np.einsum("kij,kj->ki", Ci, Gtr)
+    JVJ = (lin["JtJ"] - np.einsum("kip,kiq->kpq", GtJ, CiGJ) / sp) / sp
+    JVr = (lin["Jtr"] - np.einsum("kip,ki->kp", GtJ, CiGr) / sp) / sp
+    rVr = (lin["rtr"] - np.einsum("ki,ki->k", Gtr, CiGr) / sp) / sp
+    logdet = lin["n"] * np.log(sp) + np.linalg.slogdet(C)[1]
+    return JVJ, JVr, rVr, logdet
+
+
+def _reml(lin, sigma_px, sigma_rad, sigma_mm) -> float:
+    """−2 log restricted likelihood of the variance components (up to a constant)."""
+    JVJ, JVr, rVr, logdet = scaled_blocks(lin, sigma_px, sigma_rad, sigma_mm)
+    H, b = JVJ.sum(axis=0), JVr.sum(axis=0)
+    d = 1.0 / np.sqrt(np.maximum(np.diag(H), 1e-300))
+    Hs = H * np.outer(d, d)
+    sign, logdet_H = np.linalg.slogdet(Hs)
+    if sign <= 0:
+        return np.inf
+    quad = float(b @ (d * np.linalg.solve(Hs, d * b)))
+    return float(logdet.sum() + logdet_H - 2 * np.log(d).sum() + rVr.sum() - quad)
+
+
+#: Bounds of the estimated components: pixel σ (px), robot rotation σ (deg), robot position σ (mm).
+SIGMA_BOUNDS = {"px": (1e-4, 1e3), "deg": (1e-5, 5.0), "mm": (1e-4, 100.0)}
+#: The robot components count as present when they lower −2 log L (REML) by more than this
+#: (a likelihood-ratio test; about p < 0.002 for the boundary mixture of χ²₁ and χ²₂).
+ROBOT_LR_THRESHOLD = 10.0
+
+
+def estimate_error_model(lin) -> dict:
+    """REML estimate of (σ_p px, σ_r deg, σ_t mm) from :func:`linearise` blocks.
+
+    Returns ``pixel_sigma_px``, ``rotation_deg``, ``position_mm``, ``lr`` (the drop of −2 log L
+    against the pixel-only model) and ``pixel_only_sigma_px`` (σ_p of that model).
+    """
+    from scipy.optimize import minimize, minimize_scalar
+
+    lo = np.log([SIGMA_BOUNDS[k][0] for k in ("px", "deg", "mm")])
+    hi = np.log([SIGMA_BOUNDS[k][1] for k in ("px", "deg", "mm")])
+
+    def cost(z):
+        z = np.clip(z, lo, hi)
+        px, deg, mm = np.exp(z)
+        with np.errstate(all="ignore"):
+            v = _reml(lin, px, np.radians(deg), mm)
+        return v if np.isfinite(v) else 1e300
+
+    # the pixel-only model first: its σ_p bounds the search
+    null = minimize_scalar(lambda z: cost(np.r_[z, lo[1], lo[2]]), bounds=(lo[0], hi[0]), method="bounded",
+                           options={"xatol": 1e-6})
+    starts = [np.clip(np.r_[null.x + dz, np.log(deg), np.log(mm)], lo, hi)
+              for dz in (0.0, -0.7, -1.5) for deg in (1e-3, 0.01, 0.1, 1.0) for mm in (1e-2, 0.1, 1.0, 10.0)]
+    z0 = min(starts, key=cost)
+    best = minimize(cost, z0, method="Nelder-Mead", options={"xatol": 1e-4, "fatol": 1e-6, "maxiter": 2000})
+    px, deg, mm = np.exp(np.clip(best.x, lo, hi))
+    return {"pixel_sigma_px": float(px), "rotation_deg": float(deg), "position_mm": float(mm),
+            "lr": float(null.fun - best.fun), "pixel_only_sigma_px": float(np.exp(null.x))}
+
+
+def cluster_covariance(scores: np.ndarray, normal_blocks: np.ndarray, *, correction: str = "cr2",
+                       leverage: bool | None = None) -> np.ndarray:
+    """Cluster-robust (sandwich) covariance with the stations as clusters.
+
+    Parameters
+    ----------
+    scores : ndarray (K, P)
+        ``g_k = J_kᵀ W_k r_k``: station k's weighted Jacobian times its weighted residuals at
+        the solution.
+    normal_blocks : ndarray (K, P, P)
+        ``H_k = J_kᵀ W_k J_k``; the normal matrix is ``H = Σ_k H_k``.
+    correction : {"cr2", "plain", "jackknife"}
+        The small-sample correction for the pull of each station on the fit:
+
+        - "plain": ``K/(K−1) · H⁻¹ (Σ_k g_k g_kᵀ) H⁻¹``, biased low with few stations;
+        - "cr2" (default): Bell and McCaffrey's bias-reduced form, each station's residuals
+          scaled by ``(I − P_kk)^(−1/2)`` with ``P_kk = J_k H⁻¹ J_kᵀ`` its block of the hat
+          matrix; computed in parameter space as ``u_k = (I − H_k H⁻¹)^(−1/2) g_k`` (the same
+          thing, by the push-through identity), ``H⁻¹ (Σ_k u_k u_kᵀ) H⁻¹``. Unbiased when the
+          errors are independent with equal variance; the default of ``calibrate_hand_eye``;
+        - "jackknife": ``(K−1)/K · Σ_k (δ_k − δ̄)(δ_k − δ̄)ᵀ`` with ``δ_k = (H − H_k)⁻¹ g_k``,
+          the Gauss–Newton step that leaving station k out makes: the jackknife over stations
+          of the linearised problem (conservative with few stations).
+    leverage : bool, optional
+        Older spelling: True for "jackknife", False for "plain".
+
+    Returns
+    -------
+    ndarray (P, P)
+    """
+    if leverage is not None:
+        correction = "jackknife" if leverage else "plain"
+    if correction not in ("cr2", "plain", "jackknife"):
+        raise InputError(f"`correction` must be cr2, plain or jackknife, got {correction!r}")
+    g, Hk = np.asarray(scores), np.asarray(normal_blocks)
+    K = len(g)
+    H = Hk.sum(axis=0)
+    if correction == "plain":
+        Hi = _inv_normal(H)
+        return K / max(K - 1, 1) * Hi @ (g.T @ g) @ Hi
+    if correction == "jackknife":
+        d = np.array([_inv_normal(H - Hk[k]) @ g[k] for k in range(K)])
+        d -= d.mean(axis=0)
+        return (K - 1) / K * d.T @ d
+    # cr2, on the equilibrated problem: H~ = D H D, g~ = D g, and V = D V~ D
+    dsc = 1.0 / np.sqrt(np.maximum(np.diag(H), 1e-300))
+    Ht = H * np.outer(dsc, dsc)
+    w, V = np.linalg.eigh(Ht)
+    if w.min() <= w.max() * 1e-15:
+        raise np.linalg.LinAlgError("singular normal matrix")
+    h_half, h_mhalf = (V * np.sqrt(w)) @ V.T, (V / np.sqrt(w)) @ V.T
+    u = np.empty_like(g, dtype=float)
+    for k in range(K):
+        S = h_mhalf @ (Hk[k] * np.outer(dsc, dsc)) @ h_mhalf  # H~^-1/2 H~_k H~^-1/2, eigenvalues in [0, 1)
+        e, Q = np.linalg.eigh((S + S.T) / 2)
+        f = 1.0 / np.sqrt(np.clip(1.0 - e, 1e-12, None))
+        u[k] = h_half @ ((Q * f) @ Q.T) @ (h_mhalf @ (dsc * g[k]))
+    Hti = (V / w) @ V.T
+    return (Hti @ (u.T @ u) @ Hti) * np.outer(dsc, dsc)
+
+
+def _inv_normal(H: np.ndarray) -> np.ndarray:
+    d = 1.0 / np.sqrt(np.maximum(np.diag(H), 1e-300))
+    return np.linalg.inv(H * np.outer(d, d)) * np.outer(d, d)
+
+
+def ols_covariance(lin, deg, mm, sigma_px) -> np.ndarray:
+    """Covariance of the robot-exact (unweighted) estimate under the robot error model:
+    ``H⁻¹ (Σ_k J_kᵀ V_k J_k) H⁻¹`` with ``H = Σ_k J_kᵀ J_k``."""
+    d = np.r_[np.full(3, np.radians(deg)), np.full(3, mm)] ** 2
+    Hi = _inv_normal(lin["JtJ"].sum(axis=0))
+    meat = sigma_px**2 * lin["JtJ"].sum(axis=0) + np.einsum("kip,i,kiq->pq", lin["GtJ"], d, lin["GtJ"])
+    return Hi @ meat @ Hi

@@ -1,0 +1,148 @@
+"""Validation of a hand-eye calibration: leave one station out, predict it through the
+chain, and the station jackknife of the transforms (``HandEyeResult.validation``)."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from ..errors import CalibrationError, DegenerateConfigurationError
+from ..extrinsics.solve import rms_px, solve_extrinsics
+from ..transforms import apply_transform, invert_transform, rotation_angle_deg, rvec_from_matrix
+from .model import fit_joint, station_residuals
+from .uncertainty import linearise, whitening
+
+# --- leave one station out -----------------------------------------------------------------
+
+#: At most this many leave-one-out refits; with more stations, an evenly spaced subset is left out.
+MAX_LOO_FOLDS = 50
+
+
+def loo_folds(n_stations: int) -> list:
+    """Indices of the stations left out in turn: all, or MAX_LOO_FOLDS evenly spaced."""
+    if n_stations <= MAX_LOO_FOLDS:
+        return list(range(n_stations))
+    return sorted(set(np.rint(np.linspace(0, n_stations - 1, MAX_LOO_FOLDS)).astype(int).tolist()))
+
+
+def _transform_delta(T: np.ndarray, T_ref: np.ndarray) -> np.ndarray:
+    """(6,) small left rotation (deg, about the left frame's axes) and position change (mm) of T from T_ref."""
+    return np.r_[np.degrees(rvec_from_matrix(T[:3, :3] @ T_ref[:3, :3].T)), T[:3, 3] - T_ref[:3, 3]]
+
+
+def leave_one_out(stations, fit, fix_y, intr, robot_sigma, sigma_px, observed, folds) -> dict:
+    """Refit without each station of ``folds`` (from the full fit), predict its mask pose.
+
+    ``observed[k]``: station k's own single-view camera_from_mask (or None). With
+    ``robot_sigma`` the refits integrate the robot-pose errors out (:func:`whitening`, at the
+    full fit) rather than estimate a correction per station: the same estimate to first
+    order, at the cost of a robot-exact fit. Returns per-fold rows and the refits' X and Y
+    (for the jackknife).
+    """
+    rows, Xs, Ys = [], [], []
+    whiten = None
+    if robot_sigma is not None:
+        whiten = whitening(linearise(stations, fit, fix_y, intr), sigma_px, *robot_sigma)
+    for k in folds:
+        sub = [s for i, s in enumerate(stations) if i != k]
+        try:
+            if whiten is None:
+                f = fit_joint(sub, fit["camera"], fit["X"], fit["Y"], fix_y, intr, None, sigma_px, given_sigma=True,
+                        light=True)
+            else:
+                f = fit_joint(sub, fit["camera"], fit["X"], fit["Y"], fix_y, intr, None, sigma_px, given_sigma=True,
+                        light=True, whiten=[w for i, w in enumerate(whiten) if i != k])
+        except DegenerateConfigurationError:
+            continue
+        Xs.append(f["X"])
+        Ys.append(f["Y"])
+        s = stations[k]
+        pred = invert_transform(f["X"]) @ s.A @ f["Y"]
+        r = station_residuals(f["camera"], pred, s)
+        row = {"station": k, "name": s.name, "rms_px": rms_px(r), "sq_px": float(np.sum(r**2)),
+               "n_points": len(s.uv)}
+        if observed[k] is not None:
+            c = s.p_mask.mean(axis=0)
+            row["rotation_deg"] = rotation_angle_deg(pred[:3, :3], observed[k][:3, :3])
+            row["translation_mm"] = float(np.linalg.norm(apply_transform(pred, c) - apply_transform(observed[k], c)))
+        rows.append(row)
+    return {"rows": rows, "X": Xs, "Y": Ys}
+
+
+def loo_summary(loo: dict, n_stations: int, n_folds: int) -> dict:
+    """``validation.loo`` of :class:`calib.handeye.HandEyeResult` from :func:`leave_one_out`'s rows."""
+    rows = loo["rows"]
+    pose = [r for r in rows if "rotation_deg" in r]
+    out = {"rms_px": float(np.sqrt(sum(r["sq_px"] for r in rows) / sum(r["n_points"] for r in rows))),
+           "translation_mm": float(np.sqrt(np.mean([r["translation_mm"] ** 2 for r in pose]))) if pose else None,
+           "rotation_deg": float(np.sqrt(np.mean([r["rotation_deg"] ** 2 for r in pose]))) if pose else None,
+           "translation_mm_max": max((r["translation_mm"] for r in pose), default=None),
+           "rotation_deg_max": max((r["rotation_deg"] for r in pose), default=None),
+           "rms_px_max": max(r["rms_px"] for r in rows),
+           "n_folds": len(rows), "n_stations": n_stations, "subsampled": n_folds < n_stations,
+           "stations": [{k: v for k, v in r.items() if k != "sq_px"} for r in rows]}
+    return out
+
+
+def jackknife(transforms: list, full: np.ndarray) -> dict:
+    """σ_J (rotation deg about the left frame's axes, position mm) over leave-one-out refits."""
+    d = np.array([_transform_delta(T, full) for T in transforms])
+    K = len(d)
+    sd = np.sqrt((K - 1) / K * np.sum((d - d.mean(axis=0)) ** 2, axis=0))
+    return {"rotation_deg": sd[:3].tolist(), "position_mm": sd[3:].tolist()}
+
+
+def loo_rms(loo: dict) -> float:
+    """RMS held-out pixel error of leave-one-out refits."""
+    return float(np.sqrt(sum(r["sq_px"] for r in loo["rows"]) / max(sum(r["n_points"] for r in loo["rows"]), 1)))
+
+
+def observed_poses(stations, camera) -> list:
+    """Each station's own single-view camera_from_mask with the calibrated intrinsics kept."""
+    out = []
+    for s in stations:
+        try:
+            out.append(solve_extrinsics(s.p_mask, s.uv, camera, method="refined", fix_focal=True,
+                                        fix_sx=True).camera_from_world)
+        except CalibrationError:
+            out.append(None)
+    return out
+
+
+def validation_summary(fit, eye_in_hand) -> dict:
+    """``result.validation`` (HandEyeResult) from _refine's output."""
+    c = fit["components"]
+    X_name, Y_name = ("flange_from_camera", "world_from_mask") if eye_in_hand else \
+        ("world_from_camera", "flange_from_mask")
+    out = {"robot_model": fit["kind"],
+           "robot_sigma": {"rotation_deg": c["rotation_deg"], "position_mm": c["position_mm"]},
+           "pixel_sigma_px": c["pixel_sigma_px"], "robot_lr": c["lr"],
+           "loo": None, "loo_robot_exact": None, "jackknife": None, "jackknife_ratio": None,
+           "sandwich": None if fit["sandwich"] is None else
+           {k: v for k, v in fit["sandwich"].items() if k in (X_name, Y_name)}, "sentence": None}
+    loo = fit["loo"]
+    if loo is None or len(loo["rows"]) < 3:
+        return out
+    n_folds = len(loo_folds(len(fit["residuals"])))
+    out["loo"] = loo_summary(loo, len(fit["residuals"]), n_folds)
+    if fit.get("loo_exact") is not None and fit["kind"] != "exact":
+        out["loo_robot_exact"] = loo_summary(fit["loo_exact"], len(fit["residuals"]), n_folds)
+        out["loo_robot_exact"].pop("stations")
+    out["jackknife"] = {X_name: jackknife(loo["X"], fit["X"])}
+    if fit["lay"]["y"] is not None:
+        out["jackknife"][Y_name] = jackknife(loo["Y"], fit["Y"])
+    out["jackknife_ratio"] = {}
+    for name, jk in out["jackknife"].items():
+        u = fit["uncertainty"][name]
+        out["jackknife_ratio"][name] = {
+            k: float(np.sqrt(np.mean(np.square(jk[k]))) / max(np.sqrt(np.mean(np.square(u[k]))), 1e-300))
+            for k in ("rotation_deg", "position_mm")}
+    v = out["loo"]
+    sub = f" (every {len(fit['residuals']) / v['n_folds']:.3g}th station)" if v["subsampled"] else ""
+    if v["translation_mm"] is not None:
+        out["sentence"] = (f"a new station is predicted to within {v['translation_mm']:.3g} mm and "
+                           f"{v['rotation_deg']:.3g} deg ({v['rms_px']:.3g} px rms), from leaving each of "
+                           f"{v['n_folds']} stations out in turn{sub}")
+    else:
+        out["sentence"] = (f"a new station's mask pixels are predicted to within {v['rms_px']:.3g} px rms, from "
+                           f"leaving each of {v['n_folds']} stations out in turn{sub}")
+    return out
