@@ -13,6 +13,11 @@ new station is predicted.
 
 Images are matched to POSES.csv rows by their path, file name or file stem. An image in which
 the mask is not found is reported and skipped (exit code 1 if the rest succeed).
+
+--overlay draws each station's detections and their reprojection through the joint hand-eye
+solution (residuals magnified, the mask's axes); --points-out writes each station's detected
+correspondences (mask frame, mm; pixels) in Tsai's points format. Both name the files by the
+image's stem.
 """
 
 from __future__ import annotations
@@ -25,16 +30,16 @@ import yaml
 
 from ..camera import load_camera
 from ..errors import DegenerateConfigurationError, InputError, UsageError
-from ..handeye import calibrate_hand_eye
+from ..handeye import calibrate_hand_eye, write_station_overlays, write_station_points
 from ..io import ROBOT_ROTATIONS, load_robot_poses, write_atomic, write_json
 from ..targets import detect_all, load_mask
-from ..targets.views import progress_bar
+from ..targets.views import output_stems, progress_bar
 from ._output import Outputs
 from ._parsing import add_command, check_jobs, parse_estimate
 
 EPILOG = """examples:
   calib handeye --camera camera.yaml --mask mask.yaml --robot poses.csv --robot-units m --fix-focal \\
-                images/*.png --json handeye.json --yaml handeye.yaml
+                images/*.png --json handeye.json --yaml handeye.yaml --overlay overlays/ --points-out points/
   calib handeye --camera cam.yaml --mask board_on_flange.yaml --robot poses.csv --eye-to-hand img*.png
   calib handeye --camera cam.yaml --mask mask.yaml --robot ur_poses.csv --robot-units m \\
                 --robot-rotation rotvec images/*.png          # UR: image,x,y,z,rx,ry,rz (rotation vector, rad)
@@ -74,6 +79,12 @@ def add_parser(sub) -> None:
     he.add_argument("--json", metavar="OUT", help="write the result as JSON to OUT ('-' for stdout)")
     he.add_argument("--yaml", metavar="OUT.yaml",
                     help="write an easy_handeye-style YAML (metres, quaternion; '-' for stdout)")
+    he.add_argument("--overlay", metavar="DIR",
+                    help="write one PNG per image into DIR: detected points, their reprojection through the "
+                    "hand-eye solution, residuals x20, the mask's axes")
+    he.add_argument("--points-out", metavar="DIR",
+                    help="write each station's detected correspondences as DIR/<image>.txt (Tsai format, mask "
+                    "frame)")
     he.add_argument("--jobs", type=int, default=1, metavar="N", help="detect in N processes (default 1)")
 
 
@@ -122,19 +133,24 @@ def run(args) -> bool:
     estimate = parse_estimate(args.estimate, fix_focal=args.fix_focal)
     outputs = Outputs.plan(args, [("camera file", args.camera), ("mask file", args.mask),
                                   ("robot poses", args.robot), *(("image", p) for p in args.images)],
-                           files=("json", "yaml"))
+                           files=("json", "yaml"), folders=("overlay", "points_out"))
+    # every per-image output is planned before any work: one stem per image for both folders
+    stems = output_stems(args.images)
+    outputs.folder("--overlay", args.overlay, [stems[p] + ".png" for p in dict.fromkeys(args.images)])
+    outputs.folder("--points-out", args.points_out, [stems[p] + ".txt" for p in dict.fromkeys(args.images)])
     camera = load_camera(args.camera)
     mask = load_mask(args.mask)
     poses = load_robot_poses(args.robot, args.robot_units, args.robot_rotation)
     flanges = robot_poses_for(args.images, poses, f"robot poses {args.robot}")
     detected = detect_all(args.images, mask, jobs=args.jobs, progress=progress_bar())
-    views, world_from_flange, names, failed = [], [], [], 0
+    views, world_from_flange, names, detections, failed = [], [], [], [], 0
     for (path, det, err), B in zip(detected, flanges):
         if err is not None:
             print(f"calib: error: {' '.join(str(err).split())}", file=sys.stderr)
             failed += 1
             continue
         views.append((det.p_mask, det.uv_px))
+        detections.append(det)
         world_from_flange.append(B)
         names.append(path)
     if not views:
@@ -159,6 +175,10 @@ def run(args) -> bool:
             text = ("# calib handeye: easy_handeye-style calibration (transformation in metres, quaternion x y z w)\n"
                     + yaml.safe_dump(result.to_easy_handeye(), sort_keys=False))
             outputs.write(args.yaml, write_atomic, text)
+        if args.points_out:
+            write_station_points(args.points_out, names, detections, stems, write=outputs.write)
+        if args.overlay:
+            write_station_overlays(args.overlay, result, names, detections, mask, stems, write=outputs.write_bytes)
     # after the outputs: a run that fails to write prints its one error line and nothing else
     for w in result.warnings:
         print(f"calib: warning: {' '.join(w.split())}", file=sys.stderr)

@@ -5,10 +5,11 @@ Modules: :mod:`~calib.handeye.solver` (:func:`calibrate_hand_eye`), :mod:`~calib
 (paper mode, Cartesian groups, OpenCV's solvers), :mod:`~calib.handeye.model` (the joint model
 and its fit), :mod:`~calib.handeye.uncertainty` (robot-pose error model, cluster covariance),
 :mod:`~calib.handeye.validation` (leave one station out), :mod:`~calib.handeye.result`
-(:class:`HandEyeResult`).
+(:class:`HandEyeResult`), :mod:`~calib.handeye.overlay` (per-station pictures and points files).
 """
 
 from .model import joint_residuals
+from .overlay import StationProjection, station_views, write_station_overlays, write_station_points
 from .result import HandEyeResult, pose_summary
 from .solver import (
     AUTO_MAP_MARGIN,
@@ -37,6 +38,7 @@ __all__ = [
     "HAND_EYE_METHODS", "ROBOT_MODELS", "HandEyeResult", "calibrate_hand_eye",
     "cluster_covariance", "estimate_error_model", "joint_residuals", "pose_summary", "quiet_opencv",
     "rotation_diversity",
+    "StationProjection", "station_views", "write_station_overlays", "write_station_points",
     # tuning constants of the solver (module-level in the single module they came from)
     "AUTO_MAP_MARGIN", "CARTESIAN_TOL_DEG", "FOCAL_SHIFT_SIGMAS", "ILL_DETERMINED_FRACTION", "JACKKNIFE_RATIO",
     "MAX_LOO_FOLDS", "MIN_AXIS_ANGLE_DEG", "MIN_MOTION_DEG", "NEAR_SINGULAR_CONDITION", "OUTLIER_STATION_RATIO",

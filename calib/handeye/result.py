@@ -3,6 +3,7 @@ easy_handeye forms."""
 
 from __future__ import annotations
 
+import warnings
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -31,7 +32,11 @@ class HandEyeResult:
         The mask on the flange, mm (eye-to-hand; given or estimated).
     camera : Camera
         With the refined f, S_x and any estimated extras.
-    focal_length_mm, sx : float
+    focal_length_mm : float
+        f in the camera's unit: mm, or px when the camera file has no pixel pitch (an OpenCV
+        camera matrix); the name is kept for compatibility, :attr:`focal_length` and
+        :attr:`focal_length_unit` say which.
+    sx : float
     rms_px : float
         Over all points of all stations, px.
     n_points : int
@@ -131,7 +136,7 @@ class HandEyeResult:
         t = s["translation_mm"]
         q = s["quaternion_xyzw"]
         lines.append(f"  translation mm ({t[0]:.3f}, {t[1]:.3f}, {t[2]:.3f}); "
-                     f"z-y-x deg rz {e['rz']:.4f} ry {e['ry']:.4f} rx {e['rx']:.4f}; "
+                     f"z-y-x Euler deg tilt {e['tilt']:.4f} swing {e['swing']:.4f} spin {e['spin']:.4f}; "
                      f"quaternion xyzw ({q[0]:.6f}, {q[1]:.6f}, {q[2]:.6f}, {q[3]:.6f})")
         u = result.uncertainty.get("flange_from_camera" if result.eye_in_hand else "world_from_camera")
         if u:
@@ -165,7 +170,7 @@ class HandEyeResult:
             sp = result.paper["spread"]
             lines.append(f"per-station estimates (eq 18) spread: rotation rms {sp['rotation_deg_rms']:.4f} deg, "
                          f"translation rms {sp['translation_mm_rms']:.3f} mm")
-        unit = "mm" if result.camera.pitch_known else "px (no pixel pitch in the camera file)"
+        unit = "mm" if result.focal_length_unit == "mm" else "px (no pixel pitch in the camera file)"
         lines.append(f"f = {result.focal_length_mm:.6g} {unit}, sx = {result.sx:.6g}, rms = {result.rms_px:.4f} px")
         if result.robot_exact_rms_px is not None:
             deg = [st["robot_correction_deg"] for st in result.stations]
@@ -209,6 +214,16 @@ class HandEyeResult:
                 "translation_mm": float(np.linalg.norm(predicted[:3, 3] - observed[:3, 3]))}
 
     @property
+    def focal_length(self) -> float:
+        """f in :attr:`focal_length_unit` (the same number as ``focal_length_mm``)."""
+        return self.focal_length_mm
+
+    @property
+    def focal_length_unit(self) -> str:
+        """"mm", or "px" when the camera has no pixel pitch (an OpenCV camera matrix: f in px)."""
+        return "mm" if self.camera.pitch_known else "px"
+
+    @property
     def hand_eye(self) -> np.ndarray:
         """The transform a robot program needs: flange_from_camera (eye-in-hand) or
         world_from_camera (eye-to-hand), (4, 4)."""
@@ -229,6 +244,7 @@ class HandEyeResult:
         out = {"eye_in_hand": self.eye_in_hand,
                "flange_from_camera": T(self.flange_from_camera), "world_from_mask": T(self.world_from_mask),
                "world_from_camera": T(self.world_from_camera), "flange_from_mask": T(self.flange_from_mask),
+               "focal_length": self.focal_length, "focal_length_unit": self.focal_length_unit,
                "focal_length_mm": self.focal_length_mm, "sx": self.sx,
                "camera_matrix": self.camera.camera_matrix().tolist(), "rms_px": self.rms_px,
                "n_points": self.n_points, "n_stations": len(self.stations), "mask_known": self.mask_known,
@@ -237,7 +253,8 @@ class HandEyeResult:
                             for s in self.stations],
                "uncertainty": self.uncertainty, "robot_model": self.robot_model, "validation": self.validation,
                "warnings": list(self.warnings)}
-        out["hand_eye"] = {"transform": T(self.hand_eye), **pose_summary(self.hand_eye)}
+        pose = pose_summary(self.hand_eye)
+        out["hand_eye"] = {"transform": T(self.hand_eye), **pose, "euler_zyx_deg": dict(pose["euler_zyx_deg"])}
         if self.paper is not None:
             out["paper"] = {"transform": T(self.paper["transform"]), "spread": self.paper["spread"]}
         if self.candidates:
@@ -261,8 +278,44 @@ class HandEyeResult:
                                    "qz": float(q[2]), "qw": float(q[3])}}
 
 
+#: The z-y-x Euler angles' names before ``tilt``, ``swing``, ``spin``: deprecated aliases, kept one release.
+DEPRECATED_EULER_KEYS = {"rz": "tilt", "ry": "swing", "rx": "spin"}
+
+
+class EulerAngles(dict):
+    """z-y-x Euler angles (deg) ``{tilt, swing, spin}``, ``R = Rz(tilt) Ry(swing) Rx(spin)``,
+    with the deprecated aliases ``rz``, ``ry``, ``rx`` (the same numbers; reading one warns)."""
+
+    def __init__(self, tilt: float, swing: float, spin: float):
+        super().__init__(tilt=float(tilt), swing=float(swing), spin=float(spin))
+        for old, new in DEPRECATED_EULER_KEYS.items():
+            dict.__setitem__(self, old, self[new])
+
+    def __getitem__(self, key):
+        if key in DEPRECATED_EULER_KEYS:
+            warnings.warn(f"euler_zyx_deg[{key!r}] is deprecated, use {DEPRECATED_EULER_KEYS[key]!r}",
+                          DeprecationWarning, stacklevel=2)
+        return dict.__getitem__(self, key)
+
+    def get(self, key, default=None):
+        return self[key] if key in self else default
+
+
 def pose_summary(T: np.ndarray) -> dict:
-    """Translation (mm), z-y-x Euler angles (deg) and unit quaternion (x, y, z, w) of a transform."""
+    """Translation, z-y-x Euler angles and unit quaternion of a transform.
+
+    Parameters
+    ----------
+    T : ndarray (4, 4)
+        A rigid transform, mm.
+
+    Returns
+    -------
+    dict
+        ``translation_mm`` (3,), ``euler_zyx_deg`` (:class:`EulerAngles`: ``tilt``,
+        ``swing``, ``spin`` with ``R = Rz(tilt) Ry(swing) Rx(spin)``, and the deprecated
+        aliases ``rz``, ``ry``, ``rx``), ``quaternion_xyzw`` (4,).
+    """
     a, b, g = np.degrees(euler_zyx_from_matrix(T[:3, :3]))
-    return {"translation_mm": T[:3, 3].tolist(), "euler_zyx_deg": {"rz": float(a), "ry": float(b), "rx": float(g)},
+    return {"translation_mm": T[:3, 3].tolist(), "euler_zyx_deg": EulerAngles(a, b, g),
             "quaternion_xyzw": quaternion_from_transform(T).tolist()}
