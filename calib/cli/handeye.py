@@ -29,7 +29,7 @@ import numpy as np
 import yaml
 
 from ..camera import load_camera
-from ..errors import DegenerateConfigurationError, InputError, UsageError
+from ..errors import InputError, UsageError
 from ..handeye import calibrate_hand_eye, write_station_overlays, write_station_points
 from ..io import ROBOT_ROTATIONS, load_robot_poses, write_atomic, write_json
 from ..targets import detect_all, load_mask
@@ -143,18 +143,21 @@ def run(args) -> bool:
     poses = load_robot_poses(args.robot, args.robot_units, args.robot_rotation)
     flanges = robot_poses_for(args.images, poses, f"robot poses {args.robot}")
     detected = detect_all(args.images, mask, jobs=args.jobs, progress=progress_bar())
-    views, world_from_flange, names, detections, failed = [], [], [], [], 0
+    views, world_from_flange, names, detections, errors = [], [], [], [], []
     for (path, det, err), B in zip(detected, flanges):
         if err is not None:
-            print(f"calib: error: {' '.join(str(err).split())}", file=sys.stderr)
-            failed += 1
+            errors.append(err)
             continue
         views.append((det.p_mask, det.uv_px))
         detections.append(det)
         world_from_flange.append(B)
         names.append(path)
-    if not views:
-        raise DegenerateConfigurationError("the mask was found in none of the images")
+    if not views:  # nothing to calibrate: the command fails with the first image's error
+        for err in errors[1:]:
+            print(f"calib: error: {' '.join(str(err).split())}", file=sys.stderr)
+        raise errors[0]
+    for err in errors:
+        print(f"calib: error: {' '.join(str(err).split())}", file=sys.stderr)
     known = {}
     if args.eye_to_hand and mask.flange_from_mask is not None:
         known["flange_from_mask"] = mask.flange_from_mask
@@ -182,4 +185,4 @@ def run(args) -> bool:
     # after the outputs: a run that fails to write prints its one error line and nothing else
     for w in result.warnings:
         print(f"calib: warning: {' '.join(w.split())}", file=sys.stderr)
-    return not failed
+    return not errors
