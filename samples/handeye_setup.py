@@ -10,7 +10,11 @@ The robot is reached through the small :class:`Robot` interface. Two backends:
 - :class:`SimulatedRobot` (the default, ``--simulate``): a cell from :mod:`synth.cell`
   with a true hand-eye transform and mask pose; its reported poses are a little off the
   true ones, and it renders the image its camera would take.
-- :class:`CsvRobot` (``--csv``): a controller export, one pose per image, replayed.
+- :class:`CsvRobot` (``--robot POSES.csv IMAGE...``): a controller export, one pose per
+  image, replayed. The options are those of ``calib handeye`` (``--camera``, ``--mask``,
+  ``--robot``, ``--robot-units``, ``--robot-rotation``, ``--eye-to-hand``, ``--fix-focal``,
+  ``--estimate``, ``--json``, ``--yaml``); ``--csv`` and ``--images DIR`` are deprecated
+  spellings of ``--robot`` and of the images' folder.
 
 For a real cell, write a backend whose methods call the robot controller and the camera
 driver; the rest of the script stays as it is.
@@ -27,6 +31,7 @@ import numpy as np
 import yaml
 
 from calib import load_camera, load_mask, solve_extrinsics
+from calib.cli.handeye import robot_poses_for
 from calib.cli.main import EXIT_DEGENERATE, EXIT_INPUT, EXIT_USAGE
 from calib.errors import CalibrationError, InputError
 from calib.handeye import calibrate_hand_eye
@@ -37,9 +42,9 @@ from calib.transforms import apply_transform, invert_transform, rotation_angle_d
 EXAMPLES = """examples:
   python samples/handeye_setup.py --simulate
   python samples/handeye_setup.py --simulate --mask-known --stations 8 --holdout 2 --out he_out
-  python samples/handeye_setup.py --csv tests/data/images/rosi_10x10/poses.csv \\
-      --images tests/data/images/rosi_10x10 --camera tests/data/images/rosi_10x10/camera.yaml \\
-      --mask tests/data/images/rosi_10x10/mask.yaml --robot-units m --holdout 3 --fix-focal
+  python samples/handeye_setup.py --camera tests/data/images/rosi_10x10/camera.yaml \\
+      --mask tests/data/images/rosi_10x10/mask.yaml --robot tests/data/images/rosi_10x10/poses.csv \\
+      --robot-units m --fix-focal --holdout 3 tests/data/images/rosi_10x10/*.png --json he.json
 """
 
 #: Simulation: σ per axis (deg, mm) of the true flange pose about the one the robot reports.
@@ -107,27 +112,47 @@ class SimulatedRobot(Robot):
 
 class CsvRobot(Robot):
     """Replays a controller export: a robot-pose CSV (:func:`calib.io.load_robot_poses`)
-    and a folder holding the image of each row."""
+    and the image of each station.
 
-    def __init__(self, csv_path: str, image_dir: str, units: str = "mm", rotation: str | None = None):
+    Parameters
+    ----------
+    csv_path : str
+    images : list of str or None
+        The images, matched to the rows by path, file name or stem (as ``calib handeye``
+        does); the stations are these images, in this order. None: every row, its image in
+        ``image_dir``.
+    image_dir : str or None
+        With ``images`` None: the folder of the rows' images (default: the CSV's).
+    units, rotation : str
+        As for :func:`calib.io.load_robot_poses`.
+    """
+
+    def __init__(self, csv_path: str, images: list | None = None, image_dir: str | None = None,
+                 units: str = "mm", rotation: str | None = None):
         self.poses = load_robot_poses(csv_path, units, rotation)
-        if not os.path.isdir(image_dir):
-            raise InputError("not a folder", f"images {image_dir}")
-        self.image_dir, self._current = image_dir, None
+        if images:
+            B = robot_poses_for(images, self.poses, f"robot poses {csv_path}")
+            self.stations = [(os.path.basename(path), pose, path) for path, pose in zip(images, B)]
+        else:
+            image_dir = image_dir or os.path.dirname(csv_path) or "."
+            if not os.path.isdir(image_dir):
+                raise InputError("not a folder", f"images {image_dir}")
+            self.stations = [(name, pose, os.path.join(image_dir, name)) for name, pose in self.poses.items()]
+        self._current = None
 
     def move_to(self, world_from_flange):
         # a recording cannot move: select the station recorded at this pose
-        for name, B in self.poses.items():
-            if np.allclose(B, world_from_flange, atol=1e-6):
-                self._current = name
+        for station in self.stations:
+            if np.allclose(station[1], world_from_flange, atol=1e-6):
+                self._current = station
                 return
         raise InputError("no recorded station at the requested pose: the CSV backend only replays its rows")
 
     def get_flange_pose(self):
-        return self.poses[self._current].copy()
+        return self._current[1].copy()
 
     def capture(self):
-        return read_image(os.path.join(self.image_dir, self._current))
+        return read_image(self._current[2])
 
 
 def plan_stations(mask, camera, image_size, world_from_mask, flange_from_camera, n, n_cartesian, rng):
@@ -240,31 +265,58 @@ def setup_simulation(args):
 
 
 def setup_csv(args):
-    """The recorded cell: its rows are the stations, the held-out ones spread over the file."""
+    """The recorded cell: its images (or rows) are the stations, the held-out ones spread over them."""
     for opt in ("camera", "mask"):
         if getattr(args, opt) is None:
-            raise UsageError(f"--csv needs --{opt}")
+            raise UsageError(f"--robot needs --{opt}")
     camera, mask = load_camera(args.camera), load_mask(args.mask)
-    if args.mask_known and not mask.world_from_mask_known:
-        raise UsageError(f"--mask-known: the mask file {args.mask} gives no world_from_mask")
-    known = mask.world_from_mask if mask.world_from_mask_known and args.mask_known is not False else None
-    robot = CsvRobot(args.csv, args.images or os.path.dirname(args.csv) or ".", args.robot_units,
-                     args.robot_rotation)
-    names = list(robot.poses)[:args.stations + args.holdout if args.stations else None]
-    held = {round(i) for i in np.linspace(0, len(names) - 1, args.holdout + 2)[1:-1]} if args.holdout else set()
-    return robot, camera, mask, known, [(n, robot.poses[n], i in held) for i, n in enumerate(names)], None
+    if args.eye_to_hand:
+        has, what = mask.flange_from_mask is not None, "flange_from_mask"
+        pose = mask.flange_from_mask
+    else:
+        has, what = mask.world_from_mask_known, "world_from_mask"
+        pose = mask.world_from_mask
+    if args.mask_known and not has:
+        raise UsageError(f"--mask-known: the mask file {args.mask} gives no {what}")
+    known = pose if has and args.mask_known is not False else None
+    robot = CsvRobot(args.robot, args.image_files, args.images, args.robot_units, args.robot_rotation)
+    rows = robot.stations[:args.stations + args.holdout if args.stations else None]
+    held = {round(i) for i in np.linspace(0, len(rows) - 1, args.holdout + 2)[1:-1]} if args.holdout else set()
+    return robot, camera, mask, known, [(n, B, i in held) for i, (n, B, _) in enumerate(rows)], None
 
 
 class UsageError(Exception):
     """Options that do not go together."""
 
 
-def run(args) -> int:
-    if os.path.exists(args.out) and not (os.path.isdir(args.out) and os.access(args.out, os.W_OK)):
-        raise InputError("not a writable folder", f"--out {args.out}")
-    robot, camera, mask, world_from_mask, stations, truth = (setup_csv if args.csv else setup_simulation)(args)
+def output_paths(args) -> list:
+    """(what, path) of the result files: --json and --yaml, and --out's two files (--out is
+    the default, handeye_out/, when neither --json nor --yaml is given)."""
+    out = args.out if args.out is not None or args.json or args.yaml else "handeye_out"
+    paths = []
+    if out is not None:
+        if os.path.exists(out) and not (os.path.isdir(out) and os.access(out, os.W_OK)):
+            raise InputError("not a writable folder", f"--out {out}")
+        paths += [("json", os.path.join(out, "handeye.json")), ("yaml", os.path.join(out, "handeye.yaml"))]
+    for what in ("json", "yaml"):
+        path = getattr(args, what)
+        if path is not None:
+            if path == "-":
+                raise UsageError(f"--{what} takes a file (this script prints its steps on standard output)")
+            folder = os.path.dirname(os.path.abspath(path))
+            if os.path.isdir(path) or not os.path.isdir(folder):
+                raise InputError("not a file in an existing folder", f"--{what} {path}")
+            paths.append((what, path))
+    return paths
 
-    print(f"== 1. plan stations ({'simulated cell' if truth else 'controller export ' + args.csv}) ==")
+
+def run(args) -> int:
+    paths = output_paths(args)
+    if args.eye_to_hand and not args.robot:
+        raise UsageError("--eye-to-hand needs --robot: the simulated cell is eye-in-hand")
+    robot, camera, mask, known_mask, stations, truth = (setup_csv if args.robot else setup_simulation)(args)
+
+    print(f"== 1. plan stations ({'simulated cell' if truth else 'controller export ' + args.robot}) ==")
     for name, B, holdout in stations:
         print(f"  {name:<14} flange at ({B[0, 3]:7.1f}, {B[1, 3]:7.1f}, {B[2, 3]:7.1f}) mm"
               + ("  held out for validation" if holdout else ""))
@@ -287,8 +339,10 @@ def run(args) -> int:
     print(f"\n== 3. calibrate on {len(calibration)} stations, robot-pose errors "
           + ("taken as exact" if sigma == () else "estimated from the data" if sigma is None else
              f"modelled with σ {sigma[0]:g} deg, {sigma[1]:g} mm") + " ==")
+    known = {("flange_from_mask" if args.eye_to_hand else "world_from_mask"): known_mask}
     result = calibrate_hand_eye([c[1] for c in calibration], [(c[2].p_mask, c[2].uv_px) for c in calibration],
-                                camera, world_from_mask=world_from_mask, fix_focal=True if args.fix_focal else None,
+                                camera, **known, eye_to_hand=args.eye_to_hand, estimate=args.estimate,
+                                fix_focal=True if args.fix_focal else None,
                                 robot_model="exact" if sigma == () else "auto", robot_sigma=sigma or None,
                                 names=[c[0] for c in calibration])
     print(result.summary())
@@ -312,18 +366,19 @@ def run(args) -> int:
         print(line[:-1])
         data["simulation"] = truth
 
-    print(f"\n== 5. write the results to {args.out} ==")
+    print("\n== 5. write the results ==")
+    easy = ("# easy_handeye-style calibration (transformation in metres, quaternion x y z w)\n"
+            + yaml.safe_dump(result.to_easy_handeye(), sort_keys=False))
     try:
-        os.makedirs(args.out, exist_ok=True)
-        path = os.path.join(args.out, "handeye.json")
-        write_json(path, data)
-        print(f"wrote {path}")
-        path = os.path.join(args.out, "handeye.yaml")
-        write_atomic(path, "# easy_handeye-style calibration (transformation in metres, quaternion x y z w)\n"
-                     + yaml.safe_dump(result.to_easy_handeye(), sort_keys=False))
-        print(f"wrote {path}")
+        for what, path in paths:
+            os.makedirs(os.path.dirname(os.path.abspath(path)), exist_ok=True)
+            if what == "json":
+                write_json(path, data)
+            else:
+                write_atomic(path, easy)
+            print(f"wrote {path}")
     except OSError as exc:
-        raise InputError(f"cannot write: {exc.strerror}", f"output {exc.filename or args.out}") from None
+        raise InputError(f"cannot write: {exc.strerror}", f"output {exc.filename or path}") from None
     return 0
 
 
@@ -347,18 +402,33 @@ class _Parser(argparse.ArgumentParser):
 
 def build_parser() -> argparse.ArgumentParser:
     p = _Parser(prog="handeye_setup", description="Robot hand-eye setup: plan stations, capture, calibrate "
-                "flange_from_camera, validate on held-out stations, write handeye.json and handeye.yaml.",
+                "flange_from_camera (eye-to-hand: world_from_camera), validate on held-out stations, write "
+                "handeye.json and handeye.yaml. The options of a recorded cell are those of calib handeye.",
                 epilog=EXAMPLES, formatter_class=argparse.RawDescriptionHelpFormatter)
     src = p.add_mutually_exclusive_group()
     src.add_argument("--simulate", action="store_true", help="a simulated robot cell (the default)")
-    src.add_argument("--csv", metavar="POSES.csv", help="replay a controller export: one flange pose per image")
-    p.add_argument("--images", metavar="DIR", help="with --csv: the folder of the images (default: the CSV's)")
-    p.add_argument("--camera", metavar="CAMERA.yaml", help="with --csv: the camera file")
-    p.add_argument("--mask", metavar="MASK.yaml", help="with --csv: the mask file")
+    src.add_argument("--robot", metavar="POSES.csv",
+                     help="replay a controller export: world_from_flange per image (CSV as for calib handeye)")
+    src.add_argument("--csv", dest="robot_csv", metavar="POSES.csv", help="deprecated: use --robot")
+    p.add_argument("image_files", nargs="*", metavar="IMAGE",
+                   help="with --robot: the images, one per station, matched to the rows by path, file name or stem "
+                   "(default: every row's image in the CSV's folder)")
+    p.add_argument("--images", metavar="DIR", help="deprecated: give the images as IMAGE... (with --robot and no "
+                   "IMAGE: the folder of the rows' images)")
+    p.add_argument("--camera", metavar="CAMERA.yaml", help="with --robot: the camera file")
+    p.add_argument("--mask", metavar="MASK.yaml", help="with --robot: the mask file")
     p.add_argument("--robot-units", choices=("mm", "m"), default="mm", help="unit of x, y, z in the CSV (default mm)")
     p.add_argument("--robot-rotation", choices=ROBOT_ROTATIONS, default=None,
                    help="how the CSV writes the rotation, when its header does not say (as for calib handeye)")
-    p.add_argument("--out", default="handeye_out", metavar="DIR", help="output folder (default: handeye_out/)")
+    p.add_argument("--eye-to-hand", action="store_true",
+                   help="with --robot: the camera is fixed and the mask is on the flange")
+    p.add_argument("--estimate", default=None, metavar="LIST",
+                   help="also estimate any of f,sx,center,kappa1,k1,k2 (as for calib handeye)")
+    p.add_argument("--json", metavar="OUT.json", help="write the result as JSON to this file")
+    p.add_argument("--yaml", metavar="OUT.yaml", help="write the easy_handeye-style YAML to this file")
+    p.add_argument("--out", default=None, metavar="DIR",
+                   help="also write handeye.json and handeye.yaml into DIR (default, without --json and --yaml: "
+                   "handeye_out/)")
     p.add_argument("--stations", type=int, metavar="N",
                    help="calibration stations (default: 12 in simulation, all rows but the held-out ones for --csv)")
     p.add_argument("--holdout", type=int, default=3, metavar="K", help="stations kept for validation (default 3)")
@@ -380,6 +450,16 @@ def build_parser() -> argparse.ArgumentParser:
 
 def main(argv=None) -> int:
     args = build_parser().parse_args(argv)
+    if args.robot_csv is not None:
+        print("handeye_setup: warning: --csv is deprecated, use --robot", file=sys.stderr)
+        args.robot = args.robot_csv
+    if args.images is not None:
+        print("handeye_setup: warning: --images is deprecated, give the images as IMAGE... arguments",
+              file=sys.stderr)
+    if args.image_files and not args.robot:
+        return _fail("IMAGE arguments need --robot POSES.csv (see --help)", EXIT_USAGE)
+    if args.image_files and args.images:
+        return _fail("give the images as IMAGE... or --images DIR, not both (see --help)", EXIT_USAGE)
     if (args.stations is not None and args.stations < 1) or args.holdout < 0:
         return _fail("--stations must be at least 1 and --holdout at least 0 (see --help)", EXIT_USAGE)
     try:

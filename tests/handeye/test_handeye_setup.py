@@ -26,8 +26,9 @@ TESTS = Path(__file__).resolve().parents[1]
 REPO = TESTS.parent
 SCRIPT = REPO / "samples" / "handeye_setup.py"
 ROSI = TESTS / "data" / "images" / "rosi_10x10"
-ROSI_ARGS = ("--csv", ROSI / "poses.csv", "--images", ROSI, "--camera", ROSI / "camera.yaml",
+ROSI_ARGS = ("--robot", ROSI / "poses.csv", "--camera", ROSI / "camera.yaml",
              "--mask", ROSI / "mask.yaml", "--robot-units", "m", "--fix-focal")
+ROSI_IMAGES = tuple(ROSI / f"{k}.png" for k in range(15))
 
 
 def run_script(*args, timeout: float = 120) -> subprocess.CompletedProcess:
@@ -109,8 +110,9 @@ def test_simulation_with_the_mask_pose_known_uses_cartesian_stations(tmp_path):
 
 def test_csv_backend_on_the_real_rosi_set(tmp_path):
     out = tmp_path / "out"
-    proc = run_script(*ROSI_ARGS, "--holdout", 3, "--out", out)
+    proc = run_script(*ROSI_ARGS, "--holdout", 3, "--out", out, *ROSI_IMAGES)
     assert proc.returncode == 0, proc.stderr
+    assert proc.stderr == ""
     data, easy = outputs(out)
     assert "simulation" not in data and not data["mask_known"] and data["n_stations"] == 12
     assert [s["station"] for s in data["validation"]["stations"]] == ["4.png", "7.png", "10.png"]
@@ -129,7 +131,7 @@ def test_csv_station_without_a_mask_or_image_is_reported_and_skipped(tmp_path):
     cv2.imwrite(str(images / "1.png"), np.full((480, 640), 128, np.uint8))  # no mask in view
     (images / "2.png").unlink()
     out = tmp_path / "out"
-    proc = run_script(*ROSI_ARGS[:2], "--images", images, *ROSI_ARGS[4:], "--holdout", 2, "--out", out)
+    proc = run_script(*ROSI_ARGS, "--holdout", 2, "--out", out, *(images / p.name for p in ROSI_IMAGES))
     assert proc.returncode == 0, proc.stderr
     assert "1.png" in proc.stdout and "skipped" in proc.stdout
     data, _ = outputs(out)
@@ -140,7 +142,7 @@ def test_csv_station_without_a_mask_or_image_is_reported_and_skipped(tmp_path):
 def test_missing_csv_is_a_one_line_error_without_output(tmp_path):
     out = tmp_path / "out"
     missing = tmp_path / "nope.csv"
-    proc = run_script("--csv", missing, *ROSI_ARGS[2:], "--out", out)
+    proc = run_script("--robot", missing, *ROSI_ARGS[2:], "--out", out)
     assert proc.returncode != 0
     lines = proc.stderr.strip().splitlines()
     assert len(lines) == 1 and lines[0].startswith("handeye_setup: error: ") and "nope.csv" in lines[0]
@@ -148,8 +150,11 @@ def test_missing_csv_is_a_one_line_error_without_output(tmp_path):
     assert not out.exists()
 
 
-@pytest.mark.parametrize("args, what", [(("--csv", ROSI / "poses.csv"), "--camera"),
+@pytest.mark.parametrize("args, what", [(("--robot", ROSI / "poses.csv"), "--camera"),
                                         (("--holdout", "-1"), "--holdout"),
+                                        ((ROSI / "0.png",), "IMAGE arguments need --robot"),
+                                        (("--eye-to-hand",), "--eye-to-hand needs --robot"),
+                                        (("--json", "-"), "--json takes a file"),
                                         (("--robot-sigma", "0.1"), "--robot-sigma")])
 def test_bad_options_are_one_line_usage_errors(tmp_path, args, what):
     proc = run_script(*args, "--out", tmp_path / "out")
@@ -162,7 +167,47 @@ def test_bad_options_are_one_line_usage_errors(tmp_path, args, what):
 def test_help_shows_examples():
     proc = run_script("--help")
     assert proc.returncode == 0
-    assert "examples:" in proc.stdout and "--simulate" in proc.stdout and "--csv" in proc.stdout
+    assert "examples:" in proc.stdout and "--simulate" in proc.stdout and "--robot" in proc.stdout
+    for option in ("--camera", "--mask", "--robot", "--robot-units", "--robot-rotation", "--json", "--yaml",
+                   "--eye-to-hand", "--fix-focal", "--estimate", "IMAGE"):
+        assert option in proc.stdout
+
+
+def test_options_match_calib_handeye():
+    """Every option the sample shares with ``calib handeye`` is spelled the same: both helps
+    list them."""
+    sample = run_script("--help").stdout
+    handeye = subprocess.run([sys.executable, "-m", "calib.cli", "handeye", "--help"], capture_output=True,
+                             text=True, cwd=REPO).stdout
+    for option in ("--camera", "--mask", "--robot", "--robot-units", "--robot-rotation", "--json", "--yaml",
+                   "--eye-to-hand", "--fix-focal", "--estimate", "IMAGE"):
+        assert option in sample and option in handeye, option
+
+
+def test_deprecated_csv_and_images_still_work_with_a_warning(tmp_path):
+    """--csv POSES.csv and --images DIR (the old spellings of --robot and of the images), one release."""
+    images = tmp_path / "images"
+    shutil.copytree(ROSI, images)
+    out = tmp_path / "out"
+    proc = run_script("--csv", images / "poses.csv", "--images", images, *ROSI_ARGS[2:],
+                      "--holdout", 0, "--out", out)
+    assert proc.returncode == 0, proc.stderr
+    assert proc.stderr.splitlines() == [
+        "handeye_setup: warning: --csv is deprecated, use --robot",
+        "handeye_setup: warning: --images is deprecated, give the images as IMAGE... arguments"]
+    data, _ = outputs(out)
+    assert data["n_stations"] == 15
+
+
+def test_json_and_yaml_files(tmp_path):
+    """--json and --yaml write those files (and nothing into handeye_out/)."""
+    proc = run_script(*ROSI_ARGS, "--holdout", 0, "--json", tmp_path / "he.json", "--yaml", tmp_path / "he.yaml",
+                      *ROSI_IMAGES[::2])
+    assert proc.returncode == 0, proc.stderr
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["he.json", "he.yaml"]
+    data = json.loads((tmp_path / "he.json").read_text())
+    assert data["n_stations"] == 8 and set(data["hand_eye"]["euler_zyx_deg"]) >= {"tilt", "swing", "spin"}
+    assert not (REPO / "handeye_out").exists()
 
 
 def test_csv_rotation_form_is_passed_to_the_reader(tmp_path):
@@ -180,7 +225,7 @@ def test_csv_rotation_form_is_passed_to_the_reader(tmp_path):
         rows.append(",".join([name, *(repr(float(v)) for v in (x, y, z, rx, ry, rz))]))
     ur = tmp_path / "ur.csv"
     ur.write_text("\n".join(rows) + "\n")
-    args = [a if a != ROSI / "poses.csv" else ur for a in ROSI_ARGS]
+    args = [a if a != ROSI / "poses.csv" else ur for a in ROSI_ARGS] + list(ROSI_IMAGES)
     refused = run_script(*args, "--out", tmp_path / "a")
     assert refused.returncode != 0 and "--robot-rotation" in refused.stderr
     assert "Traceback" not in refused.stderr and len(refused.stderr.strip().splitlines()) == 1
