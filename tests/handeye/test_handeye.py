@@ -413,13 +413,13 @@ def test_rosi_charuco_eye_to_hand(tmp_path):
     assert out.returncode == 0, out.stderr
     d = json.loads((tmp_path / "he.json").read_text())
     assert d["eye_in_hand"] is False and d["flange_from_camera"] is None and len(d["stations"]) == 8
-    base_from_camera, flange_from_mask = np.array(d["world_from_camera"]), np.array(d["flange_from_mask"])
+    world_from_camera, flange_from_mask = np.array(d["world_from_camera"]), np.array(d["flange_from_mask"])
     poses = load_robot_poses(CHARUCO / "poses.csv", "m")
     camera, mask = calib.load_camera(CHARUCO / "camera.yaml"), calib.load_mask(CHARUCO / "mask.yaml")
     rot, trans = [], []
     for image in images:
         det = detect_file(image, mask)
-        pred = invert_transform(base_from_camera) @ poses[image.name] @ flange_from_mask
+        pred = invert_transform(world_from_camera) @ poses[image.name] @ flange_from_mask
         obs = calib.solve_extrinsics(det.p_mask, det.uv_px, camera, method="refined",
                                      fix_focal=True).camera_from_world
         rot.append(rotation_angle_deg(pred[:3, :3], obs[:3, :3]))
@@ -432,11 +432,11 @@ def test_rosi_charuco_eye_to_hand(tmp_path):
                                        [-0.633597, 0.262427, 0.664998, 0.295794])
     new_from_old = make_transform(np.diag([1.0, -1.0, -1.0]), [0, 7 * 36.195, 0])
     guess_mask = legacy @ invert_transform(new_from_old)
-    assert errors(base_from_camera, guess_camera)[1] < 15 and errors(base_from_camera, guess_camera)[0] < 1.0
+    assert errors(world_from_camera, guess_camera)[1] < 15 and errors(world_from_camera, guess_camera)[0] < 1.0
     assert errors(flange_from_mask, guess_mask)[1] < 15 and errors(flange_from_mask, guess_mask)[0] < 2.5
     y = yaml.safe_load((tmp_path / "he.yaml").read_text())
     assert y["eye_on_hand"] is False
-    np.testing.assert_allclose(y["transformation"]["y"], base_from_camera[1, 3] / 1000, rtol=1e-12)
+    np.testing.assert_allclose(y["transformation"]["y"], world_from_camera[1, 3] / 1000, rtol=1e-12)
 
 
 def test_rendered_cell_end_to_end():

@@ -102,3 +102,32 @@ def test_cli_skips_the_image_without_the_mask(tmp_path):
     assert "blank.png" in out.stderr
     assert sorted(p.name for p in (tmp_path / "ov").iterdir()) == sorted(f"{k}.png" for k in STATIONS)
     assert sorted(p.name for p in (tmp_path / "pts").iterdir()) == sorted(f"{k}.txt" for k in STATIONS)
+
+
+def test_euler_angles_are_tilt_swing_spin_with_deprecated_aliases():
+    """pose_summary: R = Rz(tilt) Ry(swing) Rx(spin); rz, ry, rx are the same numbers, and
+    reading them warns (deprecated for one release)."""
+    from calib.handeye import pose_summary
+    from calib.transforms import make_transform, matrix_from_euler_zyx
+
+    T = make_transform(matrix_from_euler_zyx(*np.radians([30.0, -20.0, 110.0])), [1.0, 2.0, 3.0])
+    e = pose_summary(T)["euler_zyx_deg"]
+    assert [e["tilt"], e["swing"], e["spin"]] == pytest.approx([30.0, -20.0, 110.0], abs=1e-12)
+    for old, new in (("rz", "tilt"), ("ry", "swing"), ("rx", "spin")):
+        with pytest.warns(DeprecationWarning, match=f"use '{new}'"):
+            assert e[old] == e[new]
+
+
+def test_json_focal_length_unit_follows_the_camera(rosi_stations, tmp_path):
+    """An OpenCV camera matrix (no pixel pitch): f in px, focal_length_unit "px"; focal_length_mm
+    keeps the same number (deprecated meaning)."""
+    camera, _, B, names, dets = rosi_stations
+    result = calibrate_hand_eye(B, [(d.p_mask, d.uv_px) for d in dets], camera, fix_focal=True,
+                                robot_model="exact", validation=False)
+    d = result.to_dict()
+    assert not camera.pitch_known
+    assert d["focal_length_unit"] == "px" and d["focal_length"] == d["focal_length_mm"] == camera.focal_mm
+    assert result.focal_length_unit == "px"
+    mm = calibrate_hand_eye(B, [(d.p_mask, d.uv_px) for d in dets], camera.replace(pitch_known=True),
+                            fix_focal=True, robot_model="exact", validation=False)
+    assert mm.to_dict()["focal_length_unit"] == "mm"
