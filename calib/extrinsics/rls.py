@@ -18,17 +18,11 @@ from ..camera.model import Camera
 from ..checks import check_array, check_correspondences
 from ..errors import DegenerateConfigurationError, InputError, PointsBehindCameraError
 from ..transforms import apply_transform, invert_transform
+from .geometry import classify_points, prepare_geometry
 from .linear import COPLANAR_UNKNOWNS, GENERAL_UNKNOWNS, MAX_CONDITION, build_system, pivot_is_small, recover
 from .lines import lines_from_points
+from .pose import check_options, finish_extrinsics, focal_choice, solve_pose
 from .result import Result
-from .solve import (
-    _check_options,
-    classify_points,
-    finish_extrinsics,
-    focal_choice,
-    prepare_geometry,
-    solve_extrinsics,
-)
 
 
 class RecursiveLeastSquares:
@@ -126,7 +120,7 @@ class IncrementalExtrinsics:
                  fix_sx: bool = False, pivot: int | str = "auto"):
         self.camera = camera
         fix_focal = focal_choice(camera, fix_focal, ())[0]
-        self._focal = _check_options(camera, "linear", fix_focal)
+        self._focal = check_options(camera, "linear", fix_focal)
         if not 0.0 < forgetting <= 1.0:
             raise InputError(f"Expected `forgetting` in (0, 1], got {forgetting!r}")
         self.forgetting = forgetting
@@ -201,7 +195,7 @@ class IncrementalExtrinsics:
             if kind == "general" and n < 6:
                 return None
             # A batch solve checks rank and conditioning and fixes the pivot.
-            first = solve_extrinsics(self._p, self._uv, self.camera, fix_focal=self.fix_focal,
+            first = solve_pose(self._p, self._uv, self.camera, fix_focal=self.fix_focal,
                                      fix_sx=self.fix_sx, pivot=self.pivot)
         except PointsBehindCameraError:
             raise  # more points cannot mend it
@@ -224,5 +218,5 @@ class IncrementalExtrinsics:
             self._rls = None
             return self._start()
         return finish_extrinsics(sol, self._p, self._uv, self._xy, self.camera, self._world_from_plane,
-                                 fix_focal=self.fix_focal, fix_sx=self.fix_sx, method="linear-rls",
+                                 fix_focal=self.fix_focal, fix_sx=self.fix_sx, method="linear",
                                  n_lines=rls.n_rows)

@@ -29,6 +29,8 @@ import numpy as np
 
 from ..camera.model import Camera
 from ..errors import CalibrationError, DegenerateConfigurationError, InputError, PointsBehindCameraError
+from .geometry import check_cheirality, classify_points, reprojection_residuals
+from .pose import solve_pose
 
 MAX_ITERATIONS = 5000
 #: The derived threshold, in robust standard deviations σ of the residuals per coordinate:
@@ -74,8 +76,6 @@ def ransac_extrinsics(p: np.ndarray, uv: np.ndarray, camera: Camera, *, threshol
         With ``inliers`` (N,) bool, ``inlier_threshold_px``, ``residuals_px`` for all N
         points, ``rms_px`` and ``n_points`` over the inliers.
     """
-    from .solve import check_cheirality, classify_points, solve_extrinsics
-
     derived = threshold_px is None
     if not derived and not threshold_px > 0:
         raise InputError(f"Expected `threshold_px` > 0, got {threshold_px!r}")
@@ -103,7 +103,7 @@ def ransac_extrinsics(p: np.ndarray, uv: np.ndarray, camera: Camera, *, threshol
             continue
         rounds += 1
         for _ in range(5):
-            result = solve_extrinsics(p[inliers], uv[inliers], camera, **options)
+            result = solve_pose(p[inliers], uv[inliers], camera, **options)
             e, e2 = _errors(result, p, uv)
             if derived:
                 threshold = max(THRESHOLD_SIGMAS * scale * float(np.sqrt(np.median(e2))), MIN_THRESHOLD_PX)
@@ -136,7 +136,6 @@ def ransac_extrinsics(p: np.ndarray, uv: np.ndarray, camera: Camera, *, threshol
 def _errors(result, p: np.ndarray, uv: np.ndarray):
     """Residuals (N, 2) px of a result on all points, and their squared lengths (N,), inf
     for points behind the camera."""
-    from .solve import reprojection_residuals
     e = reprojection_residuals(result.camera, result.world_from_camera, p, uv)
     e2 = np.sum(e**2, axis=1)
     return e, np.where(np.isfinite(e2) & _in_front(result.camera_from_world, p), e2, np.inf)
@@ -144,7 +143,6 @@ def _errors(result, p: np.ndarray, uv: np.ndarray):
 
 def _msac(p, uv, camera, threshold, m, rng, confidence, minimal, derived) -> np.ndarray:
     """The inliers (N,) bool of the best MSAC hypothesis at ``threshold`` px."""
-    from .solve import solve_extrinsics
     n = len(p)
     t2 = threshold**2
     best_cost, best, behind = np.inf, None, 0
@@ -153,7 +151,7 @@ def _msac(p, uv, camera, threshold, m, rng, confidence, minimal, derived) -> np.
         it += 1
         sample = rng.choice(n, m, replace=False)
         try:
-            hyp = solve_extrinsics(p[sample], uv[sample], camera, method="linear", **minimal)
+            hyp = solve_pose(p[sample], uv[sample], camera, method="linear", **minimal)
             e2 = _errors(hyp, p, uv)[1]
         except PointsBehindCameraError:
             behind += 1

@@ -133,7 +133,7 @@ def test_levenberg_marquardt_reaches_scipys_minimum(kind):
         assert ours.iterations <= exact.iterations
         names = parameter_names(fix_focal, estimate)
         model = ProjectionModel(start, names, scene.p_world)
-        x0 = np.concatenate([rvec_from_matrix(cfw[:3, :3]), cfw[:3, 3], [model._base[n] for n in names[6:]]])
+        x0 = np.concatenate([rvec_from_matrix(cfw[:3, :3]), cfw[:3, 3], [model.camera_values[n] for n in names[6:]]])
         fun = _reference_residuals(start, names, scene.p_world, scene.uv_px)
         x_ref, r_ref = _reference_minimum(fun, _jacobian_of(model, scene.uv_px), x0)
         scale = np.maximum(np.abs(x_ref), 1.0)
@@ -166,7 +166,7 @@ def test_levenberg_marquardt_on_an_ill_conditioned_problem_matches_the_reference
     names = parameter_names(False, estimate)
     model = ProjectionModel(start, names, p)
     fun = _reference_residuals(start, names, p, uv)
-    x0 = np.concatenate([rvec_from_matrix(cfw[:3, :3]), cfw[:3, 3], [model._base[n] for n in names[6:]]])
+    x0 = np.concatenate([rvec_from_matrix(cfw[:3, :3]), cfw[:3, 3], [model.camera_values[n] for n in names[6:]]])
     x_ref, r_ref = _reference_minimum(fun, lambda x: model.residuals_and_jacobian(x, uv)[1], x0)
     assert sd_distance(ours.x, x_ref, ours.covariance) < SIGMA_TOL
     exact = refine(p, uv, start, cfw, estimate=estimate, sigma_tol=0)
@@ -294,7 +294,7 @@ def test_model_row_orders_agree(backend):
     model = ProjectionModel(scene.camera, names, scene.p_world)
     cfw = invert_transform(scene.world_from_camera)
     x = np.concatenate([rvec_from_matrix(cfw[:3, :3]) + 0.01, cfw[:3, 3] + 1.0,
-                        [model._base[n] * 1.01 for n in names[6:]]])
+                        [model.camera_values[n] * 1.01 for n in names[6:]]])
     r, J = model.residuals_and_jacobian(x, scene.uv_px)
     out = model.evaluate(x, model.observed(scene.uv_px))
     r2, J2 = out[:2]
