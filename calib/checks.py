@@ -40,6 +40,36 @@ def check_array(x, name: str, shape: tuple) -> np.ndarray:
     return a
 
 
+def check_numbers(fields: list, line_no: int) -> list:
+    """The fields of one line of a text file as finite floats.
+
+    Parameters
+    ----------
+    fields : list of str
+    line_no : int
+        The line's number (1-based), used in messages.
+
+    Returns
+    -------
+    list of float
+
+    Raises
+    ------
+    InputError
+        "line N: 'x' is not a number", or a non-finite value (nan, inf).
+    """
+    out = []
+    for f in fields:
+        try:
+            v = float(f)
+        except ValueError:
+            raise InputError(f"line {line_no}: {f.strip()!r} is not a number") from None
+        if not np.isfinite(v):
+            raise InputError(f"line {line_no}: non-finite value {f.strip()!r}")
+        out.append(v)
+    return out
+
+
 def check_correspondences(p_world, uv_px,
                           names: tuple[str, str] = ("p_world", "uv_px")) -> tuple[np.ndarray, np.ndarray]:
     """Validate matched world points and pixels.

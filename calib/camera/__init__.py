@@ -1,6 +1,8 @@
-"""The camera: Tsai's pinhole model with frame-buffer scaling and radial distortion, the
-OpenCV model, and camera files (``model: tsai``, ``model: opencv``, OpenCV FileStorage)."""
+"""The camera: Tsai's pinhole model with frame-buffer scaling and radial distortion, or the
+OpenCV model (:mod:`.intrinsics`), and the camera files that hold it (``model: tsai``,
+``model: opencv``, OpenCV FileStorage; :mod:`.files`)."""
 
-from .model import Camera, camera_from_dict, load_camera
+from .files import KAPPA1_CORNER_RANGE, PLAUSIBLE, camera_from_dict, load_camera
+from .intrinsics import Camera, tsai_distortion_factor
 
-__all__ = ["Camera", "camera_from_dict", "load_camera"]
+__all__ = ["Camera", "camera_from_dict", "load_camera", "tsai_distortion_factor", "PLAUSIBLE", "KAPPA1_CORNER_RANGE"]

@@ -218,5 +218,5 @@ class IncrementalExtrinsics:
             self._rls = None
             return self._start()
         return finish_extrinsics(sol, self._p, self._uv, self._xy, self.camera, self._world_from_plane,
-                                 fix_focal=self.fix_focal, fix_sx=self.fix_sx, method="linear",
+                                 fix_focal=self.fix_focal, fix_sx=self.fix_sx, method="linear-rls",
                                  n_lines=rls.n_rows)

@@ -1,7 +1,9 @@
-"""Files: points files, robot poses, OpenCV FileStorage YAML, safe YAML reading and atomic writes."""
+"""Files: points files (:mod:`.points`), robot poses (:mod:`.robot`), OpenCV FileStorage output
+(:mod:`.opencv_yaml`), safe YAML reading and atomic writes (:mod:`.safe`)."""
 
-from .files import (
-    DISTORTION_FIT_GRID,
+from .opencv_yaml import DISTORTION_FIT_GRID, opencv_distortion, write_opencv_yaml
+from .points import load_points, save_points
+from .robot import (
     MATRIX_LAST_ROW_TOL,
     MATRIX_ORTHONORMAL_TOL,
     ROBOT_EULER_COLUMNS,
@@ -9,17 +11,10 @@ from .files import (
     ROBOT_ROTATIONS,
     ROBOT_UNITS,
     UNITS_RATIO_RANGE,
-    load_points,
     load_robot_poses,
-    opencv_distortion,
     robot_units_warning,
-    safe_load_yaml,
-    save_points,
-    write_atomic,
-    write_in_place,
-    write_json,
-    write_opencv_yaml,
 )
+from .safe import safe_load_yaml, write_atomic, write_in_place, write_json
 
 __all__ = [
     "safe_load_yaml",

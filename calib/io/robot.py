@@ -1,0 +1,231 @@
+"""Robot poses: the robot-pose CSV (one world_from_flange per image, docs/file-formats.md), and
+the check that its positions are not metres read as mm (or the reverse)."""
+
+from __future__ import annotations
+
+import csv
+import os
+
+import numpy as np
+from scipy.spatial.transform import Rotation
+
+from ..checks import COORDINATE_LIMIT, check_numbers
+from ..errors import InputError
+from ..transforms import make_transform, matrix_from_euler_zyx, matrix_from_rvec, nearest_rotation
+
+#: Ratios of the camera-side spread of the stations to the robot's that suggest a unit error
+#: (metres read as mm gives 1000; mm read as metres 1/1000).
+UNITS_RATIO_RANGE = (200.0, 5000.0)
+
+
+def robot_units_warning(world_from_flange, camera_from_mask, eye_in_hand: bool = True) -> list:
+    """A warning when the robot positions look like metres read as mm, or the reverse.
+
+    The stations' positions are compared on both sides: the flange positions of the robot
+    poses (as read, mm), and the camera positions in the mask frame (eye-in-hand), or the
+    mask positions in the camera frame (eye-to-hand), from each station's own view. Both
+    spread about their mean by the same amount, up to the hand-eye lever arm; a ratio of
+    about 1000 (:data:`UNITS_RATIO_RANGE`) is a unit error.
+
+    Parameters
+    ----------
+    world_from_flange : sequence of ndarray (4, 4)
+        The robot poses, mm as read.
+    camera_from_mask : sequence of ndarray (4, 4) or None
+        Each station's single-view pose, mm (None where a station has none).
+    eye_in_hand : bool
+
+    Returns
+    -------
+    list of str
+        One warning, or none.
+    """
+    pairs = [(B[:3, 3], np.linalg.inv(C)[:3, 3] if eye_in_hand else C[:3, 3])
+             for B, C in zip(world_from_flange, camera_from_mask) if C is not None]
+    if len(pairs) < 2:
+        return []
+    robot, camera = (np.array(p, dtype=float) for p in zip(*pairs))
+
+    def spread(p):
+        return float(np.sqrt(np.mean(np.sum((p - p.mean(axis=0)) ** 2, axis=1))))
+
+    s_robot, s_camera = spread(robot), spread(camera)
+    if not (s_robot > 0 and s_camera > 0):
+        return []
+    ratio = s_camera / s_robot
+    lo, hi = UNITS_RATIO_RANGE
+    side = "camera" if eye_in_hand else "mask"
+    seen = (f"the stations' {side} positions, from the images, spread {s_camera:.3g} mm about their mean, "
+            f"the robot's flange positions {s_robot:.3g} mm")
+    if lo <= ratio <= hi:
+        return [(f"robot positions look like metres read as mm: {seen}, {ratio:.0f} times less; "
+                 "give --robot-units m (units='m')")]
+    if lo <= 1.0 / ratio <= hi:
+        return [(f"robot positions look like mm read as metres: {seen}, {1.0 / ratio:.0f} times more; "
+                 "give --robot-units mm (units='mm', the default)")]
+    return []
+
+
+ROBOT_QUATERNION_COLUMNS = ("image", "x", "y", "z", "qx", "qy", "qz", "qw")
+ROBOT_EULER_COLUMNS = ("image", "x", "y", "z", "rz", "ry", "rx")
+ROBOT_UNITS = {"mm": 1.0, "m": 1000.0}
+#: The rotation forms of a robot-pose CSV (``--robot-rotation``).
+ROBOT_ROTATIONS = ("quaternion", "zyx-deg", "zyx-rad", "rotvec", "matrix")
+_MATRIX_COLUMNS = tuple(f"m{i}{j}" for i in range(4) for j in range(4))
+_ROTATION_COLUMNS = {"quaternion": [("qx", "qy", "qz", "qw")], "zyx": [("rz", "ry", "rx"), ("a", "b", "c")],
+                     "rotvec": [("rx", "ry", "rz")], "matrix": [_MATRIX_COLUMNS]}
+_FORMS_HELP = ("quaternion: qx,qy,qz,qw; zyx-deg or zyx-rad: rz,ry,rx or KUKA a,b,c (R = Rz Ry Rx); "
+               "rotvec: rx,ry,rz (UR rotation vector, rad); matrix: m00..m33 (4x4 row-major)")
+#: Tolerances of the matrix form: the last row against (0, 0, 0, 1), and max |RᵀR − I|.
+MATRIX_LAST_ROW_TOL = 1e-6
+MATRIX_ORTHONORMAL_TOL = 1e-4
+
+
+def _robot_form(names: list, rotation: str | None, header: str, header_no: int) -> tuple[str, tuple]:
+    """(rotation form, rotation column names) of a robot-pose header; see :func:`load_robot_poses`."""
+    have = set(names)
+    if rotation is not None:
+        kind = "zyx" if rotation.startswith("zyx") else rotation
+        found = [cols for cols in _ROTATION_COLUMNS[kind] if have >= set(cols)]
+        if len(found) != 1:
+            want = " or ".join(",".join(c) if len(c) < 16 else "m00..m33" for c in _ROTATION_COLUMNS[kind])
+            raise InputError(f"line {header_no}: --robot-rotation {rotation} needs the columns {want}"
+                             f"{' (not both)' if found else ''}, got {header.strip()!r}")
+        return rotation, found[0]
+    forms = []
+    if have >= {"qx", "qy", "qz", "qw"}:
+        forms.append(("quaternion", ("qx", "qy", "qz", "qw")))
+    if have >= {"a", "b", "c"}:
+        forms.append(("zyx-deg", ("a", "b", "c")))
+    if have >= set(_MATRIX_COLUMNS):
+        forms.append(("matrix", _MATRIX_COLUMNS))
+    if have >= {"rx", "ry", "rz"}:
+        if not names.index("rz") < names.index("ry") < names.index("rx"):
+            raise InputError(f"line {header_no}: the header {header.strip()!r} does not say what rx,ry,rz are "
+                             "(a UR rotation vector in radians, or Euler angles): give --robot-rotation "
+                             f"({_FORMS_HELP})")
+        forms.append(("zyx-deg", ("rz", "ry", "rx")))
+    if len(forms) > 1:
+        raise InputError(f"line {header_no}: the header {header.strip()!r} names more than one rotation form "
+                         f"({', '.join(','.join(c) if len(c) < 16 else 'm00..m33' for _, c in forms)}): "
+                         f"give --robot-rotation ({_FORMS_HELP})")
+    if not forms:
+        raise InputError(f"line {header_no}: expected a header image,x,y,z and a rotation ({_FORMS_HELP}), "
+                         f"got {header.strip()!r}")
+    return forms[0]
+
+
+def _robot_rotation(form: str, v: np.ndarray, no: int) -> np.ndarray:
+    """Rotation matrix (3, 3) of one row's rotation values ``v`` in the file's form."""
+    if form == "quaternion":
+        n = float(np.linalg.norm(v))
+        if abs(n - 1.0) > 1e-3:
+            raise InputError(f"line {no}: quaternion (qx, qy, qz, qw) = {v.tolist()} has length {n:.6g}, expected 1")
+        return Rotation.from_quat(v / n).as_matrix()
+    if form == "zyx-deg":
+        return matrix_from_euler_zyx(*np.radians(v))
+    if form == "zyx-rad":
+        if np.abs(v).max() > 2 * np.pi + 1e-9:
+            raise InputError(f"line {no}: angle {v[np.argmax(np.abs(v))]:g} rad is over 2π: are the angles in "
+                             "degrees? (--robot-rotation zyx-deg)")
+        return matrix_from_euler_zyx(*v)
+    if form == "rotvec":
+        n = float(np.linalg.norm(v))
+        if n > 2 * np.pi + 1e-9:
+            raise InputError(f"line {no}: rotation vector (rx, ry, rz) = {v.tolist()} has length {n:.6g} rad, "
+                             "over 2π: a rotation vector is in radians (as UR reports it)")
+        return matrix_from_rvec(v)
+    M = v.reshape(4, 4)
+    if np.abs(M[3] - (0, 0, 0, 1)).max() > MATRIX_LAST_ROW_TOL:
+        raise InputError(f"line {no}: the matrix's last row m30..m33 = {M[3].tolist()}, expected 0, 0, 0, 1")
+    R = M[:3, :3]
+    err = float(np.abs(R.T @ R - np.eye(3)).max())
+    if err > MATRIX_ORTHONORMAL_TOL or np.linalg.det(R) < 0:
+        raise InputError(f"line {no}: the rotation m00..m22 is not a rotation matrix (max |RᵀR − I| = {err:.2g}, "
+                         f"det = {np.linalg.det(R):.6g}; expected orthonormal to {MATRIX_ORTHONORMAL_TOL:g}, det +1)")
+    return nearest_rotation(R)
+
+
+def load_robot_poses(path: str | os.PathLike, units: str = "mm", rotation: str | None = None) -> dict:
+    """Read a robot-pose CSV: one world_from_flange per image (docs/file-formats.md).
+
+    The header names the columns (order free, extra columns ignored, ``#`` comments and a
+    UTF-8 byte-order mark allowed): ``image``, the position ``x,y,z`` and one rotation form:
+
+    - ``qx,qy,qz,qw``: unit quaternion (x, y, z, w);
+    - ``rz,ry,rx`` (in this order) or KUKA's ``a,b,c``: z-y-x Euler angles in degrees,
+      ``R = Rz(rz) Ry(ry) Rx(rx)`` (KUKA: A about z, B about y, C about x);
+    - ``rx,ry,rz`` in any other order is ambiguous: UR writes a rotation vector in radians
+      under these names, so ``rotation`` must say which is meant;
+    - ``m00..m33``: the 4×4 matrix, row-major (no x,y,z: the position is m03, m13, m23);
+      its last row must be (0, 0, 0, 1) to 1e-6 and its rotation orthonormal to 1e-4.
+
+    Parameters
+    ----------
+    path : str or path-like
+    units : {"mm", "m"}
+        Unit of the positions in the file; poses are returned in mm.
+    rotation : {"quaternion", "zyx-deg", "zyx-rad", "rotvec", "matrix"}, optional
+        The rotation form (``--robot-rotation``); needed when the header is ambiguous.
+        ``zyx-*`` reads ``rz,ry,rx`` (any order) or ``a,b,c``; ``rotvec`` reads ``rx,ry,rz``
+        as a rotation vector in radians.
+
+    Returns
+    -------
+    dict
+        Image name (as written in the file) → world_from_flange (4, 4), mm, in file order.
+
+    Raises
+    ------
+    InputError
+        Unreadable file, an ambiguous or incomplete header, a bad number, a quaternion that
+        is not of unit length (to 1e-3), a matrix that is not rigid, radians over 2π, or an
+        image named twice; the message names the file and line.
+    """
+    path = os.fspath(path)
+    source = f"robot poses {path}"
+    if units not in ROBOT_UNITS:
+        raise InputError(f"unknown unit {units!r}: expected mm or m", source)
+    if rotation is not None and rotation not in ROBOT_ROTATIONS:
+        raise InputError(f"unknown rotation form {rotation!r}: expected one of {', '.join(ROBOT_ROTATIONS)}", source)
+    try:
+        with open(path, encoding="utf-8-sig", errors="replace", newline="") as fh:
+            text = fh.read()
+    except OSError as exc:
+        raise InputError(f"cannot read: {exc.strerror}", source) from None
+    lines = [(no, line) for no, line in enumerate(text.splitlines(), start=1)
+             if line.strip() and not line.lstrip().startswith("#")]
+    try:
+        if not lines:
+            raise InputError("no poses (the file is empty)")
+        header_no, header = lines[0]
+        names = [h.strip().lower() for h in next(csv.reader([header]))]
+        form, rot_cols = _robot_form(names, rotation, header, header_no)
+        pos_cols = () if form == "matrix" else ("x", "y", "z")
+        missing = [c for c in ("image", *pos_cols) if c not in names]
+        if missing:
+            raise InputError(f"line {header_no}: the header has no column {missing[0]!r} "
+                             f"(expected image{',x,y,z' if pos_cols else ''} and the rotation), got {header.strip()!r}")
+        idx = [names.index(c) for c in ("image", *pos_cols, *rot_cols)]
+        poses = {}
+        for no, line in lines[1:]:
+            fields = next(csv.reader([line]))
+            if len(fields) != len(names):
+                raise InputError(f"line {no}: expected {len(names)} columns as in the header, got {len(fields)}")
+            image = fields[idx[0]].strip()
+            if not image:
+                raise InputError(f"line {no}: empty image name")
+            if image in poses:
+                raise InputError(f"line {no}: image {image!r} appears twice")
+            v = np.array(check_numbers([fields[i] for i in idx[1:]], no))
+            t = v[:3] if pos_cols else v[[3, 7, 11]]
+            if float(np.abs(t).max()) * ROBOT_UNITS[units] > COORDINATE_LIMIT:  # Python floats: no overflow warning
+                raise InputError(f"line {no}: position {t.tolist()} is out of range (|value| <= "
+                                 f"{COORDINATE_LIMIT:.0e} mm)")
+            t_mm = t * ROBOT_UNITS[units]
+            poses[image] = make_transform(_robot_rotation(form, v[len(pos_cols):], no), t_mm)
+        if not poses:
+            raise InputError("no poses (only a header)")
+        return poses
+    except InputError as exc:
+        raise exc.with_source(source) from None
