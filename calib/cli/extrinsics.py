@@ -24,6 +24,7 @@ import numpy as np
 from ..camera import load_camera
 from ..errors import DegenerateConfigurationError, InputError, UsageError
 from ..extrinsics import METHODS, solve_extrinsics
+from ..extrinsics.robust import THRESHOLD_SIGMAS
 from ..io import load_points, save_points, write_json, write_opencv_yaml
 from ..targets import detect_all, load_mask, solve_views, write_overlays
 from ..targets.views import output_stems, progress_bar
@@ -60,7 +61,7 @@ def add_parser(sub) -> None:
                      help="MSAC with minimal sets, then the method on the inliers (JSON key inliers)")
     ext.add_argument("--ransac-threshold", type=float, default=None, metavar="PX",
                      help="inlier threshold on the reprojection error with --robust (default: derived from "
-                     "the data, 4 robust standard deviations of the residuals)")
+                     f"the data, {THRESHOLD_SIGMAS:g} robust standard deviations of the residuals)")
     ext.add_argument("--fix-focal", action="store_true",
                      help="keep f from the camera file (focal_mm), also for a tsai camera")
     ext.add_argument("--fix-sx", action="store_true", help="keep S_x from the camera file")

@@ -20,7 +20,10 @@ class Result:
     world_from_camera : ndarray, shape (4, 4)
         ʷₛT of paper 2 (eq 17): ``p_world = world_from_camera @ p_camera``, mm.
     focal_length_mm : float
-        Effective focal length f, mm (px when the camera file gave no pixel pitch).
+        Effective focal length f, the value of :attr:`focal_length`. Despite its name it is
+        in px for a camera without pixel pitch (an ``opencv`` camera file without
+        ``pixel_size_mm``). Deprecated in that meaning: read :attr:`focal_length` and
+        :attr:`focal_length_unit`; the name stays for one release.
     sx : float
         Horizontal scale factor S_x.
     camera : Camera
@@ -31,7 +34,11 @@ class Result:
     n_lines : int
         Line equations used by the rotation solver.
     method : str
-        "linear" (the paper's method).
+        The method that ran: "linear" (paper 2's line system and translation), "refined"
+        (the linear solution, then maximum-likelihood refinement), or "linear-rls" (the
+        linear method solved by recursive least squares, from :class:`IncrementalExtrinsics`).
+        With ``robust=True`` it is the method of the final solve on the inliers (the
+        minimal sets are always solved by the linear method).
     system : str
         "general" (eq 9, 8 unknowns) or "coplanar" (the reduced system).
     condition_number : float
@@ -45,7 +52,8 @@ class Result:
     uncertainty : dict or None
         Standard deviations from the refinement (``method="refined"``): ``rotation_deg``
         (3, of world_from_camera's rotation vector), ``position_mm`` (3, camera centre),
-        ``focal_length_mm`` and any other estimated parameter, ``pixel_sigma_px``, and
+        ``focal_length`` (in :attr:`focal_length_unit`; also as ``focal_length_mm``, the
+        deprecated name) and any other estimated parameter, ``pixel_sigma_px``, and
         ``covariance`` {``parameters``, ``matrix``}.
     warnings : list of str
         E.g. a near-singular linear system, with its condition number.
@@ -76,6 +84,18 @@ class Result:
     estimated: tuple = ()
     inliers: np.ndarray | None = field(default=None, repr=False)
     inlier_threshold_px: float | None = None
+
+    @property
+    def focal_length(self) -> float:
+        """Effective focal length f, in :attr:`focal_length_unit`: mm for a camera whose pixel
+        pitch is known (``tsai``, or ``opencv`` with ``pixel_size_mm``), else px (an ``opencv``
+        camera matrix alone: f is then its fy, and fx = S_x f)."""
+        return float(self.focal_length_mm)
+
+    @property
+    def focal_length_unit(self) -> str:
+        """"mm" or "px": the unit of :attr:`focal_length` (px when the camera has no pixel pitch)."""
+        return "mm" if self.camera.pitch_known else "px"
 
     @property
     def focal_estimated(self) -> bool:
@@ -110,11 +130,17 @@ class Result:
         return self.camera.camera_matrix()
 
     def to_dict(self) -> dict:
-        """The JSON mapping of the README's "JSON result" (plus ``system``, ``condition_number``,
-        ``pivot``, ``fixed`` and ``focal_units``)."""
+        """The JSON mapping of the README's "JSON result" (docs/file-formats.md, "JSON result").
+
+        ``focal_length`` and ``focal_length_unit`` ("mm" or "px") give f; ``focal_length_mm``
+        (the same value, px for a camera without pixel pitch) and ``focal_units`` (the same as
+        ``focal_length_unit``) are their deprecated names, kept for one release.
+        """
         d = {
             "world_from_camera": self.world_from_camera.tolist(),
             "camera_from_world": {"rvec": self.rvec.tolist(), "tvec": self.tvec.tolist()},
+            "focal_length": self.focal_length,
+            "focal_length_unit": self.focal_length_unit,
             "focal_length_mm": float(self.focal_length_mm),
             "sx": float(self.sx),
             "euler_zyx_deg": self.euler_zyx_deg,
@@ -129,7 +155,7 @@ class Result:
             "pivot": self.pivot,
             "fixed": list(self.fixed),
             "focal_estimated": self.focal_estimated,
-            "focal_units": "mm" if self.camera.pitch_known else "px",
+            "focal_units": self.focal_length_unit,
             "warnings": list(self.warnings),
         }
         if self.inliers is not None:
@@ -152,13 +178,13 @@ class Result:
         """A human-readable, multi-line summary."""
         T = self.world_from_camera
         e = self.euler_zyx_deg
-        unit = "mm" if self.camera.pitch_known else "px"
+        unit = self.focal_length_unit
         fx = " (fixed)" if "focal" in self.fixed else " (estimated)"
         sxf = " (fixed)" if "sx" in self.fixed else ""
         lines = [
             f"method {self.method} ({self.system} system, {self.n_points} points, {self.n_lines} lines, "
             f"pivot {self.pivot}, condition {self.condition_number:.3g})",
-            f"focal length   f  = {self.focal_length_mm:.6f} {unit}{fx}",
+            f"focal length   f  = {self.focal_length:.6f} {unit}{fx}",
             f"scale factor   sx = {self.sx:.6f}{sxf}",
             "camera position in world (mm):  " + "  ".join(f"{v:.4f}" for v in T[:3, 3]),
             f"world_from_camera z-y-x Euler (deg): tilt {e['tilt']:.5f}  swing {e['swing']:.5f}  spin {e['spin']:.5f}",
@@ -170,7 +196,8 @@ class Result:
             u = self.uncertainty
             lines.append("1-sigma: rotation (deg) " + "  ".join(f"{v:.3g}" for v in u["rotation_deg"])
                          + "   position (mm) " + "  ".join(f"{v:.3g}" for v in u["position_mm"])
-                         + (f"   f {u['focal_length_mm']:.3g} {unit}" if "focal_length_mm" in u else ""))
+                         + (f"   f {u.get('focal_length', u.get('focal_length_mm')):.3g} {unit}"
+                            if "focal_length" in u or "focal_length_mm" in u else ""))
         if self.inliers is not None:
             n = len(self.inliers)
             k = int(np.count_nonzero(self.inliers))
