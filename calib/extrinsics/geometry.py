@@ -11,7 +11,7 @@ from __future__ import annotations
 import cv2
 import numpy as np
 
-from ..camera.model import Camera
+from ..camera.intrinsics import Camera
 from ..errors import DegenerateConfigurationError, PointsBehindCameraError
 from ..transforms import apply_transform, invert_transform, make_transform
 

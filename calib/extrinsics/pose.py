@@ -18,7 +18,7 @@ from typing import NamedTuple
 
 import numpy as np
 
-from ..camera.model import Camera
+from ..camera.intrinsics import Camera
 from ..checks import check_correspondences
 from ..errors import DegenerateConfigurationError, InputError
 from ..transforms import apply_transform, invert_transform, make_transform

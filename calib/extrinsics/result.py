@@ -7,7 +7,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from ..camera.model import Camera
+from ..camera.intrinsics import Camera
 from ..transforms import euler_zyx_from_matrix, invert_transform, rvec_from_matrix
 
 

@@ -14,7 +14,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from ..camera.model import Camera
+from ..camera.intrinsics import Camera
 from ..checks import check_array, check_correspondences
 from ..errors import DegenerateConfigurationError, InputError, PointsBehindCameraError
 from ..transforms import apply_transform, invert_transform

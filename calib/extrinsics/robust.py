@@ -27,7 +27,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from ..camera.model import Camera
+from ..camera.intrinsics import Camera
 from ..errors import CalibrationError, DegenerateConfigurationError, InputError, PointsBehindCameraError
 from .geometry import check_cheirality, classify_points, reprojection_residuals
 from .pose import solve_pose

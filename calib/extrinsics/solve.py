@@ -13,7 +13,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from ..camera.model import Camera
+from ..camera.intrinsics import Camera
 from ..checks import check_correspondences
 from ..errors import InputError
 from ..transforms import apply_transform, invert_transform, make_transform

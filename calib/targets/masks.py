@@ -62,7 +62,7 @@ import yaml
 
 from ..checks import check_transform
 from ..errors import InputError
-from ..io.files import safe_load_yaml
+from ..io.safe import safe_load_yaml
 
 TYPES = ("circles", "acircles", "chessboard", "charuco")
 _KEYS = {"type", "rows", "cols", "spacing_mm", "origin_dot", "world_from_mask", "shots", "square_mm",

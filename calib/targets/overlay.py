@@ -16,7 +16,7 @@ import os
 import cv2
 import numpy as np
 
-from ..io.files import write_atomic
+from ..io.safe import write_atomic
 from ..transforms import apply_transform, invert_transform
 from .detection import read_image
 from .masks import Mask

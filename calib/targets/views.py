@@ -16,7 +16,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from ..camera.model import Camera
+from ..camera.intrinsics import Camera
 from ..errors import CalibrationError, DegenerateConfigurationError, InputError
 from ..extrinsics.result import Result
 from ..extrinsics.solve import solve_extrinsics

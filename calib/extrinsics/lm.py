@@ -1,0 +1,221 @@
+"""A small dense Levenberg–Marquardt minimiser for the refinements (beyond the paper).
+
+:func:`levenberg_marquardt` is a small dense Levenberg–Marquardt in
+numpy: Gauss–Newton steps while they lower the cost, Marquardt damping with Nielsen's
+update when they do not, the 6–12 normal equations solved by Cholesky (LAPACK dposv),
+one residual-and-Jacobian evaluation per step, and a stop when what is left after the
+next Gauss–Newton step is below a thousandth of every parameter's standard deviation
+(SIGMA_TOL; measured: 2e-5 to 7e-5 of them) or, with noise-free data, negligible in the
+residuals and in every parameter. Run to the numerical minimum (``sigma_tol=0``) it
+reaches the minimum that MINPACK's LM (``scipy.optimize.least_squares(method="lm")``,
+which calib used before) reaches, to 1e-10 of the parameters (tests/extrinsics/test_fastpath.py),
+closer than MINPACK itself does in flat valleys, at a fraction of its overhead: the
+problems are tiny and the time went into the calls around them.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from scipy.linalg.lapack import dposv as _dposv
+
+from ..errors import DegenerateConfigurationError
+
+#: Convergence (see :func:`levenberg_marquardt`): the Gauss–Newton step h₀ is the last
+#: when the iteration contracts (ρ ≤ 0.1) and what is left after it, ρ h₀, moves the
+#: residuals by less than STEP_TOL ‖r‖ (about 1e-9 √(2N − p) standard deviations of the
+#: parameters) ...
+STEP_TOL = 1e-9
+#: ... and every parameter by less than PARAMETER_TOL of its scale (refine: the larger of
+#: the current |x| and |x| at the start; the norm of t for the translation; 1 rad for the
+#: rotation vector) ...
+PARAMETER_TOL = 1e-10
+#: ... with ρ, the contraction of the steps in the residuals and in the scaled parameters,
+#: taken as at least ASSUMED_RATE: the first steps contract quadratically, faster than
+#: the linear rate that follows (measured up to 2e-2 with f free), so that what they show
+#: would promise too much.
+ASSUMED_RATE = 0.01
+#: ... or, the statistical test, what is left after it, ρ h₀ (ρ at least ASSUMED_RATE), is
+#: below SIGMA_TOL standard deviations of every parameter: ``ρ ‖J h₀‖ ≤ SIGMA_TOL σ̂`` with
+#: ``σ̂² = ‖r‖² / (M − P)``, which bounds ``|δ_i| ≤ SIGMA_TOL σ_i`` for every parameter i
+#: (Cauchy–Schwarz in the metric JᵀJ; σ_i² = σ̂² ((JᵀJ)⁻¹)_ii is its reported variance).
+#: A thousandth of a standard deviation is below what any estimate can show (it changes
+#: an RMSE by 1e-6 of itself) and tighter than where scipy's least_squares stops by default
+#: (ftol = 1e-8 on the cost, ~2e-3 σ at 300 residuals) or cv2.solvePnP's ITERATIVE (steps
+#: below FLT_EPSILON of the parameters). With noise-free data σ̂ is at the rounding level,
+#: so the test never fires before the others and the minimum is reached to machine
+#: precision.
+SIGMA_TOL = 1e-3
+#: Absolute floor of the step test, px rms per residual: far below any pixel noise,
+#: far above the rounding of projected pixels (≈ 1e-13 px).
+STEP_FLOOR_PX = 1e-11
+#: A step whose predicted decrease of the cost is below this fraction of it is beyond
+#: what the cost's rounding resolves (ill-conditioned problems, near the minimum): it is
+#: kept unless the cost rose by more than ROUNDING, and such steps end the iteration
+#: when they stop shrinking.
+RESOLVE_TOL = 1e-10
+#: Relative rise of the cost that such a negligible step may show from rounding alone.
+ROUNDING = 1e-12
+#: Damping, relative to diag(JᵀJ) (Marquardt's scaling), after the first failed step
+#: (the iteration starts with Gauss–Newton steps, λ = 0), and below which it returns to 0.
+START_DAMPING = 1e-3
+MIN_DAMPING = 1e-9
+#: Damping at which the iteration gives up lowering the cost (its steps are ~1e-16 of
+#: the Gauss–Newton step's).
+MAX_DAMPING = 1e16
+#: Largest number of residual evaluations.
+MAX_EVALUATIONS = 200
+
+
+def levenberg_marquardt(fun, x0: np.ndarray, *, scale: np.ndarray | None = None,
+                        max_evaluations: int = MAX_EVALUATIONS, sigma_tol: float = SIGMA_TOL, residuals=None):
+    """Minimise ``‖r(x)‖²`` by Levenberg–Marquardt.
+
+    Parameters
+    ----------
+    fun : callable
+        ``fun(x)`` returns ``(r (M,), J (M, P))``, the residuals and their Jacobian, or
+        ``(r, J, B)`` with ``B = [Jᵀ; rᵀ]`` (P + 1, M), whose Gram matrix ``B Bᵀ`` gives
+        JᵀJ, Jᵀr and rᵀr in one product.
+    x0 : ndarray (P,)
+    scale : ndarray (P,), optional
+        Typical magnitude of each parameter (default 1): the early stop (Notes) also
+        needs what is left of every parameter below PARAMETER_TOL of it.
+    max_evaluations : int
+    sigma_tol : float
+        The statistical stop (SIGMA_TOL, Notes): what the iteration leaves is below this
+        many standard deviations of every parameter. 0 turns it off, so that the
+        iteration runs to the numerical minimum.
+    residuals : callable, optional
+        ``residuals(x)``, the residuals alone; it gives the returned ``r`` after a last
+        Gauss–Newton step (default ``r + J h₀``, exact to second order in h₀).
+
+    Returns
+    -------
+    x : ndarray (P,)
+    r : ndarray (M,)
+        Residuals at x (after a last Gauss–Newton step, ``residuals(x)`` or ``r + J h₀``: see Notes).
+    J : ndarray (M, P)
+        Jacobian at the point before the last Gauss–Newton step (Notes) when the
+        iteration ended with one (x differs from it by that negligible step, J by as
+        little), else at x.
+    JtJ : ndarray (P, P)
+        ``JᵀJ`` of that J.
+    evaluations : int
+        Calls of ``fun``.
+
+    Notes
+    -----
+    Steps solve ``(JᵀJ + λ D) h = −Jᵀr`` by Cholesky, with ``D = diag(JᵀJ)``
+    (Marquardt's scaling: invariant to the units of the parameters). The iteration
+    starts with Gauss–Newton steps (λ = 0); a step is kept when it lowers the cost. On
+    a failure λ becomes START_DAMPING, then grows by ν (doubling); after a success
+    it follows Nielsen's rule, ``λ·max(1/3, 1 − (2ρ − 1)³)`` with ρ the actual over the
+    predicted decrease, back to 0 below MIN_DAMPING; above MAX_DAMPING the iteration
+    stops.
+
+    Every iteration first solves the Gauss–Newton step h₀ (whatever λ). It is the last
+    step when it is negligible (``‖J h₀‖ ≤ 0.1 STEP_TOL ‖r‖`` plus STEP_FLOOR_PX rms), or
+    when the iteration contracts (ρ_r = ‖J h₀‖/‖J h_prev‖ ≤ 0.1) so that what it leaves,
+    about ρ h₀, is negligible: statistically, ``max(ρ_r, ASSUMED_RATE) ‖J h₀‖ ≤ sigma_tol
+    σ̂`` (SIGMA_TOL); or numerically, in the residuals, ``ρ_r ‖J h₀‖ ≤ STEP_TOL ‖r‖``, and
+    in the parameters, ρ = max(ρ_r, max|h₀/s| / max|h_prev/s|, ASSUMED_RATE) ≤ 0.1 and
+    ``ρ max|h₀/s| ≤ PARAMETER_TOL`` with s the parameters' scales. That step is taken
+    without evaluating ``fun`` again.
+
+    Near the minimum of an ill-conditioned problem the predicted decrease can fall
+    below what the cost's rounding resolves (RESOLVE_TOL): such steps are judged by
+    their contraction rather than by the cost, kept unless the cost rose by more than
+    ROUNDING, and the iteration ends when they stop shrinking (the rounding floor).
+    """
+    x = np.array(x0, dtype=float)
+    r, J, A, g, cost = _normal_equations(fun(x))
+    if not np.isfinite(cost):
+        raise DegenerateConfigurationError("the starting pose gives non-finite residuals (a point on the "
+                                           "camera's focal plane)")
+    lam, nu, evaluations, tries, previous, h_prev = 0.0, 2.0, 1, 0, 0.0, None
+    scale = np.ones(len(x)) if scale is None else np.maximum(np.asarray(scale, dtype=float), 1e-300)
+    floor = len(r) * STEP_FLOOR_PX**2
+    dof = len(r) - len(x)
+    stat = sigma_tol**2 / dof if sigma_tol > 0 and dof > 0 else 0.0  # (sigma_tol σ̂)² = stat · cost
+    diagonal = slice(None, None, len(x) + 1)  # of A.flat
+    while evaluations < max_evaluations and tries < 2 * max_evaluations:
+        tries += 1
+        h0, moved0 = _cholesky_solve(A, g)  # the Gauss–Newton step and ‖J h₀‖²
+        rho2 = moved0 / previous if previous > 0 else np.inf  # squared contraction ‖J h₀‖² / ‖J h_prev‖²
+        # The last step: negligible, or the iteration contracts (ρ ≤ 0.1, in the residuals
+        # and in the scaled parameters) so that what is left after it, about ρ h₀, is
+        # negligible in the residuals and in every parameter.
+        negligible = moved0 <= (0.1 * STEP_TOL) ** 2 * cost + floor
+        settled = rho2 <= 1e-2 and (
+            max(rho2, ASSUMED_RATE**2) * moved0 <= stat * cost  # statistically
+            or (rho2 * moved0 <= STEP_TOL**2 * cost and _parameters_settled(h0, h_prev, rho2, x, scale)))  # numerically
+        if negligible or settled:
+            # the last step, taken without evaluating the Jacobian again
+            x = x + h0
+            r = residuals(x) if residuals is not None else r + J @ h0
+            break
+        if moved0 <= RESOLVE_TOL * cost and rho2 > 0.25:
+            break  # at the rounding floor: the Gauss–Newton steps no longer shrink
+        if lam == 0.0 and h0 is not None:
+            h, predicted = h0, moved0
+        else:
+            lam = lam or START_DAMPING
+            d = A.flat[diagonal]
+            d = np.maximum(d, max(1e-30 * d.max(), 1e-300))
+            N = A.copy()
+            N.flat[diagonal] += lam * d
+            h, predicted = _cholesky_solve(N, g)
+            if h is None:
+                lam, nu = lam * nu, 2.0 * nu
+                continue
+            predicted += lam * float(h @ (d * h))  # ‖J h‖² + 2λ hᵀDh
+        x_new = x + h
+        r_new, J_new, A_new, g_new, cost_new = _normal_equations(fun(x_new))
+        evaluations += 1
+        # a step whose predicted decrease is below what the cost's rounding resolves is
+        # judged by its contraction, not by the cost: kept unless the cost rose beyond rounding
+        tiny = predicted <= RESOLVE_TOL * cost
+        if cost_new < cost or (tiny and cost_new <= cost * (1.0 + ROUNDING)):  # nan compares False
+            if lam:
+                rho = (cost - cost_new) / predicted
+                lam *= max(1.0 / 3.0, 1.0 - (2.0 * rho - 1.0) ** 3)
+                lam = lam if lam > MIN_DAMPING else 0.0
+            x, r, J, A, g, cost, nu, previous, h_prev = x_new, r_new, J_new, A_new, g_new, cost_new, 2.0, predicted, h
+        elif tiny:
+            break  # a negligible step that raised the cost: nothing left to gain
+        else:
+            lam, nu = (lam * nu, 2.0 * nu) if lam else (START_DAMPING, 2.0)
+            if lam > MAX_DAMPING:
+                break  # the damped steps have shrunk to nothing without lowering the cost
+    return x, r, J, A, evaluations
+
+
+def _normal_equations(out):
+    """(r, J, JᵀJ, Jᵀr, rᵀr) from what ``fun`` returned (see :func:`levenberg_marquardt`)."""
+    if len(out) == 3:
+        r, J, B = out
+        G = B @ B.T
+        p = len(G) - 1
+        return r, J, G[:p, :p], G[:p, p], float(G[p, p])
+    r, J = out
+    return r, J, J.T @ J, J.T @ r, float(r @ r)
+
+
+def _parameters_settled(h0: np.ndarray, h_prev: np.ndarray, rho2: float, x: np.ndarray, scale: np.ndarray) -> bool:
+    """Whether what a contracting iteration leaves after the step h₀, estimated as ρ h₀ with
+    ρ the larger of the contractions in the residuals (√rho2) and in the scaled parameters
+    (max|h₀/s| / max|h_prev/s|) and at least ASSUMED_RATE, is below PARAMETER_TOL of every
+    parameter's scale s = max(scale, |x|)."""
+    a, b = np.abs(np.array((h0, h_prev)) / np.maximum(scale, np.abs(x))).max(axis=1)
+    rho = max(rho2**0.5, a / max(b, 1e-300))
+    return rho <= 0.1 and max(rho, ASSUMED_RATE) * a <= PARAMETER_TOL
+
+
+def _cholesky_solve(N: np.ndarray, g: np.ndarray):
+    """``h = −N⁻¹ g`` by Cholesky (LAPACK dposv, scale-invariant like any Cholesky solve)
+    and ``−hᵀg`` (``= hᵀN h``); (None, inf) when N is not numerically positive definite."""
+    _, h, info = _dposv(N, -g)
+    if info != 0:
+        return None, np.inf
+    predicted = -float(h @ g)
+    return (h, predicted) if predicted >= 0 else (None, np.inf)
