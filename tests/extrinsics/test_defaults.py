@@ -190,7 +190,7 @@ def test_asymmetric_circle_view_f_ill_determined_with_estimate_f():
 
 def test_thin_target_linear_condition_warning():
     """A box 0.5% as deep as wide: the linear system's condition number exceeds WARN_CONDITION."""
-    from calib.extrinsics.solve import WARN_CONDITION
+    from calib.extrinsics.pose import WARN_CONDITION
     scene = make_scene(np.random.default_rng(0), n_points=50, coplanar=True)
     normal = np.linalg.svd(scene.p_world - scene.p_world.mean(axis=0))[2][2]
     p = scene.p_world + np.outer(np.random.default_rng(1).uniform(-1, 1, 50) * 1.0, normal)
@@ -276,7 +276,7 @@ def test_incremental_points_behind():
 
 
 def test_cli_all_behind_exit_4(tmp_path):
-    from calib.io.files import save_points
+    from calib.io import save_points
     s, p = _behind(False, None)
     pts = tmp_path / "p.txt"
     save_points(pts, p, s.uv_px)

@@ -13,8 +13,10 @@ from scipy.optimize import least_squares
 
 import calib
 from calib import DegenerateConfigurationError, InputError, solve_extrinsics
+from calib.extrinsics.geometry import lone_point_off_plane
 from calib.extrinsics.linear import build_system, rotation_from_lines, solve_system
 from calib.extrinsics.lines import choose_pairs, lines_from_points, sparse_pair_indices
+from calib.extrinsics.pose import START_LINES_PER_POINT
 from calib.extrinsics.refine import (
     SIGMA_TOL,
     ProjectionModel,
@@ -23,7 +25,6 @@ from calib.extrinsics.refine import (
     refine,
     uncertainty,
 )
-from calib.extrinsics.solve import START_LINES_PER_POINT, lone_point_off_plane
 from calib.extrinsics.translation import translation_from_points, translation_system
 from calib.transforms import (
     invert_transform,
@@ -156,7 +157,7 @@ def test_levenberg_marquardt_on_an_ill_conditioned_problem_matches_the_reference
     standard deviations."""
     from conftest import DATA
 
-    from calib.io.files import load_points
+    from calib.io import load_points
 
     p, uv = load_points(DATA / "NCC_CD.DAT")
     cam = calib.Camera(ncx=576, nfx=576, sensor_dx_mm=0.023, sensor_dy_mm=0.023, cx=262, cy=212)
@@ -321,7 +322,7 @@ def test_compressed_line_system_solves_as_the_full_one(kind):
         scene = make_scene(rng, n_points=int(rng.integers(8, 300)), noise_px=0.5, coplanar=kind == "coplanar")
         p = scene.p_world
         if kind == "coplanar":
-            from calib.extrinsics.solve import plane_frame
+            from calib.extrinsics.geometry import plane_frame
             from calib.transforms import apply_transform
 
             p = apply_transform(invert_transform(plane_frame(p)), p)

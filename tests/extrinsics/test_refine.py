@@ -9,7 +9,7 @@ from conftest import DATA, camera_from_world_vector, sd_distance, willson_log
 import calib
 from calib import solve_extrinsics
 from calib.extrinsics.refine import SIGMA_TOL, ProjectionModel, parameter_names, refine
-from calib.io.files import load_points
+from calib.io import load_points
 from calib.transforms import (
     apply_transform,
     euler_zyx_from_matrix,

@@ -76,7 +76,7 @@ def test_forgetting_factor_is_checked():
 
 def test_incremental_on_willsons_data_in_file_order_ends_equal_to_batch(data_dir):
     from calib import load_camera
-    from calib.io.files import load_points
+    from calib.io import load_points
     p, uv = load_points(data_dir / "NCC_CD.DAT")
     cam = load_camera(data_dir.parent.parent / "samples" / "camera_star1.yaml").replace(focal_mm=None)
     inc = IncrementalExtrinsics(cam)

@@ -9,7 +9,7 @@ import pytest
 
 import calib
 from calib import solve_extrinsics
-from calib.io.files import save_points
+from calib.io import save_points
 from calib.transforms import rotation_angle_deg
 from synth import make_scene
 

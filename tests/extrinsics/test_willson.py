@@ -9,7 +9,7 @@ import pytest
 from conftest import DATA, willson_log
 
 from calib import Camera, solve_extrinsics
-from calib.io.files import load_points
+from calib.io import load_points
 from calib.transforms import apply_transform, euler_zyx_from_matrix, make_transform, matrix_from_euler_zyx
 
 STAR_I = dict(ncx=576, nfx=576, sensor_dx_mm=0.023, sensor_dy_mm=0.023)

@@ -21,7 +21,7 @@ from scipy.spatial.transform import Rotation
 import calib
 from calib import InputError, load_camera, solve_extrinsics
 from calib.handeye.solver import calibrate_hand_eye
-from calib.io.files import (
+from calib.io import (
     load_points,
     load_robot_poses,
     opencv_distortion,

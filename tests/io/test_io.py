@@ -4,7 +4,7 @@ import numpy as np
 import pytest
 
 from calib import InputError
-from calib.io.files import load_points, save_points, write_atomic
+from calib.io import load_points, save_points, write_atomic
 
 
 def test_tsai_and_csv_forms_read_the_same(tmp_path):

@@ -10,8 +10,8 @@ import cv2
 import numpy as np
 import pytest
 
-from calib.camera.model import Camera
-from calib.extrinsics.solve import solve_extrinsics
+from calib.camera import Camera
+from calib.extrinsics import solve_extrinsics
 from calib.targets.detection import Detection, ImageError, MaskNotFoundError, detect, detect_file, read_image
 from calib.targets.masks import Mask
 from calib.targets.views import detect_all, solve_views
