@@ -7,7 +7,10 @@ uncertainty of every estimate. Planar targets use the coplanar reduced system.
 
 f follows the camera file: an opencv camera matrix (or an OpenCV FileStorage calibration) is
 a calibration, so f is kept (solvePnP's answer); a tsai camera's focal_mm is a nominal value,
-so f is estimated from it (paper 2). --estimate f or --fix-focal overrides it.
+so f is estimated from it (paper 2). --estimate f or --fix-focal overrides it. f is in mm, or
+in px for an opencv camera file without pixel_size_mm (JSON focal_length and
+focal_length_unit). The orientation is given as world_from_camera's z-y-x Euler angles tilt,
+swing and spin, R = Rz(tilt) Ry(swing) Rx(spin) (JSON euler_zyx_deg).
 
 With --mask, one image gives one view; images listed in the mask's `shots` together give one
 non-coplanar view; any other images are a batch, in which a failed image is reported and
