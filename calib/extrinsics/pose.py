@@ -104,13 +104,13 @@ class LinearPose(NamedTuple):
 
 def refine_result(linear: LinearPose, p: np.ndarray, uv: np.ndarray, camera: Camera, *, fix_focal: bool,
                   estimate: tuple = (), pixel_sigma: float | None = None) -> Result:
-    """The maximum-likelihood refinement of the linear solution (:mod:`calib.refine`).
+    """The maximum-likelihood refinement of the linear solution (:mod:`calib.extrinsics.refine`).
 
     It starts from the linear pose and f. S_x starts from the linear estimate when it is
     estimated, and is otherwise held at the camera file's value (the linear S_x is a
     noisy estimate, not a known constant; :func:`solve_extrinsics` then solves the
     starting translation with the camera's S_x as well). ``estimate`` is the tuple that
-    :func:`calib.refine.check_estimate` returned (:func:`solve_extrinsics` has checked it).
+    :func:`calib.extrinsics.refine.check_estimate` returned (:func:`solve_extrinsics` has checked it).
     """
     sol = linear.solution
     camera_from_world = make_transform(linear.R.T, -(linear.R.T @ linear.t))

@@ -78,7 +78,7 @@ def solve_extrinsics(world_mm, pixels, camera: Camera, *, method: str = "linear"
     method : {"linear", "refined"}
         "linear" is paper 2's method (line system, then translation); "refined" adds
         maximum-likelihood Levenberg–Marquardt on pixel error over the pose and f
-        (:mod:`calib.refine`), with the uncertainty.
+        (:mod:`calib.extrinsics.refine`), with the uncertainty.
     estimate : iterable of str
         "f": estimate f even for a calibrated (``opencv``) camera. With "refined": also
         estimate any of "sx", "center", "kappa1", "k1", "k2".
@@ -87,15 +87,15 @@ def solve_extrinsics(world_mm, pixels, camera: Camera, *, method: str = "linear"
     pairs : {"all", "sparse"} or int, optional
         Which point pairs make the lines: "all" N(N−1)/2 as in the paper (O(N²)),
         "sparse", about 12 per point with short and long baselines (O(N);
-        :func:`calib.lines.sparse_pair_indices`), or an int k, about k per point.
+        :func:`calib.extrinsics.lines.sparse_pair_indices`), or an int k, about k per point.
         Default: "all" for the linear method (the paper's); START_LINES_PER_POINT (4)
         for "refined", whose linear step only starts the refinement.
     robust : bool
         MSAC with minimal sets (6 points, or 4 coplanar), then the chosen method on the
-        inliers (:mod:`calib.robust`); the Result has ``inliers``.
+        inliers (:mod:`calib.extrinsics.robust`); the Result has ``inliers``.
     ransac_threshold_px : float or None
         Inlier threshold on the reprojection error, px; None (default): derived from the
-        data (:mod:`calib.robust`).
+        data (:mod:`calib.extrinsics.robust`).
     fix_focal : bool or None
         Keep f from the camera file (True; ``camera.focal_mm`` must be set) or estimate it
         (False). None (default) follows the camera (:attr:`Camera.focal_is_calibrated`):
@@ -106,7 +106,7 @@ def solve_extrinsics(world_mm, pixels, camera: Camera, *, method: str = "linear"
         Keep S_x from the camera file. A coplanar target always keeps it: the linear
         coplanar system cannot measure S_x (as in Tsai's coplanar method).
     pivot : "auto", "r22" or int
-        Normalisation of the line system (see :mod:`calib.solvers`); "r22" is eq 9.
+        Normalisation of the line system (see :mod:`calib.extrinsics.linear`); "r22" is eq 9.
 
     Returns
     -------
@@ -138,13 +138,13 @@ def solve_extrinsics_from_lines(lines: LineCorrespondences, camera: Camera, *, f
     """world_from_camera and f from explicit 2-D/3-D line correspondences.
 
     The rotation and f come from eq 9; the position from the lines' interpretation
-    planes (:func:`calib.translation.translation_from_lines`). S_x is kept from the
+    planes (:func:`calib.extrinsics.translation.translation_from_lines`). S_x is kept from the
     camera, since the image lines were converted to mm with it.
 
     Parameters
     ----------
     lines : LineCorrespondences
-        From :func:`calib.lines.lines_from_explicit`; image lines in undistorted mm.
+        From :func:`calib.extrinsics.lines.lines_from_explicit`; image lines in undistorted mm.
     camera : Camera
     fix_focal : bool or None
         As in :func:`solve_extrinsics`: None follows the camera (an ``opencv`` camera's f

@@ -1,4 +1,4 @@
-"""Finding mask points in images with OpenCV, in the order of :mod:`calib.masks`.
+"""Finding mask points in images with OpenCV, in the order of :mod:`calib.targets.masks`.
 
 - circles / acircles: ``cv2.findCirclesGrid`` with a tuned ``SimpleBlobDetector``,
   tried for dark dots on a light ground and then light on dark;
@@ -6,7 +6,7 @@
   detector followed by ``cv2.cornerSubPix``;
 - charuco: ``cv2.aruco.CharucoDetector``; partial boards give the corners seen.
 
-Then the order is made unambiguous (see :mod:`calib.masks`): handedness first
+Then the order is made unambiguous (see :mod:`calib.targets.masks`): handedness first
 (a mirrored order is turned back), then the rotation fixed by the origin dot, the
 colour of the chessboard's first square, or the image's top-left.
 """
@@ -104,7 +104,7 @@ def detect(gray: np.ndarray, mask: Mask) -> Detection:
     Returns
     -------
     Detection
-        Points in the canonical order of :mod:`calib.masks`.
+        Points in the canonical order of :mod:`calib.targets.masks`.
 
     Raises
     ------
@@ -366,7 +366,7 @@ def _cell_brightness(gray: np.ndarray, quad: np.ndarray) -> float:
 
 def _canonical_grid(grid: np.ndarray, gray: np.ndarray, mask: Mask, origin_uv=None) -> np.ndarray:
     """The symmetry of the detected (rows, cols, 2) grid that gives the order of
-    :mod:`calib.masks`: the right handedness, then point 0 at the origin dot, on the dark
+    :mod:`calib.targets.masks`: the right handedness, then point 0 at the origin dot, on the dark
     first square of a chessboard with rows + cols odd, or nearest the image's top-left."""
     flips = [grid, grid[::-1], grid[:, ::-1], grid[::-1, ::-1]]
     if mask.rows == mask.cols:

@@ -69,7 +69,7 @@ def write_overlays(folder: str, views: list, mask: Mask, *, gain: float = GAIN, 
     gain : float
         Magnification of the residual vectors.
     stems : dict or None
-        Image path -> output stem; default :func:`calib.views.output_stems` of the views' images.
+        Image path -> output stem; default :func:`calib.targets.views.output_stems` of the views' images.
     write : callable(path, bytes)
         How a file is written: :func:`calib.io.write_atomic`, or a run's
         :meth:`calib.outputs.Outputs.write_bytes`.
