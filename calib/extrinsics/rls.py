@@ -156,8 +156,9 @@ class IncrementalExtrinsics:
         Returns
         -------
         Result or None
-            None while the points do not yet determine the pose. Its ``warnings`` say how
-            many points are behind the camera when some are.
+            None while the points do not yet determine the pose. Its ``method`` is
+            "linear-rls" (the linear method, by recursive least squares); its ``warnings``
+            say how many points are behind the camera when some are.
 
         Raises
         ------
