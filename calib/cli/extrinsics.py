@@ -7,7 +7,10 @@ uncertainty of every estimate. Planar targets use the coplanar reduced system.
 
 f follows the camera file: an opencv camera matrix (or an OpenCV FileStorage calibration) is
 a calibration, so f is kept (solvePnP's answer); a tsai camera's focal_mm is a nominal value,
-so f is estimated from it (paper 2). --estimate f or --fix-focal overrides it.
+so f is estimated from it (paper 2). --estimate f or --fix-focal overrides it. f is in mm, or
+in px for an opencv camera file without pixel_size_mm (JSON focal_length and
+focal_length_unit). The orientation is given as world_from_camera's z-y-x Euler angles tilt,
+swing and spin, R = Rz(tilt) Ry(swing) Rx(spin) (JSON euler_zyx_deg).
 
 With --mask, one image gives one view; images listed in the mask's `shots` together give one
 non-coplanar view; any other images are a batch, in which a failed image is reported and
@@ -24,6 +27,7 @@ import numpy as np
 from ..camera import load_camera
 from ..errors import DegenerateConfigurationError, InputError, UsageError
 from ..extrinsics import METHODS, solve_extrinsics
+from ..extrinsics.robust import THRESHOLD_SIGMAS
 from ..io import load_points, save_points, write_json, write_opencv_yaml
 from ..targets import detect_all, load_mask, solve_views, write_overlays
 from ..targets.views import output_stems, progress_bar
@@ -60,7 +64,7 @@ def add_parser(sub) -> None:
                      help="MSAC with minimal sets, then the method on the inliers (JSON key inliers)")
     ext.add_argument("--ransac-threshold", type=float, default=None, metavar="PX",
                      help="inlier threshold on the reprojection error with --robust (default: derived from "
-                     "the data, 4 robust standard deviations of the residuals)")
+                     f"the data, {THRESHOLD_SIGMAS:g} robust standard deviations of the residuals)")
     ext.add_argument("--fix-focal", action="store_true",
                      help="keep f from the camera file (focal_mm), also for a tsai camera")
     ext.add_argument("--fix-sx", action="store_true", help="keep S_x from the camera file")

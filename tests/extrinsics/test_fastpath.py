@@ -13,8 +13,10 @@ from scipy.optimize import least_squares
 
 import calib
 from calib import DegenerateConfigurationError, InputError, solve_extrinsics
+from calib.extrinsics.geometry import lone_point_off_plane
 from calib.extrinsics.linear import build_system, rotation_from_lines, solve_system
 from calib.extrinsics.lines import choose_pairs, lines_from_points, sparse_pair_indices
+from calib.extrinsics.pose import START_LINES_PER_POINT
 from calib.extrinsics.refine import (
     SIGMA_TOL,
     ProjectionModel,
@@ -23,7 +25,6 @@ from calib.extrinsics.refine import (
     refine,
     uncertainty,
 )
-from calib.extrinsics.solve import START_LINES_PER_POINT, lone_point_off_plane
 from calib.extrinsics.translation import translation_from_points, translation_system
 from calib.transforms import (
     invert_transform,
@@ -133,7 +134,7 @@ def test_levenberg_marquardt_reaches_scipys_minimum(kind):
         assert ours.iterations <= exact.iterations
         names = parameter_names(fix_focal, estimate)
         model = ProjectionModel(start, names, scene.p_world)
-        x0 = np.concatenate([rvec_from_matrix(cfw[:3, :3]), cfw[:3, 3], [model._base[n] for n in names[6:]]])
+        x0 = np.concatenate([rvec_from_matrix(cfw[:3, :3]), cfw[:3, 3], [model.camera_values[n] for n in names[6:]]])
         fun = _reference_residuals(start, names, scene.p_world, scene.uv_px)
         x_ref, r_ref = _reference_minimum(fun, _jacobian_of(model, scene.uv_px), x0)
         scale = np.maximum(np.abs(x_ref), 1.0)
@@ -156,7 +157,7 @@ def test_levenberg_marquardt_on_an_ill_conditioned_problem_matches_the_reference
     standard deviations."""
     from conftest import DATA
 
-    from calib.io.files import load_points
+    from calib.io import load_points
 
     p, uv = load_points(DATA / "NCC_CD.DAT")
     cam = calib.Camera(ncx=576, nfx=576, sensor_dx_mm=0.023, sensor_dy_mm=0.023, cx=262, cy=212)
@@ -166,7 +167,7 @@ def test_levenberg_marquardt_on_an_ill_conditioned_problem_matches_the_reference
     names = parameter_names(False, estimate)
     model = ProjectionModel(start, names, p)
     fun = _reference_residuals(start, names, p, uv)
-    x0 = np.concatenate([rvec_from_matrix(cfw[:3, :3]), cfw[:3, 3], [model._base[n] for n in names[6:]]])
+    x0 = np.concatenate([rvec_from_matrix(cfw[:3, :3]), cfw[:3, 3], [model.camera_values[n] for n in names[6:]]])
     x_ref, r_ref = _reference_minimum(fun, lambda x: model.residuals_and_jacobian(x, uv)[1], x0)
     assert sd_distance(ours.x, x_ref, ours.covariance) < SIGMA_TOL
     exact = refine(p, uv, start, cfw, estimate=estimate, sigma_tol=0)
@@ -294,7 +295,7 @@ def test_model_row_orders_agree(backend):
     model = ProjectionModel(scene.camera, names, scene.p_world)
     cfw = invert_transform(scene.world_from_camera)
     x = np.concatenate([rvec_from_matrix(cfw[:3, :3]) + 0.01, cfw[:3, 3] + 1.0,
-                        [model._base[n] * 1.01 for n in names[6:]]])
+                        [model.camera_values[n] * 1.01 for n in names[6:]]])
     r, J = model.residuals_and_jacobian(x, scene.uv_px)
     out = model.evaluate(x, model.observed(scene.uv_px))
     r2, J2 = out[:2]
@@ -321,7 +322,7 @@ def test_compressed_line_system_solves_as_the_full_one(kind):
         scene = make_scene(rng, n_points=int(rng.integers(8, 300)), noise_px=0.5, coplanar=kind == "coplanar")
         p = scene.p_world
         if kind == "coplanar":
-            from calib.extrinsics.solve import plane_frame
+            from calib.extrinsics.geometry import plane_frame
             from calib.transforms import apply_transform
 
             p = apply_transform(invert_transform(plane_frame(p)), p)
