@@ -1,9 +1,9 @@
 """Laser slit-light sensors: body pose and path correction (paper 1).
 
 Pose of a body measured by laser slit-light sensors (paper 1): each sensor's light plane
-crosses a straight corner line of the body; the corner points give the body pose (linearised
-least squares, eq 63, or iterated to the exact model), and the pose corrects a taught robot
-path (eqs 64-65).
+crosses a straight corner line of the body; the corner points give the body pose (refined on
+the exact model, the default, or the paper's linearised least squares, eq 63), and the pose
+corrects a taught robot path (eqs 64-65).
 
 Subcommands: example (the paper's section 5 numerical example, against its printed tables),
 pose (the body pose ref_from_body), correct-path (the taught path corrected for the pose).
@@ -12,41 +12,41 @@ pose (the body pose ref_from_body), correct-path (the taught path corrected for 
 from __future__ import annotations
 
 import argparse
-import itertools
+import inspect
 import json
+import os
 import sys
 
 import numpy as np
 
-from ..errors import DegenerateConfigurationError, InputError, UsageError
+from ..errors import InputError, UsageError
 from ..io.files import write_json
-from ..slit.core import (
-    PAPER_EQ66_A,
-    PAPER_EQ66_V,
-    PARAMETERS,
-    SlitSetup,
-    compare_with_paper,
+from ..slit import (
+    DEPRECATED_METHODS,
+    METHODS,
     correct_path,
+    example_data,
+    example_text,
     load_measurements,
     load_path,
     load_pose_json,
     load_setup,
-    paper_example_setup,
-    row_labels,
     save_path,
 )
 from ._output import Outputs
 from ._parsing import CommandParser
 
-EXAMPLE_EPILOG = """example:
+EXAMPLE_EPILOG = """examples:
   calib slit example
   calib slit example --json example.json
 """
 
 POSE_EPILOG = """examples:
   calib slit pose --setup samples/slit/fig6_setup.yaml --measurements samples/slit/fig6_measurements.csv
+  calib slit pose --setup samples/slit/fig6_setup.yaml --measurements samples/slit/fig6_measurements.csv \\
+                  --method linear
   calib slit pose --setup samples/slit/car_setup.yaml --measurements samples/slit/car_measurements_yz.csv \\
-                  --method iterated --json pose.json
+                  --json pose.json
 
 Setup YAML: each sensor has `line` (feature points a, b, body frame, mm) and one of `plane`
 ([a, b, c, d]: a X + b Y + c Z + d = 0, ref frame), `ref_from_sensor` (4x4) or
@@ -69,11 +69,17 @@ With --pose and no --setup, the setup is the one named in POSE.json (key "setup"
 in the current folder and beside POSE.json; without it the command refuses.
 """
 
+METHOD_HELP = ("refined (default): Gauss-Newton on the exact model (eqs 47-49) from the linear solution "
+               "(the linear solution, with a warning, should it not converge); linear: the paper's u = A+ v "
+               "(eq 63). 'iterated' is a deprecated name of refined")
+
 
 def add_parser(subparsers) -> argparse.ArgumentParser:
     """Add the ``slit`` command and its subcommands to ``calib``'s subparsers.
 
-    Each subcommand sets ``func``: ``args.func(args)`` runs it (see :func:`run`).
+    The module docstring is ``calib slit --help``'s description; each subcommand's description
+    is its ``cmd_*`` function's docstring (first line: its one-line help), with examples in
+    its epilog. Each subcommand sets ``func``: ``args.func(args)`` runs it (see :func:`run`).
     """
     doc = sys.modules[__name__].__doc__.strip()
     slit = subparsers.add_parser(
@@ -83,41 +89,37 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
     slit.set_defaults(subcommand_missing=slit)
     sub = slit.add_subparsers(dest="slit_command", metavar="COMMAND", parser_class=CommandParser)
 
-    ex = sub.add_parser("example", help="the paper's section 5: A, A+ and rank, against the printed tables",
-                        description="Reproduce the paper's numerical example (section 5, Fig 6): A derived from "
-                        "the geometry, A+ = (A^T A)^-1 A^T and rank(A), and which entries of the printed "
-                        "eqs 66-67 the derivation confirms and which it contradicts.",
-                        epilog=EXAMPLE_EPILOG, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ex = add_subcommand(sub, "example", cmd_example, EXAMPLE_EPILOG)
     ex.add_argument("--json", metavar="OUT", help="write A, A_pinv, rank and the comparison as JSON ('-' for stdout)")
-    ex.set_defaults(func=cmd_example, subcommand_missing=None)
 
-    po = sub.add_parser("pose", help="body pose ref_from_body from one measurement per sensor",
-                        description="Estimate the body pose ref_from_body from the sensors' measured corner "
-                        "points: linear (the paper's u = A+ v, eq 63, A+ computed once per setup) or iterated "
-                        "(Gauss-Newton on the exact line-plane intersections, eqs 47-49).",
-                        epilog=POSE_EPILOG, formatter_class=argparse.RawDescriptionHelpFormatter)
+    po = add_subcommand(sub, "pose", cmd_pose, POSE_EPILOG)
     po.add_argument("--setup", required=True, metavar="SETUP.yaml", help="sensors and feature lines")
     po.add_argument("--measurements", required=True, metavar="M.csv", help="one measured point per sensor")
-    po.add_argument("--method", choices=("linear", "iterated"), default="linear",
-                    help="linear (default): the paper's method; iterated: exact to convergence")
+    po.add_argument("--method", choices=(*METHODS, *DEPRECATED_METHODS), default="refined",
+                    metavar="{" + ",".join(METHODS) + "}", help=METHOD_HELP)
     po.add_argument("--json", metavar="OUT", help="write the pose as JSON to OUT ('-' for stdout)")
-    po.set_defaults(func=cmd_pose, subcommand_missing=None)
 
-    cp = sub.add_parser("correct-path", help="correct a taught robot path for the measured body pose",
-                        description="Correct a robot path taught at the nominal body pose (eqs 64-65), with "
-                        "the pose estimated from measurements or read from a `calib slit pose --json` file.",
-                        epilog=PATH_EPILOG, formatter_class=argparse.RawDescriptionHelpFormatter)
+    cp = add_subcommand(sub, "correct-path", cmd_correct_path, PATH_EPILOG)
     cp.add_argument("--setup", metavar="SETUP.yaml", help="sensors, feature lines and robot_from_ref "
                     "(with --pose: default the setup named in POSE.json)")
     source = cp.add_mutually_exclusive_group(required=True)
     source.add_argument("--measurements", metavar="M.csv", help="estimate the pose from these (needs --setup)")
     source.add_argument("--pose", metavar="POSE.json", help="read ref_from_body from this JSON")
-    cp.add_argument("--method", choices=("linear", "iterated"), default="linear",
-                    help="with --measurements: linear (default) or iterated")
+    cp.add_argument("--method", choices=(*METHODS, *DEPRECATED_METHODS), default="refined",
+                    metavar="{" + ",".join(METHODS) + "}", help="with --measurements: " + METHOD_HELP)
     cp.add_argument("--path", required=True, metavar="PATH.csv", help="taught path: columns x,y,z (robot, mm)")
     cp.add_argument("--out", required=True, metavar="OUT.csv", help="the corrected path (same columns; '-' for stdout)")
-    cp.set_defaults(func=cmd_correct_path, subcommand_missing=None)
     return slit
+
+
+def add_subcommand(sub, name: str, func, epilog: str) -> argparse.ArgumentParser:
+    """Add ``calib slit NAME``, run by ``func``, whose docstring is its ``--help`` description
+    (the first line is its one-line help in ``calib slit --help``)."""
+    doc = inspect.getdoc(func)
+    parser = sub.add_parser(name, help=doc.splitlines()[0].rstrip("."), description=doc, epilog=epilog,
+                            formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.set_defaults(func=func, subcommand_missing=None)
+    return parser
 
 
 def run(args) -> bool:
@@ -125,76 +127,15 @@ def run(args) -> bool:
     return args.func(args)
 
 
-def _format_row(label: str, values, width: int = 8, decimals: int = 4) -> str:
-    return f"{label:6s}" + "".join(f"{v:{width}.{decimals}f}" for v in values)
-
-
-def example_data() -> dict:
-    """Everything ``calib slit example`` reports, as a JSON-ready dict."""
-    setup = paper_example_setup()
-    triples = []
-    for idx in itertools.combinations(range(len(setup)), 3):
-        try:
-            rank = SlitSetup(setup.planes[list(idx)], setup.lines[list(idx)]).rank
-        except DegenerateConfigurationError as exc:
-            rank = exc.rank
-        triples.append({"sensors": [i + 1 for i in idx], "rank": rank})
-    return {"A": setup.A.tolist(), "A_pinv": setup.A_pinv.tolist(), "rank": setup.rank,
-            "rows": row_labels(len(setup)), "columns": list(PARAMETERS),
-            "points_nominal": setup.points_nominal.tolist(), "condition_number": setup.condition_number,
-            "sensor_block_ranks": [int(np.linalg.matrix_rank(setup.A[3 * i:3 * i + 3])) for i in range(len(setup))],
-            "three_sensor_ranks": triples, "comparison": compare_with_paper(setup)}
-
-
-def example_text(data: dict) -> str:
-    """The terminal report of ``calib slit example``."""
-    A, Ap = np.array(data["A"]), np.array(data["A_pinv"])
-    v = np.array(data["points_nominal"]).ravel()
-    rows, cols = data["rows"], data["columns"]
-    out = ["calib slit example: paper 1, section 5 (Fig 6): four slit sensors on the corner lines of a box",
-           ("feature lines (body frame): a1(2, 1/2, 0)-b1(2, 3/2, 0), a2(1/2, 2, 0)-b2(3/2, 2, 0), "
-            "a3(1/2, 0, 0)-b3(3/2, 0, 0), a4(2, 0, -3/2)-b4(2, 0, -1/2)"),
-           "light planes (ref frame): Y = 1, X = 1, X = 1, Z = -1",
-           "",
-           "A (eq 66), derived from the geometry (d point / d pose at the nominal pose), beside the printed A and v:",
-           f"{'':6s}" + "".join(f"{c:>7s}" for c in cols) + f"{'v':>7s}   | printed A            v",
-           ]
-    for i, r in enumerate(rows):
-        mark = "" if np.allclose(A[i], PAPER_EQ66_A[i]) and abs(v[i] - PAPER_EQ66_V[i]) < 1e-9 else "  <- differs"
-        out.append(f"{r:6s}" + "".join(f"{a:7.0f}" for a in A[i]) + f"{v[i]:7.0f}   | "
-                   + " ".join(f"{a:2.0f}" for a in PAPER_EQ66_A[i]) + f"  {PAPER_EQ66_V[i]:2.0f}" + mark)
-    out.append(f"rank(A) = {data['rank']} ({A.shape[0]} x {A.shape[1]}; independent rows per sensor: "
-               f"{', '.join(map(str, data['sensor_block_ranks']))}), condition number "
-               f"{data['condition_number']:.4g} (column-equilibrated)")
-    out += ["", "A+ = (A^T A)^-1 A^T (eq 67), derived:",
-            f"{'':6s}" + "".join(f"{r:>8s}" for r in rows)]
-    out += [_format_row(c, Ap[j]) for j, c in enumerate(cols)]
-    cmp = data["comparison"]
-    out += ["", "the printed tables against the derivation:",
-            f"{'table':10s} {'entries':>7s} {'confirmed':>9s}  contradicted (printed -> derived: why)"]
-    for key, name in (("A", "A (66)"), ("v", "v (66)"), ("A_pinv", "A+ (67)")):
-        c = cmp[key]
-        bad = c["contradicted"]
-        first = (f"{bad[0].get('row')}{'/' + bad[0]['column'] if 'column' in bad[0] else ''}: "
-                 f"{bad[0]['printed']:+g} -> {bad[0]['derived']:+g}: {bad[0]['why']}") if bad else "none"
-        out.append(f"{name:10s} {c['entries']:7d} {c['confirmed']:9d}  {first}")
-        for b in bad[1:]:
-            out.append(f"{'':30s}{b.get('row')}{'/' + b['column'] if 'column' in b else ''}: "
-                       f"{b['printed']:+g} -> {b['derived']:+g}: {b['why']}")
-    pp = cmp["pinv_of_printed_A"]
-    out.append(f"the pseudo-inverse of the printed A (rank {pp['rank']}) reproduces only {pp['reproduced']} of the "
-               f"{pp['entries']} printed A+ entries: the printed A+ was computed from the derived A, and the printed "
-               "A's two differing signs are misprints")
-    full = [t["sensors"] for t in data["three_sensor_ranks"] if t["rank"] == 6]
-    out.append("three of the four sensors: rank(A) = " + ", ".join(
-        f"{'+'.join(map(str, t['sensors']))}: {t['rank']}" for t in data["three_sensor_ranks"])
-        + ("; the paper adds a fourth sensor because three lose rank, which holds for all triples but "
-           + " and ".join("+".join(map(str, f)) for f in full) if full else "; no three of them reach rank 6"))
-    return "\n".join(out)
-
-
 def cmd_example(args) -> bool:
-    """``calib slit example``."""
+    """The paper's section 5 example: A, A+ and rank(A), against the printed tables.
+
+    Reproduces paper 1's numerical example (section 5, Fig 6: four sensors on the corner lines
+    of a box): A derived from the geometry (never typed in), A+ = (A^T A)^-1 A^T and rank(A),
+    and which entries of the printed eqs 66-67 the derivation confirms and which it
+    contradicts, and why. The columns of A are the paper's alpha, beta, gamma (the z-y-x Euler
+    angles tilt, swing, spin) and dx, dy, dz.
+    """
     outputs = Outputs.plan(args, [], files=("json",))
     data = example_data()
     if not outputs.to_stdout:
@@ -205,7 +146,17 @@ def cmd_example(args) -> bool:
     return True
 
 
-def _estimate(setup_path: str, measurements_path: str, method: str):
+def method_option(args) -> str:
+    """``--method``, with the deprecated name read as its new one (and a warning on stderr)."""
+    if args.method in DEPRECATED_METHODS:
+        new = DEPRECATED_METHODS[args.method]
+        print(f"calib: warning: --method {args.method} is deprecated, use {new}", file=sys.stderr)
+        return new
+    return args.method
+
+
+def estimate(setup_path: str, measurements_path: str, method: str):
+    """(setup, pose) from the two files, the pose's warnings printed on stderr."""
     setup = load_setup(setup_path)
     points = load_measurements(measurements_path, setup)
     pose = setup.estimate(points, method)
@@ -215,10 +166,21 @@ def _estimate(setup_path: str, measurements_path: str, method: str):
 
 
 def cmd_pose(args) -> bool:
-    """``calib slit pose``."""
+    """The body pose ref_from_body from one measured point per sensor.
+
+    Estimates the body pose ref_from_body from the sensors' measured corner points:
+    refined (the default: Gauss-Newton on the exact line-plane intersections, eqs 47-49,
+    started from the linear solution) or linear (the paper's u = A+ v, eq 63, with A+ computed
+    once per setup). Should the refinement not converge, the linear solution is reported with
+    a warning, and the JSON `method` says so: it is always the method whose result is shown.
+
+    The pose's rotation is given as z-y-x Euler angles, R = Rz(tilt) Ry(swing) Rx(spin), the
+    paper's alpha, beta, gamma (eq 29); the JSON key euler_zyx_deg holds tilt, swing, spin
+    (and, deprecated, the same values as alpha, beta, gamma).
+    """
     outputs = Outputs.plan(args, [("setup file", args.setup), ("measurements file", args.measurements)],
                            files=("json",))
-    _, pose = _estimate(args.setup, args.measurements, args.method)
+    _, pose = estimate(args.setup, args.measurements, method_option(args))
     data = {"setup": args.setup, "measurements": args.measurements, **pose.to_dict()}
     if not outputs.to_stdout:
         print(f"sensors: {', '.join(pose.sensors)}")
@@ -236,8 +198,6 @@ def _setup_named_in(pose_path: str) -> str:
     missing, or names two different files, there is no setup to take robot_from_ref from, and
     the user must give ``--setup``: the identity is never assumed.
     """
-    import os
-
     source = f"pose file {pose_path}"
     with open(pose_path, encoding="utf-8") as fh:  # already read and checked by load_pose_json
         named = json.load(fh).get("setup")
@@ -261,13 +221,19 @@ def _setup_named_in(pose_path: str) -> str:
 
 
 def cmd_correct_path(args) -> bool:
-    """``calib slit correct-path``."""
+    """Correct a taught robot path for the measured body pose.
+
+    Corrects a robot path taught at the nominal body pose (eqs 64-65), with the pose estimated
+    from measurements (as calib slit pose does, by --method) or read from a
+    `calib slit pose --json` file.
+    """
     if args.measurements and not args.setup:
         raise UsageError("--measurements needs --setup")
+    method = method_option(args)
     outputs = Outputs.plan(args, [("setup file", args.setup), ("measurements file", args.measurements),
                                   ("pose file", args.pose), ("path file", args.path)], files=("out",))
     if args.measurements:
-        setup, pose = _estimate(args.setup, args.measurements, args.method)
+        setup, pose = estimate(args.setup, args.measurements, method)
         ref_from_body, robot_from_ref = pose.ref_from_body, setup.robot_from_ref
         if not outputs.to_stdout:
             print(pose.summary())
@@ -275,7 +241,7 @@ def cmd_correct_path(args) -> bool:
         ref_from_body = load_pose_json(args.pose)
         setup_path = args.setup or _setup_named_in(args.pose)
         if not args.setup:
-            print(f"setup {setup_path} (named in {args.pose})")
+            print(f"setup {setup_path} (named in {args.pose})", file=sys.stderr if outputs.to_stdout else sys.stdout)
         robot_from_ref = load_setup(setup_path).robot_from_ref
     points, header, rows = load_path(args.path)
     corrected = correct_path(points, ref_from_body, robot_from_ref)

@@ -1,4 +1,4 @@
-"""Paper 1 (laser slit-light sensors): calib.slit, calib.cli_slit and synth.slit.
+"""Paper 1 (laser slit-light sensors): calib.slit, calib.cli.slit and synth.slit.
 
 Every number is checked against an independent truth: the defining property of the sensor
 rotation (axis inclinations and sweep), exact synthetic geometry (synth.slit), finite
@@ -20,7 +20,7 @@ from scipy.spatial.transform import Rotation
 
 from calib.cli.main import EXIT_DEGENERATE, EXIT_INPUT, EXIT_USAGE
 from calib.errors import DegenerateConfigurationError, InputError
-from calib.slit.core import (
+from calib.slit import (
     PAPER_EQ66_A,
     PAPER_EQ67_A_PINV,
     HorizontalFeatureLineError,
@@ -227,7 +227,7 @@ def test_measure_by_images_end_to_end():
     P, images = measure_by_images(scene, T, np.random.default_rng(3), noise=2.0)
     assert len(images) == 4 and images[0].dtype == np.uint8
     assert np.linalg.norm(P - measure(scene, T), axis=1).max() < 0.004  # mm; 0.05 mm/px
-    rot, pos = pose_errors(scene.setup().estimate(P, "iterated").ref_from_body, T)
+    rot, pos = pose_errors(scene.setup().estimate(P, "refined").ref_from_body, T)
     assert np.degrees(rot) < 0.005 and pos < 0.01
 
 
@@ -373,7 +373,7 @@ def test_rank_deficient_setups_are_rejected():
 
 
 @pytest.mark.parametrize("scene_name", ["car", "random"])
-def test_iterated_recovers_large_motions_exactly(scene_name):
+def test_refined_recovers_large_motions_exactly(scene_name):
     rng = np.random.default_rng(4)
     sc = car_body_scene() if scene_name == "car" else random_scene(rng, 5, 300.0)
     setup = sc.setup()
@@ -381,7 +381,7 @@ def test_iterated_recovers_large_motions_exactly(scene_name):
         e = np.radians(rng.uniform(-10, 10, 3))
         T = make_transform(matrix_from_euler_zyx(*e), rng.uniform(-0.1, 0.1, 3) * sc.size_mm)
         P = measure(sc, T)
-        pose = setup.estimate(P, "iterated")
+        pose = setup.estimate(P, "refined")
         rot, pos = pose_errors(pose.ref_from_body, T)
         assert pose.converged and rot < 1e-10 and pos < 1e-10 * sc.size_mm
         assert np.allclose(pose.euler_zyx, e, atol=1e-10) and pose.rms_mm < 1e-9
@@ -410,7 +410,7 @@ def test_off_plane_measurements_are_warned_about():
     P = setup.points_nominal.copy()
     P[1, 0] += 0.5  # sensor 2's plane is X = 100
     assert any("s2 is 0.5 mm off its light plane" in w for w in setup.estimate(P).warnings)
-    with pytest.raises(InputError, match="`method` to be one of linear, iterated"):
+    with pytest.raises(InputError, match="`method` to be one of linear, refined"):
         setup.estimate(P, "exact")
     with pytest.raises(InputError, match=r"shape \(4, 3\), got \(3, 3\)"):
         setup.estimate(P[:3])
@@ -441,7 +441,7 @@ def test_sample_files():
     truth = json.loads((SAMPLES / "truth.json").read_text())
     setup = load_setup(SAMPLES / "fig6_setup.yaml")
     assert setup.names == ["s1", "s2", "s3", "s4"] and not np.allclose(setup.robot_from_ref, np.eye(4))
-    pose = setup.estimate(load_measurements(SAMPLES / "fig6_measurements.csv", setup), "iterated")
+    pose = setup.estimate(load_measurements(SAMPLES / "fig6_measurements.csv", setup), "refined")
     rot, pos = pose_errors(pose.ref_from_body, np.array(truth["fig6"]["ref_from_body"]))
     assert rot < 1e-8 and pos < 1e-5  # the file has 6 decimals
     car = load_setup(SAMPLES / "car_setup.yaml")
@@ -449,7 +449,7 @@ def test_sample_files():
     assert car.ref_from_sensor[0] is not None  # built from the calibration angles and a known point
     assert np.allclose(car.ref_from_sensor[0], scene.ref_from_sensor[0], atol=1e-9)
     assert np.allclose(car.planes, scene.planes, atol=1e-9)
-    pose = car.estimate(load_measurements(SAMPLES / "car_measurements_yz.csv", car), "iterated")
+    pose = car.estimate(load_measurements(SAMPLES / "car_measurements_yz.csv", car), "refined")
     rot, pos = pose_errors(pose.ref_from_body, np.array(truth["car"]["ref_from_body"]))
     assert np.degrees(rot) < 0.01 and pos < 0.05  # 0.02 mm noise
 
@@ -517,15 +517,15 @@ def test_cli_example(capsys, tmp_path):
 
 def test_cli_pose_and_correct_path(capsys, tmp_path):
     setup, meas = str(SAMPLES / "fig6_setup.yaml"), str(SAMPLES / "fig6_measurements.csv")
-    code, out, err = run_cli(["slit", "pose", "--setup", setup, "--measurements", meas, "--method", "iterated",
+    code, out, err = run_cli(["slit", "pose", "--setup", setup, "--measurements", meas, "--method", "refined",
                               "--json", "-"], capsys)
     data = json.loads(out)
-    assert code == 0 and err == "" and data["method"] == "iterated" and data["rank"] == 6
-    assert np.allclose(list(data["euler_zyx_deg"].values()), [0.8, -0.5, 0.3], atol=1e-6)
+    assert code == 0 and err == "" and data["method"] == "refined" and data["rank"] == 6
+    e = data["euler_zyx_deg"]
+    assert np.allclose([e["tilt"], e["swing"], e["spin"]], [0.8, -0.5, 0.3], atol=1e-6)
     assert np.allclose(data["translation_mm"], [1.2, -0.7, 0.4], atol=1e-5)
     pose_json = tmp_path / "pose.json"
-    code, out, _ = run_cli(["slit", "pose", "--setup", setup, "--measurements", meas, "--method", "iterated",
-                            "--json", str(pose_json)], capsys)
+    code, out, _ = run_cli(["slit", "pose", "--setup", setup, "--measurements", meas, "--json", str(pose_json)], capsys)
     assert code == 0 and "euler z-y-x deg" in out and f"wrote {pose_json}" in out
     out_csv = tmp_path / "corrected.csv"
     code, out, _ = run_cli(["slit", "correct-path", "--pose", str(pose_json), "--setup", setup,
