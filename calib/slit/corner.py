@@ -91,7 +91,7 @@ def _distances(p: np.ndarray, line: np.ndarray) -> np.ndarray:
 
 def fit_corner(profile, *, min_branch: int = 3, min_angle: float = np.radians(5.0),
                iterations: int = 20) -> Corner:
-    """The corner algorithm (§2.1, Fig 2): fit two lines to the branches of a stripe profile
+    """The corner algorithm (section 2.1, Fig 2): fit two lines to the branches of a stripe profile
     and intersect them.
 
     The split between the branches is the one that minimises the total squared orthogonal
@@ -268,7 +268,7 @@ def corner_from_image(image, plane_from_pixel=None, *, method: str = "centroid",
         The sensor's CCD image of the stripe.
     plane_from_pixel : array_like, shape (3, 3), optional
         Homography from pixels (u, v, 1) to light-plane coordinates (y, z, 1) in mm, the
-        sensor's own CCD-to-field-of-view calibration (§2.1). Without it the corner is
+        sensor's own CCD-to-field-of-view calibration (section 2.1). Without it the corner is
         returned in pixels.
     method, threshold
         As for :func:`stripe_centres`.

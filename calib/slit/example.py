@@ -14,7 +14,7 @@ from .pose3d import PARAMETERS, SlitSetup
 
 
 def paper_example_setup(scale: float = 1.0) -> SlitSetup:
-    """The setup of §5 (Fig 6): four sensors on the corner lines of a box.
+    """The setup of section 5 (Fig 6): four sensors on the corner lines of a box.
 
     Feature lines a1(2, ½, 0)–b1(2, 3/2, 0), a2(½, 2, 0)–b2(3/2, 2, 0), a3(½, 0, 0)–b3(3/2, 0, 0),
     a4(2, 0, −3/2)–b4(2, 0, −½); light planes Y = 1, X = 1, X = 1, Z = −1 (ref frame).
@@ -63,7 +63,7 @@ def row_labels(n_sensors: int) -> list:
 
 
 def compare_with_paper(setup: SlitSetup | None = None, decimals: int = 4) -> dict:
-    """Compare the derived A, nominal points and A⁺ of §5 with the printed eqs 66–67.
+    """Compare the derived A, nominal points and A⁺ of section 5 with the printed eqs 66–67.
 
     Returns
     -------

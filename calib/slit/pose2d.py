@@ -14,7 +14,7 @@ from ..transforms import make_transform, rot_z
 
 class HorizontalFeatureLineError(DegenerateConfigurationError):
     """2-D pose: a feature line is horizontal (z_a = z_b), so under planar motion the
-    measured Z does not fix the point on the line (§3, the assumption under eqs 16, 18)."""
+    measured Z does not fix the point on the line (section 3, the assumption under eqs 16, 18)."""
 
 
 @dataclass(frozen=True)
@@ -38,7 +38,7 @@ class Pose2D:
 
 
 def estimate_pose_2d(lines, points_ref) -> Pose2D:
-    """Planar pose from two sensors that each see a feature line (§3, eqs 11–28).
+    """Planar pose from two sensors that each see a feature line (section 3, eqs 11–28).
 
     Planar motion keeps Z, so the measured point of sensor i lies on its feature line at
     body height ``z_i = Z_i`` (eqs 13–22, with the cases ``y_a = y_b`` included); the two

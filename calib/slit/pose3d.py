@@ -291,7 +291,7 @@ class SlitPose:
 
 
 class SlitSetup:
-    """The sensors of a cell and their feature lines, with A and A⁺ computed once (§4).
+    """The sensors of a cell and their feature lines, with A and A⁺ computed once (section 4).
 
     The paper computes A⁺ off-line, once per setup (after eq 63); :meth:`estimate` then
     costs one matrix-vector product per measurement (``method="linear"``).
@@ -478,7 +478,7 @@ def _method(method: str) -> str:
 
 
 def estimate_pose_3d(planes, lines, points_ref, method: str = "refined", **options) -> SlitPose:
-    """The 3-D body pose from S slit sensors (§4): ``SlitSetup(planes, lines).estimate(points_ref, method)``.
+    """The 3-D body pose from S slit sensors (section 4): ``SlitSetup(planes, lines).estimate(points_ref, method)``.
 
     Parameters
     ----------
