@@ -39,7 +39,7 @@ import sys
 import tempfile
 
 from ..errors import InputError, UsageError
-from ..io.files import write_in_place
+from ..io import write_in_place
 
 STDOUT = "-"
 
@@ -210,7 +210,7 @@ class Outputs:
 
     def write_bytes(self, path: str, content: bytes | str) -> None:
         """Stage ``content`` for ``path`` (a writer for :func:`calib.overlay.write_overlays`)."""
-        from ..io.files import write_atomic
+        from ..io import write_atomic
 
         self.write(path, write_atomic, content)
 

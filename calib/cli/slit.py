@@ -20,7 +20,7 @@ import sys
 import numpy as np
 
 from ..errors import InputError, UsageError
-from ..io.files import write_json
+from ..io import write_json
 from ..slit import (
     DEPRECATED_METHODS,
     METHODS,

@@ -19,7 +19,7 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.optimize import least_squares
 
-from ..camera.model import Camera
+from ..camera import Camera
 from ..errors import DegenerateConfigurationError
 from ..extrinsics.refine import ProjectionModel
 from ..extrinsics.solve import reprojection_residuals

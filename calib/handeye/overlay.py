@@ -23,8 +23,8 @@ from functools import partial
 import cv2
 import numpy as np
 
-from ..camera.model import Camera
-from ..io.files import save_points, write_atomic
+from ..camera import Camera
+from ..io import save_points, write_atomic
 from ..targets.detection import read_image
 from ..targets.masks import Mask
 from ..targets.overlay import GAIN, draw_overlay

@@ -48,12 +48,12 @@ from __future__ import annotations
 
 import numpy as np
 
-from ..camera.model import Camera
+from ..camera import Camera
 from ..checks import check_array, check_transform
 from ..errors import DegenerateConfigurationError, InputError
 from ..extrinsics.refine import check_estimate, parameter_names
 from ..extrinsics.solve import rms_px
-from ..io.files import robot_units_warning
+from ..io import robot_units_warning
 from ..transforms import invert_transform
 from .model import Station, fit_joint, joint_residuals, station_residuals, uncertainty_summary
 from .result import HandEyeResult, pose_summary

@@ -17,7 +17,7 @@ from contextlib import contextmanager
 import cv2
 import numpy as np
 
-from ..camera.model import Camera
+from ..camera import Camera
 from ..errors import CalibrationError, DegenerateConfigurationError
 from ..extrinsics.solve import rms_px, solve_extrinsics
 from ..transforms import (

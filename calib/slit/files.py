@@ -12,7 +12,7 @@ import numpy as np
 
 from ..checks import check_array, check_transform
 from ..errors import DegenerateConfigurationError, InputError
-from ..io.files import safe_load_yaml
+from ..io import safe_load_yaml
 from .pose3d import SlitSetup
 from .sensor import light_plane, sensor_transform
 
@@ -263,7 +263,7 @@ def load_path(path) -> tuple[np.ndarray, list, list]:
 
 def save_path(path, points, header: list, rows: list) -> None:
     """Write a path CSV atomically: ``rows`` with their x, y, z replaced by ``points`` (N, 3) mm."""
-    from ..io.files import write_atomic
+    from ..io import write_atomic
 
     idx = [header.index(c) for c in "xyz"]
     buf = io.StringIO()

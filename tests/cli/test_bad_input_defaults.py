@@ -14,7 +14,7 @@ import numpy as np
 import pytest
 from badinput import EXIT_DEGENERATE, EXIT_INPUT, EXIT_USAGE, check_clean_failure
 
-from calib.io.files import save_points
+from calib.io import save_points
 from calib.transforms import apply_transform, invert_transform
 from synth import make_scene
 

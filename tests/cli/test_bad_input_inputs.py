@@ -210,7 +210,7 @@ def case_kappa1_folds_over_the_image(tmp):
 def case_yaml_output_edited(tmp):
     """A --yaml output whose camera_matrix was edited no longer agrees with its tsai_camera."""
     from calib import load_camera, solve_extrinsics
-    from calib.io.files import load_points, write_opencv_yaml
+    from calib.io import load_points, write_opencv_yaml
 
     src = tmp / "solved.yml"
     write_opencv_yaml(src, [("NCC", solve_extrinsics(*load_points(NCC), load_camera(STAR)))])
@@ -249,7 +249,7 @@ def case_points_pixel_1e300(tmp):
 # --- slit correct-path --pose: robot_from_ref comes from a named setup, never the identity -----
 
 def _correct_path(tmp: Path, setup_value, *, with_setup_key=True):
-    from calib.slit.core import load_measurements, load_setup
+    from calib.slit import load_measurements, load_setup
 
     setup = load_setup(SLIT / "fig6_setup.yaml")
     ref_from_body = setup.estimate(load_measurements(SLIT / "fig6_measurements.csv", setup)).ref_from_body

@@ -411,8 +411,8 @@ def test_good_run_overlays(good_run):
 
 
 def _points_files(good_run):
-    from calib.camera.model import load_camera
-    from calib.io.files import load_points
+    from calib.camera import load_camera
+    from calib.io import load_points
 
     _, _, out, data = good_run
     assert sorted(p.name for p in out["points"].iterdir()) == sorted(f"{p.stem}.txt" for p in GOOD)

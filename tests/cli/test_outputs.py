@@ -30,7 +30,7 @@ from badinput import run_calib as run_calib_plain
 
 from calib.cli._output import Outputs
 from calib.errors import InputError, UsageError
-from calib.io.files import write_atomic
+from calib.io import write_atomic
 from calib.targets.views import output_stems
 
 TESTS = Path(__file__).resolve().parents[1]

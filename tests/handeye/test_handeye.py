@@ -17,7 +17,7 @@ import calib
 from calib.errors import DegenerateConfigurationError, InputError
 from calib.handeye import calibrate_hand_eye, joint_residuals, rotation_diversity
 from calib.handeye.model import DifferentiablePose, Station, parameter_layout
-from calib.io.files import load_robot_poses
+from calib.io import load_robot_poses
 from calib.targets.detection import detect_file
 from calib.transforms import (
     invert_transform,

@@ -14,8 +14,7 @@ import pytest
 
 import calib
 from calib.handeye import calibrate_hand_eye, station_views
-from calib.io import load_points
-from calib.io.files import load_robot_poses
+from calib.io import load_points, load_robot_poses
 from calib.targets.detection import detect_file
 from calib.transforms import apply_transform
 

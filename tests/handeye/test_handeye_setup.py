@@ -214,7 +214,7 @@ def test_csv_rotation_form_is_passed_to_the_reader(tmp_path):
     """A UR-style export (x,y,z,rx,ry,rz rotation vectors) needs --robot-rotation rotvec, as in
     calib handeye: without it the sample refuses the ambiguous header in one line; with it the
     run reads the same poses as the quaternion file and succeeds."""
-    from calib.io.files import load_robot_poses
+    from calib.io import load_robot_poses
     from calib.transforms import rvec_from_matrix
 
     poses = load_robot_poses(ROSI / "poses.csv", "m")

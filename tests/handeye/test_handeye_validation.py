@@ -14,7 +14,7 @@ from badinput import run_calib
 import calib
 from calib.errors import InputError
 from calib.handeye import calibrate_hand_eye, cluster_covariance
-from calib.io.files import load_robot_poses
+from calib.io import load_robot_poses
 from calib.targets.detection import detect_file
 from calib.transforms import invert_transform, make_transform, matrix_from_rvec
 from synth.cell import make_cell

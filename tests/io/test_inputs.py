@@ -20,7 +20,7 @@ from scipy.spatial.transform import Rotation
 
 import calib
 from calib import InputError, load_camera, solve_extrinsics
-from calib.handeye.solver import calibrate_hand_eye
+from calib.handeye import calibrate_hand_eye
 from calib.io import (
     load_points,
     load_robot_poses,
@@ -258,7 +258,7 @@ def test_correct_path_takes_the_setup_named_in_the_pose(tmp_path):
             SLIT / "fig6_setup.yaml", "--path", SLIT / "fig6_path.csv", "--out", "c.csv")
     assert c.returncode == 0 and (tmp_path / "c.csv").read_text() == (tmp_path / "a.csv").read_text()
     # ... and not what the identity robot_from_ref (the old silent default) gives
-    from calib.slit.core import correct_path, load_path, load_pose_json
+    from calib.slit import correct_path, load_path, load_pose_json
     pts, _, _ = load_path(SLIT / "fig6_path.csv")
     identity = correct_path(pts, load_pose_json(tmp_path / "pose.json"))
     got, _, _ = load_path(tmp_path / "a.csv")

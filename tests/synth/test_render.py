@@ -11,7 +11,7 @@ import pytest
 from conftest import DATA, willson_log
 
 import calib
-from calib.io.files import load_points
+from calib.io import load_points
 from calib.targets import detect_all, solve_views
 from calib.transforms import rotation_angle_deg
 from synth.presets import PRESETS, exact_points, load_truth, render_dataset
