@@ -1,4 +1,4 @@
-"""Simulated laser slit-light sensors (paper 1), with exact truth, and the slit studies.
+"""Simulated laser slit-light sensors (paper 1), with exact truth.
 
 Scenes
 ------
@@ -6,7 +6,7 @@ A :class:`SlitScene` is a set of sensors, each looking at one straight corner li
 body: the line's feature points a, b and the outward normals of the two faces that meet
 there (body frame), the sensor's light plane and its ref_from_sensor (x = the plane normal,
 z = the viewing direction, origin at the nominal corner point, the centre of the field of
-view). Made by :func:`fig6_scene` (the box of the paper's §5), :func:`car_body_scene` (six
+view). Made by :func:`fig6_scene` (the box of the paper's section 5), :func:`car_body_scene` (six
 sensors on the corner lines of a car body on a sealing line) and :func:`random_scene`.
 
 Measurements
@@ -19,36 +19,25 @@ Measurements
   background and grey-level noise), then measured back with the corner algorithm
   (:func:`calib.slit.corner_from_image`).
 
-Studies (``python -m synth.study slit-motion | slit-sensors``)
----------------------------------------------------------------
-- ``slit-motion``: pose error against motion size for the linear (paper) and the iterated
-  method, noise-free by default; the log-log slope of the linear error (2 expected: the
-  linearisation error is second order).
-- ``slit-sensors``: pose error against the number of sensors (every subset of 3, 4 and 6 of
-  the car-body sensors) with measurement noise, and the linearisation error at a fixed
-  motion; how many 3-sensor subsets reach rank 6; and the ranks of the paper's Fig 6
-  sensors taken 3 at a time.
+The slit studies that use these scenes (``python -m synth.study slit-motion | slit-sensors``)
+are :mod:`synth.studies.slit_motion` and :mod:`synth.studies.slit_sensors`.
 """
 
 from __future__ import annotations
 
-import itertools
 import math
-import sys
 from dataclasses import dataclass, replace
 
 import cv2
 import numpy as np
 
-from calib.errors import DegenerateConfigurationError
-from calib.slit.core import SlitSetup, corner_from_image, paper_example_setup, sensor_to_ref
+from calib.slit import SlitSetup, corner_from_image, intersect, paper_example_setup, sensor_to_ref
 from calib.transforms import (
     apply_transform,
     invert_transform,
     make_transform,
     matrix_from_euler_zyx,
     matrix_from_rvec,
-    rotation_angle_deg,
 )
 
 
@@ -120,15 +109,13 @@ def _make_scene(name, names, planes, lines, face_normals, size_mm) -> SlitScene:
 
 
 def _nominal_points(planes, lines) -> np.ndarray:
-    from calib.slit.core import intersect
-
     return intersect(planes, lines)
 
 
 def fig6_scene(scale: float = 100.0) -> SlitScene:
     """The paper's Fig 6: four sensors on the edges of the box [0, 2] × [0, 2] × [−2, 0] (× ``scale`` mm).
 
-    Feature lines and light planes are those of §5 (:func:`calib.slit.paper_example_setup`);
+    Feature lines and light planes are those of section 5 (:func:`calib.slit.paper_example_setup`);
     every light plane is perpendicular to its edge, so each stripe is an L (a 90° corner).
     """
     ex = paper_example_setup(scale)
@@ -206,8 +193,6 @@ def measure(scene: SlitScene, ref_from_body: np.ndarray, noise_mm: float = 0.0,
             rng: np.random.Generator | None = None) -> np.ndarray:
     """Measured points (S, 3), ref mm: the exact intersections plus Gaussian noise of
     ``noise_mm`` on each of the sensor's y and z (so the points stay in their planes)."""
-    from calib.slit.core import intersect
-
     P = intersect(scene.planes, scene.lines, ref_from_body)
     if noise_mm > 0:
         g = (rng or np.random.default_rng()).normal(0.0, noise_mm, (len(scene), 2))
@@ -321,250 +306,6 @@ def measure_by_images(scene: SlitScene, ref_from_body: np.ndarray, rng: np.rando
     return np.array(points), images
 
 
-# -- studies ----------------------------------------------------------------------------------
-
-MOTION_SIZES = (0.002, 0.005, 0.01, 0.02, 0.05, 0.1)
-SENSOR_COUNTS = (3, 4, 6)
-
-
-def _scene(name: str) -> SlitScene:
-    if name == "car":
-        return car_body_scene()
-    if name == "fig6":
-        return fig6_scene()
-    raise SystemExit(f"synth.study: error: unknown scene {name!r}; expected car or fig6")
-
-
-def _errors(pose, truth: np.ndarray) -> tuple[float, float]:
-    return (rotation_angle_deg(pose.ref_from_body[:3, :3], truth[:3, :3]),
-            float(np.linalg.norm(pose.ref_from_body[:3, 3] - truth[:3, 3])))
-
-
-def slit_motion(sizes=MOTION_SIZES, trials: int = 20, seed: int = 0, scene: str = "car",
-                noise_mm: float = 0.0) -> dict:
-    """Pose error against motion size, linear (paper, eq 63) and iterated (Gauss–Newton).
-
-    Each trial draws a motion shape d (6,) uniform in [−1, 1]⁶; the motion of size s has
-    z-y-x angles s·d[:3] rad and translation s·L·d[3:] mm, L the scene's length scale (1 m
-    for the car, the box's 200 mm for fig6), so that all sizes share the same shapes.
-
-    Returns
-    -------
-    dict
-        ``{"study": "slit-motion", "scene", "trials", "seed", "noise_mm", "length_mm",
-        "rows": [{"size", "max_angle_deg", "max_translation_mm", "linear_rot_deg",
-        "linear_pos_mm", "iterated_rot_deg", "iterated_pos_mm", "iterated_max_steps",
-        "iterated_not_converged"}], "slope_linear_rot", "slope_linear_pos"}``; errors are
-        medians over the trials, slopes those of a least-squares line through the logarithms
-        of the linear medians against log(size).
-    """
-    sc = _scene(scene)
-    setup = sc.setup()
-    rng = np.random.default_rng(seed)
-    shapes = rng.uniform(-1, 1, (trials, 6))
-    noise_rng = np.random.default_rng(seed + 1)
-    rows = []
-    for s in sizes:
-        lin, it, steps, bad = [], [], [], 0
-        for d in shapes:
-            T = motion(s, d, sc.size_mm)
-            P = measure(sc, T, noise_mm, noise_rng)
-            lin.append(_errors(setup.estimate(P, "linear"), T))
-            pose = setup.estimate(P, "iterated")
-            it.append(_errors(pose, T))
-            steps.append(pose.iterations)
-            bad += not pose.converged
-        lin, it = np.array(lin), np.array(it)
-        rows.append({"size": float(s), "max_angle_deg": float(np.degrees(s)),
-                     "max_translation_mm": float(s * sc.size_mm),
-                     "linear_rot_deg": float(np.median(lin[:, 0])), "linear_pos_mm": float(np.median(lin[:, 1])),
-                     "iterated_rot_deg": float(np.median(it[:, 0])), "iterated_pos_mm": float(np.median(it[:, 1])),
-                     "iterated_max_steps": int(max(steps)), "iterated_not_converged": int(bad)})
-    x = np.log([r["size"] for r in rows])
-    slope = {k: float(np.polyfit(x, np.log([r[f"linear_{k}"] for r in rows]), 1)[0]) for k in ("rot_deg", "pos_mm")}
-    return {"study": "slit-motion", "scene": sc.name, "trials": trials, "seed": seed, "noise_mm": noise_mm,
-            "length_mm": sc.size_mm, "rows": rows, "slope_linear_rot": slope["rot_deg"],
-            "slope_linear_pos": slope["pos_mm"]}
-
-
-def slit_motion_table(data: dict) -> str:
-    lines = [(f"slit-motion: scene {data['scene']}, {data['trials']} motion shapes, noise {data['noise_mm']} mm; "
-              f"angles up to size rad, translations up to size x {data['length_mm']:g} mm; medians"),
-             (f"{'size':>6s} {'max deg':>8s} {'max mm':>7s} | {'linear rot deg':>14s} {'linear pos mm':>13s} | "
-              f"{'iterated rot deg':>16s} {'iterated pos mm':>15s} {'steps':>5s}")]
-    for r in data["rows"]:
-        lines.append(f"{r['size']:6.3f} {r['max_angle_deg']:8.3f} {r['max_translation_mm']:7.1f} | "
-                     f"{r['linear_rot_deg']:14.3e} {r['linear_pos_mm']:13.3e} | {r['iterated_rot_deg']:16.3e} "
-                     f"{r['iterated_pos_mm']:15.3e} {r['iterated_max_steps']:5d}"
-                     + (f"  ({r['iterated_not_converged']} not converged)" if r["iterated_not_converged"] else ""))
-    lines.append(f"log-log slope of the linear error: rotation {data['slope_linear_rot']:.3f}, "
-                 f"translation {data['slope_linear_pos']:.3f} (2 expected: the linearisation error is second order)")
-    return "\n".join(lines)
-
-
-def slit_sensors(trials: int = 200, noise_mm: float = 0.05, seed: int = 0, counts=SENSOR_COUNTS,
-                 motion_deg: float = 0.5, motion_mm: float = 2.0) -> dict:
-    """Pose error against the number of sensors: every subset of ``counts`` sensors of the car body.
-
-    For each subset of rank 6, ``trials`` random small motions (angles uniform within
-    ±``motion_deg``, translations within ±``motion_mm``) are measured with Gaussian noise
-    ``noise_mm`` on each sensor's y and z and solved by both methods (RMS errors over the
-    trials); and the noise-free linearisation error of the linear method is measured on the
-    same motions. Subsets below rank 6 are counted, not solved.
-
-    Returns
-    -------
-    dict
-        ``{"study": "slit-sensors", ..., "rows": [{"sensors", "subsets", "rank6", "ranks",
-        "condition_median", "linear_rot_deg", "linear_pos_mm", "iterated_rot_deg",
-        "iterated_pos_mm", "linearisation_rot_deg", "linearisation_pos_mm", "best", "worst"}],
-        "fig6": [{"sensors", "rank"}], "comparison"}``; a row's errors are medians over its
-        rank-6 subsets of the per-subset RMS errors; ``best``/``worst`` name the subsets of
-        least and largest linear rotation error.
-    """
-    sc = car_body_scene()
-    rng = np.random.default_rng(seed)
-    shapes = rng.uniform(-1, 1, (trials, 6))
-    truths = [make_transform(matrix_from_euler_zyx(*np.radians(motion_deg * d[:3])), motion_mm * d[3:])
-              for d in shapes]
-    rows = []
-    for k in counts:
-        per, ranks = [], {}
-        for idx in itertools.combinations(range(len(sc)), k):
-            sub = sc.subset(idx)
-            try:
-                setup = sub.setup()
-            except DegenerateConfigurationError as exc:
-                ranks[exc.rank] = ranks.get(exc.rank, 0) + 1
-                continue
-            ranks[6] = ranks.get(6, 0) + 1
-            noise_rng = np.random.default_rng([seed, *idx])
-            e = {"linear": [], "iterated": [], "linearisation": []}
-            for T in truths:
-                P = measure(sub, T, noise_mm, noise_rng)
-                e["linear"].append(_errors(setup.estimate(P, "linear"), T))
-                e["iterated"].append(_errors(setup.estimate(P, "iterated"), T))
-                e["linearisation"].append(_errors(setup.estimate(measure(sub, T), "linear"), T))
-            rms = {m: np.sqrt(np.mean(np.square(v), axis=0)) for m, v in e.items()}
-            per.append({"sensors": list(sub.names), "condition": setup.condition_number, **rms})
-        row = {"sensors": k, "subsets": math.comb(len(sc), k), "rank6": len(per),
-               "ranks": {str(r): c for r, c in sorted(ranks.items())}}
-        if per:
-            row["condition_median"] = float(np.median([p["condition"] for p in per]))
-            for m in ("linear", "iterated", "linearisation"):
-                row[f"{m}_rot_deg"] = float(np.median([p[m][0] for p in per]))
-                row[f"{m}_pos_mm"] = float(np.median([p[m][1] for p in per]))
-            order = sorted(per, key=lambda p: p["linear"][0])
-            row["best"] = {"sensors": order[0]["sensors"], "linear_rot_deg": float(order[0]["linear"][0])}
-            row["worst"] = {"sensors": order[-1]["sensors"], "linear_rot_deg": float(order[-1]["linear"][0])}
-        rows.append(row)
-    fig = fig6_scene(1.0)
-    fig6 = []
-    for k in (3, 4):
-        for idx in itertools.combinations(range(len(fig)), k):
-            try:
-                rank = fig.subset(idx).setup().rank
-            except DegenerateConfigurationError as exc:
-                rank = exc.rank
-            fig6.append({"sensors": [i + 1 for i in idx], "rank": rank})
-    solved = [r for r in rows if r["rank6"]]
-    lin = [r["linear_rot_deg"] for r in solved]
-    decreasing = all(a > b for a, b in itertools.pairwise(lin))
-    comparison = (f"median linear rotation error {' -> '.join(f'{v:.4f}' for v in lin)} deg for "
-                  f"{' -> '.join(str(r['sensors']) for r in solved)} sensors: "
-                  + ("more sensors reduce the error, as the paper says" if decreasing else
-                     "the error does NOT decrease monotonically with the number of sensors"))
-    return {"study": "slit-sensors", "scene": sc.name, "trials": trials, "noise_mm": noise_mm, "seed": seed,
-            "motion_deg": motion_deg, "motion_mm": motion_mm, "rows": rows, "fig6": fig6, "comparison": comparison}
-
-
-def slit_sensors_table(data: dict) -> str:
-    lines = [(f"slit-sensors: car body, every subset of k of its {len(CAR_EDGES)} sensors; {data['trials']} motions "
-              f"within +-{data['motion_deg']:g} deg, +-{data['motion_mm']:g} mm; noise {data['noise_mm']} mm on "
-              "sensor y and z; RMS errors, median over the rank-6 subsets"),
-             (f"{'k':>2s} {'rank 6':>9s} {'cond':>7s} | {'linear deg':>10s} {'linear mm':>9s} | {'iterated deg':>12s} "
-              f"{'iterated mm':>11s} | {'lin.err deg':>11s} {'lin.err mm':>10s}")]
-    for r in data["rows"]:
-        head = f"{r['sensors']:2d} {r['rank6']:4d}/{r['subsets']:<4d}"
-        if not r["rank6"]:
-            lines.append(f"{head} (no subset of rank 6: ranks {r['ranks']})")
-            continue
-        lines.append(f"{head} {r['condition_median']:7.1f} | {r['linear_rot_deg']:10.5f} {r['linear_pos_mm']:9.4f} | "
-                     f"{r['iterated_rot_deg']:12.5f} {r['iterated_pos_mm']:11.4f} | "
-                     f"{r['linearisation_rot_deg']:11.2e} {r['linearisation_pos_mm']:10.2e}")
-    for r in data["rows"]:
-        if r["rank6"] and r["subsets"] > 1:
-            lines.append(f"k = {r['sensors']}: best {'+'.join(r['best']['sensors'])} "
-                         f"({r['best']['linear_rot_deg']:.5f} deg), worst {'+'.join(r['worst']['sensors'])} "
-                         f"({r['worst']['linear_rot_deg']:.5f} deg); ranks {r['ranks']}")
-    lines.append("paper's Fig 6 box: rank of A for its sensors taken 3 and 4 at a time: "
-                 + ", ".join(f"{'+'.join(map(str, f['sensors']))}: {f['rank']}" for f in data["fig6"]))
-    lines.append(data["comparison"])
-    return "\n".join(lines)
-
-
-def _parse_floats(text: str) -> list:
-    try:
-        vals = [float(t) for t in text.split(",") if t.strip()]
-    except ValueError:
-        raise SystemExit(f"synth.study: error: expected comma-separated numbers, got {text!r}") from None
-    if not vals or any(not (v > 0 and math.isfinite(v)) for v in vals):
-        raise SystemExit(f"synth.study: error: expected numbers > 0, got {text!r}")
-    return vals
-
-
-def _cmd_slit_motion(args) -> int:
-    from synth.study import _emit_json
-
-    if args.trials < 1:
-        raise SystemExit(f"synth.study: error: --trials must be at least 1, got {args.trials}")
-    sizes = _parse_floats(args.sizes)
-    if len(sizes) < 2:
-        raise SystemExit("synth.study: error: --sizes needs at least two sizes for the slope")
-    data = slit_motion(sizes, trials=args.trials, seed=args.seed, scene=args.scene, noise_mm=args.noise_mm)
-    print(slit_motion_table(data), file=sys.stderr if args.json == "-" else sys.stdout)
-    _emit_json(data, args.json)
-    return 0
-
-
-def _cmd_slit_sensors(args) -> int:
-    from synth.study import _emit_json
-
-    if args.trials < 1:
-        raise SystemExit(f"synth.study: error: --trials must be at least 1, got {args.trials}")
-    if not args.noise_mm > 0:
-        raise SystemExit(f"synth.study: error: --noise-mm must be > 0, got {args.noise_mm}")
-    data = slit_sensors(trials=args.trials, noise_mm=args.noise_mm, seed=args.seed)
-    print(slit_sensors_table(data), file=sys.stderr if args.json == "-" else sys.stdout)
-    _emit_json(data, args.json)
-    return 0
-
-
-def add_study_parsers(sub) -> None:
-    """Register ``slit-motion`` and ``slit-sensors`` on the subparsers of ``python -m synth.study``."""
-    mo = sub.add_parser("slit-motion", help="slit sensors (paper 1): pose error against motion size",
-                        description="Pose error of the linear (paper) and iterated methods against the size of "
-                        "the body motion, noise-free by default; the log-log slope of the linear error.")
-    mo.add_argument("--scene", choices=("car", "fig6"), default="car", help="car body (default) or the paper's box")
-    mo.add_argument("--sizes", default=",".join(map(str, MOTION_SIZES)), metavar="S1,S2,...",
-                    help="motion sizes: largest angle in rad (default %(default)s)")
-    mo.add_argument("--trials", type=int, default=20, metavar="N", help="motion shapes per size (default 20)")
-    mo.add_argument("--noise-mm", type=float, default=0.0, metavar="S", help="measurement noise, mm (default 0)")
-    mo.add_argument("--seed", type=int, default=0, metavar="K", help="seed (default 0)")
-    mo.add_argument("--json", metavar="OUT", help="write the rows as JSON to OUT ('-' for stdout)")
-    mo.set_defaults(func=_cmd_slit_motion)
-
-    se = sub.add_parser("slit-sensors", help="slit sensors (paper 1): pose error against the number of sensors",
-                        description="Every subset of 3, 4 and 6 of the car-body sensors: rank, and RMS pose error "
-                        "with measurement noise and from the linearisation; ranks of the Fig 6 sensors.")
-    se.add_argument("--trials", type=int, default=200, metavar="N", help="motions per subset (default 200)")
-    se.add_argument("--noise-mm", type=float, default=0.05, metavar="S",
-                    help="noise on each sensor's y and z, mm (default 0.05)")
-    se.add_argument("--seed", type=int, default=0, metavar="K", help="seed (default 0)")
-    se.add_argument("--json", metavar="OUT", help="write the rows as JSON to OUT ('-' for stdout)")
-    se.set_defaults(func=_cmd_slit_sensors)
-
-
 # -- samples/slit -----------------------------------------------------------------------------
 
 #: The body poses of the bundled samples: z-y-x angles in degrees and translations in mm.
@@ -596,7 +337,7 @@ def write_samples(folder) -> list:
     import json
     import os
 
-    from calib.io.files import write_atomic
+    from calib.io import write_atomic
 
     written = []
 
