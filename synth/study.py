@@ -16,25 +16,27 @@ from __future__ import annotations
 import argparse
 import sys
 
-from synth.studies import (
-    cartesian,
-    crlb,
-    ellipse_bias,
-    handeye,
-    handeye_real,
-    handeye_sigma,
-    moved_attribute,
-    points,
-    robust,
-    slit_motion,
-    slit_sensors,
-    speed,
-    throughput,
-)
+import synth.studies.cartesian
+import synth.studies.crlb
+import synth.studies.ellipse_bias
+import synth.studies.handeye
+import synth.studies.handeye_real
+import synth.studies.handeye_sigma
+import synth.studies.points
+import synth.studies.robust
+import synth.studies.slit_motion
+import synth.studies.slit_sensors
+import synth.studies.speed
+import synth.studies.throughput
+from synth.studies import moved_attribute
+
+# The study modules are imported as synth.studies.X, not as X, so that the names of the functions that were
+# defined here (synth.study.crlb, points, ...) stay free for their deprecated aliases.
 
 #: The study modules, in the order of ``python -m synth.study --help``.
-STUDIES = (throughput, points, ellipse_bias, crlb, speed, robust, handeye, cartesian, handeye_sigma, handeye_real,
-           slit_motion, slit_sensors)
+STUDIES = tuple(getattr(synth.studies, m) for m in (
+    "throughput", "points", "ellipse_bias", "crlb", "speed", "robust", "handeye", "cartesian", "handeye_sigma",
+    "handeye_real", "slit_motion", "slit_sensors"))
 #: Study name (the subcommand) -> its module.
 BY_NAME = {study.NAME: study for study in STUDIES}
 
@@ -53,7 +55,7 @@ def main(argv: list[str] | None = None) -> int:
 
 
 #: The modules whose public names ``synth.study`` used to define (deprecated aliases, one release).
-_MOVED_FROM_HERE = (throughput, points, ellipse_bias, crlb, speed, robust)
+_MOVED_FROM_HERE = STUDIES[:6]  # throughput, points, ellipse_bias, crlb, speed, robust
 
 
 def __getattr__(name: str):

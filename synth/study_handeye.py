@@ -4,8 +4,12 @@ DeprecationWarning, for one release."""
 
 from __future__ import annotations
 
-from synth.studies import cartesian, handeye, handeye_sigma, moved_attribute
+import synth.studies.cartesian
+import synth.studies.handeye
+import synth.studies.handeye_sigma
+from synth.studies import moved_attribute
 
 
 def __getattr__(name: str):
-    return moved_attribute(__name__, (handeye, cartesian, handeye_sigma), name)
+    return moved_attribute(__name__, (synth.studies.handeye, synth.studies.cartesian, synth.studies.handeye_sigma),
+                           name)

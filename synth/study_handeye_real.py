@@ -3,8 +3,9 @@ still resolve here, with a DeprecationWarning, for one release."""
 
 from __future__ import annotations
 
-from synth.studies import handeye_real, moved_attribute
+import synth.studies.handeye_real
+from synth.studies import moved_attribute
 
 
 def __getattr__(name: str):
-    return moved_attribute(__name__, (handeye_real,), name)
+    return moved_attribute(__name__, (synth.studies.handeye_real,), name)

@@ -1,7 +1,7 @@
-"""The studies of ``python -m synth.study`` (points, ellipse-bias, crlb, speed): run as real
-subprocesses with small settings, and checked on the facts that hold whatever the noise; the
-dot-centroid helper is checked in-process against geometry and against a rendered dot, the
-Cramér–Rao bound against calib.refine's covariance. No test asserts a time or a ratio of
+"""The studies of ``python -m synth.study`` (points, ellipse-bias, crlb, speed, robust: modules of
+synth.studies): run as real subprocesses with small settings, and checked on the facts that hold
+whatever the noise; the dot-centroid helper is checked in-process against geometry and against a
+rendered dot, the Cramér–Rao bound against calib.extrinsics.refine's covariance. No test asserts a time or a ratio of
 times: they depend on the machine."""
 
 from __future__ import annotations
@@ -15,20 +15,13 @@ import numpy as np
 import pytest
 
 from calib.targets.masks import Mask
-from calib.transforms import make_transform
+from calib.transforms import left_jacobian_so3, make_transform
 from synth.presets import PRESETS
 from synth.render import camera_from_mask_looking_at, render_view
 from synth.scenes import CAMERAS
-from synth.study import (
-    CRLB_METHODS,
-    SPEED_METHODS,
-    centre_jacobian,
-    crlb,
-    crlb_bounds,
-    crlb_target,
-    dot_centroid_bias,
-    left_jacobian_so3,
-)
+from synth.studies.crlb import CRLB_METHODS, centre_jacobian, crlb, crlb_bounds, crlb_target
+from synth.studies.ellipse_bias import dot_centroid_bias
+from synth.studies.speed import SPEED_METHODS
 
 REPO = Path(__file__).resolve().parents[2]
 ERRORS = ("rot_err_deg", "pos_err_rel", "f_err_rel")

@@ -120,7 +120,7 @@ def test_effective_transforms_absorb_a_constant_robot_error_exactly():
     from dataclasses import replace
 
     from synth.cell import IRB4600, KinematicErrors, make_cell
-    from synth.study_handeye import effective_transforms, transform_error
+    from synth.studies.handeye_sigma import effective_transforms, transform_error
 
     cell = make_cell(np.random.default_rng(3), 6, kinematic_errors=KinematicErrors(0.0, 0.0))
     off = np.radians([0.05, 0, 0, 0, 0, -0.08])
