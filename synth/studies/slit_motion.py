@@ -12,12 +12,16 @@ from __future__ import annotations
 
 import numpy as np
 
+from calib.slit import METHODS as SLIT_METHODS
 from calib.transforms import rotation_angle_deg
 from synth.slit import SlitScene, car_body_scene, fig6_scene, measure, motion
 from synth.studies._common import add_json, add_seed, add_study, emit_json, fail, positive_sizes, print_table
 
 NAME = "slit-motion"
 MOTION_SIZES = (0.002, 0.005, 0.01, 0.02, 0.05, 0.1)
+#: calib.slit's exact-model (Gauss-Newton) method, the "iterated" rows of the studies: named "refined" where
+#: calib.slit.METHODS has that name, "iterated" before.
+EXACT_METHOD = "refined" if "refined" in SLIT_METHODS else "iterated"
 
 
 def scene_by_name(name: str) -> SlitScene:
@@ -65,7 +69,7 @@ def slit_motion(sizes=MOTION_SIZES, trials: int = 20, seed: int = 0, scene: str 
             T = motion(s, d, sc.size_mm)
             P = measure(sc, T, noise_mm, noise_rng)
             lin.append(pose_errors(setup.estimate(P, "linear"), T))
-            pose = setup.estimate(P, "iterated")
+            pose = setup.estimate(P, EXACT_METHOD)
             it.append(pose_errors(pose, T))
             steps.append(pose.iterations)
             bad += not pose.converged

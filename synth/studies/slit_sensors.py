@@ -19,7 +19,7 @@ from calib.errors import DegenerateConfigurationError
 from calib.transforms import make_transform, matrix_from_euler_zyx
 from synth.slit import CAR_EDGES, car_body_scene, fig6_scene, measure
 from synth.studies._common import add_json, add_seed, add_study, emit_json, fail, print_table
-from synth.studies.slit_motion import pose_errors
+from synth.studies.slit_motion import EXACT_METHOD, pose_errors
 
 NAME = "slit-sensors"
 SENSOR_COUNTS = (3, 4, 6)
@@ -66,7 +66,7 @@ def slit_sensors(trials: int = 200, noise_mm: float = 0.05, seed: int = 0, count
             for T in truths:
                 P = measure(sub, T, noise_mm, noise_rng)
                 e["linear"].append(pose_errors(setup.estimate(P, "linear"), T))
-                e["iterated"].append(pose_errors(setup.estimate(P, "iterated"), T))
+                e["iterated"].append(pose_errors(setup.estimate(P, EXACT_METHOD), T))
                 e["linearisation"].append(pose_errors(setup.estimate(measure(sub, T), "linear"), T))
             rms = {m: np.sqrt(np.mean(np.square(v), axis=0)) for m, v in e.items()}
             per.append({"sensors": list(sub.names), "condition": setup.condition_number, **rms})
