@@ -19,6 +19,8 @@ Measurements
   background and grey-level noise), then measured back with the corner algorithm
   (:func:`calib.slit.corner_from_image`).
 
+:func:`write_samples` wrote the files of ``samples/slit`` from these scenes.
+
 The slit studies that use these scenes (``python -m synth.study slit-motion | slit-sensors``)
 are :mod:`synth.studies.slit_motion` and :mod:`synth.studies.slit_sensors`.
 """

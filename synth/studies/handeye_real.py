@@ -113,7 +113,8 @@ def _rms(v) -> float:
 
 
 def handeye_real(data: Path | None = None, sets=tuple(REAL_SETS), robot_sigma=(0.02, 0.2)) -> dict:
-    """Rows of the σ and held-out tables (see the module docstring); ``data`` as :func:`load_real_set`."""
+    """Rows of the σ and held-out tables (see the module docstring); ``data`` as :func:`load_real_set`
+    (MissingDataError when a set's files are not there, before any fit)."""
     from calib.handeye import calibrate_hand_eye
 
     data = data_folder(data)

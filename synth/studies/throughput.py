@@ -77,6 +77,12 @@ def throughput(repeat: int = 4, jobs_list=(1, 2), folder: Path | None = None) ->
     folder : path, optional
         The photos' folder (default: ``opencv_chessboard_9x6`` of the checkout's test photos).
 
+    Raises
+    ------
+    MissingDataError
+        When the photos, or their mask and camera files, are not in the folder (or, without
+        ``folder``, synth is not imported from a calib checkout).
+
     Returns
     -------
     dict
