@@ -25,7 +25,7 @@ from dataclasses import dataclass, field, replace
 
 import numpy as np
 
-from calib.camera.model import Camera
+from calib.camera import Camera
 from calib.targets.masks import Mask
 from calib.transforms import (
     apply_transform,

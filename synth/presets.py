@@ -26,8 +26,8 @@ import cv2
 import numpy as np
 import yaml
 
-from calib.camera.model import Camera
-from calib.io.files import save_points, write_atomic
+from calib.camera import Camera
+from calib.io import save_points, write_atomic
 from calib.targets.masks import Mask
 from calib.transforms import make_transform, matrix_from_euler_zyx, rvec_from_matrix
 from synth.render import render_view

@@ -12,7 +12,7 @@ from __future__ import annotations
 import cv2
 import numpy as np
 
-from calib.camera.model import Camera
+from calib.camera import Camera
 from calib.targets.masks import Mask
 from calib.transforms import apply_transform, invert_transform
 

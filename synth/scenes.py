@@ -9,7 +9,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from calib.camera.model import Camera
+from calib.camera import Camera
 from calib.transforms import apply_transform, invert_transform, make_transform
 
 #: Willson's camera presets (from his Tsai code): Ncx, Nfx, dx', dy, Cx, Cy, sx.

@@ -24,14 +24,7 @@ BEFORE = {
     "calib.targets": ["Batch", "Detection", "ImageError", "Mask", "MaskNotFoundError", "TYPES", "View", "detect",
                       "detect_all", "detect_file", "draw_overlay", "load_mask", "mask_from_dict", "read_image",
                       "solve_views", "write_overlays"],
-    # the former single modules, which other code imports by their path
-    "calib.camera.model": ["Camera", "KAPPA1_CORNER_RANGE", "PLAUSIBLE", "camera_from_dict", "load_camera",
-                           "tsai_distortion_factor"],
-    "calib.io.files": ["DISTORTION_FIT_GRID", "MATRIX_LAST_ROW_TOL", "MATRIX_ORTHONORMAL_TOL",
-                       "ROBOT_EULER_COLUMNS", "ROBOT_QUATERNION_COLUMNS", "ROBOT_ROTATIONS", "ROBOT_UNITS",
-                       "UNITS_RATIO_RANGE", "load_points", "load_robot_poses", "opencv_distortion",
-                       "robot_units_warning", "safe_load_yaml", "save_points", "write_atomic", "write_in_place",
-                       "write_json", "write_opencv_yaml"],
+    # the front door of 0.1's calib.extrinsics module, now a module of the package
     "calib.extrinsics.solve": ["LinearPose", "METHODS", "PLANAR_TOL", "START_LINES_PER_POINT", "WARN_CONDITION",
                                "WARN_RELATIVE_SIGMA", "WARN_TILT_DEG", "check_cheirality", "classify_points",
                                "finish_extrinsics", "focal_choice", "linear_pose", "lone_point_off_plane",
@@ -49,7 +42,7 @@ def test_every_name_is_still_given(module):
         assert set(BEFORE[module]) <= set(mod.__all__)
 
 
-@pytest.mark.parametrize("module", ["calib.camera.model", "calib.io.files", "calib.extrinsics.solve"])
+@pytest.mark.parametrize("module", ["calib.extrinsics.solve"])
 def test_a_former_module_gives_the_same_objects_as_the_new_ones(module):
     mod = importlib.import_module(module)
     for name in BEFORE[module]:

@@ -28,7 +28,7 @@ from calib.transforms import (
     rotation_angle_deg,
 )
 from synth.cell import make_cell
-from synth.study_handeye import opencv_hand_eye
+from synth.studies.handeye import opencv_hand_eye
 
 ROSI = Path(__file__).parents[1] / "data" / "images" / "rosi_10x10"
 

@@ -248,7 +248,7 @@ def test_cli_handeye_estimate_f_and_validation(tmp_path):
 def test_handeye_real_study_on_the_charuco_set():
     """``python -m synth.study handeye-real``'s rows on tests/data (the ChArUco set only, to keep it short):
     before (pixel-only σ) 4-6x under the jackknife, the default within 0.5-2, and its goals met."""
-    from synth.study_handeye_real import handeye_real, handeye_real_table
+    from synth.studies.handeye_real import handeye_real, handeye_real_table
 
     data = handeye_real(sets=("rosi_charuco",))
     rows = data["sets"]["rosi_charuco"]["rows"]

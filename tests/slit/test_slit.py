@@ -57,10 +57,10 @@ from synth.slit import (
     pixel_from_plane,
     random_scene,
     render_stripe,
-    slit_motion,
-    slit_sensors,
     stripe_rows,
 )
+from synth.studies.slit_motion import slit_motion
+from synth.studies.slit_sensors import slit_sensors
 
 REPO = Path(__file__).resolve().parents[2]
 SAMPLES = REPO / "samples" / "slit"

@@ -190,16 +190,9 @@ def test_the_cli_json_angles_against_scipy(capsys):
 
 # -- the modules and the help texts ------------------------------------------------------------------
 
-def test_every_public_name_is_importable_from_calib_slit_and_the_old_module():
+def test_every_public_name_is_importable_from_calib_slit():
     names = calib.slit.__all__
     assert len(names) == len(set(names)) and all(hasattr(calib.slit, n) for n in names)
-    with pytest.warns(DeprecationWarning, match="calib.slit.core is deprecated"):
-        import importlib
-        import sys
-
-        sys.modules.pop("calib.slit.core", None)
-        core = importlib.import_module("calib.slit.core")
-    assert all(getattr(core, n) is getattr(calib.slit, n) for n in names)
     assert SlitSetup.__module__ == "calib.slit.pose3d"
     assert cli_slit.example_data is calib.slit.example_data  # the report is library code
 
