@@ -31,11 +31,10 @@ import numpy as np
 import yaml
 
 from calib import load_camera, load_mask, solve_extrinsics
-from calib.cli.handeye import robot_poses_for
 from calib.cli.main import EXIT_DEGENERATE, EXIT_INPUT, EXIT_USAGE
 from calib.errors import CalibrationError, InputError
 from calib.handeye import calibrate_hand_eye
-from calib.io import ROBOT_ROTATIONS, load_robot_poses, write_atomic, write_json
+from calib.io import ROBOT_ROTATIONS, load_robot_poses, poses_for_images, write_atomic, write_json
 from calib.targets import ImageError, MaskNotFoundError, detect, read_image
 from calib.transforms import apply_transform, invert_transform, rotation_angle_deg
 
@@ -131,7 +130,7 @@ class CsvRobot(Robot):
                  units: str = "mm", rotation: str | None = None):
         self.poses = load_robot_poses(csv_path, units, rotation)
         if images:
-            B = robot_poses_for(images, self.poses, f"robot poses {csv_path}")
+            B = poses_for_images(images, self.poses, f"robot poses {csv_path}")
             self.stations = [(os.path.basename(path), pose, path) for path, pose in zip(images, B)]
         else:
             image_dir = image_dir or os.path.dirname(csv_path) or "."

@@ -22,16 +22,15 @@ image's stem.
 
 from __future__ import annotations
 
-import os
 import sys
 
 import numpy as np
 import yaml
 
 from ..camera import load_camera
-from ..errors import InputError, UsageError
+from ..errors import UsageError
 from ..handeye import calibrate_hand_eye, write_station_overlays, write_station_points
-from ..io import ROBOT_ROTATIONS, load_robot_poses, write_atomic, write_json
+from ..io import ROBOT_ROTATIONS, load_robot_poses, poses_for_images, write_atomic, write_json
 from ..targets import detect_all, load_mask
 from ..targets.views import output_stems, progress_bar
 from ._output import Outputs
@@ -88,29 +87,6 @@ def add_parser(sub) -> None:
     he.add_argument("--jobs", type=int, default=1, metavar="N", help="detect in N processes (default 1)")
 
 
-def robot_pose_for(path: str, poses: dict, source: str) -> tuple[str, np.ndarray]:
-    """(row name, world_from_flange) of the row that names image ``path``: by its path, file name or stem."""
-    name = os.path.basename(path)
-    for key in (path, name, os.path.splitext(name)[0]):
-        if key in poses:
-            return key, poses[key]
-    raise InputError(f"no row for image {path!r} (rows name e.g. {next(iter(poses))!r})", source)
-
-
-def robot_poses_for(paths: list, poses: dict, source: str) -> list:
-    """world_from_flange of each image; two images matched to one row (the same file name in two
-    folders, or an image given twice) are an error, not two stations at one pose."""
-    rows, out = {}, []
-    for path in paths:
-        key, pose = robot_pose_for(path, poses, source)
-        if key in rows:
-            raise InputError(f"images {rows[key]!r} and {path!r} both match the row {key!r}: one row is one "
-                             "station (name the rows by the images' paths to tell them apart)", source)
-        rows[key] = path
-        out.append(pose)
-    return out
-
-
 def parse_robot_sigma(text: str | None, robot_exact: bool) -> list | None:
     """``--robot-sigma DEG,MM`` as two numbers, or None."""
     if text is None:
@@ -141,7 +117,7 @@ def run(args) -> bool:
     camera = load_camera(args.camera)
     mask = load_mask(args.mask)
     poses = load_robot_poses(args.robot, args.robot_units, args.robot_rotation)
-    flanges = robot_poses_for(args.images, poses, f"robot poses {args.robot}")
+    flanges = poses_for_images(args.images, poses, f"robot poses {args.robot}")
     detected = detect_all(args.images, mask, jobs=args.jobs, progress=progress_bar())
     views, world_from_flange, names, detections, errors = [], [], [], [], []
     for (path, det, err), B in zip(detected, flanges):

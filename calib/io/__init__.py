@@ -12,6 +12,8 @@ from .robot import (
     ROBOT_UNITS,
     UNITS_RATIO_RANGE,
     load_robot_poses,
+    pose_for_image,
+    poses_for_images,
     robot_units_warning,
 )
 from .safe import safe_load_yaml, write_atomic, write_in_place, write_json
@@ -34,5 +36,5 @@ __all__ = [
     "ROBOT_ROTATIONS",
     "MATRIX_LAST_ROW_TOL",
     "MATRIX_ORTHONORMAL_TOL",
-    "load_robot_poses",
+    "load_robot_poses", "pose_for_image", "poses_for_images",
 ]

@@ -229,3 +229,44 @@ def load_robot_poses(path: str | os.PathLike, units: str = "mm", rotation: str |
         return poses
     except InputError as exc:
         raise exc.with_source(source) from None
+
+
+def pose_for_image(path: str, poses: dict, source: str) -> tuple[str, np.ndarray]:
+    """The row of :func:`load_robot_poses`'s mapping that names the image ``path``.
+
+    Parameters
+    ----------
+    path : str
+        An image path; a row matches it by the whole path, the file name or the file stem.
+    poses : dict
+        Row name -> world_from_flange (4, 4), mm.
+    source : str
+        The robot-poses file, named in the error.
+
+    Returns
+    -------
+    (str, (4, 4) array)
+        The row name and its world_from_flange.
+    """
+    name = os.path.basename(path)
+    for key in (path, name, os.path.splitext(name)[0]):
+        if key in poses:
+            return key, poses[key]
+    raise InputError(f"no row for image {path!r} (rows name e.g. {next(iter(poses))!r})", source)
+
+
+def poses_for_images(paths: list, poses: dict, source: str) -> list:
+    """world_from_flange (4, 4), mm, of each image, matched as :func:`pose_for_image` does.
+
+    Two images matched to one row (the same file name in two folders, or an image given twice)
+    are an :class:`~calib.errors.InputError`, not two stations at one pose.
+    """
+    rows, out = {}, []
+    for path in paths:
+        key, pose = pose_for_image(path, poses, source)
+        if key in rows:
+            raise InputError(f"images {rows[key]!r} and {path!r} both match the row {key!r}: one row is one "
+                             "station (name the rows by the images' paths to tell them apart)", source)
+        rows[key] = path
+        out.append(pose)
+    return out

@@ -53,3 +53,21 @@ def test_write_atomic_leaves_old_file_on_failure(tmp_path):
         write_atomic(target, Boom())
     assert target.read_text() == "old"
     assert [p.name for p in tmp_path.iterdir()] == ["out.json"]
+
+
+def test_robot_rows_are_matched_to_images_by_path_name_or_stem():
+    import pytest
+
+    from calib.errors import InputError
+    from calib.io import pose_for_image, poses_for_images
+
+    A, B, C = (np.diag([1.0, 1.0, 1.0, 1.0]) + k for k in (1.0, 2.0, 3.0))
+    poses = {"cam/a.png": A, "b.png": B, "c": C}
+    assert [k for k, _ in (pose_for_image(p, poses, "poses.csv") for p in ("cam/a.png", "x/b.png", "y/c.jpg"))] \
+        == ["cam/a.png", "b.png", "c"]
+    got = poses_for_images(["y/c.jpg", "cam/a.png"], poses, "poses.csv")
+    assert got[0] is C and got[1] is A
+    with pytest.raises(InputError, match=r"poses.csv: no row for image 'd.png'"):
+        pose_for_image("d.png", poses, "poses.csv")
+    with pytest.raises(InputError, match="both match the row 'b.png'"):
+        poses_for_images(["one/b.png", "two/b.png"], poses, "poses.csv")
