@@ -29,8 +29,9 @@ import numpy as np
 
 from ..camera.intrinsics import Camera
 from ..errors import CalibrationError, DegenerateConfigurationError, InputError, PointsBehindCameraError
-from .geometry import check_cheirality, classify_points, reprojection_residuals
-from .pose import solve_pose
+from .geometry import check_cheirality, classify_points, plane_frame, reprojection_residuals
+from .minimal import MinimalSolver, draw_minimal_sets
+from .pose import check_options, focal_choice, solve_pose
 
 MAX_ITERATIONS = 5000
 #: The derived threshold, in robust standard deviations σ of the residuals per coordinate:
@@ -45,6 +46,12 @@ MAX_START_THRESHOLD_PX = 32.0
 MIN_THRESHOLD_PX = 1e-6
 #: Draws after which MSAC stops when every one has put its points behind the camera.
 BEHIND_DRAWS = 100
+#: Minimal sets solved together in MSAC's first batch, and in each later one.
+FIRST_BATCH = 16
+BATCH = 64
+#: Local optimisation: lines per point of its linear re-solves on the inliers, and most re-solves per new best.
+LO_LINES_PER_POINT = 4
+LO_ROUNDS = 3
 #: Above this fraction of rejected points a result carries a warning.
 WARN_REJECTED_FRACTION = 0.3
 
@@ -82,18 +89,23 @@ def ransac_extrinsics(p: np.ndarray, uv: np.ndarray, camera: Camera, *, threshol
     if not 0 < confidence < 1:
         raise InputError(f"Expected `confidence` in (0, 1), got {confidence!r}")
     n = len(p)
-    m = 6 if classify_points(p) == "general" else 4
+    kind = classify_points(p)
+    m = 6 if kind == "general" else 4
     if n < m + 1:
         raise DegenerateConfigurationError(f"robust estimation needs more than {m} points, got {n}")
     rng = np.random.default_rng(seed)
     minimal = {k: v for k, v in options.items() if k in ("fix_focal", "fix_sx", "pivot")}
+    fix_focal = focal_choice(camera, minimal.get("fix_focal"), ())[0]
+    solver = MinimalSolver(p, uv, camera, kind, plane_frame(p) if kind == "coplanar" else None,
+                           focal_mm=check_options(camera, "linear", fix_focal), fix_sx=minimal.get("fix_sx", False),
+                           pivot=minimal.get("pivot", "auto"))
     scale = (1.0 + 5.0 / (n - m)) / np.sqrt(2.0 * np.log(2.0))  # σ = scale · sqrt(median e²)
     threshold = START_THRESHOLD_PX if derived else float(threshold_px)
     rounds = 0
     while True:
         msac_threshold = threshold
         try:
-            inliers = _msac(p, uv, camera, threshold, m, rng, confidence, minimal, derived)
+            inliers = _msac(p, uv, camera, threshold, m, rng, confidence, minimal, derived, solver)
         except PointsBehindCameraError:
             raise
         except DegenerateConfigurationError:
@@ -141,28 +153,39 @@ def _errors(result, p: np.ndarray, uv: np.ndarray):
     return e, np.where(np.isfinite(e2) & _in_front(result.camera_from_world, p), e2, np.inf)
 
 
-def _msac(p, uv, camera, threshold, m, rng, confidence, minimal, derived) -> np.ndarray:
-    """The inliers (N,) bool of the best MSAC hypothesis at ``threshold`` px."""
+def _msac(p, uv, camera, threshold, m, rng, confidence, minimal, derived, solver: MinimalSolver) -> np.ndarray:
+    """The inliers (N,) bool of the best MSAC hypothesis at ``threshold`` px.
+
+    The minimal sets are drawn and solved in batches (:class:`.minimal.MinimalSolver`); each
+    new best hypothesis is locally optimised (:func:`_local_optimisation`), and the number of
+    draws needed follows its inlier fraction."""
     n = len(p)
     t2 = threshold**2
     best_cost, best, behind = np.inf, None, 0
     needed, it = MAX_ITERATIONS, 0
     while it < min(needed, MAX_ITERATIONS):
-        it += 1
-        sample = rng.choice(n, m, replace=False)
-        try:
-            hyp = solve_pose(p[sample], uv[sample], camera, method="linear", **minimal)
-            e2 = _errors(hyp, p, uv)[1]
-        except PointsBehindCameraError:
-            behind += 1
-            if behind == it == BEHIND_DRAWS:
-                break  # every draw so far puts its points behind the camera: the data are at fault
+        k = min(BATCH if it else FIRST_BATCH, min(needed, MAX_ITERATIONS) - it)
+        if it < BEHIND_DRAWS:
+            k = min(k, BEHIND_DRAWS - it)  # a batch ends at BEHIND_DRAWS, where the behind rule is checked
+        idx = draw_minimal_sets(rng, n, m, k)
+        hyp = solver.solve(idx)
+        it += k
+        behind += int(np.count_nonzero(hyp.behind))
+        e2 = solver.squared_errors(hyp)
+        single = [_single_hypothesis(p, uv, camera, idx[j], minimal) for j in np.flatnonzero(hyp.fallback)]
+        behind += sum(1 for s in single if s is _BEHIND)
+        single = [s for s in single if s is not None and s is not _BEHIND]
+        if single:
+            e2 = np.vstack([e2, *single])
+        if behind == it == BEHIND_DRAWS:
+            break  # every draw so far puts its points behind the camera: the data are at fault
+        if not len(e2):
             continue
-        except (CalibrationError, FloatingPointError, np.linalg.LinAlgError):
-            continue
-        cost = float(np.sum(np.minimum(e2, t2)))
-        if cost < best_cost:
-            best_cost, best = cost, e2 < t2
+        cost = np.minimum(e2, t2).sum(axis=1)
+        j = int(np.argmin(cost))
+        if cost[j] < best_cost:
+            best_cost, best = float(cost[j]), e2[j] < t2
+            best_cost, best = _local_optimisation(p, uv, camera, best, best_cost, t2, m, minimal)
             w = best.mean()
             needed = it if w >= 1 else int(np.ceil(np.log(1 - confidence) / np.log(1 - w**m))) if w > 0 else needed
     if (best is None or best.sum() < m) and behind >= it / 2:
@@ -175,6 +198,50 @@ def _msac(p, uv, camera, threshold, m, rng, confidence, minimal, derived) -> np.
             f"no minimal set of {m} points gave a pose with {m} or more inliers within {threshold:.3g} px "
             f"after {it} draws: too many outliers" + (", or raise the threshold" if not derived else ""))
     return best
+
+
+_BEHIND = object()  # a single solve's pose put its points behind the camera
+
+
+def _single_hypothesis(p, uv, camera, sample, minimal):
+    """Squared errors (N,) of the linear solve of one minimal set (for sets whose geometry the
+    batched solver leaves to :func:`.pose.solve_pose`), _BEHIND, or None when it fails."""
+    try:
+        hyp = solve_pose(p[sample], uv[sample], camera, method="linear", **minimal)
+        return _errors(hyp, p, uv)[1]
+    except PointsBehindCameraError:
+        return _BEHIND
+    except (CalibrationError, FloatingPointError, np.linalg.LinAlgError):
+        return None
+
+
+def _local_optimisation(p, uv, camera, inliers, cost, t2, m, minimal):
+    """LO-MSAC: re-solve (linear, LO_LINES_PER_POINT lines per point) from the inliers of a new
+    best hypothesis while that lowers the MSAC cost (at most LO_ROUNDS times).
+
+    Returns
+    -------
+    cost : float
+        The MSAC cost of the best pose found.
+    inliers : ndarray (N,) bool
+        Its inliers at the threshold.
+    """
+    for _ in range(LO_ROUNDS):
+        if inliers.sum() <= m:
+            break
+        try:
+            fit = solve_pose(p[inliers], uv[inliers], camera, method="linear", pairs=LO_LINES_PER_POINT, **minimal)
+            e2 = _errors(fit, p, uv)[1]
+        except (CalibrationError, FloatingPointError, np.linalg.LinAlgError):
+            break
+        c = float(np.sum(np.minimum(e2, t2)))
+        if not c < cost:
+            break
+        new = e2 < t2
+        cost, same, inliers = c, np.array_equal(new, inliers), new
+        if same:
+            break
+    return cost, inliers
 
 
 def _in_front(camera_from_world: np.ndarray, p: np.ndarray) -> np.ndarray:
