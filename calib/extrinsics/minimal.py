@@ -124,30 +124,37 @@ class MinimalSolver:
 
     def _solve_lines(self, H: np.ndarray, kind: str):
         """The pivoted least-squares solution of each system H (K, L, n): the homogeneous
-        unknowns (K, n) with 1 at the pivot, and whether the system had full rank."""
+        unknowns (K, n) with 1 at the pivot, and whether the system had full rank.
+
+        One SVD ``Hs = U diag(s) Vᵀ`` of the column-equilibrated H gives both the
+        homogeneous solution (the last right singular vector, which chooses the pivot as
+        :mod:`.linear` does) and the pivoted solution: minimising ``|H m|`` with ``m_p = 1`` is
+        the least-squares solution of the pivoted system, ``y ∝ (HsᵀHs)⁻¹ e_p =
+        Σ_i v_i v_ip / s_i²`` in the equilibrated unknowns. The pivoted system loses rank
+        when the second smallest singular value does (condition number ``s_1 / s_(n−1)`` at
+        MAX_CONDITION) or when the pivot's entry of the homogeneous solution vanishes."""
         K, _, n = H.shape
         scale = np.sqrt(np.einsum("kln,kln->kn", H, H))
         ok = scale.min(axis=1) > 0
         scale[~ok] = 1.0
-        Hs = H / scale[:, None, :]
+        _, s, Vt = np.linalg.svd(H / scale[:, None, :], full_matrices=False)
+        null = Vt[:, -1, :]
         if self.pivot is None:
-            # the homogeneous solution: eigenvector of the smallest eigenvalue of HsᵀHs (used only to choose the pivot)
-            h = np.linalg.eigh(np.einsum("kli,klj->kij", Hs, Hs))[1][:, :, 0] / scale
-            entries = np.abs(h[:, :_N_ENTRIES[kind]])
+            entries = np.abs((null / scale)[:, :_N_ENTRIES[kind]])
             r22 = _R22[kind]
             piv = np.where(entries[:, r22] >= AUTO_PIVOT_RATIO * entries.max(axis=1), r22, entries.argmax(axis=1))
         else:
             piv = np.full(K, self.pivot)
-        others = np.array([[c for c in range(n) if c != q] for q in range(n)])[piv]  # (K, n-1)
-        A = np.take_along_axis(Hs, others[:, None, :], axis=2)  # columns already of unit norm
-        b = -np.take_along_axis(Hs, piv[:, None, None], axis=2)[..., 0] * scale[np.arange(K), piv][:, None]
-        U, s, Vt = np.linalg.svd(A, full_matrices=False)
-        with np.errstate(divide="ignore", invalid="ignore"):
-            ok &= (s[:, -1] > 0) & (s[:, 0] / s[:, -1] < MAX_CONDITION)
-            q = np.einsum("kji,kj->ki", Vt, np.einsum("klj,kl->kj", U, b) / s) / np.take_along_axis(scale, others, 1)
-        mvec = np.empty((K, n))
-        np.put_along_axis(mvec, others, q, axis=1)
-        np.put_along_axis(mvec, piv[:, None], 1.0, axis=1)
+        vp = np.take_along_axis(Vt, piv[:, None, None], axis=2)[..., 0]  # (K, n): entry p of every v_i
+        with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
+            ok &= (s[:, -2] > 0) & (s[:, 0] / s[:, -2] < MAX_CONDITION)
+            ok &= np.abs(vp[:, -1]) > 1e-10 * np.abs(null).max(axis=1)
+            weight = (s[:, -1:] / s) ** 2 * vp  # s_n² v_ip / s_i², finite when s_n = 0
+            y = np.einsum("ki,kij->kj", weight, Vt)
+            mvec = y / scale
+            mvec /= np.take_along_axis(mvec, piv[:, None], axis=1)
+        ok &= np.isfinite(mvec).all(axis=1)
+        mvec[~ok] = 1.0
         return mvec, ok
 
     def _xy_at(self, idx: np.ndarray, sx: np.ndarray) -> np.ndarray:
@@ -169,7 +176,7 @@ class MinimalSolver:
     def _general(self, idx: np.ndarray) -> Hypotheses:
         K, m = idx.shape
         P = self.p[idx]
-        fallback = ~_clearly_general(P)
+        fallback = ~clearly_general(P)
         d, lines, ok = self._lines(P, self.xy[idx], m)
         H = (lines[..., :, None] * d[..., None, :]).reshape(K, -1, 9)  # H[:, :, 3a+b] = line_a d_b
         H[~ok] = np.eye(H.shape[1], 9)  # placeholder for undefined lines, marked invalid
@@ -300,9 +307,11 @@ def draw_minimal_sets(rng: np.random.Generator, n: int, m: int, k: int) -> np.nd
         out[dup] = rng.integers(0, n, (int(dup.sum()), m))
 
 
-def _clearly_general(P: np.ndarray) -> np.ndarray:
-    """(K,) bool: the sets P (K, m, 3) are far from planar and have no point alone off a plane
-    (the bound of :func:`calib.extrinsics.geometry.prepare_geometry`'s fast path, batched)."""
+def clearly_general(P: np.ndarray) -> np.ndarray:
+    """(K,) bool: the sets P (K, m, 3), m ≥ 5, are far from planar (so "general" for
+    :func:`calib.extrinsics.classify_points`) and have no point alone off a plane (the bound of
+    :func:`calib.extrinsics.geometry.prepare_geometry`'s fast path, batched). False means "not
+    shown"."""
     m = P.shape[1]
     d = P - P.mean(axis=1, keepdims=True)
     w, V = np.linalg.eigh(np.einsum("kmi,kmj->kij", d, d))  # ascending

@@ -30,7 +30,7 @@ import numpy as np
 from ..camera.intrinsics import Camera
 from ..errors import CalibrationError, DegenerateConfigurationError, InputError, PointsBehindCameraError
 from .geometry import check_cheirality, classify_points, plane_frame, reprojection_residuals
-from .minimal import MinimalSolver, draw_minimal_sets
+from .minimal import MinimalSolver, clearly_general, draw_minimal_sets
 from .pose import check_options, focal_choice, solve_pose
 
 MAX_ITERATIONS = 5000
@@ -48,10 +48,10 @@ MIN_THRESHOLD_PX = 1e-6
 BEHIND_DRAWS = 100
 #: Minimal sets solved together in MSAC's first batch, and in each later one.
 FIRST_BATCH = 16
-BATCH = 64
+BATCH = 32
 #: Local optimisation: lines per point of its linear re-solves on the inliers, and most re-solves per new best.
 LO_LINES_PER_POINT = 4
-LO_ROUNDS = 3
+LO_ROUNDS = 1
 #: Above this fraction of rejected points a result carries a warning.
 WARN_REJECTED_FRACTION = 0.3
 
@@ -89,7 +89,7 @@ def ransac_extrinsics(p: np.ndarray, uv: np.ndarray, camera: Camera, *, threshol
     if not 0 < confidence < 1:
         raise InputError(f"Expected `confidence` in (0, 1), got {confidence!r}")
     n = len(p)
-    kind = classify_points(p)
+    kind = "general" if n >= 5 and clearly_general(p[None])[0] else classify_points(p)
     m = 6 if kind == "general" else 4
     if n < m + 1:
         raise DegenerateConfigurationError(f"robust estimation needs more than {m} points, got {n}")
@@ -185,9 +185,9 @@ def _msac(p, uv, camera, threshold, m, rng, confidence, minimal, derived, solver
         j = int(np.argmin(cost))
         if cost[j] < best_cost:
             best_cost, best = float(cost[j]), e2[j] < t2
-            best_cost, best = _local_optimisation(p, uv, camera, best, best_cost, t2, m, minimal)
-            w = best.mean()
-            needed = it if w >= 1 else int(np.ceil(np.log(1 - confidence) / np.log(1 - w**m))) if w > 0 else needed
+            if _draws_needed(best.mean(), m, confidence, needed, it) > it:  # LO only where it can end MSAC sooner
+                best_cost, best = _local_optimisation(p, uv, camera, best, best_cost, t2, m, minimal)
+            needed = _draws_needed(best.mean(), m, confidence, needed, it)
     if (best is None or best.sum() < m) and behind >= it / 2:
         raise PointsBehindCameraError(
             f"{behind} of {it} minimal sets of {m} points put all their points behind the camera, and no pose fits "
@@ -198,6 +198,17 @@ def _msac(p, uv, camera, threshold, m, rng, confidence, minimal, derived, solver
             f"no minimal set of {m} points gave a pose with {m} or more inliers within {threshold:.3g} px "
             f"after {it} draws: too many outliers" + (", or raise the threshold" if not derived else ""))
     return best
+
+
+def _draws_needed(w: float, m: int, confidence: float, needed: int, it: int) -> int:
+    """The draws after which a minimal set of m inliers has been drawn with probability
+    ``confidence``, for an inlier fraction w: ``log(1 − confidence) / log(1 − w^m)`` (``needed``
+    when w = 0, ``it`` when w = 1)."""
+    if w >= 1:
+        return it
+    if w <= 0:
+        return needed
+    return int(np.ceil(np.log(1 - confidence) / np.log(1 - w**m)))
 
 
 _BEHIND = object()  # a single solve's pose put its points behind the camera
