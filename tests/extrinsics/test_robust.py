@@ -67,3 +67,95 @@ def test_too_many_outliers_is_an_explained_error():
     uv = np.random.default_rng(12).uniform(0, 500, scene.uv_px.shape)
     with pytest.raises(calib.DegenerateConfigurationError, match="inliers|minimal"):
         solve_extrinsics(scene.p_world, uv, scene.camera, robust=True, ransac_threshold_px=0.5)
+
+
+# -- the batched minimal solves and LO-MSAC ---------------------------------------------------
+
+@pytest.mark.parametrize("coplanar", [False, True])
+@pytest.mark.parametrize("fix_focal", [True, False])
+def test_batched_minimal_solve_equals_the_single_solve_of_each_set(coplanar, fix_focal):
+    from calib.extrinsics import plane_frame
+    from calib.extrinsics.minimal import MinimalSolver, draw_minimal_sets
+    from calib.extrinsics.pose import solve_pose
+
+    scene = make_scene(np.random.default_rng(3), n_points=40, focal_mm=25.0, coplanar=coplanar)  # exact data
+    p, uv, m = scene.p_world, scene.uv_px, 4 if coplanar else 6
+    solver = MinimalSolver(p, uv, scene.camera, "coplanar" if coplanar else "general",
+                           plane_frame(p) if coplanar else None, focal_mm=25.0 if fix_focal else None)
+    idx = draw_minimal_sets(np.random.default_rng(1), len(p), m, 200)
+    assert all(len(set(row)) == m for row in idx)
+    hyp = solver.solve(idx)
+    e2 = solver.squared_errors(hyp, np.arange(len(idx)))
+    compared = 0
+    for k, sample in enumerate(idx):
+        try:
+            single = solve_pose(p[sample], uv[sample], scene.camera, method="linear", fix_focal=fix_focal)
+        except calib.CalibrationError:
+            assert not hyp.valid[k]
+            continue
+        assert hyp.valid[k] and not hyp.fallback[k]
+        if single.condition_number > 1e4:  # a nearly collinear set: both agree only to its conditioning
+            continue
+        compared += 1
+        W = single.world_from_camera
+        np.testing.assert_allclose(hyp.R[k], W[:3, :3], rtol=0, atol=1e-9)
+        np.testing.assert_allclose(hyp.t[k], W[:3, 3], rtol=1e-9, atol=1e-9 * np.linalg.norm(W[:3, 3]))
+        assert hyp.focal_mm[k] == pytest.approx(single.focal_length_mm, rel=1e-9)
+        assert hyp.sx[k] == pytest.approx(single.sx, rel=1e-9)
+        e = single.camera.project((p - W[:3, 3]) @ W[:3, :3]) - uv
+        np.testing.assert_allclose(np.sqrt(e2[k]), np.hypot(e[:, 0], e[:, 1]), rtol=0, atol=1e-6)
+    assert compared > 150
+
+
+def _recall(inliers, truth):
+    return np.count_nonzero(inliers & truth) / truth.sum()
+
+
+@pytest.mark.parametrize("coplanar", [False, True])
+@pytest.mark.parametrize("fraction", [0.1, 0.4])
+def test_inlier_recall_on_seeded_scenes_of_100_points(coplanar, fraction):
+    for seed in range(6):
+        scene = make_scene(np.random.default_rng(100 + seed), n_points=100, noise_px=0.3, focal_mm=25.0,
+                           coplanar=coplanar)
+        uv, truth = _corrupt(scene, fraction, 200 + seed)
+        r = solve_extrinsics(scene.p_world, uv, scene.camera, fix_focal=True, method="refined", robust=True)
+        assert _recall(r.inliers, truth) >= 0.99
+        assert np.count_nonzero(r.inliers & ~truth) == 0  # precision 1: the outliers are 20-80 px off
+
+
+@pytest.mark.parametrize("method", ["linear", "refined"])
+def test_the_final_pose_is_the_method_on_the_true_inliers(method):
+    scene = make_scene(np.random.default_rng(21), n_points=100, noise_px=0.3, focal_mm=25.0)
+    uv, truth = _corrupt(scene, 0.4, 22)
+    r = solve_extrinsics(scene.p_world, uv, scene.camera, method=method, robust=True)
+    np.testing.assert_array_equal(r.inliers, truth)
+    clean = solve_extrinsics(scene.p_world[truth], uv[truth], scene.camera, method=method)
+    np.testing.assert_allclose(r.world_from_camera, clean.world_from_camera, rtol=0, atol=1e-12)
+    assert r.focal_length_mm == pytest.approx(clean.focal_length_mm, rel=1e-12)
+    assert r.sx == pytest.approx(clean.sx, rel=1e-12)
+
+
+def test_the_draws_are_counted_in_the_errors():
+    """The behind rule stops after exactly BEHIND_DRAWS draws, the outlier rule after MAX_ITERATIONS."""
+    from calib.extrinsics.robust import BEHIND_DRAWS, MAX_ITERATIONS
+    from calib.transforms import apply_transform, invert_transform
+
+    scene = make_scene(np.random.default_rng(3), n_points=30, noise_px=0.1)
+    p_camera = -apply_transform(invert_transform(scene.world_from_camera), scene.p_world)
+    with pytest.raises(calib.PointsBehindCameraError,
+                       match=f"^{BEHIND_DRAWS} of {BEHIND_DRAWS} minimal sets of 6 points put all their points"):
+        solve_extrinsics(apply_transform(scene.world_from_camera, p_camera), scene.uv_px, scene.camera, robust=True)
+    scene = make_scene(np.random.default_rng(11), n_points=20, focal_mm=25.0)
+    uv = np.random.default_rng(12).uniform(0, 500, scene.uv_px.shape)
+    with pytest.raises(calib.DegenerateConfigurationError,
+                       match=f"within 0.5 px after {MAX_ITERATIONS} draws: too many outliers, or raise the threshold"):
+        solve_extrinsics(scene.p_world, uv, scene.camera, robust=True, ransac_threshold_px=0.5)
+
+
+def test_draws_are_distinct_points():
+    from calib.extrinsics.minimal import draw_minimal_sets
+
+    idx = draw_minimal_sets(np.random.default_rng(0), 7, 6, 500)
+    assert idx.shape == (500, 6) and idx.min() >= 0 and idx.max() <= 6
+    assert all(len(set(row)) == 6 for row in idx)
+    assert len({tuple(sorted(row)) for row in idx}) == 7  # every 6-subset of 7 points is drawn
