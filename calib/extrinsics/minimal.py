@@ -335,7 +335,6 @@ def _translations(R: np.ndarray, f: np.ndarray, P: np.ndarray, X: np.ndarray):
     """Camera centres (K, 3) by eqs 14–16 (the closed form of
     :func:`calib.extrinsics.translation.translation_from_points`), and whether the image
     points of each set are distinct (K,) bool."""
-    m = P.shape[1]
     q = np.einsum("kci,kmc->kim", R, P)  # (x', y', z') of every point, (K, 3, m)
     xyT = X.transpose(0, 2, 1)  # (K, 2, m)
     b = xyT * q[:, 2:3] - f[:, None, None] * q[:, :2]

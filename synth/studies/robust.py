@@ -15,8 +15,16 @@ from __future__ import annotations
 
 import time
 
-from synth.studies._common import add_json, add_seed, add_study, emit_json, float_list, limited_threads, positive_int, \
-    table_stream
+from synth.studies._common import (
+    add_json,
+    add_seed,
+    add_study,
+    emit_json,
+    float_list,
+    limited_threads,
+    positive_int,
+    table_stream,
+)
 
 NAME = "robust"
 ROBUST_FRACTIONS = (0.1, 0.2, 0.3, 0.4)
