@@ -49,6 +49,8 @@ BEHIND_DRAWS = 100
 #: Minimal sets solved together in MSAC's first batch, and in each later one.
 FIRST_BATCH = 16
 BATCH = 32
+#: At most this many point errors (hypotheses × points) are scored at once (memory for large N).
+MAX_SCORED = 1 << 21
 #: Local optimisation: lines per point of its linear re-solves on the inliers, and most re-solves per new best.
 LO_LINES_PER_POINT = 4
 LO_ROUNDS = 1
@@ -164,7 +166,7 @@ def _msac(p, uv, camera, threshold, m, rng, confidence, minimal, derived, solver
     best_cost, best, behind = np.inf, None, 0
     needed, it = MAX_ITERATIONS, 0
     while it < min(needed, MAX_ITERATIONS):
-        k = min(BATCH if it else FIRST_BATCH, min(needed, MAX_ITERATIONS) - it)
+        k = min(BATCH if it else FIRST_BATCH, min(needed, MAX_ITERATIONS) - it, max(1, MAX_SCORED // n))
         if it < BEHIND_DRAWS:
             k = min(k, BEHIND_DRAWS - it)  # a batch ends at BEHIND_DRAWS, where the behind rule is checked
         idx = draw_minimal_sets(rng, n, m, k)
