@@ -53,7 +53,7 @@ BATCH = 32
 MAX_SCORED = 1 << 21
 #: Local optimisation: lines per point of its linear re-solves on the inliers, and most re-solves per new best.
 LO_LINES_PER_POINT = 4
-LO_ROUNDS = 1
+LO_ROUNDS = 4
 #: Above this fraction of rejected points a result carries a warning.
 WARN_REJECTED_FRACTION = 0.3
 
@@ -188,7 +188,9 @@ def _msac(p, uv, camera, threshold, m, rng, confidence, minimal, derived, solver
         if cost[j] < best_cost:
             best_cost, best = float(cost[j]), e2[j] < t2
             if _draws_needed(best.mean(), m, confidence, needed, it) > it:  # LO only where it can end MSAC sooner
-                best_cost, best = _local_optimisation(p, uv, camera, best, best_cost, t2, m, minimal)
+                best_cost, best = _local_optimisation(
+                    p, uv, camera, best, best_cost, t2, m, minimal,
+                    lambda inl: _draws_needed(inl.mean(), m, confidence, needed, it) <= it)
             needed = _draws_needed(best.mean(), m, confidence, needed, it)
     if (best is None or best.sum() < m) and behind >= it / 2:
         raise PointsBehindCameraError(
@@ -228,9 +230,10 @@ def _single_hypothesis(p, uv, camera, sample, minimal):
         return None
 
 
-def _local_optimisation(p, uv, camera, inliers, cost, t2, m, minimal):
+def _local_optimisation(p, uv, camera, inliers, cost, t2, m, minimal, enough):
     """LO-MSAC: re-solve (linear, LO_LINES_PER_POINT lines per point) from the inliers of a new
-    best hypothesis while that lowers the MSAC cost (at most LO_ROUNDS times).
+    best hypothesis while that lowers the MSAC cost and changes the inliers, at most LO_ROUNDS
+    times, and until ``enough(inliers)`` says that the draws made so far suffice for them.
 
     Returns
     -------
@@ -252,7 +255,7 @@ def _local_optimisation(p, uv, camera, inliers, cost, t2, m, minimal):
             break
         new = e2 < t2
         cost, same, inliers = c, np.array_equal(new, inliers), new
-        if same:
+        if same or enough(inliers):
             break
     return cost, inliers
 
