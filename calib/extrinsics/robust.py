@@ -190,7 +190,7 @@ def _msac(p, uv, camera, threshold, m, rng, confidence, minimal, derived, solver
             if _draws_needed(best.mean(), m, confidence, needed, it) > it:  # LO only where it can end MSAC sooner
                 best_cost, best = _local_optimisation(
                     p, uv, camera, best, best_cost, t2, m, minimal,
-                    lambda inl: _draws_needed(inl.mean(), m, confidence, needed, it) <= it)
+                    lambda inl, needed=needed, it=it: _draws_needed(inl.mean(), m, confidence, needed, it) <= it)
             needed = _draws_needed(best.mean(), m, confidence, needed, it)
     if (best is None or best.sum() < m) and behind >= it / 2:
         raise PointsBehindCameraError(
