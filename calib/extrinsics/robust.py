@@ -3,8 +3,11 @@
 Minimal sets are 6 points for the non-coplanar 8-unknown system and 4 for the
 coplanar one. Each hypothesis is the paper's linear solution of its
 minimal set; it is scored by the truncated squared pixel error of every point
-(MSAC: ``Σ min(e², t²)``). The number of draws adapts to the inlier fraction w found so
-far (``log(1 − confidence) / log(1 − w^m)``). The best hypothesis's inliers are re-solved
+(MSAC: ``Σ min(e², t²)``). The sets are drawn, solved and scored in batches
+(:mod:`.minimal`: FIRST_BATCH, then BATCH at a time). A new best hypothesis is locally
+optimised (LO-MSAC: re-solved linearly from its inliers while that lowers the cost). The
+number of draws adapts to the inlier fraction w of the best so far
+(``log(1 − confidence) / log(1 − w^m)``). The best hypothesis's inliers are re-solved
 (linear, then refined if asked), and the inlier set is recomputed from that pose until it
 stops changing (at most 5 rounds). A point behind the camera is never an inlier.
 
