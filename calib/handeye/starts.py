@@ -16,6 +16,7 @@ from contextlib import contextmanager
 
 import cv2
 import numpy as np
+from scipy.spatial.transform import Rotation
 
 from ..camera import Camera
 from ..errors import CalibrationError, DegenerateConfigurationError
@@ -25,8 +26,6 @@ from ..transforms import (
     invert_transform,
     make_transform,
     mean_transform,
-    rotation_angle_deg,
-    rvec_from_matrix,
 )
 from .model import Station, station_residuals
 
@@ -42,7 +41,9 @@ CARTESIAN_TOL_DEG = 0.1
 MIN_MOTION_DEG = 2.0
 #: Two rotation axes closer than this angle (deg) count as parallel.
 MIN_AXIS_ANGLE_DEG = 5.0
-#: A station whose RMS exceeds this multiple of the median is flagged in the warnings.
+#: OpenCV's solvers start from at most this many stations, spread in rotation
+#: (:func:`spread_stations`); the joint fit then refines on all of them.
+START_STATIONS = 30
 
 
 @contextmanager
@@ -58,15 +59,26 @@ def quiet_opencv():
 
 
 def cartesian_groups(stations: list, tol_deg: float) -> list:
-    """Indices of stations whose flange rotations agree to ``tol_deg``, in groups of two or more."""
-    groups = []
-    for k, s in enumerate(stations):
-        for g in groups:
-            if rotation_angle_deg(s.B[:3, :3], stations[g[0]].B[:3, :3]) < tol_deg:
-                g.append(k)
-                break
-        else:
-            groups.append([k])
+    """Indices of stations whose flange rotations agree to ``tol_deg``, in groups of two or more.
+
+    Each station in turn joins the first group (in order of creation) whose first station's
+    flange rotation is within ``tol_deg`` of its own, or starts a new group. The angles to the
+    groups' first stations are computed in one batch per station.
+    """
+    if not stations:
+        return []
+    R = np.array([s.B[:3, :3] for s in stations])
+    groups, leaders = [], np.empty((0, 3, 3))
+    for k in range(len(R)):
+        if len(leaders):
+            # the angle of R_k R_gᵀ for every group's first station g, as rotation_angle_deg
+            angles = np.degrees(Rotation.from_matrix(R[k] @ leaders.transpose(0, 2, 1)).magnitude())
+            hit = np.flatnonzero(angles < tol_deg)
+            if len(hit):
+                groups[hit[0]].append(k)
+                continue
+        groups.append([k])
+        leaders = np.concatenate([leaders, R[k][None]])
     return [g for g in groups if len(g) >= 2]
 
 
@@ -161,22 +173,61 @@ def rotation_diversity(A_list: list) -> tuple[int, float]:
     max_angle_deg : float
         The largest relative rotation.
     """
-    axes, max_angle = [], 0.0
-    for i in range(len(A_list)):
-        for j in range(i + 1, len(A_list)):
-            rv = rvec_from_matrix(A_list[i][:3, :3].T @ A_list[j][:3, :3])
-            a = np.degrees(np.linalg.norm(rv))
-            max_angle = max(max_angle, a)
-            if a > MIN_MOTION_DEG:
-                axes.append(rv / np.linalg.norm(rv))
-    if not axes:
+    R = np.array([A[:3, :3] for A in A_list]).reshape(-1, 3, 3)
+    i, j = np.triu_indices(len(R), 1)  # every pair i < j, in the order of a double loop
+    if not len(i):
+        return 0, 0.0
+    rv = Rotation.from_matrix(R[i].transpose(0, 2, 1) @ R[j]).as_rotvec()
+    a = np.degrees(np.linalg.norm(rv, axis=1))
+    max_angle = float(a.max())
+    moving = a > MIN_MOTION_DEG
+    if not moving.any():
         return 0, max_angle
-    sv = np.linalg.svd(np.array(axes), compute_uv=False)
+    axes = rv[moving] / np.linalg.norm(rv[moving], axis=1)[:, None]
+    sv = np.linalg.svd(axes, compute_uv=False)
     return (2 if len(sv) > 1 and sv[1] / sv[0] > np.sin(np.radians(MIN_AXIS_ANGLE_DEG)) else 1), max_angle
 
 
+def spread_stations(A_list: list, n: int) -> list:
+    """Indices of at most ``n`` stations spread in rotation (farthest-point order).
+
+    Station 0 first, then each time the station whose rotation is farthest from all those
+    chosen so far (the angle of ``R_iᵀ R_j``, via the trace; ties to the lowest index), so the
+    result is deterministic. All stations, in order, when there are at most ``n``.
+
+    Parameters
+    ----------
+    A_list : list of ndarray (4, 4)
+        The stations' A_k (module docstring).
+    n : int
+
+    Returns
+    -------
+    list of int
+        Sorted station indices.
+    """
+    K = len(A_list)
+    if K <= n:
+        return list(range(K))
+    R = np.array([A[:3, :3] for A in A_list]).reshape(K, 9)
+    # cos of the angle between rotations i and j is (tr(R_iᵀ R_j) − 1) / 2, tr(R_iᵀ R_j) = Σ R_i ⊙ R_j
+    chosen = [0]
+    nearest = R @ R[0]  # the largest trace to a chosen station: the smallest angle
+    nearest[0] = np.inf
+    for _ in range(n - 1):
+        k = int(np.argmin(nearest))
+        chosen.append(k)
+        nearest = np.maximum(nearest, R @ R[k])
+        nearest[chosen] = np.inf
+    return sorted(chosen)
+
+
 def unknown_mask_start(stations, camera, warnings):
-    """X from OpenCV's hand-eye solvers (best pixel RMS), Y by the SE(3) mean."""
+    """X from OpenCV's hand-eye solvers (best pixel RMS), Y by the SE(3) mean.
+
+    The solvers see at most START_STATIONS stations, spread in rotation
+    (:func:`spread_stations`); Y and the pixel RMS that ranks their answers use all.
+    """
     good = [s for s in stations if s.camera_from_mask is not None]
     if len(good) < 3:
         raise DegenerateConfigurationError(
@@ -190,10 +241,11 @@ def unknown_mask_start(stations, camera, warnings):
             f"{what} (largest relative rotation {max_angle:.2f}°): with the mask pose unknown the hand-eye "
             f"transform needs rotations of over {MIN_MOTION_DEG:g}° about 2 non-parallel axes; add tilted stations, "
             "or give the mask pose (world_from_mask) to use the paper's Cartesian mode", rank=n_axes)
-    Rg = [s.A[:3, :3].T for s in good]          # "gripper2base" of OpenCV: inv(A)
-    tg = [(-s.A[:3, :3].T @ s.A[:3, 3]).reshape(3, 1) for s in good]
-    Rc = [s.camera_from_mask[:3, :3] for s in good]
-    tc = [s.camera_from_mask[:3, 3].reshape(3, 1) for s in good]
+    sub = [good[k] for k in spread_stations([s.A for s in good], START_STATIONS)]
+    Rg = [s.A[:3, :3].T for s in sub]          # "gripper2base" of OpenCV: inv(A)
+    tg = [(-s.A[:3, :3].T @ s.A[:3, 3]).reshape(3, 1) for s in sub]
+    Rc = [s.camera_from_mask[:3, :3] for s in sub]
+    tc = [s.camera_from_mask[:3, 3].reshape(3, 1) for s in sub]
     candidates, results = {}, []
     for name, flag in HAND_EYE_METHODS.items():
         try:
@@ -202,8 +254,8 @@ def unknown_mask_start(stations, camera, warnings):
             results.append(("cv2." + name, make_transform(R, t.ravel())))
         except cv2.error as exc:
             candidates["cv2." + name] = f"failed: {str(exc).strip().splitlines()[-1]}"
-    Rb = [s.A[:3, :3] for s in good]
-    tb = [s.A[:3, 3].reshape(3, 1) for s in good]
+    Rb = [s.A[:3, :3] for s in sub]
+    tb = [s.A[:3, 3].reshape(3, 1) for s in sub]
     for name, flag in ROBOT_WORLD_METHODS.items():
         try:
             with quiet_opencv():

@@ -6,15 +6,28 @@ from __future__ import annotations
 import numpy as np
 
 from ..errors import CalibrationError, DegenerateConfigurationError
+from ..extrinsics.refine import ProjectionModel
 from ..extrinsics.solve import rms_px, solve_extrinsics
-from ..transforms import apply_transform, invert_transform, rotation_angle_deg, rvec_from_matrix
-from .model import fit_joint, station_residuals
-from .uncertainty import linearise, whitening
+from ..transforms import (
+    apply_transform,
+    invert_transform,
+    make_transform,
+    matrix_from_rvec,
+    rotation_angle_deg,
+    rvec_from_matrix,
+)
+from .model import fit_joint, parameter_layout, station_residuals
+from .uncertainty import linearise, scaled_blocks, whitening
 
 # --- leave one station out -----------------------------------------------------------------
 
 #: At most this many leave-one-out refits; with more stations, an evenly spaced subset is left out.
 MAX_LOO_FOLDS = 50
+#: With more stations than this, each left-out solution is one Gauss–Newton step from the full
+#: fit (:func:`one_step_refits`) instead of a full Levenberg–Marquardt refit: leaving one of
+#: so many stations out moves the solution so little that the step lands on the refit's
+#: minimum to well below its σ, at a small fraction of the cost.
+LOO_REFIT_MAX_STATIONS = 50
 
 
 def loo_folds(n_stations: int) -> list:
@@ -35,17 +48,24 @@ def leave_one_out(stations, fit, fix_y, intr, robot_sigma, sigma_px, observed, f
     ``observed[k]``: station k's own single-view camera_from_mask (or None). With
     ``robot_sigma`` the refits integrate the robot-pose errors out (:func:`whitening`, at the
     full fit) rather than estimate a correction per station: the same estimate to first
-    order, at the cost of a robot-exact fit. Returns per-fold rows and the refits' X and Y
-    (for the jackknife).
+    order, at the cost of a robot-exact fit. With more than LOO_REFIT_MAX_STATIONS stations
+    each refit is one Gauss–Newton step (:func:`one_step_refits`). Returns per-fold rows and
+    the refits' X and Y (for the jackknife).
     """
     rows, Xs, Ys = [], [], []
     whiten = None
-    if robot_sigma is not None:
+    one_step = one_step_refits(stations, fit, fix_y, intr, robot_sigma, sigma_px, folds) \
+        if len(stations) > LOO_REFIT_MAX_STATIONS else None
+    if robot_sigma is not None and one_step is None:
         whiten = whitening(linearise(stations, fit, fix_y, intr), sigma_px, *robot_sigma)
     for k in folds:
         sub = [s for i, s in enumerate(stations) if i != k]
         try:
-            if whiten is None:
+            if one_step is not None:
+                if k not in one_step:  # singular without station k
+                    continue
+                f = one_step[k]
+            elif whiten is None:
                 f = fit_joint(sub, fit["camera"], fit["X"], fit["Y"], fix_y, intr, None, sigma_px, given_sigma=True,
                         light=True)
             else:
@@ -66,6 +86,42 @@ def leave_one_out(stations, fit, fix_y, intr, robot_sigma, sigma_px, observed, f
             row["translation_mm"] = float(np.linalg.norm(apply_transform(pred, c) - apply_transform(observed[k], c)))
         rows.append(row)
     return {"rows": rows, "X": Xs, "Y": Ys}
+
+
+def one_step_refits(stations, fit, fix_y, intr, robot_sigma, sigma_px, folds) -> dict:
+    """The leave-one-out solutions of :func:`leave_one_out` by one Gauss–Newton step each.
+
+    Linearised at ``fit`` (robot poses as reported), station j's weighted residuals are
+    ``r_j + J_j δ``; without station k the least-squares step is
+    ``δ_k = −(H − H_k)⁻¹ (g − g_k)``, ``H_k = J_kᵀ V_k⁻¹ J_k``, ``g_k = J_kᵀ V_k⁻¹ r_k``
+    (``V_k = σ_p² I``, or with ``robot_sigma`` the robot-pose errors integrated out as in the
+    refits' whitening). Returns {k: {"X", "Y", "camera"}} for the folds whose problem stays
+    non-singular.
+    """
+    lin = linearise(stations, fit, fix_y, intr)
+    if robot_sigma is None:
+        Hk, gk = lin["JtJ"], lin["Jtr"]
+    else:
+        Hk, gk, _, _ = scaled_blocks(lin, sigma_px, np.radians(robot_sigma[0]), robot_sigma[1])
+    H, g = Hk.sum(axis=0), gk.sum(axis=0)
+    lay = parameter_layout(1, fix_y, intr, False)
+    model = ProjectionModel(fit["camera"], ("rx", "ry", "rz", "tx", "ty", "tz", *intr), stations[0].p_mask)
+    x_intr = np.array([model.camera_values[n] for n in intr])
+    out = {}
+    for k in folds:
+        Hm = H - Hk[k]
+        d = 1.0 / np.sqrt(np.maximum(np.diag(Hm), 1e-300))
+        with np.errstate(all="ignore"):
+            eq = Hm * np.outer(d, d)
+            if not np.isfinite(np.linalg.cond(eq)) or np.linalg.cond(eq) > 1e14:
+                continue
+            delta = -d * np.linalg.solve(eq, d * (g - gk[k]))
+        X = make_transform(matrix_from_rvec(delta[0:3]) @ fit["X"][:3, :3], fit["X"][:3, 3] + delta[3:6])
+        Y = fit["Y"] if lay["y"] is None else make_transform(matrix_from_rvec(delta[6:9]) @ fit["Y"][:3, :3],
+                                                             fit["Y"][:3, 3] + delta[9:12])
+        cam = model.camera_for(np.r_[np.zeros(6), x_intr + delta[lay["intr"]:lay["intr"] + len(intr)]])
+        out[k] = {"X": X, "Y": Y, "camera": cam}
+    return out
 
 
 def loo_summary(loo: dict, n_stations: int, n_folds: int) -> dict:
