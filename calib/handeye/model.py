@@ -85,6 +85,8 @@ class Station:
     eye_in_hand : bool
     camera_from_mask : ndarray (4, 4) or None
         The station's own single-view pose, when it has one (set by the starts).
+    single_view_camera : Camera or None
+        The intrinsics of that pose when it was solved with f fixed (set by the starts).
     """
 
     name: str
@@ -94,6 +96,7 @@ class Station:
     A: np.ndarray            # inv(B) (eye-in-hand) or B
     eye_in_hand: bool
     camera_from_mask: np.ndarray | None = None  # its single-view pose, when it has one
+    single_view_camera: Camera | None = None  # that pose's intrinsics, when f was fixed
 
 
 def station_residuals(camera: Camera, camera_from_mask: np.ndarray, s: Station) -> np.ndarray:

@@ -138,9 +138,10 @@ def single_view_poses(stations, camera, fix_focal, warnings) -> Camera:
         try:
             r = solve_extrinsics(s.p_mask, s.uv, camera, method="refined", fix_focal=fix_focal)
             s.camera_from_mask = r.camera_from_world
+            s.single_view_camera = r.camera if fix_focal else None
             f.append(r.focal_length_mm)
         except CalibrationError:
-            s.camera_from_mask = None
+            s.camera_from_mask = s.single_view_camera = None
             retry.append(s)
     if not fix_focal:
         if f:
@@ -151,7 +152,7 @@ def single_view_poses(stations, camera, fix_focal, warnings) -> Camera:
     for s in retry:
         try:
             r = solve_extrinsics(s.p_mask, s.uv, camera, method="refined", fix_focal=True)
-            s.camera_from_mask = r.camera_from_world
+            s.camera_from_mask, s.single_view_camera = r.camera_from_world, r.camera
         except CalibrationError as exc:
             warnings.append(f"station {s.name}: no single-view pose ({exc})")
     return camera

@@ -153,9 +153,16 @@ def loo_rms(loo: dict) -> float:
 
 
 def observed_poses(stations, camera) -> list:
-    """Each station's own single-view camera_from_mask with the calibrated intrinsics kept."""
+    """Each station's own single-view camera_from_mask with the calibrated intrinsics kept.
+
+    A station whose start pose was solved with f fixed and came out with exactly these
+    intrinsics (S_x not moved either) keeps that pose: solving again is the same problem.
+    """
     out = []
     for s in stations:
+        if s.camera_from_mask is not None and s.single_view_camera is not None and s.single_view_camera == camera:
+            out.append(s.camera_from_mask)
+            continue
         try:
             out.append(solve_extrinsics(s.p_mask, s.uv, camera, method="refined", fix_focal=True,
                                         fix_sx=True).camera_from_world)
