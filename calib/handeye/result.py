@@ -83,7 +83,9 @@ class HandEyeResult:
           stations of the distance at the mask points' centroid), ``rotation_deg`` (rms
           angle), ``rms_px`` (the station's pixels reprojected through the prediction, rms
           over all points), their maxima, ``n_folds``, ``subsampled`` (more than
-          MAX_LOO_FOLDS stations: every n-th left out) and per-station ``stations``;
+          MAX_LOO_FOLDS stations: every n-th left out), ``one_step`` (more than
+          LOO_REFIT_MAX_STATIONS stations: each refit is one Gauss–Newton step from the full
+          fit) and per-station ``stations``;
           None with too few stations;
         - ``loo_robot_exact``: the same for the robot-exact fit, when another model is used;
         - ``jackknife``: {transform name: {``rotation_deg``, ``position_mm``}} σ over the

@@ -157,7 +157,9 @@ def calibrate_hand_eye(world_from_flange, views, camera: Camera, *, world_from_m
         Flange rotations that agree to this angle make a pure-translation group.
     validation : bool
         Leave each station out in turn (at most MAX_LOO_FOLDS, evenly spaced) and predict
-        it: ``result.validation``. "auto" always does when it finds robot errors.
+        it: ``result.validation``. "auto" always does when it finds robot errors. With more
+        than LOO_REFIT_MAX_STATIONS stations each left-out solution is one Gauss–Newton step
+        from the full fit rather than a full refit (the same to well below its σ).
 
     Returns
     -------
@@ -351,7 +353,8 @@ def _refine(stations, camera, X0, Y0, *, fix_y, fix_focal, estimate, robot_model
     observed = observed_poses(stations, exact["camera"]) if folds else None
 
     def loo(fit, sigma_r, sigma_px):
-        return leave_one_out(stations, fit, fix_y, intr, sigma_r, sigma_px, observed, folds)
+        return leave_one_out(stations, fit, fix_y, intr, sigma_r, sigma_px, observed, folds,
+                             lin if fit is exact else None)
 
     def model_sigma_of(c):
         """((rotation deg, position mm), pixel px) of an estimated error model."""

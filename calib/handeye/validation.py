@@ -42,7 +42,7 @@ def _transform_delta(T: np.ndarray, T_ref: np.ndarray) -> np.ndarray:
     return np.r_[np.degrees(rvec_from_matrix(T[:3, :3] @ T_ref[:3, :3].T)), T[:3, 3] - T_ref[:3, 3]]
 
 
-def leave_one_out(stations, fit, fix_y, intr, robot_sigma, sigma_px, observed, folds) -> dict:
+def leave_one_out(stations, fit, fix_y, intr, robot_sigma, sigma_px, observed, folds, lin=None) -> dict:
     """Refit without each station of ``folds`` (from the full fit), predict its mask pose.
 
     ``observed[k]``: station k's own single-view camera_from_mask (or None). With
@@ -50,11 +50,12 @@ def leave_one_out(stations, fit, fix_y, intr, robot_sigma, sigma_px, observed, f
     full fit) rather than estimate a correction per station: the same estimate to first
     order, at the cost of a robot-exact fit. With more than LOO_REFIT_MAX_STATIONS stations
     each refit is one Gauss–Newton step (:func:`one_step_refits`). Returns per-fold rows and
-    the refits' X and Y (for the jackknife).
+    the refits' X and Y (for the jackknife). ``lin``: :func:`linearise` at ``fit``, when the
+    caller has it.
     """
     rows, Xs, Ys = [], [], []
     whiten = None
-    one_step = one_step_refits(stations, fit, fix_y, intr, robot_sigma, sigma_px, folds) \
+    one_step = one_step_refits(stations, fit, fix_y, intr, robot_sigma, sigma_px, folds, lin) \
         if len(stations) > LOO_REFIT_MAX_STATIONS else None
     if robot_sigma is not None and one_step is None:
         whiten = whitening(linearise(stations, fit, fix_y, intr), sigma_px, *robot_sigma)
@@ -88,7 +89,7 @@ def leave_one_out(stations, fit, fix_y, intr, robot_sigma, sigma_px, observed, f
     return {"rows": rows, "X": Xs, "Y": Ys}
 
 
-def one_step_refits(stations, fit, fix_y, intr, robot_sigma, sigma_px, folds) -> dict:
+def one_step_refits(stations, fit, fix_y, intr, robot_sigma, sigma_px, folds, lin=None) -> dict:
     """The leave-one-out solutions of :func:`leave_one_out` by one Gauss–Newton step each.
 
     Linearised at ``fit`` (robot poses as reported), station j's weighted residuals are
@@ -96,9 +97,10 @@ def one_step_refits(stations, fit, fix_y, intr, robot_sigma, sigma_px, folds) ->
     ``δ_k = −(H − H_k)⁻¹ (g − g_k)``, ``H_k = J_kᵀ V_k⁻¹ J_k``, ``g_k = J_kᵀ V_k⁻¹ r_k``
     (``V_k = σ_p² I``, or with ``robot_sigma`` the robot-pose errors integrated out as in the
     refits' whitening). Returns {k: {"X", "Y", "camera"}} for the folds whose problem stays
-    non-singular.
+    non-singular. ``lin``: :func:`linearise` at ``fit``, when the caller has it.
     """
-    lin = linearise(stations, fit, fix_y, intr)
+    if lin is None:
+        lin = linearise(stations, fit, fix_y, intr)
     if robot_sigma is None:
         Hk, gk = lin["JtJ"], lin["Jtr"]
     else:
@@ -135,6 +137,7 @@ def loo_summary(loo: dict, n_stations: int, n_folds: int) -> dict:
            "rotation_deg_max": max((r["rotation_deg"] for r in pose), default=None),
            "rms_px_max": max(r["rms_px"] for r in rows),
            "n_folds": len(rows), "n_stations": n_stations, "subsampled": n_folds < n_stations,
+           "one_step": n_stations > LOO_REFIT_MAX_STATIONS,
            "stations": [{k: v for k, v in r.items() if k != "sq_px"} for r in rows]}
     return out
 
