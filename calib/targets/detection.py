@@ -2,8 +2,9 @@
 
 - circles / acircles: ``cv2.findCirclesGrid`` with a tuned ``SimpleBlobDetector``,
   tried for dark dots on a light ground and then light on dark;
-- chessboard: ``cv2.findChessboardCornersSB``, falling back to the classic
-  detector followed by ``cv2.cornerSubPix``;
+- chessboard: the classic ``cv2.findChessboardCorners``, falling back to
+  ``cv2.findChessboardCornersSB`` with OpenCV's default flags and then with its accuracy
+  mode (:data:`CHESSBOARD_DETECTORS`); the corners are refined by ``cv2.cornerSubPix``;
 - charuco: ``cv2.aruco.CharucoDetector``; partial boards give the corners seen.
 
 Then the order is made unambiguous (see :mod:`calib.targets.masks`): handedness first
@@ -115,13 +116,11 @@ def detect(gray: np.ndarray, mask: Mask) -> Detection:
     else:
         origin = None
         if mask.type == "chessboard":
-            grid = _find_chessboard(gray, mask)
+            grid = chessboard_corners(gray, mask)
         else:
             grid, origin = _find_circles(gray, mask)
         if grid is None:
             raise MaskNotFoundError(f"no {mask.describe()} found")
-        if mask.type == "chessboard":
-            _check_chessboard_ends(gray, grid.reshape(-1, 2), mask)
         if mask.type != "acircles":
             grid = _canonical_grid(grid.reshape(mask.rows, mask.cols, 2), gray, mask, origin)
         uv = grid.reshape(-1, 2)
@@ -266,32 +265,101 @@ def _check_circles_end(grid, H, pitch, mask: Mask, pts, sizes) -> None:
 
 # -- chessboard --------------------------------------------------------------------------
 
-def _find_chessboard(gray: np.ndarray, mask: Mask):
-    """findChessboardCornersSB (robust), else the classic detector; either way the
-    corners are then refined by cornerSubPix with a window of a quarter square."""
-    flags = cv2.CALIB_CB_NORMALIZE_IMAGE | cv2.CALIB_CB_EXHAUSTIVE | cv2.CALIB_CB_ACCURACY
-    found, corners = cv2.findChessboardCornersSB(gray, mask.pattern_size, flags=flags)
-    if not found:
-        found, corners = cv2.findChessboardCorners(
-            gray, mask.pattern_size, flags=cv2.CALIB_CB_ADAPTIVE_THRESH | cv2.CALIB_CB_NORMALIZE_IMAGE)
-    if not found:
-        return None
-    grid = corners.reshape(mask.rows, mask.cols, 2)
+#: The chessboard detectors :func:`chessboard_corners` tries in turn, fastest first: the
+#: classic detector (a few ms), then ``findChessboardCornersSB`` with OpenCV's default flags
+#: (so that every board it finds is found), then SB with normalisation, the exhaustive search
+#: and the accuracy mode (the slowest, for boards the others miss).
+CHESSBOARD_DETECTORS = ("classic", "sb", "sb_accurate")
+_CHESSBOARD_FLAGS = {
+    "classic": cv2.CALIB_CB_ADAPTIVE_THRESH | cv2.CALIB_CB_NORMALIZE_IMAGE,
+    "sb": 0,
+    "sb_accurate": cv2.CALIB_CB_NORMALIZE_IMAGE | cv2.CALIB_CB_EXHAUSTIVE | cv2.CALIB_CB_ACCURACY,
+}
+
+
+def chessboard_corners(gray: np.ndarray, mask: Mask, detectors=CHESSBOARD_DETECTORS) -> np.ndarray | None:
+    """The chessboard's inner corners as the first detector that finds an acceptable board
+    orders them, refined by ``cv2.cornerSubPix`` with a window of a quarter square.
+
+    Each detector's board is checked by :func:`check_chessboard` (the image of a plane grid,
+    X-junctions, not a part of a larger board); a board that fails goes on to the next
+    detector, and when all fail the last failure is raised.
+
+    Parameters
+    ----------
+    gray : ndarray, shape (H, W), uint8
+    mask : Mask
+        A chessboard mask.
+    detectors : sequence of str
+        Names from :data:`CHESSBOARD_DETECTORS`, tried in this order.
+
+    Returns
+    -------
+    ndarray, shape (rows * cols, 2), px, or None
+        In OpenCV's order (not yet the canonical order); None when no detector finds a board.
+
+    Raises
+    ------
+    MaskNotFoundError
+        A board was found but none passed the checks.
+    ValueError
+        An unknown detector name.
+    """
+    failure = None
+    for name in detectors:
+        if name not in _CHESSBOARD_FLAGS:
+            raise ValueError(f"unknown chessboard detector {name!r}; expected one of {CHESSBOARD_DETECTORS}")
+        finder = cv2.findChessboardCorners if name == "classic" else cv2.findChessboardCornersSB
+        found, corners = finder(gray, mask.pattern_size, flags=_CHESSBOARD_FLAGS[name])
+        if not found:
+            continue
+        refined = _refine_corners(gray, corners, mask)
+        if refined is None:
+            continue
+        try:
+            check_chessboard(gray, refined, mask)
+        except MaskNotFoundError as exc:
+            failure = exc
+            continue
+        return refined
+    if failure is not None:
+        raise failure
+    return None
+
+
+def _refine_corners(gray: np.ndarray, corners: np.ndarray, mask: Mask):
+    """cornerSubPix with a window of a quarter square (2 to 10 px, inside the image);
+    (N, 2) float, or None when a corner lies outside the image.
+
+    The window is sized again from the refined corners and, if that changes it, the corners
+    are refined once more: so every detector's start ends with the same window."""
+    pts = corners.reshape(-1, 2).astype(np.float32)
+    h, w = gray.shape
+    if np.min(np.concatenate([pts.ravel(), w - 1 - pts[:, 0], h - 1 - pts[:, 1]])) < 0:
+        return None  # a corner outside the image: not a real detection
+    criteria = (cv2.TERM_CRITERIA_EPS | cv2.TERM_CRITERIA_COUNT, 100, 1e-4)
+    used = None
+    for _ in range(2):
+        half = _subpix_half_window(pts, mask, gray.shape)
+        if half < 1 or half == used:
+            break
+        pts = cv2.cornerSubPix(gray, pts.reshape(-1, 1, 2), (half, half), (-1, -1), criteria).reshape(-1, 2)
+        used = half
+    return pts.astype(float)
+
+
+def _subpix_half_window(pts: np.ndarray, mask: Mask, shape) -> int:
+    """Half-size of the cornerSubPix window: a quarter of the smallest square side, 2 to 10 px,
+    and at least 1 px inside the image."""
+    grid = pts.reshape(mask.rows, mask.cols, 2)
     square_px = min(np.linalg.norm(np.diff(grid, axis=0), axis=2).min(), np.linalg.norm(np.diff(grid, axis=1),
                                                                                            axis=2).min())
-    pts = corners.reshape(-1, 2)
-    h, w = gray.shape
+    h, w = shape
     border = np.min(np.concatenate([pts.ravel(), w - 1 - pts[:, 0], h - 1 - pts[:, 1]]))
-    if border < 0:
-        return None  # a corner outside the image: not a real detection
-    half = int(min(np.clip(square_px / 4, 2, 10), np.floor(border) - 1))
-    if half < 1:
-        return corners
-    criteria = (cv2.TERM_CRITERIA_EPS | cv2.TERM_CRITERIA_COUNT, 100, 1e-4)
-    return cv2.cornerSubPix(gray, corners.astype(np.float32), (half, half), (-1, -1), criteria)
+    return int(min(np.clip(square_px / 4, 2, 10), np.floor(border) - 1))
 
 
-def _check_chessboard_ends(gray: np.ndarray, corners: np.ndarray, mask: Mask) -> None:
+def check_chessboard(gray: np.ndarray, corners: np.ndarray, mask: Mask) -> None:
     """Raise when the corners are not the image of a plane grid (a homography misses one
     by over a quarter square), or when the chessboard pattern goes on beyond the ring of
     outer squares on some side: the mask file's rows × cols is then smaller than the
@@ -312,13 +380,16 @@ def _check_chessboard_ends(gray: np.ndarray, corners: np.ndarray, mask: Mask) ->
     # every found corner must be an X-junction: of the four quadrants around it, the two
     # diagonal pairs differ in colour (an outer board corner against the margin does not)
     offsets = np.array([[0.3, 0.3], [-0.3, 0.3], [-0.3, -0.3], [0.3, -0.3]]) * s
-    quads = cv2.perspectiveTransform((model[:, None, :] + offsets[None]).reshape(1, -1, 2), H)[0]
-    ix = np.clip(np.round(quads[:, 0]).astype(int), 0, w - 1)
-    iy = np.clip(np.round(quads[:, 1]).astype(int), 0, h - 1)
-    q = gray[iy, ix].astype(float).reshape(-1, 4)
-    a, b = np.minimum(q[:, 0], q[:, 2]) - np.maximum(q[:, 1], q[:, 3]), \
-        np.minimum(q[:, 1], q[:, 3]) - np.maximum(q[:, 0], q[:, 2])
-    if np.mean(np.maximum(a, b) > 0) < 0.9:
+
+    def x_contrast(points):  # points: (N, 2) mask-plane mm; per point the X-junction contrast (> 0: an X)
+        quads = cv2.perspectiveTransform((points[:, None, :] + offsets[None]).reshape(1, -1, 2), H)[0]
+        ix = np.clip(np.round(quads[:, 0]).astype(int), 0, w - 1)
+        iy = np.clip(np.round(quads[:, 1]).astype(int), 0, h - 1)
+        q = gray[iy, ix].astype(float).reshape(-1, 4)
+        return np.maximum(np.minimum(q[:, 0], q[:, 2]) - np.maximum(q[:, 1], q[:, 3]),
+                          np.minimum(q[:, 1], q[:, 3]) - np.maximum(q[:, 0], q[:, 2]))
+
+    if np.mean(x_contrast(model) > 0) < 0.9:
         raise MaskNotFoundError(f"no {mask.describe()} found (the corners found are not all chessboard "
                                 "X-junctions: check rows and cols in the mask file)")
 
@@ -342,13 +413,26 @@ def _check_chessboard_ends(gray: np.ndarray, corners: np.ndarray, mask: Mask) ->
              np.column_stack([c_all, np.full_like(c_all, mask.rows)]),
              np.column_stack([np.full_like(r_all, -2), r_all]),
              np.column_stack([np.full_like(r_all, mask.cols), r_all])]
-    for cells in sides:
+    contrast = abs(np.nanmean(b[even]) - np.nanmean(b[~even]))
+    c_in, r_in = np.arange(mask.cols), np.arange(mask.rows)
+    # the corners on each side's outer edge (between the ring of outer squares and the
+    # cells beyond): X-junctions on a larger board, T-junctions against a margin or a gap
+    edges = [np.column_stack([c_in, np.full_like(c_in, -1)]), np.column_stack([c_in, np.full_like(c_in, mask.rows)]),
+             np.column_stack([np.full_like(r_in, -1), r_in]), np.column_stack([np.full_like(r_in, mask.cols), r_in])]
+    for cells, edge in zip(sides, edges):
         v = levels(cells)
         inside = ~np.isnan(v)
         if inside.sum() < 3:
             continue
         expect_dark = (cells[inside].sum(axis=1) % 2 == 0) == dark_even
-        if np.mean((v[inside] < mid) == expect_dark) >= 0.85:
+        if np.mean((v[inside] < mid) == expect_dark) < 0.85:
+            continue
+        # the alternation goes on; it is the same board only if the squares beyond meet the
+        # outer ones at X-junctions where the grid puts them (a board beside, past a margin
+        # or on another wall, does not)
+        centre = cv2.perspectiveTransform((edge * s)[None].astype(float), H)[0]
+        seen = (centre[:, 0] >= 0) & (centre[:, 0] < w) & (centre[:, 1] >= 0) & (centre[:, 1] < h)
+        if seen.sum() >= 2 and np.mean(x_contrast(edge[seen] * s) > 0.25 * contrast) >= 0.7:
             raise MaskNotFoundError(f"the {mask.describe()} found is part of a larger chessboard: "
                                     "check rows and cols in the mask file")
 
