@@ -1,7 +1,8 @@
 """Finding mask points in images with OpenCV, in the order of :mod:`calib.targets.masks`.
 
-- circles / acircles: ``cv2.findCirclesGrid`` with a tuned ``SimpleBlobDetector``,
-  tried for dark dots on a light ground and then light on dark;
+- circles / acircles: a tuned ``SimpleBlobDetector``, run once, then the grid search of
+  ``cv2.findCirclesGrid`` on its centres (:func:`grid_of_points`), tried for dark dots on a
+  light ground and then light on dark;
 - chessboard: the classic ``cv2.findChessboardCorners``, falling back to
   ``cv2.findChessboardCornersSB`` with OpenCV's default flags and then with its accuracy
   mode (:data:`CHESSBOARD_DETECTORS`); the corners are refined by ``cv2.cornerSubPix``;
@@ -158,28 +159,85 @@ def _find_circles(gray: np.ndarray, mask: Mask):
     """(centres, origin_uv): the grid as OpenCV orders it, and for origin_dot masks the
     pixel of the big dot (None otherwise); (None, None) when not found.
 
-    First ``cv2.findCirclesGrid`` on the image; if it fails, or returns a grid that is
-    not a plane's image (a homography misses a point by over a quarter pitch), or an
-    origin_dot grid without the big dot at a corner, it is run again on a clean
-    redrawing of the blobs: only those of about the dots' size, all drawn the same size
-    (so that text, the big dot's size and faint dots do not mislead the grid search),
-    and each found point is snapped back to its blob's centre.
+    The blobs are detected once per polarity (dark dots, then light); the grid search of
+    ``cv2.findCirclesGrid`` (:func:`grid_of_points`) runs on all of them and, if that fails
+    or gives a grid that is not a plane's image (a homography misses a point by over a
+    quarter pitch) or an origin_dot grid without the big dot at a corner, on those of about
+    the dots' size only (so that text, the big dot's size and faint dots do not mislead it).
+    With an origin dot, whose size misleads the search on all the blobs in most photos, the
+    two are tried the other way round.
     """
     flag = cv2.CALIB_CB_ASYMMETRIC_GRID if mask.type == "acircles" else cv2.CALIB_CB_SYMMETRIC_GRID
     for dark in (True, False):
-        detector = blob_detector(dark, gray.size)
-        keypoints = detector.detect(gray)
+        keypoints = blob_detector(dark, gray.size).detect(gray)
         if not mask.n_points <= len(keypoints) <= max(MAX_BLOBS, 8 * mask.n_points):
             continue
         pts = np.array([k.pt for k in keypoints])
         sizes = np.array([k.size for k in keypoints])
-        found, centres = cv2.findCirclesGrid(gray, mask.pattern_size, flags=flag, blobDetector=detector)
-        result = _accept(found, centres, mask, pts, sizes)
-        if result is None:
-            result = _accept(*_find_on_redrawing(gray, mask, pts, sizes, flag), mask, pts, sizes)
-        if result is not None:
-            return result
+        subsets = [np.ones(len(pts), bool), _of_dot_size(sizes, mask)]
+        for keep in (subsets[::-1] if mask.origin_dot else subsets):
+            result = _accept(*grid_of_points(pts[keep], gray.shape, mask.pattern_size, flag), mask, pts, sizes)
+            if result is not None:
+                return result
     return None, None
+
+
+def _of_dot_size(sizes: np.ndarray, mask: Mask) -> np.ndarray:
+    """Which blobs are of about the dots' size (0.6 to 3 times the median of the largest n_points)."""
+    typical = np.median(np.sort(sizes)[-mask.n_points:])
+    return (sizes > 0.6 * typical) & (sizes < 3.0 * typical)
+
+
+def _point_detector() -> cv2.SimpleBlobDetector:
+    """A blob detector for small dark discs drawn on white: one threshold, no shape filter."""
+    p = cv2.SimpleBlobDetector_Params()
+    p.minThreshold, p.maxThreshold, p.thresholdStep = 127, 128, 10
+    p.minRepeatability, p.minDistBetweenBlobs = 1, 1
+    p.filterByColor, p.blobColor = True, 0
+    p.filterByArea, p.minArea, p.maxArea = True, 1, 1000
+    p.filterByCircularity = p.filterByConvexity = p.filterByInertia = False
+    return cv2.SimpleBlobDetector_create(p)
+
+
+_POINT_DETECTOR = _point_detector()
+
+
+def grid_of_points(pts: np.ndarray, shape, pattern_size, flags: int):
+    """``cv2.findCirclesGrid`` on given blob centres, without detecting the blobs again.
+
+    findCirclesGrid's grid search uses only the centres of the blobs its detector returns;
+    the centres are drawn as small discs (radius 2 px) on a white canvas, which a one-threshold
+    detector reads back in well under a millisecond, and each grid point is snapped back to
+    its centre in ``pts``.
+
+    Parameters
+    ----------
+    pts : ndarray, shape (N, 2), px
+        Blob centres.
+    shape : (int, int)
+        (height, width) of the image, px.
+    pattern_size : (int, int)
+        (points per row, rows), as for findCirclesGrid.
+    flags : int
+        ``cv2.CALIB_CB_SYMMETRIC_GRID`` or ``cv2.CALIB_CB_ASYMMETRIC_GRID``.
+
+    Returns
+    -------
+    (bool, ndarray of shape (M, 1, 2) float32 or None)
+        As findCirclesGrid: found, and the grid points (exact entries of ``pts``).
+    """
+    canvas = np.full(shape, 255, np.uint8)
+    for x, y in pts:  # coordinates in 1/16 px (shift = 4)
+        cv2.circle(canvas, (int(round(x * 16)), int(round(y * 16))), 32, 0, -1, cv2.LINE_AA, 4)
+    found, centres = cv2.findCirclesGrid(canvas, pattern_size, flags=flags, blobDetector=_POINT_DETECTOR)
+    if not found:
+        return False, None
+    c = centres.reshape(-1, 2)
+    d = np.linalg.norm(c[:, None] - pts[None], axis=2)
+    nearest = np.argmin(d, axis=1)
+    if len(set(nearest.tolist())) != len(c) or d[np.arange(len(c)), nearest].max() > 1.0:
+        return False, None
+    return True, pts[nearest].astype(np.float32).reshape(-1, 1, 2)
 
 
 def _accept(found, centres, mask: Mask, pts: np.ndarray, sizes: np.ndarray):
@@ -199,26 +257,6 @@ def _accept(found, centres, mask: Mask, pts: np.ndarray, sizes: np.ndarray):
         return grid, None
     origin = _origin_dot(grid.reshape(mask.rows, mask.cols, 2), pts, sizes)
     return None if origin is None else (grid, origin)
-
-
-def _find_on_redrawing(gray, mask: Mask, pts, sizes, flag):
-    """findCirclesGrid on uniform discs drawn at the blobs of about the dots' size."""
-    typical = np.median(np.sort(sizes)[-mask.n_points:])
-    keep = (sizes > 0.6 * typical) & (sizes < 3.0 * typical)
-    kept = pts[keep]
-    canvas = np.full_like(gray, 255)
-    for x, y in kept:  # coordinates in 1/16 px (shift = 4)
-        cv2.circle(canvas, (int(round(x * 16)), int(round(y * 16))), int(round(typical / 2 * 16)), 0, -1,
-                   cv2.LINE_AA, 4)
-    dark = blob_detector(True, gray.size)
-    found, centres = cv2.findCirclesGrid(canvas, mask.pattern_size, flags=flag, blobDetector=dark)
-    if not found:
-        return False, None
-    c = centres.reshape(-1, 2)
-    nearest = np.argmin(np.linalg.norm(c[:, None] - kept[None], axis=2), axis=1)
-    if len(set(nearest.tolist())) != len(c):
-        return False, None
-    return True, kept[nearest].astype(np.float32).reshape(-1, 1, 2)
 
 
 def _origin_dot(grid: np.ndarray, pts: np.ndarray, sizes: np.ndarray):
