@@ -1,4 +1,4 @@
-"""Images/s of the CLI image path with 1 and 2 jobs.
+"""Images/s of the CLI image path with 1 and 2 jobs; detection time against OpenCV's.
 
 Detect and solve the 13 OpenCV chessboard photos (repeated N times) with jobs=1 and jobs=2,
 timed in the order 1, 2, 2, 1.
@@ -10,13 +10,31 @@ opencv_chessboard_9x6/left*.jpg (with its mask.yaml and left_intrinsics.yml) und
 twice, in the order 1, 2, 2, 1, so that neither profits from a warm cache or a quiet machine
 more than the other; a row reports the mean of its two runs. "ratio" is images/s with 2 jobs
 over images/s with 1 job (the speed-up). Nothing asserts a speed: the numbers depend on the machine.
+
+Detection: on each photo set found under --data (opencv_chessboard_9x6, circles_symmetric_5x6,
+circles_asymmetric_4x11, rosi_10x10), every image is detected by calib.targets.detect and by
+its OpenCV peers in turn (chessboard: findChessboardCorners + cornerSubPix, and
+findChessboardCornersSB with its default flags; circle grids: findCirclesGrid with its default
+blob detector, on the inverted image too if that fails), --detection-repeat times; an image's
+time is its best; a row gives the images each finds, the median time per image and the ratio
+calib / peer of the medians.
+
+Batch: "calib extrinsics --fix-focal" on the 13 photos against a plain OpenCV script
+(findChessboardCorners + cornerSubPix + solvePnP with left_intrinsics.yml), each as a fresh
+process (imports included), alternated --processes times; the ratio is the median of the
+pairs' ratios.
 """
 
 from __future__ import annotations
 
 import os
+import statistics
+import subprocess
+import sys
 import time
 from pathlib import Path
+
+import cv2
 
 from synth.studies._common import (
     IMAGES_IN_CHECKOUT,
@@ -107,6 +125,134 @@ def throughput(repeat: int = 4, jobs_list=(1, 2), folder: Path | None = None) ->
             "rows": rows, "ratio": ratio}
 
 
+#: (folder under --data, image glob, label); each folder holds its mask.yaml.
+DETECTION_SETS = (
+    (CHESSBOARD, "left*.jpg", "OpenCV chessboard 9x6"),
+    ("circles_symmetric_5x6", "*.png", "symmetric circles 5x6"),
+    ("circles_asymmetric_4x11", "*.png", "asymmetric circles 4x11"),
+    ("rosi_10x10", "*.png", "ROS-I 10x10 origin dot"),
+)
+
+#: The plain OpenCV peer of "calib extrinsics --fix-focal": argv = camera file, mask's (cols, rows,
+#: spacing), images.
+PLAIN_OPENCV = """
+import sys
+import cv2
+import numpy as np
+fs = cv2.FileStorage(sys.argv[1], cv2.FILE_STORAGE_READ)
+K, d = fs.getNode("camera_matrix").mat(), fs.getNode("distortion_coefficients").mat()
+cols, rows, s = int(sys.argv[2]), int(sys.argv[3]), float(sys.argv[4])
+obj = np.zeros((rows * cols, 3), np.float32)
+obj[:, :2] = np.mgrid[0:cols, 0:rows].T.reshape(-1, 2) * s
+for f in sys.argv[5:]:
+    g = cv2.imread(f, cv2.IMREAD_GRAYSCALE)
+    flags = cv2.CALIB_CB_ADAPTIVE_THRESH | cv2.CALIB_CB_NORMALIZE_IMAGE
+    ok, c = cv2.findChessboardCorners(g, (cols, rows), flags=flags)
+    c = cv2.cornerSubPix(g, c, (5, 5), (-1, -1), (cv2.TERM_CRITERIA_EPS | cv2.TERM_CRITERIA_COUNT, 30, 1e-3))
+    ok, rvec, tvec = cv2.solvePnP(obj, c, K, d)
+    print(f, rvec.ravel(), tvec.ravel())
+"""
+
+
+def _chessboard_classic(gray, mask):
+    found, corners = cv2.findChessboardCorners(
+        gray, mask.pattern_size, flags=cv2.CALIB_CB_ADAPTIVE_THRESH | cv2.CALIB_CB_NORMALIZE_IMAGE)
+    if found:
+        cv2.cornerSubPix(gray, corners, (5, 5), (-1, -1), (cv2.TERM_CRITERIA_EPS | cv2.TERM_CRITERIA_COUNT, 30, 1e-3))
+    return bool(found)
+
+
+def _chessboard_sb(gray, mask):
+    return bool(cv2.findChessboardCornersSB(gray, mask.pattern_size)[0])
+
+
+def _circles_grid(gray, mask):
+    flag = cv2.CALIB_CB_ASYMMETRIC_GRID if mask.type == "acircles" else cv2.CALIB_CB_SYMMETRIC_GRID
+    return bool(cv2.findCirclesGrid(gray, mask.pattern_size, flags=flag)[0]
+                or cv2.findCirclesGrid(255 - gray, mask.pattern_size, flags=flag)[0])
+
+
+def _best_times(fn, grays, mask, repeat: int):
+    """(found per image, best seconds per image) of fn(gray, mask) -> bool."""
+    found, best = [], []
+    for gray in grays:
+        times = []
+        for _ in range(repeat):
+            start = time.perf_counter()
+            ok = fn(gray, mask)
+            times.append(time.perf_counter() - start)
+        found.append(ok)
+        best.append(min(times))
+    return found, best
+
+
+def detection_times(data: Path, repeat: int = 3) -> list:
+    """One row per photo set under ``data`` (sets not there are left out): calib's and its OpenCV
+    peers' images found and median best time per image; see the module docstring."""
+    from calib.targets import load_mask
+    from calib.targets.detection import MaskNotFoundError, detect, read_image
+
+    def calib_detect(gray, mask):
+        try:
+            detect(gray, mask)
+        except MaskNotFoundError:
+            return False
+        return True
+
+    rows = []
+    for folder, pattern, label in DETECTION_SETS:
+        paths = sorted((Path(data) / folder).glob(pattern))
+        if not paths or not (Path(data) / folder / "mask.yaml").is_file():
+            continue
+        mask = load_mask(Path(data) / folder / "mask.yaml")
+        grays = [read_image(str(p)) for p in paths]
+        peers = [("findCirclesGrid", _circles_grid)]
+        if mask.type == "chessboard":
+            peers = [("findChessboardCorners+cornerSubPix", _chessboard_classic),
+                     ("findChessboardCornersSB", _chessboard_sb)]
+        calib_detect(grays[0], mask)  # warm-up
+        # interleaved: calib, then each peer, per round
+        results = {"calib": ([], [])} | {name: ([], []) for name, _ in peers}
+        for gray in grays:
+            for name, fn in [("calib", calib_detect), *peers]:
+                f, t = _best_times(fn, [gray], mask, repeat)
+                results[name][0].extend(f)
+                results[name][1].extend(t)
+        calib_ms = 1e3 * statistics.median(results["calib"][1])
+        for name, _ in peers:
+            peer_ms = 1e3 * statistics.median(results[name][1])
+            rows.append({"set": label, "images": len(grays), "peer": name,
+                         "calib_found": sum(results["calib"][0]), "peer_found": sum(results[name][0]),
+                         "peer_missed": [p.name for p, ok in zip(paths, results[name][0]) if not ok],
+                         "calib_missed": [p.name for p, ok in zip(paths, results["calib"][0]) if not ok],
+                         "calib_ms": calib_ms, "peer_ms": peer_ms, "ratio": calib_ms / peer_ms})
+    return rows
+
+
+def batch_processes(folder: Path, processes: int = 3) -> dict:
+    """Seconds of ``calib extrinsics --fix-focal`` on the chessboard photos and of the plain OpenCV
+    script, fresh processes alternated ``processes`` times; ``ratio`` is the median pair ratio."""
+    images, mask, _ = chessboard_inputs(folder)
+    camera = str(Path(folder) / "left_intrinsics.yml")
+    calib_cmd = [sys.executable, "-m", "calib.cli", "extrinsics", "--camera", camera, "--mask",
+                 str(Path(folder) / "mask.yaml"), *images, "--fix-focal"]
+    plain_cmd = [sys.executable, "-c", PLAIN_OPENCV, camera, str(mask.cols), str(mask.rows), str(mask.spacing_mm),
+                 *images]
+    pairs = []
+    for _ in range(processes):
+        pair = []
+        for cmd in (calib_cmd, plain_cmd):
+            start = time.perf_counter()
+            proc = subprocess.run(cmd, capture_output=True, text=True, check=False)
+            pair.append(time.perf_counter() - start)
+            if proc.returncode != 0:
+                fail(f"{cmd[1:3]} failed: {proc.stderr.strip().splitlines()[-1:]}")
+        pairs.append(pair)
+    return {"images": len(images), "processes": processes,
+            "calib_s": statistics.median(p[0] for p in pairs), "opencv_s": statistics.median(p[1] for p in pairs),
+            "ratio": statistics.median(p[0] / p[1] for p in pairs)}
+
+
 def throughput_table(data: dict) -> str:
     lines = [f"throughput: {data['photos']} OpenCV chessboard photos x {data['repeat']}, "
              f"detect_all + solve_views (--fix-focal), mean of 2 runs, {data['cpus']} CPUs",
@@ -114,6 +260,18 @@ def throughput_table(data: dict) -> str:
     for r in data["rows"]:
         lines.append(f"{r['jobs']:4d}  {r['images']:6d}  {r['seconds']:8.3f}  {r['images_per_s']:8.2f}")
     lines.append(f"ratio jobs2/jobs1 (images/s): {data['ratio']:.3f}")
+    if data.get("detection"):
+        lines += ["", f"detection per image, best of {data['detection_repeat']}, median over the images",
+                  f"{'set':24s} {'peer':36s} {'found calib/peer/n':>18s} {'calib ms':>8s} {'peer ms':>8s} "
+                  f"{'ratio':>6s}  peer misses"]
+        for r in data["detection"]:
+            found = f"{r['calib_found']}/{r['peer_found']}/{r['images']}"
+            lines.append(f"{r['set']:24s} {r['peer']:36s} {found:>18s} {r['calib_ms']:8.1f} {r['peer_ms']:8.1f} "
+                         f"{r['ratio']:6.2f}  {' '.join(r['peer_missed']) or '-'}")
+    if data.get("batch"):
+        b = data["batch"]
+        lines += ["", f"batch of {b['images']} photos, fresh processes, median of {b['processes']}: calib extrinsics "
+                  f"--fix-focal {b['calib_s']:.2f} s, plain OpenCV {b['opencv_s']:.2f} s, ratio {b['ratio']:.2f}"]
     return "\n".join(lines)
 
 
@@ -121,15 +279,26 @@ def add_parser(sub) -> None:
     tp = add_study(sub, NAME, __doc__)
     tp.add_argument("--repeat", type=int, default=4, metavar="N",
                     help="use the 13 photos N times (default 4: 52 images)")
-    add_data(tp, f"{CHESSBOARD}/ (the OpenCV chessboard photos)")
+    tp.add_argument("--detection-repeat", type=int, default=3, metavar="N",
+                    help="detect each image N times, keep the best (default 3; 0: no detection table)")
+    tp.add_argument("--processes", type=int, default=3, metavar="N",
+                    help="run the batch as fresh processes N times (default 3; 0: no batch row)")
+    add_data(tp, f"{CHESSBOARD}/ (the OpenCV chessboard photos) and the circle-grid sets")
     add_json(tp, "the rows and the ratio")
 
 
 def run(args) -> int:
     if args.repeat < 1:
         fail(f"--repeat must be at least 1, got {args.repeat}")
+    if args.detection_repeat < 0 or args.processes < 0:
+        fail("--detection-repeat and --processes must be at least 0")
     try:
         data = throughput(repeat=args.repeat, folder=data_folder(args.data) / CHESSBOARD)
+        if args.detection_repeat:
+            data["detection_repeat"] = args.detection_repeat
+            data["detection"] = detection_times(data_folder(args.data), args.detection_repeat)
+        if args.processes:
+            data["batch"] = batch_processes(data_folder(args.data) / CHESSBOARD, args.processes)
     except MissingDataError as exc:
         return report_missing(NAME, NEEDS, exc)
     print_table(throughput_table(data), args)  # with --json -, stdout is the JSON alone
