@@ -11,7 +11,8 @@ twice, in the order 1, 2, 2, 1, so that neither profits from a warm cache or a q
 more than the other; a row reports the mean of its two runs. "ratio" is images/s with 2 jobs
 over images/s with 1 job (the speed-up). Nothing asserts a speed: the numbers depend on the machine.
 
-Detection: on each photo set found under --data (opencv_chessboard_9x6, circles_symmetric_5x6,
+Detection: on each photo set found under --data (opencv_chessboard_9x6 left*.jpg and, if there,
+right*.jpg, circles_symmetric_5x6,
 circles_asymmetric_4x11, rosi_10x10), every image is detected by calib.targets.detect and by
 its OpenCV peers in turn (chessboard: findChessboardCorners + cornerSubPix, and
 findChessboardCornersSB with its default flags; circle grids: findCirclesGrid with its default
@@ -128,6 +129,7 @@ def throughput(repeat: int = 4, jobs_list=(1, 2), folder: Path | None = None) ->
 #: (folder under --data, image glob, label); each folder holds its mask.yaml.
 DETECTION_SETS = (
     (CHESSBOARD, "left*.jpg", "OpenCV chessboard 9x6"),
+    (CHESSBOARD, "right*.jpg", "OpenCV chessboard right"),  # not in the checkout
     ("circles_symmetric_5x6", "*.png", "symmetric circles 5x6"),
     ("circles_asymmetric_4x11", "*.png", "asymmetric circles 4x11"),
     ("rosi_10x10", "*.png", "ROS-I 10x10 origin dot"),
