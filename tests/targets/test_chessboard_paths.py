@@ -102,3 +102,22 @@ def test_photo_rate_is_at_least_opencv_default_sb():
         calib_found.append(name)
     assert sorted(set(names) - set(sb_found)) == SB_DEFAULT_MISSES
     assert calib_found == names  # 13 of 13 against SB default's 11
+
+
+@pytest.mark.parametrize("folder", ["circles_symmetric_5x6", "circles_asymmetric_4x11", "rosi_10x10"])
+def test_circle_photos_found_where_opencv_finds_them(folder):
+    """Every bundled circle-grid photo that cv2.findCirclesGrid (default blob detector) finds,
+    calib finds, with centres within 3 px of OpenCV's (the same dots)."""
+    from calib.targets import load_mask
+
+    root = PHOTOS.parent / folder
+    mask = load_mask(root / "mask.yaml")
+    flag = cv2.CALIB_CB_ASYMMETRIC_GRID if mask.type == "acircles" else cv2.CALIB_CB_SYMMETRIC_GRID
+    names = sorted(p.name for p in root.glob("*.png"))
+    assert names
+    for name in names:
+        gray = read_image(str(root / name))
+        found, centres = cv2.findCirclesGrid(gray, mask.pattern_size, flags=flag)
+        assert found, name  # all of them, in OpenCV 4.x/5.x
+        det = detect(gray, mask)
+        assert matched(centres.reshape(-1, 2).astype(float), det.uv_px) < 3.0, name
