@@ -427,7 +427,12 @@ def check_chessboard(gray: np.ndarray, corners: np.ndarray, mask: Mask) -> None:
         return np.maximum(np.minimum(q[:, 0], q[:, 2]) - np.maximum(q[:, 1], q[:, 3]),
                           np.minimum(q[:, 1], q[:, 3]) - np.maximum(q[:, 0], q[:, 2]))
 
-    if np.mean(x_contrast(model) > 0) < 0.9:
+    # an X stands out by half the typical X contrast (at a T-junction against the
+    # margin, the margin and the light squares differ only by noise); and every outer row
+    # and column of the grid is mostly X-junctions (SB may add a row along the board's edge)
+    q_model = x_contrast(model)
+    is_x = (q_model > 0.5 * np.median(np.abs(q_model))).reshape(mask.rows, mask.cols)
+    if np.mean(is_x) < 0.9 or min(is_x[0].mean(), is_x[-1].mean(), is_x[:, 0].mean(), is_x[:, -1].mean()) < 0.5:
         raise MaskNotFoundError(f"no {mask.describe()} found (the corners found are not all chessboard "
                                 "X-junctions: check rows and cols in the mask file)")
 
