@@ -1,9 +1,11 @@
 """Finding mask points in images with OpenCV, in the order of :mod:`calib.targets.masks`.
 
-- circles / acircles: ``cv2.findCirclesGrid`` with a tuned ``SimpleBlobDetector``,
-  tried for dark dots on a light ground and then light on dark;
-- chessboard: ``cv2.findChessboardCornersSB``, falling back to the classic
-  detector followed by ``cv2.cornerSubPix``;
+- circles / acircles: a tuned ``SimpleBlobDetector``, run once, then the grid search of
+  ``cv2.findCirclesGrid`` on its centres (:func:`grid_of_points`), tried for dark dots on a
+  light ground and then light on dark;
+- chessboard: the classic ``cv2.findChessboardCorners``, falling back to
+  ``cv2.findChessboardCornersSB`` with OpenCV's default flags and then with its accuracy
+  mode (:data:`CHESSBOARD_DETECTORS`); the corners are refined by ``cv2.cornerSubPix``;
 - charuco: ``cv2.aruco.CharucoDetector``; partial boards give the corners seen.
 
 Then the order is made unambiguous (see :mod:`calib.targets.masks`): handedness first
@@ -115,13 +117,11 @@ def detect(gray: np.ndarray, mask: Mask) -> Detection:
     else:
         origin = None
         if mask.type == "chessboard":
-            grid = _find_chessboard(gray, mask)
+            grid = chessboard_corners(gray, mask)
         else:
             grid, origin = _find_circles(gray, mask)
         if grid is None:
             raise MaskNotFoundError(f"no {mask.describe()} found")
-        if mask.type == "chessboard":
-            _check_chessboard_ends(gray, grid.reshape(-1, 2), mask)
         if mask.type != "acircles":
             grid = _canonical_grid(grid.reshape(mask.rows, mask.cols, 2), gray, mask, origin)
         uv = grid.reshape(-1, 2)
@@ -159,28 +159,85 @@ def _find_circles(gray: np.ndarray, mask: Mask):
     """(centres, origin_uv): the grid as OpenCV orders it, and for origin_dot masks the
     pixel of the big dot (None otherwise); (None, None) when not found.
 
-    First ``cv2.findCirclesGrid`` on the image; if it fails, or returns a grid that is
-    not a plane's image (a homography misses a point by over a quarter pitch), or an
-    origin_dot grid without the big dot at a corner, it is run again on a clean
-    redrawing of the blobs: only those of about the dots' size, all drawn the same size
-    (so that text, the big dot's size and faint dots do not mislead the grid search),
-    and each found point is snapped back to its blob's centre.
+    The blobs are detected once per polarity (dark dots, then light); the grid search of
+    ``cv2.findCirclesGrid`` (:func:`grid_of_points`) runs on all of them and, if that fails
+    or gives a grid that is not a plane's image (a homography misses a point by over a
+    quarter pitch) or an origin_dot grid without the big dot at a corner, on those of about
+    the dots' size only (so that text, the big dot's size and faint dots do not mislead it).
+    With an origin dot, whose size misleads the search on all the blobs in most photos, the
+    two are tried the other way round.
     """
     flag = cv2.CALIB_CB_ASYMMETRIC_GRID if mask.type == "acircles" else cv2.CALIB_CB_SYMMETRIC_GRID
     for dark in (True, False):
-        detector = blob_detector(dark, gray.size)
-        keypoints = detector.detect(gray)
+        keypoints = blob_detector(dark, gray.size).detect(gray)
         if not mask.n_points <= len(keypoints) <= max(MAX_BLOBS, 8 * mask.n_points):
             continue
         pts = np.array([k.pt for k in keypoints])
         sizes = np.array([k.size for k in keypoints])
-        found, centres = cv2.findCirclesGrid(gray, mask.pattern_size, flags=flag, blobDetector=detector)
-        result = _accept(found, centres, mask, pts, sizes)
-        if result is None:
-            result = _accept(*_find_on_redrawing(gray, mask, pts, sizes, flag), mask, pts, sizes)
-        if result is not None:
-            return result
+        subsets = [np.ones(len(pts), bool), _of_dot_size(sizes, mask)]
+        for keep in (subsets[::-1] if mask.origin_dot else subsets):
+            result = _accept(*grid_of_points(pts[keep], gray.shape, mask.pattern_size, flag), mask, pts, sizes)
+            if result is not None:
+                return result
     return None, None
+
+
+def _of_dot_size(sizes: np.ndarray, mask: Mask) -> np.ndarray:
+    """Which blobs are of about the dots' size (0.6 to 3 times the median of the largest n_points)."""
+    typical = np.median(np.sort(sizes)[-mask.n_points:])
+    return (sizes > 0.6 * typical) & (sizes < 3.0 * typical)
+
+
+def _point_detector() -> cv2.SimpleBlobDetector:
+    """A blob detector for small dark discs drawn on white: one threshold, no shape filter."""
+    p = cv2.SimpleBlobDetector_Params()
+    p.minThreshold, p.maxThreshold, p.thresholdStep = 127, 128, 10
+    p.minRepeatability, p.minDistBetweenBlobs = 1, 1
+    p.filterByColor, p.blobColor = True, 0
+    p.filterByArea, p.minArea, p.maxArea = True, 1, 1000
+    p.filterByCircularity = p.filterByConvexity = p.filterByInertia = False
+    return cv2.SimpleBlobDetector_create(p)
+
+
+_POINT_DETECTOR = _point_detector()
+
+
+def grid_of_points(pts: np.ndarray, shape, pattern_size, flags: int):
+    """``cv2.findCirclesGrid`` on given blob centres, without detecting the blobs again.
+
+    findCirclesGrid's grid search uses only the centres of the blobs its detector returns;
+    the centres are drawn as small discs (radius 2 px) on a white canvas, which a one-threshold
+    detector reads back in well under a millisecond, and each grid point is snapped back to
+    its centre in ``pts``.
+
+    Parameters
+    ----------
+    pts : ndarray, shape (N, 2), px
+        Blob centres.
+    shape : (int, int)
+        (height, width) of the image, px.
+    pattern_size : (int, int)
+        (points per row, rows), as for findCirclesGrid.
+    flags : int
+        ``cv2.CALIB_CB_SYMMETRIC_GRID`` or ``cv2.CALIB_CB_ASYMMETRIC_GRID``.
+
+    Returns
+    -------
+    (bool, ndarray of shape (M, 1, 2) float32 or None)
+        As findCirclesGrid: found, and the grid points (exact entries of ``pts``).
+    """
+    canvas = np.full(shape, 255, np.uint8)
+    for x, y in pts:  # coordinates in 1/16 px (shift = 4)
+        cv2.circle(canvas, (int(round(x * 16)), int(round(y * 16))), 32, 0, -1, cv2.LINE_AA, 4)
+    found, centres = cv2.findCirclesGrid(canvas, pattern_size, flags=flags, blobDetector=_POINT_DETECTOR)
+    if not found:
+        return False, None
+    c = centres.reshape(-1, 2)
+    d = np.linalg.norm(c[:, None] - pts[None], axis=2)
+    nearest = np.argmin(d, axis=1)
+    if len(set(nearest.tolist())) != len(c) or d[np.arange(len(c)), nearest].max() > 1.0:
+        return False, None
+    return True, pts[nearest].astype(np.float32).reshape(-1, 1, 2)
 
 
 def _accept(found, centres, mask: Mask, pts: np.ndarray, sizes: np.ndarray):
@@ -200,26 +257,6 @@ def _accept(found, centres, mask: Mask, pts: np.ndarray, sizes: np.ndarray):
         return grid, None
     origin = _origin_dot(grid.reshape(mask.rows, mask.cols, 2), pts, sizes)
     return None if origin is None else (grid, origin)
-
-
-def _find_on_redrawing(gray, mask: Mask, pts, sizes, flag):
-    """findCirclesGrid on uniform discs drawn at the blobs of about the dots' size."""
-    typical = np.median(np.sort(sizes)[-mask.n_points:])
-    keep = (sizes > 0.6 * typical) & (sizes < 3.0 * typical)
-    kept = pts[keep]
-    canvas = np.full_like(gray, 255)
-    for x, y in kept:  # coordinates in 1/16 px (shift = 4)
-        cv2.circle(canvas, (int(round(x * 16)), int(round(y * 16))), int(round(typical / 2 * 16)), 0, -1,
-                   cv2.LINE_AA, 4)
-    dark = blob_detector(True, gray.size)
-    found, centres = cv2.findCirclesGrid(canvas, mask.pattern_size, flags=flag, blobDetector=dark)
-    if not found:
-        return False, None
-    c = centres.reshape(-1, 2)
-    nearest = np.argmin(np.linalg.norm(c[:, None] - kept[None], axis=2), axis=1)
-    if len(set(nearest.tolist())) != len(c):
-        return False, None
-    return True, kept[nearest].astype(np.float32).reshape(-1, 1, 2)
 
 
 def _origin_dot(grid: np.ndarray, pts: np.ndarray, sizes: np.ndarray):
@@ -266,32 +303,101 @@ def _check_circles_end(grid, H, pitch, mask: Mask, pts, sizes) -> None:
 
 # -- chessboard --------------------------------------------------------------------------
 
-def _find_chessboard(gray: np.ndarray, mask: Mask):
-    """findChessboardCornersSB (robust), else the classic detector; either way the
-    corners are then refined by cornerSubPix with a window of a quarter square."""
-    flags = cv2.CALIB_CB_NORMALIZE_IMAGE | cv2.CALIB_CB_EXHAUSTIVE | cv2.CALIB_CB_ACCURACY
-    found, corners = cv2.findChessboardCornersSB(gray, mask.pattern_size, flags=flags)
-    if not found:
-        found, corners = cv2.findChessboardCorners(
-            gray, mask.pattern_size, flags=cv2.CALIB_CB_ADAPTIVE_THRESH | cv2.CALIB_CB_NORMALIZE_IMAGE)
-    if not found:
-        return None
-    grid = corners.reshape(mask.rows, mask.cols, 2)
+#: The chessboard detectors :func:`chessboard_corners` tries in turn, fastest first: the
+#: classic detector (a few ms), then ``findChessboardCornersSB`` with OpenCV's default flags
+#: (so that every board it finds is found), then SB with normalisation, the exhaustive search
+#: and the accuracy mode (the slowest, for boards the others miss).
+CHESSBOARD_DETECTORS = ("classic", "sb", "sb_accurate")
+_CHESSBOARD_FLAGS = {
+    "classic": cv2.CALIB_CB_ADAPTIVE_THRESH | cv2.CALIB_CB_NORMALIZE_IMAGE,
+    "sb": 0,
+    "sb_accurate": cv2.CALIB_CB_NORMALIZE_IMAGE | cv2.CALIB_CB_EXHAUSTIVE | cv2.CALIB_CB_ACCURACY,
+}
+
+
+def chessboard_corners(gray: np.ndarray, mask: Mask, detectors=CHESSBOARD_DETECTORS) -> np.ndarray | None:
+    """The chessboard's inner corners as the first detector that finds an acceptable board
+    orders them, refined by ``cv2.cornerSubPix`` with a window of a quarter square.
+
+    Each detector's board is checked by :func:`check_chessboard` (the image of a plane grid,
+    X-junctions, not a part of a larger board); a board that fails goes on to the next
+    detector, and when all fail the last failure is raised.
+
+    Parameters
+    ----------
+    gray : ndarray, shape (H, W), uint8
+    mask : Mask
+        A chessboard mask.
+    detectors : sequence of str
+        Names from :data:`CHESSBOARD_DETECTORS`, tried in this order.
+
+    Returns
+    -------
+    ndarray, shape (rows * cols, 2), px, or None
+        In OpenCV's order (not yet the canonical order); None when no detector finds a board.
+
+    Raises
+    ------
+    MaskNotFoundError
+        A board was found but none passed the checks.
+    ValueError
+        An unknown detector name.
+    """
+    failure = None
+    for name in detectors:
+        if name not in _CHESSBOARD_FLAGS:
+            raise ValueError(f"unknown chessboard detector {name!r}; expected one of {CHESSBOARD_DETECTORS}")
+        finder = cv2.findChessboardCorners if name == "classic" else cv2.findChessboardCornersSB
+        found, corners = finder(gray, mask.pattern_size, flags=_CHESSBOARD_FLAGS[name])
+        if not found:
+            continue
+        refined = _refine_corners(gray, corners, mask)
+        if refined is None:
+            continue
+        try:
+            check_chessboard(gray, refined, mask)
+        except MaskNotFoundError as exc:
+            failure = exc
+            continue
+        return refined
+    if failure is not None:
+        raise failure
+    return None
+
+
+def _refine_corners(gray: np.ndarray, corners: np.ndarray, mask: Mask):
+    """cornerSubPix with a window of a quarter square (2 to 10 px, inside the image);
+    (N, 2) float, or None when a corner lies outside the image.
+
+    The window is sized again from the refined corners and, if that changes it, the corners
+    are refined once more: so every detector's start ends with the same window."""
+    pts = corners.reshape(-1, 2).astype(np.float32)
+    h, w = gray.shape
+    if np.min(np.concatenate([pts.ravel(), w - 1 - pts[:, 0], h - 1 - pts[:, 1]])) < 0:
+        return None  # a corner outside the image: not a real detection
+    criteria = (cv2.TERM_CRITERIA_EPS | cv2.TERM_CRITERIA_COUNT, 100, 1e-4)
+    used = None
+    for _ in range(2):
+        half = _subpix_half_window(pts, mask, gray.shape)
+        if half < 1 or half == used:
+            break
+        pts = cv2.cornerSubPix(gray, pts.reshape(-1, 1, 2), (half, half), (-1, -1), criteria).reshape(-1, 2)
+        used = half
+    return pts.astype(float)
+
+
+def _subpix_half_window(pts: np.ndarray, mask: Mask, shape) -> int:
+    """Half-size of the cornerSubPix window: a quarter of the smallest square side, 2 to 10 px,
+    and at least 1 px inside the image."""
+    grid = pts.reshape(mask.rows, mask.cols, 2)
     square_px = min(np.linalg.norm(np.diff(grid, axis=0), axis=2).min(), np.linalg.norm(np.diff(grid, axis=1),
                                                                                            axis=2).min())
-    pts = corners.reshape(-1, 2)
-    h, w = gray.shape
+    h, w = shape
     border = np.min(np.concatenate([pts.ravel(), w - 1 - pts[:, 0], h - 1 - pts[:, 1]]))
-    if border < 0:
-        return None  # a corner outside the image: not a real detection
-    half = int(min(np.clip(square_px / 4, 2, 10), np.floor(border) - 1))
-    if half < 1:
-        return corners
-    criteria = (cv2.TERM_CRITERIA_EPS | cv2.TERM_CRITERIA_COUNT, 100, 1e-4)
-    return cv2.cornerSubPix(gray, corners.astype(np.float32), (half, half), (-1, -1), criteria)
+    return int(min(np.clip(square_px / 4, 2, 10), np.floor(border) - 1))
 
 
-def _check_chessboard_ends(gray: np.ndarray, corners: np.ndarray, mask: Mask) -> None:
+def check_chessboard(gray: np.ndarray, corners: np.ndarray, mask: Mask) -> None:
     """Raise when the corners are not the image of a plane grid (a homography misses one
     by over a quarter square), or when the chessboard pattern goes on beyond the ring of
     outer squares on some side: the mask file's rows × cols is then smaller than the
@@ -312,13 +418,21 @@ def _check_chessboard_ends(gray: np.ndarray, corners: np.ndarray, mask: Mask) ->
     # every found corner must be an X-junction: of the four quadrants around it, the two
     # diagonal pairs differ in colour (an outer board corner against the margin does not)
     offsets = np.array([[0.3, 0.3], [-0.3, 0.3], [-0.3, -0.3], [0.3, -0.3]]) * s
-    quads = cv2.perspectiveTransform((model[:, None, :] + offsets[None]).reshape(1, -1, 2), H)[0]
-    ix = np.clip(np.round(quads[:, 0]).astype(int), 0, w - 1)
-    iy = np.clip(np.round(quads[:, 1]).astype(int), 0, h - 1)
-    q = gray[iy, ix].astype(float).reshape(-1, 4)
-    a, b = np.minimum(q[:, 0], q[:, 2]) - np.maximum(q[:, 1], q[:, 3]), \
-        np.minimum(q[:, 1], q[:, 3]) - np.maximum(q[:, 0], q[:, 2])
-    if np.mean(np.maximum(a, b) > 0) < 0.9:
+
+    def x_contrast(points):  # points: (N, 2) mask-plane mm; per point the X-junction contrast (> 0: an X)
+        quads = cv2.perspectiveTransform((points[:, None, :] + offsets[None]).reshape(1, -1, 2), H)[0]
+        ix = np.clip(np.round(quads[:, 0]).astype(int), 0, w - 1)
+        iy = np.clip(np.round(quads[:, 1]).astype(int), 0, h - 1)
+        q = gray[iy, ix].astype(float).reshape(-1, 4)
+        return np.maximum(np.minimum(q[:, 0], q[:, 2]) - np.maximum(q[:, 1], q[:, 3]),
+                          np.minimum(q[:, 1], q[:, 3]) - np.maximum(q[:, 0], q[:, 2]))
+
+    # an X stands out by half the typical X contrast (at a T-junction against the
+    # margin, the margin and the light squares differ only by noise); and every outer row
+    # and column of the grid is mostly X-junctions (SB may add a row along the board's edge)
+    q_model = x_contrast(model)
+    is_x = (q_model > 0.5 * np.median(np.abs(q_model))).reshape(mask.rows, mask.cols)
+    if np.mean(is_x) < 0.9 or min(is_x[0].mean(), is_x[-1].mean(), is_x[:, 0].mean(), is_x[:, -1].mean()) < 0.5:
         raise MaskNotFoundError(f"no {mask.describe()} found (the corners found are not all chessboard "
                                 "X-junctions: check rows and cols in the mask file)")
 
@@ -342,13 +456,26 @@ def _check_chessboard_ends(gray: np.ndarray, corners: np.ndarray, mask: Mask) ->
              np.column_stack([c_all, np.full_like(c_all, mask.rows)]),
              np.column_stack([np.full_like(r_all, -2), r_all]),
              np.column_stack([np.full_like(r_all, mask.cols), r_all])]
-    for cells in sides:
+    contrast = abs(np.nanmean(b[even]) - np.nanmean(b[~even]))
+    c_in, r_in = np.arange(mask.cols), np.arange(mask.rows)
+    # the corners on each side's outer edge (between the ring of outer squares and the
+    # cells beyond): X-junctions on a larger board, T-junctions against a margin or a gap
+    edges = [np.column_stack([c_in, np.full_like(c_in, -1)]), np.column_stack([c_in, np.full_like(c_in, mask.rows)]),
+             np.column_stack([np.full_like(r_in, -1), r_in]), np.column_stack([np.full_like(r_in, mask.cols), r_in])]
+    for cells, edge in zip(sides, edges):
         v = levels(cells)
         inside = ~np.isnan(v)
         if inside.sum() < 3:
             continue
         expect_dark = (cells[inside].sum(axis=1) % 2 == 0) == dark_even
-        if np.mean((v[inside] < mid) == expect_dark) >= 0.85:
+        if np.mean((v[inside] < mid) == expect_dark) < 0.85:
+            continue
+        # the alternation goes on; it is the same board only if the squares beyond meet the
+        # outer ones at X-junctions where the grid puts them (a board beside, past a margin
+        # or on another wall, does not)
+        centre = cv2.perspectiveTransform((edge * s)[None].astype(float), H)[0]
+        seen = (centre[:, 0] >= 0) & (centre[:, 0] < w) & (centre[:, 1] >= 0) & (centre[:, 1] < h)
+        if seen.sum() >= 2 and np.mean(x_contrast(edge[seen] * s) > 0.25 * contrast) >= 0.7:
             raise MaskNotFoundError(f"the {mask.describe()} found is part of a larger chessboard: "
                                     "check rows and cols in the mask file")
 
