@@ -48,7 +48,7 @@ def plane_frame(p_world: np.ndarray) -> np.ndarray:
     rotation unknowns (and the paper's pivot r22) stay those of the world frame.
     """
     c = p_world.mean(axis=0)
-    normal = np.linalg.svd(p_world - c)[2][2]
+    normal = np.linalg.svd(p_world - c, full_matrices=False)[2][2]  # thin: U is N x 3, not N x N
     normal = normal if normal[np.argmax(np.abs(normal))] > 0 else -normal
     axis = np.eye(3)[0] if abs(normal[0]) < 0.9 else np.eye(3)[1]
     x = axis - (axis @ normal) * normal

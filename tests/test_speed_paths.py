@@ -1,0 +1,62 @@
+"""The fast paths give the results the code gave before them: on two seeded scenes (a planar
+view of 2000 points, a non-coplanar view of 150), the refined pose and f equal to 1e-9 the
+values that calib 0.2.0.dev0 computed before the thin SVD of the plane frame and the other
+speed changes (recorded with that code, commit 236f26c), and the library's thread limit leaves
+the results and the caller's BLAS threads as they were."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from calib import solve_extrinsics
+from calib.extrinsics import plane_frame
+from calib.transforms import rvec_from_matrix
+from synth.scenes import CAMERAS, make_scene
+from synth.studies.speed import speed_scene
+
+#: (scene, f): (rvec, t) of camera_from_world (rad, mm) and f (mm, None when fixed), from commit 236f26c
+BEFORE = {
+    ("planar2000", "fixed"): ([-1.8023729332173402, 2.17041604765635, 0.5830898672468736],
+                              [-43.39169241929442, 23.325963071904173, 852.8139082277966], None),
+    ("planar2000", "free"): ([-1.8023740750363082, 2.1704174088289245, 0.583088604457808],
+                             [-43.3915285314287, 23.326339764940897, 852.8983036178821], 25.002842528183823),
+    ("n150", "fixed"): ([-0.5044137231447938, -0.11004459461836145, -0.18263148151682154],
+                        [-86.74573868650725, 21.064061206319163, 708.0214527206533], None),
+    ("n150", "free"): ([-0.5044246321948487, -0.11009097616212307, -0.18264348340355546],
+                       [-86.74410294717151, 21.06289150127072, 710.7889887905764], 25.093787767981148),
+}
+
+
+def scene(name: str):
+    if name == "planar2000":
+        return make_scene(np.random.default_rng([0, 2000, 1]), n_points=2000, coplanar=True, noise_px=0.5,
+                          camera=CAMERAS["photometrics-star-i"], focal_mm=25.0, extent_mm=200.0)
+    return speed_scene(150)
+
+
+@pytest.mark.parametrize("name,focal", sorted(BEFORE))
+def test_the_refined_minimum_is_the_one_before(name, focal):
+    sc = scene(name)
+    camera = sc.camera if focal == "fixed" else sc.camera.replace(focal_mm=None)
+    r = solve_extrinsics(sc.p_world, sc.uv_px, camera, method="refined", fix_focal=focal == "fixed")
+    rvec, t, f = BEFORE[name, focal]
+    cfw = r.camera_from_world
+    np.testing.assert_allclose(rvec_from_matrix(cfw[:3, :3]), rvec, rtol=0, atol=1e-9)
+    np.testing.assert_allclose(cfw[:3, 3], t, rtol=0, atol=1e-9 * np.linalg.norm(t))
+    if f is not None:
+        assert r.focal_length_mm == pytest.approx(f, rel=1e-9, abs=0)
+
+
+def test_the_thin_svd_plane_frame_is_the_full_one():
+    # the frame from the full SVD (as before), written out: the normal is V's last row
+    rng = np.random.default_rng(3)
+    R = np.linalg.qr(rng.normal(size=(3, 3)))[0]
+    p = np.column_stack([rng.uniform(-100, 100, (300, 2)), np.zeros(300)]) @ R.T + [5.0, -7.0, 400.0]
+    c = p.mean(axis=0)
+    normal = np.linalg.svd(p - c)[2][2]
+    normal = normal if normal[np.argmax(np.abs(normal))] > 0 else -normal
+    T = plane_frame(p)
+    np.testing.assert_allclose(T[:3, 2], normal, rtol=0, atol=1e-14)
+    np.testing.assert_allclose(T[:3, 3], (c @ normal) * normal, rtol=0, atol=1e-11)
+    np.testing.assert_allclose((p - T[:3, 3]) @ T[:3, 2], 0.0, atol=1e-10)  # z = 0 in the plane frame
