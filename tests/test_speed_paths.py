@@ -60,3 +60,21 @@ def test_the_thin_svd_plane_frame_is_the_full_one():
     np.testing.assert_allclose(T[:3, 2], normal, rtol=0, atol=1e-14)
     np.testing.assert_allclose(T[:3, 3], (c @ normal) * normal, rtol=0, atol=1e-11)
     np.testing.assert_allclose((p - T[:3, 3]) @ T[:3, 2], 0.0, atol=1e-10)  # z = 0 in the plane frame
+
+
+def test_single_threaded_sets_one_blas_thread_and_restores_the_callers():
+    from threadpoolctl import threadpool_info, threadpool_limits
+
+    from calib.extrinsics.lm import blas_libraries, single_threaded
+
+    assert blas_libraries(), "no BLAS library found (numpy's at least is loaded)"
+    with threadpool_limits(2, user_api="blas"):
+        before = {i["filepath"]: i["num_threads"] for i in threadpool_info() if i["user_api"] == "blas"}
+        with single_threaded():
+            inside = {i["filepath"]: i["num_threads"] for i in threadpool_info() if i["user_api"] == "blas"}
+            with single_threaded():  # nested, as MSAC's minimal solves are
+                pass
+            assert {i["filepath"]: i["num_threads"] for i in threadpool_info() if i["user_api"] == "blas"} == inside
+        after = {i["filepath"]: i["num_threads"] for i in threadpool_info() if i["user_api"] == "blas"}
+    assert set(inside.values()) == {1}
+    assert after == before

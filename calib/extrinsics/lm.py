@@ -11,12 +11,15 @@ reaches the minimum that MINPACK's LM (``scipy.optimize.least_squares(method="lm
 which calib used before) reaches, to 1e-10 of the parameters (tests/extrinsics/test_fastpath.py),
 closer than MINPACK itself does in flat valleys, at a fraction of its overhead: the
 problems are tiny and the time went into the calls around them.
+
+:func:`single_threaded` runs that algebra on one BLAS thread (see there why).
 """
 
 from __future__ import annotations
 
+import contextlib
+
 import numpy as np
-from scipy.linalg.lapack import dposv as _dposv
 
 from ..errors import DegenerateConfigurationError
 
@@ -214,8 +217,54 @@ def _parameters_settled(h0: np.ndarray, h_prev: np.ndarray, rho2: float, x: np.n
 def _cholesky_solve(N: np.ndarray, g: np.ndarray):
     """``h = −N⁻¹ g`` by Cholesky (LAPACK dposv, scale-invariant like any Cholesky solve)
     and ``−hᵀg`` (``= hᵀN h``); (None, inf) when N is not numerically positive definite."""
-    _, h, info = _dposv(N, -g)
+    from scipy.linalg.lapack import dposv  # imported on first use: `calib --help` needs no scipy
+
+    _, h, info = dposv(N, -g)
     if info != 0:
         return None, np.inf
     predicted = -float(h @ g)
     return (h, predicted) if predicted >= 0 else (None, np.inf)
+
+
+#: threadpoolctl's controllers of the BLAS libraries in this process, found on the first solve
+_blas = None
+
+
+def blas_libraries() -> list:
+    """threadpoolctl's controllers of the BLAS libraries loaded in this process (numpy's, scipy's and
+    OpenCV's OpenBLAS, each its own copy), found once: on the first call, after importing scipy's LAPACK
+    so that its library is among them."""
+    global _blas
+    if _blas is None:
+        import scipy.linalg.lapack  # noqa: F401  (loads scipy's BLAS before the search)
+        from threadpoolctl import ThreadpoolController
+
+        _blas = [c for c in ThreadpoolController().lib_controllers if c.user_api == "blas"]
+    return _blas
+
+
+@contextlib.contextmanager
+def single_threaded():
+    """Run the block with every BLAS library on one thread, and restore their threads after.
+
+    calib's algebra is small and dense (6-12 normal equations, 9-column systems, a few
+    thousand rows at most): a second BLAS thread cannot speed it up, and on a loaded machine
+    OpenBLAS's threads wait for a core, each product then costing a scheduler time slice
+    rather than microseconds. The solve of a view (:func:`calib.extrinsics.pose.solve_pose`)
+    runs inside this block. Entering it costs about a microsecond per library (a get, and a
+    set only where a library is not on one thread already; threadpoolctl's own
+    ``threadpool_limits`` searches the loaded libraries on every entry, about 0.5 ms). The
+    thread count is the process's: another thread of the caller running BLAS at the same time
+    runs single-threaded as well until the block ends.
+    """
+    changed = []
+    for lib in blas_libraries():
+        n = lib.get_num_threads()
+        if n != 1:
+            lib.set_num_threads(1)
+            changed.append((lib, n))
+    try:
+        yield
+    finally:
+        for lib, n in changed:
+            lib.set_num_threads(n)

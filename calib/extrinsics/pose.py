@@ -25,6 +25,7 @@ from ..transforms import apply_transform, invert_transform, make_transform
 from .geometry import check_cheirality, prepare_geometry, reprojection_residuals, rms_px
 from .linear import RotationSolution, rotation_from_lines
 from .lines import choose_pairs, lines_from_points
+from .lm import single_threaded
 from .refine import WARN_NORMAL_CONDITION, check_estimate, refine, uncertainty
 from .result import Result
 from .translation import translation_from_points
@@ -63,7 +64,18 @@ def solve_pose(world_mm, pixels, camera: Camera, *, method: str = "linear", fix_
     ------
     InputError, DegenerateConfigurationError, PointsBehindCameraError
         As :func:`calib.extrinsics.solve_extrinsics`.
+
+    Notes
+    -----
+    The solve runs with the BLAS libraries on one thread (:func:`calib.extrinsics.lm.single_threaded`).
     """
+    with single_threaded():
+        return _solve_pose(world_mm, pixels, camera, method=method, fix_focal=fix_focal, fix_sx=fix_sx, pivot=pivot,
+                           estimate=estimate, pixel_sigma=pixel_sigma, pairs=pairs)
+
+
+def _solve_pose(world_mm, pixels, camera: Camera, *, method: str, fix_focal: bool | None, fix_sx: bool,
+                pivot: int | str, estimate, pixel_sigma: float | None, pairs: str | None) -> Result:
     p, uv = check_correspondences(world_mm, pixels, ("world_mm", "pixels"))
     fix_focal, estimate = focal_choice(camera, fix_focal, estimate)
     focal = check_options(camera, method, fix_focal)

@@ -120,6 +120,17 @@ def _detect_job(args) -> tuple:
         return path, None, ImageError(f"{type(exc).__name__}: {' '.join(str(exc).split())}", f"image {path}")
 
 
+def _single_threaded_worker() -> None:
+    """Initializer of the ``jobs`` worker processes: OpenCV (``cv2.setNumThreads``) and every BLAS
+    library (threadpoolctl) on one thread for the worker's life. The workers already use one
+    core each; threads of their own would compete with the other workers for the same cores."""
+    import cv2
+    from threadpoolctl import threadpool_limits
+
+    cv2.setNumThreads(1)
+    threadpool_limits(1)
+
+
 def detect_all(paths: list, mask: Mask, *, jobs: int = 1, progress=None) -> list:
     """Detect the mask in every image.
 
@@ -128,7 +139,7 @@ def detect_all(paths: list, mask: Mask, *, jobs: int = 1, progress=None) -> list
     paths : list of str
     mask : Mask
     jobs : int
-        Worker processes (1: in this process).
+        Worker processes (1: in this process), each with OpenCV and BLAS on one thread.
     progress : callable(done, total) or None
 
     Returns
@@ -143,7 +154,7 @@ def detect_all(paths: list, mask: Mask, *, jobs: int = 1, progress=None) -> list
             if progress:
                 progress(i + 1, len(work))
         return out
-    with ProcessPoolExecutor(max_workers=jobs) as pool:
+    with ProcessPoolExecutor(max_workers=jobs, initializer=_single_threaded_worker) as pool:
         for i, item in enumerate(pool.map(_detect_job, work, chunksize=1)):
             out.append(item)
             if progress:

@@ -199,60 +199,27 @@ def report_missing(name: str, needs: str, exc: Exception) -> int:
 
 @contextlib.contextmanager
 def limited_threads(threads: int | None):
-    """Limit OpenCV (``cv2.setNumThreads``) and the OpenBLAS libraries mapped into this process to
-    ``threads`` threads (None: leave them), restoring them on exit; yields the names of the BLAS
-    libraries limited.
+    """Limit OpenCV (``cv2.setNumThreads``) and the BLAS libraries loaded in this process
+    (threadpoolctl: numpy's, scipy's and OpenCV's OpenBLAS) to ``threads`` threads (None: leave
+    them), restoring them on exit; yields the file names of the BLAS libraries limited.
 
     numpy and scipy each load their own OpenBLAS before this can run, so the environment
-    variables would come too late; as threadpoolctl does, the libraries are found in
-    /proc/self/maps and their ``[scipy_]openblas_set_num_threads[64_]`` called. Elsewhere than
-    Linux, or for another BLAS, no BLAS is changed (an empty list)."""
+    variables (OPENBLAS_NUM_THREADS, ...) would come too late; threadpoolctl finds the loaded
+    libraries and calls their own thread setters. scipy's LAPACK is imported first, so that its
+    BLAS is among them."""
     import cv2
+    import scipy.linalg.lapack  # noqa: F401  (loads scipy's BLAS)
+    from threadpoolctl import threadpool_info, threadpool_limits
 
     previous = cv2.getNumThreads()
     if threads is not None:
         cv2.setNumThreads(int(threads))
     try:
-        with _limited_blas_threads(threads) as limited:
-            yield limited
+        if threads is None:
+            yield []
+        else:
+            names = [os.path.basename(i["filepath"]) for i in threadpool_info() if i["user_api"] == "blas"]
+            with threadpool_limits(limits=int(threads), user_api="blas"):
+                yield names
     finally:
         cv2.setNumThreads(previous)
-
-
-@contextlib.contextmanager
-def _limited_blas_threads(threads: int | None):
-    import ctypes
-
-    changed = []
-    if threads is not None:
-        try:
-            with open("/proc/self/maps", encoding="utf-8") as fh:
-                paths = sorted({line.split()[-1] for line in fh
-                                if "openblas" in line.lower() and line.split()[-1].startswith("/")})
-        except OSError:
-            paths = []
-        for path in paths:
-            try:
-                lib = ctypes.CDLL(path)
-            except OSError:
-                continue
-            for prefix in ("scipy_openblas", "openblas"):
-                for suffix in ("64_", ""):
-                    get = getattr(lib, f"{prefix}_get_num_threads{suffix}", None)
-                    put = getattr(lib, f"{prefix}_set_num_threads{suffix}", None)
-                    if get is not None and put is not None:
-                        break
-                else:
-                    continue
-                break
-            else:
-                continue
-            get.restype = ctypes.c_int
-            before = int(get())
-            put(ctypes.c_int(int(threads)))
-            changed.append((os.path.basename(path), put, before))
-    try:
-        yield [name for name, _, _ in changed]
-    finally:
-        for _, put, before in changed:
-            put(ctypes.c_int(before))

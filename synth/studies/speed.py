@@ -71,9 +71,9 @@ def speed(repeat: int = 15, n_list=SPEED_N, seed: int = 0, threads: int | None =
     (N, method), the methods in an order rotated from round to round. A row's ``ms`` is
     the median over the rounds of the sample's time per call.
 
-    ``threads`` limits OpenCV (``cv2.setNumThreads``) and the OpenBLAS libraries loaded by
-    numpy and scipy (synth.studies' limited_threads) for the run, and restores them after: 1 by
-    default, so that every method solves a view on one core. Left alone (None), idle OpenBLAS
+    ``threads`` limits OpenCV (``cv2.setNumThreads``) and the BLAS libraries loaded by numpy,
+    scipy and OpenCV (threadpoolctl; synth.studies' limited_threads) for the run, and restores
+    them after: 1 by default, so that every method solves a view on one core. Left alone (None), idle OpenBLAS
     worker threads and OpenCV's parallel loops make times erratic on a 2-core machine (measured:
     calibrateCamera at N = 500 took 22–25 ms against 3.3 ms on one thread, slower than at N = 1000).
 
