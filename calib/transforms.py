@@ -6,13 +6,22 @@ Conventions (README, "Conventions"):
   ``p_a = a_from_b @ p_b`` and ``a_from_c = a_from_b @ b_from_c``.
 - Euler angles are z-y-x: ``R = Rz(alpha) @ Ry(beta) @ Rx(gamma)`` (paper 2, eq 5,
   calls alpha, beta, gamma tilt, swing and spin). Radians in the API.
+
+scipy's :class:`~scipy.spatial.transform.Rotation` is imported on first use (:func:`rotation_class`):
+importing scipy.spatial takes about 0.4 s, more than the rest of calib, and ``calib --help`` needs none of it.
 """
 
 from __future__ import annotations
 
 import cv2
 import numpy as np
-from scipy.spatial.transform import Rotation
+
+
+def rotation_class():
+    """scipy's :class:`scipy.spatial.transform.Rotation`, imported on the first call."""
+    from scipy.spatial.transform import Rotation
+
+    return Rotation
 
 
 def rot_x(a: float) -> np.ndarray:
@@ -92,17 +101,17 @@ def apply_transform(a_from_b: np.ndarray, p_b: np.ndarray) -> np.ndarray:
 
 def rvec_from_matrix(R: np.ndarray) -> np.ndarray:
     """Rotation vector (axis × angle, rad), shape (3,), as OpenCV's Rodrigues."""
-    return Rotation.from_matrix(R).as_rotvec()
+    return rotation_class().from_matrix(R).as_rotvec()
 
 
 def matrix_from_rvec(rvec: np.ndarray) -> np.ndarray:
     """Rotation matrix (3, 3) from a rotation vector (3,) in rad."""
-    return Rotation.from_rotvec(np.ravel(rvec)).as_matrix()
+    return rotation_class().from_rotvec(np.ravel(rvec)).as_matrix()
 
 
 def rotation_angle_deg(R_a: np.ndarray, R_b: np.ndarray) -> float:
     """Angle of the rotation ``R_a @ R_bᵀ`` in degrees: the distance between two rotations."""
-    return float(np.degrees(Rotation.from_matrix(R_a @ R_b.T).magnitude()))
+    return float(np.degrees(rotation_class().from_matrix(R_a @ R_b.T).magnitude()))
 
 
 def skew(v: np.ndarray) -> np.ndarray:
@@ -157,12 +166,12 @@ def mean_transform(transforms) -> tuple[np.ndarray, dict]:
     T = np.asarray(transforms, float).reshape(-1, 4, 4)
     R = nearest_rotation(T[:, :3, :3].sum(axis=0))
     for _ in range(20):
-        d = Rotation.from_matrix(T[:, :3, :3] @ R.T).as_rotvec().mean(axis=0)
+        d = rotation_class().from_matrix(T[:, :3, :3] @ R.T).as_rotvec().mean(axis=0)
         R = matrix_from_rvec(d) @ R
         if np.linalg.norm(d) < 1e-15:
             break
     t = T[:, :3, 3].mean(axis=0)
-    angles = np.degrees(Rotation.from_matrix(T[:, :3, :3] @ R.T).magnitude())
+    angles = np.degrees(rotation_class().from_matrix(T[:, :3, :3] @ R.T).magnitude())
     dist = np.linalg.norm(T[:, :3, 3] - t, axis=1)
     spread = {"rotation_deg_rms": float(np.sqrt(np.mean(angles**2))), "rotation_deg_max": float(angles.max()),
               "translation_mm_rms": float(np.sqrt(np.mean(dist**2))), "translation_mm_max": float(dist.max())}
@@ -171,10 +180,10 @@ def mean_transform(transforms) -> tuple[np.ndarray, dict]:
 
 def transform_from_quaternion(t: np.ndarray, q_xyzw: np.ndarray) -> np.ndarray:
     """4×4 transform from a translation (3,) and a unit quaternion (x, y, z, w)."""
-    return make_transform(Rotation.from_quat(np.asarray(q_xyzw, float)).as_matrix(), t)
+    return make_transform(rotation_class().from_quat(np.asarray(q_xyzw, float)).as_matrix(), t)
 
 
 def quaternion_from_transform(T: np.ndarray) -> np.ndarray:
     """Unit quaternion (x, y, z, w) of a transform's rotation, with w ≥ 0."""
-    q = Rotation.from_matrix(T[:3, :3]).as_quat()
+    q = rotation_class().from_matrix(T[:3, :3]).as_quat()
     return -q if q[3] < 0 else q

@@ -10,7 +10,6 @@ import argparse
 import math
 
 from ..errors import UsageError
-from ..extrinsics import ESTIMABLE
 
 
 class ParseError(UsageError):
@@ -28,14 +27,43 @@ def add_command(sub, name: str, module, *, epilog: str | None = None) -> argpars
     """Add the command ``name`` whose module docstring is its ``--help``: the first line is the
     one-line summary in ``calib --help``, the whole docstring the description."""
     doc = module.__doc__.strip()
-    return sub.add_parser(name, help=doc.splitlines()[0].rstrip("."), description=doc, epilog=epilog,
+    return sub.add_parser(name, help=summary_line(doc), description=doc, epilog=epilog,
                           formatter_class=argparse.RawDescriptionHelpFormatter)
+
+
+def summary_line(doc: str) -> str:
+    """The one-line summary of a command in ``calib --help``: its docstring's first line, without the full stop."""
+    return doc.strip().splitlines()[0].rstrip(".")
+
+
+def command_summary(module_name: str) -> str:
+    """:func:`summary_line` of the module ``module_name``'s docstring, read from its source
+    without importing it (its first token is the docstring); the module is imported where
+    its source cannot be read."""
+    import ast
+    import importlib
+    import importlib.util
+    import tokenize
+
+    spec = importlib.util.find_spec(module_name)
+    try:
+        with tokenize.open(spec.origin) as fh:
+            for tok in tokenize.generate_tokens(fh.readline):
+                if tok.type == tokenize.STRING:
+                    return summary_line(ast.literal_eval(tok.string))
+                if tok.type not in (tokenize.COMMENT, tokenize.NL, tokenize.NEWLINE):
+                    break
+    except (OSError, TypeError, SyntaxError, ValueError):
+        pass
+    return summary_line(importlib.import_module(module_name).__doc__)
 
 
 def parse_estimate(text: str | None, *, fix_focal: bool) -> tuple | None:
     """The ``--estimate`` list (``f`` and any of :data:`calib.extrinsics.ESTIMABLE`), or None when not given."""
     if text is None:
         return None
+    from ..extrinsics.refine import ESTIMABLE  # here, not at the top: `calib --help` needs no solver
+
     estimate = tuple(dict.fromkeys(e.strip() for e in text.split(",") if e.strip()))
     unknown = [e for e in estimate if e not in ("f", *ESTIMABLE)]
     if unknown:

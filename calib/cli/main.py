@@ -30,11 +30,11 @@ from __future__ import annotations
 import argparse
 import os
 import sys
+from collections.abc import Mapping
 
 from .. import __version__
 from ..errors import CalibrationError, DegenerateConfigurationError, InputError, UsageError
-from . import demo, extrinsics, handeye, render, slit
-from ._parsing import CommandParser, ParseError
+from ._parsing import CommandParser, ParseError, command_summary
 
 EXIT_OK = 0          # success
 EXIT_PARTIAL = 1     # a batch in which some inputs failed; the others were written
@@ -43,8 +43,48 @@ EXIT_INPUT = 3       # a missing, empty or malformed file, or an invalid value
 EXIT_DEGENERATE = 4  # the data cannot determine the result (or the mask was not found)
 EXIT_INTERRUPTED = 130  # Ctrl-C
 
-#: The commands, in the order of ``calib --help``: name -> module.
-COMMANDS = {"extrinsics": extrinsics, "handeye": handeye, "slit": slit, "render": render, "demo": demo}
+
+
+def command_module(name: str):
+    """The module of the command ``name``, imported on first use (KeyError for another name).
+
+    Each command imports its own machinery (the solvers, scipy, OpenCV's image code); ``calib
+    --help`` imports none of them, and ``calib NAME`` only that command's."""
+    if name == "extrinsics":
+        from . import extrinsics as module
+    elif name == "handeye":
+        from . import handeye as module
+    elif name == "slit":
+        from . import slit as module
+    elif name == "render":
+        from . import render as module
+    elif name == "demo":
+        from . import demo as module
+    else:
+        raise KeyError(name)
+    return module
+
+
+class _Commands(Mapping):
+    """name -> command module, in the order of ``calib --help``; a module is imported when it is looked up."""
+
+    def __init__(self, names: tuple):
+        self._names = names
+
+    def __getitem__(self, name: str):
+        if name not in self._names:
+            raise KeyError(name)
+        return command_module(name)
+
+    def __iter__(self):
+        return iter(self._names)
+
+    def __len__(self) -> int:
+        return len(self._names)
+
+
+#: The commands, in the order of ``calib --help``: name -> module (imported on lookup: :func:`command_module`).
+COMMANDS = _Commands(("extrinsics", "handeye", "slit", "render", "demo"))
 
 
 def exit_code(exc: BaseException) -> int:
@@ -58,22 +98,37 @@ def exit_code(exc: BaseException) -> int:
     raise TypeError(f"not an error of calib: {type(exc).__name__}")
 
 
-def build_parser() -> argparse.ArgumentParser:
-    """The ``calib`` parser with every command's subparser."""
+def build_parser(commands=None) -> argparse.ArgumentParser:
+    """The ``calib`` parser with every command's subparser.
+
+    ``commands``: the names whose subparsers are built in full (default: all); the others
+    get a subparser with their summary line alone, read from their module's docstring without
+    importing it (what ``calib --help`` shows of them)."""
+    full = set(COMMANDS) if commands is None else set(commands)
     parser = CommandParser(prog="calib", description="Camera extrinsics from 2-D/3-D line correspondences "
                            "(Tsai's camera model; paper 2), robot hand-eye calibration, and laser slit-light "
                            "sensors (paper 1).",
                            epilog="run 'calib COMMAND --help' for the options of one command; 'calib demo' to try it")
     parser.add_argument("--version", action="version", version=f"calib {__version__}")
     sub = parser.add_subparsers(dest="command", metavar="COMMAND", parser_class=CommandParser)
-    for module in COMMANDS.values():
-        module.add_parser(sub)
+    for name in COMMANDS:
+        if name in full:
+            COMMANDS[name].add_parser(sub)
+        else:
+            sub.add_parser(name, help=command_summary(f"{__package__}.{name}"))
     return parser
+
+
+def _command_named(argv: list) -> list:
+    """The command that ``argv`` names, as a list of none or one: its first word that is not an option."""
+    first = next((a for a in argv if not a.startswith("-")), None)
+    return [first] if first in COMMANDS else []
 
 
 def main(argv: list[str] | None = None) -> int:
     """Run ``calib`` with the arguments ``argv`` (default: ``sys.argv[1:]``); returns the exit code."""
-    parser = build_parser()
+    argv = sys.argv[1:] if argv is None else list(argv)
+    parser = build_parser(_command_named(argv))  # only the command given is imported
     try:
         args, extra = parser.parse_known_args(argv)
     except ParseError as exc:

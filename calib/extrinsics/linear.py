@@ -28,7 +28,6 @@ from dataclasses import dataclass, field
 
 import cv2
 import numpy as np
-from scipy.linalg.lapack import dgeqrf as _dgeqrf
 
 from ..errors import DegenerateConfigurationError, InputError
 from ..transforms import nearest_rotation
@@ -171,7 +170,9 @@ def system_matrix(lines: LineCorrespondences, kind: str) -> np.ndarray:
 
 def _triangular_factor(H: np.ndarray) -> np.ndarray:
     """R (n, n) of the QR factorisation of H (M × n, M ≥ n), by LAPACK's dgeqrf."""
-    qr, _, _, info = _dgeqrf(np.asfortranarray(H), overwrite_a=True)
+    from scipy.linalg.lapack import dgeqrf  # imported on first use: `calib --help` needs no scipy
+
+    qr, _, _, info = dgeqrf(np.asfortranarray(H), overwrite_a=True)
     if info != 0:  # pragma: no cover - LAPACK argument error
         raise np.linalg.LinAlgError(f"dgeqrf failed (info {info})")
     n = H.shape[1]
