@@ -7,11 +7,10 @@ import csv
 import os
 
 import numpy as np
-from scipy.spatial.transform import Rotation
 
 from ..checks import COORDINATE_LIMIT, check_numbers
 from ..errors import InputError
-from ..transforms import make_transform, matrix_from_euler_zyx, matrix_from_rvec, nearest_rotation
+from ..transforms import make_transform, matrix_from_euler_zyx, matrix_from_rvec, nearest_rotation, rotation_class
 
 #: Ratios of the camera-side spread of the stations to the robot's that suggest a unit error
 #: (metres read as mm gives 1000; mm read as metres 1/1000).
@@ -121,7 +120,7 @@ def _robot_rotation(form: str, v: np.ndarray, no: int) -> np.ndarray:
         n = float(np.linalg.norm(v))
         if abs(n - 1.0) > 1e-3:
             raise InputError(f"line {no}: quaternion (qx, qy, qz, qw) = {v.tolist()} has length {n:.6g}, expected 1")
-        return Rotation.from_quat(v / n).as_matrix()
+        return rotation_class().from_quat(v / n).as_matrix()
     if form == "zyx-deg":
         return matrix_from_euler_zyx(*np.radians(v))
     if form == "zyx-rad":
