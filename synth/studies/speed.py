@@ -11,10 +11,15 @@ noise, fixed seed). Each sample times enough calls to last at least 20 ms
 (time.perf_counter); the --repeat rounds interleave the methods; a time is the median over
 the rounds. Reports ms per solve, the ratios of calib refined f free to solvePnP and to
 calibrateCamera, and each method's log-log growth exponent between N = 150 and 1000 (1:
-linear cost, 2: quadratic). Goals (stated): at N = 150 refined f free at most 3 x solvePnP
-ITERATIVE and at most 0.5 x calibrateCamera. The load average is recorded: another busy
-process on the machine disturbs the numbers (multithreaded BLAS most of all). Nothing asserts
-a speed: the numbers depend on the machine.
+linear cost, 2: quadratic). Also, unless turned off: a planar view of --planar-n points (2000;
+the same camera, a 200 mm square, 0.5 px noise) solved by calib refined f fixed and by solvePnP
+ITERATIVE, timed the same way; and the start-up, the wall-clock time of "python -m calib.cli
+--help" over that of python -c "import cv2, numpy" (--startup-runs runs of each, interleaved,
+medians). Goals (stated): at N = 150 refined f free at most 3 x solvePnP ITERATIVE and at most
+0.5 x calibrateCamera, refined f fixed at most 1.5 x solvePnP ITERATIVE; the planar view f fixed
+at most 2 x solvePnP ITERATIVE; calib --help at most 2 x the import of cv2 and numpy. The load
+average is recorded: another busy process on the machine disturbs the numbers (multithreaded
+BLAS most of all). Nothing asserts a speed: the numbers depend on the machine.
 """
 
 from __future__ import annotations
@@ -63,7 +68,45 @@ def speed_scene(n: int, seed: int = 0):
                       camera=CAMERAS[SPEED_CAMERA], focal_mm=SPEED_FOCAL_MM, extent_mm=200.0)
 
 
-def speed(repeat: int = 15, n_list=SPEED_N, seed: int = 0, threads: int | None = 1) -> dict:
+#: Points of the planar view (0: not measured).
+SPEED_PLANAR_N = 2000
+#: Runs of each start-up command (0: not measured).
+SPEED_STARTUP_RUNS = 10
+
+
+def planar_scene(n: int, seed: int = 0):
+    """Random points of a 200 mm square on a randomly oriented plane, seen as :func:`speed_scene`
+    sees its box (:func:`synth.scenes.make_scene` with coplanar=True, seeded by (seed, n, 1))."""
+    import numpy as np
+
+    from synth.scenes import CAMERAS, make_scene
+
+    return make_scene(np.random.default_rng([seed, n, 1]), n_points=n, coplanar=True, noise_px=SPEED_NOISE_PX,
+                      camera=CAMERAS[SPEED_CAMERA], focal_mm=SPEED_FOCAL_MM, extent_mm=200.0)
+
+
+def startup(runs: int = SPEED_STARTUP_RUNS) -> dict:
+    """Wall-clock seconds of ``python -m calib.cli --help`` and of ``python -c "import cv2, numpy"``
+    (this interpreter, new processes, run in turn), medians of ``runs`` each, and their ratio."""
+    import statistics
+    import subprocess
+    import sys
+
+    commands = {"calib --help": [sys.executable, "-m", "calib.cli", "--help"],
+                "import cv2, numpy": [sys.executable, "-c", "import cv2, numpy"]}
+    times = {k: [] for k in commands}
+    for _ in range(runs):
+        for k, command in commands.items():
+            start = time.perf_counter()
+            subprocess.run(command, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, check=True)
+            times[k].append(time.perf_counter() - start)
+    med = {k: statistics.median(v) for k, v in times.items()}
+    return {"runs": runs, "help_s": med["calib --help"], "import_cv2_numpy_s": med["import cv2, numpy"],
+            "ratio": med["calib --help"] / med["import cv2, numpy"]}
+
+
+def speed(repeat: int = 15, n_list=SPEED_N, seed: int = 0, threads: int | None = 1,
+          planar_n: int = SPEED_PLANAR_N, startup_runs: int = SPEED_STARTUP_RUNS) -> dict:
     """Per-view solve time of each method on the same points, ms; see the module docstring.
 
     Before timing, one call of each (method, N) sets how many calls make a sample (enough
@@ -94,9 +137,45 @@ def speed(repeat: int = 15, n_list=SPEED_N, seed: int = 0, threads: int | None =
     n_list = sorted(set(int(n) for n in n_list))
     with limited_threads(threads) as limited:
         data = _speed_run(repeat, n_list, seed)
+        data["planar"] = _planar_run(repeat, planar_n, seed) if planar_n else None
+    data["startup"] = startup(startup_runs) if startup_runs else None
     data["threads"] = threads
     data["blas_limited"] = limited
+    extra = []
+    if data["planar"] is not None:
+        extra.append((f"a planar view of N = {planar_n} calib refined f fixed at most 2x solvePnP ITERATIVE",
+                      data["planar"]["fixed_over_solvepnp"], 2.0))
+    if data["startup"] is not None:
+        extra.append(("calib --help at most 2x python -c 'import cv2, numpy'", data["startup"]["ratio"], 2.0))
+    data["goals"] += [{"goal": g, "value": v, "met": v <= limit} for g, v, limit in extra]
     return data
+
+
+def _planar_run(repeat: int, n: int, seed: int) -> dict:
+    """ms per solve of calib refined f fixed and solvePnP ITERATIVE on :func:`planar_scene`, timed as the rows."""
+    import math
+
+    import numpy as np
+
+    scene = planar_scene(n, seed)
+    cam = scene.camera
+    ctx = solver_context(cam, (round(2 * cam.cx), round(2 * cam.cy)))
+    methods = ("calib refined f fixed", "solvePnP ITERATIVE")
+    calls = {}
+    for m in methods:
+        solve_view(_SPEED_SOLVE[m], scene.p_world, scene.uv_px, ctx)
+        start = time.perf_counter()
+        solve_view(_SPEED_SOLVE[m], scene.p_world, scene.uv_px, ctx)
+        calls[m] = max(1, math.ceil(SPEED_MIN_BATCH_S / max(time.perf_counter() - start, 1e-6)))
+    samples = {m: [] for m in methods}
+    for r in range(repeat):
+        for m in (methods if r % 2 == 0 else methods[::-1]):
+            start = time.perf_counter()
+            for _ in range(calls[m]):
+                solve_view(_SPEED_SOLVE[m], scene.p_world, scene.uv_px, ctx)
+            samples[m].append((time.perf_counter() - start) / calls[m])
+    ms = {m: 1e3 * float(np.median(samples[m])) for m in methods}
+    return {"n_points": n, "ms": ms, "fixed_over_solvepnp": ms["calib refined f fixed"] / ms["solvePnP ITERATIVE"]}
 
 
 def _speed_run(repeat: int, n_list: list, seed: int) -> dict:
@@ -150,10 +229,11 @@ def _speed_run(repeat: int, n_list: list, seed: int) -> dict:
             "load_average": {"before": load_before, "after": _load_average()}}
     goals = []
     at = next((q for q in ratios if q["n_points"] == 150), None)
-    for key, limit, text in (("refined_over_solvepnp", 3.0, "solvePnP ITERATIVE"),
-                             ("refined_over_calibrate", 0.5, "calibrateCamera")):
+    for key, limit, text in (("refined_over_solvepnp", 3.0, "f free at most {}x solvePnP ITERATIVE"),
+                             ("refined_over_calibrate", 0.5, "f free at most {}x calibrateCamera"),
+                             ("fixed_over_solvepnp", 1.5, "f fixed at most {}x solvePnP ITERATIVE")):
         value = at[key] if at is not None else None
-        goals.append({"goal": f"at N = 150 calib refined f free at most {limit:g}x {text}", "value": value,
+        goals.append({"goal": f"at N = 150 calib refined {text.format(f'{limit:g}')}", "value": value,
                       "met": None if value is None else value <= limit})
     data["goals"] = goals
     return data
@@ -190,6 +270,17 @@ def speed_table(data: dict) -> str:
               f"load average (1 min) before / after: {fmt(load['before'], '.2f')} / {fmt(load['after'], '.2f')}"
               + (" (the machine may have been busy before the run: other processes disturb these times)"
                  if (load["before"] or 0.0) > 0.5 else ""), ""]
+    planar, up = data.get("planar"), data.get("startup")
+    if planar is not None:
+        lines.append(f"planar view, N = {planar['n_points']}: calib refined f fixed "
+                     f"{planar['ms']['calib refined f fixed']:.3f} ms, solvePnP ITERATIVE "
+                     f"{planar['ms']['solvePnP ITERATIVE']:.3f} ms, ratio {planar['fixed_over_solvepnp']:.2f}")
+    if up is not None:
+        lines.append(f"start-up (median of {up['runs']} runs each, interleaved): python -m calib.cli --help "
+                     f"{1e3 * up['help_s']:.0f} ms, python -c 'import cv2, numpy' "
+                     f"{1e3 * up['import_cv2_numpy_s']:.0f} ms, ratio {up['ratio']:.2f}")
+    if planar is not None or up is not None:
+        lines.append("")
     for goal in data["goals"]:
         state = "not measured" if goal["met"] is None else ("met" if goal["met"] else "NOT met")
         lines.append(f"goal: {goal['goal']}: {state}" + ("" if goal["value"] is None else f" ({goal['value']:.2f}x)"))
@@ -213,6 +304,10 @@ def add_parser(sub) -> None:
     sp.add_argument("--threads", type=int, default=1, metavar="T",
                     help="threads of OpenCV and of numpy's and scipy's OpenBLAS during the run (default 1: every "
                     "method on one core; 0: leave the libraries' own settings)")
+    sp.add_argument("--planar-n", type=int, default=SPEED_PLANAR_N, metavar="N",
+                    help=f"points of the planar view (default {SPEED_PLANAR_N}; 0: not measured)")
+    sp.add_argument("--startup-runs", type=int, default=SPEED_STARTUP_RUNS, metavar="K",
+                    help=f"runs of each start-up command (default {SPEED_STARTUP_RUNS}; 0: not measured)")
     add_json(sp)
 
 
@@ -221,8 +316,11 @@ def run(args) -> int:
         fail(f"--repeat must be at least 1, got {args.repeat}")
     if args.threads < 0:
         fail(f"--threads must be >= 0, got {args.threads}")
+    if args.planar_n < 0 or args.startup_runs < 0:
+        fail("--planar-n and --startup-runs must be >= 0")
     data = speed(repeat=args.repeat, n_list=args.n_list, seed=args.seed,
-                 threads=None if args.threads == 0 else args.threads)
+                 threads=None if args.threads == 0 else args.threads, planar_n=args.planar_n,
+                 startup_runs=args.startup_runs)
     print_table(speed_table(data), args)
     emit_json(data, args.json)
     return 0

@@ -391,17 +391,24 @@ def test_speed_json_and_table(tmp_path):
     assert (g["from_n"], g["to_n"]) == (20, 50)  # 150 and 1000 are not both in the list
     for m in SPEED_METHODS:
         assert g["exponents"][m] == pytest.approx(np.log(ms[50, m] / ms[20, m]) / np.log(50 / 20))
-    assert [goal["met"] for goal in data["goals"]] == [None, None]  # N = 150 not measured
+    assert [goal["met"] for goal in data["goals"] if "N = 150" in goal["goal"]] == [None] * 3  # not measured
+    assert data["planar"]["n_points"] == 2000 and data["planar"]["fixed_over_solvepnp"] == pytest.approx(
+        data["planar"]["ms"]["calib refined f fixed"] / data["planar"]["ms"]["solvePnP ITERATIVE"])
+    assert data["startup"]["runs"] == 10 and data["startup"]["ratio"] == pytest.approx(
+        data["startup"]["help_s"] / data["startup"]["import_cv2_numpy_s"])
+    assert [goal["met"] is not None for goal in data["goals"] if "N = 150" not in goal["goal"]] == [True, True]
     assert set(data["load_average"]) == {"before", "after"}
     assert data["threads"] == 1 and isinstance(data["blas_limited"], list)  # the default: every method on one core
 
 
 def test_speed_json_to_stdout_and_bad_options():
-    proc = run_study("speed", "--repeat", 1, "--n-list", "20", "--threads", 0, "--json", "-")
+    proc = run_study("speed", "--repeat", 1, "--n-list", "20", "--threads", 0, "--planar-n", 0, "--startup-runs", 0,
+                     "--json", "-")
     assert proc.returncode == 0, proc.stderr
     assert "speed: per-view solve time" in proc.stderr and "threads: the libraries' own settings" in proc.stderr
     data = json.loads(proc.stdout)
     assert data["threads"] is None and data["blas_limited"] == []
+    assert data["planar"] is None and data["startup"] is None
     assert data["growth"]["exponents"] == {m: None for m in SPEED_METHODS}  # one N: no slope
     assert run_study("speed", "--threads", -1).returncode != 0
     assert run_study("speed", "--n-list", "20,x").returncode == 2
