@@ -168,11 +168,16 @@ def system_matrix(lines: LineCorrespondences, kind: str) -> np.ndarray:
     return HT.reshape(3 * k, m).T
 
 
+#: LAPACK's dgeqrf, imported on the first QR
+_dgeqrf = None
+
+
 def _triangular_factor(H: np.ndarray) -> np.ndarray:
     """R (n, n) of the QR factorisation of H (M × n, M ≥ n), by LAPACK's dgeqrf."""
-    from scipy.linalg.lapack import dgeqrf  # imported on first use: `calib --help` needs no scipy
-
-    qr, _, _, info = dgeqrf(np.asfortranarray(H), overwrite_a=True)
+    global _dgeqrf
+    if _dgeqrf is None:  # imported on first use, then kept: `calib --help` needs no scipy
+        from scipy.linalg.lapack import dgeqrf as _dgeqrf
+    qr, _, _, info = _dgeqrf(np.asfortranarray(H), overwrite_a=True)
     if info != 0:  # pragma: no cover - LAPACK argument error
         raise np.linalg.LinAlgError(f"dgeqrf failed (info {info})")
     n = H.shape[1]

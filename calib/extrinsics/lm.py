@@ -214,12 +214,17 @@ def _parameters_settled(h0: np.ndarray, h_prev: np.ndarray, rho2: float, x: np.n
     return rho <= 0.1 and max(rho, ASSUMED_RATE) * a <= PARAMETER_TOL
 
 
+#: LAPACK's dposv, imported on the first solve
+_dposv = None
+
+
 def _cholesky_solve(N: np.ndarray, g: np.ndarray):
     """``h = −N⁻¹ g`` by Cholesky (LAPACK dposv, scale-invariant like any Cholesky solve)
     and ``−hᵀg`` (``= hᵀN h``); (None, inf) when N is not numerically positive definite."""
-    from scipy.linalg.lapack import dposv  # imported on first use: `calib --help` needs no scipy
-
-    _, h, info = dposv(N, -g)
+    global _dposv
+    if _dposv is None:  # imported on first use, then kept: `calib --help` needs no scipy
+        from scipy.linalg.lapack import dposv as _dposv
+    _, h, info = _dposv(N, -g)
     if info != 0:
         return None, np.inf
     predicted = -float(h @ g)
