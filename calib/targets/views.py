@@ -121,13 +121,14 @@ def _detect_job(args) -> tuple:
 
 
 def _single_threaded_worker() -> None:
-    """Initializer of the ``jobs`` worker processes: OpenCV (``cv2.setNumThreads``) and every BLAS
-    library (threadpoolctl) on one thread for the worker's life. The workers already use one
-    core each; threads of their own would compete with the other workers for the same cores."""
-    import cv2
+    """Initializer of the ``jobs`` worker processes: every BLAS library (threadpoolctl) on one
+    thread for the worker's life. The workers already use one core each; threads of their own
+    would compete with the other workers for the same cores. OpenCV's threads are left alone:
+    ``cv2.setNumThreads`` in a forked worker, once the parent has run OpenCV's parallel loops,
+    waits forever for the parent's pool threads, which a fork does not copy (measured: the
+    second ``jobs=2`` batch of the throughput study hung)."""
     from threadpoolctl import threadpool_limits
 
-    cv2.setNumThreads(1)
     threadpool_limits(1)
 
 
@@ -139,7 +140,7 @@ def detect_all(paths: list, mask: Mask, *, jobs: int = 1, progress=None) -> list
     paths : list of str
     mask : Mask
     jobs : int
-        Worker processes (1: in this process), each with OpenCV and BLAS on one thread.
+        Worker processes (1: in this process), each with BLAS on one thread.
     progress : callable(done, total) or None
 
     Returns
