@@ -55,15 +55,12 @@ from ..extrinsics.refine import check_estimate, parameter_names
 from ..extrinsics.solve import rms_px
 from ..io import robot_units_warning
 from ..transforms import invert_transform
-from .model import Station, fit_joint, joint_residuals, station_residuals, uncertainty_summary
-from .result import HandEyeResult, pose_summary
+from .model import Station, fit_joint, station_residuals, uncertainty_summary
+from .result import HandEyeResult
 from .starts import (
     CARTESIAN_TOL_DEG,
-    HAND_EYE_METHODS,
     cartesian_groups,
     known_mask_start,
-    quiet_opencv,
-    rotation_diversity,
     single_view_poses,
     unknown_mask_start,
 )
@@ -76,10 +73,6 @@ from .uncertainty import (
     scaled_blocks,
 )
 from .validation import leave_one_out, loo_folds, loo_rms, observed_poses, validation_summary
-
-#: Also importable from here (this module held the whole hand-eye code before).
-__all__ = ["HAND_EYE_METHODS", "ROBOT_MODELS", "HandEyeResult", "calibrate_hand_eye", "cluster_covariance",
-           "estimate_error_model", "joint_residuals", "pose_summary", "quiet_opencv", "rotation_diversity"]
 
 OUTLIER_STATION_RATIO = 4.0
 #: Without robot_sigma, a joint RMS over this multiple of the single-view RMS is flagged: the
