@@ -223,3 +223,22 @@ def limited_threads(threads: int | None):
                 yield names
     finally:
         cv2.setNumThreads(previous)
+
+
+def load_average() -> float | None:
+    """The 1-minute load average, or None where the system does not report it."""
+    try:
+        return float(os.getloadavg()[0])
+    except (AttributeError, OSError):
+        return None
+
+
+def goal_lines(goals: list, unit: str = "") -> list:
+    """The table lines of a study's goals: ``goal: TEXT: met|NOT met|not measured (VALUE<unit>)``,
+    from dicts with the keys ``goal``, ``met`` (bool or None) and ``value`` (float or None)."""
+    lines = []
+    for goal in goals:
+        state = "not measured" if goal["met"] is None else "met" if goal["met"] else "NOT met"
+        value = "" if goal["value"] is None else f" ({goal['value']:.2f}{unit})"
+        lines.append(f"goal: {goal['goal']}: {state}{value}")
+    return lines

@@ -17,7 +17,6 @@ The load average is recorded; nothing asserts a speed.
 from __future__ import annotations
 
 import math
-import os
 import time
 
 import cv2
@@ -32,8 +31,10 @@ from synth.studies._common import (
     add_study,
     emit_json,
     fail,
+    goal_lines,
     int_list,
     limited_threads,
+    load_average,
     print_table,
 )
 from synth.studies.handeye import hand_eye_errors
@@ -89,7 +90,7 @@ def handeye_speed(k_list=HANDEYE_SPEED_K, repeat: int = 3, noise_px: float = HAN
         times are medians over the rounds, s.
     """
     k_list = sorted(set(int(k) for k in k_list))
-    load_before = _load_average()
+    load_before = load_average()
     rows = []
     with limited_threads(threads):
         for K in k_list:
@@ -125,7 +126,7 @@ def handeye_speed(k_list=HANDEYE_SPEED_K, repeat: int = 3, noise_px: float = HAN
               "met": None if growth is None or growth["from_k"] != 100 else growth["calib"] <= GOAL_GROWTH}]
     return {"study": "handeye-speed", "k_list": k_list, "repeat": repeat, "noise_px": noise_px,
             "robot_noise": {"rotation_deg": robot_noise[0], "translation_mm": robot_noise[1]}, "seed": seed,
-            "threads": threads, "load_average": {"before": load_before, "after": _load_average()},
+            "threads": threads, "load_average": {"before": load_before, "after": load_average()},
             "rows": rows, "growth": growth, "goals": goals}
 
 
@@ -145,17 +146,8 @@ def handeye_speed_table(data: dict) -> str:
     if g is not None:
         lines += ["", f"growth exponent K = {g['from_k']} to {g['to_k']}: calib {g['calib']:.2f}, "
                       f"OpenCV {g['opencv']:.2f}"]
-    for goal in data["goals"]:
-        state = "not measured" if goal["met"] is None else "met" if goal["met"] else "NOT met"
-        lines.append(f"goal: {goal['goal']}: {state}" + ("" if goal["value"] is None else f" ({goal['value']:.2f})"))
+    lines += goal_lines(data["goals"])
     return "\n".join(lines)
-
-
-def _load_average() -> float | None:
-    try:
-        return float(os.getloadavg()[0])
-    except (AttributeError, OSError):
-        return None
 
 
 def _deg_mm(text: str) -> tuple:

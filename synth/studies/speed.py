@@ -34,8 +34,10 @@ from synth.studies._common import (
     emit_json,
     fail,
     fmt,
+    goal_lines,
     int_list,
     limited_threads,
+    load_average,
     print_table,
 )
 from synth.studies.crlb import CALIBRATE_F0, pose_diff, solve_view, solver_context
@@ -183,7 +185,7 @@ def _speed_run(repeat: int, n_list: list, seed: int) -> dict:
 
     import numpy as np
 
-    load_before = _load_average()
+    load_before = load_average()
     cases = {}
     for n in n_list:
         scene = speed_scene(n, seed)
@@ -226,7 +228,7 @@ def _speed_run(repeat: int, n_list: list, seed: int) -> dict:
     data = {"study": "speed", "repeat": repeat, "seed": seed, "cpus": os.cpu_count(), "camera": SPEED_CAMERA,
             "focal_mm": SPEED_FOCAL_MM, "noise_px": SPEED_NOISE_PX, "calibrate_f0": CALIBRATE_F0, "n_list": n_list,
             "rows": rows, "ratios": ratios, "growth": growth,
-            "load_average": {"before": load_before, "after": _load_average()}}
+            "load_average": {"before": load_before, "after": load_average()}}
     goals = []
     at = next((q for q in ratios if q["n_points"] == 150), None)
     for key, limit, text in (("refined_over_solvepnp", 3.0, "f free at most {}x solvePnP ITERATIVE"),
@@ -281,18 +283,8 @@ def speed_table(data: dict) -> str:
                      f"{1e3 * up['import_cv2_numpy_s']:.0f} ms, ratio {up['ratio']:.2f}")
     if planar is not None or up is not None:
         lines.append("")
-    for goal in data["goals"]:
-        state = "not measured" if goal["met"] is None else ("met" if goal["met"] else "NOT met")
-        lines.append(f"goal: {goal['goal']}: {state}" + ("" if goal["value"] is None else f" ({goal['value']:.2f}x)"))
+    lines += goal_lines(data["goals"], unit='x')
     return "\n".join(lines)
-
-
-def _load_average() -> float | None:
-    """The 1-minute load average, or None where the system does not report it."""
-    try:
-        return float(os.getloadavg()[0])
-    except (AttributeError, OSError):
-        return None
 
 
 def add_parser(sub) -> None:
