@@ -124,6 +124,22 @@ def matrix_from_rvec(rvec: np.ndarray) -> np.ndarray:
     return rotation_class().from_rotvec(np.ravel(rvec)).as_matrix()
 
 
+def matrices_from_rvecs(rvecs: np.ndarray) -> np.ndarray:
+    """Rotation matrices (K, 3, 3) from rotation vectors (K, 3), rad (Rodrigues' formula,
+    batched in numpy; ``I + sin θ/θ W + (1 − cos θ)/θ² W²`` with W the cross-product matrix).
+    Below θ = 1e-6 rad the series ``I + W + W²/2`` is used (exact to rounding there)."""
+    w = np.asarray(rvecs, float).reshape(-1, 3)
+    theta = np.sqrt(np.sum(w * w, axis=1))
+    small = theta < 1e-6
+    th = np.where(small, 1.0, theta)
+    a = np.where(small, 1.0, np.sin(th) / th)
+    b = np.where(small, 0.5, (1.0 - np.cos(th)) / th**2)
+    W = np.zeros((len(w), 3, 3))
+    W[:, 0, 1], W[:, 0, 2], W[:, 1, 2] = -w[:, 2], w[:, 1], -w[:, 0]
+    W[:, 1, 0], W[:, 2, 0], W[:, 2, 1] = w[:, 2], -w[:, 1], w[:, 0]
+    return np.eye(3) + a[:, None, None] * W + b[:, None, None] * (W @ W)
+
+
 def rotation_angle_deg(R_a: np.ndarray, R_b: np.ndarray) -> float:
     """Angle of the rotation ``R_a @ R_bᵀ`` in degrees: the distance between two rotations."""
     return float(np.degrees(rotation_class().from_matrix(R_a @ R_b.T).magnitude()))

@@ -7,14 +7,22 @@ each set (all pairs of its points make the lines):
 
 - 6 points, general: the 15 lines give eq 9 (15 × 9); the pivot is r22 unless the
   homogeneous solution has |r22| below AUTO_PIVOT_RATIO of its largest rotation entry
-  (:mod:`.linear`); the pivoted system is solved by the SVD of its column-equilibrated
-  matrix, rejected when its condition number reaches MAX_CONDITION; R, f and the S_x
+  (:mod:`.linear`); the pivoted system is solved by the eigendecomposition of the normal
+  matrix of its column-equilibrated matrix, rejected when its condition number reaches
+  MINIMAL_MAX_CONDITION; R, f and the S_x
   ratio follow as in :func:`calib.extrinsics.linear.recover_general`, then S_x and the
   translation (eqs 11–16).
 - 4 points, coplanar target: the 6 lines give the reduced system (6 × 6) in the target's
   plane frame, recovered as in :func:`calib.extrinsics.linear.recover_coplanar`; of R and
   Rz(π)·R the one with fewer points behind the camera, then the smaller image-plane
   residual, is kept (as :func:`calib.extrinsics.solve_pose`).
+
+Each valid hypothesis is then polished by one Gauss–Newton step of its pose (and of f when
+it is estimated, general sets) on the reprojection error of its own m points
+(:func:`polish_poses`): the linear solution of a minimal set is far from that set's
+maximum-likelihood pose (the 8-unknown system ignores the orthonormality of R), and one step
+brings it close, so that the best hypothesis's inlier count, which sets the number of draws,
+is near the true one. With exact data the step is zero.
 
 A set that :func:`calib.extrinsics.solve_pose` would refuse (rank loss, a mask parallel to
 the image plane with f unknown, no candidate in front) is marked invalid; a general set
@@ -30,11 +38,15 @@ from typing import NamedTuple
 import numpy as np
 
 from ..camera.intrinsics import Camera, tsai_distortion_factor
-from ..transforms import apply_transform, invert_transform
+from ..transforms import apply_transform, invert_transform, matrices_from_rvecs
 from .geometry import PLANAR_TOL
-from .linear import AUTO_PIVOT_RATIO, MAX_CONDITION, MIN_TILT_DEG, resolve_pivot
+from .linear import AUTO_PIVOT_RATIO, MIN_TILT_DEG, resolve_pivot
 
 _PAIRS = {m: np.triu_indices(m, 1) for m in (4, 6)}
+#: A minimal set's line system is refused at this condition number (solve_pose refuses at
+#: :data:`calib.extrinsics.linear.MAX_CONDITION`; a minimal set this ill-conditioned gives no
+#: useful hypothesis, and the bound stays far above the rounding of the normal matrix).
+MINIMAL_MAX_CONDITION = 1e6
 _R22 = {"general": 4, "coplanar": 3}
 _N_ENTRIES = {"general": 6, "coplanar": 4}
 
@@ -83,12 +95,16 @@ class MinimalSolver:
         f held fixed, or None (estimated).
     fix_sx : bool
     pivot : "auto", "r22" or int
+    polish : bool
+        Polish each valid hypothesis by one Gauss–Newton step (:func:`polish_poses`; default).
+        False gives the linear solutions themselves.
     """
 
     def __init__(self, p: np.ndarray, uv: np.ndarray, camera: Camera, kind: str,
                  world_from_plane: np.ndarray | None = None, *, focal_mm: float | None = None,
-                 fix_sx: bool = False, pivot: int | str = "auto"):
+                 fix_sx: bool = False, pivot: int | str = "auto", polish: bool = True):
         self.p, self.uv, self.camera, self.kind = p, uv, camera, kind
+        self.polish = bool(polish)
         self.focal_mm, self.fix_sx = focal_mm, bool(fix_sx)
         self.pivot = None if pivot == "auto" or kind not in _R22 else resolve_pivot(pivot, kind)
         self.xy = camera.pixels_to_image_mm(uv)
@@ -126,31 +142,34 @@ class MinimalSolver:
         """The pivoted least-squares solution of each system H (K, L, n): the homogeneous
         unknowns (K, n) with 1 at the pivot, and whether the system had full rank.
 
-        One SVD ``Hs = U diag(s) Vᵀ`` of the column-equilibrated H gives both the
-        homogeneous solution (the last right singular vector, which chooses the pivot as
-        :mod:`.linear` does) and the pivoted solution: minimising ``|H m|`` with ``m_p = 1`` is
-        the least-squares solution of the pivoted system, ``y ∝ (HsᵀHs)⁻¹ e_p =
-        Σ_i v_i v_ip / s_i²`` in the equilibrated unknowns. The pivoted system loses rank
-        when the second smallest singular value does (condition number ``s_1 / s_(n−1)`` at
-        MAX_CONDITION) or when the pivot's entry of the homogeneous solution vanishes."""
+        One eigendecomposition ``HsᵀHs = V diag(λ) Vᵀ`` of the column-equilibrated H gives
+        both the homogeneous solution (the eigenvector of the smallest λ, which chooses the
+        pivot as :mod:`.linear` does) and the pivoted solution: minimising ``|H m|`` with
+        ``m_p = 1`` is the least-squares solution of the pivoted system, ``y ∝ (HsᵀHs)⁻¹ e_p
+        = Σ_i v_i v_ip / λ_i`` in the equilibrated unknowns. The pivoted system loses rank
+        when the second smallest λ does (condition number ``sqrt(λ_max / λ_2)`` at
+        MINIMAL_MAX_CONDITION) or when the pivot's entry of the homogeneous solution
+        vanishes. (The normal matrix of a 15 × 9 system costs half its SVD; its eigenvalues
+        carry rounding of ε λ_max, which the bound on the condition number stays far above.)"""
         K, _, n = H.shape
         scale = np.sqrt(np.einsum("kln,kln->kn", H, H))
         ok = scale.min(axis=1) > 0
         scale[~ok] = 1.0
-        _, s, Vt = np.linalg.svd(H / scale[:, None, :], full_matrices=False)
-        null = Vt[:, -1, :]
+        Hs = H / scale[:, None, :]
+        lam, V = np.linalg.eigh(Hs.transpose(0, 2, 1) @ Hs)  # ascending
+        null = V[:, :, 0]
         if self.pivot is None:
             entries = np.abs((null / scale)[:, :_N_ENTRIES[kind]])
             r22 = _R22[kind]
             piv = np.where(entries[:, r22] >= AUTO_PIVOT_RATIO * entries.max(axis=1), r22, entries.argmax(axis=1))
         else:
             piv = np.full(K, self.pivot)
-        vp = np.take_along_axis(Vt, piv[:, None, None], axis=2)[..., 0]  # (K, n): entry p of every v_i
+        vp = np.take_along_axis(V, piv[:, None, None], axis=1)[:, 0, :]  # (K, n): entry p of every v_i
         with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
-            ok &= (s[:, -2] > 0) & (s[:, 0] / s[:, -2] < MAX_CONDITION)
-            ok &= np.abs(vp[:, -1]) > 1e-10 * np.abs(null).max(axis=1)
-            weight = (s[:, -1:] / s) ** 2 * vp  # s_n² v_ip / s_i², finite when s_n = 0
-            y = (weight[:, None, :] @ Vt)[:, 0]
+            ok &= lam[:, 1] > lam[:, -1] / MINIMAL_MAX_CONDITION**2
+            ok &= np.abs(vp[:, 0]) > 1e-10 * np.abs(null).max(axis=1)
+            weight = (lam[:, :1] / lam) * vp  # λ_min v_ip / λ_i: 1 · v_ip for the null vector
+            y = (V @ weight[:, :, None])[..., 0]
             mvec = y / scale
             mvec /= np.take_along_axis(mvec, piv[:, None], axis=1)
         ok &= np.isfinite(mvec).all(axis=1)
@@ -197,11 +216,24 @@ class MinimalSolver:
         sx = np.full(K, c.sx) if self.fix_sx else c.sx * ratio
         ok &= np.isfinite(f) & (f != 0) & np.isfinite(sx) & (sx > 0)
         f, sx = np.where(ok, f, 1.0), np.where(ok, sx, c.sx)
-        t, spread = _translations(R, f, P, self._xy_at(idx, sx))
+        X = self._xy_at(idx, sx)
+        t, spread = _translations(R, f, P, X)
         ok &= spread
         z = ((P - t[:, None, :]) @ R[:, :, 2:3])[..., 0]
         behind = ok & ~(z > 0).any(axis=1)
-        return Hypotheses(R, t, f, sx, ok & ~behind, behind, fallback)
+        ok &= ~behind
+        if self.polish and ok.any():
+            R, t, f = self._polish(ok, R, t, f, sx, P, X, free_f=self.focal_mm is None)
+        return Hypotheses(R, t, f, sx, ok, behind, fallback)
+
+    def _polish(self, ok, R, t, f, sx, P, X, free_f: bool):
+        """:func:`polish_poses` of the hypotheses ``ok`` (K,) bool; the others unchanged."""
+        c = self.camera
+        Rp, tp, fp = polish_poses(R[ok], t[ok], f[ok], P[ok], X[ok], sx[ok] / c.dx_mm, 1.0 / c.sensor_dy_mm,
+                                  free_f=free_f, check=self.kind == "coplanar")
+        R, t, f = R.copy(), t.copy(), f.copy()
+        R[ok], t[ok], f[ok] = Rp, tp, fp
+        return R, t, f
 
     def _coplanar(self, idx: np.ndarray) -> Hypotheses:
         K, m = idx.shape
@@ -258,8 +290,11 @@ class MinimalSolver:
             best[4] = np.where(take, spread, best[4])
         R, t, n_behind, _, spread = best
         ok &= spread & (n_behind < m)
+        sx = np.full(K, self.camera.sx)
+        if self.polish and ok.any():
+            R, t, f = self._polish(ok, R, t, f, sx, P, X, free_f=False)
         none = np.zeros(K, bool)
-        return Hypotheses(R, t, f, np.full(K, self.camera.sx), ok, none, none)
+        return Hypotheses(R, t, f, sx, ok, none, none)
 
     # -- the scores ------------------------------------------------------------------------
 
@@ -294,6 +329,103 @@ def squared_errors(camera: Camera, R: np.ndarray, t: np.ndarray, focal_mm: np.nd
                 (flat[finite] - (camera.cx, camera.cy)) * (camera.dx_mm, camera.sensor_dy_mm), sx=1.0)
         e2 = np.sum((xy - uv[None]) ** 2, axis=-1)
     return np.where(np.isfinite(e2) & (pc[..., 2] > 0), e2, np.inf)
+
+
+def polish_poses(R: np.ndarray, t: np.ndarray, focal_mm: np.ndarray, P: np.ndarray, X: np.ndarray,
+                 px_per_mm_x: np.ndarray, px_per_mm_y: float, *, free_f: bool = False, check: bool = True):
+    """One Gauss–Newton step of K poses on the reprojection error of their own points.
+
+    The error is that of the pinhole projection on the image plane (eq 1), ``f (x_c, y_c) / z_c``
+    against X, in pixels (the x row scaled by ``px_per_mm_x``, the y row by ``px_per_mm_y``;
+    the lens distortion is already removed from X). The step is ``(JᵀJ)⁻¹ Jᵀ r`` over the
+    camera_from_world rotation (a left increment, applied by Rodrigues' formula), its
+    translation and, with ``free_f``, f; the normal matrix gets a relative ridge of 1e-12 on
+    its diagonal, so that a nearly singular one gives a finite step.
+
+    Parameters
+    ----------
+    R : ndarray (K, 3, 3)
+        Rotation of world_from_camera.
+    t : ndarray (K, 3)
+        Camera centre in the world, mm.
+    focal_mm : ndarray (K,)
+    P : ndarray (K, m, 3), world mm
+    X : ndarray (K, m, 2), image-plane mm (undistorted), observed
+    px_per_mm_x : ndarray (K,)
+        S_x / d_x of each hypothesis.
+    px_per_mm_y : float
+        1 / d_y.
+    free_f : bool
+        Step f too.
+    check : bool
+        Keep a step only where it lowers the error of the points (below). Without the check
+        (general sets, where a step from the linear solution of a clean set lowers it, and the
+        step of a set with an outlier makes a hypothesis as useless as before) only a
+        non-finite step is refused: the scoring of every point then judges the hypothesis.
+
+    Returns
+    -------
+    R, t, focal_mm
+        As given, after the step. A hypothesis whose step does not lower the error of its
+        points (from a poor start an undamped step can overshoot; halving it was tried and cost
+        more draws' time than it saved), or puts one of them behind the camera, is returned
+        unchanged.
+    """
+    Rc = R.transpose(0, 2, 1)  # camera_from_world
+    tc = -(Rc @ t[:, :, None])[..., 0]
+    pc = P @ R + tc[:, None, :]
+    K, m = pc.shape[:2]
+    with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
+        u, v = pc[..., 0] / pc[..., 2], pc[..., 1] / pc[..., 2]
+        fx, fy = focal_mm[:, None] * px_per_mm_x[:, None], focal_mm[:, None] * px_per_mm_y  # px
+        n = 7 if free_f else 6
+        J = np.zeros((K, m, 2, n))  # d(pixel residual)/d(rotation, translation, f)
+        J[..., 0, 0], J[..., 0, 1], J[..., 0, 2] = -fx * u * v, fx * (1.0 + u * u), -fx * v
+        J[..., 1, 0], J[..., 1, 1], J[..., 1, 2] = -fy * (1.0 + v * v), fy * u * v, fy * u
+        fxz, fyz = fx / pc[..., 2], fy / pc[..., 2]
+        J[..., 0, 3], J[..., 0, 5] = fxz, -fxz * u
+        J[..., 1, 4], J[..., 1, 5] = fyz, -fyz * v
+        if free_f:
+            J[..., 0, 6], J[..., 1, 6] = px_per_mm_x[:, None] * u, px_per_mm_y * v
+        r = np.empty((K, m, 2))
+        r[..., 0] = (X[..., 0] * px_per_mm_x[:, None] - fx * u)
+        r[..., 1] = (X[..., 1] * px_per_mm_y - fy * v)
+        J = J.reshape(K, 2 * m, n)
+        JT = J.transpose(0, 2, 1)
+        A = JT @ J
+        g = JT @ r.reshape(K, 2 * m, 1)
+        diag = np.einsum("kii->ki", A)
+        diag += 1e-12 * diag.max(axis=1, keepdims=True)  # writes A's diagonal (a view)
+        try:
+            d = np.linalg.solve(A, g)[..., 0]
+        except np.linalg.LinAlgError:  # an exactly singular normal matrix: no step at all
+            return R, t, focal_mm
+        R_new, t_new, f_new, sse_new = _stepped(Rc, tc, focal_mm, d, P, X, px_per_mm_x, px_per_mm_y, free_f,
+                                                error=check)
+    better = sse_new < np.sum(r * r, axis=(1, 2)) if check else np.isfinite(d).all(axis=1)
+    R_new[~better], t_new[~better], f_new[~better] = R[~better], t[~better], focal_mm[~better]
+    return R_new, t_new, f_new
+
+
+def _stepped(Rc, tc, focal_mm, d, P, X, px_per_mm_x, px_per_mm_y, free_f, error: bool = True):
+    """The poses of :func:`polish_poses` after the steps d (K, 6 or 7): world_from_camera R, t,
+    f and (with ``error``, else None) the squared pixel error of their points (inf where one is
+    behind the camera or f ≤ 0)."""
+    E = matrices_from_rvecs(d[:, :3])
+    Rc_new = E @ Rc
+    tc_new = (E @ tc[:, :, None])[..., 0] + d[:, 3:6]
+    f_new = focal_mm + d[:, 6] if free_f else focal_mm.copy()
+    if not error:
+        R_new = Rc_new.transpose(0, 2, 1)
+        return R_new, -(R_new @ tc_new[:, :, None])[..., 0], f_new, None
+    pc = P @ Rc_new.transpose(0, 2, 1) + tc_new[:, None, :]
+    wx = px_per_mm_x[:, None]
+    ex = (X[..., 0] - f_new[:, None] * pc[..., 0] / pc[..., 2]) * wx
+    ey = (X[..., 1] - f_new[:, None] * pc[..., 1] / pc[..., 2]) * px_per_mm_y
+    sse = np.sum(ex * ex + ey * ey, axis=1)
+    sse[~(np.isfinite(sse) & (pc[..., 2] > 0).all(axis=1) & (f_new > 0))] = np.inf  # also a non-finite step
+    R_new = Rc_new.transpose(0, 2, 1)
+    return R_new, -(R_new @ tc_new[:, :, None])[..., 0], f_new, sse
 
 
 def draw_minimal_sets(rng: np.random.Generator, n: int, m: int, k: int) -> np.ndarray:

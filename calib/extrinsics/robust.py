@@ -4,8 +4,10 @@ Minimal sets are 6 points for the non-coplanar 8-unknown system and 4 for the
 coplanar one. Each hypothesis is the paper's linear solution of its
 minimal set; it is scored by the truncated squared pixel error of every point
 (MSAC: ``Σ min(e², t²)``). The sets are drawn, solved and scored in batches
-(:mod:`.minimal`: FIRST_BATCH, then BATCH at a time). A new best hypothesis is locally
-optimised (LO-MSAC: re-solved linearly from its inliers while that lowers the cost). The
+(:mod:`.minimal`: FIRST_BATCH, then BATCH at a time), each polished by one Gauss–Newton step
+on its own points (:func:`.minimal.polish_poses`). A new best hypothesis whose inliers do not
+yet end the draws is locally optimised (LO-MSAC: re-solved linearly from its inliers while
+that lowers the cost). The
 number of draws adapts to the inlier fraction w of the best so far
 (``log(1 − confidence) / log(1 − w^m)``). The best hypothesis's inliers are re-solved
 (linear, then refined if asked), and the inlier set is recomputed from that pose until it
@@ -52,8 +54,10 @@ MAX_START_THRESHOLD_PX = 32.0
 MIN_THRESHOLD_PX = 1e-6
 #: Draws after which MSAC stops when every one has put its points behind the camera.
 BEHIND_DRAWS = 100
-#: Minimal sets solved together in MSAC's first batch, and in each later one.
-FIRST_BATCH = 16
+#: Minimal sets solved together in MSAC's first batch, and in each later one. At 10% outliers
+#: 6-point sets need 10 draws (log(0.001)/log(1 − 0.9⁶) = 9.1); 12 also ends the draws after one
+#: batch when the best hypothesis misses an inlier or two. 10 and 16 measured slower.
+FIRST_BATCH = 12
 BATCH = 32
 #: At most this many point errors (hypotheses × points) are scored at once (memory for large N).
 MAX_SCORED = 1 << 21

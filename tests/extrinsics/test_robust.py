@@ -81,7 +81,7 @@ def test_batched_minimal_solve_equals_the_single_solve_of_each_set(coplanar, fix
     scene = make_scene(np.random.default_rng(3), n_points=40, focal_mm=25.0, coplanar=coplanar)  # exact data
     p, uv, m = scene.p_world, scene.uv_px, 4 if coplanar else 6
     solver = MinimalSolver(p, uv, scene.camera, "coplanar" if coplanar else "general",
-                           plane_frame(p) if coplanar else None, focal_mm=25.0 if fix_focal else None)
+                           plane_frame(p) if coplanar else None, focal_mm=25.0 if fix_focal else None, polish=False)
     idx = draw_minimal_sets(np.random.default_rng(1), len(p), m, 200)
     assert all(len(set(row)) == m for row in idx)
     hyp = solver.solve(idx)
@@ -98,13 +98,80 @@ def test_batched_minimal_solve_equals_the_single_solve_of_each_set(coplanar, fix
             continue
         compared += 1
         W = single.world_from_camera
-        np.testing.assert_allclose(hyp.R[k], W[:3, :3], rtol=0, atol=1e-9)
-        np.testing.assert_allclose(hyp.t[k], W[:3, 3], rtol=1e-9, atol=1e-9 * np.linalg.norm(W[:3, 3]))
-        assert hyp.focal_mm[k] == pytest.approx(single.focal_length_mm, rel=1e-9)
-        assert hyp.sx[k] == pytest.approx(single.sx, rel=1e-9)
+        # the batched solve works on the normal matrix, which squares the condition number
+        tol = 1e-10 + 1e-14 * single.condition_number**2
+        np.testing.assert_allclose(hyp.R[k], W[:3, :3], rtol=0, atol=tol)
+        np.testing.assert_allclose(hyp.t[k], W[:3, 3], rtol=tol, atol=tol * np.linalg.norm(W[:3, 3]))
+        assert hyp.focal_mm[k] == pytest.approx(single.focal_length_mm, rel=tol)
+        assert hyp.sx[k] == pytest.approx(single.sx, rel=tol)
         e = single.camera.project((p - W[:3, 3]) @ W[:3, :3]) - uv
         np.testing.assert_allclose(np.sqrt(e2[k]), np.hypot(e[:, 0], e[:, 1]), rtol=0, atol=1e-6)
     assert compared > 150
+
+
+@pytest.mark.parametrize("coplanar", [False, True])
+@pytest.mark.parametrize("fix_focal", [True, False])
+def test_polished_hypotheses_are_exact_on_exact_data(coplanar, fix_focal):
+    from calib.extrinsics import plane_frame
+    from calib.extrinsics.minimal import MinimalSolver, draw_minimal_sets
+
+    scene = make_scene(np.random.default_rng(4), n_points=40, focal_mm=25.0, coplanar=coplanar)  # exact data
+    p, uv, m = scene.p_world, scene.uv_px, 4 if coplanar else 6
+    solver = MinimalSolver(p, uv, scene.camera, "coplanar" if coplanar else "general",
+                           plane_frame(p) if coplanar else None, focal_mm=25.0 if fix_focal else None)
+    hyp = solver.solve(draw_minimal_sets(np.random.default_rng(2), len(p), m, 200))
+    good = hyp.valid & ~hyp.fallback
+    assert good.sum() > 150
+    W = scene.world_from_camera
+    err_R = np.abs(hyp.R[good] - W[:3, :3]).max(axis=(1, 2))
+    err_t = np.abs(hyp.t[good] - W[:3, 3]).max(axis=1) / np.linalg.norm(W[:3, 3])
+    # all but the few nearly collinear sets recover the truth to rounding
+    assert np.quantile(err_R, 0.95) < 1e-9 and np.quantile(err_t, 0.95) < 1e-9
+    assert np.quantile(np.abs(hyp.focal_mm[good] / 25.0 - 1.0), 0.95) < 1e-9
+
+
+@pytest.mark.parametrize("coplanar", [False, True])
+def test_the_polish_brings_each_hypothesis_near_its_sets_maximum_likelihood_pose(coplanar):
+    """One Gauss–Newton step from the linear solution of a minimal set brings the set's own
+    reprojection error near that of its maximum-likelihood pose (solve_pose refined, f fixed),
+    and the pose much nearer to it than the linear solution."""
+    from calib.extrinsics import plane_frame
+    from calib.extrinsics.minimal import MinimalSolver, draw_minimal_sets, squared_errors
+    from calib.extrinsics.pose import solve_pose
+
+    scene = make_scene(np.random.default_rng(5), n_points=60, noise_px=0.3, focal_mm=25.0, coplanar=coplanar)
+    p, uv, m, cam = scene.p_world, scene.uv_px, 4 if coplanar else 6, scene.camera
+    kind, frame = ("coplanar", plane_frame(p)) if coplanar else ("general", None)
+    idx = draw_minimal_sets(np.random.default_rng(6), len(p), m, 60)
+    linear = MinimalSolver(p, uv, cam, kind, frame, focal_mm=25.0, polish=False).solve(idx)
+    polished = MinimalSolver(p, uv, cam, kind, frame, focal_mm=25.0).solve(idx)
+
+    def sse(h, k, sample):
+        return squared_errors(cam, h.R[k:k + 1], h.t[k:k + 1], h.focal_mm[k:k + 1], h.sx[k:k + 1], p[sample],
+                              uv[sample]).sum()
+
+    excess_linear, excess_polished, moved_linear, moved_polished = [], [], [], []
+    for k, sample in enumerate(idx):
+        if not (linear.valid[k] and polished.valid[k]):
+            continue
+        try:
+            ml = solve_pose(p[sample], uv[sample], cam, method="refined", fix_focal=True)
+        except calib.CalibrationError:
+            continue
+        sse_ml = np.sum(ml.residuals_px**2)
+        excess_linear.append(sse(linear, k, sample) - sse_ml)
+        excess_polished.append(sse(polished, k, sample) - sse_ml)
+        moved_linear.append(np.linalg.norm(linear.t[k] - ml.world_from_camera[:3, 3]))
+        moved_polished.append(np.linalg.norm(polished.t[k] - ml.world_from_camera[:3, 3]))
+    assert len(excess_linear) > 40
+    assert all(b <= a for a, b in zip(excess_linear, excess_polished))  # a step never raises the error
+    halved = np.mean(np.array(excess_polished) < 0.5 * np.array(excess_linear))
+    if coplanar:  # four coplanar points fix the distance poorly: from a far start the step often overshoots
+        assert halved > 0.25
+    else:
+        assert halved > 0.9
+        assert np.median(excess_polished) < 0.05 * np.median(excess_linear)
+        assert np.median(moved_polished) < 0.1 * np.median(moved_linear)
 
 
 def _recall(inliers, truth):
