@@ -60,3 +60,21 @@ def test_rvec_without_scipy_matches_opencv_rodrigues_at_every_angle():
         np.testing.assert_allclose(rvec_from_matrix(R), rvec, rtol=0, atol=1e-12)
     half_turn = rvec_from_matrix(np.diag([-1.0, 1.0, -1.0]))  # 180° about y: ±π y
     np.testing.assert_allclose(np.abs(half_turn), [0, np.pi, 0], rtol=0, atol=1e-15)
+
+
+def test_batched_rodrigues_matches_opencv_at_every_angle():
+    """calib.transforms.matrices_from_rvecs (numpy, batched) against cv2.Rodrigues of each
+    vector, from 0 through the small-angle series (below 1e-6 rad) to π and beyond."""
+    import cv2
+
+    from calib.transforms import matrices_from_rvecs
+
+    rng = np.random.default_rng(8)
+    angles = [0.0, 1e-12, 1e-9, 9.9e-7, 1.01e-6, 1e-4, 0.3, 1.5, 3.0, np.pi, 4.0, 7.0]
+    axes = rng.normal(size=(len(angles), 3))
+    rvecs = np.array(angles)[:, None] * axes / np.linalg.norm(axes, axis=1, keepdims=True)
+    R = matrices_from_rvecs(rvecs)
+    assert R.shape == (len(angles), 3, 3)
+    for k, rvec in enumerate(rvecs):
+        np.testing.assert_allclose(R[k], cv2.Rodrigues(rvec)[0], rtol=0, atol=2e-15)
+        np.testing.assert_allclose(R[k] @ R[k].T, np.eye(3), rtol=0, atol=2e-15)
