@@ -8,8 +8,7 @@ live in subpackages; importing an old path gives the new module's names with a
 from __future__ import annotations
 
 import importlib
-import importlib.abc
-import importlib.util
+import importlib.machinery
 import sys
 import warnings
 
@@ -30,12 +29,17 @@ MOVED = {
 }
 
 
-class MovedModuleFinder(importlib.abc.MetaPathFinder, importlib.abc.Loader):
-    """Import hook: an old module path loads as a module holding the new module's names."""
+class MovedModuleFinder:
+    """Import hook: an old module path loads as a module holding the new module's names.
+
+    A meta path finder and its loader by protocol (``find_spec``, ``create_module``,
+    ``exec_module``): subclassing ``importlib.abc``'s classes would import
+    ``importlib.resources`` and more at every start of calib (about 6-10 ms).
+    """
 
     def find_spec(self, fullname, path=None, target=None):
         if fullname in MOVED:
-            return importlib.util.spec_from_loader(fullname, self)
+            return importlib.machinery.ModuleSpec(fullname, self)
         return None
 
     def create_module(self, spec):

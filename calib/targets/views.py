@@ -9,7 +9,6 @@ z-stage shots into one view, and one solve per view.
 
 from __future__ import annotations
 
-import multiprocessing
 import os
 import signal
 import sys
@@ -149,6 +148,8 @@ def _detect_in_child(path: str, mask: Mask, gray: np.ndarray) -> tuple:
     (KeyboardInterrupt) stops it at once: OpenCV's detectors are C++ calls that return only
     when done (minutes on some large images). On an interrupt, or any other exception here,
     the child is killed before the exception goes on."""
+    import multiprocessing  # here: its import (with socket) costs every command's start-up
+
     context = multiprocessing.get_context()
     receive, send = context.Pipe(duplex=False)
     child = context.Process(target=_child_detection, args=(send, path, mask, gray), daemon=True)
@@ -208,6 +209,8 @@ def detect_all(paths: list, mask: Mask, *, jobs: int = 1, progress=None) -> list
             if progress:
                 progress(i + 1, len(paths))
         return out
+    import multiprocessing
+
     pool = multiprocessing.get_context().Pool(jobs, initializer=_worker_start)
     try:
         for i, item in enumerate(pool.imap(_detect_job, [(p, mask) for p in paths], chunksize=1)):
