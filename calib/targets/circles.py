@@ -15,29 +15,32 @@ from .masks import Mask
 #: would take minutes on them (uniform noise gives thousands).
 MAX_BLOBS = 400
 
-#: The blob detector's thresholds (first, end (not included), step), grey levels, for dark dots; light dots
-#: are found as dark dots of the inverted image, with the same thresholds.
-THRESHOLDS = (10, 230, 10)
+#: The blob detector's thresholds (first, end (not included), step), grey levels, for dark dots, in two
+#: runs: the dark levels 10 to 40, then OpenCV's 50 up to 220. Light dots are found as dark dots of the
+#: inverted image, with the same thresholds.
+DARK_THRESHOLDS = (10, 50, 10)
+THRESHOLDS = (50, 230, 10)
 #: The smallest dot, px².
 MIN_AREA_PX2 = 25
+#: Where a dot's grey levels are sampled, in dot radii from its centre: its interior (the centre and
+#: 8 points on a circle) and its ground (8 points on a circle).
+INTERIOR_RADII, GROUND_RADII = 0.5, 1.6
 
 
-def blob_detector(dark: bool, image_area: int) -> cv2.SimpleBlobDetector:
+def blob_detector(dark: bool, image_area: int, thresholds=THRESHOLDS) -> cv2.SimpleBlobDetector:
     """A SimpleBlobDetector for printed dots: OpenCV's default shape filters (blobs from
     MIN_AREA_PX2, convexity 0.95, inertia ratio 0.1, no circularity filter, each blob seen at 2
-    thresholds at least) with calib's thresholds 10 to 220 (OpenCV: 50 to 210, too few on a dark or
-    low-contrast image), an area of up to 2% of the image (so that an origin dot is kept) and blobs
-    3 px apart.
+    thresholds at least), the given thresholds (first, end, step; default THRESHOLDS, 50 to 220),
+    an area of up to 2% of the image (so that an origin dot is kept) and blobs 3 px apart.
 
     A blob's centre is the mean of its contours' centroids over the thresholds. With the filters
     calib had before (circularity 0.6, convexity 0.85, inertia 0.2, from 8 px²) the centres on the
     camcalibAPI photos fitted a homography worse than OpenCV's (per-view RMS 0.403 against 0.352 px,
-    symmetric grid); with these they fit it better on the symmetric and ROS-I photos, a little worse
-    on the asymmetric ones (0.334 against 0.330 px), and the renders' centres are as accurate as
-    before (docs/validation/real-photos.md).
+    symmetric grid); see :func:`detect_blobs` for the thresholds and
+    docs/validation/real-photos.md for the figures.
     """
     p = cv2.SimpleBlobDetector_Params()
-    p.minThreshold, p.maxThreshold, p.thresholdStep = THRESHOLDS[0], THRESHOLDS[1], THRESHOLDS[2]
+    p.minThreshold, p.maxThreshold, p.thresholdStep = thresholds
     p.minRepeatability = 2
     p.minDistBetweenBlobs = 3
     p.filterByColor, p.blobColor = True, 0 if dark else 255
@@ -46,6 +49,80 @@ def blob_detector(dark: bool, image_area: int) -> cv2.SimpleBlobDetector:
     p.filterByConvexity, p.minConvexity = True, 0.95
     p.filterByInertia, p.minInertiaRatio = True, 0.1
     return cv2.SimpleBlobDetector_create(p)
+
+
+def _levels(thresholds) -> np.ndarray:
+    """The grey levels of (first, end, step) thresholds, as the blob detector runs them."""
+    return np.arange(*thresholds, dtype=float)
+
+
+def detect_blobs(image: np.ndarray, max_blobs: int):
+    """The dark blobs of ``image``: (centres (N, 2) px, diameters (N,) px), or None when either of the
+    two detector runs gives more than ``max_blobs``.
+
+    The blob detector (:func:`blob_detector`) runs at the dark thresholds 10 to 40 and at OpenCV's 50
+    to 220; a blob of one run is the same as the nearest of the other when their centres are closer
+    than 3 px or than either's radius (the detector's own rule across thresholds). A blob of both
+    is centred at the mean of the two centres, each weighted by the number of its thresholds at which
+    the dot is whole: above the lightest of its interior samples (its centre and 8 points at half its
+    radius) and below its ground (the median of 8 points at 1.6 radii). A dark threshold counts only
+    when two of them do (a dot must be seen at two thresholds), so that a dot whose inside is not dark
+    (print texture, a grey core) takes its centre from the thresholds 50 to 220, as OpenCV's does:
+    at a threshold below some of its inside's grey levels the dot falls apart and its centroid is
+    that of a part. Its diameter is that of the run at 50 to 220.
+
+    With all thresholds 10 to 220 in one run, calib's centres fitted a homography better than
+    OpenCV's (thresholds 50 to 210) on the symmetric and ROS-I photos but not on the asymmetric
+    ones, where one dot's striped inside gave a part at 40 (docs/validation/real-photos.md); with
+    OpenCV's 50 to 220 alone, the dark or low-contrast renders are seen at too few thresholds.
+    """
+    runs = []
+    for thresholds in (DARK_THRESHOLDS, THRESHOLDS):
+        keypoints = blob_detector(True, image.size, thresholds).detect(image)
+        if len(keypoints) > max_blobs:
+            return None
+        runs.append((np.array([k.pt for k in keypoints], float).reshape(-1, 2),
+                     np.array([k.size for k in keypoints], float)))
+    (dark_pts, dark_sizes), (pts, sizes) = runs
+    if len(dark_pts) == 0 or len(pts) == 0:
+        return np.vstack([dark_pts, pts]), np.concatenate([dark_sizes, sizes])
+    d = np.linalg.norm(dark_pts[:, None] - pts[None], axis=2)
+    nearest = np.argmin(d, axis=1)
+    gap = d[np.arange(len(dark_pts)), nearest]
+    same = (gap < 3) | (gap < 0.5 * dark_sizes) | (gap < 0.5 * sizes[nearest])
+    partner = np.full(len(pts), -1)  # the dark-run blob of each blob, -1 for none
+    for i in sorted(np.nonzero(same)[0], key=lambda i: -gap[i]):  # the nearest last, so that it stays
+        partner[nearest[i]] = i
+    both = np.nonzero(partner >= 0)[0]
+    centres = pts.copy()
+    if len(both):
+        whole = _whole_levels(image, pts[both], 0.5 * sizes[both])
+        n_dark, n = whole(_levels(DARK_THRESHOLDS)), whole(_levels(THRESHOLDS))
+        n_dark = np.where(n_dark >= 2, n_dark, 0)
+        n = np.where(n_dark + n > 0, n, 1)
+        centres[both] = (n_dark[:, None] * dark_pts[partner[both]] + n[:, None] * pts[both]) / (n_dark + n)[:, None]
+    alone = np.setdiff1d(np.arange(len(dark_pts)), partner[both])
+    return np.vstack([centres, dark_pts[alone]]), np.concatenate([sizes, dark_sizes[alone]])
+
+
+def _whole_levels(image: np.ndarray, uv: np.ndarray, radius_px: np.ndarray):
+    """A function of grey levels (L,) giving, for each dark dot at ``uv`` (N, 2) px of radius
+    ``radius_px`` (N,), how many of the levels lie above its lightest interior sample and below its
+    ground (the median of its ground samples): (N,) counts."""
+    h, w = image.shape
+    angles = np.arange(8) * np.pi / 4
+    ring = np.column_stack([np.cos(angles), np.sin(angles)])
+
+    def grey(offsets):  # (N, K) grey levels at uv + offsets * radius, nearest pixel, clipped to the image
+        xy = np.rint(uv[:, None] + offsets[None] * radius_px[:, None, None]).astype(int)
+        return image[np.clip(xy[..., 1], 0, h - 1), np.clip(xy[..., 0], 0, w - 1)].astype(float)
+
+    interior = grey(np.vstack([[0.0, 0.0], INTERIOR_RADII * ring])).max(axis=1)
+    ground = np.median(grey(GROUND_RADII * ring), axis=1)
+
+    def count(levels):
+        return ((levels[None] > interior[:, None]) & (levels[None] < ground[:, None])).sum(axis=1)
+    return count
 
 
 def find_circles(gray: np.ndarray, mask: Mask):
@@ -61,12 +138,12 @@ def find_circles(gray: np.ndarray, mask: Mask):
     two are tried the other way round.
     """
     flag = cv2.CALIB_CB_ASYMMETRIC_GRID if mask.type == "acircles" else cv2.CALIB_CB_SYMMETRIC_GRID
+    bound = max(MAX_BLOBS, 8 * mask.n_points)
     for dark in (True, False):
-        keypoints = blob_detector(True, gray.size).detect(gray if dark else 255 - gray)
-        if not mask.n_points <= len(keypoints) <= max(MAX_BLOBS, 8 * mask.n_points):
+        blobs = detect_blobs(gray if dark else 255 - gray, bound)
+        if blobs is None or not mask.n_points <= len(blobs[0]) <= bound:
             continue
-        pts = np.array([k.pt for k in keypoints])
-        sizes = np.array([k.size for k in keypoints])
+        pts, sizes = blobs
         subsets = [np.ones(len(pts), bool), _of_dot_size(sizes, mask)]
         for keep in (subsets[::-1] if mask.origin_dot else subsets):
             result = _accept(*grid_of_points(pts[keep], gray.shape, mask.pattern_size, flag), mask, pts, sizes)
