@@ -1,5 +1,6 @@
-"""Circle grids (``circles``, ``acircles``): a tuned ``SimpleBlobDetector``, run once per
-polarity (dark dots on a light ground, then light on dark), then the grid search of
+"""Circle grids (``circles``, ``acircles``): a tuned ``SimpleBlobDetector``, run at two ranges of
+thresholds per polarity (dark dots on a light ground, then light on dark; :func:`detect_blobs`),
+then the grid search of
 ``cv2.findCirclesGrid`` on its centres (:func:`grid_of_points`), with checks that the grid
 is a plane's image, carries its origin dot and is not a part of a larger grid."""
 

@@ -1,8 +1,8 @@
 """Finding mask points in images with OpenCV, in the order of :mod:`calib.targets.masks`.
 
-- circles / acircles (:mod:`.circles`): a tuned ``SimpleBlobDetector``, run once, then the grid search of
-  ``cv2.findCirclesGrid`` on its centres (:func:`grid_of_points`), tried for dark dots on a
-  light ground and then light on dark;
+- circles / acircles (:mod:`.circles`): a tuned ``SimpleBlobDetector`` (:func:`~.circles.detect_blobs`),
+  then the grid search of ``cv2.findCirclesGrid`` on its centres (:func:`grid_of_points`), tried
+  for dark dots on a light ground and then light on dark;
 - chessboard (:mod:`.chessboard`): the classic ``cv2.findChessboardCorners``, falling back to
   ``cv2.findChessboardCornersSB`` with OpenCV's default flags and then with its accuracy
   mode (:data:`CHESSBOARD_DETECTORS`); the corners are refined by ``cv2.cornerSubPix``;

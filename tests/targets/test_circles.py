@@ -11,7 +11,7 @@ import cv2
 import numpy as np
 import pytest
 
-from calib.targets.circles import find_circles, grid_of_points
+from calib.targets.circles import MAX_BLOBS, find_circles, grid_of_points
 from calib.targets.detection import detect, read_image
 from calib.targets.masks import load_mask
 
@@ -117,3 +117,32 @@ def test_grid_search_starts_only_within_the_blob_bound(monkeypatch):
     with pytest.raises(MaskNotFoundError):
         detect(image, mask)
     assert len(calls) == 2
+
+
+def test_a_dot_is_centred_from_the_thresholds_at_which_it_is_whole():
+    """Dots (radius 12 px, anti-aliased, at known sub-pixel centres) whose left half is grey 45 up
+    to the edge: at the dark thresholds 10-40 each is a half disc, centred 4r/(3 pi) = 5.1 px off;
+    from 50 it is whole. detect_blobs leaves the dark thresholds out for such a dot, as it keeps
+    them for plain dots, and finds the drawn centres: measured within 0.041 px (plain) and 0.058 px
+    (half grey; all thresholds 10-220 in one run: 0.077-0.129 px)."""
+    from calib.targets.circles import DARK_THRESHOLDS, blob_detector, detect_blobs
+
+    rng = np.random.default_rng(7)
+    centres = np.array([[x, y] for x in (40.0, 100.0, 160.0) for y in (40.0, 100.0)]) + rng.uniform(-0.5, 0.5, (6, 2))
+    plain = np.full((140, 200), 255, np.uint8)
+    for cx, cy in centres:
+        cv2.circle(plain, (int(round(16 * cx)), int(round(16 * cy))), 16 * 12, 0, -1, cv2.LINE_AA, 4)
+    half = plain.copy()
+    left = np.zeros(plain.shape, bool)
+    for cx, cy in centres:
+        yy, xx = np.ogrid[:140, :200]
+        left |= (xx < cx) & ((xx - cx) ** 2 + (yy - cy) ** 2 < 14 ** 2)
+    half[left] = np.maximum(half[left], 45)
+    for image in (plain, half):
+        pts, sizes = detect_blobs(image, MAX_BLOBS)
+        d = np.linalg.norm(pts[:, None] - centres[None], axis=2)
+        assert len(pts) == len(centres) and d.min(axis=0).max() < 0.07, d.min(axis=0)
+    dark = np.array([k.pt for k in blob_detector(True, half.size, DARK_THRESHOLDS).detect(half)])
+    assert len(dark) == len(centres)
+    offset = np.linalg.norm(dark[:, None] - centres[None], axis=2).min(axis=1)
+    assert np.all(np.abs(offset - 4 * 12 / (3 * np.pi)) < 0.5), offset
