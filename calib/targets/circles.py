@@ -58,8 +58,7 @@ def _levels(thresholds) -> np.ndarray:
 
 
 def detect_blobs(image: np.ndarray, max_blobs: int):
-    """The dark blobs of ``image``: (centres (N, 2) px, diameters (N,) px), or None when either of the
-    two detector runs gives more than ``max_blobs``.
+    """The dark blobs of ``image``, centred on the thresholds at which each dot is whole.
 
     The blob detector (:func:`blob_detector`) runs at the dark thresholds 10 to 40 and at OpenCV's 50
     to 220; a blob of one run is the same as the nearest of the other when their centres are closer
@@ -76,6 +75,18 @@ def detect_blobs(image: np.ndarray, max_blobs: int):
     OpenCV's (thresholds 50 to 210) on the symmetric and ROS-I photos but not on the asymmetric
     ones, where one dot's striped inside gave a part at 40 (docs/validation/real-photos.md); with
     OpenCV's 50 to 220 alone, the dark or low-contrast renders are seen at too few thresholds.
+
+    Parameters
+    ----------
+    image : ndarray, shape (H, W), uint8
+        Dark dots on a light ground (light dots: pass the inverted image).
+    max_blobs : int
+        The most blobs either run may give.
+
+    Returns
+    -------
+    (ndarray (N, 2) float px, ndarray (N,) float px) or None
+        The blobs' centres and diameters; None when a run gives more than ``max_blobs``.
     """
     runs = []
     for thresholds in (DARK_THRESHOLDS, THRESHOLDS):
