@@ -11,6 +11,7 @@ import pytest
 
 from calib import solve_extrinsics
 from calib.extrinsics import plane_frame
+from calib.extrinsics.refine import SIGMA_TOL
 from calib.transforms import rvec_from_matrix
 from synth.scenes import CAMERAS, make_scene
 from synth.studies.speed import speed_scene
@@ -50,7 +51,10 @@ def test_the_refined_minimum_is_the_one_before(name, focal):
 
 #: MSAC (refined, f known) on the robust study's first scene with 10% outliers (its seed 0): rvec and t of
 #: camera_from_world, the derived threshold (px) and the rejected points, computed before the speed-ups of
-#: MSAC's subset solves (points checked once, the local optimisation's fits without a Result).
+#: MSAC's subset solves (points checked once, the local optimisation's fits without a Result). Since the
+#: refinement on the inliers starts from the best hypothesis rather than from the linear solution, it
+#: stops at another point within its tolerance (SIGMA_TOL σ) of the same minimum: the pose is compared
+#: in σ, the threshold (5 robust σ of the residuals) to 1e-5.
 ROBUST_BEFORE = ([0.41522798143014983, -2.6848894991052035, -0.569308559987347],
                  [-75.60503861682372, 38.51850890039771, 1007.5256975410247], 1.6515338962815973,
                  [1, 3, 7, 17, 25, 28, 47, 57, 64, 80])
@@ -65,10 +69,11 @@ def test_the_robust_pose_is_the_one_before():
     r = solve_extrinsics(sc.p_world, uv, sc.camera, fix_focal=True, method="refined", robust=True)
     rvec, t, threshold, rejected = ROBUST_BEFORE
     assert np.flatnonzero(~r.inliers).tolist() == rejected == sorted(bad.tolist())
-    assert r.inlier_threshold_px == pytest.approx(threshold, rel=1e-12)
+    assert r.inlier_threshold_px == pytest.approx(threshold, rel=1e-5)
     cfw = r.camera_from_world
-    np.testing.assert_allclose(rvec_from_matrix(cfw[:3, :3]), rvec, rtol=0, atol=1e-9)
-    np.testing.assert_allclose(cfw[:3, 3], t, rtol=0, atol=1e-9 * np.linalg.norm(t))
+    sigma = np.sqrt(np.diag(r.uncertainty["covariance"]["matrix"]))  # of rvec and t of camera_from_world
+    assert np.all(np.abs(rvec_from_matrix(cfw[:3, :3]) - rvec) < SIGMA_TOL * sigma[:3])
+    assert np.all(np.abs(cfw[:3, 3] - t) < SIGMA_TOL * sigma[3:6])
 
 
 def test_the_thin_svd_plane_frame_is_the_full_one():

@@ -68,6 +68,12 @@ class Hypotheses(NamedTuple):
         The pose puts all the set's points behind the camera (general sets only).
     fallback : ndarray (K,) bool
         Sets not solved here (their geometry needs :func:`calib.extrinsics.solve_pose`'s checks).
+    condition : ndarray (K,)
+        Condition number of each set's column-equilibrated pivoted line system,
+        ``sqrt(λ_max / λ_2)`` of its normal matrix (inf where not solved).
+    pivot : ndarray (K,) int
+        The unknown each set's system was divided by (index in
+        :data:`calib.extrinsics.linear.GENERAL_UNKNOWNS` or ``COPLANAR_UNKNOWNS``).
     """
 
     R: np.ndarray
@@ -77,6 +83,8 @@ class Hypotheses(NamedTuple):
     valid: np.ndarray
     behind: np.ndarray
     fallback: np.ndarray
+    condition: np.ndarray
+    pivot: np.ndarray
 
 
 class MinimalSolver:
@@ -123,7 +131,7 @@ class MinimalSolver:
             return self._coplanar(idx)
         K = len(idx)  # collinear points: every set goes to the single solve, which explains the failure
         return Hypotheses(np.tile(np.eye(3), (K, 1, 1)), np.zeros((K, 3)), np.ones(K), np.ones(K), np.zeros(K, bool),
-                          np.zeros(K, bool), np.ones(K, bool))
+                          np.zeros(K, bool), np.ones(K, bool), np.full(K, np.inf), np.zeros(K, int))
 
     def _lines(self, P: np.ndarray, X: np.ndarray, m: int):
         """World directions (K, L, 3) and normalised image lines (K, L, 3) of all pairs of each set."""
@@ -140,7 +148,8 @@ class MinimalSolver:
 
     def _solve_lines(self, H: np.ndarray, kind: str):
         """The pivoted least-squares solution of each system H (K, L, n): the homogeneous
-        unknowns (K, n) with 1 at the pivot, and whether the system had full rank.
+        unknowns (K, n) with 1 at the pivot, whether the system had full rank, its condition
+        number (K,) and the pivot (K,) int.
 
         One eigendecomposition ``HsᵀHs = V diag(λ) Vᵀ`` of the column-equilibrated H gives
         both the homogeneous solution (the eigenvector of the smallest λ, which chooses the
@@ -174,7 +183,9 @@ class MinimalSolver:
             mvec /= np.take_along_axis(mvec, piv[:, None], axis=1)
         ok &= np.isfinite(mvec).all(axis=1)
         mvec[~ok] = 1.0
-        return mvec, ok
+        with np.errstate(divide="ignore", invalid="ignore"):
+            cond = np.where(ok, np.sqrt(lam[:, -1] / lam[:, 1]), np.inf)
+        return mvec, ok, cond, piv
 
     def _xy_at(self, idx: np.ndarray, sx: np.ndarray) -> np.ndarray:
         """Image-plane mm (K, m, 2) of the points ``idx`` at S_x ``sx`` (K,)."""
@@ -199,7 +210,7 @@ class MinimalSolver:
         d, lines, ok = self._lines(P, self.xy[idx], m)
         H = (lines[..., :, None] * d[..., None, :]).reshape(K, -1, 9)  # H[:, :, 3a+b] = line_a d_b
         H[~ok] = np.eye(H.shape[1], 9)  # placeholder for undefined lines, marked invalid
-        mvec, full = self._solve_lines(H, "general")
+        mvec, full, cond, piv = self._solve_lines(H, "general")
         ok &= full & ~fallback
         M = mvec.reshape(K, 3, 3).transpose(0, 2, 1)  # column-major vec(M)
         norms = np.sqrt(np.einsum("kij,kij->kj", M, M))
@@ -224,7 +235,7 @@ class MinimalSolver:
         ok &= ~behind
         if self.polish and ok.any():
             R, t, f = self._polish(ok, R, t, f, sx, P, X, free_f=self.focal_mm is None)
-        return Hypotheses(R, t, f, sx, ok, behind, fallback)
+        return Hypotheses(R, t, f, sx, ok, behind, fallback, cond, piv)
 
     def _polish(self, ok, R, t, f, sx, P, X, free_f: bool):
         """:func:`polish_poses` of the hypotheses ``ok`` (K,) bool; the others unchanged."""
@@ -246,7 +257,7 @@ class MinimalSolver:
         ok &= good
         H = (lines[..., :, None] * d[..., None, :2]).reshape(K, -1, 6)  # [lD, mD, lE, mE, lF, mF]
         H[~ok] = np.eye(6)
-        mv, full = self._solve_lines(H, "coplanar")
+        mv, full, cond, piv = self._solve_lines(H, "coplanar")
         ok &= full
         B = np.stack([np.stack([mv[:, 0], mv[:, 2]], -1), np.stack([mv[:, 1], mv[:, 3]], -1)], 1)  # (K, 2, 2)
         sB = np.linalg.svd(B, compute_uv=False)
@@ -294,7 +305,7 @@ class MinimalSolver:
         if self.polish and ok.any():
             R, t, f = self._polish(ok, R, t, f, sx, P, X, free_f=False)
         none = np.zeros(K, bool)
-        return Hypotheses(R, t, f, sx, ok, none, none)
+        return Hypotheses(R, t, f, sx, ok, none, none, cond, piv)
 
     # -- the scores ------------------------------------------------------------------------
 

@@ -121,22 +121,20 @@ def solve_checked(p: np.ndarray, uv: np.ndarray, camera: Camera, *, method: str 
 
 
 def linear_fit(p: np.ndarray, uv: np.ndarray, camera: Camera, *, fix_focal: bool, fix_sx: bool = False,
-               pivot: int | str = "auto", pairs: str | int = "all") -> tuple[Camera, np.ndarray]:
-    """The linear pose of :func:`solve_checked` (method "linear") without its Result: the solved
-    camera and world_from_camera, for MSAC's local optimisation, which scores them on all points.
+               pivot: int | str = "auto", pairs: str | int = "all") -> LinearPose:
+    """The linear pose of :func:`solve_checked` (method "linear") without its Result, for MSAC's
+    local optimisation, which scores it on all points and may start the refinement from it.
 
     Parameters as :func:`solve_checked`.
 
     Returns
     -------
-    camera : Camera
-        With the solved f and S_x.
-    world_from_camera : ndarray (4, 4)
+    LinearPose
     """
-    sol, world_from_plane, xy, _ = _line_solution(p, uv, camera, check_options(camera, "linear", fix_focal), pivot,
-                                                  pairs)
-    R, t, sx, _ = linear_pose(sol, p, uv, xy, camera, world_from_plane, fix_focal=fix_focal, fix_sx=fix_sx)
-    return camera.replace(focal_mm=sol.focal_mm, sx=sx), make_transform(R, t)
+    sol, world_from_plane, xy, n_lines = _line_solution(p, uv, camera, check_options(camera, "linear", fix_focal),
+                                                        pivot, pairs)
+    return LinearPose(sol, *linear_pose(sol, p, uv, xy, camera, world_from_plane, fix_focal=fix_focal, fix_sx=fix_sx),
+                      n_lines=n_lines)
 
 
 def _line_solution(p: np.ndarray, uv: np.ndarray, camera: Camera, focal: float | None, pivot: int | str,

@@ -38,7 +38,9 @@ class Result:
         (the linear solution, then maximum-likelihood refinement), or "linear-rls" (the
         linear method solved by recursive least squares, from :class:`IncrementalExtrinsics`).
         With ``robust=True`` it is the method of the final solve on the inliers (the
-        minimal sets are always solved by the linear method).
+        minimal sets are always solved by the linear method); "refined" then starts from
+        the best minimal set's solution, and ``n_lines``, ``condition_number`` and ``pivot``
+        are those of that set's line system.
     system : str
         "general" (eq 9, 8 unknowns) or "coplanar" (the reduced system).
     condition_number : float
@@ -181,9 +183,13 @@ class Result:
         unit = self.focal_length_unit
         fx = " (fixed)" if "focal" in self.fixed else " (estimated)"
         sxf = " (fixed)" if "sx" in self.fixed else ""
+        system = f"{self.n_lines} lines, pivot {self.pivot}, condition {self.condition_number:.3g}"
+        if self.inliers is not None and self.method == "refined":  # MSAC's fit started from its best minimal set
+            head = f"{self.system} system, {self.n_points} points; started from the best minimal set: {system}"
+        else:
+            head = f"{self.system} system, {self.n_points} points, {system}"
         lines = [
-            f"method {self.method} ({self.system} system, {self.n_points} points, {self.n_lines} lines, "
-            f"pivot {self.pivot}, condition {self.condition_number:.3g})",
+            f"method {self.method} ({head})",
             f"focal length   f  = {self.focal_length:.6f} {unit}{fx}",
             f"scale factor   sx = {self.sx:.6f}{sxf}",
             "camera position in world (mm):  " + "  ".join(f"{v:.4f}" for v in T[:3, 3]),

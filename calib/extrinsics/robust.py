@@ -9,9 +9,10 @@ on its own points (:func:`.minimal.polish_poses`). A new best hypothesis whose i
 yet end the draws is locally optimised (LO-MSAC: re-solved linearly from its inliers while
 that lowers the cost). The
 number of draws adapts to the inlier fraction w of the best so far
-(``log(1 − confidence) / log(1 − w^m)``). The best hypothesis's inliers are re-solved
-(linear, then refined if asked), and the inlier set is recomputed from that pose until it
-stops changing (at most 5 rounds). A point behind the camera is never an inlier.
+(``log(1 − confidence) / log(1 − w^m)``). The best hypothesis's inliers are re-solved (by
+the linear method, or by the refinement started from that hypothesis and then from its last
+fit), and the inlier set is recomputed from that pose until it stops changing (at most 5
+rounds). A point behind the camera is never an inlier.
 
 The threshold t is given (``threshold_px``) or, by default, derived from the data: MSAC
 first runs at START_THRESHOLD_PX (raised fourfold, up to MAX_START_THRESHOLD_PX, while no
@@ -35,11 +36,13 @@ import numpy as np
 from ..camera.intrinsics import Camera
 from ..checks import check_correspondences
 from ..errors import CalibrationError, DegenerateConfigurationError, InputError, PointsBehindCameraError
-from ..transforms import invert_transform
+from ..transforms import invert_transform, make_transform
 from .geometry import check_cheirality, classify_points, plane_frame, reprojection_residuals
+from .linear import COPLANAR_UNKNOWNS, GENERAL_UNKNOWNS, RotationSolution
 from .lm import single_threaded
-from .minimal import MinimalSolver, clearly_general, draw_minimal_sets
-from .pose import check_options, focal_choice, linear_fit, solve_checked, solve_pose
+from .minimal import Hypotheses, MinimalSolver, clearly_general, draw_minimal_sets
+from .pose import LinearPose, check_options, focal_choice, linear_fit, refine_result, solve_checked, solve_pose
+from .refine import check_estimate
 
 MAX_ITERATIONS = 5000
 #: The derived threshold, in robust standard deviations σ of the residuals per coordinate:
@@ -124,6 +127,11 @@ def _ransac(p: np.ndarray, uv: np.ndarray, camera: Camera, threshold_px: float |
     rng = np.random.default_rng(seed)
     minimal = {k: v for k, v in options.items() if k in ("fix_focal", "fix_sx", "pivot")}
     fix_focal = minimal["fix_focal"]
+    refined = options.get("method", "linear") == "refined"
+    if refined:
+        estimate = check_estimate(options.get("estimate", ()), camera)
+        if "sx" not in estimate:
+            minimal["fix_sx"] = True  # the refinement holds S_x at the camera's value: so do the hypotheses
     solver = MinimalSolver(p, uv, camera, kind, plane_frame(p) if kind == "coplanar" else None,
                            focal_mm=check_options(camera, "linear", fix_focal), fix_sx=minimal.get("fix_sx", False),
                            pivot=minimal.get("pivot", "auto"))
@@ -133,7 +141,7 @@ def _ransac(p: np.ndarray, uv: np.ndarray, camera: Camera, threshold_px: float |
     while True:
         msac_threshold = threshold
         try:
-            inliers = _msac(p, uv, camera, threshold, m, rng, confidence, minimal, derived, solver)
+            inliers, start = _msac(p, uv, camera, threshold, m, rng, confidence, minimal, derived, solver)
         except PointsBehindCameraError:
             raise
         except DegenerateConfigurationError:
@@ -143,7 +151,12 @@ def _ransac(p: np.ndarray, uv: np.ndarray, camera: Camera, threshold_px: float |
             continue
         rounds += 1
         for _ in range(5):
-            result = solve_checked(p[inliers], uv[inliers], camera, **options)
+            if refined:  # from the best hypothesis, then from the last fit
+                result = refine_result(start, p[inliers], uv[inliers], camera, fix_focal=fix_focal, estimate=estimate,
+                                       pixel_sigma=options.get("pixel_sigma"))
+                start = _start_of(result, start)
+            else:
+                result = solve_checked(p[inliers], uv[inliers], camera, **options)
             e, e2 = _errors(result, p, uv)
             if derived:
                 threshold = max(THRESHOLD_SIGMAS * scale * float(np.sqrt(np.median(e2))), MIN_THRESHOLD_PX)
@@ -186,15 +199,16 @@ def _pose_errors(camera: Camera, world_from_camera: np.ndarray, p: np.ndarray, u
     return e, np.where(np.isfinite(e2) & _in_front(invert_transform(world_from_camera), p), e2, np.inf)
 
 
-def _msac(p, uv, camera, threshold, m, rng, confidence, minimal, derived, solver: MinimalSolver) -> np.ndarray:
-    """The inliers (N,) bool of the best MSAC hypothesis at ``threshold`` px.
+def _msac(p, uv, camera, threshold, m, rng, confidence, minimal, derived, solver: MinimalSolver):
+    """The inliers (N,) bool of the best MSAC hypothesis at ``threshold`` px, and that
+    hypothesis as a :class:`.pose.LinearPose` (the refinement's start).
 
     The minimal sets are drawn and solved in batches (:class:`.minimal.MinimalSolver`); each
     new best hypothesis is locally optimised (:func:`_local_optimisation`), and the number of
     draws needed follows its inlier fraction."""
     n = len(p)
     t2 = threshold**2
-    best_cost, best, behind = np.inf, None, 0
+    best_cost, best, behind, start = np.inf, None, 0, None
     needed, it = MAX_ITERATIONS, 0
     while it < min(needed, MAX_ITERATIONS):
         k = min(BATCH if it else FIRST_BATCH, min(needed, MAX_ITERATIONS) - it, max(1, MAX_SCORED // n))
@@ -204,12 +218,13 @@ def _msac(p, uv, camera, threshold, m, rng, confidence, minimal, derived, solver
         hyp = solver.solve(idx)
         it += k
         behind += int(np.count_nonzero(hyp.behind))
-        e2 = solver.squared_errors(hyp)
+        valid = np.flatnonzero(hyp.valid)
+        e2 = solver.squared_errors(hyp, valid)
         single = [_single_hypothesis(p, uv, camera, idx[j], minimal) for j in np.flatnonzero(hyp.fallback)]
         behind += sum(1 for s in single if s is _BEHIND)
         single = [s for s in single if s is not None and s is not _BEHIND]
         if single:
-            e2 = np.vstack([e2, *single])
+            e2 = np.vstack([e2, *(s[0] for s in single)])
         if behind == it == BEHIND_DRAWS:
             break  # every draw so far puts its points behind the camera: the data are at fault
         if not len(e2):
@@ -218,9 +233,10 @@ def _msac(p, uv, camera, threshold, m, rng, confidence, minimal, derived, solver
         j = int(np.argmin(cost))
         if cost[j] < best_cost:
             best_cost, best = float(cost[j]), e2[j] < t2
+            start = _hypothesis_start(hyp, valid[j], solver.kind) if j < len(valid) else single[j - len(valid)][1]
             if _draws_needed(best.mean(), m, confidence, needed, it) > it:  # LO only where it can end MSAC sooner
-                best_cost, best = _local_optimisation(
-                    p, uv, camera, best, best_cost, t2, m, minimal,
+                best_cost, best, start = _local_optimisation(
+                    p, uv, camera, best, best_cost, start, t2, m, minimal,
                     lambda inl, needed=needed, it=it: _draws_needed(inl.mean(), m, confidence, needed, it) <= it)
             needed = _draws_needed(best.mean(), m, confidence, needed, it)
     if (best is None or best.sum() < m) and behind >= it / 2:
@@ -232,7 +248,27 @@ def _msac(p, uv, camera, threshold, m, rng, confidence, minimal, derived, solver
         raise DegenerateConfigurationError(
             f"no minimal set of {m} points gave a pose with {m} or more inliers within {threshold:.3g} px "
             f"after {it} draws: too many outliers" + (", or raise the threshold" if not derived else ""))
-    return best
+    return best, start
+
+
+def _hypothesis_start(hyp: Hypotheses, k: int, kind: str) -> LinearPose:
+    """Minimal solution k of ``hyp`` as a refinement's start: its pose, f and S_x, and its
+    line system's condition number and pivot (the lines of all pairs of its points)."""
+    names, m = (GENERAL_UNKNOWNS, 6) if kind == "general" else (COPLANAR_UNKNOWNS, 4)
+    R = hyp.R[k]
+    sol = RotationSolution(R, float(hyp.focal_mm[k]), 1.0, kind, len(names) - 1, float(hyp.condition[k]),
+                           names[int(hyp.pivot[k])], [R])
+    return LinearPose(sol, R, hyp.t[k], float(hyp.sx[k]), [], m * (m - 1) // 2)
+
+
+def _start_of(result, start: LinearPose) -> LinearPose:
+    """The pose, f and S_x of a refined ``result`` as the next refinement's start, with the
+    line system of ``start``."""
+    W = result.world_from_camera
+    sol = start.solution
+    sol = RotationSolution(W[:3, :3], result.focal_length_mm, sol.sx_ratio, sol.kind, sol.rank, sol.condition_number,
+                           sol.pivot, [W[:3, :3]])
+    return start._replace(solution=sol, R=W[:3, :3], t=W[:3, 3], sx=result.sx)
 
 
 def _draws_needed(w: float, m: int, confidence: float, needed: int, it: int) -> int:
@@ -250,18 +286,23 @@ _BEHIND = object()  # a single solve's pose put its points behind the camera
 
 
 def _single_hypothesis(p, uv, camera, sample, minimal):
-    """Squared errors (N,) of the linear solve of one minimal set (for sets whose geometry the
-    batched solver leaves to :func:`.pose.solve_pose`), _BEHIND, or None when it fails."""
+    """(squared errors (N,), :class:`.pose.LinearPose`) of the linear solve of one minimal set
+    (for sets whose geometry the batched solver leaves to :func:`.pose.solve_pose`), _BEHIND, or
+    None when it fails."""
     try:
         hyp = solve_pose(p[sample], uv[sample], camera, method="linear", **minimal)
-        return _errors(hyp, p, uv)[1]
+        W = hyp.world_from_camera
+        names = GENERAL_UNKNOWNS if hyp.system == "general" else COPLANAR_UNKNOWNS
+        sol = RotationSolution(W[:3, :3], hyp.focal_length_mm, 1.0, hyp.system, len(names) - 1,
+                               hyp.condition_number, hyp.pivot, [W[:3, :3]])
+        return _errors(hyp, p, uv)[1], LinearPose(sol, W[:3, :3], W[:3, 3], hyp.sx, [], hyp.n_lines)
     except PointsBehindCameraError:
         return _BEHIND
     except (CalibrationError, FloatingPointError, np.linalg.LinAlgError):
         return None
 
 
-def _local_optimisation(p, uv, camera, inliers, cost, t2, m, minimal, enough):
+def _local_optimisation(p, uv, camera, inliers, cost, start, t2, m, minimal, enough):
     """LO-MSAC: re-solve (linear, LO_LINES_PER_POINT lines per point) from the inliers of a new
     best hypothesis while that lowers the MSAC cost and changes the inliers, at most LO_ROUNDS
     times, and until ``enough(inliers)`` says that the draws made so far suffice for them.
@@ -272,23 +313,26 @@ def _local_optimisation(p, uv, camera, inliers, cost, t2, m, minimal, enough):
         The MSAC cost of the best pose found.
     inliers : ndarray (N,) bool
         Its inliers at the threshold.
+    start : LinearPose
+        That pose (``start`` itself when no re-solve lowered the cost).
     """
     for _ in range(LO_ROUNDS):
         if inliers.sum() <= m:
             break
         try:
-            solved, world_from_camera = linear_fit(p[inliers], uv[inliers], camera, pairs=LO_LINES_PER_POINT, **minimal)
-            e2 = _pose_errors(solved, world_from_camera, p, uv)[1]
+            fit = linear_fit(p[inliers], uv[inliers], camera, pairs=LO_LINES_PER_POINT, **minimal)
+            solved = camera.replace(focal_mm=fit.solution.focal_mm, sx=fit.sx)
+            e2 = _pose_errors(solved, make_transform(fit.R, fit.t), p, uv)[1]
         except (CalibrationError, FloatingPointError, np.linalg.LinAlgError):
             break
         c = float(np.sum(np.minimum(e2, t2)))
         if not c < cost:
             break
         new = e2 < t2
-        cost, same, inliers = c, np.array_equal(new, inliers), new
+        cost, same, inliers, start = c, np.array_equal(new, inliers), new, fit
         if same or enough(inliers):
             break
-    return cost, inliers
+    return cost, inliers, start
 
 
 def _in_front(camera_from_world: np.ndarray, p: np.ndarray) -> np.ndarray:

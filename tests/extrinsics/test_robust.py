@@ -190,16 +190,52 @@ def test_inlier_recall_on_seeded_scenes_of_100_points(coplanar, fraction):
         assert np.count_nonzero(r.inliers & ~truth) == 0  # precision 1: the outliers are 20-80 px off
 
 
-@pytest.mark.parametrize("method", ["linear", "refined"])
-def test_the_final_pose_is_the_method_on_the_true_inliers(method):
+def test_the_final_pose_is_the_method_on_the_true_inliers():
+    """Linear: the final solve is solve_extrinsics on the inliers, bit for bit."""
     scene = make_scene(np.random.default_rng(21), n_points=100, noise_px=0.3, focal_mm=25.0)
     uv, truth = _corrupt(scene, 0.4, 22)
-    r = solve_extrinsics(scene.p_world, uv, scene.camera, method=method, robust=True)
+    r = solve_extrinsics(scene.p_world, uv, scene.camera, method="linear", robust=True)
     np.testing.assert_array_equal(r.inliers, truth)
-    clean = solve_extrinsics(scene.p_world[truth], uv[truth], scene.camera, method=method)
+    clean = solve_extrinsics(scene.p_world[truth], uv[truth], scene.camera, method="linear")
     np.testing.assert_allclose(r.world_from_camera, clean.world_from_camera, rtol=0, atol=1e-12)
     assert r.focal_length_mm == pytest.approx(clean.focal_length_mm, rel=1e-12)
     assert r.sx == pytest.approx(clean.sx, rel=1e-12)
+
+
+@pytest.mark.parametrize("fix_focal", [True, False])
+@pytest.mark.parametrize("coplanar", [False, True])
+def test_the_refined_pose_is_the_maximum_likelihood_fit_on_the_true_inliers(fix_focal, coplanar):
+    """Refined: the fit on the inliers starts from the best hypothesis instead of the linear
+    solution, so it stops at another point within the refinement's tolerance of the same
+    minimum (SIGMA_TOL σ of each parameter from it): the two agree to a few thousandths of a σ,
+    and both are that minimum when run to the numerical end."""
+    from calib.extrinsics.refine import SIGMA_TOL, refine
+    from calib.transforms import rvec_from_matrix
+
+    scene = make_scene(np.random.default_rng(21), n_points=100, noise_px=0.3, focal_mm=25.0, coplanar=coplanar)
+    uv, truth = _corrupt(scene, 0.4, 22)
+    r = solve_extrinsics(scene.p_world, uv, scene.camera, method="refined", fix_focal=fix_focal, robust=True)
+    np.testing.assert_array_equal(r.inliers, truth)
+    clean = solve_extrinsics(scene.p_world[truth], uv[truth], scene.camera, method="refined", fix_focal=fix_focal)
+    cov = clean.uncertainty["covariance"]
+    assert r.n_points == clean.n_points and r.uncertainty["covariance"]["parameters"] == cov["parameters"]
+    sigma = np.sqrt(np.diag(cov["matrix"]))  # of (rvec, t) of camera_from_world, then f
+    d_rot = rvec_from_matrix(r.camera_from_world[:3, :3]) - rvec_from_matrix(clean.camera_from_world[:3, :3])
+    d_t = r.camera_from_world[:3, 3] - clean.camera_from_world[:3, 3]
+    assert np.all(np.abs(d_rot) < 3 * SIGMA_TOL * sigma[:3])
+    assert np.all(np.abs(d_t) < 3 * SIGMA_TOL * sigma[3:6])
+    if not fix_focal:
+        assert abs(r.focal_length_mm - clean.focal_length_mm) < 3 * SIGMA_TOL * sigma[6]
+    assert r.rms_px == pytest.approx(clean.rms_px, rel=1e-6)
+    # run to the numerical minimum from both, they are the same point
+    ends = [refine(scene.p_world[truth], uv[truth], x.camera, x.camera_from_world, fix_focal=fix_focal, sigma_tol=0)
+            for x in (r, clean)]
+    a, b = (e.camera_from_world for e in ends)
+    if fix_focal:
+        np.testing.assert_allclose(a[:3, :3], b[:3, :3], rtol=0, atol=1e-9)
+        np.testing.assert_allclose(a[:3, 3], b[:3, 3], rtol=0, atol=1e-9 * np.linalg.norm(b[:3, 3]))
+    else:  # f against depth: the numerical end itself is known to about 1e-4 σ along that direction
+        assert np.all(np.abs(a[:3, 3] - b[:3, 3]) < 1e-4 * sigma[3:6])
 
 
 def test_the_draws_are_counted_in_the_errors():
@@ -243,9 +279,14 @@ def test_the_subset_solves_of_msac_are_solve_pose_without_its_checks(coplanar, f
         np.testing.assert_array_equal(a.world_from_camera, b.world_from_camera)
         assert (a.focal_length_mm, a.sx, a.rms_px) == (b.focal_length_mm, b.sx, b.rms_px)
     lin = solve_pose(p, uv, camera, method="linear", fix_focal=fix_focal, pairs=4)
-    solved, world_from_camera = linear_fit(p, uv, camera, fix_focal=fix_focal, pairs=4)
+    from calib.transforms import make_transform
+
+    fit = linear_fit(p, uv, camera, fix_focal=fix_focal, pairs=4)
+    world_from_camera = make_transform(fit.R, fit.t)
     np.testing.assert_array_equal(world_from_camera, lin.world_from_camera)
-    assert solved == lin.camera
+    assert camera.replace(focal_mm=fit.solution.focal_mm, sx=fit.sx) == lin.camera
+    assert (fit.solution.condition_number, fit.solution.pivot, fit.n_lines) == (lin.condition_number, lin.pivot,
+                                                                                 lin.n_lines)
     # and the linear fit is the truth to the linear method's accuracy (0.6° coplanar with f free)
     assert rotation_angle_deg(world_from_camera[:3, :3], scene.world_from_camera[:3, :3]) < 2.0
 
