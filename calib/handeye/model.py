@@ -23,14 +23,29 @@ from ..camera import Camera
 from ..errors import DegenerateConfigurationError
 from ..extrinsics.refine import ProjectionModel
 from ..extrinsics.solve import reprojection_residuals
-from ..transforms import invert_transform, left_jacobian_so3, make_transform, matrix_from_rvec, skew
+from ..transforms import invert_transform, left_jacobian_so3, make_transform, matrix_from_rvec
+
+
+def _mv(R: np.ndarray, t: np.ndarray) -> np.ndarray:
+    """R @ t for a rotation (3, 3) or a stack (K, 3, 3) and a vector (3,) or a stack (K, 3)."""
+    return (R @ t[..., None])[..., 0]
+
+
+def _cross_matrix(v: np.ndarray) -> np.ndarray:
+    """Cross-product matrices (..., 3, 3) of vectors (..., 3): :func:`calib.transforms.skew` stacked."""
+    out = np.zeros(v.shape[:-1] + (3, 3))
+    out[..., 0, 1], out[..., 0, 2], out[..., 1, 2] = -v[..., 2], v[..., 1], -v[..., 0]
+    out[..., 1, 0], out[..., 2, 0], out[..., 2, 1] = v[..., 2], -v[..., 1], v[..., 0]
+    return out
 
 
 class DifferentiablePose:
     """A rigid pose (R, t) with its derivatives with respect to a parameter vector.
 
     ``dphi`` (3, P): left rotation increment per parameter (δR = [dphi·δx]× R);
-    ``dt`` (3, P): translation increment per parameter.
+    ``dt`` (3, P): translation increment per parameter. Every array may carry a leading
+    station axis (R (K, 3, 3), t (K, 3), dphi and dt (K, 3, P)): products and inverses then
+    apply per station, a pose without that axis being shared by all.
     """
 
     def __init__(self, R, t, dphi, dt):
@@ -38,28 +53,30 @@ class DifferentiablePose:
 
     @classmethod
     def constant(cls, T: np.ndarray, n_params: int) -> DifferentiablePose:
-        """A pose T (4, 4) that does not depend on the P = ``n_params`` parameters."""
-        return cls(T[:3, :3], T[:3, 3], np.zeros((3, n_params)), np.zeros((3, n_params)))
+        """A pose T (4, 4) (or a stack (K, 4, 4)) that does not depend on the P = ``n_params`` parameters."""
+        return cls(T[..., :3, :3], T[..., :3, 3], np.zeros((3, n_params)), np.zeros((3, n_params)))
 
     @classmethod
     def leaf(cls, T0: np.ndarray, x: np.ndarray, start: int, n_params: int) -> DifferentiablePose:
-        """``R = Exp(ω) R0``, ``t = t0 + τ`` with (ω, τ) = x[start:start+6]."""
+        """``R = Exp(ω) R0``, ``t = t0 + τ`` with (ω, τ) = x[start:start+6]; T0 (4, 4), or a stack
+        (K, 4, 4) whose poses all take the same increment."""
         w, tau = x[start:start + 3], x[start + 3:start + 6]
         dphi, dt = np.zeros((3, n_params)), np.zeros((3, n_params))
         dphi[:, start:start + 3] = left_jacobian_so3(w)
         dt[:, start + 3:start + 6] = np.eye(3)
-        return cls(matrix_from_rvec(w) @ T0[:3, :3], T0[:3, 3] + tau, dphi, dt)
+        return cls(matrix_from_rvec(w) @ T0[..., :3, :3], T0[..., :3, 3] + tau, dphi, dt)
 
     def __matmul__(self, other: DifferentiablePose) -> DifferentiablePose:
         """The product ``self @ other``, with its derivatives."""
-        Rt2 = self.R @ other.t
+        Rt2 = _mv(self.R, other.t)
         return DifferentiablePose(self.R @ other.R, Rt2 + self.t, self.dphi + self.R @ other.dphi,
-                     -skew(Rt2) @ self.dphi + self.R @ other.dt + self.dt)
+                                  -_cross_matrix(Rt2) @ self.dphi + self.R @ other.dt + self.dt)
 
     def inv(self) -> DifferentiablePose:
         """The inverse pose, with its derivatives."""
-        Rt = self.R.T
-        return DifferentiablePose(Rt, -Rt @ self.t, -Rt @ self.dphi, -Rt @ skew(self.t) @ self.dphi - Rt @ self.dt)
+        Rt = np.swapaxes(self.R, -1, -2)
+        return DifferentiablePose(Rt, -_mv(Rt, self.t), -Rt @ self.dphi,
+                                  -Rt @ _cross_matrix(self.t) @ self.dphi - Rt @ self.dt)
 
     def matrix(self) -> np.ndarray:
         """The pose as a (4, 4) transform."""
@@ -171,13 +188,61 @@ def chain_poses(x, stations, X0, Y0, lay) -> list:
     return out
 
 
+def stacked_chain(x, stations, X0, Y0, lay) -> DifferentiablePose:
+    """camera_from_mask of every station at parameters x as one stacked DifferentiablePose (K stations).
+
+    Without robot corrections (``lay["robot"]`` None) the A_k are constants; with a layout of
+    one station's correction (``parameter_layout(1, ..., robot=True)``) every station's robot
+    pose takes that same correction, so the last 6 columns of each station's Jacobian are its
+    derivative with respect to a correction of its own reported pose (:func:`calib.handeye.
+    uncertainty.linearise`).
+    """
+    P = len(x)
+    Xi = DifferentiablePose.leaf(X0, x, 0, P).inv()
+    Yp = DifferentiablePose.constant(Y0, P) if lay["y"] is None else DifferentiablePose.leaf(Y0, x, lay["y"], P)
+    if lay["robot"] is None:
+        A = DifferentiablePose.constant(np.array([s.A for s in stations]), P)
+    else:
+        B = DifferentiablePose.leaf(np.array([s.B for s in stations]), x, lay["robot"], P)
+        A = B.inv() if stations[0].eye_in_hand else B
+    return Xi @ A @ Yp
+
+
+def stacked_residuals(x, stations, camera, X0, Y0, lay, intr, sigma_px) -> tuple:
+    """The pixel rows of :func:`joint_residuals` of all stations in one projection (no prior rows).
+
+    The chain of every station comes from :func:`stacked_chain` (so ``lay`` has no robot
+    corrections, or one station's correction shared as there). Each point is taken to the
+    camera frame, ``p_cam = R_k p + t_k``, and projected at a zero pose; the derivative with
+    respect to the left rotation increment of C_k is then ``J_ω + J_t [t_k]×`` (the projection's
+    rotation derivative is about the camera's origin, C_k's about its translation). Returns
+    r (M,) and J (M, P), the rows in the order of :func:`joint_residuals`.
+    """
+    P = len(x)
+    i0, n_intr = lay["intr"], len(intr)
+    C = stacked_chain(x, stations, X0, Y0, lay)
+    idx = np.repeat(np.arange(len(stations)), [len(s.p_mask) for s in stations])
+    p_cam = np.einsum("nij,nj->ni", C.R[idx], np.concatenate([s.p_mask for s in stations])) + C.t[idx]
+    m = ProjectionModel(camera, ("rx", "ry", "rz", "tx", "ty", "tz", *intr), p_cam)
+    r, Jm = m.residuals_and_jacobian(np.r_[np.zeros(6), x[i0:i0 + n_intr]], np.concatenate([s.uv for s in stations]))
+    Jm = Jm.reshape(len(idx), 2, -1)
+    Jt = Jm[:, :, 3:6]
+    Jphi = Jm[:, :, 0:3] + Jt @ _cross_matrix(C.t)[idx]
+    J = Jphi @ C.dphi[idx] + Jt @ C.dt[idx]
+    J[:, :, i0:i0 + n_intr] += Jm[:, :, 6:]
+    return r / sigma_px, J.reshape(2 * len(idx), P) / sigma_px
+
+
 def joint_residuals(x, stations, camera, X0, Y0, lay, intr, w_prior, sigma_px) -> tuple:
     """Weighted residuals and their analytic Jacobian for the joint refinement.
 
     Pixel residuals (projected − observed, px) of every station divided by ``sigma_px``,
     then, with the robot prior (``w_prior`` (6K,) = 1/σ per correction), the prior
-    residuals. Returns r (M,) and J (M, P).
+    residuals. Returns r (M,) and J (M, P). Without robot corrections all stations are
+    projected at once (:func:`stacked_residuals`).
     """
+    if lay["robot"] is None:
+        return stacked_residuals(x, stations, camera, X0, Y0, lay, intr, sigma_px)
     P = len(x)
     i0, n_intr = lay["intr"], len(intr)
     model_names = ("rx", "ry", "rz", "tx", "ty", "tz", *intr)

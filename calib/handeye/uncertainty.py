@@ -8,7 +8,7 @@ import numpy as np
 
 from ..errors import InputError
 from ..extrinsics.refine import ProjectionModel
-from .model import joint_residuals, parameter_layout
+from .model import parameter_layout, stacked_residuals
 
 # --- the robot-pose error model, estimated from the data ------------------------------------
 #
@@ -36,12 +36,15 @@ def linearise(stations, fit, fix_y, intr) -> dict:
     x = np.zeros(P0 + 6)
     for i, n in enumerate(intr):
         x[lay["intr"] + i] = start[n]
+    r_all, J_all = stacked_residuals(x, stations, fit["camera"], fit["X"], fit["Y"], lay, intr, 1.0)
     out = {k: [] for k in ("JtJ", "GtJ", "GtG", "Jtr", "Gtr", "rtr", "n", "J", "r", "G")}
+    i = 0
     for s in stations:
-        r, Jf = joint_residuals(x, [s], fit["camera"], fit["X"], fit["Y"], lay, intr, None, 1.0)
-        J, G = Jf[:, :P0], Jf[:, P0:]
+        n = 2 * len(s.uv)
+        r, J, G = r_all[i:i + n], J_all[i:i + n, :P0], J_all[i:i + n, P0:]
+        i += n
         for key, v in (("JtJ", J.T @ J), ("GtJ", G.T @ J), ("GtG", G.T @ G), ("Jtr", J.T @ r), ("Gtr", G.T @ r),
-                       ("rtr", r @ r), ("n", len(r)), ("J", J), ("r", r), ("G", G)):
+                       ("rtr", r @ r), ("n", n), ("J", J), ("r", r), ("G", G)):
             out[key].append(v)
     return {k: (v if k in ("J", "r", "G") else np.array(v)) for k, v in out.items()}
 
@@ -96,34 +99,112 @@ SIGMA_BOUNDS = {"px": (1e-4, 1e3), "deg": (1e-5, 5.0), "mm": (1e-4, 100.0)}
 ROBOT_LR_THRESHOLD = 10.0
 
 
+def reml_terms(lin) -> dict:
+    """The sums and stacked blocks of :func:`linearise` that :func:`profiled_reml` needs, once per fit:
+    ``GtG`` (K, 6, 6), ``rhs`` (K, 6, P + 1) = [GᵀJ | Gᵀr], ``JtJ`` (P, P), ``Jtr`` (P,), ``rtr``,
+    ``n`` (pixel coordinates)."""
+    return {"GtG": lin["GtG"], "rhs": np.concatenate([lin["GtJ"], lin["Gtr"][:, :, None]], axis=2),
+            "JtJ": lin["JtJ"].sum(axis=0), "Jtr": lin["Jtr"].sum(axis=0), "rtr": float(lin["rtr"].sum()),
+            "n": float(lin["n"].sum())}
+
+
+def profiled_reml(lin, ratio_rad: float, ratio_mm: float, terms: dict | None = None) -> tuple:
+    """−2 log restricted likelihood minimised over σ_p in closed form, at fixed robot-to-pixel ratios.
+
+    With ``V_k = σ_p² W_k``, ``W_k = I + G_k Λ G_kᵀ``, ``Λ = diag(ρ_r² I₃, ρ_t² I₃)``
+    (``ρ_r = σ_r / σ_p`` rad/px, ``ρ_t = σ_t / σ_p`` mm/px, both > 0), the criterion of
+    :func:`_reml` is ``(n − p) log σ_p² + Σ_k log|W_k| + log|Jᵀ W⁻¹ J| + Q / σ_p²`` with
+    ``Q = rᵀW⁻¹r − (JᵀW⁻¹r)ᵀ (JᵀW⁻¹J)⁻¹ (JᵀW⁻¹r)``; so ``σ_p² = Q / (n − p)`` exactly, and
+    the criterion there is ``(n − p)(log σ_p² + 1) + Σ_k log|W_k| + log|JᵀW⁻¹J|``, the same
+    number :func:`_reml` gives at that σ_p. By Woodbury, ``GᵀW⁻¹`` terms come from
+    ``M_k = Λ⁻¹ + G_kᵀG_k`` (6 × 6, one batched Cholesky factor): ``JᵀW⁻¹J = JᵀJ − Σ_k
+    (G_kᵀJ_k)ᵀ M_k⁻¹ (G_kᵀJ_k)`` and ``log|W_k| = log|M_k| + log|Λ|``.
+
+    Parameters
+    ----------
+    lin : dict
+        :func:`linearise` blocks.
+    ratio_rad, ratio_mm : float
+        ρ_r (rad per px) and ρ_t (mm per px).
+    terms : dict, optional
+        :func:`reml_terms` of ``lin``, when the caller evaluates many ratios.
+
+    Returns
+    -------
+    value : float
+        The profiled criterion (inf when a matrix is not positive definite or Q ≤ 0).
+    sigma_px : float
+        The σ_p (px) that attains it (NaN with an infinite value).
+    """
+    t = reml_terms(lin) if terms is None else terms
+    d2 = np.r_[np.full(3, ratio_rad), np.full(3, ratio_mm)] ** 2
+    try:
+        L = np.linalg.cholesky(t["GtG"] + np.diag(1.0 / d2))              # M_k = Λ⁻¹ + GᵀG, (K, 6, 6)
+    except np.linalg.LinAlgError:
+        return np.inf, np.nan
+    Z = np.linalg.inv(L) @ t["rhs"]                                        # L_k⁻¹ [GᵀJ | Gᵀr]
+    m = Z.shape[2]
+    S = Z.reshape(-1, m).T @ Z.reshape(-1, m)                              # Σ_k [GᵀJ | Gᵀr]ᵀ M_k⁻¹ [GᵀJ | Gᵀr]
+    H, b = t["JtJ"] - S[:-1, :-1], t["Jtr"] - S[:-1, -1]
+    rWr = t["rtr"] - S[-1, -1]
+    logdet_w = 2.0 * np.log(np.diagonal(L, axis1=1, axis2=2)).sum() + len(L) * np.log(d2).sum()
+    dsc = 1.0 / np.sqrt(np.maximum(np.diag(H), 1e-300))
+    Hs = H * np.outer(dsc, dsc)
+    sign, logdet_h = np.linalg.slogdet(Hs)
+    dof = t["n"] - len(H)
+    if sign <= 0 or dof <= 0:
+        return np.inf, np.nan
+    Q = rWr - float(b @ (dsc * np.linalg.solve(Hs, dsc * b)))
+    if not Q > 0:
+        return np.inf, np.nan
+    sp = Q / dof
+    return float(dof * (np.log(sp) + 1.0) + logdet_w + logdet_h - 2 * np.log(dsc).sum()), float(np.sqrt(sp))
+
+
 def estimate_error_model(lin) -> dict:
     """REML estimate of (σ_p px, σ_r deg, σ_t mm) from :func:`linearise` blocks.
+
+    σ_p is profiled out in closed form (:func:`profiled_reml`), so the search is over the two
+    ratios σ_r/σ_p and σ_t/σ_p only (log scale, Nelder–Mead from the best of a 4 × 4 grid),
+    within SIGMA_BOUNDS taken at the pixel-only model's σ_p; the reported σ are clipped to
+    SIGMA_BOUNDS. The pixel-only (null) model is the same criterion at the lower bounds.
 
     Returns ``pixel_sigma_px``, ``rotation_deg``, ``position_mm``, ``lr`` (the drop of −2 log L
     against the pixel-only model) and ``pixel_only_sigma_px`` (σ_p of that model).
     """
-    from scipy.optimize import minimize, minimize_scalar
+    from scipy.optimize import minimize
 
     lo = np.log([SIGMA_BOUNDS[k][0] for k in ("px", "deg", "mm")])
     hi = np.log([SIGMA_BOUNDS[k][1] for k in ("px", "deg", "mm")])
+    # the robot σ per pixel σ on a log scale, rotation in deg (converted to rad per evaluation)
+    terms = reml_terms(lin)
+    with np.errstate(all="ignore"):
+        _, sp0 = profiled_reml(lin, np.radians(np.exp(lo[1])), np.exp(lo[2]), terms)
+    if not np.isfinite(sp0):
+        raise np.linalg.LinAlgError("the pixel-only model has no finite REML estimate")
+    sp0 = float(np.clip(sp0, np.exp(lo[0]), np.exp(hi[0])))
+    zlo, zhi = lo[1:] - np.log(sp0), hi[1:] - np.log(sp0)
+
+    def profiled(z):
+        z = np.clip(z, zlo, zhi)
+        with np.errstate(all="ignore"):
+            return profiled_reml(lin, np.radians(np.exp(z[0])), np.exp(z[1]), terms)
 
     def cost(z):
-        z = np.clip(z, lo, hi)
-        px, deg, mm = np.exp(z)
-        with np.errstate(all="ignore"):
-            v = _reml(lin, px, np.radians(deg), mm)
+        v = profiled(z)[0]
         return v if np.isfinite(v) else 1e300
 
-    # the pixel-only model first: its σ_p bounds the search
-    null = minimize_scalar(lambda z: cost(np.r_[z, lo[1], lo[2]]), bounds=(lo[0], hi[0]), method="bounded",
-                           options={"xatol": 1e-6})
-    starts = [np.clip(np.r_[null.x + dz, np.log(deg), np.log(mm)], lo, hi)
-              for dz in (0.0, -0.7, -1.5) for deg in (1e-3, 0.01, 0.1, 1.0) for mm in (1e-2, 0.1, 1.0, 10.0)]
+    null = cost(zlo)
+    starts = [np.clip(np.r_[np.log(deg), np.log(mm)] - np.log(sp0), zlo, zhi)
+              for deg in (1e-3, 0.01, 0.1, 1.0) for mm in (1e-2, 0.1, 1.0, 10.0)]
     z0 = min(starts, key=cost)
     best = minimize(cost, z0, method="Nelder-Mead", options={"xatol": 1e-4, "fatol": 1e-6, "maxiter": 2000})
-    px, deg, mm = np.exp(np.clip(best.x, lo, hi))
-    return {"pixel_sigma_px": float(px), "rotation_deg": float(deg), "position_mm": float(mm),
-            "lr": float(null.fun - best.fun), "pixel_only_sigma_px": float(np.exp(null.x))}
+    z = np.clip(best.x, zlo, zhi)
+    _, px = profiled(z)
+    deg, mm = np.exp(z) * px
+    px, deg, mm = (float(np.clip(v, np.exp(lo[i]), np.exp(hi[i]))) for i, v in enumerate((px, deg, mm)))
+    return {"pixel_sigma_px": px, "rotation_deg": deg, "position_mm": mm,
+            "lr": float(null - best.fun), "pixel_only_sigma_px": float(profiled(zlo)[1])}
 
 
 def cluster_covariance(scores: np.ndarray, normal_blocks: np.ndarray, *, correction: str = "cr2",
