@@ -33,10 +33,8 @@ Output folders that do not exist are made when their first file is put in place.
 from __future__ import annotations
 
 import os
-import shutil
 import stat
 import sys
-import tempfile
 
 from ..errors import InputError, UsageError
 from ..io import write_in_place
@@ -232,6 +230,8 @@ class Outputs:
             return self._staged[path]
         try:
             if path in self._stdout_paths or _kind(path) in ("special", "stderr"):
+                import tempfile
+
                 private = tempfile.mkdtemp(prefix=".calib-", suffix=".tmp")
                 self._stage_dirs[private] = private
                 staged = os.path.join(private, "stdout" if path == STDOUT else os.path.basename(path))
@@ -247,6 +247,8 @@ class Outputs:
         made in the nearest existing folder, at the same relative place."""
         anchor = _existing_ancestor(real if folder else os.path.dirname(real))
         if anchor not in self._stage_dirs:
+            import tempfile
+
             self._stage_dirs[anchor] = tempfile.mkdtemp(prefix=".calib-", suffix=".tmp", dir=anchor)
         staged = os.path.normpath(os.path.join(self._stage_dirs[anchor], os.path.relpath(real, anchor)))
         os.makedirs(staged if folder else os.path.dirname(staged), exist_ok=True)
@@ -326,6 +328,8 @@ class Outputs:
             self._created.append(f)
 
     def _discard_staging(self) -> None:
+        import shutil
+
         for staging in self._stage_dirs.values():
             shutil.rmtree(staging, ignore_errors=True)
         self._stage_dirs.clear()

@@ -9,7 +9,6 @@ import json
 import os
 import re
 import stat
-import tempfile
 
 import yaml
 
@@ -58,6 +57,8 @@ def write_atomic(path: str | os.PathLike, content: str | bytes) -> None:
         write_in_place(path, data)
         return
     real = os.path.realpath(path)
+    import tempfile  # here, as shutil and csv elsewhere: a command that writes nothing does not import them
+
     fd, tmp = tempfile.mkstemp(prefix=".calib-", suffix=".tmp", dir=os.path.dirname(real))
     try:
         # mkstemp makes 0600: give the file the mode it had, or the usual one
