@@ -185,8 +185,8 @@ def check_chessboard(gray: np.ndarray, corners: np.ndarray, mask: Mask) -> None:
     # cells beyond): X-junctions on a larger board, T-junctions against a margin or a gap
     edges = [np.column_stack([c_in, np.full_like(c_in, -1)]), np.column_stack([c_in, np.full_like(c_in, mask.rows)]),
              np.column_stack([np.full_like(r_in, -1), r_in]), np.column_stack([np.full_like(r_in, mask.cols), r_in])]
-    for cells, edge in zip(sides, edges):
-        v = levels(cells)
+    side_levels = np.split(levels(np.concatenate(sides)), np.cumsum([len(c) for c in sides])[:-1])  # one pass
+    for cells, edge, v in zip(sides, edges, side_levels):
         inside = ~np.isnan(v)
         if inside.sum() < 3:
             continue
