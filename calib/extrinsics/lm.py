@@ -12,6 +12,10 @@ which calib used before) reaches, to 1e-10 of the parameters (tests/extrinsics/t
 closer than MINPACK itself does in flat valleys, at a fraction of its overhead: the
 problems are tiny and the time went into the calls around them.
 
+:func:`schur_step` is the damped step of a bordered problem (a few shared parameters and
+many 6-parameter blocks coupled only through them: the views' poses of the intrinsics
+calibration, the stations' robot corrections of the hand-eye MAP) by the Schur complement.
+
 :func:`single_threaded` runs that algebra on one BLAS thread (see there why).
 """
 
@@ -232,6 +236,81 @@ def _cholesky_solve(N: np.ndarray, g: np.ndarray):
 
 #: threadpoolctl's BLAS controllers, found on the first call of :func:`blas_libraries`
 _blas = None
+
+
+def schur_step(blocks, lam):
+    """The damped Gauss-Newton step (δa, δb) of a bordered problem by the Schur complement.
+
+    The unknowns are a few shared parameters a (P,) and K blocks b_k (6,) each, coupled only
+    through a (the normal matrix has one 6 × 6 block per k). ``blocks`` = (U (P, P), W (K, P, 6),
+    V (K, 6, 6), g_a (P,), g_b (K, 6)): ``U = Σ A_kᵀA_k``, ``W_k = A_kᵀB_k``, ``V_k = B_kᵀB_k``
+    and the gradients ``g = Jᵀr``; ``lam``: Marquardt's damping (``λ diag`` added to U and
+    each V_k). The blocks b_k are eliminated (``S = U − Σ_k W_k V_k⁻¹ W_kᵀ``), batched over k
+    in numpy, so the cost grows linearly with K. Returns δa (P,), δb (K, 6).
+    """
+    U, W, V, ga, gb = blocks
+    Ud = U + lam * np.diag(np.maximum(U.diagonal(), 1e-300))
+    dV = np.maximum(np.einsum("kii->ki", V), 1e-300)
+    Vd = V + lam * dV[:, :, None] * np.eye(6)
+    Vinv = np.linalg.inv(Vd)
+    Y = np.einsum("kpi,kij->kpj", W, Vinv)
+    S = Ud - np.einsum("kpi,kqi->pq", Y, W)
+    rhs = -ga + np.einsum("kpi,ki->p", Y, gb)
+    da = np.linalg.solve(S, rhs) if len(ga) else np.zeros(0)
+    db = -np.einsum("kij,kj->ki", Vinv, gb + np.einsum("kpi,p->ki", W, da))
+    return da, db
+
+
+def schur_levenberg_marquardt(linearise, a0: np.ndarray, b0: np.ndarray, *, scale: np.ndarray, cost_tol: float,
+                              step_tol: float, max_iterations: int, floor: float = 0.0) -> tuple:
+    """Levenberg–Marquardt (Marquardt's scaling) of a bordered problem, each step by :func:`schur_step`.
+
+    Parameters
+    ----------
+    linearise : callable
+        ``linearise(a, b)`` returns ``(residuals, blocks, sse)``: anything, the blocks of
+        :func:`schur_step` and the sum of squares at shared parameters a (P,) and blocks b (K, 6).
+    a0 : ndarray (P,)
+    b0 : ndarray (K, 6)
+    scale : ndarray (P + 6K,)
+        Typical magnitudes of (a, b.ravel()): a step below ``step_tol`` of them all stops.
+    cost_tol : float
+        Stop when a step with damping below 1 lowered the sum of squares by less than this fraction.
+    step_tol : float
+    max_iterations : int
+        Linearisations at most.
+    floor : float
+        Stop when the sum of squares is at or below it (noise-free data: at the minimum).
+
+    Returns
+    -------
+    a : ndarray (P,)
+    b : ndarray (K, 6)
+    state : tuple
+        ``linearise(a, b)`` at the returned point.
+    iterations : int
+        Linearisations made.
+    """
+    a, b = np.array(a0, dtype=float), np.array(b0, dtype=float)
+    residuals, blocks, sse = linearise(a, b)
+    lam, iterations = 1e-3, 1
+    while iterations < max_iterations:
+        da, db = schur_step(blocks, lam)
+        a1, b1 = a + da, b + db
+        new = linearise(a1, b1)
+        iterations += 1
+        if np.isfinite(new[2]) and new[2] <= sse:
+            gain = sse - new[2]
+            a, b, (residuals, blocks, sse) = a1, b1, new
+            small = np.max(np.abs(np.concatenate([da, db.ravel()])) / scale) < step_tol
+            if gain <= cost_tol * sse and lam < 1.0 or small or sse <= floor:
+                break
+            lam = max(lam * 0.1, 1e-12)
+        else:
+            lam *= 10.0
+            if lam > 1e16:
+                break
+    return a, b, (residuals, blocks, sse), iterations
 
 
 def blas_libraries() -> list:

@@ -33,7 +33,7 @@ import numpy as np
 from ..camera.intrinsics import Camera
 from ..errors import DegenerateConfigurationError, InputError
 from ..extrinsics.geometry import classify_points
-from ..extrinsics.lm import single_threaded
+from ..extrinsics.lm import schur_levenberg_marquardt, schur_step, single_threaded
 from ..extrinsics.refine import MAX_NORMAL_CONDITION
 from .model import ViewModel, camera_from_values, parameter_names, start_values
 from .result import IntrinsicsResult, ViewFit
@@ -103,21 +103,6 @@ def linearise(models, a, poses):
     return residuals, (U, W, V, ga, gb), sse
 
 
-def schur_step(blocks, lam):
-    """The damped Gauss-Newton step (δa, δb) by the Schur complement."""
-    U, W, V, ga, gb = blocks
-    Ud = U + lam * np.diag(np.maximum(U.diagonal(), 1e-300))
-    dV = np.maximum(np.einsum("kii->ki", V), 1e-300)
-    Vd = V + lam * dV[:, :, None] * np.eye(6)
-    Vinv = np.linalg.inv(Vd)
-    Y = np.einsum("kpi,kij->kpj", W, Vinv)
-    S = Ud - np.einsum("kpi,kqi->pq", Y, W)
-    rhs = -ga + np.einsum("kpi,ki->p", Y, gb)
-    da = np.linalg.solve(S, rhs) if len(ga) else np.zeros(0)
-    db = -np.einsum("kij,kj->ki", Vinv, gb + np.einsum("kpi,p->ki", W, da))
-    return da, db
-
-
 def refine_intrinsics(models: list, a0: np.ndarray, poses0: np.ndarray, *,
                       max_iterations: int = MAX_ITERATIONS) -> Fit:
     """Levenberg-Marquardt over the intrinsics and every pose (module docstring).
@@ -136,26 +121,11 @@ def refine_intrinsics(models: list, a0: np.ndarray, poses0: np.ndarray, *,
     Fit
     """
     a, poses = np.array(a0, dtype=float), np.array(poses0, dtype=float)
-    residuals, blocks, sse = linearise(models, a, poses)
-    lam, iterations = 1e-3, 1
-    floor = _ZERO_RMS_PX**2 * sum(len(r) for r in residuals)  # noise-free data: at the minimum
+    floor = _ZERO_RMS_PX**2 * sum(len(m.obs) for m in models)  # noise-free data: at the minimum
     scale = np.concatenate([np.abs(a), np.abs(poses).ravel()]) + 1e-12
-    while iterations < max_iterations:
-        da, db = schur_step(blocks, lam)
-        a1, poses1 = a + da, poses + db
-        new = linearise(models, a1, poses1)
-        iterations += 1
-        if np.isfinite(new[2]) and new[2] <= sse:
-            gain = sse - new[2]
-            a, poses, (residuals, blocks, sse) = a1, poses1, new
-            small = np.max(np.abs(np.concatenate([da, db.ravel()])) / scale) < _STEP_TOL
-            if gain <= RELATIVE_COST_TOL * sse and lam < 1.0 or small or sse <= floor:
-                break
-            lam = max(lam * 0.1, 1e-12)
-        else:
-            lam *= 10.0
-            if lam > 1e16:
-                break
+    a, poses, (residuals, blocks, _), iterations = schur_levenberg_marquardt(
+        lambda a, b: linearise(models, a, b), a, poses, scale=scale, cost_tol=RELATIVE_COST_TOL, step_tol=_STEP_TOL,
+        max_iterations=max_iterations, floor=floor)
     return Fit(a, poses, residuals, blocks, iterations)
 
 
