@@ -124,6 +124,14 @@ def matrix_from_rvec(rvec: np.ndarray) -> np.ndarray:
     return rotation_class().from_rotvec(np.ravel(rvec)).as_matrix()
 
 
+def _cross_matrices(w: np.ndarray) -> np.ndarray:
+    """Cross-product matrices (K, 3, 3) of vectors (K, 3)."""
+    W = np.zeros((len(w), 3, 3))
+    W[:, 0, 1], W[:, 0, 2], W[:, 1, 2] = -w[:, 2], w[:, 1], -w[:, 0]
+    W[:, 1, 0], W[:, 2, 0], W[:, 2, 1] = w[:, 2], -w[:, 1], w[:, 0]
+    return W
+
+
 def matrices_from_rvecs(rvecs: np.ndarray) -> np.ndarray:
     """Rotation matrices (K, 3, 3) from rotation vectors (K, 3), rad (Rodrigues' formula,
     batched in numpy; ``I + sin θ/θ W + (1 − cos θ)/θ² W²`` with W the cross-product matrix).
@@ -134,9 +142,7 @@ def matrices_from_rvecs(rvecs: np.ndarray) -> np.ndarray:
     th = np.where(small, 1.0, theta)
     a = np.where(small, 1.0, np.sin(th) / th)
     b = np.where(small, 0.5, (1.0 - np.cos(th)) / th**2)
-    W = np.zeros((len(w), 3, 3))
-    W[:, 0, 1], W[:, 0, 2], W[:, 1, 2] = -w[:, 2], w[:, 1], -w[:, 0]
-    W[:, 1, 0], W[:, 2, 0], W[:, 2, 1] = w[:, 2], -w[:, 1], w[:, 0]
+    W = _cross_matrices(w)
     return np.eye(3) + a[:, None, None] * W + b[:, None, None] * (W @ W)
 
 
@@ -162,6 +168,19 @@ def left_jacobian_so3(rvec: np.ndarray) -> np.ndarray:
     if theta < 1e-6:
         return np.eye(3) + 0.5 * W + (W @ W) / 6.0
     return np.eye(3) + (1 - np.cos(theta)) / theta**2 * W + (theta - np.sin(theta)) / theta**3 * (W @ W)
+
+
+def left_jacobians_so3(rvecs: np.ndarray) -> np.ndarray:
+    """Left Jacobians (K, 3, 3) of SO(3) at rotation vectors (K, 3), rad: :func:`left_jacobian_so3`
+    batched in numpy (the same series below θ = 1e-6 rad)."""
+    w = np.asarray(rvecs, float).reshape(-1, 3)
+    theta = np.sqrt(np.sum(w * w, axis=1))
+    small = theta < 1e-6
+    th = np.where(small, 1.0, theta)
+    a = np.where(small, 0.5, (1 - np.cos(th)) / th**2)
+    b = np.where(small, 1.0 / 6.0, (th - np.sin(th)) / th**3)
+    W = _cross_matrices(w)
+    return np.eye(3) + a[:, None, None] * W + b[:, None, None] * (W @ W)
 
 
 def left_jacobian_so3_inv(rvec: np.ndarray) -> np.ndarray:

@@ -18,12 +18,21 @@ from dataclasses import dataclass
 
 import numpy as np
 from scipy.optimize import least_squares
+from scipy.sparse.linalg import LinearOperator, eigsh
 
 from ..camera import Camera
 from ..errors import DegenerateConfigurationError
+from ..extrinsics.lm import schur_levenberg_marquardt
 from ..extrinsics.refine import ProjectionModel
 from ..extrinsics.solve import reprojection_residuals
-from ..transforms import invert_transform, left_jacobian_so3, make_transform, matrix_from_rvec
+from ..transforms import (
+    invert_transform,
+    left_jacobian_so3,
+    left_jacobians_so3,
+    make_transform,
+    matrices_from_rvecs,
+    matrix_from_rvec,
+)
 
 
 def _mv(R: np.ndarray, t: np.ndarray) -> np.ndarray:
@@ -65,6 +74,17 @@ class DifferentiablePose:
         dphi[:, start:start + 3] = left_jacobian_so3(w)
         dt[:, start + 3:start + 6] = np.eye(3)
         return cls(matrix_from_rvec(w) @ T0[..., :3, :3], T0[..., :3, 3] + tau, dphi, dt)
+
+    @classmethod
+    def leaves(cls, T0: np.ndarray, increments: np.ndarray, start: int, n_params: int) -> DifferentiablePose:
+        """A stack of poses T0 (K, 4, 4), each with its own increment ``increments[k]`` = (ω_k, τ_k)
+        (K, 6): ``R_k = Exp(ω_k) R0_k``, ``t_k = t0_k + τ_k``, the derivative of pose k with
+        respect to its own increment in columns ``start:start+6`` (one station's layout)."""
+        w, tau = increments[:, :3], increments[:, 3:]
+        dphi, dt = np.zeros((len(T0), 3, n_params)), np.zeros((len(T0), 3, n_params))
+        dphi[:, :, start:start + 3] = left_jacobians_so3(w)
+        dt[:, :, start + 3:start + 6] = np.eye(3)
+        return cls(matrices_from_rvecs(w) @ T0[:, :3, :3], T0[:, :3, 3] + tau, dphi, dt)
 
     def __matmul__(self, other: DifferentiablePose) -> DifferentiablePose:
         """The product ``self @ other``, with its derivatives."""
@@ -188,14 +208,15 @@ def chain_poses(x, stations, X0, Y0, lay) -> list:
     return out
 
 
-def stacked_chain(x, stations, X0, Y0, lay) -> DifferentiablePose:
+def stacked_chain(x, stations, X0, Y0, lay, corrections=None) -> DifferentiablePose:
     """camera_from_mask of every station at parameters x as one stacked DifferentiablePose (K stations).
 
     Without robot corrections (``lay["robot"]`` None) the A_k are constants; with a layout of
     one station's correction (``parameter_layout(1, ..., robot=True)``) every station's robot
     pose takes that same correction, so the last 6 columns of each station's Jacobian are its
     derivative with respect to a correction of its own reported pose (:func:`calib.handeye.
-    uncertainty.linearise`).
+    uncertainty.linearise`). ``corrections`` (K, 6): each station's own correction instead
+    (the values of those 6 columns in x are then not used; :func:`fit_joint`'s MAP).
     """
     P = len(x)
     Xi = DifferentiablePose.leaf(X0, x, 0, P).inv()
@@ -203,12 +224,14 @@ def stacked_chain(x, stations, X0, Y0, lay) -> DifferentiablePose:
     if lay["robot"] is None:
         A = DifferentiablePose.constant(np.array([s.A for s in stations]), P)
     else:
-        B = DifferentiablePose.leaf(np.array([s.B for s in stations]), x, lay["robot"], P)
+        B0 = np.array([s.B for s in stations])
+        B = DifferentiablePose.leaf(B0, x, lay["robot"], P) if corrections is None else \
+            DifferentiablePose.leaves(B0, corrections, lay["robot"], P)
         A = B.inv() if stations[0].eye_in_hand else B
     return Xi @ A @ Yp
 
 
-def stacked_residuals(x, stations, camera, X0, Y0, lay, intr, sigma_px) -> tuple:
+def stacked_residuals(x, stations, camera, X0, Y0, lay, intr, sigma_px, corrections=None) -> tuple:
     """The pixel rows of :func:`joint_residuals` of all stations in one projection (no prior rows).
 
     The chain of every station comes from :func:`stacked_chain` (so ``lay`` has no robot
@@ -216,11 +239,12 @@ def stacked_residuals(x, stations, camera, X0, Y0, lay, intr, sigma_px) -> tuple
     camera frame, ``p_cam = R_k p + t_k``, and projected at a zero pose; the derivative with
     respect to the left rotation increment of C_k is then ``J_ω + J_t [t_k]×`` (the projection's
     rotation derivative is about the camera's origin, C_k's about its translation). Returns
-    r (M,) and J (M, P), the rows in the order of :func:`joint_residuals`.
+    r (M,) and J (M, P), the rows in the order of :func:`joint_residuals`. ``corrections``: as
+    in :func:`stacked_chain`.
     """
     P = len(x)
     i0, n_intr = lay["intr"], len(intr)
-    C = stacked_chain(x, stations, X0, Y0, lay)
+    C = stacked_chain(x, stations, X0, Y0, lay, corrections)
     idx = np.repeat(np.arange(len(stations)), [len(s.p_mask) for s in stations])
     p_cam = np.einsum("nij,nj->ni", C.R[idx], np.concatenate([s.p_mask for s in stations])) + C.t[idx]
     m = ProjectionModel(camera, ("rx", "ry", "rz", "tx", "ty", "tz", *intr), p_cam)
@@ -265,12 +289,19 @@ def joint_residuals(x, stations, camera, X0, Y0, lay, intr, w_prior, sigma_px) -
 
 
 def fit_joint(stations, camera, X0, Y0, fix_y, intr, robot_sigma, sigma_px, given_sigma=False, light=False,
-        whiten=None) -> dict:
+        whiten=None, dense=False) -> dict:
     """Levenberg–Marquardt of the joint problem from (X0, Y0, camera). ``light``: only the
     solution (X, Y, camera), without the covariance, for leave-one-out refits. ``whiten``:
     per station (U (2N_k, 6), c (6,)) of :func:`whitening`: the robot-pose errors integrated
     out (generalised least squares with V_k fixed at a linearisation) instead of estimated
-    per station; it needs ``robot_sigma`` None and ``sigma_px`` = σ_p of the whitening."""
+    per station; it needs ``robot_sigma`` None and ``sigma_px`` = σ_p of the whitening.
+
+    With ``robot_sigma`` (the MAP) each step eliminates the stations' 6 × 6 correction blocks
+    by the Schur complement (:func:`calib.extrinsics.lm.schur_step`), batched over the
+    stations, and the covariance of (X, Y, intrinsics) is the inverse of the Schur complement
+    at the minimum: time and memory grow linearly with the number of stations.
+    ``dense=True`` solves the same problem with MINPACK's LM on the dense Jacobian (12 + 6K
+    columns) instead, as calib did before (the tests compare the two)."""
     lay = parameter_layout(len(stations), fix_y, intr, robot_sigma is not None)
     names = lay["names"]
     P = len(names)
@@ -288,6 +319,9 @@ def fit_joint(stations, camera, X0, Y0, fix_y, intr, robot_sigma, sigma_px, give
     n_obs = sum(2 * len(s.uv) for s in stations)
     if n_obs <= P:
         raise DegenerateConfigurationError(f"{n_obs} pixel coordinates for {P} parameters: add stations or points")
+    if robot_sigma is not None and not dense and whiten is None:
+        return _fit_map(stations, camera, X0, Y0, lay, intr, w_prior[:6] ** 2, sigma_px, x0[:lay["robot"]], model0,
+                        n_obs, light)
     cache = {}
 
     def evaluate(x):
@@ -321,11 +355,7 @@ def fit_joint(stations, camera, X0, Y0, fix_y, intr, robot_sigma, sigma_px, give
     d = 1.0 / np.sqrt(np.maximum(np.diag(JtJ), 1e-300))
     eq = JtJ * np.outer(d, d)
     cond = float(np.linalg.cond(eq))
-    if not np.isfinite(cond) or cond > 1e14:
-        raise DegenerateConfigurationError(
-            f"the joint hand-eye problem is singular (condition number {cond:.3g}): the stations do not determine "
-            f"all of {', '.join(n for n in names if not n.startswith('robot'))}; add tilted stations or estimate "
-            "fewer parameters", condition_number=cond)
+    _check_condition(cond, names)
     cov_unit = np.linalg.inv(eq) * np.outer(d, d)
     sse_pix = float(np.sum(r[:n_obs] ** 2)) * sigma_px**2
     # pixel degrees of freedom: n − tr(J_pixᵀJ_pix (JᵀJ)⁻¹), the parameters the pixels pay for
@@ -347,3 +377,145 @@ def fit_joint(stations, camera, X0, Y0, fix_y, intr, robot_sigma, sigma_px, give
     return {"X": X, "Y": Y, "camera": cam, "residuals": residuals, "sigma_px": est_sigma, "uncertainty": unc,
             "camera_from_mask": [C.matrix() for C in poses], "robot": robot, "condition_number": cond,
             "iterations": int(sol.nfev), "lay": lay}
+
+
+#: The joint problem is refused above this condition number of its equilibrated normal matrix.
+MAX_JOINT_CONDITION = 1e14
+#: The MAP's Levenberg–Marquardt (:func:`fit_joint`) stops when a step with damping below 1
+#: lowered χ² by less than this fraction (near the rounding of χ²; the steps then contract by
+#: about 1e-5 in χ², so what is left is far below 1e-6 of every parameter's σ) or moved no
+#: shared parameter by more than 1e-12 of its start (nor a correction by more than 1e-24) ...
+MAP_COST_TOL = 1e-12
+MAP_MAX_ITERATIONS = 200
+#: ... or when the pixel RMS is below this (px; noise-free data).
+MAP_ZERO_RMS_PX = 1e-12
+
+
+def _check_condition(cond, names) -> None:
+    if not np.isfinite(cond) or cond > MAX_JOINT_CONDITION:
+        raise DegenerateConfigurationError(
+            f"the joint hand-eye problem is singular (condition number {cond:.3g}): the stations do not determine "
+            f"all of {', '.join(n for n in names if not n.startswith('robot'))}; add tilted stations or estimate "
+            "fewer parameters", condition_number=cond)
+
+
+def map_normal_blocks(stations, camera, X0, Y0, lay1, intr, prior_w2, sigma_px, a, b) -> tuple:
+    """The normal equations of the MAP at shared parameters a and corrections b, by station.
+
+    Parameters
+    ----------
+    lay1 : dict
+        :func:`parameter_layout` of one station's correction (P0 shared parameters, then 6).
+    prior_w2 : ndarray (6,)
+        1/σ² of a correction (rad⁻², mm⁻²), the same for every station.
+    a : ndarray (P0,)
+        X's and Y's increments and the intrinsics.
+    b : ndarray (K, 6)
+        Each station's correction (ω rad, τ mm) of its reported robot pose.
+
+    Returns
+    -------
+    r : ndarray (M,)
+        The weighted pixel residuals (px / σ_p) of all stations, in :func:`joint_residuals`' order.
+    blocks : tuple
+        (U (P0, P0), W (K, P0, 6), V (K, 6, 6), g_a (P0,), g_b (K, 6)) of
+        :func:`calib.extrinsics.lm.schur_step`, the prior included in V and g_b.
+    chi2 : float
+        The weighted sum of squares, prior included.
+    """
+    P0 = len(a)
+    r, J = stacked_residuals(np.r_[a, np.zeros(6)], stations, camera, X0, Y0, lay1, intr, sigma_px, b)
+    M = np.concatenate([J, r[:, None]], axis=1)
+    n = [2 * len(s.uv) for s in stations]
+    if len(set(n)) == 1:
+        Mk = M.reshape(len(stations), n[0], -1)
+        G = np.swapaxes(Mk, 1, 2) @ Mk
+    else:
+        ends = np.cumsum(n)
+        G = np.array([M[e - m:e].T @ M[e - m:e] for e, m in zip(ends, n)])
+    U, W, V = G[:, :P0, :P0].sum(axis=0), G[:, :P0, P0:P0 + 6], G[:, P0:P0 + 6, P0:P0 + 6] + np.diag(prior_w2)
+    ga, gb = G[:, :P0, -1].sum(axis=0), G[:, P0:P0 + 6, -1] + prior_w2 * b
+    return r, (U, W, V, ga, gb), float(G[:, -1, -1].sum() + np.sum(prior_w2 * b * b))
+
+
+def bordered_condition_number(blocks) -> tuple:
+    """Condition number of the column-equilibrated normal matrix of a bordered problem, without forming it.
+
+    ``blocks`` as :func:`calib.extrinsics.lm.schur_step`'s. The matrix ``H~ = D H D``
+    (``D = diag(H)^(-1/2)``) is applied block by block and its inverse through the Schur
+    complement; its largest eigenvalue and its inverse's come from Lanczos (ARPACK). Returns
+    (condition number, S⁻¹ (P, P): the inverse Schur complement, the shared parameters'
+    block of H⁻¹, V_k⁻¹ (K, 6, 6), W_k V_k⁻¹ (K, P, 6)), the condition number inf and S⁻¹
+    None when S is singular.
+    """
+    U, W, V, _, _ = blocks
+    P, K = len(U), len(V)
+    n = P + 6 * K
+    Vinv = np.linalg.inv(V)
+    Y = W @ Vinv                                                     # W_k V_k⁻¹, (K, P, 6)
+    S = U - np.einsum("kpi,kqi->pq", Y, W)
+    ds = 1.0 / np.sqrt(np.maximum(S.diagonal(), 1e-300))
+    w, Q = np.linalg.eigh(S * np.outer(ds, ds))
+    if not w[0] > w[-1] * 1e-15:
+        return np.inf, None, Vinv, Y
+    Sinv = (Q / w) @ Q.T * np.outer(ds, ds)
+    d = 1.0 / np.sqrt(np.maximum(np.r_[U.diagonal(), np.einsum("kii->ki", V).ravel()], 1e-300))
+    da, db = d[:P], d[P:].reshape(K, 6)
+
+    def normal(v):
+        va, vb = da * v[:P], db * v[P:].reshape(K, 6)
+        ha = U @ va + np.einsum("kpi,ki->p", W, vb)
+        hb = np.einsum("kpi,p->ki", W, va) + np.einsum("kij,kj->ki", V, vb)
+        return np.r_[da * ha, (db * hb).ravel()]
+
+    def inverse(v):
+        ua, ub = v[:P] / da, v[P:].reshape(K, 6) / db
+        xa = Sinv @ (ua - np.einsum("kpi,ki->p", Y, ub))
+        xb = np.einsum("kij,kj->ki", Vinv, ub - np.einsum("kpi,p->ki", W, xa))
+        return np.r_[xa / da, (xb / db).ravel()]
+
+    def largest(f):
+        if n <= 2:
+            return float(np.max(np.linalg.eigvalsh(np.array([f(e) for e in np.eye(n)]))))
+        op = LinearOperator((n, n), matvec=f, dtype=float)
+        v0 = np.ones(n) / np.sqrt(n)
+        return float(eigsh(op, k=1, which="LA", v0=v0, tol=1e-12, maxiter=100 * n, return_eigenvectors=False)[0])
+
+    return largest(normal) * largest(inverse), Sinv, Vinv, Y
+
+
+def _fit_map(stations, camera, X0, Y0, lay, intr, prior_w2, sigma_px, a0, model0, n_obs, light) -> dict:
+    """:func:`fit_joint` with robot corrections: Levenberg–Marquardt with the stations' blocks eliminated."""
+    K, P0 = len(stations), lay["robot"]
+    P = P0 + 6 * K
+    lay1 = parameter_layout(1, lay["y"] is None, intr, True)
+
+    def linear(a, b):
+        return map_normal_blocks(stations, camera, X0, Y0, lay1, intr, prior_w2, sigma_px, a, b)
+
+    scale = np.r_[np.abs(a0), np.zeros(6 * K)] + 1e-12
+    a, b, (r, blocks, _), nfev = schur_levenberg_marquardt(
+        linear, a0, np.zeros((K, 6)), scale=scale, cost_tol=MAP_COST_TOL, step_tol=1e-12,
+        max_iterations=MAP_MAX_ITERATIONS, floor=(MAP_ZERO_RMS_PX / sigma_px) ** 2 * n_obs)
+    C = stacked_chain(np.r_[a, np.zeros(6)], stations, X0, Y0, lay1, b)
+    X = DifferentiablePose.leaf(X0, a, 0, P0).matrix()
+    Y = Y0 if lay["y"] is None else DifferentiablePose.leaf(Y0, a, lay["y"], P0).matrix()
+    cam = model0.camera_for(np.r_[np.zeros(6), a[lay["intr"]:]])
+    if light:
+        return {"X": X, "Y": Y, "camera": cam}
+    cond, Sinv, Vinv, Yk = bordered_condition_number(blocks)
+    _check_condition(cond, lay["names"])
+    # pixel degrees of freedom n − tr(J_pixᵀJ_pix H⁻¹) = n − P + Σ_k tr(Λ (H⁻¹)_kk), Λ the prior's
+    # 1/σ², (H⁻¹)_kk = V_k⁻¹ + Y_kᵀ S⁻¹ Y_k
+    Hbb = np.einsum("kii->i", Vinv) + np.einsum("kpi,pq,kqi->i", Yk, Sinv, Yk)
+    dof = n_obs - P + float(prior_w2 @ Hbb)
+    est_sigma = float(np.sqrt(float(r @ r) * sigma_px**2 / max(dof, 1.0)))
+    residuals, i = [], 0
+    for s in stations:
+        m = 2 * len(s.uv)
+        residuals.append(r[i:i + m].reshape(-1, 2) * sigma_px)
+        i += m
+    unc = uncertainty_summary(Sinv, lay, intr, stations[0].eye_in_hand, sigma_px)
+    return {"X": X, "Y": Y, "camera": cam, "residuals": residuals, "sigma_px": est_sigma, "uncertainty": unc,
+            "camera_from_mask": [make_transform(R, t) for R, t in zip(C.R, C.t)], "robot": list(b.copy()),
+            "condition_number": cond, "iterations": nfev, "lay": lay}
