@@ -9,7 +9,10 @@ is singular at 180° (a camera looking down at a mask on a table sits near there
 
 Parameter vector (:func:`parameter_layout`): X's (ω, τ) increments (6), Y's (6, when Y is
 estimated), the intrinsics, then per station a correction (6) of the reported robot pose
-(with a robot-pose prior).
+(with a robot-pose prior). A station's correction touches only its own pixels and prior, so
+the MAP's normal matrix is bordered (one 6 × 6 block per station, coupled through the shared
+parameters): its fit eliminates the blocks by the Schur complement (:func:`map_normal_blocks`,
+:func:`bordered_condition_number`), never forming the 12 + 6K columns.
 """
 
 from __future__ import annotations
@@ -475,11 +478,9 @@ def bordered_condition_number(blocks) -> tuple:
         return np.r_[xa / da, (xb / db).ravel()]
 
     def largest(f):
-        if n <= 2:
-            return float(np.max(np.linalg.eigvalsh(np.array([f(e) for e in np.eye(n)]))))
         op = LinearOperator((n, n), matvec=f, dtype=float)
-        v0 = np.ones(n) / np.sqrt(n)
-        return float(eigsh(op, k=1, which="LA", v0=v0, tol=1e-12, maxiter=100 * n, return_eigenvectors=False)[0])
+        return float(eigsh(op, k=1, which="LA", v0=np.ones(n) / np.sqrt(n), tol=1e-12, maxiter=100 * n,
+                           return_eigenvectors=False)[0])
 
     return largest(normal) * largest(inverse), Sinv, Vinv, Y
 
