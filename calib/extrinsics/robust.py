@@ -12,7 +12,10 @@ number of draws adapts to the inlier fraction w of the best so far
 (``log(1 − confidence) / log(1 − w^m)``). The best hypothesis's inliers are re-solved (by
 the linear method, or by the refinement started from that hypothesis and then from its last
 fit), and the inlier set is recomputed from that pose until it stops changing (at most 5
-rounds). A point behind the camera is never an inlier.
+rounds). Where the refinement from the hypothesis fails, or leaves residuals whose robust
+scale (below) puts the threshold above 1.5 times MSAC's, the inliers are solved afresh by
+:func:`.pose.solve_checked` (linear start and its checks: a pose that puts the points behind
+the camera is refused there). A point behind the camera is never an inlier.
 
 The threshold t is given (``threshold_px``) or, by default, derived from the data: MSAC
 first runs at START_THRESHOLD_PX (raised fourfold, up to MAX_START_THRESHOLD_PX, while no
@@ -150,16 +153,28 @@ def _ransac(p: np.ndarray, uv: np.ndarray, camera: Camera, threshold_px: float |
             threshold *= 4.0  # residuals far above the start: no minimal set fits 2 px
             continue
         rounds += 1
-        for _ in range(5):
-            if refined:  # from the best hypothesis, then from the last fit
-                result = refine_result(start, p[inliers], uv[inliers], camera, fix_focal=fix_focal, estimate=estimate,
-                                       pixel_sigma=options.get("pixel_sigma"))
+        from_start = refined
+        for _ in range(6):
+            if from_start:  # from the best hypothesis, then from the last fit
+                try:
+                    result = refine_result(start, p[inliers], uv[inliers], camera, fix_focal=fix_focal,
+                                           estimate=estimate, pixel_sigma=options.get("pixel_sigma"))
+                except DegenerateConfigurationError:
+                    from_start = False  # the linear method's checks say why
+                    continue
                 start = _start_of(result, start)
             else:
                 result = solve_checked(p[inliers], uv[inliers], camera, **options)
             e, e2 = _errors(result, p, uv)
+            robust_threshold = max(THRESHOLD_SIGMAS * scale * float(np.sqrt(np.median(e2))), MIN_THRESHOLD_PX)
+            if from_start and robust_threshold > 1.5 * msac_threshold:
+                # the fit from the hypothesis explains the points far worse than MSAC's threshold assumed
+                # (real residuals above it, or no pose that fits at all, e.g. z flipped): solve the
+                # inliers afresh from the linear method, with its checks
+                from_start = False
+                continue
             if derived:
-                threshold = max(THRESHOLD_SIGMAS * scale * float(np.sqrt(np.median(e2))), MIN_THRESHOLD_PX)
+                threshold = robust_threshold
             new = e2 < threshold**2
             if new.sum() < m or np.array_equal(new, inliers):
                 break

@@ -317,3 +317,18 @@ def test_the_robust_study_goal_line_follows_its_rows():
     assert robust_goals(rows(0.1, 3.1, 1.0))[0] | {"goal": ""} == {"goal": "", "value": 3.1, "met": False}
     assert robust_goals(rows(0.1, 2.0, 0.98))[0]["met"] is False
     assert robust_goals(rows(0.3, 2.0, 1.0))[0]["met"] is None
+
+
+@pytest.mark.parametrize("fix_focal", [True, False])
+@pytest.mark.parametrize("threshold", [None, 2.0])
+def test_z_flipped_points_are_refused_not_fitted(fix_focal, threshold):
+    """World points with z negated fit no pose in front of the camera. The refinement started
+    from MSAC's best hypothesis finds a pose 10 px off that explains every point at a derived
+    threshold of 33 px; the robust solve must instead fall back to the linear method on the
+    inliers, whose check names the sign error."""
+    from calib.errors import PointsBehindCameraError
+
+    scene = make_scene(np.random.default_rng(5), n_points=80, noise_px=0.3, focal_mm=25.0)
+    with pytest.raises(PointsBehindCameraError, match="behind the camera.*z flipped"):
+        solve_extrinsics(scene.p_world * [1.0, 1.0, -1.0], scene.uv_px, scene.camera, method="refined",
+                         fix_focal=fix_focal, robust=True, ransac_threshold_px=threshold)
