@@ -153,8 +153,8 @@ def _ransac(p: np.ndarray, uv: np.ndarray, camera: Camera, threshold_px: float |
             threshold *= 4.0  # residuals far above the start: no minimal set fits 2 px
             continue
         rounds += 1
-        from_start = refined
-        for _ in range(6):
+        from_start, fits = refined, 0
+        while fits < 5:
             if from_start:  # from the best hypothesis, then from the last fit
                 try:
                     result = refine_result(start, p[inliers], uv[inliers], camera, fix_focal=fix_focal,
@@ -162,7 +162,6 @@ def _ransac(p: np.ndarray, uv: np.ndarray, camera: Camera, threshold_px: float |
                 except DegenerateConfigurationError:
                     from_start = False  # the linear method's checks say why
                     continue
-                start = _start_of(result, start)
             else:
                 result = solve_checked(p[inliers], uv[inliers], camera, **options)
             e, e2 = _errors(result, p, uv)
@@ -173,6 +172,9 @@ def _ransac(p: np.ndarray, uv: np.ndarray, camera: Camera, threshold_px: float |
                 # inliers afresh from the linear method, with its checks
                 from_start = False
                 continue
+            if from_start:
+                start = _start_of(result, start)
+            fits += 1
             if derived:
                 threshold = robust_threshold
             new = e2 < threshold**2
