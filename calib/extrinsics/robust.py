@@ -268,24 +268,30 @@ def _msac(p, uv, camera, threshold, m, rng, confidence, minimal, derived, solver
     return best, start
 
 
+def _start(kind: str, R: np.ndarray, t: np.ndarray, focal_mm: float, sx: float, condition: float, pivot: str,
+           n_lines: int) -> LinearPose:
+    """A refinement's start: the rotation R (3, 3) of world_from_camera, the camera centre t (3,)
+    mm, f and S_x, with the line system ("general" or "coplanar", its condition number, pivot
+    name and number of lines) the result reports."""
+    names = GENERAL_UNKNOWNS if kind == "general" else COPLANAR_UNKNOWNS
+    sol = RotationSolution(R, float(focal_mm), 1.0, kind, len(names) - 1, float(condition), pivot, [R])
+    return LinearPose(sol, R, t, float(sx), [], int(n_lines))
+
+
 def _hypothesis_start(hyp: Hypotheses, k: int, kind: str) -> LinearPose:
     """Minimal solution k of ``hyp`` as a refinement's start: its pose, f and S_x, and its
     line system's condition number and pivot (the lines of all pairs of its points)."""
     names, m = (GENERAL_UNKNOWNS, 6) if kind == "general" else (COPLANAR_UNKNOWNS, 4)
-    R = hyp.R[k]
-    sol = RotationSolution(R, float(hyp.focal_mm[k]), 1.0, kind, len(names) - 1, float(hyp.condition[k]),
-                           names[int(hyp.pivot[k])], [R])
-    return LinearPose(sol, R, hyp.t[k], float(hyp.sx[k]), [], m * (m - 1) // 2)
+    return _start(kind, hyp.R[k], hyp.t[k], hyp.focal_mm[k], hyp.sx[k], hyp.condition[k], names[int(hyp.pivot[k])],
+                  m * (m - 1) // 2)
 
 
 def _start_of(result, start: LinearPose) -> LinearPose:
     """The pose, f and S_x of a refined ``result`` as the next refinement's start, with the
     line system of ``start``."""
-    W = result.world_from_camera
-    sol = start.solution
-    sol = RotationSolution(W[:3, :3], result.focal_length_mm, sol.sx_ratio, sol.kind, sol.rank, sol.condition_number,
-                           sol.pivot, [W[:3, :3]])
-    return start._replace(solution=sol, R=W[:3, :3], t=W[:3, 3], sx=result.sx)
+    W, sol = result.world_from_camera, start.solution
+    return _start(sol.kind, W[:3, :3], W[:3, 3], result.focal_length_mm, result.sx, sol.condition_number, sol.pivot,
+                  start.n_lines)
 
 
 def _draws_needed(w: float, m: int, confidence: float, needed: int, it: int) -> int:
@@ -309,10 +315,8 @@ def _single_hypothesis(p, uv, camera, sample, minimal):
     try:
         hyp = solve_pose(p[sample], uv[sample], camera, method="linear", **minimal)
         W = hyp.world_from_camera
-        names = GENERAL_UNKNOWNS if hyp.system == "general" else COPLANAR_UNKNOWNS
-        sol = RotationSolution(W[:3, :3], hyp.focal_length_mm, 1.0, hyp.system, len(names) - 1,
-                               hyp.condition_number, hyp.pivot, [W[:3, :3]])
-        return _errors(hyp, p, uv)[1], LinearPose(sol, W[:3, :3], W[:3, 3], hyp.sx, [], hyp.n_lines)
+        return _errors(hyp, p, uv)[1], _start(hyp.system, W[:3, :3], W[:3, 3], hyp.focal_length_mm, hyp.sx,
+                                              hyp.condition_number, hyp.pivot, hyp.n_lines)
     except PointsBehindCameraError:
         return _BEHIND
     except (CalibrationError, FloatingPointError, np.linalg.LinAlgError):
