@@ -194,7 +194,8 @@ def estimate_error_model(lin) -> dict:
         v = profiled(z)[0]
         return v if np.isfinite(v) else 1e300
 
-    null = cost(zlo)
+    null_value, null_px = profiled(zlo)  # the pixel-only model
+    null = null_value if np.isfinite(null_value) else 1e300
     starts = [np.clip(np.r_[np.log(deg), np.log(mm)] - np.log(sp0), zlo, zhi)
               for deg in (1e-3, 0.01, 0.1, 1.0) for mm in (1e-2, 0.1, 1.0, 10.0)]
     z0 = min(starts, key=cost)
@@ -204,7 +205,7 @@ def estimate_error_model(lin) -> dict:
     deg, mm = np.exp(z) * px
     px, deg, mm = (float(np.clip(v, np.exp(lo[i]), np.exp(hi[i]))) for i, v in enumerate((px, deg, mm)))
     return {"pixel_sigma_px": px, "rotation_deg": deg, "position_mm": mm,
-            "lr": float(null - best.fun), "pixel_only_sigma_px": float(profiled(zlo)[1])}
+            "lr": float(null - best.fun), "pixel_only_sigma_px": float(null_px)}
 
 
 def cluster_covariance(scores: np.ndarray, normal_blocks: np.ndarray, *, correction: str = "cr2",
