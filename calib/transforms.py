@@ -124,14 +124,6 @@ def matrix_from_rvec(rvec: np.ndarray) -> np.ndarray:
     return rotation_class().from_rotvec(np.ravel(rvec)).as_matrix()
 
 
-def _cross_matrices(w: np.ndarray) -> np.ndarray:
-    """Cross-product matrices (K, 3, 3) of vectors (K, 3)."""
-    W = np.zeros((len(w), 3, 3))
-    W[:, 0, 1], W[:, 0, 2], W[:, 1, 2] = -w[:, 2], w[:, 1], -w[:, 0]
-    W[:, 1, 0], W[:, 2, 0], W[:, 2, 1] = w[:, 2], -w[:, 1], w[:, 0]
-    return W
-
-
 def matrices_from_rvecs(rvecs: np.ndarray) -> np.ndarray:
     """Rotation matrices (K, 3, 3) from rotation vectors (K, 3), rad (Rodrigues' formula,
     batched in numpy; ``I + sin θ/θ W + (1 − cos θ)/θ² W²`` with W the cross-product matrix).
@@ -142,7 +134,7 @@ def matrices_from_rvecs(rvecs: np.ndarray) -> np.ndarray:
     th = np.where(small, 1.0, theta)
     a = np.where(small, 1.0, np.sin(th) / th)
     b = np.where(small, 0.5, (1.0 - np.cos(th)) / th**2)
-    W = _cross_matrices(w)
+    W = skew(w)
     return np.eye(3) + a[:, None, None] * W + b[:, None, None] * (W @ W)
 
 
@@ -152,8 +144,15 @@ def rotation_angle_deg(R_a: np.ndarray, R_b: np.ndarray) -> float:
 
 
 def skew(v: np.ndarray) -> np.ndarray:
-    """Cross-product matrix (3, 3) of v (3,): ``skew(a) @ b == np.cross(a, b)``."""
-    return np.array([[0.0, -v[2], v[1]], [v[2], 0.0, -v[0]], [-v[1], v[0], 0.0]])
+    """Cross-product matrix (3, 3) of v (3,), or matrices (..., 3, 3) of vectors (..., 3):
+    ``skew(a) @ b == np.cross(a, b)``."""
+    v = np.asarray(v, float)
+    if v.ndim == 1:  # one vector: a third of the stacked form's time
+        return np.array([[0.0, -v[2], v[1]], [v[2], 0.0, -v[0]], [-v[1], v[0], 0.0]])
+    W = np.zeros(v.shape + (3,))
+    W[..., 0, 1], W[..., 0, 2], W[..., 1, 2] = -v[..., 2], v[..., 1], -v[..., 0]
+    W[..., 1, 0], W[..., 2, 0], W[..., 2, 1] = v[..., 2], -v[..., 1], v[..., 0]
+    return W
 
 
 def left_jacobian_so3(rvec: np.ndarray) -> np.ndarray:
@@ -179,7 +178,7 @@ def left_jacobians_so3(rvecs: np.ndarray) -> np.ndarray:
     th = np.where(small, 1.0, theta)
     a = np.where(small, 0.5, (1 - np.cos(th)) / th**2)
     b = np.where(small, 1.0 / 6.0, (th - np.sin(th)) / th**3)
-    W = _cross_matrices(w)
+    W = skew(w)
     return np.eye(3) + a[:, None, None] * W + b[:, None, None] * (W @ W)
 
 

@@ -21,7 +21,6 @@ from dataclasses import dataclass
 
 import numpy as np
 from scipy.optimize import least_squares
-from scipy.sparse.linalg import LinearOperator, eigsh
 
 from ..camera import Camera
 from ..errors import DegenerateConfigurationError
@@ -35,20 +34,13 @@ from ..transforms import (
     make_transform,
     matrices_from_rvecs,
     matrix_from_rvec,
+    skew,
 )
 
 
 def _mv(R: np.ndarray, t: np.ndarray) -> np.ndarray:
     """R @ t for a rotation (3, 3) or a stack (K, 3, 3) and a vector (3,) or a stack (K, 3)."""
     return (R @ t[..., None])[..., 0]
-
-
-def _cross_matrix(v: np.ndarray) -> np.ndarray:
-    """Cross-product matrices (..., 3, 3) of vectors (..., 3): :func:`calib.transforms.skew` stacked."""
-    out = np.zeros(v.shape[:-1] + (3, 3))
-    out[..., 0, 1], out[..., 0, 2], out[..., 1, 2] = -v[..., 2], v[..., 1], -v[..., 0]
-    out[..., 1, 0], out[..., 2, 0], out[..., 2, 1] = v[..., 2], -v[..., 1], v[..., 0]
-    return out
 
 
 class DifferentiablePose:
@@ -93,13 +85,13 @@ class DifferentiablePose:
         """The product ``self @ other``, with its derivatives."""
         Rt2 = _mv(self.R, other.t)
         return DifferentiablePose(self.R @ other.R, Rt2 + self.t, self.dphi + self.R @ other.dphi,
-                                  -_cross_matrix(Rt2) @ self.dphi + self.R @ other.dt + self.dt)
+                                  -skew(Rt2) @ self.dphi + self.R @ other.dt + self.dt)
 
     def inv(self) -> DifferentiablePose:
         """The inverse pose, with its derivatives."""
         Rt = np.swapaxes(self.R, -1, -2)
         return DifferentiablePose(Rt, -_mv(Rt, self.t), -Rt @ self.dphi,
-                                  -Rt @ _cross_matrix(self.t) @ self.dphi - Rt @ self.dt)
+                                  -Rt @ skew(self.t) @ self.dphi - Rt @ self.dt)
 
     def matrix(self) -> np.ndarray:
         """The pose as a (4, 4) transform."""
@@ -254,7 +246,7 @@ def stacked_residuals(x, stations, camera, X0, Y0, lay, intr, sigma_px, correcti
     r, Jm = m.residuals_and_jacobian(np.r_[np.zeros(6), x[i0:i0 + n_intr]], np.concatenate([s.uv for s in stations]))
     Jm = Jm.reshape(len(idx), 2, -1)
     Jt = Jm[:, :, 3:6]
-    Jphi = Jm[:, :, 0:3] + Jt @ _cross_matrix(C.t)[idx]
+    Jphi = Jm[:, :, 0:3] + Jt @ skew(C.t)[idx]
     J = Jphi @ C.dphi[idx] + Jt @ C.dt[idx]
     J[:, :, i0:i0 + n_intr] += Jm[:, :, 6:]
     return r / sigma_px, J.reshape(2 * len(idx), P) / sigma_px
@@ -451,6 +443,8 @@ def bordered_condition_number(blocks) -> tuple:
     block of H⁻¹, V_k⁻¹ (K, 6, 6), W_k V_k⁻¹ (K, P, 6)), the condition number inf and S⁻¹
     None when S is singular.
     """
+    from scipy.sparse.linalg import LinearOperator, eigsh  # here: only the MAP needs it (12 ms to import)
+
     U, W, V, _, _ = blocks
     P, K = len(U), len(V)
     n = P + 6 * K
