@@ -11,7 +11,7 @@ import pytest
 
 from calib import solve_extrinsics
 from calib.extrinsics import plane_frame
-from calib.extrinsics.refine import SIGMA_TOL
+from calib.lsq import SIGMA_TOL
 from calib.transforms import rvec_from_matrix
 from synth.scenes import CAMERAS, make_scene
 from synth.studies.speed import speed_scene
@@ -93,7 +93,7 @@ def test_the_thin_svd_plane_frame_is_the_full_one():
 def test_single_threaded_sets_one_blas_thread_and_restores_the_callers():
     from threadpoolctl import threadpool_info, threadpool_limits
 
-    from calib.extrinsics.lm import blas_libraries, single_threaded
+    from calib.lsq import blas_libraries, single_threaded
 
     assert blas_libraries(), "no BLAS library found (numpy's at least is loaded)"
     with threadpool_limits(2, user_api="blas"):

@@ -62,7 +62,7 @@ def parse_estimate(text: str | None, *, fix_focal: bool) -> tuple | None:
     """The ``--estimate`` list (``f`` and any of :data:`calib.extrinsics.ESTIMABLE`), or None when not given."""
     if text is None:
         return None
-    from ..extrinsics.refine import ESTIMABLE  # here, not at the top: `calib --help` needs no solver
+    from ..camera.projection import ESTIMABLE  # here, not at the top: `calib --help` needs no solver
 
     estimate = tuple(dict.fromkeys(e.strip() for e in text.split(",") if e.strip()))
     unknown = [e for e in estimate if e not in ("f", *ESTIMABLE)]

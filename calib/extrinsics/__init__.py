@@ -1,15 +1,20 @@
 """Camera extrinsics of one view (paper 2): image lines (:mod:`.lines`), the 8-unknown line
 system and its coplanar reduction (:mod:`.linear`, eq 9), the translation (:mod:`.translation`,
 eqs 11-16), recursive least squares (:mod:`.rls`, eqs 19-20), maximum-likelihood refinement
-(:mod:`.refine`), the geometry of the points (:mod:`.geometry`), the solve from all points
-(:mod:`.pose`), MSAC (:mod:`.robust`), the front door :func:`solve_extrinsics` (:mod:`.solve`)
-and its :class:`Result` (:mod:`.result`)."""
+(:mod:`.refine`, on the camera's :class:`~calib.camera.projection.ProjectionModel` and
+:mod:`calib.lsq`), the geometry of the points (:mod:`.geometry`), a view's options
+(:class:`ViewOptions`, :mod:`.options`), the solve from all points (:mod:`.pose`), MSAC
+(:mod:`.robust`), the front door :func:`solve_extrinsics` (:mod:`.solve`) and its
+:class:`Result` (:mod:`.result`)."""
 
-from .geometry import check_cheirality, classify_points, lone_point_off_plane, plane_frame, reprojection_residuals
+from ..camera.points import classify_points, plane_frame, reprojection_residuals
+from ..camera.projection import ESTIMABLE, ProjectionModel
+from .geometry import check_cheirality, lone_point_off_plane
 from .linear import LinearSystem, RotationSolution, rotation_from_lines
 from .lines import LineCorrespondences, lines_from_explicit, lines_from_points
-from .pose import METHODS, solve_pose
-from .refine import ESTIMABLE, ProjectionModel, Refinement, refine, uncertainty
+from .options import METHODS, ViewOptions
+from .pose import solve_pose
+from .refine import Refinement, refine, uncertainty
 from .result import Result
 from .rls import IncrementalExtrinsics, RecursiveLeastSquares
 from .robust import ransac_extrinsics
@@ -23,6 +28,6 @@ __all__ = [
     "IncrementalExtrinsics", "RecursiveLeastSquares",
     "ESTIMABLE", "ProjectionModel", "Refinement", "refine", "uncertainty",
     "ransac_extrinsics",
-    "METHODS", "solve_extrinsics", "solve_extrinsics_from_lines", "solve_pose", "Result",
+    "METHODS", "ViewOptions", "solve_extrinsics", "solve_extrinsics_from_lines", "solve_pose", "Result",
     "classify_points", "plane_frame", "lone_point_off_plane", "check_cheirality", "reprojection_residuals",
 ]

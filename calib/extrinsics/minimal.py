@@ -38,8 +38,8 @@ from typing import NamedTuple
 import numpy as np
 
 from ..camera.intrinsics import Camera, tsai_distortion_factor
+from ..camera.points import PLANAR_TOL
 from ..transforms import apply_transform, invert_transform, matrices_from_rvecs
-from .geometry import PLANAR_TOL
 from .linear import AUTO_PIVOT_RATIO, MIN_TILT_DEG, resolve_pivot
 
 _PAIRS = {m: np.triu_indices(m, 1) for m in (4, 6)}

@@ -7,9 +7,12 @@
 4. The translation by point least squares (eqs 11–16).
 5. With method "refined": maximum-likelihood refinement (:mod:`.refine`).
 
-:func:`calib.extrinsics.solve_extrinsics` (:mod:`.solve`) is the front door: it calls
-:func:`solve_pose`, or MSAC (:mod:`.robust`) with ``robust=True``, which calls
-:func:`solve_pose` on its minimal sets and inliers.
+The solve runs in three stages, each given the view's :class:`~.options.ViewOptions`:
+:func:`prepare` (the points checked), :func:`linear` (steps 1–4), :func:`refine_pose`
+(step 5) or :func:`linear_result`. :func:`calib.extrinsics.solve_extrinsics` (:mod:`.solve`)
+is the front door: it builds the options and calls :func:`solve_pose`, or MSAC
+(:mod:`.robust`) with ``robust=True``, which calls the same stages on its minimal sets and
+inliers.
 """
 
 from __future__ import annotations
@@ -19,22 +22,19 @@ from typing import NamedTuple
 import numpy as np
 
 from ..camera.intrinsics import Camera
+from ..camera.points import reprojection_residuals, rms_px
 from ..checks import check_correspondences
-from ..errors import DegenerateConfigurationError, InputError
+from ..errors import DegenerateConfigurationError
+from ..lsq import single_threaded
 from ..transforms import apply_transform, invert_transform, make_transform
-from .geometry import check_cheirality, prepare_geometry, reprojection_residuals, rms_px
+from .geometry import check_cheirality, prepare_geometry
 from .linear import RotationSolution, rotation_from_lines
 from .lines import choose_pairs, lines_from_points
-from .lm import single_threaded
-from .refine import WARN_NORMAL_CONDITION, check_estimate, refine, uncertainty
+from .options import ViewOptions
+from .refine import WARN_NORMAL_CONDITION, refine, uncertainty
 from .result import Result
 from .translation import translation_from_points
 
-METHODS = ("linear", "refined")
-#: Lines per point of the linear step that starts method="refined" (``pairs`` default):
-#: Levenberg–Marquardt reaches the same minimum from it as from all pairs, in as many
-#: steps (measured on the speed scene: 2.12 against 2.07 evaluations with 12 per point).
-START_LINES_PER_POINT = 4
 #: Condition number of the (column-equilibrated) linear system above which a result carries
 #: a warning. Measured: real photographs 1.2–13.6, Tsai's data 2.0–3.0, 200 random synthetic
 #: scenes of 6–80 points at most 24.9; a box 1% as deep as it is wide gives 12–76 and rotation
@@ -48,12 +48,19 @@ WARN_RELATIVE_SIGMA = 0.05
 WARN_TILT_DEG = 5.0
 
 
-def solve_pose(world_mm, pixels, camera: Camera, *, method: str = "linear", fix_focal: bool | None = None,
-               fix_sx: bool = False, pivot: int | str = "auto", estimate=(), pixel_sigma: float | None = None,
-               pairs: str | None = None) -> Result:
+def solve_pose(world_mm, pixels, camera: Camera, options: ViewOptions | None = None, **keywords) -> Result:
     """world_from_camera, f and S_x of one view from point correspondences, every point used.
 
-    :func:`calib.extrinsics.solve_extrinsics` without ``robust``; the parameters are its own.
+    :func:`calib.extrinsics.solve_extrinsics` without ``robust``.
+
+    Parameters
+    ----------
+    world_mm : array_like (N, 3), mm
+    pixels : array_like (N, 2), px
+    camera : Camera
+    options : ViewOptions, optional
+        Built and checked (:meth:`ViewOptions.build`); without it, ``keywords`` are those of
+        :meth:`ViewOptions.build` (solve_extrinsics' own).
 
     Returns
     -------
@@ -67,96 +74,35 @@ def solve_pose(world_mm, pixels, camera: Camera, *, method: str = "linear", fix_
 
     Notes
     -----
-    The solve runs with the BLAS libraries on one thread (:func:`calib.extrinsics.lm.single_threaded`).
+    The three stages: :func:`prepare` (the points checked), :func:`linear` (steps 1–4 of the
+    module docstring), then :func:`refine_pose` (method "refined") or :func:`linear_result`.
+    The solve runs with the BLAS libraries on one thread (:func:`calib.lsq.single_threaded`).
     """
+    if options is None:
+        options = ViewOptions.build(camera, **keywords)
     with single_threaded():
-        return _solve_pose(world_mm, pixels, camera, method=method, fix_focal=fix_focal, fix_sx=fix_sx, pivot=pivot,
-                           estimate=estimate, pixel_sigma=pixel_sigma, pairs=pairs)
+        p, uv = prepare(world_mm, pixels)
+        return solve_prepared(p, uv, camera, options)
 
 
-def _solve_pose(world_mm, pixels, camera: Camera, *, method: str, fix_focal: bool | None, fix_sx: bool,
-                pivot: int | str, estimate, pixel_sigma: float | None, pairs: str | None) -> Result:
-    p, uv = check_correspondences(world_mm, pixels, ("world_mm", "pixels"))
-    fix_focal, estimate = focal_choice(camera, fix_focal, estimate)
-    return solve_checked(p, uv, camera, method=method, fix_focal=fix_focal, fix_sx=fix_sx, pivot=pivot,
-                         estimate=estimate, pixel_sigma=pixel_sigma, pairs=pairs)
+def prepare(world_mm, pixels) -> tuple[np.ndarray, np.ndarray]:
+    """The first stage: the points checked (:func:`calib.checks.check_correspondences`), as
+    float64 arrays (N, 3) mm and (N, 2) px. MSAC prepares all the points once; the subsets it
+    solves are not checked again (a subset of distinct finite points is distinct and finite)."""
+    return check_correspondences(world_mm, pixels, ("world_mm", "pixels"))
 
 
-def solve_checked(p: np.ndarray, uv: np.ndarray, camera: Camera, *, method: str = "linear", fix_focal: bool,
-                  fix_sx: bool = False, pivot: int | str = "auto", estimate: tuple = (),
-                  pixel_sigma: float | None = None, pairs: str | int | None = None) -> Result:
-    """:func:`solve_pose` on points already checked, with f's choice already made.
-
-    For callers that solve subsets of points that :func:`calib.checks.check_correspondences`
-    has accepted (MSAC's local optimisation and its solves on the inliers,
-    :mod:`calib.extrinsics.robust`): a subset of distinct finite points is distinct and
-    finite, so the checks are not repeated. It runs on the caller's BLAS threads (the caller
-    holds :func:`calib.extrinsics.lm.single_threaded`).
-
-    Parameters
-    ----------
-    p : ndarray (N, 3), float64, world mm
-    uv : ndarray (N, 2), float64, observed px
-    camera : Camera
-    fix_focal : bool
-        As :func:`focal_choice` decided it.
-    estimate : tuple of str
-        Without "f" (as :func:`focal_choice` returned it).
-    method, fix_sx, pivot, pixel_sigma, pairs
-        As :func:`calib.extrinsics.solve_extrinsics`.
-    """
-    focal = check_options(camera, method, fix_focal)
-    if method == "linear" and estimate:
-        raise InputError("`estimate` needs method='refined'")
-    chosen = pairs if pairs is not None else "all" if method == "linear" else START_LINES_PER_POINT
-    sol, world_from_plane, xy, n_lines = _line_solution(p, uv, camera, focal, pivot, chosen)
-    if method == "linear":
-        return finish_extrinsics(sol, p, uv, xy, camera, world_from_plane, fix_focal=fix_focal, fix_sx=fix_sx,
-                                 method="linear", n_lines=n_lines)
-    estimate = check_estimate(estimate, camera)
-    # S_x is held at the camera's value unless estimated: the start's translation then uses it too
-    linear = LinearPose(sol, *linear_pose(sol, p, uv, xy, camera, world_from_plane, fix_focal=fix_focal,
-                                          fix_sx=fix_sx or "sx" not in estimate), n_lines=n_lines)
-    return refine_result(linear, p, uv, camera, fix_focal=fix_focal, estimate=estimate, pixel_sigma=pixel_sigma)
-
-
-def linear_fit(p: np.ndarray, uv: np.ndarray, camera: Camera, *, fix_focal: bool, fix_sx: bool = False,
-               pivot: int | str = "auto", pairs: str | int = "all") -> LinearPose:
-    """The linear pose of :func:`solve_checked` (method "linear") without its Result, for MSAC's
-    local optimisation, which scores it on all points and may start the refinement from it.
-
-    Parameters as :func:`solve_checked`.
-
-    Returns
-    -------
-    LinearPose
-    """
-    sol, world_from_plane, xy, n_lines = _line_solution(p, uv, camera, check_options(camera, "linear", fix_focal),
-                                                        pivot, pairs)
-    return LinearPose(sol, *linear_pose(sol, p, uv, xy, camera, world_from_plane, fix_focal=fix_focal, fix_sx=fix_sx),
-                      n_lines=n_lines)
-
-
-def _line_solution(p: np.ndarray, uv: np.ndarray, camera: Camera, focal: float | None, pivot: int | str,
-                   pairs: str | int):
-    """Steps 1–3 of the module docstring: (RotationSolution, world_from_plane or None, the
-    image-plane mm (N, 2), the number of lines)."""
-    kind, world_from_plane = prepare_geometry(p)
-    n = len(p)
-    xy = camera.pixels_to_image_mm(uv)
-    chosen = choose_pairs(n, pairs)
-    if kind == "general":
-        lines = lines_from_points(p, xy, chosen)
-        hint = (f" from {n} non-coplanar points: too few points, at least 6 in general position are needed "
-                "(the abstract's five give rank 7)") if n < 6 else f" from {n} points"
-    else:
-        lines = lines_from_points(apply_transform(invert_transform(world_from_plane), p), xy, chosen)
-        hint = f" from {n} coplanar points"
-    return rotation_from_lines(lines, kind, focal_mm=focal, pivot=pivot, what=hint), world_from_plane, xy, len(lines)
+def solve_prepared(p: np.ndarray, uv: np.ndarray, camera: Camera, options: ViewOptions) -> Result:
+    """:func:`solve_pose` on prepared points (:func:`prepare`), on the caller's BLAS threads:
+    :func:`linear`, then :func:`refine_pose` or :func:`linear_result` as ``options.method`` says."""
+    start = linear(p, uv, camera, options)
+    if options.method == "linear":
+        return linear_result(start, p, uv, camera, options)
+    return refine_pose(start, p, uv, camera, options)
 
 
 class LinearPose(NamedTuple):
-    """The linear solution as the refinement starts from it (:func:`linear_pose`)."""
+    """The linear solution (:func:`linear`), as the linear result and the refinement take it."""
 
     solution: RotationSolution
     R: np.ndarray
@@ -166,22 +112,52 @@ class LinearPose(NamedTuple):
     n_lines: int
 
 
-def refine_result(linear: LinearPose, p: np.ndarray, uv: np.ndarray, camera: Camera, *, fix_focal: bool,
-                  estimate: tuple = (), pixel_sigma: float | None = None) -> Result:
-    """The maximum-likelihood refinement of the linear solution (:mod:`calib.extrinsics.refine`).
+def linear(p: np.ndarray, uv: np.ndarray, camera: Camera, options: ViewOptions,
+           pairs: str | int | None = None) -> LinearPose:
+    """The second stage, steps 1–4 of the module docstring: the line system (eq 9), S_x and the
+    translation (eqs 11–16), S_x held as ``options.linear_fix_sx`` says.
+
+    Parameters
+    ----------
+    p : ndarray (N, 3), world mm
+    uv : ndarray (N, 2), observed px
+    camera : Camera
+    options : ViewOptions
+    pairs : "all", "sparse" or int, optional
+        In place of ``options.pairs`` (MSAC's local optimisation).
+    """
+    kind, world_from_plane = prepare_geometry(p)
+    n = len(p)
+    xy = camera.pixels_to_image_mm(uv)
+    chosen = choose_pairs(n, options.pairs if pairs is None else pairs)
+    if kind == "general":
+        lines = lines_from_points(p, xy, chosen)
+        hint = (f" from {n} non-coplanar points: too few points, at least 6 in general position are needed "
+                "(the abstract's five give rank 7)") if n < 6 else f" from {n} points"
+    else:
+        lines = lines_from_points(apply_transform(invert_transform(world_from_plane), p), xy, chosen)
+        hint = f" from {n} coplanar points"
+    sol = rotation_from_lines(lines, kind, focal_mm=options.focal_mm, pivot=options.pivot, what=hint)
+    return pose_from_rotation(sol, p, uv, xy, camera, world_from_plane, options, len(lines))
+
+
+def refine_pose(linear: LinearPose, p: np.ndarray, uv: np.ndarray, camera: Camera, options: ViewOptions) -> Result:
+    """The third stage: the maximum-likelihood refinement of the linear solution
+    (:func:`calib.extrinsics.refine.refine`).
 
     It starts from the linear pose and f. S_x starts from the linear estimate when it is
     estimated, and is otherwise held at the camera file's value (the linear S_x is a
-    noisy estimate, not a known constant; :func:`solve_extrinsics` then solves the
-    starting translation with the camera's S_x as well). ``estimate`` is the tuple that
-    :func:`calib.extrinsics.refine.check_estimate` returned (:func:`solve_extrinsics` has checked it).
+    noisy estimate, not a known constant; the linear stage then solves the starting
+    translation with the camera's S_x as well, :attr:`ViewOptions.linear_fix_sx`).
     """
-    sol = linear.solution
+    sol, estimate = linear.solution, options.estimate
     camera_from_world = make_transform(linear.R.T, -(linear.R.T @ linear.t))
-    ref = refine(p, uv, camera, camera_from_world, fix_focal=fix_focal, estimate=estimate, pixel_sigma=pixel_sigma,
-                 focal_mm=sol.focal_mm, sx=linear.sx if "sx" in estimate else camera.sx)
+    ref = refine(p, uv, camera, camera_from_world, fix_focal=options.fix_focal, estimate=estimate,
+                 pixel_sigma=options.pixel_sigma, focal_mm=sol.focal_mm,
+                 sx=linear.sx if "sx" in estimate else camera.sx)
     Rc, tc = ref.camera_from_world[:3, :3], ref.camera_from_world[:3, 3]
-    fixed = tuple(x for x in ("focal", "sx") if (x == "focal" and fix_focal) or (x == "sx" and "sx" not in estimate))
+    fixed = tuple(x for x in ("focal", "sx")
+                  if (x == "focal" and options.fix_focal) or (x == "sx" and "sx" not in estimate))
     residuals = ref.residuals_px  # projected minus observed, px, at the refined parameters
     warnings = list(linear.warnings)
     check_cheirality(ref.camera_from_world, p, warnings)
@@ -194,62 +170,74 @@ def refine_result(linear: LinearPose, p: np.ndarray, uv: np.ndarray, camera: Cam
                   residuals_px=residuals, uncertainty=sigmas, warnings=warnings, estimated=estimate)
 
 
-def focal_choice(camera: Camera, fix_focal: bool | None, estimate) -> tuple[bool, tuple]:
-    """Whether f is kept, and ``estimate`` without "f" (the other estimated parameters).
-
-    f follows the camera unless told otherwise (:attr:`Camera.focal_is_calibrated`): an
-    ``opencv`` camera matrix is a calibration, kept; a ``tsai`` camera's ``focal_mm`` is a
-    nominal start, estimated. ``fix_focal`` True or False, or "f" in ``estimate``,
-    override it.
-
-    Raises
-    ------
-    InputError
-        ``fix_focal=True`` together with "f" in ``estimate``; ``camera`` not a Camera.
-    """
-    if not isinstance(camera, Camera):
-        raise InputError(f"Expected `camera` to be a calib.Camera (see calib.load_camera), got {type(camera).__name__}")
-    if isinstance(estimate, str):
-        estimate = [e.strip() for e in estimate.split(",") if e.strip()]
-    estimate = () if estimate is None else tuple(estimate)
-    rest = tuple(e for e in estimate if e != "f")
-    if len(rest) < len(estimate):
-        if fix_focal:
-            raise InputError("fix_focal=True and estimate 'f' contradict each other: give one of them")
-        return False, rest
-    if fix_focal is None:
-        return camera.focal_is_calibrated, rest
-    return bool(fix_focal), rest
-
-
-def check_options(camera: Camera, method: str, fix_focal: bool) -> float | None:
-    """Check the options of a solve, and give the focal length to hold.
+def linear_result(linear: LinearPose, p: np.ndarray, uv: np.ndarray, camera: Camera, options: ViewOptions,
+                  method: str = "linear") -> Result:
+    """The Result of the linear solution: its camera, the residuals and the cheirality check.
 
     Parameters
     ----------
+    linear : LinearPose
+    p : ndarray (N, 3), world mm
+    uv : ndarray (N, 2), observed px
     camera : Camera
-    method : {"linear", "refined"}
-    fix_focal : bool
-        Whether f is kept from the camera (as :func:`focal_choice` decided).
-
-    Returns
-    -------
-    float or None
-        ``camera.focal_mm`` when f is kept (mm, or px for a camera without pixel pitch),
-        else None (f is estimated).
-
-    Raises
-    ------
-    InputError
-        ``camera`` is not a Camera, an unknown method, or f kept without a focal length.
+    options : ViewOptions
+    method : str
+        The Result's ``method`` ("linear"; "linear-rls" for :mod:`.rls`).
     """
-    if not isinstance(camera, Camera):
-        raise InputError(f"Expected `camera` to be a calib.Camera (see calib.load_camera), got {type(camera).__name__}")
-    if method not in METHODS:
-        raise InputError(f"unknown method {method!r}: expected one of {', '.join(METHODS)}")
-    if fix_focal and camera.focal_mm is None:
-        raise InputError("fix_focal needs a focal length in the camera file (focal_mm)")
-    return camera.focal_mm if fix_focal else None
+    sol, R, t, sx, warnings = linear.solution, linear.R, linear.t, linear.sx, linear.warnings
+    fixed = tuple(name for name, on in (("focal", options.fix_focal), ("sx", options.fix_sx or sol.kind == "coplanar"))
+                  if on)
+    solved = camera.replace(focal_mm=sol.focal_mm, sx=sx)
+    world_from_camera = make_transform(R, t)
+    check_cheirality(invert_transform(world_from_camera), p, warnings)
+    residuals = reprojection_residuals(solved, world_from_camera, p, uv)
+    return Result(world_from_camera=world_from_camera, focal_length_mm=sol.focal_mm, sx=float(sx), camera=solved,
+                  rms_px=rms_px(residuals), n_points=len(p), n_lines=linear.n_lines, method=method,
+                  system=sol.kind, condition_number=sol.condition_number, pivot=sol.pivot, fixed=fixed,
+                  residuals_px=residuals, warnings=warnings)
+
+
+def pose_from_rotation(sol: RotationSolution, p: np.ndarray, uv: np.ndarray, xy: np.ndarray, camera: Camera,
+                       world_from_plane: np.ndarray | None, options: ViewOptions, n_lines: int) -> LinearPose:
+    """S_x, the translation (eqs 11–16) and the warnings of a rotation solution: the end of
+    :func:`linear` (and of :mod:`.rls`'s solves).
+
+    Parameters
+    ----------
+    sol : RotationSolution
+        R in the plane frame when ``world_from_plane`` is given (coplanar).
+    p : ndarray (N, 3), world mm
+    uv : ndarray (N, 2), observed px
+    xy : ndarray (N, 2)
+        ``uv`` on the image plane (mm, undistorted) with the camera's own S_x; it is
+        recomputed only when S_x was solved to a different value.
+    camera : Camera
+    world_from_plane : ndarray (4, 4) or None
+    options : ViewOptions
+        S_x is held as :attr:`ViewOptions.linear_fix_sx` says; the tilt warning is for f free.
+    n_lines : int
+        Lines of the system, for the Result.
+    """
+    coplanar = sol.kind == "coplanar"
+    sx = camera.sx if (options.linear_fix_sx or coplanar) else camera.sx * sol.sx_ratio
+    if sx != camera.sx:
+        xy = camera.pixels_to_image_mm(uv, sx=sx)
+    if coplanar:
+        R, t = _pick_coplanar(sol, world_from_plane[:3, :3], p, xy)
+    else:
+        R = sol.R
+        t = translation_from_points(R, sol.focal_mm, p, xy)
+    warnings = []
+    if sol.condition_number > WARN_CONDITION:
+        warnings.append(f"the linear system is near-singular (condition number {sol.condition_number:.3g}, above "
+                        f"{WARN_CONDITION:g}): the pose and f are poorly determined; add points that spread the "
+                        "target in depth and across")
+    if coplanar and not options.fix_focal:
+        tilt = float(np.degrees(np.arccos(min(1.0, abs(R[:, 2] @ world_from_plane[:3, 2])))))
+        if tilt < WARN_TILT_DEG:
+            warnings.append(f"the mask is only {tilt:.2g}° from parallel to the image plane: f and the distance "
+                            "are poorly separated; fix the focal length or tilt the mask")
+    return LinearPose(sol, R, t, float(sx), warnings, n_lines)
 
 
 def poorly_determined(ref, sigmas: dict) -> list:
@@ -272,71 +260,6 @@ def poorly_determined(ref, sigmas: dict) -> list:
         out.append(f"the refinement is near-singular (normal-matrix condition number {ref.condition_number:.3g}): "
                    f"the data barely determine {', '.join(ref.names)}; estimate fewer parameters")
     return out
-
-
-def finish_extrinsics(sol: RotationSolution, p: np.ndarray, uv: np.ndarray, xy: np.ndarray, camera: Camera,
-                      world_from_plane: np.ndarray | None, *, fix_focal: bool, fix_sx: bool, method: str,
-                      n_lines: int) -> Result:
-    """From a rotation solution to a Result: S_x, the translation (eqs 11–16) and residuals.
-
-    Parameters
-    ----------
-    sol : RotationSolution
-        R in the plane frame when ``world_from_plane`` is given (coplanar).
-    p : ndarray, shape (N, 3), world mm
-    uv : ndarray, shape (N, 2), observed px
-    xy : ndarray, shape (N, 2)
-        ``uv`` on the image plane (mm, undistorted) with the camera's own S_x; it is
-        recomputed only when S_x was solved to a different value.
-    camera : Camera
-    world_from_plane : ndarray, shape (4, 4), or None
-    """
-    R, t, sx, warnings = linear_pose(sol, p, uv, xy, camera, world_from_plane, fix_focal=fix_focal, fix_sx=fix_sx)
-    fixed = tuple(name for name, on in (("focal", fix_focal), ("sx", fix_sx or sol.kind == "coplanar")) if on)
-    solved = camera.replace(focal_mm=sol.focal_mm, sx=sx)
-    world_from_camera = make_transform(R, t)
-    check_cheirality(invert_transform(world_from_camera), p, warnings)
-    residuals = reprojection_residuals(solved, world_from_camera, p, uv)
-    return Result(world_from_camera=world_from_camera, focal_length_mm=sol.focal_mm, sx=float(sx), camera=solved,
-                  rms_px=rms_px(residuals), n_points=len(p), n_lines=n_lines, method=method, system=sol.kind,
-                  condition_number=sol.condition_number, pivot=sol.pivot, fixed=fixed, residuals_px=residuals,
-                  warnings=warnings)
-
-
-def linear_pose(sol: RotationSolution, p: np.ndarray, uv: np.ndarray, xy: np.ndarray, camera: Camera,
-                world_from_plane: np.ndarray | None, *, fix_focal: bool, fix_sx: bool):
-    """S_x, the translation (eqs 11–16) and the warnings of a rotation solution (see
-    :func:`finish_extrinsics`).
-
-    Returns
-    -------
-    R : ndarray (3, 3)
-        Rotation of world_from_camera.
-    t : ndarray (3,)
-        Camera centre in the world, mm.
-    sx : float
-    warnings : list of str
-    """
-    coplanar = sol.kind == "coplanar"
-    sx = camera.sx if (fix_sx or coplanar) else camera.sx * sol.sx_ratio
-    if sx != camera.sx:
-        xy = camera.pixels_to_image_mm(uv, sx=sx)
-    if coplanar:
-        R, t = _pick_coplanar(sol, world_from_plane[:3, :3], p, xy)
-    else:
-        R = sol.R
-        t = translation_from_points(R, sol.focal_mm, p, xy)
-    warnings = []
-    if sol.condition_number > WARN_CONDITION:
-        warnings.append(f"the linear system is near-singular (condition number {sol.condition_number:.3g}, above "
-                        f"{WARN_CONDITION:g}): the pose and f are poorly determined; add points that spread the "
-                        "target in depth and across")
-    if coplanar and not fix_focal:
-        tilt = float(np.degrees(np.arccos(min(1.0, abs(R[:, 2] @ world_from_plane[:3, 2])))))
-        if tilt < WARN_TILT_DEG:
-            warnings.append(f"the mask is only {tilt:.2g}° from parallel to the image plane: f and the distance "
-                            "are poorly separated; fix the focal length or tilt the mask")
-    return R, t, float(sx), warnings
 
 
 def _pick_coplanar(sol: RotationSolution, world_from_plane_R: np.ndarray, p: np.ndarray,

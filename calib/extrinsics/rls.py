@@ -15,13 +15,15 @@ from __future__ import annotations
 import numpy as np
 
 from ..camera.intrinsics import Camera
+from ..camera.points import classify_points
 from ..checks import check_array, check_correspondences
 from ..errors import DegenerateConfigurationError, InputError, PointsBehindCameraError
 from ..transforms import apply_transform, invert_transform
-from .geometry import classify_points, prepare_geometry
+from .geometry import prepare_geometry
 from .linear import COPLANAR_UNKNOWNS, GENERAL_UNKNOWNS, MAX_CONDITION, build_system, pivot_is_small, recover
 from .lines import lines_from_points
-from .pose import check_options, finish_extrinsics, focal_choice, solve_pose
+from .options import ViewOptions
+from .pose import linear_result, pose_from_rotation, solve_pose
 from .result import Result
 
 
@@ -119,8 +121,8 @@ class IncrementalExtrinsics:
     def __init__(self, camera: Camera, *, forgetting: float = 1.0, fix_focal: bool | None = None,
                  fix_sx: bool = False, pivot: int | str = "auto"):
         self.camera = camera
-        fix_focal = focal_choice(camera, fix_focal, ())[0]
-        self._focal = check_options(camera, "linear", fix_focal)
+        self._options = ViewOptions.build(camera, method="linear", fix_focal=fix_focal, fix_sx=fix_sx, pivot=pivot)
+        fix_focal, self._focal = self._options.fix_focal, self._options.focal_mm
         if not 0.0 < forgetting <= 1.0:
             raise InputError(f"Expected `forgetting` in (0, 1], got {forgetting!r}")
         self.forgetting = forgetting
@@ -196,8 +198,7 @@ class IncrementalExtrinsics:
             if kind == "general" and n < 6:
                 return None
             # A batch solve checks rank and conditioning and fixes the pivot.
-            first = solve_pose(self._p, self._uv, self.camera, fix_focal=self.fix_focal,
-                                     fix_sx=self.fix_sx, pivot=self.pivot)
+            first = solve_pose(self._p, self._uv, self.camera, self._options)
         except PointsBehindCameraError:
             raise  # more points cannot mend it
         except DegenerateConfigurationError:
@@ -218,6 +219,6 @@ class IncrementalExtrinsics:
             # batch solve, which picks a new one (and equals RLS with it, eq 19).
             self._rls = None
             return self._start()
-        return finish_extrinsics(sol, self._p, self._uv, self._xy, self.camera, self._world_from_plane,
-                                 fix_focal=self.fix_focal, fix_sx=self.fix_sx, method="linear-rls",
-                                 n_lines=rls.n_rows)
+        linear = pose_from_rotation(sol, self._p, self._uv, self._xy, self.camera, self._world_from_plane,
+                                    self._options, rls.n_rows)
+        return linear_result(linear, self._p, self._uv, self.camera, self._options, method="linear-rls")

@@ -14,7 +14,7 @@ the linear method, or by the refinement started from that hypothesis and then fr
 fit), and the inlier set is recomputed from that pose until it stops changing (at most 5
 rounds). Where the refinement from the hypothesis fails, or leaves residuals whose robust
 scale (below) puts the threshold above 1.5 times MSAC's, the inliers are solved afresh by
-:func:`.pose.solve_checked` (linear start and its checks: a pose that puts the points behind
+:func:`.pose.solve_prepared` (linear start and its checks: a pose that puts the points behind
 the camera is refused there). A point behind the camera is never an inlier.
 
 The threshold t is given (``threshold_px``) or, by default, derived from the data: MSAC
@@ -37,15 +37,15 @@ from __future__ import annotations
 import numpy as np
 
 from ..camera.intrinsics import Camera
-from ..checks import check_correspondences
+from ..camera.points import classify_points, plane_frame, reprojection_residuals
 from ..errors import CalibrationError, DegenerateConfigurationError, InputError, PointsBehindCameraError
+from ..lsq import single_threaded
 from ..transforms import invert_transform, make_transform
-from .geometry import check_cheirality, classify_points, plane_frame, reprojection_residuals
+from .geometry import check_cheirality
 from .linear import COPLANAR_UNKNOWNS, GENERAL_UNKNOWNS, RotationSolution
-from .lm import single_threaded
 from .minimal import Hypotheses, MinimalSolver, clearly_general, draw_minimal_sets
-from .pose import LinearPose, check_options, focal_choice, linear_fit, refine_result, solve_checked, solve_pose
-from .refine import check_estimate
+from .options import ViewOptions
+from .pose import LinearPose, linear, prepare, refine_pose, solve_prepared
 
 MAX_ITERATIONS = 5000
 #: The derived threshold, in robust standard deviations σ of the residuals per coordinate:
@@ -74,8 +74,8 @@ LO_ROUNDS = 4
 WARN_REJECTED_FRACTION = 0.3
 
 
-def ransac_extrinsics(p: np.ndarray, uv: np.ndarray, camera: Camera, *, threshold_px: float | None = None,
-                      confidence: float = 0.999, seed: int = 0, **options):
+def ransac_extrinsics(p: np.ndarray, uv: np.ndarray, camera: Camera, options: ViewOptions | None = None, *,
+                      threshold_px: float | None = None, confidence: float = 0.999, seed: int = 0, **keywords):
     """Robust :func:`calib.solve_extrinsics`.
 
     Parameters
@@ -83,17 +83,19 @@ def ransac_extrinsics(p: np.ndarray, uv: np.ndarray, camera: Camera, *, threshol
     p : ndarray (N, 3), world mm
     uv : ndarray (N, 2), observed px
     camera : Camera
+    options : ViewOptions, optional
+        Built and checked (:meth:`ViewOptions.build`), applied to the final solve on the
+        inliers; its ``threshold_px`` is the inlier threshold. Without it, ``keywords``
+        (method, fix_focal, fix_sx, pivot, estimate, pixel_sigma, pairs, as for
+        solve_extrinsics) and ``threshold_px`` build it.
     threshold_px : float or None
-        Inlier threshold on the reprojection error, px. None (default): derived from
-        the data, THRESHOLD_SIGMAS robust standard deviations of the residuals (see the
-        module docstring).
+        Inlier threshold on the reprojection error, px (without ``options``). None (default):
+        derived from the data, THRESHOLD_SIGMAS robust standard deviations of the residuals
+        (see the module docstring).
     confidence : float
         Probability of drawing at least one all-inlier minimal set.
     seed : int
         Seed of the draws (the result is reproducible).
-    **options
-        method, fix_focal, fix_sx, pivot, estimate, pixel_sigma, pairs, as for
-        solve_extrinsics; applied to the final solve on the inliers.
 
     Returns
     -------
@@ -103,43 +105,36 @@ def ransac_extrinsics(p: np.ndarray, uv: np.ndarray, camera: Camera, *, threshol
 
     Notes
     -----
-    The points are checked once (:func:`calib.checks.check_correspondences`); the solves on
-    their subsets (:func:`calib.extrinsics.pose.solve_checked`) do not check them again, and
-    all of it runs with the BLAS libraries on one thread (:func:`calib.extrinsics.lm.single_threaded`).
+    The same stages as the plain solve (:mod:`.pose`): the points are prepared once
+    (:func:`.pose.prepare`); the minimal sets, the local optimisation and the inliers are solved
+    by :func:`.pose.linear` and :func:`.pose.refine_pose` (or :func:`.pose.solve_prepared`),
+    without checking the points again, and all of it runs with the BLAS libraries on one thread
+    (:func:`calib.lsq.single_threaded`).
     """
-    p, uv = check_correspondences(p, uv, ("world_mm", "pixels"))
-    fix_focal, estimate = focal_choice(camera, options.get("fix_focal"), options.get("estimate", ()))
-    check_options(camera, options.get("method", "linear"), fix_focal)
-    if threshold_px is not None and not threshold_px > 0:
-        raise InputError(f"Expected `threshold_px` > 0, got {threshold_px!r}")
+    if options is None:
+        options = ViewOptions.build(camera, robust=True, threshold_px=threshold_px, **keywords)
     if not 0 < confidence < 1:
         raise InputError(f"Expected `confidence` in (0, 1), got {confidence!r}")
     with single_threaded():
-        return _ransac(p, uv, camera, threshold_px, confidence, seed, {**options, "fix_focal": fix_focal,
-                                                                       "estimate": estimate})
+        p, uv = prepare(p, uv)
+        return _ransac(p, uv, camera, options, confidence, seed)
 
 
-def _ransac(p: np.ndarray, uv: np.ndarray, camera: Camera, threshold_px: float | None, confidence: float, seed: int,
-            options: dict):
-    derived = threshold_px is None
+def _ransac(p: np.ndarray, uv: np.ndarray, camera: Camera, options: ViewOptions, confidence: float, seed: int):
+    """MSAC, then the fits on the inliers, at the derived threshold until it settles (module docstring)."""
+    derived = options.threshold_px is None
     n = len(p)
     kind = "general" if n >= 5 and clearly_general(p[None])[0] else classify_points(p)
     m = 6 if kind == "general" else 4
     if n < m + 1:
         raise DegenerateConfigurationError(f"robust estimation needs more than {m} points, got {n}")
     rng = np.random.default_rng(seed)
-    minimal = {k: v for k, v in options.items() if k in ("fix_focal", "fix_sx", "pivot")}
-    fix_focal = minimal["fix_focal"]
-    refined = options.get("method", "linear") == "refined"
-    if refined:
-        estimate = check_estimate(options.get("estimate", ()), camera)
-        if "sx" not in estimate:
-            minimal["fix_sx"] = True  # the refinement holds S_x at the camera's value: so do the hypotheses
+    # the hypotheses hold S_x where the final solve does (the refinement holds it at the camera's value)
+    minimal = options.replace(method="linear", estimate=(), pairs="all", fix_sx=options.linear_fix_sx)
     solver = MinimalSolver(p, uv, camera, kind, plane_frame(p) if kind == "coplanar" else None,
-                           focal_mm=check_options(camera, "linear", fix_focal), fix_sx=minimal.get("fix_sx", False),
-                           pivot=minimal.get("pivot", "auto"))
+                           focal_mm=minimal.focal_mm, fix_sx=minimal.fix_sx, pivot=minimal.pivot)
     scale = (1.0 + 5.0 / (n - m)) / np.sqrt(2.0 * np.log(2.0))  # σ = scale · sqrt(median e²)
-    threshold = START_THRESHOLD_PX if derived else float(threshold_px)
+    threshold = START_THRESHOLD_PX if derived else float(options.threshold_px)
     rounds = 0
     while True:
         msac_threshold = threshold
@@ -153,36 +148,64 @@ def _ransac(p: np.ndarray, uv: np.ndarray, camera: Camera, threshold_px: float |
             threshold *= 4.0  # residuals far above the start: no minimal set fits 2 px
             continue
         rounds += 1
-        from_start, fits = refined, 0
-        while fits < 5:
-            if from_start:  # from the best hypothesis, then from the last fit
-                try:
-                    result = refine_result(start, p[inliers], uv[inliers], camera, fix_focal=fix_focal,
-                                           estimate=estimate, pixel_sigma=options.get("pixel_sigma"))
-                except DegenerateConfigurationError:
-                    from_start = False  # the linear method's checks say why
-                    continue
-            else:
-                result = solve_checked(p[inliers], uv[inliers], camera, **options)
-            e, e2 = _errors(result, p, uv)
-            robust_threshold = max(THRESHOLD_SIGMAS * scale * float(np.sqrt(np.median(e2))), MIN_THRESHOLD_PX)
-            if from_start and robust_threshold > 1.5 * msac_threshold:
-                # the fit from the hypothesis explains the points far worse than MSAC's threshold assumed
-                # (real residuals above it, or no pose that fits at all, e.g. z flipped): solve the
-                # inliers afresh from the linear method, with its checks
-                from_start = False
-                continue
-            if from_start:
-                start = _start_of(result, start)
-            fits += 1
-            if derived:
-                threshold = robust_threshold
-            new = e2 < threshold**2
-            if new.sum() < m or np.array_equal(new, inliers):
-                break
-            inliers = new
+        result, inliers, e, threshold = _fit_inliers(p, uv, camera, options, inliers, start, m, scale,
+                                                     threshold, msac_threshold)
         if not derived or threshold <= 1.5 * msac_threshold or rounds == 3:
             break
+    return _report(result, p, inliers, e, threshold, derived)
+
+
+def _fit_inliers(p, uv, camera: Camera, options: ViewOptions, inliers, start: LinearPose, m: int, scale: float,
+                 threshold: float, msac_threshold: float):
+    """The fits on MSAC's inliers: refined from its best hypothesis, then from the last fit (or
+    solved afresh, :func:`.pose.solve_prepared`), the inliers recomputed from each fit's pose
+    until they stop changing (at most 5 fits), the threshold re-derived from each fit's
+    residuals when it is not given (module docstring).
+
+    Returns
+    -------
+    result : Result
+        The last fit.
+    inliers : ndarray (N,) bool
+    e : ndarray (N, 2)
+        Its residuals on all points, px.
+    threshold : float
+    """
+    derived = options.threshold_px is None
+    from_start, fits = options.method == "refined", 0
+    while fits < 5:
+        if from_start:  # from the best hypothesis, then from the last fit
+            try:
+                result = refine_pose(start, p[inliers], uv[inliers], camera, options)
+            except DegenerateConfigurationError:
+                from_start = False  # the linear method's checks say why
+                continue
+        else:
+            result = solve_prepared(p[inliers], uv[inliers], camera, options)
+        e, e2 = _errors(result, p, uv)
+        robust_threshold = max(THRESHOLD_SIGMAS * scale * float(np.sqrt(np.median(e2))), MIN_THRESHOLD_PX)
+        if from_start and robust_threshold > 1.5 * msac_threshold:
+            # the fit from the hypothesis explains the points far worse than MSAC's threshold assumed
+            # (real residuals above it, or no pose that fits at all, e.g. z flipped): solve the
+            # inliers afresh from the linear method, with its checks
+            from_start = False
+            continue
+        if from_start:
+            start = _start_of(result, start)
+        fits += 1
+        if derived:
+            threshold = robust_threshold
+        new = e2 < threshold**2
+        if new.sum() < m or np.array_equal(new, inliers):
+            break
+        inliers = new
+    return result, inliers, e, threshold
+
+
+def _report(result, p: np.ndarray, inliers: np.ndarray, e: np.ndarray, threshold: float, derived: bool):
+    """The robust Result: ``result`` with the residuals of all points, the inliers, the
+    threshold, the cheirality over all points and the warnings on the rejected ones."""
+    n = len(p)
     warnings = [w for w in result.warnings if "behind the camera" not in w]
     check_cheirality(result.camera_from_world, p, warnings)  # over all N points, outliers too
     result.residuals_px = e
@@ -310,10 +333,10 @@ _BEHIND = object()  # a single solve's pose put its points behind the camera
 
 def _single_hypothesis(p, uv, camera, sample, minimal):
     """(squared errors (N,), :class:`.pose.LinearPose`) of the linear solve of one minimal set
-    (for sets whose geometry the batched solver leaves to :func:`.pose.solve_pose`), _BEHIND, or
+    (for sets whose geometry the batched solver leaves to :func:`.pose.solve_prepared`), _BEHIND, or
     None when it fails."""
     try:
-        hyp = solve_pose(p[sample], uv[sample], camera, method="linear", **minimal)
+        hyp = solve_prepared(p[sample], uv[sample], camera, minimal)
         W = hyp.world_from_camera
         return _errors(hyp, p, uv)[1], _start(hyp.system, W[:3, :3], W[:3, 3], hyp.focal_length_mm, hyp.sx,
                                               hyp.condition_number, hyp.pivot, hyp.n_lines)
@@ -341,7 +364,7 @@ def _local_optimisation(p, uv, camera, inliers, cost, start, t2, m, minimal, eno
         if inliers.sum() <= m:
             break
         try:
-            fit = linear_fit(p[inliers], uv[inliers], camera, pairs=LO_LINES_PER_POINT, **minimal)
+            fit = linear(p[inliers], uv[inliers], camera, minimal, pairs=LO_LINES_PER_POINT)
             solved = camera.replace(focal_mm=fit.solution.focal_mm, sx=fit.sx)
             e2 = _pose_errors(solved, make_transform(fit.R, fit.t), p, uv)[1]
         except (CalibrationError, FloatingPointError, np.linalg.LinAlgError):

@@ -14,35 +14,14 @@ from __future__ import annotations
 import numpy as np
 
 from ..camera.intrinsics import Camera
+from ..camera.points import PLANAR_TOL, classify_points, plane_frame, reprojection_residuals, rms_px
 from ..errors import InputError
 from ..transforms import apply_transform, invert_transform, make_transform
-from .geometry import (
-    PLANAR_TOL,
-    check_cheirality,
-    classify_points,
-    lone_point_off_plane,
-    plane_frame,
-    prepare_geometry,
-    reprojection_residuals,
-    rms_px,
-)
+from .geometry import check_cheirality, lone_point_off_plane, prepare_geometry
 from .linear import rotation_from_lines
 from .lines import LineCorrespondences
-from .pose import (
-    METHODS,
-    START_LINES_PER_POINT,
-    WARN_CONDITION,
-    WARN_RELATIVE_SIGMA,
-    WARN_TILT_DEG,
-    LinearPose,
-    check_options,
-    finish_extrinsics,
-    focal_choice,
-    linear_pose,
-    poorly_determined,
-    refine_result,
-    solve_pose,
-)
+from .options import METHODS, START_LINES_PER_POINT, ViewOptions, focal_choice
+from .pose import WARN_CONDITION, WARN_RELATIVE_SIGMA, WARN_TILT_DEG, LinearPose, poorly_determined, solve_pose
 from .result import Result
 from .robust import ransac_extrinsics
 from .translation import translation_from_lines
@@ -52,8 +31,7 @@ from .translation import translation_from_lines
 __all__ = [
     "solve_extrinsics", "solve_extrinsics_from_lines",
     "METHODS", "START_LINES_PER_POINT", "WARN_CONDITION", "WARN_RELATIVE_SIGMA", "WARN_TILT_DEG", "PLANAR_TOL",
-    "LinearPose", "check_options", "finish_extrinsics", "focal_choice", "linear_pose", "poorly_determined",
-    "refine_result", "solve_pose",
+    "LinearPose", "focal_choice", "poorly_determined", "solve_pose",
     "check_cheirality", "classify_points", "lone_point_off_plane", "plane_frame", "prepare_geometry",
     "reprojection_residuals", "rms_px",
 ]
@@ -122,12 +100,12 @@ def solve_extrinsics(world_mm, pixels, camera: Camera, *, method: str = "linear"
         :class:`~calib.errors.PointsBehindCameraError` when the solved pose puts every
         point behind the camera.
     """
+    options = ViewOptions.build(camera, method=method, fix_focal=fix_focal, fix_sx=fix_sx, pivot=pivot,
+                                estimate=estimate, pixel_sigma=pixel_sigma, pairs=pairs, robust=robust,
+                                threshold_px=ransac_threshold_px)
     if not robust:
-        return solve_pose(world_mm, pixels, camera, method=method, fix_focal=fix_focal, fix_sx=fix_sx, pivot=pivot,
-                          estimate=estimate, pixel_sigma=pixel_sigma, pairs=pairs)
-    return ransac_extrinsics(world_mm, pixels, camera, threshold_px=ransac_threshold_px, method=method,
-                             fix_focal=fix_focal, fix_sx=fix_sx, pivot=pivot, estimate=estimate,
-                             pixel_sigma=pixel_sigma, pairs=pairs)
+        return solve_pose(world_mm, pixels, camera, options)
+    return ransac_extrinsics(world_mm, pixels, camera, options)
 
 
 def solve_extrinsics_from_lines(lines: LineCorrespondences, camera: Camera, *, fix_focal: bool | None = None,
@@ -158,7 +136,7 @@ def solve_extrinsics_from_lines(lines: LineCorrespondences, camera: Camera, *, f
     fix_focal, rest = focal_choice(camera, fix_focal, estimate)
     if rest:
         raise InputError(f"cannot estimate {rest[0]!r} from line correspondences: only 'f'")
-    focal = check_options(camera, "linear", fix_focal)
+    focal = ViewOptions.build(camera, method="linear", fix_focal=fix_focal).focal_mm
     if lines.points_world is None:
         raise InputError("the line correspondences need a point on each world line for the translation")
     sol = rotation_from_lines(lines, "general", focal_mm=focal, pivot=pivot, what=f" from {len(lines)} lines")

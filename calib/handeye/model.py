@@ -23,10 +23,10 @@ import numpy as np
 from scipy.optimize import least_squares
 
 from ..camera import Camera
+from ..camera.points import reprojection_residuals
+from ..camera.projection import ProjectionModel
 from ..errors import DegenerateConfigurationError
-from ..extrinsics.lm import schur_levenberg_marquardt
-from ..extrinsics.refine import ProjectionModel
-from ..extrinsics.solve import reprojection_residuals
+from ..lsq import schur_levenberg_marquardt
 from ..transforms import (
     invert_transform,
     left_jacobian_so3,

@@ -9,8 +9,9 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from ..camera import Camera
+from ..camera.points import reprojection_residuals, rms_px
 from ..checks import check_array, check_transform
-from ..extrinsics.solve import reprojection_residuals, rms_px, solve_extrinsics
+from ..extrinsics.solve import solve_extrinsics
 from ..transforms import euler_zyx_from_matrix, invert_transform, quaternion_from_transform, rotation_angle_deg
 
 

@@ -49,10 +49,10 @@ from __future__ import annotations
 import numpy as np
 
 from ..camera import Camera
+from ..camera.points import rms_px
+from ..camera.projection import check_estimate, parameter_names
 from ..checks import check_array, check_transform
 from ..errors import DegenerateConfigurationError, InputError
-from ..extrinsics.refine import check_estimate, parameter_names
-from ..extrinsics.solve import rms_px
 from ..io import robot_units_warning
 from ..transforms import invert_transform
 from .model import Station, fit_joint, station_residuals, uncertainty_summary

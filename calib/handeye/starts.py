@@ -19,8 +19,9 @@ import numpy as np
 from scipy.spatial.transform import Rotation
 
 from ..camera import Camera
+from ..camera.points import rms_px
 from ..errors import CalibrationError, DegenerateConfigurationError
-from ..extrinsics.solve import rms_px, solve_extrinsics
+from ..extrinsics.solve import solve_extrinsics
 from ..transforms import (
     apply_transform,
     invert_transform,

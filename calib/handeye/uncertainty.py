@@ -6,8 +6,8 @@ from __future__ import annotations
 
 import numpy as np
 
+from ..camera.projection import ProjectionModel
 from ..errors import InputError
-from ..extrinsics.refine import ProjectionModel
 from .model import parameter_layout, stacked_residuals
 
 # --- the robot-pose error model, estimated from the data ------------------------------------

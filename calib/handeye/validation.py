@@ -5,9 +5,10 @@ from __future__ import annotations
 
 import numpy as np
 
+from ..camera.points import rms_px
+from ..camera.projection import ProjectionModel
 from ..errors import CalibrationError, DegenerateConfigurationError
-from ..extrinsics.refine import ProjectionModel
-from ..extrinsics.solve import rms_px, solve_extrinsics
+from ..extrinsics.solve import solve_extrinsics
 from ..transforms import (
     apply_transform,
     invert_transform,

@@ -23,8 +23,8 @@ import cv2
 import numpy as np
 
 from ..camera.intrinsics import Camera
+from ..camera.projection import ProjectionModel
 from ..errors import InputError
-from ..extrinsics.refine import ProjectionModel
 
 __all__ = ["MODELS", "OPENCV_TERMS", "TSAI_TERMS", "TERMS", "DEFAULT_ESTIMATE", "POSE_NAMES", "parameter_names",
            "ViewModel", "start_values", "camera_from_values"]

@@ -33,9 +33,9 @@ import cv2
 import numpy as np
 
 from ..camera.intrinsics import Camera
+from ..camera.projection import ProjectionModel
 from ..checks import check_array, check_transform
 from ..errors import InputError
-from ..extrinsics.refine import ProjectionModel
 from ..transforms import rvec_from_matrix
 
 __all__ = ["INTRINSIC_NAMES", "camera_with", "check_image_size", "intrinsic_values", "project_with_jacobian",

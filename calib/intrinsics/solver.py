@@ -31,10 +31,9 @@ import math
 import numpy as np
 
 from ..camera.intrinsics import Camera
+from ..camera.points import classify_points
 from ..errors import DegenerateConfigurationError, InputError
-from ..extrinsics.geometry import classify_points
-from ..extrinsics.lm import schur_levenberg_marquardt, schur_step, single_threaded
-from ..extrinsics.refine import MAX_NORMAL_CONDITION
+from ..lsq import MAX_NORMAL_CONDITION, schur_levenberg_marquardt, schur_step, single_threaded
 from .model import ViewModel, camera_from_values, parameter_names, start_values
 from .result import IntrinsicsResult, ViewFit
 from .start import is_planar, start_intrinsics
@@ -216,7 +215,7 @@ def calibrate_intrinsics(views, camera: Camera, *, model: str = "opencv", estima
         Too few views or points, frontal or parallel views, Tsai's S_x without a non-coplanar
         view, or a near-singular system (with its condition number).
     """
-    with single_threaded():  # small dense algebra: BLAS threads only wait for a core (calib.extrinsics.lm)
+    with single_threaded():  # small dense algebra: BLAS threads only wait for a core (calib.lsq)
         return _calibrate(views, camera, model, estimate, robust, image_size)
 
 

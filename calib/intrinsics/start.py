@@ -21,8 +21,8 @@ import cv2
 import numpy as np
 
 from ..camera.intrinsics import Camera
+from ..camera.points import classify_points, plane_frame
 from ..errors import CalibrationError, DegenerateConfigurationError
-from ..extrinsics.geometry import classify_points, plane_frame
 from ..extrinsics.solve import solve_extrinsics
 from ..transforms import apply_transform, invert_transform, make_transform
 from .model import camera_from_values

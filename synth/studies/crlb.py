@@ -104,7 +104,7 @@ def crlb_bounds(camera, camera_from_world, p_world, sigma: float) -> dict:
     """
     import numpy as np
 
-    from calib.extrinsics.refine import ProjectionModel, parameter_names
+    from calib.camera.projection import ProjectionModel, parameter_names
     from calib.transforms import rvec_from_matrix
 
     p_world = np.asarray(p_world, float)

@@ -27,8 +27,8 @@ BEFORE = {
     # the front door of 0.1's calib.extrinsics module, now a module of the package
     "calib.extrinsics.solve": ["LinearPose", "METHODS", "PLANAR_TOL", "START_LINES_PER_POINT", "WARN_CONDITION",
                                "WARN_RELATIVE_SIGMA", "WARN_TILT_DEG", "check_cheirality", "classify_points",
-                               "finish_extrinsics", "focal_choice", "linear_pose", "lone_point_off_plane",
-                               "plane_frame", "poorly_determined", "prepare_geometry", "refine_result",
+                               "focal_choice", "lone_point_off_plane",
+                               "plane_frame", "poorly_determined", "prepare_geometry",
                                "reprojection_residuals", "rms_px", "solve_extrinsics", "solve_extrinsics_from_lines"],
 }
 

@@ -13,19 +13,14 @@ from scipy.optimize import least_squares
 
 import calib
 from calib import DegenerateConfigurationError, InputError, solve_extrinsics
+from calib.camera.projection import ProjectionModel, parameter_names
 from calib.extrinsics.geometry import lone_point_off_plane
 from calib.extrinsics.linear import build_system, rotation_from_lines, solve_system
 from calib.extrinsics.lines import choose_pairs, lines_from_points, sparse_pair_indices
-from calib.extrinsics.pose import START_LINES_PER_POINT
-from calib.extrinsics.refine import (
-    SIGMA_TOL,
-    ProjectionModel,
-    levenberg_marquardt,
-    parameter_names,
-    refine,
-    uncertainty,
-)
+from calib.extrinsics.options import START_LINES_PER_POINT
+from calib.extrinsics.refine import refine, uncertainty
 from calib.extrinsics.translation import translation_from_points, translation_system
+from calib.lsq import SIGMA_TOL, levenberg_marquardt
 from calib.transforms import (
     invert_transform,
     make_transform,
@@ -322,7 +317,7 @@ def test_compressed_line_system_solves_as_the_full_one(kind):
         scene = make_scene(rng, n_points=int(rng.integers(8, 300)), noise_px=0.5, coplanar=kind == "coplanar")
         p = scene.p_world
         if kind == "coplanar":
-            from calib.extrinsics.geometry import plane_frame
+            from calib.camera.points import plane_frame
             from calib.transforms import apply_transform
 
             p = apply_transform(invert_transform(plane_frame(p)), p)

@@ -8,8 +8,10 @@ from conftest import DATA, camera_from_world_vector, sd_distance, willson_log
 
 import calib
 from calib import solve_extrinsics
-from calib.extrinsics.refine import SIGMA_TOL, ProjectionModel, parameter_names, refine
+from calib.camera.projection import ProjectionModel, parameter_names
+from calib.extrinsics.refine import refine
 from calib.io import load_points
+from calib.lsq import SIGMA_TOL
 from calib.transforms import (
     apply_transform,
     euler_zyx_from_matrix,

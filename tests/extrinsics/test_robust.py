@@ -209,7 +209,8 @@ def test_the_refined_pose_is_the_maximum_likelihood_fit_on_the_true_inliers(fix_
     solution, so it stops at another point within the refinement's tolerance of the same
     minimum (SIGMA_TOL σ of each parameter from it): the two agree to a few thousandths of a σ,
     and both are that minimum when run to the numerical end."""
-    from calib.extrinsics.refine import SIGMA_TOL, refine
+    from calib.extrinsics.refine import refine
+    from calib.lsq import SIGMA_TOL
     from calib.transforms import rvec_from_matrix
 
     scene = make_scene(np.random.default_rng(21), n_points=100, noise_px=0.3, focal_mm=25.0, coplanar=coplanar)
@@ -267,21 +268,22 @@ def test_draws_are_distinct_points():
 @pytest.mark.parametrize("coplanar", [False, True])
 @pytest.mark.parametrize("fix_focal", [True, False])
 def test_the_subset_solves_of_msac_are_solve_pose_without_its_checks(coplanar, fix_focal):
-    # MSAC's solves on inliers (solve_checked) and its local optimisation's fits (linear_fit)
+    # MSAC's solves on inliers (solve_prepared) and its local optimisation's fits (linear)
     # skip the input checks; the numbers must be solve_pose's own
-    from calib.extrinsics.pose import linear_fit, solve_checked, solve_pose
+    from calib.extrinsics.options import ViewOptions
+    from calib.extrinsics.pose import linear, solve_pose, solve_prepared
 
     scene = make_scene(np.random.default_rng(11), n_points=60, noise_px=0.3, focal_mm=25.0, coplanar=coplanar)
     p, uv, camera = scene.p_world, scene.uv_px, scene.camera
     for method in ("linear", "refined"):
         a = solve_pose(p, uv, camera, method=method, fix_focal=fix_focal)
-        b = solve_checked(p, uv, camera, method=method, fix_focal=fix_focal)
+        b = solve_prepared(p, uv, camera, ViewOptions.build(camera, method=method, fix_focal=fix_focal))
         np.testing.assert_array_equal(a.world_from_camera, b.world_from_camera)
         assert (a.focal_length_mm, a.sx, a.rms_px) == (b.focal_length_mm, b.sx, b.rms_px)
     lin = solve_pose(p, uv, camera, method="linear", fix_focal=fix_focal, pairs=4)
     from calib.transforms import make_transform
 
-    fit = linear_fit(p, uv, camera, fix_focal=fix_focal, pairs=4)
+    fit = linear(p, uv, camera, ViewOptions.build(camera, method="linear", fix_focal=fix_focal), pairs=4)
     world_from_camera = make_transform(fit.R, fit.t)
     np.testing.assert_array_equal(world_from_camera, lin.world_from_camera)
     assert camera.replace(focal_mm=fit.solution.focal_mm, sx=fit.sx) == lin.camera

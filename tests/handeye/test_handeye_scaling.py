@@ -141,7 +141,7 @@ def test_one_step_leave_one_out_matches_the_refits(monkeypatch, kwargs):
 def test_chain_rms_in_one_projection_equals_the_per_station_residuals():
     """The start's ranking RMS (all stations in one projection) against station_residuals of
     each station, for a chain that is off the truth (asymmetric errors in X and Y)."""
-    from calib.extrinsics.geometry import rms_px
+    from calib.camera.points import rms_px
     from calib.handeye.model import Station, station_residuals
     from calib.transforms import invert_transform
 

@@ -1,20 +1,33 @@
-"""A small dense Levenberg–Marquardt minimiser for the refinements (beyond the paper).
+"""Least squares for every refinement in calib: Levenberg–Marquardt with a step solver,
+the normal-matrix checks, and the one-thread BLAS block (beyond the papers).
 
-:func:`levenberg_marquardt` is a small dense Levenberg–Marquardt in
-numpy: Gauss–Newton steps while they lower the cost, Marquardt damping with Nielsen's
-update when they do not, the 6–12 normal equations solved by Cholesky (OpenCV's),
-one residual-and-Jacobian evaluation per step, and a stop when what is left after the
-next Gauss–Newton step is below a thousandth of every parameter's standard deviation
-(SIGMA_TOL; measured: 2e-5 to 7e-5 of them) or, with noise-free data, negligible in the
-residuals and in every parameter. Run to the numerical minimum (``sigma_tol=0``) it
-reaches the minimum that MINPACK's LM (``scipy.optimize.least_squares(method="lm")``,
-which calib used before) reaches, to 1e-10 of the parameters (tests/extrinsics/test_fastpath.py),
-closer than MINPACK itself does in flat valleys, at a fraction of its overhead: the
-problems are tiny and the time went into the calls around them.
+One minimiser, :func:`minimise`, takes the problem as a ``linearise(x)`` function and the
+step as a solver of the damped normal equations: :func:`dense_step` (a few parameters, the
+whole normal matrix) or :func:`schur_step` (a bordered problem: a few shared parameters and
+many 6-parameter blocks coupled only through them, the views' poses of the intrinsics
+calibration, the stations' robot corrections of the hand-eye MAP, eliminated block by block
+by the Schur complement; :func:`schur_levenberg_marquardt` runs :func:`minimise` with it).
+A plain residual-and-Jacobian function ``fun(x) -> (r, J)`` becomes a problem for it by
+:func:`dense_problem`::
 
-:func:`schur_step` is the damped step of a bordered problem (a few shared parameters and
-many 6-parameter blocks coupled only through them: the views' poses of the intrinsics
-calibration, the stations' robot corrections of the hand-eye MAP) by the Schur complement.
+    x, (r, (JtJ, g), sse), iterations = minimise(dense_problem(fun), x0, dense_step, scale=np.abs(x0) + 1,
+                                                 cost_tol=1e-12, step_tol=1e-10, max_iterations=100)
+
+:func:`levenberg_marquardt` is the one view's fast path (:mod:`calib.extrinsics.refine`): the
+same dense algebra in a loop tuned for 6–12 parameters, Gauss–Newton steps while they lower
+the cost, Marquardt damping with Nielsen's update when they do not, the normal equations
+solved by Cholesky (OpenCV's), one residual-and-Jacobian evaluation per step, and a stop when
+what is left after the next Gauss–Newton step is below a thousandth of every parameter's
+standard deviation (SIGMA_TOL; measured: 2e-5 to 7e-5 of them) or, with noise-free data,
+negligible in the residuals and in every parameter. Run to the numerical minimum
+(``sigma_tol=0``) it reaches the minimum that MINPACK's LM
+(``scipy.optimize.least_squares(method="lm")``) reaches, to 1e-10 of the parameters
+(tests/extrinsics/test_fastpath.py), closer than MINPACK itself does in flat valleys, at a
+fraction of its overhead: the problems are tiny and the time went into the calls around them.
+Its statistical stop is what the single-view results are pinned to, so it keeps its own loop.
+
+:func:`inverse_normal` checks the rank and conditioning of a normal matrix (column-equilibrated,
+MAX_NORMAL_CONDITION) and inverts it for a covariance.
 
 :func:`single_threaded` runs that algebra on one BLAS thread (see there why).
 """
@@ -27,7 +40,7 @@ import sys
 import cv2
 import numpy as np
 
-from ..errors import DegenerateConfigurationError
+from .errors import DegenerateConfigurationError
 
 #: Convergence (see :func:`levenberg_marquardt`): the Gauss–Newton step h₀ is the last
 #: when the iteration contracts (ρ ≤ 0.1) and what is left after it, ρ h₀, moves the
@@ -73,6 +86,8 @@ MIN_DAMPING = 1e-9
 MAX_DAMPING = 1e16
 #: Largest number of residual evaluations.
 MAX_EVALUATIONS = 200
+#: Largest condition number of an equilibrated normal matrix that :func:`inverse_normal` inverts.
+MAX_NORMAL_CONDITION = 1e14
 
 
 def levenberg_marquardt(fun, x0: np.ndarray, *, scale: np.ndarray | None = None,
@@ -261,19 +276,23 @@ def schur_step(blocks, lam):
     return da, db
 
 
-def schur_levenberg_marquardt(linearise, a0: np.ndarray, b0: np.ndarray, *, scale: np.ndarray, cost_tol: float,
-                              step_tol: float, max_iterations: int, floor: float = 0.0) -> tuple:
-    """Levenberg–Marquardt (Marquardt's scaling) of a bordered problem, each step by :func:`schur_step`.
+def minimise(linearise, x0: np.ndarray, step, *, scale: np.ndarray, cost_tol: float, step_tol: float,
+             max_iterations: int, floor: float = 0.0) -> tuple:
+    """Levenberg–Marquardt (Marquardt's scaling) with a given step solver: the one minimiser of
+    the calibrations with many parameters (module docstring).
 
     Parameters
     ----------
     linearise : callable
-        ``linearise(a, b)`` returns ``(residuals, blocks, sse)``: anything, the blocks of
-        :func:`schur_step` and the sum of squares at shared parameters a (P,) and blocks b (K, 6).
-    a0 : ndarray (P,)
-    b0 : ndarray (K, 6)
-    scale : ndarray (P + 6K,)
-        Typical magnitudes of (a, b.ravel()): a step below ``step_tol`` of them all stops.
+        ``linearise(x)`` returns ``(residuals, normal, sse)``: anything, what ``step`` takes (the
+        normal equations at x) and the sum of squares at x (P,).
+    x0 : ndarray (P,)
+    step : callable
+        ``step(normal, lam)`` returns the damped Gauss–Newton step h (P,), the solution of
+        ``(JᵀJ + λ diag(JᵀJ)) h = −Jᵀr``: :func:`dense_step`, or a Schur-complement solver
+        (:func:`schur_levenberg_marquardt` builds one from :func:`schur_step`).
+    scale : ndarray (P,)
+        Typical magnitudes of x: a step below ``step_tol`` of them all stops.
     cost_tol : float
         Stop when a step with damping below 1 lowered the sum of squares by less than this fraction.
     step_tol : float
@@ -284,25 +303,29 @@ def schur_levenberg_marquardt(linearise, a0: np.ndarray, b0: np.ndarray, *, scal
 
     Returns
     -------
-    a : ndarray (P,)
-    b : ndarray (K, 6)
+    x : ndarray (P,)
     state : tuple
-        ``linearise(a, b)`` at the returned point.
+        ``linearise(x)`` at the returned point.
     iterations : int
         Linearisations made.
+
+    Notes
+    -----
+    λ starts at 1e-3; a step is kept when it does not raise the sum of squares (λ then shrinks
+    tenfold, to 1e-12 at least), else λ grows tenfold, up to 1e16, where the iteration gives up.
     """
-    a, b = np.array(a0, dtype=float), np.array(b0, dtype=float)
-    residuals, blocks, sse = linearise(a, b)
+    x = np.array(x0, dtype=float)
+    residuals, normal, sse = linearise(x)
     lam, iterations = 1e-3, 1
     while iterations < max_iterations:
-        da, db = schur_step(blocks, lam)
-        a1, b1 = a + da, b + db
-        new = linearise(a1, b1)
+        h = step(normal, lam)
+        x1 = x + h
+        new = linearise(x1)
         iterations += 1
         if np.isfinite(new[2]) and new[2] <= sse:
             gain = sse - new[2]
-            a, b, (residuals, blocks, sse) = a1, b1, new
-            small = np.max(np.abs(np.concatenate([da, db.ravel()])) / scale) < step_tol
+            x, (residuals, normal, sse) = x1, new
+            small = np.max(np.abs(h) / scale) < step_tol
             if gain <= cost_tol * sse and lam < 1.0 or small or sse <= floor:
                 break
             lam = max(lam * 0.1, 1e-12)
@@ -310,7 +333,101 @@ def schur_levenberg_marquardt(linearise, a0: np.ndarray, b0: np.ndarray, *, scal
             lam *= 10.0
             if lam > 1e16:
                 break
-    return a, b, (residuals, blocks, sse), iterations
+    return x, (residuals, normal, sse), iterations
+
+
+def dense_problem(fun):
+    """A plain ``fun(x) -> (r (M,), J (M, P))`` as :func:`minimise`'s ``linearise``: it returns
+    ``(r, (JᵀJ, Jᵀr), rᵀr)``, the normal equations that :func:`dense_step` solves."""
+    def linearise(x):
+        r, J = fun(x)
+        return r, (J.T @ J, J.T @ r), float(r @ r)
+    return linearise
+
+
+def dense_step(normal, lam: float) -> np.ndarray:
+    """The damped Gauss–Newton step ``h = −(JᵀJ + λ diag(JᵀJ))⁻¹ Jᵀr`` of ``normal = (JᵀJ, Jᵀr)``
+    (:func:`dense_problem`), for :func:`minimise`."""
+    JtJ, g = normal
+    N = JtJ + lam * np.diag(np.maximum(JtJ.diagonal(), 1e-300))
+    return np.linalg.solve(N, -g)
+
+
+def schur_levenberg_marquardt(linearise, a0: np.ndarray, b0: np.ndarray, *, scale: np.ndarray, cost_tol: float,
+                              step_tol: float, max_iterations: int, floor: float = 0.0) -> tuple:
+    """:func:`minimise` of a bordered problem, each step by :func:`schur_step`.
+
+    Parameters
+    ----------
+    linearise : callable
+        ``linearise(a, b)`` returns ``(residuals, blocks, sse)``: anything, the blocks of
+        :func:`schur_step` and the sum of squares at shared parameters a (P,) and blocks b (K, 6).
+    a0 : ndarray (P,)
+    b0 : ndarray (K, 6)
+    scale : ndarray (P + 6K,)
+        Typical magnitudes of (a, b.ravel()): a step below ``step_tol`` of them all stops.
+    cost_tol, step_tol, max_iterations, floor
+        As :func:`minimise`.
+
+    Returns
+    -------
+    a : ndarray (P,)
+    b : ndarray (K, 6)
+    state : tuple
+        ``linearise(a, b)`` at the returned point.
+    iterations : int
+        Linearisations made.
+    """
+    a0 = np.asarray(a0, dtype=float)
+    p = len(a0)
+
+    def flat(x):  # copies: the arithmetic on them is that of fresh arrays (alignment)
+        return linearise(x[:p].copy(), x[p:].reshape(-1, 6).copy())
+
+    def step(blocks, lam):
+        da, db = schur_step(blocks, lam)
+        return np.concatenate([da, db.ravel()])
+
+    x, state, iterations = minimise(flat, np.concatenate([a0, np.asarray(b0, dtype=float).ravel()]), step,
+                                    scale=scale, cost_tol=cost_tol, step_tol=step_tol,
+                                    max_iterations=max_iterations, floor=floor)
+    return x[:p].copy(), x[p:].reshape(-1, 6).copy(), state, iterations
+
+
+def inverse_normal(JtJ: np.ndarray, names) -> tuple:
+    """The inverse of a normal matrix JᵀJ (P, P), by its column-equilibrated eigen-decomposition,
+    and that matrix's condition number; raises where the data do not determine every parameter.
+
+    Parameters
+    ----------
+    JtJ : ndarray (P, P)
+    names : sequence of str
+        The parameters, for the message.
+
+    Returns
+    -------
+    inverse : ndarray (P, P)
+        ``(JᵀJ)⁻¹``; times σ² it is the covariance.
+    condition_number : float
+        Of ``D JᵀJ D`` with ``D = diag(JᵀJ)^(-1/2)``.
+
+    Raises
+    ------
+    DegenerateConfigurationError
+        Condition number above MAX_NORMAL_CONDITION, or not finite.
+    """
+    d = 1.0 / np.sqrt(np.maximum(JtJ.diagonal(), 1e-300))
+    dd = d[:, None] * d
+    _, w, V = cv2.eigen(JtJ * dd)  # equilibrated; descending eigenvalues, eigenvectors as rows
+    w = w.ravel()
+    cond = float(w[0] / w[-1]) if w[-1] > 0 else float("inf")
+    if not np.isfinite(cond) or cond > MAX_NORMAL_CONDITION:
+        raise DegenerateConfigurationError(
+            f"the refinement's normal matrix is singular (condition number {cond:.3g}): the data do not "
+            f"determine all of {', '.join(names)}; estimate fewer parameters", condition_number=cond)
+    inverse = (V.T / w) @ V
+    inverse *= dd
+    return inverse, cond
 
 
 def blas_libraries() -> list:
