@@ -54,7 +54,7 @@ def run(args) -> bool:
     truth = json.loads((folder / "truth.json").read_text())
     images = [str(folder / name) for name in truth["images"]]
     free = camera.replace(focal_mm=None)
-    batch = solve_views(detect_all(images, mask), mask, free)
+    batch = solve_views(detect_all(images, mask), mask, free, method="linear")
     if not batch.views:
         raise batch.errors[0].error
     for failure in batch.errors:
@@ -97,7 +97,7 @@ def run(args) -> bool:
     print("-" * len(header))
     for name, cam in (("calib linear (distortion ignored)", star), ("calib linear (kappa1 known)",
                                                                     star.replace(kappa1=gen["kappa1"]))):
-        r = solve_extrinsics(p_world, uv_px, cam)
+        r = solve_extrinsics(p_world, uv_px, cam, method="linear")
         T, Rdeg = _willson_pose(r)
         row(name, r.focal_length_mm, T, Rdeg, r.sx, r.rms_px)
     r = solve_extrinsics(p_world, uv_px, star, method="refined", estimate=("kappa1", "center", "sx"))

@@ -60,7 +60,7 @@ class ViewOptions:
     focal_mm: float | None = None
 
     @classmethod
-    def build(cls, camera: Camera, *, method: str = "linear", fix_focal: bool | None = None, fix_sx: bool = False,
+    def build(cls, camera: Camera, *, method: str = "refined", fix_focal: bool | None = None, fix_sx: bool = False,
               pivot: int | str = "auto", estimate=(), pixel_sigma: float | None = None, pairs: str | int | None = None,
               robust: bool = False, threshold_px: float | None = None) -> ViewOptions:
         """The options of :func:`calib.extrinsics.solve_extrinsics` (its keywords, with

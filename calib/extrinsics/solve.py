@@ -2,7 +2,8 @@
 or MSAC with ``robust=True``) and :func:`solve_extrinsics_from_lines` (explicit line
 correspondences).
 
-The work is done below: :mod:`.pose` (the solve from all points, linear or refined),
+The options are checked once, into a :class:`~.options.ViewOptions`; the work is done below:
+:mod:`.pose` (the solve from all points, linear or refined),
 :mod:`.robust` (MSAC, which calls :mod:`.pose`), :mod:`.geometry` (point classification,
 cheirality, residuals). This module also gives the names those modules define that earlier
 code imported from ``calib.extrinsics.solve``; new code imports them from
@@ -37,7 +38,7 @@ __all__ = [
 ]
 
 
-def solve_extrinsics(world_mm, pixels, camera: Camera, *, method: str = "linear", fix_focal: bool | None = None,
+def solve_extrinsics(world_mm, pixels, camera: Camera, *, method: str = "refined", fix_focal: bool | None = None,
                      fix_sx: bool = False, pivot: int | str = "auto", estimate=(),
                      pixel_sigma: float | None = None, pairs: str | None = None, robust: bool = False,
                      ransac_threshold_px: float | None = None) -> Result:
@@ -52,10 +53,11 @@ def solve_extrinsics(world_mm, pixels, camera: Camera, *, method: str = "linear"
     camera : Camera
         Intrinsics; its S_x is a starting value unless fixed, its f is kept or a starting
         value as ``fix_focal`` says.
-    method : {"linear", "refined"}
-        "linear" is paper 2's method (line system, then translation); "refined" adds
+    method : {"refined", "linear"}
+        "refined" (default, as the command line's) is paper 2's linear solution followed by
         maximum-likelihood Levenberg–Marquardt on pixel error over the pose and f
-        (:mod:`calib.extrinsics.refine`), with the uncertainty.
+        (:mod:`calib.extrinsics.refine`), with the uncertainty; "linear" is paper 2's method
+        alone (line system, then translation).
     estimate : iterable of str
         "f": estimate f even for a calibrated (``opencv``) camera. With "refined": also
         estimate any of "sx", "center", "kappa1", "k1", "k2".

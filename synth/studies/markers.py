@@ -118,7 +118,7 @@ def markers(trials: int = 30, noise_px: float = 0.3, blur_px: float = 0.8, senso
             noise = rng.normal(0.0, noise_px, uv_true.shape)
             truth = invert_transform(cm)
             for key, uv in (("detected", det.uv_px + noise), ("points file", uv_true + noise)):
-                r = solve_extrinsics(mask.points_mask(), uv, CELL_CAMERA, fix_focal=True)
+                r = solve_extrinsics(mask.points_mask(), uv, CELL_CAMERA, method="linear", fix_focal=True)
                 err[key][0].append(rotation_angle_deg(r.world_from_camera[:3, :3], truth[:3, :3]))
                 err[key][1].append(float(np.linalg.norm(r.world_from_camera[:3, 3] - truth[:3, 3])))
         rms = {k: [float(np.sqrt(np.mean(np.square(v)))) if v else None for v in e] for k, e in err.items()}

@@ -155,7 +155,7 @@ def points(draws: int = 200, noise_px: float = 0.1, seed: int = 0, n_list=POINTS
         for n in n_list:
             kinds[n].append(classify_points(p[:n]))
             try:
-                batch[n] = solve_extrinsics(p[:n], uv[:n], unknown_f, pivot=pivot)
+                batch[n] = solve_extrinsics(p[:n], uv[:n], unknown_f, method="linear", pivot=pivot)
             except DegenerateConfigurationError as exc:
                 batch[n] = None
                 key = str(exc.rank)

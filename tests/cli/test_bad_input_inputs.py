@@ -213,7 +213,7 @@ def case_yaml_output_edited(tmp):
     from calib.io import load_points, write_opencv_yaml
 
     src = tmp / "solved.yml"
-    write_opencv_yaml(src, [("NCC", solve_extrinsics(*load_points(NCC), load_camera(STAR)))])
+    write_opencv_yaml(src, [("NCC", solve_extrinsics(*load_points(NCC), load_camera(STAR), method="linear"))])
     text = src.read_text()
     src.unlink()
     head, rest = text.split("data: [ ", 1)

@@ -80,7 +80,7 @@ def test_opencv_camera_default_is_solvepnp():
 def test_fix_focal_true_with_estimate_f_is_an_error():
     scene, ocv = _scene_and_opencv_camera()
     with pytest.raises(InputError, match="contradict"):
-        solve_extrinsics(scene.p_world, scene.uv_px, ocv, fix_focal=True, estimate=("f",))
+        solve_extrinsics(scene.p_world, scene.uv_px, ocv, method="linear", fix_focal=True, estimate=("f",))
     with pytest.raises(InputError, match="contradict"):
         solve_extrinsics(scene.p_world, scene.uv_px, ocv, fix_focal=True, estimate="f,sx", method="refined")
 
@@ -316,7 +316,7 @@ def test_derived_threshold_keeps_noisy_inliers_a_fixed_2px_drops_them():
 
 def test_derived_threshold_on_exact_data_keeps_all_points():
     scene = make_scene(np.random.default_rng(33), n_points=40)
-    r = solve_extrinsics(scene.p_world, scene.uv_px, scene.camera, robust=True)
+    r = solve_extrinsics(scene.p_world, scene.uv_px, scene.camera, method="linear", robust=True)
     assert r.inliers.all() and r.inlier_threshold_px < 1e-5 and r.warnings == []
     assert r.focal_length_mm == pytest.approx(scene.camera.focal_mm, rel=1e-9)
 

@@ -105,7 +105,7 @@ def _problem(seed, kind):
 
 
 def _start(scene, camera, estimate, fix_focal):
-    lin = solve_extrinsics(scene.p_world, scene.uv_px, camera, fix_focal=fix_focal, pairs="sparse",
+    lin = solve_extrinsics(scene.p_world, scene.uv_px, camera, method="linear", fix_focal=fix_focal, pairs="sparse",
                            fix_sx="sx" not in estimate)
     start = lin.camera if "sx" in estimate else lin.camera.replace(sx=camera.sx)
     return start, lin.camera_from_world
@@ -457,7 +457,7 @@ def test_statistical_stop_saves_jacobian_evaluations():
         scene = make_scene(rng, n_points=int(rng.integers(20, 500)), noise_px=float(rng.uniform(0.1, 1.0)),
                            focal_mm=25.0, coplanar=seed % 3 == 0)
         cam = scene.camera.replace(focal_mm=None)
-        lin = solve_extrinsics(scene.p_world, scene.uv_px, cam, pairs=START_LINES_PER_POINT)
+        lin = solve_extrinsics(scene.p_world, scene.uv_px, cam, method="linear", pairs=START_LINES_PER_POINT)
         for out, tol in ((default, SIGMA_TOL), (exact, 0)):
             out.append(refine(scene.p_world, scene.uv_px, cam, lin.camera_from_world, focal_mm=lin.focal_length_mm,
                               sigma_tol=tol).iterations)

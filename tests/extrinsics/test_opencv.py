@@ -23,7 +23,7 @@ def test_linear_pose_close_to_truth_and_to_solvePnP(coplanar):
     for seed in range(20):
         rng = np.random.default_rng(100 + seed)
         scene = make_scene(rng, n_points=40, noise_px=NOISE_PX, coplanar=coplanar, focal_mm=25.0)
-        ours = solve_extrinsics(scene.p_world, scene.uv_px, scene.camera, fix_focal=True)
+        ours = solve_extrinsics(scene.p_world, scene.uv_px, scene.camera, method="linear", fix_focal=True)
         ok, rvec, tvec = cv2.solvePnP(scene.p_world, scene.uv_px, scene.camera.camera_matrix(), None,
                                       flags=cv2.SOLVEPNP_ITERATIVE)
         assert ok

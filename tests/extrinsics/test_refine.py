@@ -168,7 +168,7 @@ def test_bad_estimate_and_too_many_parameters():
     with pytest.raises(calib.InputError, match="cannot estimate 'focus'"):
         solve_extrinsics(scene.p_world, scene.uv_px, scene.camera, method="refined", estimate=("focus",))
     with pytest.raises(calib.InputError, match="needs method='refined'"):
-        solve_extrinsics(scene.p_world, scene.uv_px, scene.camera, estimate=("sx",))
+        solve_extrinsics(scene.p_world, scene.uv_px, scene.camera, method="linear", estimate=("sx",))
     four = make_scene(np.random.default_rng(4), n_points=4, coplanar=True)
     with pytest.raises(calib.DegenerateConfigurationError, match="parameters"):
         solve_extrinsics(four.p_world, four.uv_px, four.camera, method="refined",
@@ -183,7 +183,7 @@ def test_near_singular_warning_and_parallel_mask():
     from calib.transforms import rot_x, rot_z
     T = make_transform(rot_z(0.3) @ np.diag([1, -1, -1]) @ rot_x(np.radians(2.0)), [40, 40, 800])
     uv = cam.project(apply_transform(invert_transform(T), p))
-    r = solve_extrinsics(p, uv, cam.replace(focal_mm=None))
+    r = solve_extrinsics(p, uv, cam.replace(focal_mm=None), method="linear")
     assert any("from parallel" in w for w in r.warnings)
     assert "warnings" in r.to_dict() and r.to_dict()["warnings"]
 

@@ -21,7 +21,7 @@ def test_rls_equals_batch_at_every_step_after_the_first_estimate():
             continue
         first = first or k
         batch = solve_extrinsics(scene.p_world[:k], scene.uv_px[:k], scene.camera.replace(focal_mm=None),
-                                 pivot=res.pivot)
+                                 method="linear", pivot=res.pivot)
         assert res.n_lines == batch.n_lines == k * (k - 1) // 2
         worst = max(worst, np.abs(res.world_from_camera - batch.world_from_camera).max() / 1000,
                     abs(res.focal_length_mm / batch.focal_length_mm - 1), abs(res.sx / batch.sx - 1))
@@ -84,7 +84,7 @@ def test_incremental_on_willsons_data_in_file_order_ends_equal_to_batch(data_dir
     assert results[99].system == "coplanar"  # the z = 0 plane: 100 points
     assert results[100].system == "coplanar"  # one point off it cannot start the general system (rank 7)
     assert results[101].system == "general"
-    batch = solve_extrinsics(p, uv, cam)
+    batch = solve_extrinsics(p, uv, cam, method="linear")
     last = results[-1]
     assert last.pivot == batch.pivot == "r22"
     np.testing.assert_allclose(last.world_from_camera, batch.world_from_camera, rtol=1e-9, atol=1e-8)
@@ -102,7 +102,7 @@ def test_rls_equals_batch_on_a_tilted_plane():
         res = inc.add(p, uv)
         if res is None:
             continue
-        batch = solve_extrinsics(scene.p_world[:k], scene.uv_px[:k], cam, pivot="r22")
+        batch = solve_extrinsics(scene.p_world[:k], scene.uv_px[:k], cam, method="linear", pivot="r22")
         assert res.system == batch.system == "coplanar"
         assert res.focal_length_mm == pytest.approx(batch.focal_length_mm, rel=1e-9)
         np.testing.assert_allclose(res.world_from_camera, batch.world_from_camera, rtol=1e-9, atol=1e-7)

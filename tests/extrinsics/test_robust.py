@@ -45,8 +45,8 @@ def test_outliers_are_found_and_the_pose_matches_the_clean_solve(coplanar, fract
 def test_robust_is_reproducible_and_reports_inliers_in_json(tmp_path):
     scene = make_scene(np.random.default_rng(9), n_points=40, noise_px=0.3, focal_mm=25.0)
     uv, truth = _corrupt(scene, 0.2, 10)
-    a = solve_extrinsics(scene.p_world, uv, scene.camera, robust=True)
-    b = solve_extrinsics(scene.p_world, uv, scene.camera, robust=True)
+    a = solve_extrinsics(scene.p_world, uv, scene.camera, method="linear", robust=True)
+    b = solve_extrinsics(scene.p_world, uv, scene.camera, method="linear", robust=True)
     np.testing.assert_array_equal(a.world_from_camera, b.world_from_camera)
     pts = tmp_path / "p.txt"
     save_points(pts, scene.p_world, uv)
@@ -66,7 +66,7 @@ def test_too_many_outliers_is_an_explained_error():
     scene = make_scene(np.random.default_rng(11), n_points=20, focal_mm=25.0)
     uv = np.random.default_rng(12).uniform(0, 500, scene.uv_px.shape)
     with pytest.raises(calib.DegenerateConfigurationError, match="inliers|minimal"):
-        solve_extrinsics(scene.p_world, uv, scene.camera, robust=True, ransac_threshold_px=0.5)
+        solve_extrinsics(scene.p_world, uv, scene.camera, method="linear", robust=True, ransac_threshold_px=0.5)
 
 
 # -- the batched minimal solves and LO-MSAC ---------------------------------------------------
@@ -248,12 +248,13 @@ def test_the_draws_are_counted_in_the_errors():
     p_camera = -apply_transform(invert_transform(scene.world_from_camera), scene.p_world)
     with pytest.raises(calib.PointsBehindCameraError,
                        match=f"^{BEHIND_DRAWS} of {BEHIND_DRAWS} minimal sets of 6 points put all their points"):
-        solve_extrinsics(apply_transform(scene.world_from_camera, p_camera), scene.uv_px, scene.camera, robust=True)
+        solve_extrinsics(apply_transform(scene.world_from_camera, p_camera), scene.uv_px, scene.camera, method="linear",
+                         robust=True)
     scene = make_scene(np.random.default_rng(11), n_points=20, focal_mm=25.0)
     uv = np.random.default_rng(12).uniform(0, 500, scene.uv_px.shape)
     with pytest.raises(calib.DegenerateConfigurationError,
                        match=f"within 0.5 px after {MAX_ITERATIONS} draws: too many outliers, or raise the threshold"):
-        solve_extrinsics(scene.p_world, uv, scene.camera, robust=True, ransac_threshold_px=0.5)
+        solve_extrinsics(scene.p_world, uv, scene.camera, method="linear", robust=True, ransac_threshold_px=0.5)
 
 
 def test_draws_are_distinct_points():

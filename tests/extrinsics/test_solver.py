@@ -30,7 +30,7 @@ def test_noise_free_recovery_many_poses_and_cameras(coplanar):
         rng = np.random.default_rng(seed)
         scene = make_scene(rng, n_points=int(rng.integers(8, 60)), coplanar=coplanar)
         guess = scene.camera.replace(focal_mm=None, sx=scene.camera.sx * (1 if coplanar else 0.97))
-        result = solve_extrinsics(scene.p_world, scene.uv_px, guess)
+        result = solve_extrinsics(scene.p_world, scene.uv_px, guess, method="linear")
         assert result.system == ("coplanar" if coplanar else "general")
         rot, pos, f = pose_errors(result, scene)
         sx = abs(result.sx / scene.camera.sx - 1)
@@ -44,17 +44,17 @@ def test_sx_recovered_when_it_differs_from_the_camera_file():
     rng = np.random.default_rng(11)
     cam_true = CAMERAS["sony-xc57-androx"]  # S_x = 1.107914
     scene = make_scene(rng, n_points=25, camera=cam_true, focal_mm=12.5)
-    result = solve_extrinsics(scene.p_world, scene.uv_px, cam_true.replace(sx=1.0))
+    result = solve_extrinsics(scene.p_world, scene.uv_px, cam_true.replace(sx=1.0), method="linear")
     assert result.sx == pytest.approx(1.107914, rel=1e-11)
     assert result.focal_length_mm == pytest.approx(12.5, rel=1e-11)
-    fixed = solve_extrinsics(scene.p_world, scene.uv_px, cam_true.replace(sx=1.0), fix_sx=True)
+    fixed = solve_extrinsics(scene.p_world, scene.uv_px, cam_true.replace(sx=1.0), method="linear", fix_sx=True)
     assert fixed.sx == 1.0 and "sx" in fixed.fixed and fixed.rms_px > 1.0
 
 
 def test_fix_focal_keeps_f_and_still_recovers_pose():
     rng = np.random.default_rng(12)
     scene = make_scene(rng, n_points=20)
-    result = solve_extrinsics(scene.p_world, scene.uv_px, scene.camera, fix_focal=True)
+    result = solve_extrinsics(scene.p_world, scene.uv_px, scene.camera, method="linear", fix_focal=True)
     assert result.focal_length_mm == scene.camera.focal_mm
     rot, pos, _ = pose_errors(result, scene)
     assert rot < 1e-9 and pos < 1e-10
@@ -63,8 +63,8 @@ def test_fix_focal_keeps_f_and_still_recovers_pose():
 def test_paper_pivot_r22_and_auto_agree_on_exact_data():
     rng = np.random.default_rng(13)
     scene = make_scene(rng, n_points=15)
-    a = solve_extrinsics(scene.p_world, scene.uv_px, scene.camera, pivot="r22")
-    b = solve_extrinsics(scene.p_world, scene.uv_px, scene.camera, pivot="auto")
+    a = solve_extrinsics(scene.p_world, scene.uv_px, scene.camera, method="linear", pivot="r22")
+    b = solve_extrinsics(scene.p_world, scene.uv_px, scene.camera, method="linear", pivot="auto")
     assert a.pivot == "r22"
     np.testing.assert_allclose(a.world_from_camera, b.world_from_camera, atol=1e-8)
 
@@ -81,7 +81,7 @@ def test_auto_pivot_avoids_small_r22():
     p2 = apply_transform(world2_from_world, scene.p_world)
     truth = world2_from_world @ scene.world_from_camera
     assert abs(truth[1, 1]) < 1e-12
-    result = solve_extrinsics(p2, scene.uv_px, scene.camera)
+    result = solve_extrinsics(p2, scene.uv_px, scene.camera, method="linear")
     assert result.pivot != "r22"
     assert rotation_angle_deg(result.world_from_camera[:3, :3], truth[:3, :3]) < 1e-9
 
@@ -101,10 +101,10 @@ def test_five_points_raise_rank_7_and_six_are_solved():
     rng = np.random.default_rng(21)
     scene = make_scene(rng, n_points=6)
     with pytest.raises(DegenerateConfigurationError) as err:
-        solve_extrinsics(scene.p_world[:5], scene.uv_px[:5], scene.camera)
+        solve_extrinsics(scene.p_world[:5], scene.uv_px[:5], scene.camera, method="linear")
     assert err.value.rank == 7
     assert "rank 7" in str(err.value) and "at least 6" in str(err.value)
-    result = solve_extrinsics(scene.p_world, scene.uv_px, scene.camera)
+    result = solve_extrinsics(scene.p_world, scene.uv_px, scene.camera, method="linear")
     assert pose_errors(result, scene)[0] < 1e-8
 
 
@@ -114,7 +114,7 @@ def test_coplanar_data_never_reaches_the_8_unknown_system():
     xy = scene.camera.pixels_to_image_mm(scene.uv_px)
     rank, cond = analyse_system(build_system(lines_from_points(scene.p_world, xy), "general").A)
     assert rank <= 7  # what the 8-unknown system would face
-    result = solve_extrinsics(scene.p_world, scene.uv_px, scene.camera.replace(focal_mm=None))
+    result = solve_extrinsics(scene.p_world, scene.uv_px, scene.camera.replace(focal_mm=None), method="linear")
     assert result.system == "coplanar" and result.n_lines == 30 * 29 // 2
     assert "sx" in result.fixed
 
@@ -122,10 +122,10 @@ def test_coplanar_data_never_reaches_the_8_unknown_system():
 def test_four_coplanar_points_suffice_three_do_not():
     rng = np.random.default_rng(23)
     scene = make_scene(rng, n_points=4, coplanar=True)
-    result = solve_extrinsics(scene.p_world, scene.uv_px, scene.camera.replace(focal_mm=None))
+    result = solve_extrinsics(scene.p_world, scene.uv_px, scene.camera.replace(focal_mm=None), method="linear")
     assert pose_errors(result, scene)[0] < 1e-8
     with pytest.raises(DegenerateConfigurationError):
-        solve_extrinsics(scene.p_world[:3], scene.uv_px[:3], scene.camera)
+        solve_extrinsics(scene.p_world[:3], scene.uv_px[:3], scene.camera, method="linear")
 
 
 def test_collinear_points_are_explained():
@@ -134,7 +134,7 @@ def test_collinear_points_are_explained():
     T = calib.transforms.make_transform(np.eye(3), [40, 20, -1500])
     uv = cam.project(apply_transform(invert_transform(T), p))
     with pytest.raises(DegenerateConfigurationError, match="collinear"):
-        solve_extrinsics(p, uv, cam)
+        solve_extrinsics(p, uv, cam, method="linear")
 
 
 def test_mask_parallel_to_image_plane_needs_known_f():
@@ -146,8 +146,8 @@ def test_mask_parallel_to_image_plane_needs_known_f():
     T = make_transform(rot_z(0.3) @ np.diag([1, -1, -1]), [40, 40, 800])  # looking straight down at the mask
     uv = cam.project(apply_transform(invert_transform(T), p))
     with pytest.raises(DegenerateConfigurationError, match="parallel to the image plane"):
-        solve_extrinsics(p, uv, cam.replace(focal_mm=None))
-    result = solve_extrinsics(p, uv, cam, fix_focal=True)
+        solve_extrinsics(p, uv, cam.replace(focal_mm=None), method="linear")
+    result = solve_extrinsics(p, uv, cam, method="linear", fix_focal=True)
     np.testing.assert_allclose(result.world_from_camera, T, atol=1e-9)
 
 
@@ -215,23 +215,23 @@ def test_a_plane_plus_one_point_is_rank_7_plus_two_is_solved(n_off, solvable):
     xy = scene.camera.pixels_to_image_mm(uv)
     assert analyse_system(build_system(lines_from_points(p, xy), "general").A)[0] == (8 if solvable else 7)
     if solvable:
-        result = solve_extrinsics(p, uv, scene.camera.replace(focal_mm=None))
+        result = solve_extrinsics(p, uv, scene.camera.replace(focal_mm=None), method="linear")
         assert pose_errors(result, scene)[0] < 1e-8
     else:
         with pytest.raises(DegenerateConfigurationError, match=r"only one of the 41 points \(point 40"):
-            solve_extrinsics(p, uv_noisy, scene.camera.replace(focal_mm=None))
+            solve_extrinsics(p, uv_noisy, scene.camera.replace(focal_mm=None), method="linear")
 
 
 @pytest.mark.parametrize("pivot", ["r33/f", "q7", 99, 2.0, True])
 def test_bad_pivot_is_an_input_error(pivot):
     scene = make_scene(np.random.default_rng(34), n_points=10)
     with pytest.raises(calib.InputError, match="Expected `pivot`"):
-        solve_extrinsics(scene.p_world, scene.uv_px, scene.camera, pivot=pivot)
+        solve_extrinsics(scene.p_world, scene.uv_px, scene.camera, method="linear", pivot=pivot)
 
 
 def test_reported_pivot_name_can_be_passed_back():
     scene = make_scene(np.random.default_rng(35), n_points=10)
-    first = solve_extrinsics(scene.p_world, scene.uv_px, scene.camera, pivot="r12")
+    first = solve_extrinsics(scene.p_world, scene.uv_px, scene.camera, method="linear", pivot="r12")
     assert first.pivot == "r12"
-    again = solve_extrinsics(scene.p_world, scene.uv_px, scene.camera, pivot=first.pivot)
+    again = solve_extrinsics(scene.p_world, scene.uv_px, scene.camera, method="linear", pivot=first.pivot)
     np.testing.assert_array_equal(again.world_from_camera, first.world_from_camera)

@@ -86,7 +86,7 @@ def test_tsai_camera_focal_length_is_in_mm(method):
 def test_opencv_camera_with_pixel_size_is_in_mm():
     camera = camera_from_dict({"model": "opencv", "camera_matrix": K.tolist(), "pixel_size_mm": 0.008})
     p, uv = _scene(K)
-    r = solve_extrinsics(p, uv, camera)
+    r = solve_extrinsics(p, uv, camera, method="linear")
     assert r.focal_length_unit == "mm" and r.focal_length == pytest.approx(1500.0 * 0.008, rel=1e-12)
 
 

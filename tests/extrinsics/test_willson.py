@@ -56,7 +56,7 @@ def test_linear_solution_on_non_coplanar_data(kappa_known):
     g, cam, _ = generating("NCCAL.LOG")
     p_world, uv = load_points(DATA / "NCC_CD.DAT")
     guess = cam.replace(focal_mm=None, kappa1=g["kappa1"] if kappa_known else 0.0)
-    result = solve_extrinsics(p_world, uv, guess)
+    result = solve_extrinsics(p_world, uv, guess, method="linear")
     T, R_deg = willson_pose(result)
     print(f"NCC linear ({'kappa1 known' if kappa_known else 'no distortion'}): f={result.focal_length_mm:.4f} "
           f"T={T.round(3)} R={R_deg.round(4)} sx={result.sx:.6f} rms={result.rms_px:.4f}")
@@ -79,7 +79,7 @@ def test_linear_solution_on_non_coplanar_data(kappa_known):
 def test_linear_solution_on_coplanar_data_with_kappa1_known():
     g, cam, _ = generating("CCAL.LOG")
     p_world, uv = load_points(DATA / "CC_CD.DAT")
-    result = solve_extrinsics(p_world, uv, cam.replace(focal_mm=None))
+    result = solve_extrinsics(p_world, uv, cam.replace(focal_mm=None), method="linear")
     T, R_deg = willson_pose(result)
     print(f"CC linear (kappa1 known): f={result.focal_length_mm:.4f} T={T.round(3)} R={R_deg.round(4)}")
     assert result.system == "coplanar"

@@ -126,7 +126,7 @@ def test_api_coordinates_out_of_range_are_named():
     p, uv = load_points(NCC)
     p[4, 1] = 1e300
     with pytest.raises(InputError, match=r"`world_mm` value 1e\+300 at point 4 \(0-based\) is out of range"):
-        solve_extrinsics(p, uv, load_camera(STAR))
+        solve_extrinsics(p, uv, load_camera(STAR), method="linear")
 
 
 # --- --yaml output: the camera read back is the camera solved ----------------------------------
@@ -174,7 +174,7 @@ def test_kappa1_fit_matches_opencv_projection(tmp_path):
     theirs, _ = cv2.projectPoints(p_cam, np.zeros(3), np.zeros(3), cam.camera_matrix(), dist)
     assert np.linalg.norm(ours - theirs.reshape(-1, 2), axis=1).max() <= fit["max_px"] * 1.01
     out = tmp_path / "o.yml"
-    r = solve_extrinsics(*load_points(NCC), cam, fix_focal=True)
+    r = solve_extrinsics(*load_points(NCC), cam, method="linear", fix_focal=True)
     write_opencv_yaml(out, [("v", r)])
     text = out.read_text()
     assert "fitted to Tsai's kappa1" in text and "distortion_fit_max_px" in text

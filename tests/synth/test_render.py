@@ -168,7 +168,7 @@ def test_opencv_k1_k2_rendered_by_remap(tmp_path):
         shift = max(shift, np.linalg.norm(ideal - im["uv_px"], axis=1).max())
     assert shift > 3.0  # the distortion moves the corner dots by several pixels
     images = [str(out / n) for n in truth["images"]]
-    batch = solve_views(detect_all(images, mask), mask, cam.replace(focal_mm=None))
+    batch = solve_views(detect_all(images, mask), mask, cam.replace(focal_mm=None), method="linear")
     res = batch.views[0].result
     assert rotation_angle_deg(res.world_from_camera[:3, :3], truth["world_from_camera"][:3, :3]) < 0.05
     assert res.focal_length_mm == pytest.approx(70.0, rel=1e-3)

@@ -199,7 +199,7 @@ def test_charuco_with_too_few_corners_is_not_found():
 # -- poses from detections: handedness --------------------------------------------------------
 
 def solve(mask, det):
-    return solve_extrinsics(mask.world_points(det.p_mask), det.uv_px, CAMERA, fix_focal=True)
+    return solve_extrinsics(mask.world_points(det.p_mask), det.uv_px, CAMERA, method="linear", fix_focal=True)
 
 
 #: Pose tolerance (deg, fraction of distance). ChArUco gives only 24 corners at 0.15-0.2 px;
@@ -259,7 +259,8 @@ def test_a_mirrored_order_gives_a_wrong_pose():
     image, uv, camera_from_mask = render(mask, *POSES[1])
     det = detect(image, mask)
     mirrored = np.arange(mask.n_points).reshape(mask.rows, mask.cols)[::-1].ravel()
-    result = solve_extrinsics(mask.world_points(mask.points_mask()[mirrored]), det.uv_px, CAMERA, fix_focal=True)
+    result = solve_extrinsics(mask.world_points(mask.points_mask()[mirrored]), det.uv_px, CAMERA, method="linear",
+                              fix_focal=True)
     truth = invert_transform(camera_from_mask)
     assert rotation_angle_deg(result.world_from_camera[:3, :3], truth[:3, :3]) > 90
     assert result.rms_px < 0.5  # the fit alone would not tell
@@ -463,7 +464,8 @@ def test_zstage_shots_make_one_general_view(zstage):
     for (_path, det, _), (_, uv) in zip(detected, zstage["truths"]):  # at this roll: the truth order
         assert len(det.ids) == 56
         assert np.linalg.norm(det.uv_px - uv[det.ids], axis=1).max() < TOL_PX["circles"]
-    batch = solve_views(detected, mask, camera, estimate=("f",))  # an opencv camera: f is kept unless asked
+    # an opencv camera: f is kept unless asked
+    batch = solve_views(detected, mask, camera, method="linear", estimate=("f",))
     assert batch.errors == []
     assert len(batch.views) == 1
     view = batch.views[0]
@@ -484,7 +486,7 @@ def test_zstage_shots_make_one_general_view(zstage):
 
 def test_zstage_images_without_shots_are_three_coplanar_views(zstage):
     camera, plain = zstage["camera"], zstage["plain"]
-    batch = solve_views(detect_all(zstage["paths"], plain), plain, camera)
+    batch = solve_views(detect_all(zstage["paths"], plain), plain, camera, method="linear")
     assert batch.errors == []
     assert [v.images for v in batch.views] == [[p] for p in zstage["paths"]]
     for view in batch.views:
@@ -504,7 +506,7 @@ def test_failed_images_are_reported_and_do_not_stop_the_others(zstage, tmp_path)
     assert str(errors[missing]) == f"image {missing}: cannot read: No such file or directory"
     assert isinstance(errors[blank], MaskNotFoundError)
     assert str(errors[blank]) == f"image {blank}: no circles 8x7 (points: cols x rows) found"
-    batch = solve_views(detected, mask, camera)
+    batch = solve_views(detected, mask, camera, method="linear")
     assert len(batch.views) == 1 and batch.views[0].result.n_points == 3 * 56
     assert sorted(f.image for f in batch.errors) == sorted([missing, blank])
     assert batch.to_dict()["errors"][0] == {"image": missing, "error": str(errors[missing])}

@@ -88,7 +88,7 @@ def test_chessboard_pose_matches_solvepnp_and_opencv_extrinsics():
     rows = []
     for i, (name, d) in enumerate(zip(CHESS_NAMES, detections)):
         np.testing.assert_array_equal(d.ids, np.arange(54))
-        ours = calib.solve_extrinsics(d.p_mask, d.uv_px, camera, fix_focal=True)
+        ours = calib.solve_extrinsics(d.p_mask, d.uv_px, camera, method="linear", fix_focal=True)
         assert ours.system == "coplanar" and "focal" in ours.fixed
         ok, rvec, tvec = cv2.solvePnP(d.p_mask, d.uv_px, K, dist, flags=cv2.SOLVEPNP_ITERATIVE)
         assert ok
@@ -144,7 +144,7 @@ def test_circle_grid_pose_has_opencv_frame(folder):
     print(f"\n{folder.name}: {'image':34s}{'f':>6s}{'f px':>8s}{'rms px':>8s}{'min z':>8s}{'cos(z, ray)':>12s}")
     for name, d in zip(names, detections):
         for fix_focal in (True, False):
-            r = calib.solve_extrinsics(d.p_mask, d.uv_px, camera, fix_focal=fix_focal)
+            r = calib.solve_extrinsics(d.p_mask, d.uv_px, camera, method="linear", fix_focal=fix_focal)
             assert r.system == "coplanar"
             z = _points_in_camera(r, d.p_mask)[:, 2]
             cos = _z_towards_line_of_sight(r, d.p_mask)
@@ -239,7 +239,7 @@ def test_rosi_10x10_origin_dot_rms_and_axes():
     for name, d in zip(names, detections):
         assert len(d.ids) == 100, name
         np.testing.assert_array_equal(d.ids, np.arange(100))
-        r = calib.solve_extrinsics(d.p_mask, d.uv_px, camera, fix_focal=True)
+        r = calib.solve_extrinsics(d.p_mask, d.uv_px, camera, method="linear", fix_focal=True)
         assert r.system == "coplanar"
         assert np.all(_points_in_camera(r, d.p_mask)[:, 2] > 0), name
         cos = _z_towards_line_of_sight(r, d.p_mask)
