@@ -6,8 +6,7 @@ f is kept (:func:`focal_choice`).
 
 from __future__ import annotations
 
-import dataclasses
-from dataclasses import dataclass
+from typing import NamedTuple
 
 from ..camera.intrinsics import Camera
 from ..camera.projection import check_estimate
@@ -22,9 +21,9 @@ METHODS = ("linear", "refined")
 START_LINES_PER_POINT = 4
 
 
-@dataclass(frozen=True)
-class ViewOptions:
-    """How one view is solved, checked (:meth:`build`).
+class ViewOptions(NamedTuple):
+    """How one view is solved, checked (:meth:`build`); immutable (a named tuple: it is built
+    on every solve, and a tuple costs a fraction of a frozen dataclass's microseconds).
 
     Attributes
     ----------
@@ -97,7 +96,7 @@ class ViewOptions:
     def replace(self, **changes) -> ViewOptions:
         """A copy with ``changes`` (unchecked: for the solver's own variants, e.g. MSAC's linear
         solves of its minimal sets)."""
-        return dataclasses.replace(self, **changes)
+        return self._replace(**changes)
 
 
 def focal_choice(camera: Camera, fix_focal: bool | None, estimate) -> tuple[bool, tuple]:
