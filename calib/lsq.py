@@ -347,10 +347,14 @@ def dense_problem(fun):
 
 def dense_step(normal, lam: float) -> np.ndarray:
     """The damped Gauss–Newton step ``h = −(JᵀJ + λ diag(JᵀJ))⁻¹ Jᵀr`` of ``normal = (JᵀJ, Jᵀr)``
-    (:func:`dense_problem`), for :func:`minimise`."""
+    (:func:`dense_problem`), for :func:`minimise`; NaN where the damped matrix is singular (the
+    step then fails and :func:`minimise` raises λ)."""
     JtJ, g = normal
     N = JtJ + lam * np.diag(np.maximum(JtJ.diagonal(), 1e-300))
-    return np.linalg.solve(N, -g)
+    try:
+        return np.linalg.solve(N, -g)
+    except np.linalg.LinAlgError:
+        return np.full(len(g), np.nan)
 
 
 def schur_levenberg_marquardt(linearise, a0: np.ndarray, b0: np.ndarray, *, scale: np.ndarray, cost_tol: float,

@@ -117,3 +117,14 @@ def test_the_solvers_take_the_core_from_the_floor_below_them(package):
     assert not {"calib.extrinsics.refine", "calib.extrinsics.lm", "calib.extrinsics.geometry"} & _imports(package)
     if package == "camera":
         assert not any(m.startswith("calib.extrinsics") or m.startswith("calib.lsq") for m in _imports(package))
+
+
+def test_a_singular_gauss_newton_step_is_damped_instead():
+    # at x = 0 the Jacobian of r = (x0 x1 - 1, x0 - x1) has the rank 1: the undamped step does not exist
+    def fun(x):
+        return np.array([x[0] * x[1] - 1.0, x[0] - x[1]]), np.array([[x[1], x[0]], [1.0, -1.0]])
+
+    assert np.isnan(dense_step((np.zeros((2, 2)), np.ones(2)), 0.0)).all()
+    x = minimise(dense_problem(fun), np.array([0.5, 2.0]), dense_step, scale=np.ones(2), cost_tol=1e-15,
+                 step_tol=1e-14, max_iterations=100)[0]
+    np.testing.assert_allclose(np.abs(x), [1.0, 1.0], rtol=1e-9)
