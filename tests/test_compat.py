@@ -54,10 +54,10 @@ def test_an_old_module_path_imports_with_a_deprecation_warning(old):
 
 def test_old_from_import_syntax_works_in_a_fresh_process():
     code = ("import warnings; warnings.simplefilter('error', DeprecationWarning)\n"
-            "try:\n    from calib.refine import ESTIMABLE\nexcept DeprecationWarning as w:\n    print('warned:', w)\n"
-            "warnings.simplefilter('ignore')\nfrom calib.refine import ESTIMABLE\nprint(ESTIMABLE)")
+            "try:\n    from calib.refine import refine\nexcept DeprecationWarning as w:\n    print('warned:', w)\n"
+            "warnings.simplefilter('ignore')\nfrom calib.refine import refine\nprint(refine.__name__)")
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True).stdout
-    assert "warned: calib.refine is deprecated" in out and "'sx'" in out
+    assert "warned: calib.refine is deprecated" in out and out.rstrip().endswith("refine")
 
 
 def test_the_subpackages_that_were_modules_keep_their_names():
