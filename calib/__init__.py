@@ -27,13 +27,13 @@ __all__ = [
     "solve_extrinsics", "solve_extrinsics_from_lines", "calibrate_hand_eye", "HandEyeResult",
     "calibrate_intrinsics", "IntrinsicsResult",
     "LineCorrespondences", "lines_from_points", "lines_from_explicit",
-    "Result", "IncrementalExtrinsics", "RecursiveLeastSquares",
+    "ExtrinsicsResult", "Result", "IncrementalExtrinsics", "RecursiveLeastSquares",
     "Mask", "load_mask", "Detection", "detect", "detect_file", "read_image", "ImageError", "MaskNotFoundError",
 ]
 
 _CAMERA = ("Camera", "load_camera", "camera_from_dict")
 _EXTRINSICS = ("solve_extrinsics", "solve_extrinsics_from_lines", "LineCorrespondences", "lines_from_points",
-               "lines_from_explicit", "Result", "IncrementalExtrinsics", "RecursiveLeastSquares")
+               "lines_from_explicit", "ExtrinsicsResult", "Result", "IncrementalExtrinsics", "RecursiveLeastSquares")
 _HANDEYE = ("calibrate_hand_eye", "HandEyeResult")
 _INTRINSICS = ("calibrate_intrinsics", "IntrinsicsResult")
 _TARGETS = ("Mask", "load_mask", "Detection", "detect", "detect_file", "read_image", "ImageError", "MaskNotFoundError")

@@ -157,3 +157,15 @@ def check_transform(T, name: str = "transform", tol: float = 1e-6) -> np.ndarray
         raise InputError(f"Expected the rotation of `{name}` to be orthonormal with det +1 "
                          f"(max |RᵀR − I| = {err:.2g}, det = {np.linalg.det(R):.6g})")
     return T
+
+
+def check_image_size(image_size) -> tuple[int, int]:
+    """``image_size`` as (width, height), two ints > 0, px; raises InputError otherwise."""
+    try:
+        w, h = (int(v) for v in image_size)
+        ok = w > 0 and h > 0 and (w, h) == tuple(image_size)
+    except (TypeError, ValueError):
+        ok = False
+    if not ok:
+        raise InputError(f"Expected `image_size` to be (width, height), two integers > 0 px, got {image_size!r}")
+    return w, h

@@ -17,9 +17,9 @@ import numpy as np
 import yaml
 
 from ..camera import load_camera
-from ..extrinsics import solve_extrinsics
+from ..extrinsics import solve_extrinsics, solve_views
 from ..io import load_points
-from ..targets import detect_all, load_mask, solve_views
+from ..targets import detect_all, load_mask
 from ..transforms import euler_zyx_from_matrix
 from ._parsing import add_command
 

@@ -26,11 +26,12 @@ import numpy as np
 
 from ..camera import load_camera
 from ..errors import DegenerateConfigurationError, InputError, UsageError
-from ..extrinsics import METHODS, solve_extrinsics
+from ..extrinsics import METHODS, solve_extrinsics, solve_views
 from ..extrinsics.robust import THRESHOLD_SIGMAS
 from ..io import load_points, save_points, write_json, write_opencv_yaml
-from ..targets import detect_all, load_mask, solve_views, write_overlays
-from ..targets.views import output_stems, progress_bar
+from ..pictures import write_overlays
+from ..targets import load_mask
+from ._batch import detect_images, plan_image_outputs, report_failures
 from ._output import Outputs
 from ._parsing import add_command, check_image_source, check_positive, parse_estimate
 
@@ -124,24 +125,9 @@ def run(args) -> bool:
 def _from_images(args, camera, options, outputs) -> bool:
     mask = load_mask(args.mask)
     single = len(args.images) == 1 or all(mask.shot_offset(p) is not None for p in args.images)
-    # every per-image output is planned before detection: one stem per image, shared by
-    # --overlay (<stem>.png, every image) and --points-out (<stem>.txt, every view)
-    images = list(dict.fromkeys(args.images))
-    shots = [p for p in images if mask.shot_offset(p) is not None]
-    combined = len(shots) > 1
-    stems = output_stems(images, reserved=("shots",) if combined else ())
-    outputs.folder("--overlay", args.overlay, [stems[p] + ".png" for p in images])
-    outputs.folder("--points-out", args.points_out, [stems[p] + ".txt" for p in images
-                                                     if not (combined and p in shots)]
-                   + (["shots.txt"] if combined else []))
-    detected = detect_all(args.images, mask, jobs=args.jobs, progress=progress_bar())
-    batch = solve_views(detected, mask, camera, **options)
-    if single and not batch.views:  # nothing to write: the command fails with (the first) error
-        for failure in batch.errors[1:]:
-            print(f"calib: error: {failure.message}", file=sys.stderr)
-        raise batch.errors[0].error
-    for failure in batch.errors:
-        print(f"calib: error: {failure.message}", file=sys.stderr)
+    stems = plan_image_outputs(outputs, args.images, overlay=args.overlay, points_out=args.points_out, mask=mask)
+    batch = solve_views(detect_images(args.images, mask, args.jobs), mask, camera, **options)
+    report_failures(batch.errors, fatal=single and not batch.views)  # a single view: nothing to write
     for view in batch.views:
         for w in view.result.warnings:
             print(f"calib: warning: {view.name}: {w}", file=sys.stderr)
@@ -163,5 +149,6 @@ def _from_images(args, camera, options, outputs) -> bool:
                 uv = np.vstack([d.uv_px for d in view.detections])
                 outputs.write(os.path.join(args.points_out, stem + ".txt"), save_points, view.world_points(mask), uv)
         if args.overlay:
-            write_overlays(args.overlay, batch.views, mask, stems=stems, write=outputs.write_bytes)
+            records = [r for view in batch.views for r in view.reprojections(mask)]
+            write_overlays(args.overlay, records, stems, write=outputs.write_bytes)
     return not batch.errors

@@ -31,8 +31,8 @@ from ..camera import load_camera
 from ..errors import UsageError
 from ..handeye import calibrate_hand_eye, write_station_overlays, write_station_points
 from ..io import ROBOT_ROTATIONS, load_robot_poses, poses_for_images, write_atomic, write_json
-from ..targets import detect_all, load_mask
-from ..targets.views import output_stems, progress_bar
+from ..targets import load_mask
+from ._batch import detect_images, plan_image_outputs, report_failures, split_detections
 from ._output import Outputs
 from ._parsing import add_command, check_jobs, parse_estimate
 
@@ -110,30 +110,16 @@ def run(args) -> bool:
     outputs = Outputs.plan(args, [("camera file", args.camera), ("mask file", args.mask),
                                   ("robot poses", args.robot), *(("image", p) for p in args.images)],
                            files=("json", "yaml"), folders=("overlay", "points_out"))
-    # every per-image output is planned before any work: one stem per image for both folders
-    stems = output_stems(args.images)
-    outputs.folder("--overlay", args.overlay, [stems[p] + ".png" for p in dict.fromkeys(args.images)])
-    outputs.folder("--points-out", args.points_out, [stems[p] + ".txt" for p in dict.fromkeys(args.images)])
+    stems = plan_image_outputs(outputs, args.images, overlay=args.overlay, points_out=args.points_out)
     camera = load_camera(args.camera)
     mask = load_mask(args.mask)
     poses = load_robot_poses(args.robot, args.robot_units, args.robot_rotation)
-    flanges = poses_for_images(args.images, poses, f"robot poses {args.robot}")
-    detected = detect_all(args.images, mask, jobs=args.jobs, progress=progress_bar())
-    views, world_from_flange, names, detections, errors = [], [], [], [], []
-    for (path, det, err), B in zip(detected, flanges):
-        if err is not None:
-            errors.append(err)
-            continue
-        views.append((det.p_mask, det.uv_px))
-        detections.append(det)
-        world_from_flange.append(B)
-        names.append(path)
-    if not views:  # nothing to calibrate: the command fails with the first image's error
-        for err in errors[1:]:
-            print(f"calib: error: {' '.join(str(err).split())}", file=sys.stderr)
-        raise errors[0]
-    for err in errors:
-        print(f"calib: error: {' '.join(str(err).split())}", file=sys.stderr)
+    flange_of = dict(zip(args.images, poses_for_images(args.images, poses, f"robot poses {args.robot}")))
+    found, failures = split_detections(detect_images(args.images, mask, args.jobs))
+    report_failures(failures, fatal=not found)  # nothing to calibrate: the first image's error
+    names, detections = [p for p, _ in found], [d for _, d in found]
+    views = [(d.p_mask, d.uv_px) for d in detections]
+    world_from_flange = [flange_of[p] for p in names]
     known = {}
     if args.eye_to_hand and mask.flange_from_mask is not None:
         known["flange_from_mask"] = mask.flange_from_mask
@@ -161,4 +147,4 @@ def run(args) -> bool:
     # after the outputs: a run that fails to write prints its one error line and nothing else
     for w in result.warnings:
         print(f"calib: warning: {' '.join(w.split())}", file=sys.stderr)
-    return not errors
+    return not failures

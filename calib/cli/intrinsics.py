@@ -21,19 +21,18 @@ from __future__ import annotations
 
 import os
 import sys
-from types import SimpleNamespace
+from dataclasses import dataclass
 
 import numpy as np
 
 from ..camera import load_camera
 from ..errors import DegenerateConfigurationError, InputError, UsageError
-from ..intrinsics import MODELS, View, calibrate_intrinsics, parameter_names, views_from_detections
-from ..intrinsics.pictures import coverage_warning, picture_names, write_pictures
+from ..intrinsics import MODELS, calibrate_intrinsics, parameter_names
+from ..intrinsics.pictures import coverage_warning, picture_names, view_reprojections, write_pictures
 from ..io import load_points, save_points, write_json
-from ..targets import detect_all, load_mask, write_overlays
-from ..targets.views import View as SolvedView
-from ..targets.views import output_stems, progress_bar
-from ..transforms import apply_transform, invert_transform
+from ..pictures import write_overlays
+from ..targets import DetectedView, load_mask, views_from_detections
+from ._batch import detect_images, plan_image_outputs, report_failures
 from ._output import Outputs
 from ._parsing import add_command, check_image_source, check_positive
 
@@ -72,6 +71,16 @@ def add_parser(sub) -> None:
     p.add_argument("--jobs", type=int, default=1, metavar="N", help="with --mask: detect in N processes (default 1)")
 
 
+@dataclass
+class _Images:
+    """The image side of a run: the mask, each image's output stem, its detection, the failures."""
+
+    mask: object
+    stems: dict
+    detections: dict
+    failures: list
+
+
 def run(args) -> bool:
     """Run ``calib intrinsics``; True when every input gave a result."""
     check_image_source(args)
@@ -84,77 +93,84 @@ def run(args) -> bool:
               *(("points file", p) for p in args.points or ())]
     outputs = Outputs.plan(args, inputs, files=("json", "yaml"), folders=("overlay", "points_out", "plot"))
     camera = load_camera(args.camera)
-    mask, stems, errors = None, {}, []
-    if args.mask:
-        mask = load_mask(args.mask)
-        images = list(dict.fromkeys(args.images))
-        shots = [p for p in images if mask.shot_offset(p) is not None]
-        combined = len(shots) > 1
-        stems = output_stems(images, reserved=("shots",) if combined else ())
-        outputs.folder("--overlay", args.overlay, [stems[p] + ".png" for p in images])
-        outputs.folder("--points-out", args.points_out, [stems[p] + ".txt" for p in images
-                                                         if not (combined and p in shots)]
-                       + (["shots.txt"] if combined else []))
-        detected = detect_all(images, mask, jobs=args.jobs, progress=progress_bar())
-        by_path = {p: d for p, d, e in detected if e is None}
-        views, errors = views_from_detections(detected, mask)
-        if not views:  # nothing to calibrate: the command fails with the first error, each one said once
-            for _, error in errors[1:]:
-                print(f"calib: error: {' '.join(str(error).split())}", file=sys.stderr)
-            raise errors[0][1]
-        for _, error in errors:
-            print(f"calib: error: {' '.join(str(error).split())}", file=sys.stderr)
-    else:
-        views = []
-        for path in args.points:
-            p, uv = load_points(path)
-            views.append(View(p, uv, path))
-    picture_stems = {v.name: _picture_stem(v, stems) for v in views}
+    views, images = _image_views(args, outputs) if args.mask else (_points_views(args.points), None)
+    stems = {v.name: _picture_stem(v, images.stems if images else {}) for v in views}
     if args.plot:
-        outputs.folder("--plot", args.plot, picture_names(list(picture_stems.values()), projection=True))
+        outputs.folder("--plot", args.plot, picture_names(list(stems.values()), projection=True))
+    result = _calibrate(args, views, camera, images is not None)
+    data = result.to_dict(args.distance)
+    if images:
+        data["errors"] = [{"image": f.image, "error": f.message} for f in images.failures]
+    _report(result, data, images, outputs)
+    with outputs:
+        _write(args, outputs, result, data, images, stems)
+    return not (images and images.failures)
+
+
+def _image_views(args, outputs) -> tuple[list, _Images]:
+    """The views of the mask images (the mask's shots together), their per-image outputs planned;
+    fails with the first image's error when the mask is found in none."""
+    mask = load_mask(args.mask)
+    images = list(dict.fromkeys(args.images))
+    stems = plan_image_outputs(outputs, images, overlay=args.overlay, points_out=args.points_out, mask=mask)
+    detected = detect_images(images, mask, args.jobs)
+    views, failures = views_from_detections(detected, mask)
+    report_failures(failures, fatal=not views)  # nothing to calibrate: each error said once
+    return views, _Images(mask, stems, {p: d for p, d, e in detected if e is None}, failures)
+
+
+def _points_views(paths: list) -> list:
+    """One view per points file, named by its path."""
+    return [DetectedView(*load_points(path), path) for path in paths]
+
+
+def _calibrate(args, views: list, camera, from_images: bool):
+    """:func:`calib.calibrate_intrinsics`, a degenerate configuration named by the inputs."""
     try:
-        result = calibrate_intrinsics(views, camera, model=args.model, estimate=args.estimate, robust=args.robust)
+        return calibrate_intrinsics(views, camera, model=args.model, estimate=args.estimate, robust=args.robust)
     except DegenerateConfigurationError as exc:
         n = len(views)
-        what = f"the {n} view{'s' if n != 1 else ''} of the {'images' if mask is not None else 'points files'}"
+        what = f"the {n} view{'s' if n != 1 else ''} of the {'images' if from_images else 'points files'}"
         raise DegenerateConfigurationError(f"{what}: degenerate configuration: {exc}", rank=exc.rank,
                                            condition_number=exc.condition_number) from None
-    data = result.to_dict(args.distance)
-    if mask is not None:
-        data["errors"] = [{"image": p, "error": " ".join(str(e).split())} for p, e in errors]
+
+
+def _report(result, data: dict, images: _Images | None, outputs) -> None:
+    """The warnings on stderr, and the summary (unless the JSON goes to stdout)."""
     uv_all = np.vstack([v.uv_px for v in result.views])
     for warning in [*result.warnings, coverage_warning(result.image_size, uv_all)]:
         if warning:
             print(f"calib: warning: {warning}", file=sys.stderr)
-    if not outputs.to_stdout:
-        print(result.summary())
-        sigma = data["uncertainty"]["projection_sigma_px"]
-        print(f"  projection sigma at {sigma['distance_mm']:.4g} mm: centre {sigma['center']:.3g} px, "
-              f"max {sigma['max']:.3g} px")
-        if mask is not None:
-            print(f"{len(result.views)} views calibrated, {len(errors)} images failed")
-    with outputs:
-        if args.json:
-            outputs.write(args.json, write_json, data)
-        if args.yaml:
-            outputs.write(args.yaml, lambda path: result.write_camera(path))
-        if args.points_out:
-            for fit in result.views:
-                stem = "shots" if len(fit.images) > 1 else stems[fit.images[0]]
-                outputs.write(os.path.join(args.points_out, stem + ".txt"), save_points, fit.p_view_mm, fit.uv_px)
-        if args.overlay:
-            solved = _overlay_views(result, mask, by_path)
-            write_overlays(args.overlay, solved, mask, stems=stems, write=outputs.write_bytes)
-        if args.plot:
-            staged = outputs.stage_folder(args.plot)
-            distance = data["uncertainty"]["projection_sigma_px"]["distance_mm"]
-            us, vs, sigma = result.projection_sigma_map(distance)
-            pictures = [{"name": picture_stems[v.name], "uv_px": v.uv_px, "residual_px": v.residuals_px}
-                        for v in result.views]
-            for path in write_pictures(staged, image_size=result.image_size, views=pictures,
-                                       projection=(us, vs, sigma, distance)):
-                outputs.add_staged(os.path.join(args.plot, os.path.basename(path)), path)
-    return not errors
+    if outputs.to_stdout:
+        return
+    print(result.summary())
+    sigma = data["uncertainty"]["projection_sigma_px"]
+    print(f"  projection sigma at {sigma['distance_mm']:.4g} mm: centre {sigma['center']:.3g} px, "
+          f"max {sigma['max']:.3g} px")
+    if images:
+        print(f"{len(result.views)} views calibrated, {len(images.failures)} images failed")
+
+
+def _write(args, outputs, result, data: dict, images: _Images | None, stems: dict) -> None:
+    """Stage every output file in ``outputs``; ``stems``: view name -> its pictures' name."""
+    if args.json:
+        outputs.write(args.json, write_json, data)
+    if args.yaml:
+        outputs.write(args.yaml, lambda path: result.write_camera(path))
+    if args.points_out:
+        for fit in result.views:
+            stem = "shots" if len(fit.images) > 1 else images.stems[fit.images[0]]
+            outputs.write(os.path.join(args.points_out, stem + ".txt"), save_points, fit.p_view_mm, fit.uv_px)
+    if args.overlay:
+        records = view_reprojections(result, mask=images.mask, detections=images.detections)
+        write_overlays(args.overlay, records, images.stems, write=outputs.write_bytes)
+    if args.plot:
+        staged = outputs.stage_folder(args.plot)
+        distance = data["uncertainty"]["projection_sigma_px"]["distance_mm"]
+        us, vs, sigma = result.projection_sigma_map(distance)
+        for path in write_pictures(staged, image_size=result.image_size, views=view_reprojections(result, stems),
+                                   projection=(us, vs, sigma, distance)):
+            outputs.add_staged(os.path.join(args.plot, os.path.basename(path)), path)
 
 
 def _picture_stem(view, stems: dict) -> str:
@@ -165,19 +181,3 @@ def _picture_stem(view, stems: dict) -> str:
     if view.images:
         return stems[view.images[0]]
     return os.path.splitext(os.path.basename(view.name))[0]
-
-
-def _overlay_views(result, mask, by_path: dict) -> list:
-    """The views as :func:`calib.targets.write_overlays` draws them: every detected point
-    reprojected with the solved camera and the view's pose."""
-    out = []
-    for fit in result.views:
-        detections = [by_path[p] for p in fit.images]
-        p = np.vstack([mask.world_points(d.p_mask, mask.shot_offset(path)) for path, d in zip(fit.images, detections)])
-        uv = np.vstack([d.uv_px for d in detections])
-        residuals = result.camera.project(apply_transform(fit.camera_from_view, p)) - uv
-        solved = SimpleNamespace(residuals_px=residuals, world_from_camera=invert_transform(fit.camera_from_view),
-                                 camera=result.camera, rms_px=fit.rms_px)
-        out.append(SolvedView(list(fit.images), detections, [mask.shot_offset(q) for q in fit.images], solved))
-    return out
-

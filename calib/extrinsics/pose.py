@@ -27,7 +27,7 @@ from .linear import RotationSolution, rotation_from_lines
 from .lines import choose_pairs, lines_from_points
 from .lm import single_threaded
 from .refine import WARN_NORMAL_CONDITION, check_estimate, refine, uncertainty
-from .result import Result
+from .result import ExtrinsicsResult
 from .translation import translation_from_points
 
 METHODS = ("linear", "refined")
@@ -50,14 +50,14 @@ WARN_TILT_DEG = 5.0
 
 def solve_pose(world_mm, pixels, camera: Camera, *, method: str = "linear", fix_focal: bool | None = None,
                fix_sx: bool = False, pivot: int | str = "auto", estimate=(), pixel_sigma: float | None = None,
-               pairs: str | None = None) -> Result:
+               pairs: str | None = None) -> ExtrinsicsResult:
     """world_from_camera, f and S_x of one view from point correspondences, every point used.
 
     :func:`calib.extrinsics.solve_extrinsics` without ``robust``; the parameters are its own.
 
     Returns
     -------
-    Result
+    ExtrinsicsResult
         ``method`` is the method that ran, "linear" or "refined".
 
     Raises
@@ -75,7 +75,7 @@ def solve_pose(world_mm, pixels, camera: Camera, *, method: str = "linear", fix_
 
 
 def _solve_pose(world_mm, pixels, camera: Camera, *, method: str, fix_focal: bool | None, fix_sx: bool,
-                pivot: int | str, estimate, pixel_sigma: float | None, pairs: str | None) -> Result:
+                pivot: int | str, estimate, pixel_sigma: float | None, pairs: str | None) -> ExtrinsicsResult:
     p, uv = check_correspondences(world_mm, pixels, ("world_mm", "pixels"))
     fix_focal, estimate = focal_choice(camera, fix_focal, estimate)
     return solve_checked(p, uv, camera, method=method, fix_focal=fix_focal, fix_sx=fix_sx, pivot=pivot,
@@ -84,7 +84,7 @@ def _solve_pose(world_mm, pixels, camera: Camera, *, method: str, fix_focal: boo
 
 def solve_checked(p: np.ndarray, uv: np.ndarray, camera: Camera, *, method: str = "linear", fix_focal: bool,
                   fix_sx: bool = False, pivot: int | str = "auto", estimate: tuple = (),
-                  pixel_sigma: float | None = None, pairs: str | int | None = None) -> Result:
+                  pixel_sigma: float | None = None, pairs: str | int | None = None) -> ExtrinsicsResult:
     """:func:`solve_pose` on points already checked, with f's choice already made.
 
     For callers that solve subsets of points that :func:`calib.checks.check_correspondences`
@@ -122,7 +122,7 @@ def solve_checked(p: np.ndarray, uv: np.ndarray, camera: Camera, *, method: str 
 
 def linear_fit(p: np.ndarray, uv: np.ndarray, camera: Camera, *, fix_focal: bool, fix_sx: bool = False,
                pivot: int | str = "auto", pairs: str | int = "all") -> LinearPose:
-    """The linear pose of :func:`solve_checked` (method "linear") without its Result, for MSAC's
+    """The linear pose of :func:`solve_checked` (method "linear") without its ExtrinsicsResult, for MSAC's
     local optimisation, which scores it on all points and may start the refinement from it.
 
     Parameters as :func:`solve_checked`.
@@ -167,7 +167,7 @@ class LinearPose(NamedTuple):
 
 
 def refine_result(linear: LinearPose, p: np.ndarray, uv: np.ndarray, camera: Camera, *, fix_focal: bool,
-                  estimate: tuple = (), pixel_sigma: float | None = None) -> Result:
+                  estimate: tuple = (), pixel_sigma: float | None = None) -> ExtrinsicsResult:
     """The maximum-likelihood refinement of the linear solution (:mod:`calib.extrinsics.refine`).
 
     It starts from the linear pose and f. S_x starts from the linear estimate when it is
@@ -187,11 +187,12 @@ def refine_result(linear: LinearPose, p: np.ndarray, uv: np.ndarray, camera: Cam
     check_cheirality(ref.camera_from_world, p, warnings)
     sigmas = uncertainty(ref)
     warnings += poorly_determined(ref, sigmas)
-    return Result(world_from_camera=make_transform(Rc.T, -(Rc.T @ tc)), focal_length_mm=float(ref.camera.focal_mm),
-                  sx=float(ref.camera.sx), camera=ref.camera, rms_px=rms_px(residuals), n_points=len(p),
-                  n_lines=linear.n_lines, method="refined", system=sol.kind,
-                  condition_number=sol.condition_number, pivot=sol.pivot, fixed=fixed,
-                  residuals_px=residuals, uncertainty=sigmas, warnings=warnings, estimated=estimate)
+    return ExtrinsicsResult(
+        world_from_camera=make_transform(Rc.T, -(Rc.T @ tc)), focal_length_mm=float(ref.camera.focal_mm),
+        sx=float(ref.camera.sx), camera=ref.camera, rms_px=rms_px(residuals), n_points=len(p),
+        n_lines=linear.n_lines, method="refined", system=sol.kind,
+        condition_number=sol.condition_number, pivot=sol.pivot, fixed=fixed,
+        residuals_px=residuals, uncertainty=sigmas, warnings=warnings, estimated=estimate)
 
 
 def focal_choice(camera: Camera, fix_focal: bool | None, estimate) -> tuple[bool, tuple]:
@@ -276,8 +277,8 @@ def poorly_determined(ref, sigmas: dict) -> list:
 
 def finish_extrinsics(sol: RotationSolution, p: np.ndarray, uv: np.ndarray, xy: np.ndarray, camera: Camera,
                       world_from_plane: np.ndarray | None, *, fix_focal: bool, fix_sx: bool, method: str,
-                      n_lines: int) -> Result:
-    """From a rotation solution to a Result: S_x, the translation (eqs 11–16) and residuals.
+                      n_lines: int) -> ExtrinsicsResult:
+    """From a rotation solution to an ExtrinsicsResult: S_x, the translation (eqs 11–16) and residuals.
 
     Parameters
     ----------
@@ -297,10 +298,11 @@ def finish_extrinsics(sol: RotationSolution, p: np.ndarray, uv: np.ndarray, xy: 
     world_from_camera = make_transform(R, t)
     check_cheirality(invert_transform(world_from_camera), p, warnings)
     residuals = reprojection_residuals(solved, world_from_camera, p, uv)
-    return Result(world_from_camera=world_from_camera, focal_length_mm=sol.focal_mm, sx=float(sx), camera=solved,
-                  rms_px=rms_px(residuals), n_points=len(p), n_lines=n_lines, method=method, system=sol.kind,
-                  condition_number=sol.condition_number, pivot=sol.pivot, fixed=fixed, residuals_px=residuals,
-                  warnings=warnings)
+    return ExtrinsicsResult(
+        world_from_camera=world_from_camera, focal_length_mm=sol.focal_mm, sx=float(sx), camera=solved,
+        rms_px=rms_px(residuals), n_points=len(p), n_lines=n_lines, method=method, system=sol.kind,
+        condition_number=sol.condition_number, pivot=sol.pivot, fixed=fixed, residuals_px=residuals,
+        warnings=warnings)
 
 
 def linear_pose(sol: RotationSolution, p: np.ndarray, uv: np.ndarray, xy: np.ndarray, camera: Camera,

@@ -12,7 +12,7 @@ from ..transforms import euler_zyx_from_matrix, invert_transform, rvec_from_matr
 
 
 @dataclass
-class Result:
+class ExtrinsicsResult:
     """Pose, focal length and scale factor of one view.
 
     Attributes

@@ -22,7 +22,7 @@ from .geometry import classify_points, prepare_geometry
 from .linear import COPLANAR_UNKNOWNS, GENERAL_UNKNOWNS, MAX_CONDITION, build_system, pivot_is_small, recover
 from .lines import lines_from_points
 from .pose import check_options, finish_extrinsics, focal_choice, solve_pose
-from .result import Result
+from .result import ExtrinsicsResult
 
 
 class RecursiveLeastSquares:
@@ -132,7 +132,7 @@ class IncrementalExtrinsics:
         self._kind = None
         self._world_from_plane = None
         self._pivot = None
-        self._last: Result | None = None
+        self._last: ExtrinsicsResult | None = None
 
     @property
     def n_points(self) -> int:
@@ -143,7 +143,7 @@ class IncrementalExtrinsics:
         """"general" or "coplanar" once started, else None."""
         return self._kind
 
-    def add(self, p_world, uv_px) -> Result | None:
+    def add(self, p_world, uv_px) -> ExtrinsicsResult | None:
         """Add one correspondence.
 
         Parameters
@@ -155,7 +155,7 @@ class IncrementalExtrinsics:
 
         Returns
         -------
-        Result or None
+        ExtrinsicsResult or None
             None while the points do not yet determine the pose. Its ``method`` is
             "linear-rls" (the linear method, by recursive least squares); its ``warnings``
             say how many points are behind the camera when some are.
@@ -189,7 +189,7 @@ class IncrementalExtrinsics:
             p = apply_transform(invert_transform(self._world_from_plane), p)
         return lines_from_points(p, self._xy, pairs)
 
-    def _start(self) -> Result | None:
+    def _start(self) -> ExtrinsicsResult | None:
         n = len(self._p)
         try:
             kind, world_from_plane = prepare_geometry(self._p)
@@ -208,7 +208,7 @@ class IncrementalExtrinsics:
         self._rls = RecursiveLeastSquares(system.A, system.b, self.forgetting)
         return self._result(recheck_pivot=False)
 
-    def _result(self, recheck_pivot: bool = True) -> Result:
+    def _result(self, recheck_pivot: bool = True) -> ExtrinsicsResult:
         rls = self._rls
         cond = rls.condition_number()
         k = len(rls.x)

@@ -97,7 +97,7 @@ def ransac_extrinsics(p: np.ndarray, uv: np.ndarray, camera: Camera, *, threshol
 
     Returns
     -------
-    Result
+    ExtrinsicsResult
         With ``inliers`` (N,) bool, ``inlier_threshold_px``, ``residuals_px`` for all N
         points, ``rms_px`` and ``n_points`` over the inliers.
 

@@ -43,7 +43,7 @@ from .pose import (
     refine_result,
     solve_pose,
 )
-from .result import Result
+from .result import ExtrinsicsResult
 from .robust import ransac_extrinsics
 from .translation import translation_from_lines
 
@@ -62,7 +62,7 @@ __all__ = [
 def solve_extrinsics(world_mm, pixels, camera: Camera, *, method: str = "linear", fix_focal: bool | None = None,
                      fix_sx: bool = False, pivot: int | str = "auto", estimate=(),
                      pixel_sigma: float | None = None, pairs: str | None = None, robust: bool = False,
-                     ransac_threshold_px: float | None = None) -> Result:
+                     ransac_threshold_px: float | None = None) -> ExtrinsicsResult:
     """world_from_camera, f and S_x of one view from point correspondences.
 
     Parameters
@@ -91,7 +91,7 @@ def solve_extrinsics(world_mm, pixels, camera: Camera, *, method: str = "linear"
         for "refined", whose linear step only starts the refinement.
     robust : bool
         MSAC with minimal sets (6 points, or 4 coplanar), then the chosen method on the
-        inliers (:mod:`calib.extrinsics.robust`); the Result has ``inliers``.
+        inliers (:mod:`calib.extrinsics.robust`); the ExtrinsicsResult has ``inliers``.
     ransac_threshold_px : float or None
         Inlier threshold on the reprojection error, px; None (default): derived from the
         data (:mod:`calib.extrinsics.robust`).
@@ -109,7 +109,7 @@ def solve_extrinsics(world_mm, pixels, camera: Camera, *, method: str = "linear"
 
     Returns
     -------
-    Result
+    ExtrinsicsResult
 
     Raises
     ------
@@ -131,7 +131,7 @@ def solve_extrinsics(world_mm, pixels, camera: Camera, *, method: str = "linear"
 
 
 def solve_extrinsics_from_lines(lines: LineCorrespondences, camera: Camera, *, fix_focal: bool | None = None,
-                                pivot: int | str = "auto", estimate=()) -> Result:
+                                pivot: int | str = "auto", estimate=()) -> ExtrinsicsResult:
     """world_from_camera and f from explicit 2-D/3-D line correspondences.
 
     The rotation and f come from eq 9; the position from the lines' interpretation
@@ -151,7 +151,7 @@ def solve_extrinsics_from_lines(lines: LineCorrespondences, camera: Camera, *, f
 
     Returns
     -------
-    Result
+    ExtrinsicsResult
         ``rms_px`` is the RMS distance, in px along y, of each projected world-line
         point from its measured image line; ``n_points`` is 0.
     """
@@ -168,7 +168,8 @@ def solve_extrinsics_from_lines(lines: LineCorrespondences, camera: Camera, *, f
     xy = sol.focal_mm * p_cam[:, :2] / p_cam[:, 2:3]
     dist_px = (np.sum(lines.lines_image[:, :2] * xy, axis=1) + lines.lines_image[:, 2]) / camera.sensor_dy_mm
     solved = camera.replace(focal_mm=sol.focal_mm)
-    return Result(world_from_camera=world_from_camera, focal_length_mm=sol.focal_mm, sx=camera.sx, camera=solved,
-                  rms_px=float(np.sqrt(np.mean(dist_px**2))), n_points=0, n_lines=len(lines), method="linear",
-                  system="general", condition_number=sol.condition_number, pivot=sol.pivot,
-                  fixed=("sx",) + (("focal",) if fix_focal else ()))
+    return ExtrinsicsResult(
+        world_from_camera=world_from_camera, focal_length_mm=sol.focal_mm, sx=camera.sx, camera=solved,
+        rms_px=float(np.sqrt(np.mean(dist_px**2))), n_points=0, n_lines=len(lines), method="linear",
+        system="general", condition_number=sol.condition_number, pivot=sol.pivot,
+        fixed=("sx",) + (("focal",) if fix_focal else ()))

@@ -9,7 +9,7 @@ and its fit), :mod:`~calib.handeye.uncertainty` (robot-pose error model, cluster
 """
 
 from .model import joint_residuals
-from .overlay import StationProjection, station_views, write_station_overlays, write_station_points
+from .overlay import station_reprojections, write_station_overlays, write_station_points
 from .result import HandEyeResult, pose_summary
 from .solver import (
     AUTO_MAP_MARGIN,
@@ -38,7 +38,7 @@ __all__ = [
     "HAND_EYE_METHODS", "ROBOT_MODELS", "HandEyeResult", "calibrate_hand_eye",
     "cluster_covariance", "estimate_error_model", "joint_residuals", "pose_summary", "quiet_opencv",
     "rotation_diversity",
-    "StationProjection", "station_views", "write_station_overlays", "write_station_points",
+    "station_reprojections", "write_station_overlays", "write_station_points",
     # tuning constants of the solver (module-level in the single module they came from)
     "AUTO_MAP_MARGIN", "CARTESIAN_TOL_DEG", "FOCAL_SHIFT_SIGMAS", "ILL_DETERMINED_FRACTION", "JACKKNIFE_RATIO",
     "MAX_LOO_FOLDS", "MIN_AXIS_ANGLE_DEG", "MIN_MOTION_DEG", "NEAR_SINGULAR_CONDITION", "OUTLIER_STATION_RATIO",

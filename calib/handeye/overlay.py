@@ -1,7 +1,7 @@
 """Per-station pictures and points files of a hand-eye calibration.
 
-Each station is drawn with :func:`calib.targets.overlay.draw_overlay`, as a one-image
-:class:`calib.targets.views.View` whose points are reprojected through the **joint hand-eye
+Each station is drawn with :func:`calib.pictures.draw_overlay` from a
+:class:`calib.pictures.Reprojection` whose points are reprojected through the **joint hand-eye
 solution** (the station's ``camera_from_mask`` from the calibrated chain
 ``inv(X) @ A_k @ Y``, with any robot-pose correction, and the refined intrinsics), not
 through the station's own single-view pose. So the picture shows:
@@ -17,48 +17,22 @@ through the station's own single-view pose. So the picture shows:
 from __future__ import annotations
 
 import os
-from dataclasses import dataclass
 from functools import partial
 
-import cv2
 import numpy as np
 
-from ..camera import Camera
 from ..io import save_points, write_atomic
-from ..targets.detection import read_image
+from ..pictures import GAIN, Reprojection, write_overlays
 from ..targets.masks import Mask
-from ..targets.overlay import GAIN, draw_overlay
-from ..targets.views import View
 from ..transforms import invert_transform
 from .result import HandEyeResult
 
 
-@dataclass(frozen=True)
-class StationProjection:
-    """A station as :func:`calib.targets.overlay.draw_overlay` reads a view's result.
+def station_reprojections(result: HandEyeResult, images: list, detections: list, mask: Mask) -> list:
+    """One :class:`~calib.pictures.Reprojection` per station, reprojected through the solution.
 
-    The station's points are in the mask frame, so the overlay's "world" is the mask.
-
-    Attributes
-    ----------
-    world_from_camera : ndarray (4, 4)
-        mask_from_camera = inv(camera_from_mask_k) of the calibrated chain, mm.
-    camera : Camera
-        The calibrated camera (refined f, S_x and extras).
-    residuals_px : ndarray (N, 2)
-        Reprojected through the chain minus detected, px, in detection order.
-    rms_px : float
-        The station's RMS, px.
-    """
-
-    world_from_camera: np.ndarray
-    camera: Camera
-    residuals_px: np.ndarray
-    rms_px: float
-
-
-def station_views(result: HandEyeResult, images: list, detections: list) -> list:
-    """One :class:`~calib.targets.views.View` per station, reprojected through the solution.
+    The station's points are in the mask frame, so the record's "world" is the mask:
+    ``world_from_camera`` is mask_from_camera = inv(camera_from_mask_k) of the calibrated chain.
 
     Parameters
     ----------
@@ -68,33 +42,31 @@ def station_views(result: HandEyeResult, images: list, detections: list) -> list
         The image of each station.
     detections : list of Detection
         The detections the stations were made of (``p_mask``, ``uv_px`` as passed).
+    mask : Mask
+        For the axes' length (3 mask spacings).
 
     Returns
     -------
-    list of View
-        ``view.result`` is a :class:`StationProjection`.
+    list of Reprojection
+        The calibrated camera, the station's residuals (px, detection order) and RMS.
     """
     if not len(images) == len(detections) == len(result.stations):
         raise ValueError(f"{len(result.stations)} stations, {len(images)} images and {len(detections)} detections")
-    views = []
-    for path, det, station, residuals in zip(images, detections, result.stations, result.residuals_px):
-        fit = StationProjection(invert_transform(np.asarray(station["camera_from_mask"])), result.camera,
-                                np.asarray(residuals), float(station["rms_px"]))
-        views.append(View([path], [det], [None], fit))
-    return views
+    return [Reprojection(path, det.uv_px, np.asarray(residuals), float(station["rms_px"]), image=path,
+                         world_from_camera=invert_transform(np.asarray(station["camera_from_mask"])),
+                         camera=result.camera, axis_mm=3 * mask.spacing_mm)
+            for path, det, station, residuals in zip(images, detections, result.stations, result.residuals_px)]
 
 
 def write_station_overlays(folder: str, result: HandEyeResult, images: list, detections: list, mask: Mask,
                            stems: dict, *, gain: float = GAIN, write=write_atomic) -> list:
-    """Write ``folder/<stem>.png`` for every station (:func:`station_views`).
+    """Write ``folder/<stem>.png`` for every station (:func:`station_reprojections`).
 
     Parameters
     ----------
     folder : str
-    result, images, detections
-        As for :func:`station_views`.
-    mask : Mask
-        For the axes' length (3 mask spacings).
+    result, images, detections, mask
+        As for :func:`station_reprojections`.
     stems : dict
         Image path -> output stem (:func:`calib.targets.views.output_stems`).
     gain : float
@@ -107,14 +79,8 @@ def write_station_overlays(folder: str, result: HandEyeResult, images: list, det
     list of str
         The paths written.
     """
-    written = []
-    for view in station_views(result, images, detections):
-        picture = draw_overlay(read_image(view.images[0]), view, 0, mask, gain=gain)
-        _, png = cv2.imencode(".png", picture)
-        out = os.path.join(folder, stems[view.images[0]] + ".png")
-        write(out, png.tobytes())
-        written.append(out)
-    return written
+    return write_overlays(folder, station_reprojections(result, images, detections, mask), stems, gain=gain,
+                          write=write)
 
 
 def write_station_points(folder: str, images: list, detections: list, stems: dict, *, write=None) -> list:

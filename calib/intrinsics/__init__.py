@@ -2,21 +2,21 @@
 and every view's pose from many views of known points. The start (:mod:`.start`: Zhang's
 closed-form method, or paper 2's linear method on a non-coplanar view), the parameter layout
 and the projection of a view (:mod:`.model`), the joint Levenberg-Marquardt refinement with the
-Schur complement and the front door :func:`calibrate_intrinsics` (:mod:`.solver`), the views
+Schur complement and the front door :func:`calibrate_intrinsics` (:mod:`.solver`), the views' checks
 (:mod:`.views`), the result (:mod:`.result`), the projection uncertainty (:mod:`.projection`) and the pictures
 (:mod:`.pictures`)."""
 
 from .model import DEFAULT_ESTIMATE, MODELS, OPENCV_TERMS, TSAI_TERMS, parameter_names
-from .pictures import coverage_warning, write_pictures
+from .pictures import coverage_warning, view_reprojections, write_pictures
 from .projection import projection_sigma_map, projection_sigma_px, projection_sigma_summary
 from .result import IntrinsicsResult, ViewFit
 from .solver import calibrate_intrinsics
 from .start import homography, zhang_camera_matrix
-from .views import View, views_from_detections
 
 __all__ = [
-    "calibrate_intrinsics", "IntrinsicsResult", "ViewFit", "View", "views_from_detections",
+    "calibrate_intrinsics", "IntrinsicsResult", "ViewFit",
     "MODELS", "OPENCV_TERMS", "TSAI_TERMS", "DEFAULT_ESTIMATE", "parameter_names",
     "homography", "zhang_camera_matrix",
-    "projection_sigma_px", "projection_sigma_summary", "projection_sigma_map", "write_pictures", "coverage_warning",
+    "projection_sigma_px", "projection_sigma_summary", "projection_sigma_map", "write_pictures", "view_reprojections",
+    "coverage_warning",
 ]

@@ -1,9 +1,9 @@
-"""Pictures of an intrinsics calibration, drawn with OpenCV: residuals, coverage, projection σ.
+"""Pictures of an intrinsics calibration, drawn with :mod:`calib.pictures.kit`: residuals, coverage,
+projection σ; and the reprojection records of a calibration's views.
 
-Every picture is a BGR uint8 image. Those of the image (all but the histogram) draw the image
-area scaled so that its longer side is :data:`PICTURE_SIDE_PX` px, under a title band and over
-a legend band: the canvas is ``TITLE_PX + round(h z) + LEGEND_PX`` high and
-``max(round(w z), MIN_WIDTH_PX)`` wide, ``z = PICTURE_SIDE_PX / max(w, h)``. Values in the
+Every picture is a BGR uint8 image. Those of the image (all but the histogram) are laid out as
+:class:`calib.pictures.kit.Layout` says (the image area's longer side
+:data:`~calib.pictures.kit.PICTURE_SIDE_PX` px, under a title band and over a legend band). Values in the
 legends, colour bars and labels are in px of the camera's image.
 """
 
@@ -16,160 +16,21 @@ import re
 import cv2
 import numpy as np
 
-from ..checks import check_array
+from ..checks import check_array, check_image_size
 from ..errors import CalibrationError, InputError
 from ..io.safe import write_atomic
-from .projection import check_image_size
+from ..pictures import Reprojection, kit
+from ..transforms import apply_transform, invert_transform
 
-__all__ = ["CORNER_FRACTION", "LEGEND_PX", "MIN_WIDTH_PX", "PICTURE_SIDE_PX", "TITLE_PX", "binned_residual_magnitude",
-           "coverage_picture", "coverage_warning", "empty_corners", "picture_names", "projection_sigma_picture",
-           "residual_histogram", "residual_histogram_picture", "residual_magnitude_picture",
-           "residual_vectors_picture", "write_pictures"]
+__all__ = ["CORNER_FRACTION", "CORNERS", "binned_residual_magnitude", "coverage_picture", "coverage_warning",
+           "empty_corners", "picture_names", "projection_sigma_picture", "residual_histogram",
+           "residual_histogram_picture", "residual_magnitude_picture", "residual_vectors_picture",
+           "view_reprojections", "write_pictures"]
 
-#: Longer side of the image area of a picture, px.
-PICTURE_SIDE_PX = 1000
-#: Heights of the title band above the image area and of the legend band below it, px.
-TITLE_PX, LEGEND_PX = 44, 96
-#: Smallest canvas width (room for the legend), px.
-MIN_WIDTH_PX = 820
 #: A corner of the image is this fraction of its width by this fraction of its height.
 CORNER_FRACTION = 0.2
 #: The corners, in the order of :func:`calib.intrinsics.projection.projection_sigma_summary`.
 CORNERS = ("top-left", "top-right", "bottom-right", "bottom-left")
-
-_FONT = cv2.FONT_HERSHEY_SIMPLEX
-_INK = (40, 40, 40)
-_EMPTY = (215, 215, 215)
-_LUT = cv2.applyColorMap(np.arange(256, dtype=np.uint8).reshape(-1, 1), cv2.COLORMAP_VIRIDIS).reshape(256, 3)
-
-
-# -- drawing helpers ---------------------------------------------------------------------------
-
-def _text(img, s, org, scale=0.55, color=_INK, thickness=1, anchor="left", halo=None):
-    """Draw ``s`` with its baseline at ``org``; anchor "left", "center" or "right". Returns its width."""
-    (tw, th), _ = cv2.getTextSize(s, _FONT, scale, thickness)
-    x = int(round(org[0] - {"left": 0, "center": tw / 2, "right": tw}[anchor]))
-    y = int(round(org[1]))
-    if halo is not None:
-        cv2.putText(img, s, (x, y), _FONT, scale, halo, thickness + 2, cv2.LINE_AA)
-    cv2.putText(img, s, (x, y), _FONT, scale, color, thickness, cv2.LINE_AA)
-    return tw
-
-
-def _title(img, s):
-    """The title, centred in the top band, shrunk to fit the width."""
-    scale, width = 0.75, img.shape[1] - 20
-    while scale > 0.35 and cv2.getTextSize(s, _FONT, scale, 2)[0][0] > width:
-        scale -= 0.05
-    _text(img, s, (img.shape[1] / 2, TITLE_PX - 14), scale, anchor="center", thickness=2)
-
-
-def _fmt(v: float) -> str:
-    """A number for a label: 3 significant digits, no exponent between 1e-3 and 1e5."""
-    if v == 0:
-        return "0"
-    if 1e-3 <= abs(v) < 1e5:
-        digits = max(0, 2 - int(math.floor(math.log10(abs(v)))))
-        return f"{v:.{digits}f}"
-    return f"{v:.2e}"
-
-
-def _nice_step(span: float, n: int = 5) -> float:
-    """A step of 1, 2 or 5 × 10^k giving about ``n`` intervals over ``span``."""
-    raw = max(span, 1e-300) / n
-    e = 10.0 ** math.floor(math.log10(raw))
-    return next(m * e for m in (1, 2, 5, 10) if m * e >= raw)
-
-
-def _nice_floor(v: float) -> float:
-    """The largest 1, 2 or 5 × 10^k not over ``v`` (> 0)."""
-    e = 10.0 ** math.floor(math.log10(v))
-    return max(m * e for m in (1, 2, 5) if m * e <= v * (1 + 1e-12))
-
-
-def _nice_max(v: float) -> tuple[float, float]:
-    """(top, step): ``v`` rounded up to a multiple of a nice step."""
-    v = v if v > 0 and math.isfinite(v) else 1.0
-    step = _nice_step(v)
-    return math.ceil(v / step - 1e-9) * step, step
-
-
-class _Layout:
-    """The canvas of a picture of the image: title band, image area, legend band."""
-
-    def __init__(self, image_size, title):
-        self.w, self.h = check_image_size(image_size)
-        self.z = PICTURE_SIDE_PX / max(self.w, self.h)
-        self.aw, self.ah = max(1, round(self.w * self.z)), max(1, round(self.h * self.z))
-        self.width = max(self.aw, MIN_WIDTH_PX)
-        self.x0, self.y0 = (self.width - self.aw) // 2, TITLE_PX
-        self.canvas = np.full((TITLE_PX + self.ah + LEGEND_PX, self.width, 3), 255, np.uint8)
-        _title(self.canvas, title)
-        self.legend_y = TITLE_PX + self.ah
-
-    @property
-    def area(self) -> np.ndarray:
-        return self.canvas[self.y0:self.y0 + self.ah, self.x0:self.x0 + self.aw]
-
-    def to_canvas(self, uv: np.ndarray) -> np.ndarray:
-        """Image pixels (N, 2) to canvas coordinates (pixel centres kept at centres)."""
-        return (np.asarray(uv, dtype=float) + 0.5) * self.z - 0.5 + (self.x0, self.y0)
-
-    def edge(self, u: float, v: float) -> tuple[int, int]:
-        """A boundary between pixels (u, v continuous, pixel i spanning [i, i + 1)) on the canvas."""
-        return int(round(self.x0 + u * self.z)), int(round(self.y0 + v * self.z))
-
-    def frame(self):
-        cv2.rectangle(self.canvas, (self.x0 - 1, self.y0 - 1), (self.x0 + self.aw, self.y0 + self.ah), _INK, 1)
-
-    def line(self, k: int, s: str, scale=0.55):
-        """Text on line k (0, 1, 2) of the legend band, from the left."""
-        _text(self.canvas, s, (12, self.legend_y + 26 + 26 * k), scale)
-
-
-def _colours(values: np.ndarray, vmin: float, vmax: float, log: bool) -> np.ndarray:
-    v = np.asarray(values, dtype=float)
-    if log:
-        t = (np.log(np.maximum(v, vmin)) - math.log(vmin)) / (math.log(vmax) - math.log(vmin))
-    else:
-        t = (v - vmin) / (vmax - vmin)
-    return _LUT[np.clip(np.round(np.nan_to_num(t) * 255), 0, 255).astype(int)]
-
-
-def _ticks(vmin, vmax, log):
-    if not log:
-        step = _nice_step(vmax - vmin)
-        return [k * step for k in range(int(math.ceil(vmin / step - 1e-9)), int(math.floor(vmax / step + 1e-9)) + 1)]
-    decades = range(math.floor(math.log10(vmin)), math.ceil(math.log10(vmax)) + 1)
-    mantissas = (1, 2, 5) if len(decades) <= 3 else (1, 3) if len(decades) <= 5 else (1,)
-    return [m * 10.0**e for e in decades for m in mantissas if vmin * (1 - 1e-9) <= m * 10.0**e <= vmax * (1 + 1e-9)]
-
-
-def _colour_bar(lay: _Layout, vmin, vmax, log, label, row=1):
-    """Horizontal colour bar in the legend band, right part, with ticks and numbers (px)."""
-    img, x1 = lay.canvas, lay.width - 30
-    x0 = max(lay.width // 2, x1 - 420)
-    y = lay.legend_y + 14 + 26 * (row - 1)
-    t = np.linspace(0.0, 1.0, x1 - x0)
-    vals = vmin * (vmax / vmin) ** t if log else vmin + (vmax - vmin) * t
-    img[y:y + 16, x0:x1] = _colours(vals, vmin, vmax, log)[None]
-    cv2.rectangle(img, (x0 - 1, y - 1), (x1, y + 16), _INK, 1)
-    for v in _ticks(vmin, vmax, log):
-        f = (math.log(v / vmin) / math.log(vmax / vmin)) if log else (v - vmin) / (vmax - vmin)
-        x = int(round(x0 + f * (x1 - x0 - 1)))
-        cv2.line(img, (x, y + 16), (x, y + 21), _INK, 1)
-        _text(img, f"{v:g}", (x, y + 36), 0.45, anchor="center")
-    _text(img, label, (x0 - 10, y + 13), 0.5, anchor="right")
-
-
-def _check_points(uv_px, residual_px=None):
-    uv = check_array(uv_px, "uv_px", (None, 2))
-    if residual_px is None:
-        return uv
-    r = check_array(residual_px, "residual_px", (None, 2))
-    if len(r) != len(uv):
-        raise InputError(f"Expected `uv_px` and `residual_px` to have the same N, got {len(uv)} and {len(r)}")
-    return uv, r
 
 
 # -- residuals ---------------------------------------------------------------------------------
@@ -197,12 +58,12 @@ def residual_vectors_picture(image_size, uv_px, residual_px, *, gain: float | No
     -------
     ndarray, uint8 (H, W, 3), BGR; the size is that of the module docstring.
     """
-    uv, r = _check_points(uv_px, residual_px)
-    lay = _Layout(image_size, title)
+    uv, r = kit.check_points(uv_px, residual_px)
+    lay = kit.Layout(image_size, title)
     mag = np.hypot(r[:, 0], r[:, 1])
     if gain is None:
         p95 = float(np.percentile(mag, 95)) if len(mag) else 0.0
-        gain = _nice_floor(0.05 * max(lay.w, lay.h) / p95 if p95 > 0 else 1.0)
+        gain = kit.nice_floor(0.05 * max(lay.w, lay.h) / p95 if p95 > 0 else 1.0)
     if not (isinstance(gain, (int, float, np.integer, np.floating)) and math.isfinite(gain) and gain > 0):
         raise InputError(f"`gain` must be a number > 0, got {gain!r}")
     area = lay.area
@@ -226,14 +87,14 @@ def residual_vectors_picture(image_size, uv_px, residual_px, *, gain: float | No
                             cv2.LINE_AA, tipLength=0.25)
     n = len(r)
     rms = float(np.sqrt(np.mean(mag**2))) if n else 0.0
-    lay.line(0, f"{n} points   RMS |r| {_fmt(rms)} px   max |r| {_fmt(float(mag.max()) if n else 0.0)} px")
+    lay.line(0, f"{n} points   RMS |r| {kit.fmt(rms)} px   max |r| {kit.fmt(float(mag.max()) if n else 0.0)} px")
     # the scale arrow: a nice residual drawn about 80 px long
-    ref = _nice_floor(100.0 / (gain * lay.z))
+    ref = kit.nice_floor(100.0 / (gain * lay.z))
     y = lay.legend_y + 26 + 26 * 1 - 5
     length = ref * gain * lay.z
     cv2.arrowedLine(lay.canvas, (14, y), (14 + round(length), y), (30, 30, 220), 2, cv2.LINE_AA,
                     tipLength=min(0.3, 12 / max(length, 1)))
-    _text(lay.canvas, f"= {ref:g} px residual   (arrows x{gain:g})", (24 + round(length), y + 5))
+    kit.text(lay.canvas, f"= {ref:g} px residual   (arrows x{gain:g})", (24 + round(length), y + 5))
     lay.line(2, "dots: observed points; arrows: from the observed to the projected point")
     return lay.canvas
 
@@ -259,7 +120,7 @@ def binned_residual_magnitude(image_size, uv_px, residual_px, cells: int = 16):
     counts : ndarray (ny, nx), int
     """
     w, h = check_image_size(image_size)
-    uv, r = _check_points(uv_px, residual_px)
+    uv, r = kit.check_points(uv_px, residual_px)
     side = max(w, h) / cells
     nx, ny = max(1, round(w / side)), max(1, round(h / side))
     u_edges, v_edges = np.linspace(0.0, w, nx + 1), np.linspace(0.0, h, ny + 1)
@@ -292,8 +153,8 @@ def residual_magnitude_picture(image_size, uv_px, residual_px, *,
     ndarray, uint8 (H, W, 3), BGR.
     """
     u_edges, v_edges, rms, counts = binned_residual_magnitude(image_size, uv_px, residual_px)
-    lay = _Layout(image_size, title)
-    top = _nice_max(float(np.nanmax(rms)) if np.isfinite(rms).any() else 1.0)[0]
+    lay = kit.Layout(image_size, title)
+    top = kit.nice_max(float(np.nanmax(rms)) if np.isfinite(rms).any() else 1.0)[0]
     cu = [lay.edge(u, 0)[0] for u in u_edges]
     cv = [lay.edge(0, v)[1] for v in v_edges]
     cell_px = min(np.diff(cu).min(), np.diff(cv).min())
@@ -302,21 +163,21 @@ def residual_magnitude_picture(image_size, uv_px, residual_px, *,
         for i in range(len(cu) - 1):
             p0, p1 = (cu[i], cv[j]), (cu[i + 1] - 1, cv[j + 1] - 1)
             if counts[j, i] == 0:
-                cv2.rectangle(lay.canvas, p0, p1, _EMPTY, -1)
+                cv2.rectangle(lay.canvas, p0, p1, kit.EMPTY, -1)
                 continue
-            colour = tuple(int(c) for c in _colours([rms[j, i]], 0.0, top, False)[0])
+            colour = tuple(int(c) for c in kit.colours([rms[j, i]], 0.0, top, False)[0])
             cv2.rectangle(lay.canvas, p0, p1, colour, -1)
             ink = (0, 0, 0) if sum(colour) > 380 else (255, 255, 255)
-            _text(lay.canvas, _fmt(float(rms[j, i])), ((p0[0] + p1[0]) / 2, (p0[1] + p1[1]) / 2 + 5), scale, ink,
+            kit.text(lay.canvas, kit.fmt(float(rms[j, i])), ((p0[0] + p1[0]) / 2, (p0[1] + p1[1]) / 2 + 5), scale, ink,
                   anchor="center")
     lay.frame()
     n = int(counts.sum())
-    r = _check_points(uv_px, residual_px)[1]
+    r = kit.check_points(uv_px, residual_px)[1]
     lay.line(0, f"{n} points in {int((counts > 0).sum())} of {counts.size} cells")
-    lay.line(1, f"overall RMS |r| {_fmt(float(np.sqrt(np.mean(np.sum(r**2, axis=1)))) if len(r) else 0.0)} px")
-    cv2.rectangle(lay.canvas, (12, lay.legend_y + 66), (30, lay.legend_y + 80), _EMPTY, -1)
-    _text(lay.canvas, "no points", (38, lay.legend_y + 79))
-    _colour_bar(lay, 0.0, top, False, "RMS |r| (px)")
+    lay.line(1, f"overall RMS |r| {kit.fmt(float(np.sqrt(np.mean(np.sum(r**2, axis=1)))) if len(r) else 0.0)} px")
+    cv2.rectangle(lay.canvas, (12, lay.legend_y + 66), (30, lay.legend_y + 80), kit.EMPTY, -1)
+    kit.text(lay.canvas, "no points", (38, lay.legend_y + 79))
+    kit.colour_bar(lay, 0.0, top, False, "RMS |r| (px)")
     return lay.canvas
 
 
@@ -337,7 +198,7 @@ def residual_histogram(residual_px, bins: int | None = None) -> dict:
     if len(c) < 4:
         raise InputError(f"Expected `residual_px` to have at least 2 points for a histogram, got {len(r)}")
     mean, sigma = float(c.mean()), float(c.std(ddof=1))
-    half = _nice_max(4.5 * sigma + abs(mean))[0] if sigma > 0 else 1.0
+    half = kit.nice_max(4.5 * sigma + abs(mean))[0] if sigma > 0 else 1.0
     bins = int(np.clip(round(math.sqrt(len(c))), 15, 60)) if bins is None else int(bins)
     edges = np.linspace(-half, half, bins + 1)
     counts = np.histogram(c, edges)[0]
@@ -357,10 +218,10 @@ def residual_histogram_picture(residual_px, *, title: str = "Residual histogram,
     hist = residual_histogram(residual_px)
     W, H = 900, 600
     img = np.full((H, W, 3), 255, np.uint8)
-    _title(img, title)
+    kit.title(img, title)
     x0, x1, y0, y1 = 80, W - 30, 70, H - 90  # plot box
     edges, counts, mean, sigma = hist["edges"], hist["counts"], hist["mean"], hist["sigma"]
-    top, ystep = _nice_max(max(counts.max(), hist["expected"].max()) * 1.08)
+    top, ystep = kit.nice_max(max(counts.max(), hist["expected"].max()) * 1.08)
 
     def X(v):
         return x0 + (v - edges[0]) / (edges[-1] - edges[0]) * (x1 - x0)
@@ -377,29 +238,29 @@ def residual_histogram_picture(residual_px, *, title: str = "Residual histogram,
         pdf = hist["n"] * (edges[1] - edges[0]) * density
         pts = np.column_stack([X(t), Y(pdf)]).round().astype(np.int32)
         cv2.polylines(img, [pts], False, (30, 30, 220), 2, cv2.LINE_AA)
-    cv2.rectangle(img, (x0, y0), (x1, y1), _INK, 1)
-    xstep = _nice_step(edges[-1] - edges[0], 8)
+    cv2.rectangle(img, (x0, y0), (x1, y1), kit.INK, 1)
+    xstep = kit.nice_step(edges[-1] - edges[0], 8)
     for k in range(int(math.ceil(edges[0] / xstep - 1e-9)), int(math.floor(edges[-1] / xstep + 1e-9)) + 1):
         x = round(X(k * xstep))
-        cv2.line(img, (x, y1), (x, y1 + 6), _INK, 1)
-        _text(img, f"{k * xstep:g}", (x, y1 + 24), 0.5, anchor="center")
+        cv2.line(img, (x, y1), (x, y1 + 6), kit.INK, 1)
+        kit.text(img, f"{k * xstep:g}", (x, y1 + 24), 0.5, anchor="center")
     for k in range(int(round(top / ystep)) + 1):
         y = round(Y(k * ystep))
-        cv2.line(img, (x0 - 6, y), (x0, y), _INK, 1)
-        _text(img, f"{k * ystep:g}", (x0 - 10, y + 5), 0.5, anchor="right")
-    _text(img, "residual component u or v (px)", ((x0 + x1) / 2, H - 45), 0.55, anchor="center")
-    _text(img, "count", (x0 - 10, y0 - 14), 0.5, anchor="right")
-    lines = [f"fitted Gaussian: mean {_fmt(mean)} px, sigma {_fmt(sigma)} px",
+        cv2.line(img, (x0 - 6, y), (x0, y), kit.INK, 1)
+        kit.text(img, f"{k * ystep:g}", (x0 - 10, y + 5), 0.5, anchor="right")
+    kit.text(img, "residual component u or v (px)", ((x0 + x1) / 2, H - 45), 0.55, anchor="center")
+    kit.text(img, "count", (x0 - 10, y0 - 14), 0.5, anchor="right")
+    lines = [f"fitted Gaussian: mean {kit.fmt(mean)} px, sigma {kit.fmt(sigma)} px",
              f"{hist['n']} components (u and v of {hist['n'] // 2} points)"]
     if hist["outside"]:
-        lines.append(f"{hist['outside']} beyond +-{_fmt(edges[-1])} px, not shown")
+        lines.append(f"{hist['outside']} beyond +-{kit.fmt(edges[-1])} px, not shown")
     for k, s in enumerate(lines):
-        _text(img, s, (x1 - 12, y0 + 26 + 24 * k), 0.52, anchor="right", halo=(255, 255, 255))
+        kit.text(img, s, (x1 - 12, y0 + 26 + 24 * k), 0.52, anchor="right", halo=(255, 255, 255))
     cv2.line(img, (x0 + 14, y0 + 20), (x0 + 44, y0 + 20), (30, 30, 220), 2, cv2.LINE_AA)
-    _text(img, "Gaussian", (x0 + 50, y0 + 25), 0.5)
+    kit.text(img, "Gaussian", (x0 + 50, y0 + 25), 0.5)
     cv2.rectangle(img, (x0 + 14, y0 + 36), (x0 + 44, y0 + 48), (235, 200, 160), -1)
-    _text(img, "histogram", (x0 + 50, y0 + 48), 0.5)
-    _text(img, f"{len(edges) - 1} bins of {_fmt(edges[1] - edges[0])} px", (x0, H - 12), 0.45)
+    kit.text(img, "histogram", (x0 + 50, y0 + 48), 0.5)
+    kit.text(img, f"{len(edges) - 1} bins of {kit.fmt(edges[1] - edges[0])} px", (x0, H - 12), 0.45)
     return img
 
 
@@ -412,7 +273,7 @@ def empty_corners(image_size, uv_px) -> list[str]:
     the image; points outside the image count for none.
     """
     w, h = check_image_size(image_size)
-    uv = _check_points(uv_px)
+    uv = kit.check_points(uv_px)
     u, v = uv[:, 0], uv[:, 1]
     inside = (u >= 0) & (u < w) & (v >= 0) & (v < h)
     left, right = u < CORNER_FRACTION * w, u >= (1 - CORNER_FRACTION) * w
@@ -441,8 +302,8 @@ def coverage_picture(image_size, uv_px, *, title: str = "Coverage of the image, 
     -------
     ndarray, uint8 (H, W, 3), BGR.
     """
-    uv = _check_points(uv_px)
-    lay = _Layout(image_size, title)
+    uv = kit.check_points(uv_px)
+    lay = kit.Layout(image_size, title)
     area = lay.area
     area[:] = 248
     empty = set(empty_corners(image_size, uv))
@@ -455,7 +316,7 @@ def coverage_picture(image_size, uv_px, *, title: str = "Coverage of the image, 
         if name in empty:
             cv2.rectangle(lay.canvas, p0, p1, (190, 190, 255), -1)
             cv2.rectangle(lay.canvas, p0, p1, (0, 0, 200), 2)
-            _text(lay.canvas, "no points", ((p0[0] + p1[0]) / 2, (p0[1] + p1[1]) / 2 + 6), 0.6, (0, 0, 170),
+            kit.text(lay.canvas, "no points", ((p0[0] + p1[0]) / 2, (p0[1] + p1[1]) / 2 + 6), 0.6, (0, 0, 170),
                   anchor="center", thickness=2)
         else:
             cv2.rectangle(lay.canvas, p0, p1, (40, 160, 40), 2)
@@ -500,7 +361,7 @@ def projection_sigma_picture(image_size, us, vs, sigma, *, distance_mm: float, t
     sigma = check_array(sigma, "sigma", (len(vs), len(us)))
     if len(us) < 2 or len(vs) < 2 or np.any(np.diff(us) <= 0) or np.any(np.diff(vs) <= 0) or sigma.min() < 0:
         raise InputError("Expected increasing `us`, `vs` of at least 2 values and `sigma` >= 0")
-    lay = _Layout(image_size, title or f"Projection uncertainty at {_fmt(float(distance_mm))} mm "
+    lay = kit.Layout(image_size, title or f"Projection uncertainty at {kit.fmt(float(distance_mm))} mm "
                                        "(sigma, worst direction)")
     # canvas pixel -> image pixel -> fractional grid index
     xs = (np.arange(lay.aw) + 0.5) / lay.z - 0.5
@@ -516,9 +377,9 @@ def projection_sigma_picture(image_size, us, vs, sigma, *, distance_mm: float, t
         vmin = 10.0 ** math.floor(math.log10(smin))
         vmax = 10.0 ** math.ceil(math.log10(smax))
     else:
-        vmin, vmax = 0.0, _nice_max(smax)[0]
-    lay.area[:] = _colours(img, vmin, vmax, log)
-    for level in _ticks(vmin, vmax, log)[1:]:
+        vmin, vmax = 0.0, kit.nice_max(smax)[0]
+    lay.area[:] = kit.colours(img, vmin, vmax, log)
+    for level in kit.ticks(vmin, vmax, log)[1:]:
         mask = (img > level).astype(np.uint8)
         if not mask.any() or mask.all():
             continue
@@ -528,7 +389,7 @@ def projection_sigma_picture(image_size, us, vs, sigma, *, distance_mm: float, t
         c = np.vstack(contours).reshape(-1, 2)
         inner = np.minimum(np.minimum(c[:, 0], lay.aw - 1 - c[:, 0]), np.minimum(c[:, 1], lay.ah - 1 - c[:, 1]))
         x, y = c[int(np.argmax(inner))]
-        _text(lay.area, f"{level:g}", (min(max(x, 20), lay.aw - 20), min(max(y + 5, 16), lay.ah - 6)), 0.5,
+        kit.text(lay.area, f"{level:g}", (min(max(x, 20), lay.aw - 20), min(max(y + 5, 16), lay.ah - 6)), 0.5,
               (255, 255, 255), anchor="center", halo=(0, 0, 0))
     lay.frame()
     pts = {"centre": ((lay.w - 1) / 2, (lay.h - 1) / 2), "tl": (0, 0), "tr": (lay.w - 1, 0),
@@ -541,14 +402,14 @@ def projection_sigma_picture(image_size, us, vs, sigma, *, distance_mm: float, t
         x, y = lay.to_canvas([[u, v]])[0]
         x = min(max(x, lay.x0 + 40), lay.x0 + lay.aw - 40)
         y = min(max(y + 6, lay.y0 + 22), lay.y0 + lay.ah - 10)
-        _text(lay.canvas, _fmt(values[name]), (x, y), 0.6, (255, 255, 255), anchor="center", thickness=2,
+        kit.text(lay.canvas, kit.fmt(values[name]), (x, y), 0.6, (255, 255, 255), anchor="center", thickness=2,
               halo=(0, 0, 0))
-    lay.line(0, f"distance {_fmt(float(distance_mm))} mm   centre {_fmt(values['centre'])} px   "
-                f"max {_fmt(smax)} px")
-    lay.line(1, "worst corner " + _fmt(max(values[k] for k in ("tl", "tr", "br", "bl"))) + " px"
+    lay.line(0, f"distance {kit.fmt(float(distance_mm))} mm   centre {kit.fmt(values['centre'])} px   "
+                f"max {kit.fmt(smax)} px")
+    lay.line(1, "worst corner " + kit.fmt(max(values[k] for k in ("tl", "tr", "br", "bl"))) + " px"
              + ("   (log scale)" if log else ""))
     lay.line(2, "white lines: contours at the colour bar's ticks", 0.5)
-    _colour_bar(lay, vmin if log else 0.0, vmax, log, "sigma (px)")
+    kit.colour_bar(lay, vmin if log else 0.0, vmax, log, "sigma (px)")
     return lay.canvas
 
 
@@ -587,9 +448,9 @@ def write_pictures(folder, *, image_size, views, projection=None) -> list[str]:
     folder : str or PathLike
     image_size : (int, int)
         (width, height), px.
-    views : list of dict
-        ``{"name": str, "uv_px": (N, 2), "residual_px": (N, 2)}`` per view (px); optional
-        ``"background"``: the view's image.
+    views : list of Reprojection
+        One per view (:class:`calib.pictures.Reprojection`: ``name``, ``uv_px``, ``residual_px``, px),
+        e.g. :func:`view_reprojections` with ``stems``.
     projection : tuple, optional
         ``(us, vs, sigma, distance_mm)`` of :func:`calib.intrinsics.projection.projection_sigma_map`.
 
@@ -602,11 +463,11 @@ def write_pictures(folder, *, image_size, views, projection=None) -> list[str]:
     """
     if not views:
         raise InputError("Expected `views` to hold at least one view")
-    files = picture_names([v["name"] for v in views], projection is not None)
-    uv = np.vstack([_check_points(v["uv_px"], v["residual_px"])[0] for v in views])
-    r = np.vstack([check_array(v["residual_px"], "residual_px", (None, 2)) for v in views])
-    images = [residual_vectors_picture(image_size, v["uv_px"], v["residual_px"], background=v.get("background"),
-                                       title=f"Residuals (projected - observed), view {v['name']}") for v in views]
+    files = picture_names([v.name for v in views], projection is not None)
+    uv = np.vstack([kit.check_points(v.uv_px, v.residual_px)[0] for v in views])
+    r = np.vstack([check_array(v.residual_px, "residual_px", (None, 2)) for v in views])
+    images = [residual_vectors_picture(image_size, v.uv_px, v.residual_px,
+                                       title=f"Residuals (projected - observed), view {v.name}") for v in views]
     images += [residual_magnitude_picture(image_size, uv, r), residual_histogram_picture(r),
                coverage_picture(image_size, uv)]
     if projection is not None:
@@ -622,3 +483,43 @@ def write_pictures(folder, *, image_size, views, projection=None) -> list[str]:
         write_atomic(path, data.tobytes())
         paths.append(path)
     return paths
+
+
+def view_reprojections(result, names=None, *, mask=None, detections=None) -> list:
+    """The reprojection records of a calibration's views.
+
+    Parameters
+    ----------
+    result : IntrinsicsResult
+    names : dict or None
+        View name -> the record's name (a picture's file stem); default the view's name.
+    mask : Mask, optional
+        With ``detections``: one record per **image**, for the overlays: every point detected in
+        it (also those a robust fit rejected) reprojected with the solved camera and the view's
+        pose, with the mask's axes (3 spacings long).
+    detections : dict, optional
+        Image path -> its :class:`~calib.targets.Detection`.
+
+    Returns
+    -------
+    list of Reprojection
+        Without ``mask``: one per view, of the points the fit used (``uv_px``, ``residuals_px``).
+    """
+    if mask is None:
+        names = names or {}
+        return [Reprojection(names.get(v.name, v.name), v.uv_px, v.residuals_px, v.rms_px) for v in result.views]
+    out = []
+    for fit in result.views:
+        dets = [detections[p] for p in fit.images]
+        p = np.vstack([mask.world_points(d.p_mask, mask.shot_offset(path)) for path, d in zip(fit.images, dets)])
+        uv = np.vstack([d.uv_px for d in dets])
+        residuals = result.camera.project(apply_transform(fit.camera_from_view, p)) - uv
+        world_from_camera = invert_transform(fit.camera_from_view)
+        start = 0
+        for path, d in zip(fit.images, dets):
+            piece = slice(start, start + len(d.ids))
+            start = piece.stop
+            out.append(Reprojection(path, d.uv_px, residuals[piece], fit.rms_px, image=path,
+                                    world_from_camera=world_from_camera, camera=result.camera,
+                                    axis_mm=3 * mask.spacing_mm))
+    return out

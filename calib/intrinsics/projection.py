@@ -33,7 +33,7 @@ import cv2
 import numpy as np
 
 from ..camera.intrinsics import Camera
-from ..checks import check_array, check_transform
+from ..checks import check_array, check_image_size, check_transform
 from ..errors import InputError
 from ..extrinsics.refine import ProjectionModel
 from ..transforms import rvec_from_matrix
@@ -250,18 +250,6 @@ def _sigma(camera, model, names, cov, poses, uv, distance_mm):
     c = np.einsum("mp,mp->m", GC[:, 1], G[:, 1])
     lam = 0.5 * (a + c) + np.hypot(0.5 * (a - c), b)
     return np.sqrt(np.maximum(lam, 0.0))
-
-
-def check_image_size(image_size) -> tuple[int, int]:
-    """``image_size`` as (width, height), two ints > 0, px; raises InputError otherwise."""
-    try:
-        w, h = (int(v) for v in image_size)
-        ok = w > 0 and h > 0 and (w, h) == tuple(image_size)
-    except (TypeError, ValueError):
-        ok = False
-    if not ok:
-        raise InputError(f"Expected `image_size` to be (width, height), two integers > 0 px, got {image_size!r}")
-    return w, h
 
 
 def _grid(w: int, h: int, step_px) -> tuple[np.ndarray, np.ndarray]:

@@ -187,7 +187,7 @@ def calibrate_intrinsics(views, camera: Camera, *, model: str = "opencv", estima
 
     Parameters
     ----------
-    views : list of (p_view_mm (N, 3), uv_px (N, 2)) or of :class:`~calib.intrinsics.views.View`
+    views : list of (p_view_mm (N, 3), uv_px (N, 2)) or of :class:`~calib.targets.DetectedView`
         The points of each view in its own frame (mm; planar, or 3-D, or z-stage shots
         combined) and their observed pixels (distorted).
     camera : Camera

@@ -113,7 +113,7 @@ def write_opencv_yaml(path: str | os.PathLike, views: list, camera=None) -> None
 
     Parameters
     ----------
-    views : list of (str, Result)
+    views : list of (str, ExtrinsicsResult)
         Written as the sequence ``views`` of maps with image, rvec, tvec (camera_from_world,
         mm), the view's solved camera, focal_length and focal_length_unit ("mm" or "px";
         focal_length_mm is the deprecated name of focal_length), sx, rms_px, n_points.

@@ -1,5 +1,6 @@
-"""From mask images to views: detection (optionally in a process pool), grouping of
-z-stage shots into one view, and one solve per view.
+"""From mask images to views: detection (optionally in a process pool), and the grouping of
+z-stage shots into one view (solved by :func:`calib.extrinsics.solve_views` or
+:func:`calib.calibrate_intrinsics`).
 
 - Images listed in the mask's ``shots`` together form **one** view: the points of
   shot k are ``world_from_mask · p_mask + t_k``, a non-coplanar virtual target.
@@ -16,55 +17,40 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from ..camera.intrinsics import Camera
 from ..errors import CalibrationError, DegenerateConfigurationError, InputError
-from ..extrinsics.result import Result
-from ..extrinsics.solve import solve_extrinsics
 from .detection import DETECT_MAX_PIXELS, ImageError, detect_file, read_image
 from .masks import Mask
 
 
 @dataclass
-class View:
-    """One solved view.
+class DetectedView:
+    """One view as detected (not solved): the points in the view's frame and their pixels.
+
+    A view is one pose of the target: one image, or the z-stage shots of a mask together
+    (:func:`views_from_detections`), or the points of a points file.
 
     Attributes
     ----------
+    p_view_mm : ndarray (N, 3)
+        The points in the view's frame (the world or mask frame), mm.
+    uv_px : ndarray (N, 2)
+        Their observed pixels (distorted).
+    name : str
+        For messages and results (an image path, ``a.png+b.png`` for shots, a points file, "view k").
     images : list of str
-        One image, or the shots that were combined.
+        The images it came from (one, or the shots), if any.
+    image_size : (int, int) or None
+        (width, height) of its images, px.
     detections : list of Detection
-        One per image, in the same order.
-    offsets_mm : list of ndarray (3,) or None
-        Shot translation of each image (None for a plain view).
-    result : Result
+        One per image, in the order of ``images`` (empty for points that were not detected).
     """
 
-    images: list
-    detections: list
-    offsets_mm: list
-    result: Result
-
-    @property
-    def name(self) -> str:
-        return self.images[0] if len(self.images) == 1 else "+".join(os.path.basename(i) for i in self.images)
-
-    def point_slices(self) -> list:
-        """Slice of each image's points in the view's stacked points."""
-        out, start = [], 0
-        for d in self.detections:
-            out.append(slice(start, start + len(d.ids)))
-            start += len(d.ids)
-        return out
-
-    def world_points(self, mask: Mask) -> np.ndarray:
-        return np.vstack([mask.world_points(d.p_mask, t) for d, t in zip(self.detections, self.offsets_mm)])
-
-    def to_dict(self) -> dict:
-        d = {"image": self.name}
-        if len(self.images) > 1:
-            d["images"] = list(self.images)
-        d.update(self.result.to_dict())
-        return d
+    p_view_mm: np.ndarray
+    uv_px: np.ndarray
+    name: str = ""
+    images: list = field(default_factory=list)
+    image_size: tuple | None = None
+    detections: list = field(default_factory=list)
 
 
 @dataclass(frozen=True)
@@ -88,26 +74,6 @@ class Failure:
     def message(self) -> str:
         """The error as one line."""
         return " ".join(str(self.error).split())
-
-
-@dataclass
-class Batch:
-    """All views of one run, and the images that failed.
-
-    Attributes
-    ----------
-    views : list of View
-    errors : list of Failure
-        Every image or view that failed, in input order.
-    """
-
-    views: list = field(default_factory=list)
-    errors: list = field(default_factory=list)
-
-    def to_dict(self) -> dict:
-        """The batch JSON (README, "Command line")."""
-        return {"views": [v.to_dict() for v in self.views],
-                "errors": [{"image": f.image, "error": f.message} for f in self.errors]}
 
 
 def _detect_job(args) -> tuple:
@@ -226,47 +192,36 @@ def detect_all(paths: list, mask: Mask, *, jobs: int = 1, progress=None) -> list
     return out
 
 
-def solve_views(detected: list, mask: Mask, camera: Camera, **options) -> Batch:
-    """Group detections into views and solve each.
+def view_name(images: list) -> str:
+    """The name of a view of ``images``: the image's path, or ``a.png+b.png`` for shots together."""
+    return images[0] if len(images) == 1 else "+".join(os.path.basename(i) for i in images)
 
-    Parameters
-    ----------
-    detected : list of (path, Detection or None, CalibrationError or None)
-        From :func:`detect_all`.
-    mask : Mask
-    camera : Camera
-    **options
-        Passed to :func:`calib.solve_extrinsics` (method, fix_focal, fix_sx, estimate, robust, ...);
-        without fix_focal or "f" in estimate, f follows the camera (kept for an ``opencv``
-        camera matrix, estimated for a ``tsai`` camera).
+
+def views_from_detections(detected: list, mask: Mask) -> tuple[list, list]:
+    """Views from :func:`detect_all`'s detections: the mask's shots together form one view
+    (first), every other image one view.
 
     Returns
     -------
-    Batch
+    views : list of DetectedView
+    failures : list of Failure
+        The images that failed, in input order.
     """
-    batch = Batch()
-    shots, singles = [], []
+    failures, shots, singles = [], [], []
     for path, detection, error in detected:
         if error is not None:
-            batch.errors.append(Failure(path, error))
+            failures.append(Failure(path, error))
         elif mask.shot_offset(path) is not None:
             shots.append((path, detection))
         else:
             singles.append((path, detection))
-    groups = ([[(p, d, mask.shot_offset(p)) for p, d in shots]] if shots else []) + \
-             [[(p, d, None)] for p, d in singles]
-    for group in groups:
-        images = [p for p, _, _ in group]
-        view = View(images, [d for _, d, _ in group], [t for _, _, t in group], result=None)
-        uv = np.vstack([d.uv_px for d in view.detections])
-        try:
-            view.result = solve_extrinsics(view.world_points(mask), uv, camera, **options)
-        except CalibrationError as exc:
-            what = "images " + ", ".join(images) if len(images) > 1 else f"image {images[0]}"
-            batch.errors.append(Failure(view.name, named(exc, what)))
-            continue
-        batch.views.append(view)
-    return batch
+    views = []
+    for group in ([shots] if shots else []) + [[s] for s in singles]:
+        images, detections = [p for p, _ in group], [d for _, d in group]
+        p = np.vstack([mask.world_points(d.p_mask, mask.shot_offset(path)) for path, d in group])
+        uv = np.vstack([d.uv_px for d in detections])
+        views.append(DetectedView(p, uv, view_name(images), images, tuple(detections[0].image_size), detections))
+    return views, failures
 
 
 def named(exc: CalibrationError, source: str) -> CalibrationError:

@@ -3,7 +3,7 @@
 Detect and solve the 13 OpenCV chessboard photos (repeated N times) with jobs=1 and jobs=2,
 timed in the order 1, 2, 2, 1.
 
-The image path is calib.targets.detect_all then calib.targets.solve_views, exactly what
+The image path is calib.targets.detect_all then calib.extrinsics.solve_views, exactly what
 "calib extrinsics --mask ... --fix-focal --jobs N" runs, on the photos
 opencv_chessboard_9x6/left*.jpg (with its mask.yaml and left_intrinsics.yml) under --data
 (tests/data/images in a calib checkout), repeated --repeat times. Each setting is timed
@@ -82,14 +82,15 @@ def chessboard_inputs(folder: Path):
 
 def time_batch(images: list, mask, camera, jobs: int) -> float:
     """Seconds to detect and solve every image as ``calib extrinsics --fix-focal --jobs N`` does."""
-    from calib.targets import detect_all, solve_views
+    from calib.extrinsics import solve_views
+    from calib.targets import detect_all
 
     start = time.perf_counter()
     detected = detect_all(images, mask, jobs=jobs)
     batch = solve_views(detected, mask, camera, method="linear", fix_focal=True, fix_sx=False, pivot="auto")
     seconds = time.perf_counter() - start
     if batch.errors or len(batch.views) != len(images):
-        first = batch.errors[0][1] if batch.errors else "views missing"
+        first = batch.errors[0].message if batch.errors else "views missing"
         fail(f"{len(batch.errors)} of {len(images)} images failed: {first}")
     return seconds
 
