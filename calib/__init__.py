@@ -2,7 +2,8 @@
 robot hand-eye calibration, and laser slit-light sensors (paper 1).
 
 One subpackage per concept: :mod:`calib.camera`, :mod:`calib.extrinsics`, :mod:`calib.targets`,
-:mod:`calib.handeye`, :mod:`calib.slit`, :mod:`calib.io`, and the command line :mod:`calib.cli`.
+:mod:`calib.handeye`, :mod:`calib.intrinsics`, :mod:`calib.pictures`, :mod:`calib.slit`, :mod:`calib.io`,
+and the command line :mod:`calib.cli`.
 The names below are the API that robot scripts import.
 
 Conventions (docs/conventions.md): transforms are 4×4 ``a_from_b`` arrays

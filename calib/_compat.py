@@ -23,7 +23,7 @@ MOVED = {
     "calib.masks": "calib.targets.masks",
     "calib.detection": "calib.targets.detection",
     "calib.views": "calib.targets.views",
-    "calib.overlay": "calib.targets.overlay",
+    "calib.overlay": "calib.pictures.overlay",
     "calib.outputs": "calib.cli._output",
     "calib.cli_slit": "calib.cli.slit",
 }

@@ -27,8 +27,8 @@ NAMES_01 = [
 OLD_NAMES = {
     "calib.lines": "lines_from_points", "calib.solvers": "rotation_from_lines",
     "calib.translation": "translation_from_points", "calib.rls": "IncrementalExtrinsics",
-    "calib.refine": "refine", "calib.robust": "ransac_extrinsics", "calib.result": "Result",
-    "calib.masks": "load_mask", "calib.detection": "detect_file", "calib.views": "solve_views",
+    "calib.refine": "refine", "calib.robust": "ransac_extrinsics", "calib.result": "ExtrinsicsResult",
+    "calib.masks": "load_mask", "calib.detection": "detect_file", "calib.views": "detect_all",
     "calib.overlay": "write_overlays", "calib.outputs": "Outputs", "calib.cli_slit": "add_parser",
 }
 

@@ -207,7 +207,7 @@ class Outputs:
             raise InputError(f"cannot write: {exc.strerror or exc}", f"output {path}") from None
 
     def write_bytes(self, path: str, content: bytes | str) -> None:
-        """Stage ``content`` for ``path`` (a writer for :func:`calib.overlay.write_overlays`)."""
+        """Stage ``content`` for ``path`` (a writer for :func:`calib.pictures.write_overlays`)."""
         from ..io import write_atomic
 
         self.write(path, write_atomic, content)

@@ -2,7 +2,8 @@
 (:mod:`.detection`, with one module per target kind: :mod:`.circles`, :mod:`.chessboard`,
 :mod:`.charuco`; the canonical order in :mod:`.ordering`) and the images' views as detected
 (:mod:`.views`: the mask's shots together, every other image alone). Solving them is the
-solvers' part (:func:`calib.extrinsics.solve_views`, :func:`calib.calibrate_intrinsics`)."""
+solvers' part (the single-view solver's ``solve_views``, :func:`calib.calibrate_intrinsics`): this
+package imports none."""
 
 from .detection import Detection, ImageError, MaskNotFoundError, detect, detect_file, read_image
 from .masks import TYPES, Mask, load_mask, mask_from_dict

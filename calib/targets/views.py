@@ -1,6 +1,6 @@
 """From mask images to views: detection (optionally in a process pool), and the grouping of
-z-stage shots into one view (solved by :func:`calib.extrinsics.solve_views` or
-:func:`calib.calibrate_intrinsics`).
+z-stage shots into one view (solved one by one by the single-view solver's
+``solve_views``, or together by :func:`calib.calibrate_intrinsics`).
 
 - Images listed in the mask's ``shots`` together form **one** view: the points of
   shot k are ``world_from_mask · p_mask + t_k``, a non-coplanar virtual target.

@@ -21,9 +21,11 @@ BEFORE = {
                          "reprojection_residuals", "rotation_from_lines", "solve_extrinsics",
                          "solve_extrinsics_from_lines", "translation_from_lines", "translation_from_points",
                          "uncertainty"],
-    "calib.targets": ["Batch", "Detection", "ImageError", "Mask", "MaskNotFoundError", "TYPES", "View", "detect",
-                      "detect_all", "detect_file", "draw_overlay", "load_mask", "mask_from_dict", "read_image",
-                      "solve_views", "write_overlays"],
+    # the views as detected; solving them is calib.extrinsics.solve_views, drawing them calib.pictures
+    "calib.targets": ["DetectedView", "Detection", "Failure", "ImageError", "Mask", "MaskNotFoundError", "TYPES",
+                      "detect", "detect_all", "detect_file", "load_mask", "mask_from_dict", "read_image",
+                      "views_from_detections"],
+    "calib.pictures": ["GAIN", "Reprojection", "draw_overlay", "write_overlays"],
     # the front door of 0.1's calib.extrinsics module, now a module of the package
     "calib.extrinsics.solve": ["LinearPose", "METHODS", "PLANAR_TOL", "START_LINES_PER_POINT", "WARN_CONDITION",
                                "WARN_RELATIVE_SIGMA", "WARN_TILT_DEG", "check_cheirality", "classify_points",

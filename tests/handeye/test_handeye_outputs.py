@@ -13,7 +13,7 @@ import numpy as np
 import pytest
 
 import calib
-from calib.handeye import calibrate_hand_eye, station_views
+from calib.handeye import calibrate_hand_eye, station_reprojections
 from calib.io import load_points, load_robot_poses
 from calib.targets.detection import detect_file
 from calib.transforms import apply_transform
@@ -41,28 +41,29 @@ def test_overlay_points_are_reprojected_through_the_hand_eye_chain(rosi_stations
     """The overlay's red dots (detected + residual) are the mask points projected through
     inv(flange_from_camera) @ inv(world_from_flange_k) @ world_from_mask with the calibrated
     camera: the joint solution, not each station's own pose."""
-    camera, _, B, names, dets = rosi_stations
+    camera, mask, B, names, dets = rosi_stations
     result = calibrate_hand_eye(B, [(d.p_mask, d.uv_px) for d in dets], camera, fix_focal=True,
                                 robot_model="exact", names=names, validation=False)
-    views = station_views(result, names, dets)
-    assert [v.images for v in views] == [[n] for n in names]
-    for view, det, Bk in zip(views, dets, B):
-        assert view.detections == [det]
+    records = station_reprojections(result, names, dets, mask)
+    assert [r.image for r in records] == names
+    for record, det, Bk in zip(records, dets, B):
+        np.testing.assert_array_equal(record.uv_px, det.uv_px)
         chain = result.predict_camera_from_mask(Bk)
         expected = result.camera.project(apply_transform(chain, det.p_mask))
-        np.testing.assert_allclose(det.uv_px + view.result.residuals_px, expected, atol=1e-6)
-        # the axes are the mask's, placed by the same chain
-        np.testing.assert_allclose(view.result.world_from_camera @ chain, np.eye(4), atol=1e-9)
+        np.testing.assert_allclose(record.reprojected_px, expected, atol=1e-6)
+        # the axes are the mask's, placed by the same chain, 3 spacings long
+        np.testing.assert_allclose(record.world_from_camera @ chain, np.eye(4), atol=1e-9)
+        assert record.camera is result.camera and record.axis_mm == 3 * mask.spacing_mm
     single = [r["rms_px"] for r in result.stations]
-    assert [v.result.rms_px for v in views] == single
+    assert [r.rms_px for r in records] == single
 
 
-def test_station_views_need_one_image_per_station(rosi_stations):
-    camera, _, B, names, dets = rosi_stations
+def test_station_reprojections_need_one_image_per_station(rosi_stations):
+    camera, mask, B, names, dets = rosi_stations
     result = calibrate_hand_eye(B, [(d.p_mask, d.uv_px) for d in dets], camera, fix_focal=True,
                                 robot_model="exact", validation=False)
     with pytest.raises(ValueError, match="6 stations, 5 images"):
-        station_views(result, names[:5], dets[:5])
+        station_reprojections(result, names[:5], dets[:5], mask)
 
 
 def test_cli_writes_one_overlay_and_one_points_file_per_image(tmp_path, rosi_stations):

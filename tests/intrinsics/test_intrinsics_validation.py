@@ -9,8 +9,7 @@ import pytest
 
 from calib import calibrate_intrinsics, load_camera
 from calib.camera import Camera
-from calib.intrinsics import views_from_detections
-from calib.targets import detect_all, load_mask
+from calib.targets import detect_all, load_mask, views_from_detections
 
 DATA = Path(__file__).resolve().parents[1] / "data"
 ZHANG = DATA / "zhang"

@@ -9,8 +9,6 @@ import pytest
 
 from calib.errors import InputError
 from calib.intrinsics.pictures import (
-    LEGEND_PX,
-    TITLE_PX,
     binned_residual_magnitude,
     coverage_picture,
     coverage_warning,
@@ -23,6 +21,8 @@ from calib.intrinsics.pictures import (
     residual_vectors_picture,
     write_pictures,
 )
+from calib.pictures import Reprojection
+from calib.pictures.kit import LEGEND_PX, TITLE_PX
 
 SIZE = (1280, 960)
 Z = 1000 / 1280  # the image area's scale for SIZE
@@ -167,8 +167,8 @@ def test_projection_sigma_picture_colours_where_sigma_is():
 def test_write_pictures(tmp_path):
     uv = grid_points(60.0)
     rng = np.random.default_rng(1)
-    views = [{"name": "a/1", "uv_px": uv[:100], "residual_px": rng.normal(0, 0.3, (100, 2))},
-             {"name": "b", "uv_px": uv[100:], "residual_px": rng.normal(0, 0.3, (len(uv) - 100, 2))}]
+    views = [Reprojection("a/1", uv[:100], rng.normal(0, 0.3, (100, 2)), 0.3),
+             Reprojection("b", uv[100:], rng.normal(0, 0.3, (len(uv) - 100, 2)), 0.3)]
     us, vs = np.linspace(0, 1279, 5), np.linspace(0, 959, 4)
     paths = write_pictures(tmp_path / "pics", image_size=SIZE, views=views,
                            projection=(us, vs, np.ones((4, 5)), 500.0))

@@ -11,8 +11,9 @@ import pytest
 from conftest import DATA, willson_log
 
 import calib
+from calib.extrinsics import solve_views
 from calib.io import load_points
-from calib.targets import detect_all, solve_views
+from calib.targets import detect_all
 from calib.transforms import rotation_angle_deg
 from synth.presets import PRESETS, exact_points, load_truth, render_dataset
 from synth.render import render_view

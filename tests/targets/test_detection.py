@@ -11,10 +11,10 @@ import numpy as np
 import pytest
 
 from calib.camera import Camera
-from calib.extrinsics import solve_extrinsics
+from calib.extrinsics import solve_extrinsics, solve_views
 from calib.targets.detection import Detection, ImageError, MaskNotFoundError, detect, detect_file, read_image
 from calib.targets.masks import Mask
-from calib.targets.views import detect_all, solve_views
+from calib.targets.views import detect_all
 from calib.transforms import invert_transform, make_transform, matrix_from_rvec, rotation_angle_deg
 from synth.render import camera_from_mask_looking_at, render_view
 
