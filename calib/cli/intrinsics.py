@@ -94,17 +94,17 @@ def run(args) -> bool:
     outputs = Outputs.plan(args, inputs, files=("json", "yaml"), folders=("overlay", "points_out", "plot"))
     camera = load_camera(args.camera)
     views, images = _image_views(args, outputs) if args.mask else (_points_views(args.points), None)
-    stems = {v.name: _picture_stem(v, images.stems if images else {}) for v in views}
+    stems = {v.name: _picture_stem(v, images.stems if images is not None else {}) for v in views}
     if args.plot:
         outputs.folder("--plot", args.plot, picture_names(list(stems.values()), projection=True))
     result = _calibrate(args, views, camera, images is not None)
     data = result.to_dict(args.distance)
-    if images:
+    if images is not None:
         data["errors"] = [{"image": f.image, "error": f.message} for f in images.failures]
     _report(result, data, images, outputs)
     with outputs:
         _write(args, outputs, result, data, images, stems)
-    return not (images and images.failures)
+    return images is None or not images.failures
 
 
 def _image_views(args, outputs) -> tuple[list, _Images]:
@@ -147,7 +147,7 @@ def _report(result, data: dict, images: _Images | None, outputs) -> None:
     sigma = data["uncertainty"]["projection_sigma_px"]
     print(f"  projection sigma at {sigma['distance_mm']:.4g} mm: centre {sigma['center']:.3g} px, "
           f"max {sigma['max']:.3g} px")
-    if images:
+    if images is not None:
         print(f"{len(result.views)} views calibrated, {len(images.failures)} images failed")
 
 
