@@ -32,7 +32,7 @@ from .linear import RotationSolution, rotation_from_lines
 from .lines import choose_pairs, lines_from_points
 from .options import ViewOptions
 from .refine import WARN_NORMAL_CONDITION, refine, uncertainty
-from .result import Result
+from .result import ExtrinsicsResult
 from .translation import translation_from_points
 
 #: Condition number of the (column-equilibrated) linear system above which a result carries
@@ -48,7 +48,7 @@ WARN_RELATIVE_SIGMA = 0.05
 WARN_TILT_DEG = 5.0
 
 
-def solve_pose(world_mm, pixels, camera: Camera, options: ViewOptions | None = None, **keywords) -> Result:
+def solve_pose(world_mm, pixels, camera: Camera, options: ViewOptions | None = None, **keywords) -> ExtrinsicsResult:
     """world_from_camera, f and S_x of one view from point correspondences, every point used.
 
     :func:`calib.extrinsics.solve_extrinsics` without ``robust``.
@@ -64,7 +64,7 @@ def solve_pose(world_mm, pixels, camera: Camera, options: ViewOptions | None = N
 
     Returns
     -------
-    Result
+    ExtrinsicsResult
         ``method`` is the method that ran, "linear" or "refined".
 
     Raises
@@ -92,7 +92,7 @@ def prepare(world_mm, pixels) -> tuple[np.ndarray, np.ndarray]:
     return check_correspondences(world_mm, pixels, ("world_mm", "pixels"))
 
 
-def solve_prepared(p: np.ndarray, uv: np.ndarray, camera: Camera, options: ViewOptions) -> Result:
+def solve_prepared(p: np.ndarray, uv: np.ndarray, camera: Camera, options: ViewOptions) -> ExtrinsicsResult:
     """:func:`solve_pose` on prepared points (:func:`prepare`), on the caller's BLAS threads:
     :func:`linear`, then :func:`refine_pose` or :func:`linear_result` as ``options.method`` says."""
     start = linear(p, uv, camera, options)
@@ -141,7 +141,8 @@ def linear(p: np.ndarray, uv: np.ndarray, camera: Camera, options: ViewOptions,
     return pose_from_rotation(sol, p, uv, xy, camera, world_from_plane, options, len(lines))
 
 
-def refine_pose(linear: LinearPose, p: np.ndarray, uv: np.ndarray, camera: Camera, options: ViewOptions) -> Result:
+def refine_pose(linear: LinearPose, p: np.ndarray, uv: np.ndarray, camera: Camera,
+                options: ViewOptions) -> ExtrinsicsResult:
     """The third stage: the maximum-likelihood refinement of the linear solution
     (:func:`calib.extrinsics.refine.refine`).
 
@@ -163,16 +164,17 @@ def refine_pose(linear: LinearPose, p: np.ndarray, uv: np.ndarray, camera: Camer
     check_cheirality(ref.camera_from_world, p, warnings)
     sigmas = uncertainty(ref)
     warnings += poorly_determined(ref, sigmas)
-    return Result(world_from_camera=make_transform(Rc.T, -(Rc.T @ tc)), focal_length_mm=float(ref.camera.focal_mm),
-                  sx=float(ref.camera.sx), camera=ref.camera, rms_px=rms_px(residuals), n_points=len(p),
-                  n_lines=linear.n_lines, method="refined", system=sol.kind,
-                  condition_number=sol.condition_number, pivot=sol.pivot, fixed=fixed,
-                  residuals_px=residuals, uncertainty=sigmas, warnings=warnings, estimated=estimate)
+    return ExtrinsicsResult(
+        world_from_camera=make_transform(Rc.T, -(Rc.T @ tc)), focal_length_mm=float(ref.camera.focal_mm),
+        sx=float(ref.camera.sx), camera=ref.camera, rms_px=rms_px(residuals), n_points=len(p),
+        n_lines=linear.n_lines, method="refined", system=sol.kind,
+        condition_number=sol.condition_number, pivot=sol.pivot, fixed=fixed,
+        residuals_px=residuals, uncertainty=sigmas, warnings=warnings, estimated=estimate)
 
 
 def linear_result(linear: LinearPose, p: np.ndarray, uv: np.ndarray, camera: Camera, options: ViewOptions,
-                  method: str = "linear") -> Result:
-    """The Result of the linear solution: its camera, the residuals and the cheirality check.
+                  method: str = "linear") -> ExtrinsicsResult:
+    """The ExtrinsicsResult of the linear solution: its camera, the residuals and the cheirality check.
 
     Parameters
     ----------
@@ -182,7 +184,7 @@ def linear_result(linear: LinearPose, p: np.ndarray, uv: np.ndarray, camera: Cam
     camera : Camera
     options : ViewOptions
     method : str
-        The Result's ``method`` ("linear"; "linear-rls" for :mod:`.rls`).
+        The result's ``method`` ("linear"; "linear-rls" for :mod:`.rls`).
     """
     sol, R, t, sx, warnings = linear.solution, linear.R, linear.t, linear.sx, linear.warnings
     fixed = tuple(name for name, on in (("focal", options.fix_focal), ("sx", options.fix_sx or sol.kind == "coplanar"))
@@ -191,10 +193,11 @@ def linear_result(linear: LinearPose, p: np.ndarray, uv: np.ndarray, camera: Cam
     world_from_camera = make_transform(R, t)
     check_cheirality(invert_transform(world_from_camera), p, warnings)
     residuals = reprojection_residuals(solved, world_from_camera, p, uv)
-    return Result(world_from_camera=world_from_camera, focal_length_mm=sol.focal_mm, sx=float(sx), camera=solved,
-                  rms_px=rms_px(residuals), n_points=len(p), n_lines=linear.n_lines, method=method,
-                  system=sol.kind, condition_number=sol.condition_number, pivot=sol.pivot, fixed=fixed,
-                  residuals_px=residuals, warnings=warnings)
+    return ExtrinsicsResult(
+        world_from_camera=world_from_camera, focal_length_mm=sol.focal_mm, sx=float(sx), camera=solved,
+        rms_px=rms_px(residuals), n_points=len(p), n_lines=linear.n_lines, method=method,
+        system=sol.kind, condition_number=sol.condition_number, pivot=sol.pivot, fixed=fixed,
+        residuals_px=residuals, warnings=warnings)
 
 
 def pose_from_rotation(sol: RotationSolution, p: np.ndarray, uv: np.ndarray, xy: np.ndarray, camera: Camera,
@@ -216,7 +219,7 @@ def pose_from_rotation(sol: RotationSolution, p: np.ndarray, uv: np.ndarray, xy:
     options : ViewOptions
         S_x is held as :attr:`ViewOptions.linear_fix_sx` says; the tilt warning is for f free.
     n_lines : int
-        Lines of the system, for the Result.
+        Lines of the system, for the result.
     """
     coplanar = sol.kind == "coplanar"
     sx = camera.sx if (options.linear_fix_sx or coplanar) else camera.sx * sol.sx_ratio

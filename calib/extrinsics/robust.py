@@ -99,7 +99,7 @@ def ransac_extrinsics(p: np.ndarray, uv: np.ndarray, camera: Camera, options: Vi
 
     Returns
     -------
-    Result
+    ExtrinsicsResult
         With ``inliers`` (N,) bool, ``inlier_threshold_px``, ``residuals_px`` for all N
         points, ``rms_px`` and ``n_points`` over the inliers.
 
@@ -164,7 +164,7 @@ def _fit_inliers(p, uv, camera: Camera, options: ViewOptions, inliers, start: Li
 
     Returns
     -------
-    result : Result
+    result : ExtrinsicsResult
         The last fit.
     inliers : ndarray (N,) bool
     e : ndarray (N, 2)
@@ -203,7 +203,7 @@ def _fit_inliers(p, uv, camera: Camera, options: ViewOptions, inliers, start: Li
 
 
 def _report(result, p: np.ndarray, inliers: np.ndarray, e: np.ndarray, threshold: float, derived: bool):
-    """The robust Result: ``result`` with the residuals of all points, the inliers, the
+    """The robust ExtrinsicsResult: ``result`` with the residuals of all points, the inliers, the
     threshold, the cheirality over all points and the warnings on the rejected ones."""
     n = len(p)
     warnings = [w for w in result.warnings if "behind the camera" not in w]
