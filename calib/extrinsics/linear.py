@@ -31,7 +31,7 @@ import numpy as np
 
 from ..errors import DegenerateConfigurationError, InputError
 from ..transforms import nearest_rotation
-from .lines import LineCorrespondences
+from .lines import BLOCK_PAIRS, LineCorrespondences, lines_from_points, pair_blocks
 
 #: Relative singular-value threshold below which the line system is rank deficient;
 #: equivalently the largest condition number (after column equilibration) accepted.
@@ -151,8 +151,58 @@ def build_system(lines: LineCorrespondences, kind: str, pivot: int | str = "auto
     m = len(H)
     if compress and m > H.shape[1]:
         H = _triangular_factor(H)
+    return pivoted_system(H, m, kind, pivot)
+
+
+def pivoted_system(H: np.ndarray, m: int, kind: str, pivot: int | str = "auto") -> LinearSystem:
+    """The system ``A q = b`` of the homogeneous rows H (M × 9 or 6, or their triangular factor
+    standing for m equations) with the pivot's column moved to the right-hand side."""
     pivot = _auto_pivot(H, kind) if pivot == "auto" else resolve_pivot(pivot, kind)
     return LinearSystem(kind, H[:, _OTHER_COLUMNS[H.shape[1], pivot]], -H[:, pivot], int(pivot), m)
+
+
+def accumulate_system(blocks, kind: str) -> tuple[np.ndarray, int, np.ndarray | None]:
+    """The line system of eq 9 (or its coplanar reduction) folded block by block.
+
+    Each block's rows ``H_b`` (:func:`system_matrix`) are stacked under the triangular factor of
+    the blocks before and factorised again (:func:`fold_rows`): the result is the triangular
+    factor R of all M rows (RᵀR = HᵀH, the normal matrix, with the same singular values and
+    least-squares solutions as H), without ever holding more than one block. With a single block
+    of more than 9 (6) rows it is exactly :func:`build_system`'s ``compress=True`` factor.
+
+    Parameters
+    ----------
+    blocks : iterable of LineCorrespondences
+    kind : {"general", "coplanar"}
+
+    Returns
+    -------
+    R : ndarray, shape (≤ 9, 9) or (≤ 6, 6); the rows themselves when there are no more than 9 (6)
+    n_lines : int
+        M, the line equations R stands for.
+    gram : ndarray (3, 3) or None
+        ``Σ dᵀd`` of the world directions d (M, 3) for ``kind="general"``; None for coplanar.
+    """
+    T, m, gram = None, 0, None
+    for lines in blocks:
+        H = system_matrix(lines, kind)
+        T = fold_rows(T, H)
+        m += len(H)
+        if kind == "general":
+            d = lines.directions_world
+            g = d.T @ d
+            gram = g if gram is None else gram + g
+    if T is None:
+        T = np.zeros((0, 9 if kind == "general" else 6))
+    elif len(T) > T.shape[1]:
+        T = _triangular_factor(T)
+    return T, m, gram
+
+
+def fold_rows(T: np.ndarray | None, X: np.ndarray) -> np.ndarray:
+    """Rows with the least-squares content of ``[T; X]``: X itself when T is None, else the
+    triangular factor of the stack (one Householder QR, :func:`_triangular_factor`)."""
+    return X if T is None else _triangular_factor(np.vstack([T, X]))
 
 
 def system_matrix(lines: LineCorrespondences, kind: str) -> np.ndarray:
@@ -373,11 +423,56 @@ def rotation_from_lines(lines: LineCorrespondences, kind: str, *, focal_mm: floa
     -------
     RotationSolution
     """
+    def blocks():
+        for s in range(0, max(len(lines), 1), BLOCK_PAIRS):
+            yield LineCorrespondences(lines.directions_world[s:s + BLOCK_PAIRS], lines.lines_image[s:s + BLOCK_PAIRS])
+
+    return _rotation_from_blocks(blocks, kind, focal_mm=focal_mm, pivot=pivot, what=what)[0]
+
+
+def rotation_from_points(p: np.ndarray, xy_mm: np.ndarray, kind: str, pairs: str | int = "all", *,
+                         focal_mm: float | None = None, pivot: int | str = "auto", what: str = "",
+                         block: int = BLOCK_PAIRS) -> tuple[RotationSolution, int]:
+    """:func:`rotation_from_lines` on the lines through pairs of points, built and folded into the
+    system block by block (:func:`calib.extrinsics.lines.pair_blocks`, :func:`accumulate_system`):
+    the memory is O(N + block) whatever the number of pairs.
+
+    Parameters
+    ----------
+    p : ndarray, shape (N, 3)
+        The points, world mm (for ``"coplanar"`` in a plane frame, z = 0).
+    xy_mm : ndarray, shape (N, 2)
+        Their undistorted image-plane coordinates, mm.
+    kind : {"general", "coplanar"}
+    pairs : "all", "sparse" or int
+        As :func:`calib.extrinsics.lines.choose_pairs`.
+    focal_mm, pivot, what
+        As :func:`rotation_from_lines`.
+    block : int
+        Pairs per block.
+
+    Returns
+    -------
+    RotationSolution, and the number of lines.
+    """
+    def blocks():
+        return (lines_from_points(p, xy_mm, b) for b in pair_blocks(len(p), pairs, block))
+
+    return _rotation_from_blocks(blocks, kind, focal_mm=focal_mm, pivot=pivot, what=what)
+
+
+def _rotation_from_blocks(blocks, kind: str, *, focal_mm: float | None, pivot: int | str,
+                          what: str) -> tuple[RotationSolution, int]:
+    """The solve of :func:`rotation_from_lines` from ``blocks()``, an iterator of
+    LineCorrespondences (called a second time only for a nearly flat set of directions)."""
+    if kind not in ("general", "coplanar"):
+        raise InputError(f"unknown system kind {kind!r}")
+    T, m, gram = accumulate_system(blocks(), kind)
     if kind == "general":
-        _check_directions_span_3d(lines.directions_world)
-    system = build_system(lines, kind, pivot, compress=True)
+        _check_directions_span_3d(gram, m, blocks)
+    system = pivoted_system(T, m, kind, pivot)
     q, rank, cond = solve_system(system, what)
-    return recover(system.kind, system.pivot, q, rank, cond, focal_mm=focal_mm)
+    return recover(system.kind, system.pivot, q, rank, cond, focal_mm=focal_mm), m
 
 
 def recover(kind: str, pivot: int, q: np.ndarray, rank: int, cond: float, *,
@@ -394,17 +489,21 @@ def recover(kind: str, pivot: int, q: np.ndarray, rank: int, cond: float, *,
     return RotationSolution(R, f, ratio, kind, rank, cond, names[pivot], candidates)
 
 
-def _check_directions_span_3d(d: np.ndarray) -> None:
+def _check_directions_span_3d(gram: np.ndarray, m: int, blocks) -> None:
     """Raise when every world line direction is parallel to one plane (rank ≤ 7).
 
     The test is on the singular values of the (M, 3) directions; those of a well-spread
-    set are told apart from the 3 × 3 Gram matrix alone (its eigenvalues are the squared
-    singular values, to 1e-16 of the largest), and only a set within 1e-8 of flat is
-    decided by the SVD of all M directions."""
-    if len(d) >= 3:
-        w = cv2.eigen(d.T @ d)[1].ravel()  # descending
+    set are told apart from their 3 × 3 Gram matrix ``gram`` alone (its eigenvalues are the
+    squared singular values, to 1e-16 of the largest), and only a set within 1e-8 of flat is
+    decided by the SVD of all M directions (of the ``blocks()`` of lines; several blocks are
+    folded into their triangular factor, which has the same singular values and vectors)."""
+    if m >= 3:
+        w = cv2.eigen(gram)[1].ravel()  # descending
         if w[2] > 1e-8 * w[0]:
             return
+    d = None
+    for lines in blocks():
+        d = fold_rows(d, lines.directions_world)
     _, s, Vt = np.linalg.svd(d, full_matrices=False)
     if len(s) < 3 or s[-1] <= 1e-9 * s[0]:
         normal = Vt[-1] if len(s) == 3 else np.cross(*Vt[:2]) if len(s) == 2 else np.full(3, np.nan)

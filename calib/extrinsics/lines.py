@@ -63,9 +63,10 @@ def image_lines_through(a_mm: np.ndarray, b_mm: np.ndarray) -> np.ndarray:
     return _lines_through(a_mm[:, 0], a_mm[:, 1], b_mm[:, 0], b_mm[:, 1])
 
 
-def _lines_through(ax, ay, bx, by) -> np.ndarray:
+def _lines_through(ax, ay, bx, by, pairs=None) -> np.ndarray:
     """(a, 1) × (b, 1) = (a_y − b_y, b_x − a_x, a_x b_y − a_y b_x), normalised; (M, 3),
-    a transposed view of a (3, M) array."""
+    a transposed view of a (3, M) array. ``pairs`` (M, 2): the points of each line, named
+    in the error where two of them have the same image."""
     out = np.empty((3, len(ax)))
     np.subtract(ay, by, out=out[0])
     np.subtract(bx, ax, out=out[1])
@@ -75,8 +76,11 @@ def _lines_through(ax, ay, bx, by) -> np.ndarray:
     norm += out[1] * out[1]
     np.sqrt(norm, out=norm)  # not np.hypot, which costs 4× more: D, E are image-plane mm, far from overflow
     if not norm.min() > 0:
-        raise InputError(f"image line {int(np.argmax(~(norm > 0)))} is undefined (its two points coincide, "
-                         "or D = E = 0)")
+        k = int(np.argmax(~(norm > 0)))
+        if pairs is not None:
+            raise InputError(f"points {pairs[k, 0]} and {pairs[k, 1]} have the same image position: the line "
+                             "through them is undefined")
+        raise InputError(f"image line {k} is undefined (its two points coincide, or D = E = 0)")
     out /= norm
     return out.T
 
@@ -97,6 +101,11 @@ def pair_indices(n: int) -> np.ndarray:
 
 #: Lines per point used by ``pairs="sparse"``.
 SPARSE_LINES_PER_POINT = 12
+#: Lines per point of the linear method's default line set (``pairs`` not given): all pairs up to
+#: 2 · 100 + 1 = 201 points, above that about 100 per point, O(N) (docs/extrinsics.md, "Point pairs").
+LINEAR_LINES_PER_POINT = 100
+#: Pairs per block of :func:`pair_blocks` (the line system is accumulated block by block).
+BLOCK_PAIRS = 1 << 15
 
 
 def sparse_pair_indices(n: int, per_point: int = SPARSE_LINES_PER_POINT) -> np.ndarray:
@@ -114,31 +123,81 @@ def sparse_pair_indices(n: int, per_point: int = SPARSE_LINES_PER_POINT) -> np.n
     return _sparse_pairs(int(n), int(per_point))
 
 
+def _strides(n: int, per_point: int) -> np.ndarray | None:
+    """The strides of :func:`sparse_pair_indices`, or None where all pairs are fewer."""
+    if n * (n - 1) // 2 <= n * per_point:
+        return None
+    # strides below n/2: the pairs (i, i + s mod n) are then all distinct, no dedup needed
+    return np.unique(np.round(np.geomspace(1, (n - 1) // 2, per_point)).astype(int))
+
+
 @functools.lru_cache(maxsize=64)
 def _sparse_pairs(n: int, per_point: int) -> np.ndarray:
-    if n * (n - 1) // 2 <= n * per_point:
-        pairs = pair_indices(n)
-    else:
-        # strides below n/2: the pairs (i, i + s mod n) are then all distinct, no dedup needed
-        strides = np.unique(np.round(np.geomspace(1, (n - 1) // 2, per_point)).astype(int))
-        i = np.repeat(np.arange(n), len(strides))
-        pairs = np.column_stack([i, (i + np.tile(strides, n)) % n])
+    strides = _strides(n, per_point)
+    pairs = pair_indices(n) if strides is None else _stride_block(n, strides, 0, n)
     pairs = np.ascontiguousarray(pairs.T, dtype=np.intp).T  # (M, 2) with contiguous columns i and j
     pairs.setflags(write=False)
     return pairs
 
 
+def _stride_block(n: int, strides: np.ndarray, start: int, stop: int) -> np.ndarray:
+    """The pairs (i, i + s mod n) of the points start ≤ i < stop, i outer, s inner; (M, 2)."""
+    i = np.repeat(np.arange(start, stop), len(strides))
+    return np.column_stack([i, (i + np.tile(strides, stop - start)) % n])
+
+
+def _row_block(n: int, start: int, stop: int) -> np.ndarray:
+    """The pairs (i, j), start ≤ i < stop, i < j < n, in :func:`pair_indices`' order; (M, 2)."""
+    counts = n - 1 - np.arange(start, stop)
+    i = np.repeat(np.arange(start, stop), counts)
+    first = np.cumsum(counts) - counts  # where each row's pairs begin
+    j = np.arange(len(i)) - np.repeat(first, counts) + i + 1
+    return np.column_stack([i, j])
+
+
 def choose_pairs(n: int, pairs: str | int = "all") -> np.ndarray:
     """Pair indices for ``pairs="all"`` (the paper: N(N−1)/2 lines), ``"sparse"`` (about
     SPARSE_LINES_PER_POINT per point, O(N)) or an int k ≥ 1 (about k lines per point)."""
+    k = _lines_per_point(pairs)
+    return pair_indices(n) if k is None else sparse_pair_indices(n, k)
+
+
+def _lines_per_point(pairs) -> int | None:
+    """k of ``pairs`` ("sparse" or an int ≥ 1), None for "all"; InputError otherwise."""
     if isinstance(pairs, str):
         if pairs == "all":
-            return pair_indices(n)
+            return None
         if pairs == "sparse":
-            return sparse_pair_indices(n)
+            return SPARSE_LINES_PER_POINT
     elif isinstance(pairs, (int, np.integer)) and not isinstance(pairs, bool) and pairs >= 1:
-        return sparse_pair_indices(n, int(pairs))
+        return int(pairs)
     raise InputError(f"Expected `pairs` to be 'all', 'sparse' or a number of lines per point ≥ 1, got {pairs!r}")
+
+
+def pair_blocks(n: int, pairs: str | int = "all", block: int = BLOCK_PAIRS):
+    """The pairs of :func:`choose_pairs` in consecutive blocks of about ``block``, in the same
+    order, each made when it is asked for: the memory is O(block + n), whatever the number of pairs.
+
+    Yields
+    ------
+    ndarray, shape (M_b, 2)
+        Whole rows of points: a block of all pairs holds every pair (i, j > i) of its points i
+        (at least one point, so up to n − 1 pairs), one of k per point every stride of its points.
+    """
+    k = _lines_per_point(pairs)
+    strides = None if k is None else _strides(n, k)
+    if strides is None:
+        counts = np.cumsum(np.arange(n - 1, 0, -1))  # pairs of the points 0 … i
+        start = 0
+        while start < n - 1:
+            done = counts[start - 1] if start else 0
+            stop = max(start + 1, int(np.searchsorted(counts, done + block, side="right")))
+            yield _row_block(n, start, min(stop, n - 1))
+            start = stop
+    else:
+        step = max(1, block // len(strides))
+        for start in range(0, n, step):
+            yield _stride_block(n, strides, start, min(start + step, n))
 
 
 def lines_from_points(p_world: np.ndarray, xy_mm: np.ndarray, pairs: np.ndarray | None = None) -> LineCorrespondences:
@@ -173,7 +232,7 @@ def lines_from_points(p_world: np.ndarray, xy_mm: np.ndarray, pairs: np.ndarray 
     dT /= length
     xyT = np.ascontiguousarray(np.asarray(xy_mm, dtype=float).T)
     a, b = xyT.take(i, axis=1), xyT.take(j, axis=1)
-    return LineCorrespondences(dT.T, _lines_through(a[0], a[1], b[0], b[1]), p_i.T, pairs)
+    return LineCorrespondences(dT.T, _lines_through(a[0], a[1], b[0], b[1], pairs), p_i.T, pairs)
 
 
 def lines_from_explicit(points_world, directions_world, *, image_points_a=None, image_points_b=None,

@@ -23,8 +23,8 @@ from ..checks import check_correspondences
 from ..errors import DegenerateConfigurationError, InputError
 from ..transforms import apply_transform, invert_transform, make_transform
 from .geometry import check_cheirality, prepare_geometry, reprojection_residuals, rms_px
-from .linear import RotationSolution, rotation_from_lines
-from .lines import choose_pairs, lines_from_points
+from .linear import RotationSolution, rotation_from_points
+from .lines import LINEAR_LINES_PER_POINT
 from .lm import single_threaded
 from .refine import WARN_NORMAL_CONDITION, check_estimate, refine, uncertainty
 from .result import Result
@@ -108,7 +108,7 @@ def solve_checked(p: np.ndarray, uv: np.ndarray, camera: Camera, *, method: str 
     focal = check_options(camera, method, fix_focal)
     if method == "linear" and estimate:
         raise InputError("`estimate` needs method='refined'")
-    chosen = pairs if pairs is not None else "all" if method == "linear" else START_LINES_PER_POINT
+    chosen = pairs if pairs is not None else LINEAR_LINES_PER_POINT if method == "linear" else START_LINES_PER_POINT
     sol, world_from_plane, xy, n_lines = _line_solution(p, uv, camera, focal, pivot, chosen)
     if method == "linear":
         return finish_extrinsics(sol, p, uv, xy, camera, world_from_plane, fix_focal=fix_focal, fix_sx=fix_sx,
@@ -144,15 +144,14 @@ def _line_solution(p: np.ndarray, uv: np.ndarray, camera: Camera, focal: float |
     kind, world_from_plane = prepare_geometry(p)
     n = len(p)
     xy = camera.pixels_to_image_mm(uv)
-    chosen = choose_pairs(n, pairs)
     if kind == "general":
-        lines = lines_from_points(p, xy, chosen)
         hint = (f" from {n} non-coplanar points: too few points, at least 6 in general position are needed "
                 "(the abstract's five give rank 7)") if n < 6 else f" from {n} points"
     else:
-        lines = lines_from_points(apply_transform(invert_transform(world_from_plane), p), xy, chosen)
+        p = apply_transform(invert_transform(world_from_plane), p)
         hint = f" from {n} coplanar points"
-    return rotation_from_lines(lines, kind, focal_mm=focal, pivot=pivot, what=hint), world_from_plane, xy, len(lines)
+    sol, n_lines = rotation_from_points(p, xy, kind, pairs, focal_mm=focal, pivot=pivot, what=hint)
+    return sol, world_from_plane, xy, n_lines
 
 
 class LinearPose(NamedTuple):
