@@ -37,6 +37,7 @@ from ..checks import check_array, check_transform
 from ..errors import InputError
 from ..extrinsics.refine import ProjectionModel
 from ..transforms import rvec_from_matrix
+from .covariance import ViewBlockCovariance
 
 __all__ = ["INTRINSIC_NAMES", "camera_with", "check_image_size", "intrinsic_values", "project_with_jacobian",
            "projection_sigma_map", "projection_sigma_px", "projection_sigma_summary"]
@@ -185,7 +186,12 @@ def _check_inputs(camera, model, names, cov, camera_from_view, distance_mm):
         raise InputError("Expected `camera_from_view` to be a non-empty list of (4, 4) transforms")
     poses = [check_transform(T, f"camera_from_view[{k}]") for k, T in enumerate(camera_from_view)]
     P = len(names) + 6 * len(poses)
-    cov = check_array(cov, "cov", (P, P))
+    if isinstance(cov, ViewBlockCovariance):
+        if cov.shape != (P, P):
+            raise InputError(f"Expected `cov` for {len(names)} intrinsics and {len(poses)} views, shape {(P, P)}, "
+                             f"got {cov.shape}")
+    else:
+        cov = check_array(cov, "cov", (P, P))
     if not (isinstance(distance_mm, (int, float, np.integer, np.floating)) and math.isfinite(distance_mm)
             and distance_mm > 0):
         raise InputError(f"`distance_mm` must be a number > 0, got {distance_mm!r}")
@@ -205,9 +211,11 @@ def projection_sigma_px(camera: Camera, model: str, names, cov: np.ndarray, came
     model : {"opencv", "tsai"}
     names : tuple of str
         The estimated intrinsics, in :data:`INTRINSIC_NAMES` order.
-    cov : ndarray, shape (P, P)
+    cov : ndarray, shape (P, P), or ViewBlockCovariance
         Covariance of ``x = [intrinsics, rvec_1, tvec_1, ..., rvec_K, tvec_K]``, P = len(names) + 6 K
-        (units: those of the intrinsics, rad, mm).
+        (units: those of the intrinsics, rad, mm); in its blocks
+        (:class:`calib.intrinsics.covariance.ViewBlockCovariance`, as
+        :attr:`calib.intrinsics.IntrinsicsResult.covariance_blocks`) the cost is O(K), dense O(K²).
     camera_from_view : list of K ndarray (4, 4)
         The solved poses of the calibration views, mm.
     uv_px : ndarray, shape (M, 2)
@@ -234,13 +242,11 @@ def projection_sigma_px(camera: Camera, model: str, names, cov: np.ndarray, came
 
 
 def _sigma(camera, model, names, cov, poses, uv, distance_mm):
+    if isinstance(cov, ViewBlockCovariance):
+        return _sigma_blocks(camera, model, names, cov, poses, uv, distance_mm)
     m, ni, k = len(uv), len(names), len(poses)
-    xy = camera.pixels_to_image_mm(uv) / camera.focal_mm  # (X/Z, Y/Z) on the ray
-    p_camera = distance_mm * np.column_stack([xy, np.ones(m)])
     G = np.zeros((m, 2, ni + 6 * k))
-    for j, T in enumerate(poses):
-        p_view = (p_camera - T[:3, 3]) @ T[:3, :3]  # view_from_camera p_camera
-        _, d_intr, d_pose = project_with_jacobian(camera, model, names, T, p_view)
+    for j, d_intr, d_pose in _view_jacobians(camera, model, names, poses, uv, distance_mm):
         G[:, :, :ni] += d_intr
         G[:, :, ni + 6 * j:ni + 6 * j + 6] = d_pose
     G /= k
@@ -248,6 +254,34 @@ def _sigma(camera, model, names, cov, poses, uv, distance_mm):
     a = np.einsum("mp,mp->m", GC[:, 0], G[:, 0])
     b = np.einsum("mp,mp->m", GC[:, 0], G[:, 1])
     c = np.einsum("mp,mp->m", GC[:, 1], G[:, 1])
+    return _largest_sigma(a, b, c)
+
+
+def _sigma_blocks(camera, model, names, cov: ViewBlockCovariance, poses, uv, distance_mm):
+    """:func:`_sigma` with the covariance in its blocks: ``G cov Gᵀ`` summed over the views
+    (:meth:`ViewBlockCovariance.quadratic_form`), O(K) where the dense product is O(K²)."""
+    m, ni, k = len(uv), len(names), len(poses)
+    G_a, H, D = np.zeros((m, 2, ni)), np.zeros((m, 2, ni)), np.zeros((m, 2, 2))
+    for j, d_intr, d_pose in _view_jacobians(camera, model, names, poses, uv, distance_mm):
+        G_a += d_intr
+        cov.pose_terms(j, d_pose / k, H, D)
+    C = cov.quadratic_form(G_a / k, H, D)
+    return _largest_sigma(C[:, 0, 0], C[:, 0, 1], C[:, 1, 1])
+
+
+def _view_jacobians(camera, model, names, poses, uv, distance_mm):
+    """For each view j: (j, d uv / d intrinsics (M, 2, P), d uv / d pose_j (M, 2, 6)) of the point at
+    depth ``distance_mm`` on each pixel's ray, held fixed in the view's frame (module docstring)."""
+    xy = camera.pixels_to_image_mm(uv) / camera.focal_mm  # (X/Z, Y/Z) on the ray
+    p_camera = distance_mm * np.column_stack([xy, np.ones(len(uv))])
+    for j, T in enumerate(poses):
+        p_view = (p_camera - T[:3, 3]) @ T[:3, :3]  # view_from_camera p_camera
+        _, d_intr, d_pose = project_with_jacobian(camera, model, names, T, p_view)
+        yield j, d_intr, d_pose
+
+
+def _largest_sigma(a, b, c):
+    """sqrt of the larger eigenvalue of the 2 × 2 covariances [[a, b], [b, c]]."""
     lam = 0.5 * (a + c) + np.hypot(0.5 * (a - c), b)
     return np.sqrt(np.maximum(lam, 0.0))
 

@@ -11,6 +11,7 @@ import numpy as np
 from ..camera.intrinsics import Camera
 from ..io.opencv_yaml import opencv_distortion, write_camera_yaml
 from ..transforms import make_transform
+from .covariance import ViewBlockCovariance
 from .projection import projection_sigma_map, projection_sigma_summary
 
 __all__ = ["IntrinsicsResult", "ViewFit"]
@@ -85,8 +86,9 @@ class IntrinsicsResult:
         Every term of the model (estimated or kept).
     x : ndarray (P,)
         The parameter vector: intrinsics, then rvec, tvec of each view.
-    covariance : ndarray (P, P)
-        ``σ² (JᵀJ)⁻¹`` of ``x``.
+    covariance_blocks : ViewBlockCovariance
+        ``σ² (JᵀJ)⁻¹`` of ``x`` in its blocks (O(K) in the views); :attr:`covariance` is the
+        dense matrix.
     sigma_px : float
         The fitted pixel sigma, ``sqrt(SSE / (2N − P))``.
     views : list of ViewFit
@@ -110,7 +112,7 @@ class IntrinsicsResult:
     camera: Camera
     values: dict
     x: np.ndarray
-    covariance: np.ndarray
+    covariance_blocks: ViewBlockCovariance
     sigma_px: float
     views: list
     rejected: dict
@@ -119,6 +121,15 @@ class IntrinsicsResult:
     image_size: tuple
     warnings: list = field(default_factory=list)
     _maps: dict = field(default_factory=dict, init=False, repr=False, compare=False)  # projection_sigma_map's
+    _dense: np.ndarray | None = field(default=None, init=False, repr=False, compare=False)  # covariance, once made
+
+    @property
+    def covariance(self) -> np.ndarray:
+        """``σ² (JᵀJ)⁻¹`` of ``x``, dense (P, P) with P = len(names) + 6 K: made on first use
+        (O(K²) memory, 0.3 GB at 1000 views; :attr:`covariance_blocks` holds the same in O(K))."""
+        if self._dense is None:
+            self._dense = self.covariance_blocks.dense()
+        return self._dense
 
     @property
     def camera_matrix(self) -> np.ndarray:
@@ -148,7 +159,7 @@ class IntrinsicsResult:
     @property
     def sigma(self) -> dict:
         """The standard deviation of each estimated intrinsic (its own unit)."""
-        sd = np.sqrt(np.maximum(self.covariance.diagonal()[: len(self.names)], 0.0))
+        sd = np.sqrt(np.maximum(self.covariance_blocks.intrinsics.diagonal(), 0.0))
         return dict(zip(self.names, sd.tolist()))
 
     @property
@@ -161,7 +172,7 @@ class IntrinsicsResult:
         :attr:`distance_mm`), its default grid: (us, vs, sigma); computed once per distance."""
         d = self.distance_mm if distance_mm is None else float(distance_mm)
         if d not in self._maps:
-            self._maps[d] = projection_sigma_map(self.camera, self.model, self.names, self.covariance,
+            self._maps[d] = projection_sigma_map(self.camera, self.model, self.names, self.covariance_blocks,
                                                  self.camera_from_view, self.image_size, d)
         return self._maps[d]
 
@@ -169,12 +180,12 @@ class IntrinsicsResult:
         """:func:`calib.intrinsics.projection.projection_sigma_summary` at ``distance_mm``
         (default :attr:`distance_mm`)."""
         d = self.distance_mm if distance_mm is None else float(distance_mm)
-        return projection_sigma_summary(self.camera, self.model, self.names, self.covariance, self.camera_from_view,
-                                        self.image_size, d, sigma_map=self.projection_sigma_map(d)[2])
+        return projection_sigma_summary(self.camera, self.model, self.names, self.covariance_blocks,
+                                        self.camera_from_view, self.image_size, d,
+                                        sigma_map=self.projection_sigma_map(d)[2])
 
     def to_dict(self, distance_mm: float | None = None) -> dict:
         """The JSON result (docs/intrinsics.md, "JSON keys")."""
-        P = len(self.names)
         d = {"model": self.model, "estimated": list(self.names), "camera_matrix": self.camera_matrix.tolist(),
              "dist_coeffs": self.dist_coeffs.tolist(), "image_size": [int(s) for s in self.image_size]}
         if self.model == "tsai":
@@ -184,7 +195,7 @@ class IntrinsicsResult:
                  condition_number=self.condition_number, iterations=self.iterations,
                  views=[v.to_dict() for v in self.views], rejected=self.rejected, warnings=list(self.warnings))
         unc = {"sigma": self.sigma, "covariance": {"names": list(self.names),
-                                                   "matrix": self.covariance[:P, :P].tolist()},
+                                                   "matrix": self.covariance_blocks.intrinsics.tolist()},
                "sigma_px": self.sigma_px, "projection_sigma_px": self.projection_sigma(distance_mm)}
         d["uncertainty"] = unc
         return d

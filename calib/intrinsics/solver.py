@@ -35,12 +35,14 @@ from ..errors import DegenerateConfigurationError, InputError
 from ..extrinsics.geometry import classify_points
 from ..extrinsics.lm import schur_levenberg_marquardt, schur_step, single_threaded
 from ..extrinsics.refine import MAX_NORMAL_CONDITION
+from .covariance import ViewBlockCovariance
 from .model import ViewModel, camera_from_values, parameter_names, start_values
 from .result import IntrinsicsResult, ViewFit
 from .start import is_planar, start_intrinsics
 from .views import as_views
 
-__all__ = ["calibrate_intrinsics", "refine_intrinsics", "linearise", "schur_step", "covariance_of", "Fit",
+__all__ = ["calibrate_intrinsics", "refine_intrinsics", "linearise", "schur_step", "covariance_of",
+           "covariance_blocks", "Fit",
            "REJECT_SIGMAS", "REJECT_FLOOR_PX", "RELATIVE_COST_TOL", "MAX_ITERATIONS", "MAX_ROBUST_ROUNDS", "MAD_SCALE"]
 
 #: A view or point this many robust sigmas beyond zero is an outlier.
@@ -130,13 +132,21 @@ def refine_intrinsics(models: list, a0: np.ndarray, poses0: np.ndarray, *,
 
 
 def covariance_of(blocks, names: tuple, sigma: float):
-    """σ² (JᵀJ)⁻¹ of the whole x by the block inverse (the poses eliminated), and the condition
-    number of the column-equilibrated Schur complement S; raises when it is near-singular.
+    """σ² (JᵀJ)⁻¹ of the whole x, dense (P + 6K)², and the condition number of the
+    column-equilibrated Schur complement S (:func:`covariance_blocks`, whose raises it shares)."""
+    cov, cond = covariance_blocks(blocks, names, sigma)
+    return cov.dense(), cond
 
-    ``Σ_aa = S⁻¹``, ``Σ_ab_k = −S⁻¹ Y_k``, ``Σ_bb_kl = δ_kl V_k⁻¹ + Y_kᵀ S⁻¹ Y_l``, ``Y_k = W_k V_k⁻¹``.
+
+def covariance_blocks(blocks, names: tuple, sigma: float) -> tuple[ViewBlockCovariance, float]:
+    """σ² (JᵀJ)⁻¹ of the whole x by the block inverse (the poses eliminated), kept in its blocks,
+    and the condition number of the column-equilibrated Schur complement S; raises when it is
+    near-singular.
+
+    ``Σ_aa = S⁻¹``, ``Σ_ab_k = −S⁻¹ Y_k``, ``Σ_bb_kl = δ_kl V_k⁻¹ + Y_kᵀ S⁻¹ Y_l``, ``Y_k = W_k V_k⁻¹``
+    (:class:`calib.intrinsics.covariance.ViewBlockCovariance`: O(K) in the views).
     """
     U, W, V, _, _ = blocks
-    P, K = len(U), len(V)
     Vinv = np.linalg.inv(V)
     Y = np.einsum("kpi,kij->kpj", W, Vinv)
     S = U - np.einsum("kpi,kqi->pq", Y, W)
@@ -152,16 +162,7 @@ def covariance_of(blocks, names: tuple, sigma: float):
             condition_number=cond)
     Saa = (Q / w) @ Q.T
     Saa *= d[:, None] * d
-    Z = Y.transpose(1, 0, 2).reshape(P, 6 * K)  # [Y_1 ... Y_K]
-    cov = np.empty((P + 6 * K, P + 6 * K))
-    cov[:P, :P] = Saa
-    cov[:P, P:] = -Saa @ Z
-    cov[P:, :P] = cov[:P, P:].T
-    cov[P:, P:] = Z.T @ Saa @ Z
-    for k in range(K):
-        s = slice(P + 6 * k, P + 6 * k + 6)
-        cov[s, s] += Vinv[k]
-    return cov * sigma**2, cond
+    return ViewBlockCovariance(Saa, Y, Vinv, sigma**2), cond
 
 
 def _outliers(views, fit, point_index):
@@ -294,13 +295,13 @@ def _result(model, names, fixed, camera, views, point_index, fit, rejected, imag
     m = sum(len(r) for r in fit.residuals)
     dof = m - len(names) - 6 * len(views)
     sigma = float(np.sqrt(fit.sse / dof))
-    cov, cond = covariance_of(fit.blocks, names, sigma)
+    cov, cond = covariance_blocks(fit.blocks, names, sigma)
     fits = []
     for v, idx, pose, r in zip(views, point_index, fit.poses, fit.residuals):
         fits.append(ViewFit(v.name, list(v.images), pose[:3].copy(), pose[3:].copy(), v.p_view_mm[idx],
                             v.uv_px[idx], r.reshape(-1, 2), idx))
     x = np.concatenate([fit.a, fit.poses.ravel()])
-    return IntrinsicsResult(model=model, names=tuple(names), camera=solved, values=values, x=x, covariance=cov,
+    return IntrinsicsResult(model=model, names=tuple(names), camera=solved, values=values, x=x, covariance_blocks=cov,
                             sigma_px=sigma, views=fits, rejected=rejected, condition_number=cond,
                             iterations=fit.iterations, image_size=image_size, warnings=held_terms(model, names, fixed))
 
