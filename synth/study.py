@@ -29,6 +29,7 @@ import synth.studies.intrinsics_accuracy
 import synth.studies.markers
 import synth.studies.points
 import synth.studies.robust
+import synth.studies.scale
 import synth.studies.slit_motion
 import synth.studies.slit_sensors
 import synth.studies.speed
@@ -42,7 +43,7 @@ from synth.studies import moved_attribute
 STUDIES = tuple(getattr(synth.studies, m) for m in (
     "throughput", "points", "ellipse_bias", "crlb", "speed", "robust", "handeye", "cartesian", "handeye_sigma",
     "handeye_real", "slit_motion", "slit_sensors", "handeye_speed", "intrinsics", "intrinsics_accuracy",
-    "markers", "huge"))
+    "markers", "huge", "scale"))
 #: Study name (the subcommand) -> its module.
 BY_NAME = {study.NAME: study for study in STUDIES}
 
