@@ -101,8 +101,11 @@ def pair_indices(n: int) -> np.ndarray:
 
 #: Lines per point used by ``pairs="sparse"``.
 SPARSE_LINES_PER_POINT = 12
-#: Lines per point of the linear method's default line set (``pairs`` not given): all pairs up to
-#: 2 · 100 + 1 = 201 points, above that about 100 per point, O(N) (docs/extrinsics.md, "Point pairs").
+#: The linear method's default line set (``pairs`` not given, :func:`default_pairs`): all pairs, the
+#: paper's, up to this many points (499,500 lines), above it LINEAR_LINES_PER_POINT per point, O(N).
+LINEAR_ALL_PAIRS_POINTS = 1000
+#: Lines per point of the linear method's default above LINEAR_ALL_PAIRS_POINTS points: the camera
+#: centre's error is then within 10 % of all pairs' (docs/validation/extrinsics.md, "Scale").
 LINEAR_LINES_PER_POINT = 100
 #: Pairs per block of :func:`pair_blocks` (the line system is accumulated block by block).
 BLOCK_PAIRS = 1 << 15
@@ -153,6 +156,12 @@ def _row_block(n: int, start: int, stop: int) -> np.ndarray:
     first = np.cumsum(counts) - counts  # where each row's pairs begin
     j = np.arange(len(i)) - np.repeat(first, counts) + i + 1
     return np.column_stack([i, j])
+
+
+def default_pairs(n: int) -> str | int:
+    """The linear method's default line set for n points: "all" up to LINEAR_ALL_PAIRS_POINTS,
+    LINEAR_LINES_PER_POINT per point above (O(n) lines)."""
+    return "all" if n <= LINEAR_ALL_PAIRS_POINTS else LINEAR_LINES_PER_POINT
 
 
 def choose_pairs(n: int, pairs: str | int = "all") -> np.ndarray:

@@ -24,7 +24,7 @@ from ..errors import DegenerateConfigurationError, InputError
 from ..transforms import apply_transform, invert_transform, make_transform
 from .geometry import check_cheirality, prepare_geometry, reprojection_residuals, rms_px
 from .linear import RotationSolution, rotation_from_points
-from .lines import LINEAR_LINES_PER_POINT
+from .lines import default_pairs
 from .lm import single_threaded
 from .refine import WARN_NORMAL_CONDITION, check_estimate, refine, uncertainty
 from .result import Result
@@ -108,7 +108,7 @@ def solve_checked(p: np.ndarray, uv: np.ndarray, camera: Camera, *, method: str 
     focal = check_options(camera, method, fix_focal)
     if method == "linear" and estimate:
         raise InputError("`estimate` needs method='refined'")
-    chosen = pairs if pairs is not None else LINEAR_LINES_PER_POINT if method == "linear" else START_LINES_PER_POINT
+    chosen = pairs if pairs is not None else default_pairs(len(p)) if method == "linear" else START_LINES_PER_POINT
     sol, world_from_plane, xy, n_lines = _line_solution(p, uv, camera, focal, pivot, chosen)
     if method == "linear":
         return finish_extrinsics(sol, p, uv, xy, camera, world_from_plane, fix_focal=fix_focal, fix_sx=fix_sx,

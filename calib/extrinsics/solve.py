@@ -87,8 +87,10 @@ def solve_extrinsics(world_mm, pixels, camera: Camera, *, method: str = "linear"
         Which point pairs make the lines: "all" N(N−1)/2 as in the paper (O(N²)),
         "sparse", about 12 per point with short and long baselines (O(N);
         :func:`calib.extrinsics.lines.sparse_pair_indices`), or an int k, about k per point.
-        Default: "all" for the linear method (the paper's); START_LINES_PER_POINT (4)
-        for "refined", whose linear step only starts the refinement.
+        Default: for the linear method all pairs up to 1000 points (the paper's), about 100
+        per point above (:func:`calib.extrinsics.lines.default_pairs`, O(N)); START_LINES_PER_POINT (4) for
+        "refined", whose linear step only starts the refinement. Any line set is folded
+        into the system in blocks: the memory is O(N).
     robust : bool
         MSAC with minimal sets (6 points, or 4 coplanar), then the chosen method on the
         inliers (:mod:`calib.extrinsics.robust`); the Result has ``inliers``.

@@ -273,7 +273,8 @@ def scale_table(data: dict) -> str:
             lines.append(f"{r['n']:>6} {r['case']:17} {r['code']:6} {r.get('skipped') or r.get('error')}")
             continue
         lines.append(f"{r['n']:>6} {r['case']:17} {r['code']:6} {r['s']:>7.3f} {r['peak_mb']:>8.0f} "
-                     f"{r['growth_mb']:>7.0f} {r['traced_mb']:>9.1f} {r['lines']:>9} {r['centre_mm']:>9.3f} {r['centre_over_bound']:>6.2f} "
+                     f"{r['growth_mb']:>7.0f} {r['traced_mb']:>9.1f} {r['lines']:>9} {r['centre_mm']:>9.3f} "
+                     f"{r['centre_over_bound']:>6.2f} "
                      f"{r['rot_deg']:>8.4f}")
     acc = data["accuracy"]
     if acc:

@@ -11,6 +11,7 @@ from calib.extrinsics.geometry import plane_frame
 from calib.extrinsics.linear import accumulate_system, rotation_from_lines, rotation_from_points, system_matrix
 from calib.extrinsics.lines import (
     BLOCK_PAIRS,
+    LINEAR_ALL_PAIRS_POINTS,
     LINEAR_LINES_PER_POINT,
     choose_pairs,
     lines_from_points,
@@ -119,16 +120,18 @@ def test_all_pairs_never_builds_more_than_a_block_of_lines(monkeypatch):
 
 @pytest.mark.parametrize("coplanar", [False, True])
 def test_default_line_set_is_linear_in_n_and_exact_without_noise(monkeypatch, coplanar):
-    """Above 2 · LINEAR_LINES_PER_POINT + 1 points the default is about LINEAR_LINES_PER_POINT lines
-    per point (all pairs below), built in blocks; noise-free it recovers the truth."""
+    """Above LINEAR_ALL_PAIRS_POINTS points the default is about LINEAR_LINES_PER_POINT lines per
+    point (all pairs below), built in blocks; noise-free it recovers the truth."""
     sizes = _record_blocks(monkeypatch)
-    for n in (150, 3000, 12000):
+    for n in (150, LINEAR_ALL_PAIRS_POINTS, LINEAR_ALL_PAIRS_POINTS + 1, 12000):
         sizes.clear()
         scene = make_scene(np.random.default_rng([5, n]), n_points=n, coplanar=coplanar, focal_mm=25.0)
         r = solve_extrinsics(scene.p_world, scene.uv_px, scene.camera, method="linear")
-        expected = n * (n - 1) // 2 if n <= 2 * LINEAR_LINES_PER_POINT + 1 else \
-            len(sparse_pair_indices(n, LINEAR_LINES_PER_POINT))
-        assert r.n_lines == sum(sizes) == expected <= n * LINEAR_LINES_PER_POINT
+        if n <= LINEAR_ALL_PAIRS_POINTS:
+            assert r.n_lines == sum(sizes) == n * (n - 1) // 2
+        else:
+            assert r.n_lines == sum(sizes) == len(sparse_pair_indices(n, LINEAR_LINES_PER_POINT)) \
+                <= n * LINEAR_LINES_PER_POINT
         assert max(sizes) <= BLOCK_PAIRS
         T = scene.world_from_camera
         np.testing.assert_allclose(r.world_from_camera[:3, :3], T[:3, :3], rtol=0, atol=1e-9)
