@@ -5,7 +5,8 @@ random points (--n, default 1000, 3000, 10000) in a 1.5 m box, 3 m from a 2448 x
 (3.45 um pixels, f = 12 mm, f estimated, S_x solved), with Gaussian pixel noise (--noise-px,
 default 0.3): calib.solve_extrinsics with its default line set and with all N(N-1)/2 pairs
 (pairs="all"), and method="refined" with its default. Each case runs in a child process of its
-own (OMP_NUM_THREADS=1), which reports the wall time of the call (time.perf_counter), the peak
+own (OMP_NUM_THREADS=1), which reports the wall time of the call (time.perf_counter, the median
+of --repeat calls, default 3, after one warm-up call on 50 of the points), the peak
 resident memory of the process (ru_maxrss, the interpreter and its imports included) and its
 growth during the call, the peak of the memory the call allocates through Python (tracemalloc,
 numpy's arrays included; a second call, untimed), the number of lines, and the errors of the camera centre (mm), the
@@ -88,9 +89,12 @@ s = make_scene(np.random.default_rng(a["seed"]), n_points=a["n"], noise_px=a["no
                focal_mm=a["focal_mm"], extent_mm=a["extent_mm"], distance_mm=a["distance_mm"])
 calib.solve_extrinsics(s.p_world[:50], s.uv_px[:50], s.camera, **a["kw"])  # warm: imports and caches
 base = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
-t = time.perf_counter()
-r = calib.solve_extrinsics(s.p_world, s.uv_px, s.camera, **a["kw"])
-dt = time.perf_counter() - t
+times = []
+for _ in range(a["repeat"]):
+    t = time.perf_counter()
+    r = calib.solve_extrinsics(s.p_world, s.uv_px, s.camera, **a["kw"])
+    times.append(time.perf_counter() - t)
+dt = float(np.median(times))
 peak = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
 tracemalloc.start()
 calib.solve_extrinsics(s.p_world, s.uv_px, s.camera, **a["kw"])
@@ -148,14 +152,15 @@ def centre_bound_mm(n: int, seed: int, noise_px: float = NOISE_PX) -> float:
     return crlb_bounds(s.camera, np.linalg.inv(s.world_from_camera), s.p_world, noise_px)["f_free"]["pos_mm"]
 
 
-def linear_rows(n_list, seed: int, noise_px: float, before: str | None, before_max_lines: int) -> list:
+def linear_rows(n_list, seed: int, noise_px: float, before: str | None, before_max_lines: int,
+                repeat: int = 3) -> list:
     """One row per N, case and code ("after", and "before" with --before)."""
     rows = []
     for n in n_list:
         bound = centre_bound_mm(n, seed, noise_px)
         for case, kw in CASES:
             args = {"n": n, "seed": [seed, n], "noise_px": noise_px, "camera": CAMERA, "focal_mm": FOCAL_MM,
-                    "extent_mm": EXTENT_MM, "distance_mm": DISTANCE_MM, "kw": kw}
+                    "extent_mm": EXTENT_MM, "distance_mm": DISTANCE_MM, "kw": kw, "repeat": repeat}
             for code, path in (("after", str(CHECKOUT)), ("before", before)):
                 if path is None:
                     continue
@@ -233,12 +238,13 @@ def exponents(rows: list) -> dict:
 
 
 def scale(n_list=SCALE_N, views_list=SCALE_VIEWS, trials: int = 40, mc_n: int = 1000, seed: int = 0,
-          noise_px: float = NOISE_PX, before: str | None = None, before_max_lines: int = BEFORE_MAX_LINES) -> dict:
+          noise_px: float = NOISE_PX, before: str | None = None, before_max_lines: int = BEFORE_MAX_LINES,
+          repeat: int = 3) -> dict:
     """Run the study (module docstring); the JSON."""
     data = {"study": NAME, "seed": seed, "noise_px": noise_px, "scene": {"extent_mm": EXTENT_MM,
             "distance_mm": DISTANCE_MM, "focal_mm": FOCAL_MM, "camera": CAMERA}, "before": before,
-            "load_average_start": load_average()}
-    data["linear"] = linear_rows(n_list, seed, noise_px, before, before_max_lines)
+            "repeat": repeat, "load_average_start": load_average()}
+    data["linear"] = linear_rows(n_list, seed, noise_px, before, before_max_lines, repeat)
     data["accuracy"] = accuracy(mc_n, trials, seed, noise_px) if trials else None
     data["intrinsics"] = intrinsics_rows(views_list, seed, before)
     data["intrinsics_exponent"] = exponents(data["intrinsics"])
@@ -264,7 +270,8 @@ def scale_goals(data: dict) -> list:
 
 def scale_table(data: dict) -> str:
     lines = [f"linear method: {data['scene']['extent_mm']:g} mm box, camera {data['scene']['distance_mm']:g} mm away, "
-             f"f {data['scene']['focal_mm']:g} mm, {data['noise_px']:g} px noise; one child process per row",
+             f"f {data['scene']['focal_mm']:g} mm, {data['noise_px']:g} px noise; one child process per row, "
+             f"time: median of {data['repeat']} calls",
              f"{'N':>6} {'case':17} {'code':6} {'time s':>7} {'peak MB':>8} {'+MB':>7} {'traced MB':>9} {'lines':>9} "
              f"{'centre mm':>9} "
              f"{'/CRLB':>6} {'rot deg':>8}"]
@@ -309,6 +316,8 @@ def add_parser(sub) -> None:
     sp.add_argument("--before", metavar="DIR", help="also run the cases with PYTHONPATH=DIR (an older calib)")
     sp.add_argument("--before-max-lines", type=positive_int, default=BEFORE_MAX_LINES, metavar="M",
                     help=f"skip --before's all-pairs cases above M lines (default {BEFORE_MAX_LINES})")
+    sp.add_argument("--repeat", type=positive_int, default=3, metavar="R",
+                    help="timed calls of each linear-method case, the median reported (default 3)")
     add_seed(sp, "seed of the scenes and views (default 0)")
     add_json(sp)
 
@@ -323,7 +332,7 @@ def run(args) -> int:
     if args.before is not None and not os.path.isdir(os.path.join(args.before, "calib")):
         fail(f"--before {args.before}: no calib package in it")
     data = scale(args.n, args.views, args.trials, args.mc_n, args.seed, args.noise_px, args.before,
-                 args.before_max_lines)
+                 args.before_max_lines, args.repeat)
     print_table(scale_table(data), args)
     emit_json(data, args.json)
     return 0
