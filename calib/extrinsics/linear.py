@@ -19,6 +19,11 @@ drop out and the system has rank 5 in the six unknowns
 ``(r11, r21, r12, r22, r13/f, r23/f)``. That reduced system is solved
 instead, and the rest of R follows from orthonormality, as in Tsai's coplanar
 method.
+
+The M line equations are never held at once: :func:`accumulate_system` folds them block by
+block into the triangular factor of their QR factorisation (the square root of the normal
+matrix), on which the pivot, the rank and condition number checks and the solution run
+(:func:`rotation_from_points`, :func:`rotation_from_lines`). The memory is that of one block.
 """
 
 from __future__ import annotations
