@@ -2,24 +2,24 @@
 world_from_camera (eye-to-hand) from robot poses and views of a mask.
 
 Modules: :mod:`~calib.handeye.solver` (:func:`calibrate_hand_eye`), :mod:`~calib.handeye.starts`
-(paper mode, Cartesian groups, OpenCV's solvers), :mod:`~calib.handeye.model` (the joint model
-and its fit), :mod:`~calib.handeye.uncertainty` (robot-pose error model, cluster covariance),
+(paper mode, Cartesian groups, OpenCV's solvers), :mod:`~calib.handeye.model` (the joint problem
+and its fit), :mod:`~calib.handeye.refine` (one fit per robot model),
+:mod:`~calib.handeye.uncertainty` (robot-pose error model, cluster covariance),
 :mod:`~calib.handeye.validation` (leave one station out), :mod:`~calib.handeye.result`
 (:class:`HandEyeResult`), :mod:`~calib.handeye.overlay` (per-station pictures and points files).
 """
 
 from .model import joint_residuals
 from .overlay import StationProjection, station_views, write_station_overlays, write_station_points
+from .refine import AUTO_MAP_MARGIN, ROBOT_MODELS
 from .result import HandEyeResult, pose_summary
 from .solver import (
-    AUTO_MAP_MARGIN,
     FOCAL_SHIFT_SIGMAS,
     ILL_DETERMINED_FRACTION,
     JACKKNIFE_RATIO,
     NEAR_SINGULAR_CONDITION,
     OUTLIER_STATION_RATIO,
     ROBOT_EXACT_RATIO,
-    ROBOT_MODELS,
     calibrate_hand_eye,
 )
 from .starts import (

@@ -17,7 +17,7 @@ parameters): its fit eliminates the blocks by the Schur complement (:func:`map_n
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 from scipy.optimize import least_squares
@@ -283,49 +283,208 @@ def joint_residuals(x, stations, camera, X0, Y0, lay, intr, w_prior, sigma_px) -
     return np.concatenate(r_all), np.vstack(J_all)
 
 
-def fit_joint(stations, camera, X0, Y0, fix_y, intr, robot_sigma, sigma_px, given_sigma=False, light=False,
-        whiten=None, dense=False) -> dict:
-    """Levenberg–Marquardt of the joint problem from (X0, Y0, camera). ``light``: only the
-    solution (X, Y, camera), without the covariance, for leave-one-out refits. ``whiten``:
-    per station (U (2N_k, 6), c (6,)) of :func:`whitening`: the robot-pose errors integrated
-    out (generalised least squares with V_k fixed at a linearisation) instead of estimated
-    per station; it needs ``robot_sigma`` None and ``sigma_px`` = σ_p of the whitening.
+@dataclass(frozen=True)
+class JointProblem:
+    """The joint hand-eye problem: the stations, the start, the layout and the camera.
+
+    Attributes
+    ----------
+    stations : list of Station
+    camera : Camera
+        The start's intrinsics (and the model of the estimated ones).
+    X0, Y0 : ndarray (4, 4)
+        The start: the hand-eye transform and the mask pose (module docstring), mm.
+    fix_y : bool
+        Y is known (the mask pose given): no Y parameters.
+    intr : tuple of str
+        The estimated intrinsics (names of :func:`calib.extrinsics.refine.parameter_names`).
+    """
+
+    stations: list
+    camera: Camera
+    X0: np.ndarray
+    Y0: np.ndarray
+    fix_y: bool
+    intr: tuple
+
+    @property
+    def eye_in_hand(self) -> bool:
+        return self.stations[0].eye_in_hand
+
+    def layout(self, robot: bool = False, n_stations: int | None = None) -> dict:
+        """:func:`parameter_layout` of this problem (``n_stations`` corrections with ``robot``)."""
+        return parameter_layout(len(self.stations) if n_stations is None else n_stations, self.fix_y,
+                                list(self.intr), robot)
+
+    def model(self) -> ProjectionModel:
+        """The projection model of the estimated intrinsics: start values and the fit's Camera."""
+        return ProjectionModel(self.camera, ("rx", "ry", "rz", "tx", "ty", "tz", *self.intr), self.stations[0].p_mask)
+
+    def start_vector(self, lay: dict) -> np.ndarray:
+        """The parameter vector of the start (zero increments, the intrinsics' values) for ``lay``."""
+        start = self.model().camera_values
+        x = np.zeros(len(lay["names"]))
+        for i, n in enumerate(self.intr):
+            x[lay["intr"] + i] = start[n]
+        return x
+
+    def residuals(self, x, lay, w_prior, sigma_px) -> tuple:
+        """:func:`joint_residuals` at parameters x."""
+        return joint_residuals(x, self.stations, self.camera, self.X0, self.Y0, lay, list(self.intr), w_prior,
+                               sigma_px)
+
+    def stacked(self, x, lay, sigma_px, corrections=None) -> tuple:
+        """:func:`stacked_residuals` at parameters x."""
+        return stacked_residuals(x, self.stations, self.camera, self.X0, self.Y0, lay, list(self.intr), sigma_px,
+                                 corrections)
+
+    def linearise(self) -> dict:
+        """Per-station blocks of the linearised model at the start (robot poses as reported).
+
+        Returns a dict of stacked arrays: ``JtJ`` (K, P, P), ``GtJ`` (K, 6, P), ``GtG`` (K, 6, 6),
+        ``Jtr`` (K, P), ``Gtr`` (K, 6), ``rtr`` (K,), ``n`` (K,) pixel coordinates, and ``J``,
+        ``r``, ``G`` (lists of the per-station (2N_k, P), (2N_k,) and (2N_k, 6) arrays, px,
+        unweighted): J in the calibration's parameters, G in a correction of the station's
+        robot pose (:mod:`calib.handeye.uncertainty`).
+        """
+        lay = self.layout(robot=True, n_stations=1)
+        P0 = lay["robot"]
+        r_all, J_all = self.stacked(self.start_vector(lay), lay, 1.0)
+        out = {k: [] for k in ("JtJ", "GtJ", "GtG", "Jtr", "Gtr", "rtr", "n", "J", "r", "G")}
+        i = 0
+        for s in self.stations:
+            n = 2 * len(s.uv)
+            r, J, G = r_all[i:i + n], J_all[i:i + n, :P0], J_all[i:i + n, P0:]
+            i += n
+            for key, v in (("JtJ", J.T @ J), ("GtJ", G.T @ J), ("GtG", G.T @ G), ("Jtr", J.T @ r),
+                           ("Gtr", G.T @ r), ("rtr", r @ r), ("n", n), ("J", J), ("r", r), ("G", G)):
+                out[key].append(v)
+        return {k: (v if k in ("J", "r", "G") else np.array(v)) for k, v in out.items()}
+
+    def restart(self, fit: JointFit) -> JointProblem:
+        """The same problem started from a fit's X, Y and camera."""
+        return replace(self, camera=fit.camera, X0=fit.X, Y0=fit.Y)
+
+    def without(self, k: int) -> JointProblem:
+        """The problem without station k."""
+        return replace(self, stations=[s for i, s in enumerate(self.stations) if i != k])
+
+
+@dataclass
+class JointFit:
+    """A solution of the joint problem (:func:`fit_joint`).
+
+    Attributes
+    ----------
+    X, Y : ndarray (4, 4)
+        The hand-eye transform and the mask pose, mm.
+    camera : Camera
+        With the fitted intrinsics.
+    residuals : list of ndarray (N_k, 2) or None
+        Projected minus observed px per station (None for a ``light`` fit, as below).
+    sigma_px : float or None
+        The pixel σ estimated from the pixel residuals (their degrees of freedom).
+    uncertainty : dict or None
+        :func:`uncertainty_summary` of (X, Y, intrinsics).
+    camera_from_mask : list of ndarray (4, 4) or None
+        Each station's pose through the fitted chain (with its robot correction).
+    robot : list of ndarray (6,) or None
+        Each station's robot-pose correction (ω rad, τ mm), with a robot prior.
+    condition_number : float or None
+        Of the equilibrated normal matrix.
+    iterations : int or None
+        Evaluations of the minimiser.
+    lay : dict or None
+        :func:`parameter_layout` of the fit.
+    """
+
+    X: np.ndarray
+    Y: np.ndarray
+    camera: Camera
+    residuals: list | None = None
+    sigma_px: float | None = None
+    uncertainty: dict | None = None
+    camera_from_mask: list | None = None
+    robot: list | None = None
+    condition_number: float | None = None
+    iterations: int | None = None
+    lay: dict | None = None
+
+
+def fit_joint(problem: JointProblem, robot_sigma, sigma_px, *, given_sigma=False, light=False, whiten=None,
+              dense=False) -> JointFit:
+    """Levenberg–Marquardt of the joint problem from its start. ``light``: only the solution (X, Y,
+    camera), without the covariance, for leave-one-out refits. ``whiten``: per station
+    (U (2N_k, 6), c (6,)) of :func:`calib.handeye.uncertainty.whitening`: the robot-pose errors
+    integrated out (generalised least squares with V_k fixed at a linearisation) instead of
+    estimated per station; it needs ``robot_sigma`` None and ``sigma_px`` = σ_p of the whitening.
 
     With ``robot_sigma`` (the MAP) each step eliminates the stations' 6 × 6 correction blocks
     by the Schur complement (:func:`calib.extrinsics.lm.schur_step`), batched over the
     stations, and the covariance of (X, Y, intrinsics) is the inverse of the Schur complement
     at the minimum: time and memory grow linearly with the number of stations.
     ``dense=True`` solves the same problem with MINPACK's LM on the dense Jacobian (12 + 6K
-    columns) instead, as calib did before (the tests compare the two)."""
-    lay = parameter_layout(len(stations), fix_y, intr, robot_sigma is not None)
-    names = lay["names"]
-    P = len(names)
-    model_names = ("rx", "ry", "rz", "tx", "ty", "tz", *intr)
-    model0 = ProjectionModel(camera, model_names, stations[0].p_mask)  # start values and the result's Camera
-    start = model0.camera_values
-    x0 = np.zeros(P)
-    for i, n in enumerate(intr):
-        x0[lay["intr"] + i] = start[n]
-    eye_in_hand = stations[0].eye_in_hand
+    columns) instead (the tests compare the two). Without robot corrections the fit is
+    MINPACK's LM (:func:`_minpack_fit`, which says why)."""
+    lay = problem.layout(robot=robot_sigma is not None)
+    P = len(lay["names"])
     w_prior = None
     if robot_sigma is not None:
         w_prior = np.tile(np.r_[np.full(3, 1.0 / np.radians(robot_sigma[0])), np.full(3, 1.0 / robot_sigma[1])],
-                          len(stations))
-    n_obs = sum(2 * len(s.uv) for s in stations)
+                          len(problem.stations))
+    n_obs = sum(2 * len(s.uv) for s in problem.stations)
     if n_obs <= P:
         raise DegenerateConfigurationError(f"{n_obs} pixel coordinates for {P} parameters: add stations or points")
     if robot_sigma is not None and not dense and whiten is None:
-        return _fit_map(stations, camera, X0, Y0, lay, intr, w_prior[:6] ** 2, sigma_px, x0[:lay["robot"]], model0,
-                        n_obs, light)
+        return _fit_map(problem, lay, w_prior[:6] ** 2, sigma_px, n_obs, light)
+    x, r, J, nfev = _minpack_fit(problem, lay, w_prior, sigma_px, whiten)
+    X = DifferentiablePose.leaf(problem.X0, x, 0, P).matrix()
+    Y = problem.Y0 if lay["y"] is None else DifferentiablePose.leaf(problem.Y0, x, lay["y"], P).matrix()
+    cam = problem.model().camera_for(np.r_[np.zeros(6), x[lay["intr"]:lay["intr"] + len(problem.intr)]])
+    if light:
+        return JointFit(X, Y, cam)
+    cond, cov, est_sigma = _dense_covariance(r, J, n_obs, sigma_px, lay["names"],
+                                             scaled=not (given_sigma or robot_sigma is not None))
+    keep = [i for i, n in enumerate(lay["names"]) if not n.startswith("robot")]
+    unc = uncertainty_summary(cov[np.ix_(keep, keep)], lay, list(problem.intr), problem.eye_in_hand,
+                              sigma_px if (given_sigma or robot_sigma is not None) else est_sigma)
+    robot = [x[lay["robot"] + 6 * k:lay["robot"] + 6 * k + 6] for k in range(len(problem.stations))] \
+        if robot_sigma is not None else None
+    poses = chain_poses(x, problem.stations, problem.X0, problem.Y0, lay)
+    return JointFit(X, Y, cam, _split_stations(r, problem.stations, sigma_px), est_sigma, unc,
+                    [C.matrix() for C in poses], robot, cond, nfev, lay)
+
+
+def _split_stations(r, stations, sigma_px) -> list:
+    """The pixel rows of weighted residuals r (px / σ_p) as each station's (N_k, 2) px."""
+    residuals, i = [], 0
+    for s in stations:
+        n = 2 * len(s.uv)
+        residuals.append(r[i:i + n].reshape(-1, 2) * sigma_px)
+        i += n
+    return residuals
+
+
+def _minpack_fit(problem, lay, w_prior, sigma_px, whiten) -> tuple:
+    """(x, r, J, evaluations): MINPACK's LM (scipy ``least_squares(method="lm")``) on the dense Jacobian.
+
+    MINPACK rather than calib's own dense LM (:func:`calib.extrinsics.lm.levenberg_marquardt`,
+    run to the numerical minimum, ``sigma_tol=0``): measured on every robot-exact and
+    leave-one-out fit of the hand-eye studies (handeye 2 × 10 trials, cartesian 10,
+    handeye-sigma 4; 1842 fits, seed 0), the two agree to a median 3e-13 relative on the
+    fitted transforms, but 66 fits (3.6 %) differ by more than 1e-9 (up to 1.3e-7 with f and
+    S_x free, Cartesian mode; 1.2e-8 on a rotation matrix), at 0.77× MINPACK's time. Not the
+    same results to 1e-9, so MINPACK stays (it is what the recorded values were made with).
+    """
     cache = {}
 
     def evaluate(x):
         if "x" not in cache or not np.array_equal(cache["x"], x):
             cache["x"] = x.copy()
-            r, J = joint_residuals(x, stations, camera, X0, Y0, lay, intr, w_prior, sigma_px)
+            r, J = problem.residuals(x, lay, w_prior, sigma_px)
             if whiten is not None:
                 i = 0
-                for s, (U, c) in zip(stations, whiten):
+                for s, (U, c) in zip(problem.stations, whiten):
                     n = 2 * len(s.uv)
                     r[i:i + n] += U @ (c * (U.T @ r[i:i + n]))
                     J[i:i + n] += U @ (c[:, None] * (U.T @ J[i:i + n]))
@@ -333,19 +492,20 @@ def fit_joint(stations, camera, X0, Y0, fix_y, intr, robot_sigma, sigma_px, give
             cache["r"], cache["J"] = r, J
         return cache["r"], cache["J"]
 
-    scale = np.ones(P)
-    for i, n in enumerate(intr):
+    start = problem.model().camera_values
+    x0 = problem.start_vector(lay)
+    scale = np.ones(len(x0))
+    for i, n in enumerate(problem.intr):
         scale[lay["intr"] + i] = max(abs(start[n]), 1e-3) if n != "kappa1" else 1e-4
     sol = least_squares(lambda x: evaluate(x)[0], x0, jac=lambda x: evaluate(x)[1], method="lm",
                         x_scale=scale, xtol=1e-12, ftol=1e-12, gtol=1e-12, max_nfev=200)
-    x = sol.x
-    r, J = evaluate(x)
-    poses = chain_poses(x, stations, X0, Y0, lay)
-    X = DifferentiablePose.leaf(X0, x, 0, P).matrix()
-    Y = Y0 if lay["y"] is None else DifferentiablePose.leaf(Y0, x, lay["y"], P).matrix()
-    cam = model0.camera_for(np.r_[np.zeros(6), x[lay["intr"]:lay["intr"] + len(intr)]])
-    if light:
-        return {"X": X, "Y": Y, "camera": cam}
+    r, J = evaluate(sol.x)
+    return sol.x, r, J, int(sol.nfev)
+
+
+def _dense_covariance(r, J, n_obs, sigma_px, names, scaled) -> tuple:
+    """(condition number, covariance (P, P), pixel σ) at a dense fit's minimum; ``scaled``: the
+    covariance scaled by the estimated pixel σ (else by the given ``sigma_px``)."""
     JtJ = J.T @ J
     d = 1.0 / np.sqrt(np.maximum(np.diag(JtJ), 1e-300))
     eq = JtJ * np.outer(d, d)
@@ -357,21 +517,8 @@ def fit_joint(stations, camera, X0, Y0, fix_y, intr, robot_sigma, sigma_px, give
     Jp = J[:n_obs]
     dof = n_obs - float(np.sum((Jp.T @ Jp) * cov_unit))
     est_sigma = float(np.sqrt(sse_pix / max(dof, 1.0)))
-    factor = 1.0 if (given_sigma or robot_sigma is not None) else (est_sigma / sigma_px) ** 2
-    cov = factor * cov_unit
-    residuals, i = [], 0
-    for s in stations:
-        n = 2 * len(s.uv)
-        residuals.append(r[i:i + n].reshape(-1, 2) * sigma_px)
-        i += n
-    keep = [i for i, n in enumerate(names) if not n.startswith("robot")]
-    unc = uncertainty_summary(cov[np.ix_(keep, keep)], lay, intr, eye_in_hand,
-                       sigma_px if (given_sigma or robot_sigma is not None) else est_sigma)
-    robot = [x[lay["robot"] + 6 * k:lay["robot"] + 6 * k + 6] for k in range(len(stations))] \
-        if robot_sigma is not None else None
-    return {"X": X, "Y": Y, "camera": cam, "residuals": residuals, "sigma_px": est_sigma, "uncertainty": unc,
-            "camera_from_mask": [C.matrix() for C in poses], "robot": robot, "condition_number": cond,
-            "iterations": int(sol.nfev), "lay": lay}
+    factor = (est_sigma / sigma_px) ** 2 if scaled else 1.0
+    return cond, factor * cov_unit, est_sigma
 
 
 #: The joint problem is refused above this condition number of its equilibrated normal matrix.
@@ -479,14 +626,16 @@ def bordered_condition_number(blocks) -> tuple:
     return largest(normal) * largest(inverse), Sinv, Vinv, Y
 
 
-def _fit_map(stations, camera, X0, Y0, lay, intr, prior_w2, sigma_px, a0, model0, n_obs, light) -> dict:
+def _fit_map(problem, lay, prior_w2, sigma_px, n_obs, light) -> JointFit:
     """:func:`fit_joint` with robot corrections: Levenberg–Marquardt with the stations' blocks eliminated."""
+    stations, X0, Y0, intr = problem.stations, problem.X0, problem.Y0, list(problem.intr)
     K, P0 = len(stations), lay["robot"]
     P = P0 + 6 * K
-    lay1 = parameter_layout(1, lay["y"] is None, intr, True)
+    lay1 = problem.layout(robot=True, n_stations=1)
+    a0 = problem.start_vector(lay)[:P0]
 
     def linear(a, b):
-        return map_normal_blocks(stations, camera, X0, Y0, lay1, intr, prior_w2, sigma_px, a, b)
+        return map_normal_blocks(stations, problem.camera, X0, Y0, lay1, intr, prior_w2, sigma_px, a, b)
 
     scale = np.r_[np.abs(a0), np.zeros(6 * K)] + 1e-12
     a, b, (r, blocks, _), nfev = schur_levenberg_marquardt(
@@ -495,9 +644,9 @@ def _fit_map(stations, camera, X0, Y0, lay, intr, prior_w2, sigma_px, a0, model0
     C = stacked_chain(np.r_[a, np.zeros(6)], stations, X0, Y0, lay1, b)
     X = DifferentiablePose.leaf(X0, a, 0, P0).matrix()
     Y = Y0 if lay["y"] is None else DifferentiablePose.leaf(Y0, a, lay["y"], P0).matrix()
-    cam = model0.camera_for(np.r_[np.zeros(6), a[lay["intr"]:]])
+    cam = problem.model().camera_for(np.r_[np.zeros(6), a[lay["intr"]:]])
     if light:
-        return {"X": X, "Y": Y, "camera": cam}
+        return JointFit(X, Y, cam)
     cond, Sinv, Vinv, Yk = bordered_condition_number(blocks)
     _check_condition(cond, lay["names"])
     # pixel degrees of freedom n − tr(J_pixᵀJ_pix H⁻¹) = n − P + Σ_k tr(Λ (H⁻¹)_kk), Λ the prior's
@@ -505,12 +654,6 @@ def _fit_map(stations, camera, X0, Y0, lay, intr, prior_w2, sigma_px, a0, model0
     Hbb = np.einsum("kii->i", Vinv) + np.einsum("kpi,pq,kqi->i", Yk, Sinv, Yk)
     dof = n_obs - P + float(prior_w2 @ Hbb)
     est_sigma = float(np.sqrt(float(r @ r) * sigma_px**2 / max(dof, 1.0)))
-    residuals, i = [], 0
-    for s in stations:
-        m = 2 * len(s.uv)
-        residuals.append(r[i:i + m].reshape(-1, 2) * sigma_px)
-        i += m
-    unc = uncertainty_summary(Sinv, lay, intr, stations[0].eye_in_hand, sigma_px)
-    return {"X": X, "Y": Y, "camera": cam, "residuals": residuals, "sigma_px": est_sigma, "uncertainty": unc,
-            "camera_from_mask": [make_transform(R, t) for R, t in zip(C.R, C.t)], "robot": list(b.copy()),
-            "condition_number": cond, "iterations": nfev, "lay": lay}
+    unc = uncertainty_summary(Sinv, lay, intr, problem.eye_in_hand, sigma_px)
+    return JointFit(X, Y, cam, _split_stations(r, stations, sigma_px), est_sigma, unc,
+                    [make_transform(R, t) for R, t in zip(C.R, C.t)], list(b.copy()), cond, nfev, lay)

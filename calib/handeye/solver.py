@@ -13,7 +13,11 @@ mask points:
 
 So ``camera_from_mask_k = inv(X) @ A_k @ Y`` with ``A_k = inv(B_k)`` or ``B_k``.
 
-Steps of :func:`calibrate_hand_eye`:
+:func:`calibrate_hand_eye` reads check → start → refine → validate → report: the inputs are
+checked (:class:`Setup`), the start found (steps 1–3, :class:`Start`), the joint problem
+(:class:`calib.handeye.model.JointProblem`) refined under the robot model
+(:func:`calib.handeye.refine.refine`, step 4), validated by leaving stations out, and
+reported (:class:`HandEyeResult`). The steps:
 
 1. **Paper mode** (the mask pose known, as in paper 2). Each station's camera pose is
    solved (:func:`calib.solve_extrinsics`), and eq 18,
@@ -39,23 +43,28 @@ Steps of :func:`calibrate_hand_eye`:
    that standard deviation (a MAP estimate; pixels are weighted by ``pixel_sigma``).
 
 The pieces: :mod:`calib.handeye.starts` (steps 1–3), :mod:`calib.handeye.model` (the chain,
-its analytic Jacobian and the fit of step 4), :mod:`calib.handeye.uncertainty` (the robot-pose
+its analytic Jacobian and the fit of step 4), :mod:`calib.handeye.refine` (one fit per robot
+model, chosen from a table), :mod:`calib.handeye.uncertainty` (the robot-pose
 error model and the station-cluster covariance), :mod:`calib.handeye.validation`
 (leave-one-station-out) and :mod:`calib.handeye.result` (:class:`HandEyeResult`).
 """
 
 from __future__ import annotations
 
+from dataclasses import dataclass
+
 import numpy as np
 
 from ..camera import Camera
 from ..checks import check_array, check_transform
 from ..errors import DegenerateConfigurationError, InputError
+from ..extrinsics.pose import focal_choice
 from ..extrinsics.refine import check_estimate, parameter_names
 from ..extrinsics.solve import rms_px
 from ..io import robot_units_warning
 from ..transforms import invert_transform
-from .model import Station, fit_joint, station_residuals, uncertainty_summary
+from .model import JointProblem, Station, station_residuals
+from .refine import ROBOT_MODELS, HandEyeFit, RefineOptions, refine
 from .result import HandEyeResult
 from .starts import (
     CARTESIAN_TOL_DEG,
@@ -64,25 +73,15 @@ from .starts import (
     single_view_poses,
     unknown_mask_start,
 )
-from .uncertainty import (
-    ROBOT_LR_THRESHOLD,
-    cluster_covariance,
-    estimate_error_model,
-    linearise,
-    ols_covariance,
-    scaled_blocks,
-)
-from .validation import leave_one_out, loo_folds, loo_rms, observed_poses, validation_summary
+from .validation import validation_summary
+
+__all__ = ["FOCAL_SHIFT_SIGMAS", "ILL_DETERMINED_FRACTION", "JACKKNIFE_RATIO", "NEAR_SINGULAR_CONDITION",
+           "OUTLIER_STATION_RATIO", "ROBOT_EXACT_RATIO", "calibrate_hand_eye"]
 
 OUTLIER_STATION_RATIO = 4.0
 #: Without robot_sigma, a joint RMS over this multiple of the single-view RMS is flagged: the
 #: robot's reported poses are then less exact than the camera's own measurements.
 ROBOT_EXACT_RATIO = 2.0
-#: ``robot_model`` values of :func:`calibrate_hand_eye`.
-ROBOT_MODELS = ("auto", "exact", "estimated")
-#: robot_model="auto" keeps the MAP of the estimated robot-error model only when its leave-one-out
-#: pixel RMS is below this fraction of the robot-exact fit's.
-AUTO_MAP_MARGIN = 0.8
 #: The station jackknife and the reported σ disagreeing by more than this factor is flagged.
 JACKKNIFE_RATIO = 2.0
 #: An estimated intrinsic (f, S_x, the centre) whose σ exceeds this fraction of its value is flagged.
@@ -93,6 +92,33 @@ FOCAL_SHIFT_SIGMAS = 3.0
 #: (above 1e14 it is refused).
 NEAR_SINGULAR_CONDITION = 1e10
 
+
+@dataclass
+class Setup:
+    """The checked input of :func:`calibrate_hand_eye`: the stations, the known mask pose (Y) or
+    None, the set-up, the focal choice, and whether ``estimate`` was left to the default."""
+
+    stations: list
+    known: np.ndarray | None
+    eye_in_hand: bool
+    fix_focal: bool
+    estimate: tuple
+    default_estimate: bool
+
+
+@dataclass
+class Start:
+    """The start of the joint fit (:mod:`calib.handeye.starts`): X0, Y0, the camera, and what the
+    result reports of it."""
+
+    X0: np.ndarray
+    Y0: np.ndarray
+    camera: Camera
+    initialisation: str
+    paper: dict | None = None
+    candidates: dict | None = None
+    groups: list | None = None
+    auto_sx: bool = False
 
 
 def calibrate_hand_eye(world_from_flange, views, camera: Camera, *, world_from_mask=None, flange_from_mask=None,
@@ -166,131 +192,40 @@ def calibrate_hand_eye(world_from_flange, views, camera: Camera, *, world_from_m
         Too few stations, stations without enough rotation when the mask pose is
         unknown, or a singular joint problem (with its condition number).
     """
+    options = _check_options(robot_model, robot_sigma, pixel_sigma, validation)
+    setup = _check_inputs(world_from_flange, views, camera, world_from_mask, flange_from_mask, eye_to_hand,
+                          fix_focal, estimate, names)
+    warnings = []
+    start = _start(setup, camera, cartesian_tol_deg, warnings)
+    warnings += robot_units_warning([s.B for s in setup.stations], [s.camera_from_mask for s in setup.stations],
+                                    setup.eye_in_hand)
+    problem = JointProblem(setup.stations, start.camera, start.X0, start.Y0, setup.known is not None,
+                           _estimated_intrinsics(setup, start))
+    fit = refine(problem, options)
+    valid = validation_summary(fit, setup.eye_in_hand)
+    rows = _station_rows(fit, setup.stations)
+    warnings += _fit_warnings(fit, valid, rows, setup.stations, camera, options)
+    return _report(setup, start, fit, valid, rows, warnings)
+
+
+def _check_options(robot_model, robot_sigma, pixel_sigma, validation) -> RefineOptions:
+    """The robot model's arguments of :func:`calibrate_hand_eye`, checked."""
     if robot_model not in ROBOT_MODELS:
         raise InputError(f"`robot_model` must be one of {', '.join(ROBOT_MODELS)}, got {robot_model!r}")
-    estimate, fix_focal = _focal_choice(estimate, fix_focal, camera)
-    stations, camera, known = _check_inputs(world_from_flange, views, camera, world_from_mask, flange_from_mask,
-                                            eye_to_hand, fix_focal, names)
-    camera_file = camera
-    eye_in_hand = not eye_to_hand
     if robot_sigma is not None:
         robot_sigma = check_array(robot_sigma, "robot_sigma", (2,))
         if np.any(robot_sigma <= 0):
             raise InputError(f"`robot_sigma` must be two positive numbers (deg, mm), got {robot_sigma.tolist()}")
     if pixel_sigma is not None and not pixel_sigma > 0:
         raise InputError(f"`pixel_sigma` must be > 0 px, got {pixel_sigma!r}")
-    warnings = []
-    groups = cartesian_groups(stations, cartesian_tol_deg) if known is not None else []
-    paper, candidates, groups_used = None, {}, []
-    if known is not None:
-        X0, camera, paper, groups_used, auto_sx = known_mask_start(stations, camera, known, eye_in_hand, groups,
-                                                                  fix_focal, warnings)
-        Y0 = known
-        initialisation = ("cartesian" if groups_used else "eq18-mean") if eye_in_hand else "stacked"
-    else:
-        auto_sx = False
-        camera = single_view_poses(stations, camera, fix_focal, warnings)
-        X0, Y0, candidates, initialisation = unknown_mask_start(stations, camera, warnings)
-    warnings += robot_units_warning([s.B for s in stations], [s.camera_from_mask for s in stations], eye_in_hand)
-    if estimate is None:
-        estimate = ("sx",) if auto_sx and not fix_focal else ()
-    estimate = check_estimate(estimate, camera)
-    fit = _refine(stations, camera, X0, Y0, fix_y=known is not None, fix_focal=fix_focal, estimate=estimate,
-                  robot_model=robot_model, robot_sigma=robot_sigma, pixel_sigma=pixel_sigma, validation=validation)
-    X, Y, camera = fit["X"], fit["Y"], fit["camera"]
-    residuals = fit["residuals"]
-    all_r = np.concatenate(residuals)
-    rms = rms_px(all_r)
-    rows = []
-    for k, (s, r) in enumerate(zip(stations, residuals)):
-        row = {"station": k, "name": s.name, "n_points": len(s.uv), "rms_px": rms_px(r),
-               "max_px": float(np.linalg.norm(r, axis=1).max()), "camera_from_mask": fit["camera_from_mask"][k]}
-        if fit["robot"] is not None:
-            row["robot_correction_deg"] = float(np.degrees(np.linalg.norm(fit["robot"][k][:3])))
-            row["robot_correction_mm"] = float(np.linalg.norm(fit["robot"][k][3:]))
-        rows.append(row)
-    single = [rms_px(station_residuals(camera, s.camera_from_mask, s)) for s in stations
-              if s.camera_from_mask is not None]
-    if fit["kind"] == "exact" and single and rms > ROBOT_EXACT_RATIO * float(np.median(single)) + 0.05:
-        warnings.append(f"the joint fit's rms {rms:.3g} px is over {ROBOT_EXACT_RATIO:g}× the median single-view rms "
-                        f"{np.median(single):.3g} px: the robot poses and the camera model disagree at this level; "
-                        "check the poses' units and accuracy and the intrinsics (e.g. free f or distortion)" +
-                        ("" if robot_model == "auto" else
-                         ", or let calib estimate the robot-pose errors (the default robot_model='auto')"))
-    valid = validation_summary(fit, eye_in_hand)
-    warnings += _quality_warnings(fit, valid, camera_file, eye_in_hand)
-    med = float(np.median([r["rms_px"] for r in rows]))
-    for r in rows:
-        if len(rows) >= 3 and r["rms_px"] > OUTLIER_STATION_RATIO * max(med, 0.05):
-            warnings.append(f"station {r['name']}: rms {r['rms_px']:.3g} px is over {OUTLIER_STATION_RATIO:g}× the "
-                            f"median {med:.3g} px: check its robot pose and detection")
-    return HandEyeResult(
-        eye_in_hand=eye_in_hand,
-        flange_from_camera=X if eye_in_hand else None, world_from_mask=Y if eye_in_hand else None,
-        world_from_camera=None if eye_in_hand else X, flange_from_mask=None if eye_in_hand else Y,
-        camera=camera, focal_length_mm=float(camera.focal_mm), sx=float(camera.sx), rms_px=rms,
-        n_points=int(len(all_r)), stations=rows, mask_known=known is not None, initialisation=initialisation,
-        cartesian_groups=groups_used, paper=paper, candidates=candidates,
-        uncertainty=fit["uncertainty"], warnings=warnings, residuals_px=residuals,
-        robot_exact_rms_px=fit["robot_exact_rms"] if fit["robot"] is not None else None,
-        robot_model=fit["kind"], validation=valid)
-
-
-def _focal_choice(estimate, fix_focal, camera):
-    """(estimate without "f", fix_focal resolved): ``"f"`` in ``estimate`` frees f; ``fix_focal``
-    None follows the camera (an opencv matrix keeps f, a tsai focal_mm is a start)."""
-    if isinstance(estimate, str):
-        estimate = [e.strip() for e in estimate.split(",") if e.strip()]
-    if estimate is not None and "f" in estimate:
-        if fix_focal:
-            raise InputError("fix_focal and estimate 'f' contradict each other: give one")
-        return tuple(e for e in estimate if e != "f"), False
-    if fix_focal is None:
-        fix_focal = camera.focal_is_calibrated if isinstance(camera, Camera) else False
-    return estimate, bool(fix_focal)
-
-
-
-def _quality_warnings(fit, valid, camera_file, eye_in_hand) -> list:
-    """Ill-determined intrinsics, a near-singular system, f far from the file's, σ against the jackknife."""
-    out, unc, cam = [], fit["uncertainty"], fit["camera"]
-    values = {"focal_length_mm": ("f", cam.focal_mm), "sx": ("S_x", cam.sx), "cx": ("the centre's cx", cam.cx),
-              "cy": ("the centre's cy", cam.cy)}
-    for key, (what, value) in values.items():
-        if key in unc and value and unc[key] > ILL_DETERMINED_FRACTION * abs(value):
-            out.append(f"{what} is ill-determined: σ {unc[key]:.3g} is {100 * unc[key] / abs(value):.3g}% of its "
-                       f"value {value:.6g}; keep it fixed or add stations that tilt the mask more")
-    if fit["condition_number"] > NEAR_SINGULAR_CONDITION:
-        out.append(f"the joint problem is near-singular (condition number {fit['condition_number']:.3g}): some "
-                   "parameters are barely determined; add tilted stations or estimate fewer intrinsics")
-    if "focal_length_mm" in unc and camera_file.focal_mm is not None and unc["focal_length_mm"] > 0:
-        z = (cam.focal_mm - camera_file.focal_mm) / unc["focal_length_mm"]
-        if abs(z) > FOCAL_SHIFT_SIGMAS:
-            out.append(f"f moved from the camera file's {camera_file.focal_mm:.6g} to {cam.focal_mm:.6g} "
-                       f"({100 * (cam.focal_mm / camera_file.focal_mm - 1):+.2g}%, {z:+.1f}σ): the free f is "
-                       "absorbing another error (robot poses, distortion); with a calibrated camera keep f "
-                       "(--fix-focal)")
-    ratio = valid.get("jackknife_ratio")
-    if ratio:
-        name = "flange_from_camera" if eye_in_hand else "world_from_camera"
-        for k, what in (("rotation_deg", "rotation"), ("position_mm", "position")):
-            q = ratio[name][k]
-            if not 1 / JACKKNIFE_RATIO <= q <= JACKKNIFE_RATIO:
-                out.append(f"{name} {what}: the spread over left-out stations (jackknife) is {q:.2g}× the reported "
-                           "σ: the error model does not describe these stations; trust the jackknife figure "
-                           "(validation.jackknife)")
-    ex, mo = valid.get("loo_robot_exact"), valid.get("loo")
-    if fit["kind"] in ("estimated", "given") and ex and mo and mo["rms_px"] > ex["rms_px"]:
-        out.append(f"the robot-pose error model ({fit['kind']}) predicts left-out stations worse than taking the "
-                   f"robot poses as exact ({mo['rms_px']:.3g} px against {ex['rms_px']:.3g} px rms): it overfits "
-                   "the stations; the default robot_model='auto' keeps the robot-exact estimate")
-    return out
+    return RefineOptions(robot_model, robot_sigma, pixel_sigma, validation)
 
 
 def _check_inputs(world_from_flange, views, camera, world_from_mask, flange_from_mask, eye_to_hand, fix_focal,
-                  names):
-    if not isinstance(camera, Camera):
-        raise InputError(f"Expected `camera` to be a calib.Camera, got {type(camera).__name__}")
+                  estimate, names) -> Setup:
+    """The stations, the known mask pose and the focal choice (:func:`calib.extrinsics.pose.focal_choice`)."""
+    default_estimate = estimate is None
+    fix_focal, estimate = focal_choice(camera, fix_focal, estimate)
     B = list(world_from_flange)
     V = list(views)
     if len(B) != len(V):
@@ -311,121 +246,132 @@ def _check_inputs(world_from_flange, views, camera, world_from_mask, flange_from
         known = check_transform(known, "world_from_mask" if not eye_to_hand else "flange_from_mask")
     if fix_focal and camera.focal_mm is None:
         raise InputError("fix_focal needs the camera's focal_mm")
-    stations = []
-    for k, (T, view) in enumerate(zip(B, V)):
-        T = check_transform(T, f"world_from_flange[{k}]")
-        try:
-            p, uv = view
-        except (TypeError, ValueError):
-            raise InputError(f"Expected views[{k}] to be a pair (points_mask, pixels)") from None
-        p = check_array(p, f"views[{k}] points_mask", (None, 3))
-        uv = check_array(uv, f"views[{k}] pixels", (None, 2))
-        if len(p) != len(uv):
-            raise InputError(f"views[{k}] ({names[k]}): {len(p)} mask points but {len(uv)} pixels")
-        if len(p) < 4:
-            raise DegenerateConfigurationError(f"station {names[k]}: {len(p)} points; a station needs at least 4")
-        stations.append(Station(names[k], p, uv, T, T if eye_to_hand else invert_transform(T), not eye_to_hand))
-    return stations, camera, known
+    stations = [_station(k, T, view, names[k], eye_to_hand) for k, (T, view) in enumerate(zip(B, V))]
+    return Setup(stations, known, not eye_to_hand, fix_focal, estimate, default_estimate)
 
 
+def _station(k, T, view, name, eye_to_hand) -> Station:
+    """Station k from its robot pose T and its view (points_mask, pixels), checked."""
+    T = check_transform(T, f"world_from_flange[{k}]")
+    try:
+        p, uv = view
+    except (TypeError, ValueError):
+        raise InputError(f"Expected views[{k}] to be a pair (points_mask, pixels)") from None
+    p = check_array(p, f"views[{k}] points_mask", (None, 3))
+    uv = check_array(uv, f"views[{k}] pixels", (None, 2))
+    if len(p) != len(uv):
+        raise InputError(f"views[{k}] ({name}): {len(p)} mask points but {len(uv)} pixels")
+    if len(p) < 4:
+        raise DegenerateConfigurationError(f"station {name}: {len(p)} points; a station needs at least 4")
+    return Station(name, p, uv, T, T if eye_to_hand else invert_transform(T), not eye_to_hand)
 
-def _refine(stations, camera, X0, Y0, *, fix_y, fix_focal, estimate, robot_model, robot_sigma, pixel_sigma,
-            validation) -> dict:
-    """Joint Levenberg–Marquardt over X, Y, intrinsics (and robot corrections), the robot-pose
-    error model, and the leave-one-station-out validation (:func:`calibrate_hand_eye`)."""
-    intr = list(parameter_names(fix_focal, estimate)[6:])
-    # the robot poses taken as exact; a given pixel σ only scales the weights and the covariance
-    exact = fit_joint(stations, camera, X0, Y0, fix_y, intr, None, pixel_sigma or 1.0,
-                given_sigma=pixel_sigma is not None)
-    exact_rms = rms_px(np.concatenate(exact["residuals"]))
-    lin = linearise(stations, exact, fix_y, intr)
-    with np.errstate(all="ignore"):
-        components = estimate_error_model(lin)
-    K = len(stations)
-    folds = loo_folds(K) if K >= (3 if fix_y else 4) else []
-    observed = observed_poses(stations, exact["camera"]) if folds else None
 
-    def loo(fit, sigma_r, sigma_px):
-        return leave_one_out(stations, fit, fix_y, intr, sigma_r, sigma_px, observed, folds,
-                             lin if fit is exact else None)
+def _start(setup: Setup, camera: Camera, cartesian_tol_deg: float, warnings: list) -> Start:
+    """The joint fit's start: paper mode (the mask pose known) or OpenCV's solvers (:mod:`calib.handeye.starts`)."""
+    stations = setup.stations
+    if setup.known is None:
+        camera = single_view_poses(stations, camera, setup.fix_focal, warnings)
+        X0, Y0, candidates, initialisation = unknown_mask_start(stations, camera, warnings)
+        return Start(X0, Y0, camera, initialisation, None, candidates, [])
+    groups = cartesian_groups(stations, cartesian_tol_deg)
+    X0, camera, paper, used, auto_sx = known_mask_start(stations, camera, setup.known, setup.eye_in_hand, groups,
+                                                        setup.fix_focal, warnings)
+    initialisation = ("cartesian" if used else "eq18-mean") if setup.eye_in_hand else "stacked"
+    return Start(X0, setup.known, camera, initialisation, paper, {}, used, auto_sx)
 
-    def model_sigma_of(c):
-        """((rotation deg, position mm), pixel px) of an estimated error model."""
-        return (c["rotation_deg"], c["position_mm"]), c["pixel_sigma_px"]
 
-    def map_fit(c):
-        """The MAP of the estimated error model, its σ re-estimated once at its own solution."""
-        f = fit_joint(stations, exact["camera"], exact["X"], exact["Y"], fix_y, intr, *model_sigma_of(c), light=True)
-        with np.errstate(all="ignore"):
-            c = estimate_error_model(linearise(stations, f, fix_y, intr))
-        return fit_joint(stations, f["camera"], f["X"], f["Y"], fix_y, intr, *model_sigma_of(c)), c
+def _estimated_intrinsics(setup: Setup, start: Start) -> tuple:
+    """The intrinsics the joint fit estimates: ``estimate`` (default: S_x when a Cartesian group
+    formed a non-coplanar target and f is free, paper 2's application), and f unless fixed."""
+    estimate = setup.estimate
+    if setup.default_estimate:
+        estimate = ("sx",) if start.auto_sx and not setup.fix_focal else ()
+    return tuple(parameter_names(setup.fix_focal, check_estimate(estimate, start.camera))[6:])
 
-    loo_exact = loo_model = None
-    if robot_sigma is not None:
-        # MAP with the robot prior; an unknown pixel σ is re-estimated from the pixel residuals
-        # of each fit (the first, robot-exact fit overstates it: it absorbs the robot errors)
-        sigma = pixel_sigma if pixel_sigma is not None else exact["sigma_px"]
-        fit = exact
-        for _ in range(1 if pixel_sigma is not None else 4):
-            fit = fit_joint(stations, fit["camera"], fit["X"], fit["Y"], fix_y, intr, robot_sigma, sigma)
-            if pixel_sigma is not None or abs(fit["sigma_px"] / sigma - 1) < 0.02:
-                break
-            sigma = fit["sigma_px"]
-        kind, model_sigma = "given", (tuple(robot_sigma), sigma)
-        if folds:
-            loo_exact = loo(exact, None, 1.0)
-    elif robot_model == "exact" or (robot_model == "auto" and components["lr"] <= ROBOT_LR_THRESHOLD):
-        fit, kind, model_sigma = exact, "exact", (None, exact["uncertainty"]["pixel_sigma_px"])
-    elif robot_model == "auto":
-        # robot errors beyond pixel noise. Two estimates: the MAP of the estimated error model
-        # (station weights from the robot-pose σ), and the robot-exact one with a covariance
-        # robust to errors shared within a station. The MAP is kept only when it predicts
-        # left-out stations clearly better (AUTO_MAP_MARGIN): with independent robot errors it
-        # is much more exact, but with a robot's systematic (kinematic) errors it predicts
-        # about as well and its σ is several times too small.
-        sig = (components["rotation_deg"], components["position_mm"])
-        fit, kind, model_sigma = dict(exact), "exact+robot", (sig, components["pixel_sigma_px"])
-        if folds:
-            loo_exact = loo(exact, None, 1.0)
-            m, c2 = map_fit(components)
-            loo_m = loo(m, *model_sigma_of(c2))
-            if loo_rms(loo_m) < AUTO_MAP_MARGIN * loo_rms(loo_exact):
-                fit, kind, components, loo_model, model_sigma = m, "estimated", c2, loo_m, model_sigma_of(c2)
-    else:
-        fit, components = map_fit(components)
-        kind, model_sigma = "estimated", model_sigma_of(components)
-        if folds:  # the held-out check: the model's and the robot-exact fit's left-out predictions
-            loo_model, loo_exact = loo(fit, *model_sigma), loo(exact, None, 1.0)
-    fit["robot_exact_rms"] = exact_rms
-    fit["kind"], fit["components"] = kind, components
-    fit["loo"] = None
-    if folds and (validation or kind in ("estimated", "exact+robot")):
-        fold_fit = loo_model if kind == "estimated" else loo_exact if kind in ("exact", "exact+robot") else None
-        if fold_fit is None:
-            fold_fit = loo(fit, model_sigma[0], model_sigma[1] if kind != "exact" else 1.0)
-        fit["loo"] = fold_fit
-        fit["loo_exact"] = loo_exact if kind != "exact" else fold_fit
-    # the cluster-robust (sandwich) covariance of the same estimate, stations as clusters
-    fit["sandwich"] = None
-    if folds:
-        if kind in ("estimated", "given"):
-            lin_fit = linearise(stations, fit, fix_y, intr)
-            JVJ, JVr, _, _ = scaled_blocks(lin_fit, model_sigma[1], np.radians(model_sigma[0][0]), model_sigma[0][1])
-        else:
-            JVJ, JVr = lin["JtJ"], lin["Jtr"]
-        try:
-            with np.errstate(all="ignore"):
-                cov = cluster_covariance(JVr, JVJ)
-        except np.linalg.LinAlgError:  # a station without which the problem is singular
-            cov = None
-        if cov is not None and np.all(np.isfinite(cov)):
-            fit["sandwich"] = uncertainty_summary(cov, exact["lay"], intr, stations[0].eye_in_hand, None)
-    if kind == "exact+robot":
-        if fit["sandwich"] is None:  # no robust covariance: the model's, for the robot-exact estimate
-            cov = ols_covariance(lin, *model_sigma[0], model_sigma[1])
-            fit["uncertainty"] = uncertainty_summary(cov, exact["lay"], intr, stations[0].eye_in_hand, model_sigma[1])
-        else:
-            fit["uncertainty"] = {**fit["sandwich"], "pixel_sigma_px": model_sigma[1],
-                                  "covariance": {"parameters": exact["uncertainty"]["covariance"]["parameters"],
-                                                 "matrix": cov.tolist()}}
-    return fit
+
+def _station_rows(fit: HandEyeFit, stations: list) -> list:
+    """``HandEyeResult.stations``: each station's residuals, pose through the chain and robot correction."""
+    rows = []
+    for k, (s, r) in enumerate(zip(stations, fit.joint.residuals)):
+        row = {"station": k, "name": s.name, "n_points": len(s.uv), "rms_px": rms_px(r),
+               "max_px": float(np.linalg.norm(r, axis=1).max()), "camera_from_mask": fit.joint.camera_from_mask[k]}
+        if fit.joint.robot is not None:
+            row["robot_correction_deg"] = float(np.degrees(np.linalg.norm(fit.joint.robot[k][:3])))
+            row["robot_correction_mm"] = float(np.linalg.norm(fit.joint.robot[k][3:]))
+        rows.append(row)
+    return rows
+
+
+def _report(setup: Setup, start: Start, fit: HandEyeFit, valid: dict, rows: list, warnings: list) -> HandEyeResult:
+    """The :class:`HandEyeResult` of a refined fit."""
+    X, Y, camera, eye_in_hand = fit.joint.X, fit.joint.Y, fit.joint.camera, setup.eye_in_hand
+    all_r = np.concatenate(fit.joint.residuals)
+    return HandEyeResult(
+        eye_in_hand=eye_in_hand,
+        flange_from_camera=X if eye_in_hand else None, world_from_mask=Y if eye_in_hand else None,
+        world_from_camera=None if eye_in_hand else X, flange_from_mask=None if eye_in_hand else Y,
+        camera=camera, focal_length_mm=float(camera.focal_mm), sx=float(camera.sx), rms_px=rms_px(all_r),
+        n_points=int(len(all_r)), stations=rows, mask_known=setup.known is not None,
+        initialisation=start.initialisation, cartesian_groups=start.groups, paper=start.paper,
+        candidates=start.candidates, uncertainty=fit.uncertainty, warnings=warnings,
+        residuals_px=fit.joint.residuals,
+        robot_exact_rms_px=fit.robot_exact_rms if fit.joint.robot is not None else None,
+        robot_model=fit.kind, validation=valid)
+
+
+def _fit_warnings(fit: HandEyeFit, valid: dict, rows: list, stations: list, camera_file: Camera,
+                  options: RefineOptions) -> list:
+    """The joint fit against the single views, the quality of the estimate, outlier stations."""
+    out = []
+    rms = rms_px(np.concatenate(fit.joint.residuals))
+    single = [rms_px(station_residuals(fit.joint.camera, s.camera_from_mask, s)) for s in stations
+              if s.camera_from_mask is not None]
+    if fit.kind == "exact" and single and rms > ROBOT_EXACT_RATIO * float(np.median(single)) + 0.05:
+        out.append(f"the joint fit's rms {rms:.3g} px is over {ROBOT_EXACT_RATIO:g}× the median single-view rms "
+                   f"{np.median(single):.3g} px: the robot poses and the camera model disagree at this level; "
+                   "check the poses' units and accuracy and the intrinsics (e.g. free f or distortion)" +
+                   ("" if options.robot_model == "auto" else
+                    ", or let calib estimate the robot-pose errors (the default robot_model='auto')"))
+    out += _quality_warnings(fit, valid, camera_file, stations[0].eye_in_hand)
+    med = float(np.median([r["rms_px"] for r in rows]))
+    for r in rows:
+        if len(rows) >= 3 and r["rms_px"] > OUTLIER_STATION_RATIO * max(med, 0.05):
+            out.append(f"station {r['name']}: rms {r['rms_px']:.3g} px is over {OUTLIER_STATION_RATIO:g}× the "
+                       f"median {med:.3g} px: check its robot pose and detection")
+    return out
+
+
+def _quality_warnings(fit: HandEyeFit, valid: dict, camera_file: Camera, eye_in_hand: bool) -> list:
+    """Ill-determined intrinsics, a near-singular system, f far from the file's, σ against the jackknife."""
+    out, unc, cam = [], fit.uncertainty, fit.joint.camera
+    values = {"focal_length_mm": ("f", cam.focal_mm), "sx": ("S_x", cam.sx), "cx": ("the centre's cx", cam.cx),
+              "cy": ("the centre's cy", cam.cy)}
+    for key, (what, value) in values.items():
+        if key in unc and value and unc[key] > ILL_DETERMINED_FRACTION * abs(value):
+            out.append(f"{what} is ill-determined: σ {unc[key]:.3g} is {100 * unc[key] / abs(value):.3g}% of its "
+                       f"value {value:.6g}; keep it fixed or add stations that tilt the mask more")
+    if fit.joint.condition_number > NEAR_SINGULAR_CONDITION:
+        out.append(f"the joint problem is near-singular (condition number {fit.joint.condition_number:.3g}): some "
+                   "parameters are barely determined; add tilted stations or estimate fewer intrinsics")
+    if "focal_length_mm" in unc and camera_file.focal_mm is not None and unc["focal_length_mm"] > 0:
+        z = (cam.focal_mm - camera_file.focal_mm) / unc["focal_length_mm"]
+        if abs(z) > FOCAL_SHIFT_SIGMAS:
+            out.append(f"f moved from the camera file's {camera_file.focal_mm:.6g} to {cam.focal_mm:.6g} "
+                       f"({100 * (cam.focal_mm / camera_file.focal_mm - 1):+.2g}%, {z:+.1f}σ): the free f is "
+                       "absorbing another error (robot poses, distortion); with a calibrated camera keep f "
+                       "(fix_focal=True)")
+    ratio = valid.get("jackknife_ratio")
+    if ratio:
+        name = "flange_from_camera" if eye_in_hand else "world_from_camera"
+        for k, what in (("rotation_deg", "rotation"), ("position_mm", "position")):
+            q = ratio[name][k]
+            if not 1 / JACKKNIFE_RATIO <= q <= JACKKNIFE_RATIO:
+                out.append(f"{name} {what}: the spread over left-out stations (jackknife) is {q:.2g}× the reported "
+                           "σ: the error model does not describe these stations; trust the jackknife figure "
+                           "(validation.jackknife)")
+    ex, mo = valid.get("loo_robot_exact"), valid.get("loo")
+    if fit.kind in ("estimated", "given") and ex and mo and mo["rms_px"] > ex["rms_px"]:
+        out.append(f"the robot-pose error model ({fit.kind}) predicts left-out stations worse than taking the "
+                   f"robot poses as exact ({mo['rms_px']:.3g} px against {ex['rms_px']:.3g} px rms): it overfits "
+                   "the stations; the default robot_model='auto' keeps the robot-exact estimate")
+    return out

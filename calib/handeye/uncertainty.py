@@ -7,8 +7,6 @@ from __future__ import annotations
 import numpy as np
 
 from ..errors import InputError
-from ..extrinsics.refine import ProjectionModel
-from .model import parameter_layout, stacked_residuals
 
 # --- the robot-pose error model, estimated from the data ------------------------------------
 #
@@ -20,33 +18,7 @@ from .model import parameter_layout, stacked_residuals
 # variance components (σ_p, σ_r, σ_t) are estimated by restricted (marginal) maximum
 # likelihood, REML, which integrates δθ out as well. With Woodbury's identity every term is a
 # sum over stations of 6×6 and P×P products, so the estimate costs nothing next to one fit.
-
-
-def linearise(stations, fit, fix_y, intr) -> dict:
-    """Per-station blocks of the linear model above at a fit (robot poses as reported).
-
-    Returns a dict of stacked arrays: ``JtJ`` (K, P, P), ``GtJ`` (K, 6, P), ``GtG`` (K, 6, 6),
-    ``Jtr`` (K, P), ``Gtr`` (K, 6), ``rtr`` (K,), ``n`` (K,) pixel coordinates, and ``J``,
-    ``r`` (lists of the per-station (2N_k, P) and (2N_k,) arrays, px, unweighted).
-    """
-    lay = parameter_layout(1, fix_y, intr, True)
-    P0 = lay["robot"]
-    model_names = ("rx", "ry", "rz", "tx", "ty", "tz", *intr)
-    start = ProjectionModel(fit["camera"], model_names, stations[0].p_mask).camera_values
-    x = np.zeros(P0 + 6)
-    for i, n in enumerate(intr):
-        x[lay["intr"] + i] = start[n]
-    r_all, J_all = stacked_residuals(x, stations, fit["camera"], fit["X"], fit["Y"], lay, intr, 1.0)
-    out = {k: [] for k in ("JtJ", "GtJ", "GtG", "Jtr", "Gtr", "rtr", "n", "J", "r", "G")}
-    i = 0
-    for s in stations:
-        n = 2 * len(s.uv)
-        r, J, G = r_all[i:i + n], J_all[i:i + n, :P0], J_all[i:i + n, P0:]
-        i += n
-        for key, v in (("JtJ", J.T @ J), ("GtJ", G.T @ J), ("GtG", G.T @ G), ("Jtr", J.T @ r), ("Gtr", G.T @ r),
-                       ("rtr", r @ r), ("n", n), ("J", J), ("r", r), ("G", G)):
-            out[key].append(v)
-    return {k: (v if k in ("J", "r", "G") else np.array(v)) for k, v in out.items()}
+# The blocks (``lin`` below) are :meth:`calib.handeye.model.JointProblem.linearise`'s.
 
 
 def whitening(lin, sigma_px, deg, mm) -> list:
@@ -100,7 +72,7 @@ ROBOT_LR_THRESHOLD = 10.0
 
 
 def reml_terms(lin) -> dict:
-    """The sums and stacked blocks of :func:`linearise` that :func:`profiled_reml` needs, once per fit:
+    """The sums and stacked blocks of ``lin`` that :func:`profiled_reml` needs, once per fit:
     ``GtG`` (K, 6, 6), ``rhs`` (K, 6, P + 1) = [GᵀJ | Gᵀr], ``JtJ`` (P, P), ``Jtr`` (P,), ``rtr``,
     ``n`` (pixel coordinates)."""
     return {"GtG": lin["GtG"], "rhs": np.concatenate([lin["GtJ"], lin["Gtr"][:, :, None]], axis=2),
@@ -123,7 +95,7 @@ def profiled_reml(lin, ratio_rad: float, ratio_mm: float, terms: dict | None = N
     Parameters
     ----------
     lin : dict
-        :func:`linearise` blocks.
+        :meth:`~calib.handeye.model.JointProblem.linearise` blocks.
     ratio_rad, ratio_mm : float
         ρ_r (rad per px) and ρ_t (mm per px).
     terms : dict, optional
@@ -162,7 +134,7 @@ def profiled_reml(lin, ratio_rad: float, ratio_mm: float, terms: dict | None = N
 
 
 def estimate_error_model(lin) -> dict:
-    """REML estimate of (σ_p px, σ_r deg, σ_t mm) from :func:`linearise` blocks.
+    """REML estimate of (σ_p px, σ_r deg, σ_t mm) from :meth:`~calib.handeye.model.JointProblem.linearise` blocks.
 
     σ_p is profiled out in closed form (:func:`profiled_reml`), so the search is over the two
     ratios σ_r/σ_p and σ_t/σ_p only (log scale, Nelder–Mead from the best of a 4 × 4 grid),

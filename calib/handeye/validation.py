@@ -6,7 +6,6 @@ from __future__ import annotations
 import numpy as np
 
 from ..errors import CalibrationError, DegenerateConfigurationError
-from ..extrinsics.refine import ProjectionModel
 from ..extrinsics.solve import rms_px, solve_extrinsics
 from ..transforms import (
     apply_transform,
@@ -16,8 +15,8 @@ from ..transforms import (
     rotation_angle_deg,
     rvec_from_matrix,
 )
-from .model import fit_joint, parameter_layout, station_residuals
-from .uncertainty import linearise, scaled_blocks, whitening
+from .model import JointFit, fit_joint, station_residuals
+from .uncertainty import scaled_blocks, whitening
 
 # --- leave one station out -----------------------------------------------------------------
 
@@ -42,73 +41,75 @@ def _transform_delta(T: np.ndarray, T_ref: np.ndarray) -> np.ndarray:
     return np.r_[np.degrees(rvec_from_matrix(T[:3, :3] @ T_ref[:3, :3].T)), T[:3, 3] - T_ref[:3, 3]]
 
 
-def leave_one_out(stations, fit, fix_y, intr, robot_sigma, sigma_px, observed, folds, lin=None) -> dict:
+def leave_one_out(problem, fit, robot_sigma, sigma_px, observed, folds, lin=None) -> dict:
     """Refit without each station of ``folds`` (from the full fit), predict its mask pose.
 
-    ``observed[k]``: station k's own single-view camera_from_mask (or None). With
-    ``robot_sigma`` the refits integrate the robot-pose errors out (:func:`whitening`, at the
-    full fit) rather than estimate a correction per station: the same estimate to first
-    order, at the cost of a robot-exact fit. With more than LOO_REFIT_MAX_STATIONS stations
-    each refit is one Gauss–Newton step (:func:`one_step_refits`). Returns per-fold rows and
-    the refits' X and Y (for the jackknife). ``lin``: :func:`linearise` at ``fit``, when the
-    caller has it.
+    ``problem``: the :class:`~calib.handeye.model.JointProblem` (its start is not used: the
+    refits start from ``fit``, a :class:`~calib.handeye.model.JointFit`). ``observed[k]``:
+    station k's own single-view camera_from_mask (or None). With ``robot_sigma`` the refits
+    integrate the robot-pose errors out (:func:`whitening`, at the full fit) rather than
+    estimate a correction per station: the same estimate to first order, at the cost of a
+    robot-exact fit. With more than LOO_REFIT_MAX_STATIONS stations each refit is one
+    Gauss–Newton step (:func:`one_step_refits`). Returns per-fold rows and the refits' X and Y
+    (for the jackknife). ``lin``: the linearisation at ``fit``, when the caller has it.
     """
     rows, Xs, Ys = [], [], []
     whiten = None
-    one_step = one_step_refits(stations, fit, fix_y, intr, robot_sigma, sigma_px, folds, lin) \
+    stations, at_fit = problem.stations, problem.restart(fit)
+    one_step = one_step_refits(at_fit, robot_sigma, sigma_px, folds, lin) \
         if len(stations) > LOO_REFIT_MAX_STATIONS else None
     if robot_sigma is not None and one_step is None:
-        whiten = whitening(linearise(stations, fit, fix_y, intr), sigma_px, *robot_sigma)
+        whiten = whitening(at_fit.linearise(), sigma_px, *robot_sigma)
     for k in folds:
-        sub = [s for i, s in enumerate(stations) if i != k]
         try:
             if one_step is not None:
                 if k not in one_step:  # singular without station k
                     continue
                 f = one_step[k]
-            elif whiten is None:
-                f = fit_joint(sub, fit["camera"], fit["X"], fit["Y"], fix_y, intr, None, sigma_px, given_sigma=True,
-                        light=True)
             else:
-                f = fit_joint(sub, fit["camera"], fit["X"], fit["Y"], fix_y, intr, None, sigma_px, given_sigma=True,
-                        light=True, whiten=[w for i, w in enumerate(whiten) if i != k])
+                f = fit_joint(at_fit.without(k), None, sigma_px, given_sigma=True, light=True,
+                              whiten=None if whiten is None else [w for i, w in enumerate(whiten) if i != k])
         except DegenerateConfigurationError:
             continue
-        Xs.append(f["X"])
-        Ys.append(f["Y"])
-        s = stations[k]
-        pred = invert_transform(f["X"]) @ s.A @ f["Y"]
-        r = station_residuals(f["camera"], pred, s)
-        row = {"station": k, "name": s.name, "rms_px": rms_px(r), "sq_px": float(np.sum(r**2)),
-               "n_points": len(s.uv)}
-        if observed[k] is not None:
-            c = s.p_mask.mean(axis=0)
-            row["rotation_deg"] = rotation_angle_deg(pred[:3, :3], observed[k][:3, :3])
-            row["translation_mm"] = float(np.linalg.norm(apply_transform(pred, c) - apply_transform(observed[k], c)))
-        rows.append(row)
+        Xs.append(f.X)
+        Ys.append(f.Y)
+        rows.append(_predicted_row(k, stations[k], f, observed[k]))
     return {"rows": rows, "X": Xs, "Y": Ys}
 
 
-def one_step_refits(stations, fit, fix_y, intr, robot_sigma, sigma_px, folds, lin=None) -> dict:
+def _predicted_row(k, s, f, observed) -> dict:
+    """A left-out station's prediction through the refit f: pixels, and the pose against its own."""
+    pred = invert_transform(f.X) @ s.A @ f.Y
+    r = station_residuals(f.camera, pred, s)
+    row = {"station": k, "name": s.name, "rms_px": rms_px(r), "sq_px": float(np.sum(r**2)), "n_points": len(s.uv)}
+    if observed is not None:
+        c = s.p_mask.mean(axis=0)
+        row["rotation_deg"] = rotation_angle_deg(pred[:3, :3], observed[:3, :3])
+        row["translation_mm"] = float(np.linalg.norm(apply_transform(pred, c) - apply_transform(observed, c)))
+    return row
+
+
+def one_step_refits(problem, robot_sigma, sigma_px, folds, lin=None) -> dict:
     """The leave-one-out solutions of :func:`leave_one_out` by one Gauss–Newton step each.
 
-    Linearised at ``fit`` (robot poses as reported), station j's weighted residuals are
-    ``r_j + J_j δ``; without station k the least-squares step is
+    Linearised at the start of ``problem`` (the full fit; robot poses as reported), station j's
+    weighted residuals are ``r_j + J_j δ``; without station k the least-squares step is
     ``δ_k = −(H − H_k)⁻¹ (g − g_k)``, ``H_k = J_kᵀ V_k⁻¹ J_k``, ``g_k = J_kᵀ V_k⁻¹ r_k``
     (``V_k = σ_p² I``, or with ``robot_sigma`` the robot-pose errors integrated out as in the
-    refits' whitening). Returns {k: {"X", "Y", "camera"}} for the folds whose problem stays
-    non-singular. ``lin``: :func:`linearise` at ``fit``, when the caller has it.
+    refits' whitening). Returns {k: JointFit (X, Y, camera)} for the folds whose problem stays
+    non-singular. ``lin``: ``problem.linearise()``, when the caller has it.
     """
     if lin is None:
-        lin = linearise(stations, fit, fix_y, intr)
+        lin = problem.linearise()
     if robot_sigma is None:
         Hk, gk = lin["JtJ"], lin["Jtr"]
     else:
         Hk, gk, _, _ = scaled_blocks(lin, sigma_px, np.radians(robot_sigma[0]), robot_sigma[1])
     H, g = Hk.sum(axis=0), gk.sum(axis=0)
-    lay = parameter_layout(1, fix_y, intr, False)
-    model = ProjectionModel(fit["camera"], ("rx", "ry", "rz", "tx", "ty", "tz", *intr), stations[0].p_mask)
-    x_intr = np.array([model.camera_values[n] for n in intr])
+    lay = problem.layout(n_stations=1)
+    model = problem.model()
+    x_intr = np.array([model.camera_values[n] for n in problem.intr])
+    X0, Y0 = problem.X0, problem.Y0
     out = {}
     for k in folds:
         Hm = H - Hk[k]
@@ -118,11 +119,11 @@ def one_step_refits(stations, fit, fix_y, intr, robot_sigma, sigma_px, folds, li
             if not np.isfinite(np.linalg.cond(eq)) or np.linalg.cond(eq) > 1e14:
                 continue
             delta = -d * np.linalg.solve(eq, d * (g - gk[k]))
-        X = make_transform(matrix_from_rvec(delta[0:3]) @ fit["X"][:3, :3], fit["X"][:3, 3] + delta[3:6])
-        Y = fit["Y"] if lay["y"] is None else make_transform(matrix_from_rvec(delta[6:9]) @ fit["Y"][:3, :3],
-                                                             fit["Y"][:3, 3] + delta[9:12])
-        cam = model.camera_for(np.r_[np.zeros(6), x_intr + delta[lay["intr"]:lay["intr"] + len(intr)]])
-        out[k] = {"X": X, "Y": Y, "camera": cam}
+        X = make_transform(matrix_from_rvec(delta[0:3]) @ X0[:3, :3], X0[:3, 3] + delta[3:6])
+        Y = Y0 if lay["y"] is None else make_transform(matrix_from_rvec(delta[6:9]) @ Y0[:3, :3],
+                                                       Y0[:3, 3] + delta[9:12])
+        cam = model.camera_for(np.r_[np.zeros(6), x_intr + delta[lay["intr"]:lay["intr"] + len(problem.intr)]])
+        out[k] = JointFit(X, Y, cam)
     return out
 
 
@@ -175,40 +176,44 @@ def observed_poses(stations, camera) -> list:
 
 
 def validation_summary(fit, eye_in_hand) -> dict:
-    """``result.validation`` (HandEyeResult) from _refine's output."""
-    c = fit["components"]
+    """``result.validation`` (HandEyeResult) from a :class:`calib.handeye.refine.HandEyeFit`."""
+    c = fit.components
     X_name, Y_name = ("flange_from_camera", "world_from_mask") if eye_in_hand else \
         ("world_from_camera", "flange_from_mask")
-    out = {"robot_model": fit["kind"],
+    out = {"robot_model": fit.kind,
            "robot_sigma": {"rotation_deg": c["rotation_deg"], "position_mm": c["position_mm"]},
            "pixel_sigma_px": c["pixel_sigma_px"], "robot_lr": c["lr"],
            "loo": None, "loo_robot_exact": None, "jackknife": None, "jackknife_ratio": None,
-           "sandwich": None if fit["sandwich"] is None else
-           {k: v for k, v in fit["sandwich"].items() if k in (X_name, Y_name)}, "sentence": None}
-    loo = fit["loo"]
+           "sandwich": None if fit.sandwich is None else
+           {k: v for k, v in fit.sandwich.items() if k in (X_name, Y_name)}, "sentence": None}
+    loo = fit.loo
     if loo is None or len(loo["rows"]) < 3:
         return out
-    n_folds = len(loo_folds(len(fit["residuals"])))
-    out["loo"] = loo_summary(loo, len(fit["residuals"]), n_folds)
-    if fit.get("loo_exact") is not None and fit["kind"] != "exact":
-        out["loo_robot_exact"] = loo_summary(fit["loo_exact"], len(fit["residuals"]), n_folds)
+    K = len(fit.joint.residuals)
+    n_folds = len(loo_folds(K))
+    out["loo"] = loo_summary(loo, K, n_folds)
+    if fit.loo_exact is not None and fit.kind != "exact":
+        out["loo_robot_exact"] = loo_summary(fit.loo_exact, K, n_folds)
         out["loo_robot_exact"].pop("stations")
-    out["jackknife"] = {X_name: jackknife(loo["X"], fit["X"])}
-    if fit["lay"]["y"] is not None:
-        out["jackknife"][Y_name] = jackknife(loo["Y"], fit["Y"])
+    out["jackknife"] = {X_name: jackknife(loo["X"], fit.joint.X)}
+    if fit.joint.lay["y"] is not None:
+        out["jackknife"][Y_name] = jackknife(loo["Y"], fit.joint.Y)
     out["jackknife_ratio"] = {}
     for name, jk in out["jackknife"].items():
-        u = fit["uncertainty"][name]
+        u = fit.uncertainty[name]
         out["jackknife_ratio"][name] = {
             k: float(np.sqrt(np.mean(np.square(jk[k]))) / max(np.sqrt(np.mean(np.square(u[k]))), 1e-300))
             for k in ("rotation_deg", "position_mm")}
-    v = out["loo"]
-    sub = f" (every {len(fit['residuals']) / v['n_folds']:.3g}th station)" if v["subsampled"] else ""
-    if v["translation_mm"] is not None:
-        out["sentence"] = (f"a new station is predicted to within {v['translation_mm']:.3g} mm and "
-                           f"{v['rotation_deg']:.3g} deg ({v['rms_px']:.3g} px rms), from leaving each of "
-                           f"{v['n_folds']} stations out in turn{sub}")
-    else:
-        out["sentence"] = (f"a new station's mask pixels are predicted to within {v['rms_px']:.3g} px rms, from "
-                           f"leaving each of {v['n_folds']} stations out in turn{sub}")
+    out["sentence"] = _sentence(out["loo"], K)
     return out
+
+
+def _sentence(v, K) -> str:
+    """What the leave-one-out summary ``v`` means, in one line."""
+    sub = f" (every {K / v['n_folds']:.3g}th station)" if v["subsampled"] else ""
+    if v["translation_mm"] is not None:
+        return (f"a new station is predicted to within {v['translation_mm']:.3g} mm and "
+                f"{v['rotation_deg']:.3g} deg ({v['rms_px']:.3g} px rms), from leaving each of "
+                f"{v['n_folds']} stations out in turn{sub}")
+    return (f"a new station's mask pixels are predicted to within {v['rms_px']:.3g} px rms, from "
+            f"leaving each of {v['n_folds']} stations out in turn{sub}")

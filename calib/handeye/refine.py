@@ -1,0 +1,269 @@
+"""The joint refinement of a hand-eye calibration under each robot model, and its validation.
+
+Every run first fits the robot poses taken as exact (:func:`calib.handeye.model.fit_joint`),
+linearises the problem there and estimates the robot-pose error model from it (REML,
+:func:`calib.handeye.uncertainty.estimate_error_model`). Then one small function per robot
+model (:data:`ROBOT_MODEL_FITS`) decides the estimate:
+
+- ``"given"`` (``robot_sigma``): the MAP with that robot prior, the pixel σ re-estimated;
+- ``"exact"``: the robot-exact fit, σ from the pixels alone;
+- ``"auto"``: the robot-exact fit when the error model finds no robot error; else the
+  robot-exact estimate with the station-cluster covariance (``"exact+robot"``), or the MAP of
+  the estimated error model when it predicts left-out stations clearly better
+  (AUTO_MAP_MARGIN);
+- ``"estimated"``: the MAP of the estimated error model.
+
+:func:`refine` runs the chosen one, the leave-one-station-out validation and the
+cluster-robust covariance, and returns a :class:`HandEyeFit`.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from ..extrinsics.solve import rms_px
+from .model import JointFit, JointProblem, fit_joint, uncertainty_summary
+from .uncertainty import ROBOT_LR_THRESHOLD, cluster_covariance, estimate_error_model, ols_covariance, scaled_blocks
+from .validation import leave_one_out, loo_folds, loo_rms, observed_poses
+
+#: ``robot_model`` values of :func:`calib.handeye.calibrate_hand_eye`.
+ROBOT_MODELS = ("auto", "exact", "estimated")
+#: robot_model="auto" keeps the MAP of the estimated robot-error model only when its leave-one-out
+#: pixel RMS is below this fraction of the robot-exact fit's.
+AUTO_MAP_MARGIN = 0.8
+
+
+@dataclass(frozen=True)
+class RefineOptions:
+    """How the robot poses are treated (:func:`calib.handeye.calibrate_hand_eye`'s arguments).
+
+    Attributes
+    ----------
+    robot_model : {"auto", "exact", "estimated"}
+    robot_sigma : (float, float) or None
+        A given robot prior (deg, mm): the "given" model, whatever ``robot_model`` says.
+    pixel_sigma : float or None
+        A known pixel σ (px).
+    validation : bool
+        Leave each station out in turn (always done when "auto" finds robot errors).
+    """
+
+    robot_model: str = "auto"
+    robot_sigma: tuple | None = None
+    pixel_sigma: float | None = None
+    validation: bool = True
+
+    @property
+    def model_key(self) -> str:
+        """The key of :data:`ROBOT_MODEL_FITS` these options choose."""
+        return "given" if self.robot_sigma is not None else self.robot_model
+
+
+@dataclass
+class HandEyeFit:
+    """The refined hand-eye calibration, under the chosen robot model (:func:`refine`).
+
+    Attributes
+    ----------
+    joint : JointFit
+        The estimate: X, Y, the camera, residuals, per-station poses and robot corrections.
+    kind : str
+        The robot model behind it: "exact", "exact+robot", "estimated" or "given"
+        (:attr:`calib.handeye.HandEyeResult.robot_model`).
+    uncertainty : dict
+        The reported σ (:func:`calib.handeye.model.uncertainty_summary`): the joint fit's, or
+        for "exact+robot" the station-cluster one.
+    components : dict
+        The estimated robot-pose error model (:func:`calib.handeye.uncertainty.estimate_error_model`).
+    robot_exact_rms : float
+        Pixel RMS of the robot-exact fit.
+    loo, loo_exact : dict or None
+        :func:`calib.handeye.validation.leave_one_out` of the estimate and of the robot-exact fit.
+    sandwich : dict or None
+        The station-cluster σ of the estimate.
+    """
+
+    joint: JointFit
+    kind: str
+    uncertainty: dict
+    components: dict
+    robot_exact_rms: float
+    loo: dict | None = None
+    loo_exact: dict | None = None
+    sandwich: dict | None = None
+
+
+@dataclass
+class Refinement:
+    """What every robot model starts from: the problem, its robot-exact fit, the linearisation
+    there, the estimated error model and the leave-one-out folds."""
+
+    problem: JointProblem
+    options: RefineOptions
+    exact: JointFit
+    lin: dict
+    components: dict
+    folds: list
+    observed: list | None
+
+    @classmethod
+    def start(cls, problem: JointProblem, options: RefineOptions) -> Refinement:
+        """The robot-exact fit (a given pixel σ only scales the weights and the covariance) and the rest."""
+        px = options.pixel_sigma
+        exact = fit_joint(problem, None, px or 1.0, given_sigma=px is not None)
+        lin = problem.restart(exact).linearise()
+        with np.errstate(all="ignore"):
+            components = estimate_error_model(lin)
+        K = len(problem.stations)
+        folds = loo_folds(K) if K >= (3 if problem.fix_y else 4) else []
+        observed = observed_poses(problem.stations, exact.camera) if folds else None
+        return cls(problem, options, exact, lin, components, folds, observed)
+
+    def loo(self, fit: JointFit, sigma_r, sigma_px) -> dict:
+        """Leave-one-out refits from ``fit`` (robot σ ``sigma_r`` integrated out, or None)."""
+        return leave_one_out(self.problem, fit, sigma_r, sigma_px, self.observed, self.folds,
+                             self.lin if fit is self.exact else None)
+
+    def map_fit(self, c: dict) -> tuple:
+        """The MAP of the estimated error model c, its σ re-estimated once at its own solution."""
+        f = fit_joint(self.problem.restart(self.exact), *model_sigma_of(c), light=True)
+        with np.errstate(all="ignore"):
+            c = estimate_error_model(self.problem.restart(f).linearise())
+        return fit_joint(self.problem.restart(f), *model_sigma_of(c)), c
+
+
+@dataclass
+class ModelChoice:
+    """One robot model's estimate: the fit, its model's name, the error model, the σ it weighs
+    with ((rotation deg, position mm) or None, pixel px), and the leave-one-out runs it made."""
+
+    fit: JointFit
+    kind: str
+    components: dict
+    model_sigma: tuple
+    loo_model: dict | None = None
+    loo_exact: dict | None = None
+
+
+def model_sigma_of(c: dict) -> tuple:
+    """((rotation deg, position mm), pixel px) of an estimated error model."""
+    return (c["rotation_deg"], c["position_mm"]), c["pixel_sigma_px"]
+
+
+def _given(ref: Refinement) -> ModelChoice:
+    """MAP with the robot prior; an unknown pixel σ is re-estimated from the pixel residuals of each
+    fit (the first, robot-exact fit overstates it: it absorbs the robot errors)."""
+    px, robot_sigma = ref.options.pixel_sigma, ref.options.robot_sigma
+    sigma = px if px is not None else ref.exact.sigma_px
+    fit = ref.exact
+    for _ in range(1 if px is not None else 4):
+        fit = fit_joint(ref.problem.restart(fit), robot_sigma, sigma)
+        if px is not None or abs(fit.sigma_px / sigma - 1) < 0.02:
+            break
+        sigma = fit.sigma_px
+    return ModelChoice(fit, "given", ref.components, (tuple(robot_sigma), sigma),
+                       loo_exact=ref.loo(ref.exact, None, 1.0) if ref.folds else None)
+
+
+def _exact(ref: Refinement) -> ModelChoice:
+    """The robot poses taken as exact: σ from the pixels alone."""
+    return ModelChoice(ref.exact, "exact", ref.components, (None, ref.exact.uncertainty["pixel_sigma_px"]))
+
+
+def _auto(ref: Refinement) -> ModelChoice:
+    """The robot-exact fit when no robot error is found. Else two estimates: the MAP of the estimated
+    error model (station weights from the robot-pose σ), and the robot-exact one with a covariance
+    robust to errors shared within a station. The MAP is kept only when it predicts left-out
+    stations clearly better (AUTO_MAP_MARGIN): with independent robot errors it is much more
+    exact, but with a robot's systematic (kinematic) errors it predicts about as well and its σ
+    is several times too small."""
+    c = ref.components
+    if c["lr"] <= ROBOT_LR_THRESHOLD:
+        return _exact(ref)
+    choice = ModelChoice(ref.exact, "exact+robot", c, ((c["rotation_deg"], c["position_mm"]), c["pixel_sigma_px"]))
+    if ref.folds:
+        choice.loo_exact = ref.loo(ref.exact, None, 1.0)
+        m, c2 = ref.map_fit(c)
+        loo_m = ref.loo(m, *model_sigma_of(c2))
+        if loo_rms(loo_m) < AUTO_MAP_MARGIN * loo_rms(choice.loo_exact):
+            choice = ModelChoice(m, "estimated", c2, model_sigma_of(c2), loo_m, choice.loo_exact)
+    return choice
+
+
+def _estimated(ref: Refinement) -> ModelChoice:
+    """The MAP of the estimated error model, with the held-out check: its and the robot-exact fit's
+    left-out predictions."""
+    fit, c = ref.map_fit(ref.components)
+    choice = ModelChoice(fit, "estimated", c, model_sigma_of(c))
+    if ref.folds:
+        choice.loo_model, choice.loo_exact = ref.loo(fit, *choice.model_sigma), ref.loo(ref.exact, None, 1.0)
+    return choice
+
+
+#: One function per robot model (RefineOptions.model_key).
+ROBOT_MODEL_FITS = {"given": _given, "exact": _exact, "auto": _auto, "estimated": _estimated}
+
+
+def refine(problem: JointProblem, options: RefineOptions) -> HandEyeFit:
+    """Joint Levenberg–Marquardt over X, Y, intrinsics (and robot corrections) under the robot model
+    of ``options``, the robot-pose error model, the leave-one-station-out validation and the
+    station-cluster covariance (module docstring)."""
+    ref = Refinement.start(problem, options)
+    choice = ROBOT_MODEL_FITS[options.model_key](ref)
+    loo, loo_exact = _validation(ref, choice)
+    sandwich, cov = _cluster_sigma(ref, choice)
+    uncertainty = choice.fit.uncertainty
+    if choice.kind == "exact+robot":
+        uncertainty = _robust_uncertainty(ref, choice, sandwich, cov)
+    return HandEyeFit(choice.fit, choice.kind, uncertainty, choice.components,
+                      rms_px(np.concatenate(ref.exact.residuals)), loo, loo_exact, sandwich)
+
+
+def _validation(ref: Refinement, choice: ModelChoice) -> tuple:
+    """(loo, loo_exact): the leave-one-out runs of the estimate and of the robot-exact fit, reusing
+    those the model made; none without folds, or without validation unless the model needs it."""
+    kind = choice.kind
+    if not ref.folds or not (ref.options.validation or kind in ("estimated", "exact+robot")):
+        return None, None
+    fold_fit = choice.loo_model if kind == "estimated" else choice.loo_exact if kind in ("exact", "exact+robot") \
+        else None
+    if fold_fit is None:
+        fold_fit = ref.loo(choice.fit, choice.model_sigma[0], choice.model_sigma[1] if kind != "exact" else 1.0)
+    return fold_fit, (choice.loo_exact if kind != "exact" else fold_fit)
+
+
+def _cluster_sigma(ref: Refinement, choice: ModelChoice) -> tuple:
+    """(σ summary, covariance) of the cluster-robust (sandwich) covariance of the estimate, stations
+    as clusters; (None, None) without folds or when it is singular."""
+    if not ref.folds:
+        return None, None
+    if choice.kind in ("estimated", "given"):
+        (deg, mm), px = choice.model_sigma
+        lin_fit = ref.problem.restart(choice.fit).linearise()
+        JVJ, JVr, _, _ = scaled_blocks(lin_fit, px, np.radians(deg), mm)
+    else:
+        JVJ, JVr = ref.lin["JtJ"], ref.lin["Jtr"]
+    try:
+        with np.errstate(all="ignore"):
+            cov = cluster_covariance(JVr, JVJ)
+    except np.linalg.LinAlgError:  # a station without which the problem is singular
+        return None, None
+    if not np.all(np.isfinite(cov)):
+        return None, cov
+    p = ref.problem
+    return uncertainty_summary(cov, ref.exact.lay, list(p.intr), p.eye_in_hand, None), cov
+
+
+def _robust_uncertainty(ref: Refinement, choice: ModelChoice, sandwich, cov) -> dict:
+    """The reported σ of "exact+robot": the station-cluster one, or without it the model's
+    covariance of the robot-exact estimate."""
+    (deg, mm), px = choice.model_sigma
+    p = ref.problem
+    if sandwich is None:
+        cov = ols_covariance(ref.lin, deg, mm, px)
+        return uncertainty_summary(cov, ref.exact.lay, list(p.intr), p.eye_in_hand, px)
+    return {**sandwich, "pixel_sigma_px": px,
+            "covariance": {"parameters": ref.exact.uncertainty["covariance"]["parameters"], "matrix": cov.tolist()}}
+
