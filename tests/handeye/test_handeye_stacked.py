@@ -9,8 +9,15 @@ import pytest
 from scipy.optimize import minimize
 
 from calib.handeye import calibrate_hand_eye, estimate_error_model, joint_residuals
-from calib.handeye.model import DifferentiablePose, Station, parameter_layout, stacked_residuals, station_residuals
-from calib.handeye.uncertainty import SIGMA_BOUNDS, linearise, profiled_reml, scaled_blocks
+from calib.handeye.model import (
+    DifferentiablePose,
+    JointProblem,
+    Station,
+    parameter_layout,
+    stacked_residuals,
+    station_residuals,
+)
+from calib.handeye.uncertainty import SIGMA_BOUNDS, profiled_reml, scaled_blocks
 from calib.transforms import invert_transform
 from synth.cell import make_cell
 
@@ -69,8 +76,7 @@ def fitted_lin(seed, K, robot_noise):
     cell, views, stations = cell_stations(seed, K, robot_noise=robot_noise)
     res = calibrate_hand_eye(cell.world_from_flange, views, cell.camera, fix_focal=True, robot_model="exact",
                              validation=False)
-    fit = {"camera": res.camera, "X": res.flange_from_camera, "Y": res.world_from_mask}
-    return linearise(stations, fit, False, [])
+    return JointProblem(stations, res.camera, res.flange_from_camera, res.world_from_mask, False, ()).linearise()
 
 
 @pytest.fixture(scope="module")
