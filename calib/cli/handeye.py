@@ -7,9 +7,12 @@ translations are stacked into one non-coplanar target (Cartesian mode), and all 
 then refined jointly on pixels. Without it the mask pose is estimated too, starting from
 OpenCV's hand-eye solvers.
 
-The robot's pose errors are estimated from the data (unless --robot-exact or --robot-sigma),
-and the result is validated by leaving each station out in turn: the summary says how well a
-new station is predicted.
+The robot's pose errors are estimated from the data and the estimate chosen by how well it
+predicts left-out stations (--robot-model auto, the default); --robot-model exact takes the
+robot poses as exact, --robot-model estimated corrects each station's pose with the estimated
+robot-pose σ as its prior (the MAP), and --robot-sigma DEG,MM gives that σ instead. The
+result is validated by leaving each station out in turn: the summary says how well a new
+station is predicted.
 
 Images are matched to POSES.csv rows by their path, file name or file stem. An image in which
 the mask is not found is reported and skipped (exit code 1 if the rest succeed).
@@ -29,7 +32,7 @@ import yaml
 
 from ..camera import load_camera
 from ..errors import UsageError
-from ..handeye import calibrate_hand_eye, write_station_overlays, write_station_points
+from ..handeye import ROBOT_MODELS, calibrate_hand_eye, write_station_overlays, write_station_points
 from ..io import ROBOT_ROTATIONS, load_robot_poses, poses_for_images, write_atomic, write_json
 from ..targets import detect_all, load_mask
 from ..targets.views import output_stems, progress_bar
@@ -40,6 +43,8 @@ EPILOG = """examples:
   calib handeye --camera camera.yaml --mask mask.yaml --robot poses.csv --robot-units m --fix-focal \\
                 images/*.png --json handeye.json --yaml handeye.yaml --overlay overlays/ --points-out points/
   calib handeye --camera cam.yaml --mask board_on_flange.yaml --robot poses.csv --eye-to-hand img*.png
+  calib handeye --camera cam.yaml --mask mask.yaml --robot poses.csv --robot-model estimated images/*.png
+  calib handeye --camera cam.yaml --mask mask.yaml --robot poses.csv --robot-sigma 0.02,0.2 images/*.png
   calib handeye --camera cam.yaml --mask mask.yaml --robot ur_poses.csv --robot-units m \\
                 --robot-rotation rotvec images/*.png          # UR: image,x,y,z,rx,ry,rz (rotation vector, rad)
 """
@@ -68,11 +73,17 @@ def add_parser(sub) -> None:
     he.add_argument("--estimate", default=None, metavar="LIST",
                     help="also estimate any of f,sx,center,kappa1,k1,k2 (default: sx in Cartesian mode, else none; "
                     "f follows the camera file)")
+    he.add_argument("--robot-model", choices=ROBOT_MODELS, default=None,
+                    help="how the robot's reported poses are treated: auto (default): their errors are estimated "
+                    "from the data, and the robot-exact estimate with a σ robust to them is kept unless the "
+                    "corrected (MAP) fit predicts left-out stations clearly better; exact: the poses are exact, "
+                    "σ from the pixels alone; estimated: the MAP, each station's pose corrected with the "
+                    "estimated robot-pose σ (or --robot-sigma) as its prior")
     he.add_argument("--robot-sigma", default=None, metavar="DEG,MM",
-                    help="std of the robot's reported rotation (deg) and position (mm): impose this robot-pose "
-                    "error model (default: estimated from the data)")
-    he.add_argument("--robot-exact", action="store_true",
-                    help="take the robot poses as exact: pixel-only σ (default: robot-pose errors estimated)")
+                    help="std of the robot's reported rotation (deg) and position (mm): the MAP with this given "
+                    "robot-pose σ as the prior (alone or with --robot-model estimated; default: estimated from "
+                    "the data)")
+    he.add_argument("--robot-exact", action="store_true", help="the same as --robot-model exact")
     he.add_argument("--pixel-sigma", type=float, default=None, metavar="PX",
                     help="known pixel noise (default: from the residuals)")
     he.add_argument("--json", metavar="OUT", help="write the result as JSON to OUT ('-' for stdout)")
@@ -102,10 +113,37 @@ def parse_robot_sigma(text: str | None, robot_exact: bool) -> list | None:
     return sigma
 
 
+def robot_model_arguments(args) -> dict:
+    """``robot_model`` and ``robot_sigma`` of :func:`calib.calibrate_hand_eye` from --robot-model,
+    --robot-sigma and --robot-exact; contradictions are a UsageError."""
+    robot_sigma = parse_robot_sigma(args.robot_sigma, args.robot_exact)
+    model = args.robot_model
+    if args.robot_exact and model not in (None, "exact"):
+        raise UsageError(f"--robot-exact is --robot-model exact: give one of them, not --robot-model {model}")
+    if robot_sigma is not None and model in ("auto", "exact"):
+        raise UsageError(f"--robot-sigma gives the robot-pose σ of the corrected (MAP) fit: it cannot be combined "
+                         f"with --robot-model {model} (give --robot-model estimated, or leave it out)")
+    if args.robot_exact:
+        model = "exact"
+    return {"robot_model": model or "auto", "robot_sigma": robot_sigma}
+
+
+#: The API's words in calibrate_hand_eye's warnings, and the command line's for them.
+CLI_WORDS = {"robot_model='auto'": "--robot-model auto", "robot_model='exact'": "--robot-model exact",
+             "robot_model='estimated'": "--robot-model estimated", "fix_focal=True": "--fix-focal"}
+
+
+def in_cli_words(message: str) -> str:
+    """A warning of the API in the command line's words (CLI_WORDS), on one line."""
+    for api, cli in CLI_WORDS.items():
+        message = message.replace(api, cli)
+    return " ".join(message.split())
+
+
 def run(args) -> bool:
     """Run ``calib handeye``; True when every image gave a station."""
     check_jobs(args.jobs)
-    robot_sigma = parse_robot_sigma(args.robot_sigma, args.robot_exact)
+    robot = robot_model_arguments(args)
     estimate = parse_estimate(args.estimate, fix_focal=args.fix_focal)
     outputs = Outputs.plan(args, [("camera file", args.camera), ("mask file", args.mask),
                                   ("robot poses", args.robot), *(("image", p) for p in args.images)],
@@ -141,8 +179,7 @@ def run(args) -> bool:
         known["world_from_mask"] = mask.world_from_mask
     result = calibrate_hand_eye(world_from_flange, views, camera, eye_to_hand=args.eye_to_hand,
                                 fix_focal=True if args.fix_focal else None, estimate=estimate,
-                                robot_model="exact" if args.robot_exact else "auto", robot_sigma=robot_sigma,
-                                pixel_sigma=args.pixel_sigma, names=names, **known)
+                                pixel_sigma=args.pixel_sigma, names=names, **robot, **known)
     if not outputs.to_stdout:
         print(result.summary())
     data = result.to_dict()
@@ -160,5 +197,5 @@ def run(args) -> bool:
             write_station_overlays(args.overlay, result, names, detections, mask, stems, write=outputs.write_bytes)
     # after the outputs: a run that fails to write prints its one error line and nothing else
     for w in result.warnings:
-        print(f"calib: warning: {' '.join(w.split())}", file=sys.stderr)
+        print(f"calib: warning: {in_cli_words(w)}", file=sys.stderr)
     return not errors
