@@ -1,6 +1,10 @@
 """The joint hand-eye model: stations, the chain ``camera_from_mask_k = inv(X) @ A_k @ Y``
 with its analytic Jacobian, and the Levenberg–Marquardt fit over all stations' pixels.
 
+:class:`JointProblem` holds the problem (the stations, the start X0, Y0 and camera, which
+intrinsics are estimated: the layout) with its residuals, Jacobian and linearisation;
+:func:`fit_joint` solves it into a :class:`JointFit`.
+
 Jacobian: poses are carried with their derivatives (:class:`DifferentiablePose`) as left
 rotation increments ``δR = [φ]× R`` and translation increments ``δt``, through products and
 inverses; the projection's derivative is :class:`calib.extrinsics.refine.ProjectionModel`'s
