@@ -12,16 +12,28 @@ receive. The plan refuses:
   file is written, or a file given where a folder is: input errors
   (:class:`calib.errors.InputError`, exit 3).
 
-While the command runs, every file is written into a staging folder ``.calib-*.tmp`` beside its
-destination (a standard-output, FIFO or device output is staged in the system's temporary
-folder). :meth:`Outputs.commit` then puts everything in place, and :meth:`Outputs.abort` throws
-the staging away: a run that fails leaves no file and no new folder behind. Used as a context
-manager, an :class:`Outputs` commits when its block ends normally and aborts on an exception.
+While the command runs, every file is written into a staging folder ``.calib-PID-*.tmp``
+beside its destination (a standard-output, FIFO or device output is staged in the system's
+temporary folder). :meth:`Outputs.commit` then puts everything in place, and
+:meth:`Outputs.abort` throws the staging away: a run that fails, or that a signal ends, leaves
+no file and no new folder behind. Used as a context manager, an :class:`Outputs` commits when
+its block ends normally and aborts on an exception. Staging that a killed run left (``kill
+-9``) is removed by the next run that stages in that folder: calib's own names, of this user,
+older than the run, whose process (the PID in the name) is gone
+(:func:`calib.io.safe.remove_stale`).
+
+The commit is all or nothing: each file replaced is kept (a hard link in the staging folder)
+until every file is in place, and should one fail, or a signal come, the files already placed
+are put back as they were. Only what cannot be taken back is written after the files: FIFOs,
+devices and standard output. A ``kill -9`` (or a crash of the machine) between two renames
+can still leave some outputs new and the others old, each of them whole.
 
 Putting a file in place never replaces something that is not a regular file:
 
 - a regular file is replaced by one rename (it keeps its permissions);
-- a symbolic link is written through: its target is replaced and the link stays a link;
+- a symbolic link is written through: its target is replaced and the link stays a link; but
+  a link owned by another user in a world-writable sticky folder (``/tmp``) is refused, as
+  the kernel's ``protected_symlinks`` rule does (:func:`calib.io.safe.output_path`);
 - a FIFO or a character or block device (``/dev/null``, ``/dev/fd/N``) is written in place;
 - this process's standard output (``-``, ``/dev/stdout``, or the file stdout is redirected to)
   and standard error are written through their streams;
@@ -35,11 +47,32 @@ from __future__ import annotations
 import os
 import stat
 import sys
+import time
+import weakref
 
 from ..errors import InputError, UsageError
 from ..io import write_in_place
+from ..io.safe import output_path, remove_stale, staged_prefix
+from . import _progress, _signals
 
 STDOUT = "-"
+
+
+_LIVE = weakref.WeakSet()  # the Outputs with something staged, not yet committed nor aborted
+
+
+def abort_all() -> None:
+    """:meth:`Outputs.abort` every plan with something staged (the end of a run, however it ends)."""
+    for outputs in list(_LIVE):
+        outputs.abort()
+
+
+def _resolved(path: str) -> str:
+    """:func:`calib.io.safe.output_path` of an output, its errors an InputError naming it."""
+    try:
+        return output_path(path)
+    except OSError as exc:
+        raise InputError(f"cannot write: {exc.strerror or exc}", f"output {path}") from None
 
 
 def _key(path: str) -> tuple:
@@ -105,11 +138,13 @@ class Outputs:
     """
 
     def __init__(self, inputs=()):
+        self._started = time.time()
         self._inputs = {}
         for what, path in inputs:
             if path is not None:
                 self._inputs.setdefault(_key(os.fspath(path)), f"{what} {path}")
         self._planned = {}        # key -> option
+        self._planned_paths = {}  # key -> path, as given
         self._folders = set()     # realpaths of the planned output folders
         self._staged = {}         # destination as given -> staged path, in the order written
         self._stage_dirs = {}     # existing folder -> its staging folder
@@ -136,11 +171,23 @@ class Outputs:
         """Where human-readable lines go: stderr when an output is standard output."""
         return sys.stderr if self.to_stdout else sys.stdout
 
+    def add_input(self, what: str, path: str) -> None:
+        """Add an input found after planning (a file named inside another): refused, as in the
+        constructor, when it is one of the outputs planned."""
+        path = os.fspath(path)
+        key = _key(path)
+        if key in self._planned:
+            raise UsageError(f"output {self._planned_paths[key]}: {self._planned[key]} would overwrite the "
+                             f"{what} {path}; calib never writes over an input")
+        self._inputs.setdefault(key, f"{what} {path}")
+
     def file(self, option: str, path: str | None) -> None:
         """Plan the file output of ``option`` (``-``: standard output; None: not given)."""
         if path is None:
             return
         path = os.fspath(path)
+        if path != STDOUT:
+            _resolved(path)  # a link planted in a shared sticky folder is refused here, before any work
         try:
             kind = "stdout" if path == STDOUT else _kind(path)
         except OSError as exc:
@@ -173,7 +220,7 @@ class Outputs:
         path = os.fspath(path)
         if path == STDOUT:
             raise UsageError(f"{option} takes a folder; only a file output can be '-' (standard output)")
-        real = os.path.realpath(path)
+        real = _resolved(path)
         base = _existing_ancestor(real)
         if not os.path.isdir(base):
             raise InputError("is not a folder" if base == real else f"cannot make the folder: {base} is not a folder",
@@ -195,6 +242,7 @@ class Outputs:
                 f"{option} would write it twice"
             raise UsageError(f"output {path}: {both}")
         self._planned[key] = option
+        self._planned_paths[key] = path
 
     # -- writing ---------------------------------------------------------------------------
 
@@ -216,7 +264,7 @@ class Outputs:
         """A staging folder that stands for the planned folder ``path``: files written into
         it are put into ``path`` by :meth:`commit` once named with :meth:`add_staged`."""
         try:
-            return self._staging_for(os.path.realpath(os.fspath(path)), folder=True)
+            return self._staging_for(output_path(path), folder=True)
         except OSError as exc:
             raise InputError(f"cannot write: {exc.strerror or exc}", f"output {path}") from None
 
@@ -232,11 +280,13 @@ class Outputs:
             if path in self._stdout_paths or _kind(path) in ("special", "stderr"):
                 import tempfile
 
-                private = tempfile.mkdtemp(prefix=".calib-", suffix=".tmp")
+                remove_stale(tempfile.gettempdir(), self._started)
+                private = tempfile.mkdtemp(prefix=staged_prefix(), suffix=".tmp")
                 self._stage_dirs[private] = private
+                _LIVE.add(self)
                 staged = os.path.join(private, "stdout" if path == STDOUT else os.path.basename(path))
             else:
-                staged = self._staging_for(os.path.realpath(path))
+                staged = self._staging_for(output_path(path))
         except OSError as exc:
             raise InputError(f"cannot write: {exc.strerror or exc}", f"output {path}") from None
         self._staged[path] = staged
@@ -249,7 +299,9 @@ class Outputs:
         if anchor not in self._stage_dirs:
             import tempfile
 
-            self._stage_dirs[anchor] = tempfile.mkdtemp(prefix=".calib-", suffix=".tmp", dir=anchor)
+            remove_stale(anchor, self._started)
+            self._stage_dirs[anchor] = tempfile.mkdtemp(prefix=staged_prefix(), suffix=".tmp", dir=anchor)
+            _LIVE.add(self)
         staged = os.path.normpath(os.path.join(self._stage_dirs[anchor], os.path.relpath(real, anchor)))
         os.makedirs(staged if folder else os.path.dirname(staged), exist_ok=True)
         return staged
@@ -257,23 +309,20 @@ class Outputs:
     # -- the end ---------------------------------------------------------------------------
 
     def commit(self) -> None:
-        """Put every staged file in place and print ``wrote PATH`` for each (on
-        :attr:`stream`). FIFOs and devices are written first (they can fail: ``/dev/full``),
-        then files are renamed into place, then standard output is written. On a failure
-        the rest is thrown away and an InputError names the output."""
-        path = None
+        """Put every staged file in place, all or nothing, then print ``wrote PATH`` for each
+        (on :attr:`stream`).
+
+        Files are renamed into place first, each file they replace kept (:meth:`_place`); then
+        FIFOs and devices are written (they can fail: ``/dev/full``), then standard output.
+        On a failure, or a signal, the files placed are put back as they were (:meth:`_undo`),
+        the rest is thrown away, and an InputError names the output. A closed standard output
+        (BrokenPipeError) keeps the files: the reader stopped, nothing failed."""
+        path, placed = None, []
         try:
-            specials, files, stdout = [], [], []
-            for path, staged in self._staged.items():
-                kind = "stdout" if path in self._stdout_paths else _kind(path)
-                if kind == "folder":
-                    raise InputError("is a folder; calib writes a file there", f"output {path}")
-                if kind == "stdout":
-                    stdout.append((path, staged))
-                elif kind in ("special", "stderr"):
-                    specials.append((path, staged, kind))
-                else:
-                    files.append((path, staged, os.path.realpath(path)))
+            specials, files, stdout = self._sorted()
+            with _signals.deferred():  # a signal during the renames is raised after them, and undoes them
+                for path, staged, real in files:  # noqa: B007 -- `path` names the output in the except below
+                    self._place(staged, real, placed)
             for path, staged, kind in specials:
                 with open(staged, "rb") as fh:
                     data = fh.read()
@@ -282,41 +331,88 @@ class Outputs:
                     write_in_place(None, data, fd=2)
                 else:
                     write_in_place(path, data)
-                print(f"wrote {path}", file=self.stream)
-            for path, staged, real in files:
-                self._make_folders(os.path.dirname(real))
-                try:
-                    os.chmod(staged, stat.S_IMODE(os.stat(real).st_mode))  # keep the replaced file's mode
-                except FileNotFoundError:
-                    pass
-                os.replace(staged, real)
-                print(f"wrote {path}", file=self.stream)
+            placed_paths = [p for p in self._staged if p not in self._stdout_paths]
             for path, staged in stdout:  # noqa: B007 -- `path` names the output in the except below
                 with open(staged, encoding="utf-8") as fh:
                     sys.stdout.write(fh.read())
                 sys.stdout.flush()
-        except OSError as exc:
-            self.abort()
-            if isinstance(exc, BrokenPipeError):
-                raise
-            raise InputError(f"cannot write: {exc.strerror or exc}", f"output {path}") from None
-        except BaseException:
+        except BrokenPipeError:
             self.abort()
             raise
-        self._discard_staging()
+        except OSError as exc:
+            self._undo(placed)
+            raise InputError(f"cannot write: {exc.strerror or exc}", f"output {path}") from None
+        except BaseException:
+            self._undo(placed)
+            raise
+        self._discard_staging()  # with the files replaced, no longer needed
         self._staged.clear()
         self._created.clear()
+        for path in placed_paths:
+            print(f"wrote {path}", file=self.stream)
+
+    def _sorted(self) -> tuple:
+        """The staged outputs by how they are put in place: (specials, files, stdout)."""
+        specials, files, stdout = [], [], []
+        for path, staged in self._staged.items():
+            kind = "stdout" if path in self._stdout_paths else _kind(path)
+            if kind == "folder":
+                raise InputError("is a folder; calib writes a file there", f"output {path}")
+            if kind == "stdout":
+                stdout.append((path, staged))
+            elif kind in ("special", "stderr"):
+                specials.append((path, staged, kind))
+            else:
+                files.append((path, staged, _resolved(path)))
+        return specials, files, stdout
+
+    def _place(self, staged: str, real: str, placed: list) -> None:
+        """Rename ``staged`` onto ``real``, keeping the file it replaces (its mode given to the
+        new one) as a hard link (else a copy) beside ``staged``; add (real, kept or None) to
+        ``placed`` first."""
+        import shutil
+
+        self._make_folders(os.path.dirname(real))
+        kept = None
+        try:
+            st = os.stat(real)
+        except FileNotFoundError:
+            st = None
+        if st is not None:
+            os.chmod(staged, stat.S_IMODE(st.st_mode))
+            kept = staged + ".calib-old"
+            try:
+                os.link(real, kept)
+            except OSError:
+                shutil.copy2(real, kept)
+        placed.append((real, kept))
+        os.replace(staged, real)
+
+    def _undo(self, placed: list) -> None:
+        """Put back the files that :meth:`_place` replaced (a new file is removed), then
+        :meth:`abort`; no signal cuts it short."""
+        with _signals.deferred():
+            for real, kept in reversed(placed):
+                try:
+                    if kept is None:
+                        os.unlink(real)
+                    else:
+                        os.replace(kept, real)
+                except OSError:
+                    pass
+            self.abort()
 
     def abort(self) -> None:
         """Throw away everything staged and the folders that :meth:`commit` made (if empty)."""
-        self._discard_staging()
-        self._staged.clear()
-        for folder in reversed(self._created):
-            try:
-                os.rmdir(folder)
-            except OSError:
-                pass
-        self._created.clear()
+        with _signals.deferred():
+            self._discard_staging()
+            self._staged.clear()
+            for folder in reversed(self._created):
+                try:
+                    os.rmdir(folder)
+                except OSError:
+                    pass
+            self._created.clear()
 
     def _make_folders(self, folder: str) -> None:
         missing = []
@@ -333,8 +429,10 @@ class Outputs:
         for staging in self._stage_dirs.values():
             shutil.rmtree(staging, ignore_errors=True)
         self._stage_dirs.clear()
+        _LIVE.discard(self)
 
     def __enter__(self):
+        _progress.stage("writing the outputs")
         return self
 
     def __exit__(self, exc_type, exc, tb) -> bool:

@@ -27,8 +27,18 @@ def add_command(sub, name: str, module, *, epilog: str | None = None) -> argpars
     """Add the command ``name`` whose module docstring is its ``--help``: the first line is the
     one-line summary in ``calib --help``, the whole docstring the description."""
     doc = module.__doc__.strip()
-    return sub.add_parser(name, help=summary_line(doc), description=doc, epilog=epilog,
-                          formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser = sub.add_parser(name, help=summary_line(doc), description=doc, epilog=epilog,
+                            formatter_class=argparse.RawDescriptionHelpFormatter)
+    add_quiet(parser)
+    return parser
+
+
+def add_quiet(parser: argparse.ArgumentParser, default=argparse.SUPPRESS) -> None:
+    """Add ``--quiet`` to ``parser``: ``calib``'s (``default`` False) and every command's (not
+    set unless given, so that ``calib --quiet COMMAND`` and ``calib COMMAND --quiet`` both count)."""
+    parser.add_argument("-q", "--quiet", action="store_true", default=default,
+                        help="show no progress on the terminal (shown on stderr, when it is a terminal, "
+                        "for a job that runs more than 2 s)")
 
 
 def summary_line(doc: str) -> str:

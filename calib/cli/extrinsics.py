@@ -30,7 +30,8 @@ from ..extrinsics import METHODS, solve_extrinsics
 from ..extrinsics.robust import THRESHOLD_SIGMAS
 from ..io import load_points, save_points, write_json, write_opencv_yaml
 from ..targets import detect_all, load_mask, solve_views, write_overlays
-from ..targets.views import output_stems, progress_bar
+from ..targets.views import output_stems
+from . import _progress
 from ._output import Outputs
 from ._parsing import add_command, check_image_source, check_positive, parse_estimate
 
@@ -102,6 +103,7 @@ def run(args) -> bool:
     if args.mask:
         return _from_images(args, camera, options, outputs)
     p_world, uv_px = load_points(args.points)
+    _progress.stage(f"solving {len(p_world)} points")
     try:
         result = solve_extrinsics(p_world, uv_px, camera, **options)
     except InputError as exc:
@@ -134,7 +136,8 @@ def _from_images(args, camera, options, outputs) -> bool:
     outputs.folder("--points-out", args.points_out, [stems[p] + ".txt" for p in images
                                                      if not (combined and p in shots)]
                    + (["shots.txt"] if combined else []))
-    detected = detect_all(args.images, mask, jobs=args.jobs, progress=progress_bar())
+    detected = detect_all(args.images, mask, jobs=args.jobs, progress=_progress.counter("detecting", "images"))
+    _progress.stage(f"solving the views of {len(detected)} images")
     batch = solve_views(detected, mask, camera, **options)
     if single and not batch.views:  # nothing to write: the command fails with (the first) error
         for failure in batch.errors[1:]:

@@ -32,7 +32,8 @@ from ..errors import UsageError
 from ..handeye import calibrate_hand_eye, write_station_overlays, write_station_points
 from ..io import ROBOT_ROTATIONS, load_robot_poses, poses_for_images, write_atomic, write_json
 from ..targets import detect_all, load_mask
-from ..targets.views import output_stems, progress_bar
+from ..targets.views import output_stems
+from . import _progress
 from ._output import Outputs
 from ._parsing import add_command, check_jobs, parse_estimate
 
@@ -118,7 +119,7 @@ def run(args) -> bool:
     mask = load_mask(args.mask)
     poses = load_robot_poses(args.robot, args.robot_units, args.robot_rotation)
     flanges = poses_for_images(args.images, poses, f"robot poses {args.robot}")
-    detected = detect_all(args.images, mask, jobs=args.jobs, progress=progress_bar())
+    detected = detect_all(args.images, mask, jobs=args.jobs, progress=_progress.counter("detecting", "images"))
     views, world_from_flange, names, detections, errors = [], [], [], [], []
     for (path, det, err), B in zip(detected, flanges):
         if err is not None:
@@ -139,6 +140,7 @@ def run(args) -> bool:
         known["flange_from_mask"] = mask.flange_from_mask
     if not args.eye_to_hand and mask.world_from_mask_known:
         known["world_from_mask"] = mask.world_from_mask
+    _progress.stage(f"fitting {len(views)} stations")
     result = calibrate_hand_eye(world_from_flange, views, camera, eye_to_hand=args.eye_to_hand,
                                 fix_focal=True if args.fix_focal else None, estimate=estimate,
                                 robot_model="exact" if args.robot_exact else "auto", robot_sigma=robot_sigma,

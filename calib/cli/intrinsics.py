@@ -32,8 +32,9 @@ from ..intrinsics.pictures import coverage_warning, picture_names, write_picture
 from ..io import load_points, save_points, write_json
 from ..targets import detect_all, load_mask, write_overlays
 from ..targets.views import View as SolvedView
-from ..targets.views import output_stems, progress_bar
+from ..targets.views import output_stems
 from ..transforms import apply_transform, invert_transform
+from . import _progress
 from ._output import Outputs
 from ._parsing import add_command, check_image_source, check_positive
 
@@ -95,7 +96,7 @@ def run(args) -> bool:
         outputs.folder("--points-out", args.points_out, [stems[p] + ".txt" for p in images
                                                          if not (combined and p in shots)]
                        + (["shots.txt"] if combined else []))
-        detected = detect_all(images, mask, jobs=args.jobs, progress=progress_bar())
+        detected = detect_all(images, mask, jobs=args.jobs, progress=_progress.counter("detecting", "images"))
         by_path = {p: d for p, d, e in detected if e is None}
         views, errors = views_from_detections(detected, mask)
         if not views:  # nothing to calibrate: the command fails with the first error, each one said once
@@ -112,6 +113,7 @@ def run(args) -> bool:
     picture_stems = {v.name: _picture_stem(v, stems) for v in views}
     if args.plot:
         outputs.folder("--plot", args.plot, picture_names(list(picture_stems.values()), projection=True))
+    _progress.stage(f"fitting {len(views)} views")
     try:
         result = calibrate_intrinsics(views, camera, model=args.model, estimate=args.estimate, robust=args.robust)
     except DegenerateConfigurationError as exc:

@@ -8,10 +8,14 @@ Exit codes (this module is the only place they are defined):
 2   usage error (bad or missing options)
 3   bad input: a missing, empty or malformed file, or invalid values
 4   the data cannot determine the result (degenerate geometry, mask not found)
+130 interrupted by Ctrl-C (SIGINT); 143 by SIGTERM, 129 by SIGHUP: 128 + the signal's number
 ==  =====================================================================
 
 Every error is one line on stderr, ``calib: error: <input>: <problem>``; no traceback is shown
-and no partial output file is left behind.
+and no partial output file is left behind. A signal (Ctrl-C, SIGTERM, SIGHUP) ends the
+command the same way (:mod:`calib.cli._signals`). On a terminal, a command that runs more than
+two seconds shows what it is doing on stderr (:mod:`calib.cli._progress`); ``--quiet`` turns
+that off.
 
 Each command is a module of this package with a docstring (its ``--help`` description),
 ``add_parser(sub)`` and ``run(args)``; ``run`` returns True when every input gave a result and
@@ -34,15 +38,15 @@ from collections.abc import Mapping
 
 from .. import __version__
 from ..errors import CalibrationError, DegenerateConfigurationError, InputError, UsageError
-from ._parsing import CommandParser, ParseError, command_summary
+from . import _progress, _signals
+from ._parsing import CommandParser, ParseError, add_quiet, command_summary
 
 EXIT_OK = 0          # success
 EXIT_PARTIAL = 1     # a batch in which some inputs failed; the others were written
 EXIT_USAGE = 2       # bad or missing options
 EXIT_INPUT = 3       # a missing, empty or malformed file, or an invalid value
 EXIT_DEGENERATE = 4  # the data cannot determine the result (or the mask was not found)
-EXIT_INTERRUPTED = 130  # Ctrl-C
-
+EXIT_INTERRUPTED = 130  # Ctrl-C (128 + SIGINT); SIGTERM and SIGHUP: 128 + their number
 
 
 def command_module(name: str):
@@ -112,6 +116,7 @@ def build_parser(commands=None) -> argparse.ArgumentParser:
                            "sensors (paper 1).",
                            epilog="run 'calib COMMAND --help' for the options of one command; 'calib demo' to try it")
     parser.add_argument("--version", action="version", version=f"calib {__version__}")
+    add_quiet(parser, default=False)
     sub = parser.add_subparsers(dest="command", metavar="COMMAND", parser_class=CommandParser)
     for name in COMMANDS:
         if name in full:
@@ -145,6 +150,14 @@ def main(argv: list[str] | None = None) -> int:
     if missing is not None:
         missing.print_help()
         return EXIT_USAGE
+    with _signals.handling(), _progress.reporting(command, quiet=args.quiet):
+        code = _run(args, command)
+        held = _signals.pending()  # a signal that came while an error's outputs were taken back
+    return _fail(_signals.exit_status(_signals.Interrupted(held))[1], 128 + held) if held else code
+
+
+def _run(args, command: str) -> int:
+    """Run the parsed command; its exit code (after one line on stderr for an error)."""
     try:
         return EXIT_OK if COMMANDS[args.command].run(args) else EXIT_PARTIAL
     except ParseError as exc:
@@ -153,11 +166,16 @@ def main(argv: list[str] | None = None) -> int:
         return _fail(f"{exc} (see {command} --help)", EXIT_USAGE)
     except CalibrationError as exc:
         return _fail(str(exc), exit_code(exc))
-    except KeyboardInterrupt:
-        return _fail("interrupted", EXIT_INTERRUPTED)
+    except KeyboardInterrupt as exc:  # Ctrl-C, SIGTERM, SIGHUP
+        code, message = _signals.exit_status(exc)
+        return _fail(message, code)
     except BrokenPipeError:  # e.g. `calib demo | head -1`: stop quietly
         os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
         return EXIT_OK
+    finally:  # throw away what a command left staged (it aborts its own on an exception)
+        outputs = sys.modules.get(f"{__package__}._output")  # not imported: nothing staged
+        if outputs is not None:
+            outputs.abort_all()
 
 
 def _fail(message: str, code: int) -> int:

@@ -34,7 +34,7 @@ from ..slit import (
     save_path,
 )
 from ._output import Outputs
-from ._parsing import CommandParser
+from ._parsing import CommandParser, add_quiet
 
 EXAMPLE_EPILOG = """examples:
   calib slit example
@@ -65,8 +65,9 @@ PATH_EPILOG = """examples:
 The path CSV has the columns x,y,z (robot frame, mm; other columns are copied through). The
 corrected path is robot_P' = robot_from_ref @ ref_from_body @ ref_from_robot @ robot_P
 (eqs 64-65), with robot_from_ref from the setup file (identity when the setup has none).
-With --pose and no --setup, the setup is the one named in POSE.json (key "setup"), looked for
-in the current folder and beside POSE.json; without it the command refuses.
+With --pose and no --setup, the setup is the one named in POSE.json (key "setup", relative
+to POSE.json's folder, as calib slit pose --json writes it). A name that is absolute, leaves
+that folder (../, or a link out of it) or is not found is refused unread: give --setup.
 """
 
 METHOD_HELP = ("refined (default): Gauss-Newton on the exact model (eqs 47-49) from the linear solution "
@@ -87,6 +88,7 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
         epilog="run 'calib slit COMMAND --help' for the options of one command; 'calib slit example' "
         "reproduces the paper's numerical example", formatter_class=argparse.RawDescriptionHelpFormatter)
     slit.set_defaults(subcommand_missing=slit)
+    add_quiet(slit)
     sub = slit.add_subparsers(dest="slit_command", metavar="COMMAND", parser_class=CommandParser)
 
     ex = add_subcommand(sub, "example", cmd_example, EXAMPLE_EPILOG)
@@ -119,6 +121,7 @@ def add_subcommand(sub, name: str, func, epilog: str) -> argparse.ArgumentParser
     parser = sub.add_parser(name, help=doc.splitlines()[0].rstrip("."), description=doc, epilog=epilog,
                             formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.set_defaults(func=func, subcommand_missing=None)
+    add_quiet(parser)
     return parser
 
 
@@ -181,7 +184,8 @@ def cmd_pose(args) -> bool:
     outputs = Outputs.plan(args, [("setup file", args.setup), ("measurements file", args.measurements)],
                            files=("json",))
     _, pose = estimate(args.setup, args.measurements, method_option(args))
-    data = {"setup": args.setup, "measurements": args.measurements, **pose.to_dict()}
+    data = {"setup": _relative_to(args.setup, None if outputs.to_stdout else args.json),
+            "measurements": args.measurements, **pose.to_dict()}
     if not outputs.to_stdout:
         print(f"sensors: {', '.join(pose.sensors)}")
         print(pose.summary())
@@ -191,12 +195,22 @@ def cmd_pose(args) -> bool:
     return True
 
 
+def _relative_to(path: str, json_path: str | None) -> str:
+    """``path`` as the JSON file ``json_path`` names it: relative to that file's folder (as
+    :func:`_setup_named_in` reads it); as given when the JSON is standard output (None)."""
+    if json_path is None:
+        return path
+    return os.path.relpath(os.path.abspath(path), os.path.dirname(os.path.abspath(json_path)))
+
+
 def _setup_named_in(pose_path: str) -> str:
     """The setup file that a pose JSON names (key ``setup``, as ``calib slit pose --json`` writes it).
 
-    A relative name is looked for in the current folder and beside the pose file; when it is
-    missing, or names two different files, there is no setup to take robot_from_ref from, and
-    the user must give ``--setup``: the identity is never assumed.
+    The name is read relative to the pose file's folder, and must stay in it: an absolute
+    name, or one that leaves the folder (``../``, or a symbolic link that leads out of it), is
+    refused unread, as is a name that is not found: the user must then give ``--setup``, and
+    the identity is never assumed for robot_from_ref. The messages show at most the first 40
+    characters of the name, never the content of the file it names.
     """
     source = f"pose file {pose_path}"
     with open(pose_path, encoding="utf-8") as fh:  # already read and checked by load_pose_json
@@ -204,20 +218,26 @@ def _setup_named_in(pose_path: str) -> str:
     if not isinstance(named, str) or not named.strip():
         raise InputError("names no setup (key `setup`), so robot_from_ref is unknown: give --setup SETUP.yaml",
                          source)
-    places = [named] if os.path.isabs(named) else [named, os.path.join(os.path.dirname(pose_path), named)]
-    found = []
-    for p in places:
-        if os.path.isfile(p) and not any(os.path.samefile(p, q) for q in found):
-            found.append(p)
-    if not found:
-        raise InputError(f"names the setup {named!r}, which is not found (looked in the current folder and beside "
-                         "the pose file): give --setup SETUP.yaml", source)
-    if len(found) > 1:
-        with open(found[0], "rb") as a, open(found[1], "rb") as b:
-            if a.read() != b.read():
-                raise InputError(f"names the setup {named!r}, which could be {found[0]} or {found[1]} (they differ): "
-                                 "give --setup SETUP.yaml", source)
-    return found[0]
+    shown = _shown(named)
+    if os.path.isabs(named):
+        raise InputError(f"names the setup by an absolute path ({shown}); a setup named in a pose file must be "
+                         "in the pose file's folder: give --setup SETUP.yaml", source)
+    folder = os.path.dirname(pose_path)
+    path = os.path.join(folder, named)
+    root, real = os.path.realpath(folder or os.curdir), os.path.realpath(path)
+    if os.path.commonpath([root, real]) != root:
+        raise InputError(f"names the setup {shown}, which is outside the pose file's folder: give --setup "
+                         "SETUP.yaml", source)
+    if not os.path.isfile(real):
+        raise InputError(f"names the setup {shown}, which is not found beside the pose file: give --setup "
+                         "SETUP.yaml", source)
+    return path
+
+
+def _shown(text: str, limit: int = 40) -> str:
+    """``text`` as a message may show it: quoted, unprintable characters as ``?``, cut at ``limit``."""
+    cut = "".join(c if c.isprintable() else "?" for c in text[:limit])
+    return repr(cut + ("..." if len(text) > limit else ""))
 
 
 def cmd_correct_path(args) -> bool:
@@ -240,7 +260,8 @@ def cmd_correct_path(args) -> bool:
     else:
         ref_from_body = load_pose_json(args.pose)
         setup_path = args.setup or _setup_named_in(args.pose)
-        if not args.setup:
+        if not args.setup:  # an input too, which no output may overwrite
+            outputs.add_input("setup file", setup_path)
             print(f"setup {setup_path} (named in {args.pose})", file=sys.stderr if outputs.to_stdout else sys.stdout)
         robot_from_ref = load_setup(setup_path).robot_from_ref
     points, header, rows = load_path(args.path)

@@ -11,7 +11,6 @@ from __future__ import annotations
 
 import os
 import signal
-import sys
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -324,18 +323,3 @@ def output_stems(paths: list, reserved: tuple = ()) -> dict:
         out[p] = stem if k == 1 else f"{stem}-{k}"
         taken.add(out[p].casefold())
     return out
-
-
-def progress_bar(stream=sys.stderr):
-    """A progress callback drawing ``detecting [#####     ] 5/10`` on a terminal, else None."""
-    if not stream.isatty():
-        return None
-
-    def show(done, total):
-        width = 30
-        filled = int(width * done / total)
-        stream.write(f"\rdetecting [{'#' * filled}{' ' * (width - filled)}] {done}/{total}")
-        if done == total:
-            stream.write("\n")
-        stream.flush()
-    return show
