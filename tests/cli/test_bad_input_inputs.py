@@ -273,19 +273,7 @@ def case_slit_pose_without_setup(tmp):
 def case_slit_pose_setup_missing(tmp):
     args, pose, inputs, outputs = _correct_path(tmp, "gone/setup.yaml")
     return {"args": args, "names": pose, "inputs": inputs, "outputs": outputs,
-                "problem": r"names the setup 'gone/setup.yaml', which is not found .*give --setup"}
-
-
-def case_slit_pose_setup_ambiguous(tmp):
-    """The pose file names setup.yaml; the current folder and the pose file's folder hold different ones."""
-    sub = tmp / "poses"
-    sub.mkdir()
-    args, pose, inputs, outputs = _correct_path(sub, "setup.yaml")
-    shutil.copy(SLIT / "fig6_setup.yaml", tmp / "setup.yaml")
-    _write(sub / "setup.yaml", (SLIT / "fig6_setup.yaml").read_text().replace("robot_from_ref", "#robot_from_ref"))
-    return {"args": args, "names": pose, "inputs": [*inputs, tmp / "setup.yaml", sub / "setup.yaml"],
-            "outputs": outputs,
-            "problem": r"names the setup 'setup.yaml', which could be setup.yaml or .*poses/setup.yaml \(they differ\)"}
+                "problem": r"names the setup 'gone/setup.yaml', which is not found beside the pose file: give --setup"}
 
 
 CASES = {name[len("case_"):]: fn for name, fn in sorted(globals().items()) if name.startswith("case_")}
