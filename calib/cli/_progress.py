@@ -57,7 +57,7 @@ class Reporter:
             elapsed = self.clock() - self.started
             if elapsed < self.after_s:
                 return
-            self.stream.write(f"\r{self.command}: {self.text} ({elapsed:.0f} s)\x1b[K")
+            self.stream.write(f"\r{self.command}: {self.text} ({int(elapsed)} s)\x1b[K")
             self.stream.flush()
             self.shown = True
 

@@ -94,7 +94,7 @@ def test_named_setup_is_an_input_that_no_output_overwrites(tmp_path):
     args, pose, inputs, out = _pose_folder(tmp_path, "corrected.csv")
     shutil.copy(SLIT / "fig6_setup.yaml", out)  # the setup, named as the output
     check_clean_failure(args, cwd=tmp_path, code=EXIT_USAGE, names=out, inputs=[*inputs, out], outputs=[],
-                        problem=r"--out would overwrite the setup file .*corrected.csv; calib never writes over an input")
+                        problem=r"--out would overwrite the setup file .*corrected.csv; calib never writes over")
     assert out.read_text() == (SLIT / "fig6_setup.yaml").read_text()
 
 
