@@ -58,11 +58,26 @@ commands compute is described in [extrinsics](extrinsics.md), [handeye](handeye.
   - `-` (or `/dev/stdout`) is standard output for every file option: `--json`, `--yaml`,
     `handeye --yaml`, `slit correct-path --out`. Only that output goes to stdout (no
     summary); the `wrote PATH` lines go to stderr.
-  - Files are staged in a hidden `.calib-*.tmp` folder beside their destination and put in
-    place only when the run succeeds, each announced once by `wrote PATH`. A failed run
+  - Files are staged in a hidden `.calib-PID-*.tmp` folder beside their destination and put
+    in place only when the run succeeds, each announced once by `wrote PATH`. A failed run
     leaves no file and no new folder; output folders are made when their first file is put
-    in place.
-  - A symbolic link is written through (its target is replaced, the link stays a link); a
+    in place. The outputs are put in place **all or nothing**: each file replaced is kept
+    until every file is in place, and a failure or a signal on the way puts the replaced
+    files back and removes the new ones. FIFOs, devices and standard output, which cannot be
+    taken back, are written after the files. Only a `kill -9` (or a crash of the machine)
+    between two renames can leave some outputs new and others old (each one whole), and
+    its staging folder behind: the next run that writes into that folder removes such
+    leftovers when they are calib's own (the name), of the same user, older than the run,
+    and their process (the PID in the name) has ended.
+  - **Signals.** Ctrl-C, SIGTERM and SIGHUP end a command the same way: one line
+    (`calib: error: interrupted`, `... interrupted by SIGTERM`), exit 128 + the signal's
+    number (130, 143, 129), nothing staged left and no output. A signal ignored when calib
+    starts (`nohup`) stays ignored.
+  - A symbolic link is written through (its target is replaced, the link stays a link),
+    except a link in a world-writable sticky folder (`/tmp`) owned by neither the user
+    running calib nor the folder's owner, as the kernel's `protected_symlinks` rule does:
+    `calib: error: output /tmp/x.json: cannot write: /tmp/x.json is a symbolic link owned by
+    another user (uid 1001) in the world-writable sticky folder /tmp: not followed`. A
     FIFO or device (`/dev/null`, `/dev/fd/N`) is written in place, never replaced; a regular
     file keeps its permissions. A write error names the output:
     `calib: error: output /dev/full: cannot write: No space left on device`.
@@ -77,7 +92,11 @@ commands compute is described in [extrinsics](extrinsics.md), [handeye](handeye.
   JSON is `{"views": [...], "errors": [{"image": PATH, "error": MESSAGE}]}`, a bad image is
   reported on stderr (one line each) and skipped, and the others are still solved and
   written. `calib handeye` skips an image in which the mask is not found in the same way.
-  A progress bar is drawn on stderr when stderr is a terminal.
+- **Progress.** When stderr is a terminal, a command that runs more than 2 s shows one line
+  there, redrawn in place, of what it does and for how long (`calib intrinsics: detecting
+  12/40 images (5 s)`, `calib intrinsics: fitting 1000 views (40 s)`), erased when the command
+  ends or prints. Nothing is shown in a pipe or a file; `--quiet` (`-q`, before or after the
+  command) turns it off.
 - **Images and f.** An OpenCV camera file means pose only, like `cv2.solvePnP`. With
   `--estimate f`, a single planar image uses the coplanar system, and `camera_matrix` reports
   the solved fx, fy.
@@ -92,6 +111,7 @@ Exit codes:
 | 3 | bad input: a missing, empty or malformed file, or an invalid value |
 | 4 | degenerate configuration (the data cannot determine the result, or every point is behind the camera), or the mask was not found in a single image |
 | 130 | interrupted (Ctrl-C) |
+| 143, 129 | ended by SIGTERM, SIGHUP (128 + the signal's number) |
 
 Real messages:
 

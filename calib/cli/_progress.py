@@ -70,7 +70,7 @@ class Reporter:
                 self.shown = False
 
 
-class _Erasing:
+class Erasing:
     """A text stream that erases the progress line before each write to it."""
 
     def __init__(self, stream, reporter: Reporter):
@@ -102,7 +102,7 @@ def reporting(command: str, *, quiet: bool = False, stream=None):
     stop = threading.Event()
     thread = threading.Thread(target=_tick, args=(reporter, stop), name="calib-progress", daemon=True)
     saved = sys.stdout, sys.stderr
-    sys.stdout, sys.stderr = _Erasing(sys.stdout, reporter), _Erasing(sys.stderr, reporter)
+    sys.stdout, sys.stderr = Erasing(sys.stdout, reporter), Erasing(sys.stderr, reporter)
     _current = reporter
     thread.start()
     try:

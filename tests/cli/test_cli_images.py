@@ -551,22 +551,3 @@ def test_study_throughput_json_structure(tmp_path):
         assert r["images_per_s"] == pytest.approx(r["images"] / r["seconds"])
     assert data["ratio"] == pytest.approx(data["rows"][1]["images_per_s"] / data["rows"][0]["images_per_s"])
     assert "images/s" in proc.stderr and "ratio" in proc.stderr
-
-
-def test_progress_bar_only_on_a_terminal():
-    import io
-
-    from calib.targets.views import progress_bar
-
-    class Terminal(io.StringIO):
-        def isatty(self):
-            return True
-
-    assert progress_bar(io.StringIO()) is None  # not a terminal: no bar
-    term = Terminal()
-    show = progress_bar(term)
-    for k in range(1, 4):
-        show(k, 3)
-    text = term.getvalue()
-    assert text.count("\r") == 3 and text.endswith("] 3/3\n")
-    assert "[" + "#" * 30 + "]" in text and "[" + "#" * 10 + " " * 20 + "] 1/3" in text

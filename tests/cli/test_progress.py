@@ -65,7 +65,7 @@ def test_reporter_draws_after_two_seconds_in_place_and_erases():
         out = _read_all(master)
         assert out == (b"\rcalib intrinsics: fitting 1000 views (2 s)\x1b[K"
                        b"\rcalib intrinsics: fitting 1000 views (14 s)\x1b[K")
-        erasing = _progress._Erasing(term, rep)
+        erasing = _progress.Erasing(term, rep)
         erasing.write("calib: warning: something\n")
         term.flush()
         assert _read_all(master) == b"\r\x1b[Kcalib: warning: something\r\n"  # erased first
