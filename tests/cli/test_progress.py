@@ -151,3 +151,17 @@ def test_nothing_shows_in_a_pipe_or_with_quiet(tmp_path, where):
     assert proc.returncode == 0
     assert err in (b"", None), err
     assert b"views solved" in out
+
+
+@pytest.mark.parametrize("argv, quiet", [
+    (["extrinsics", "--camera", "c.yaml", "--points", "p.txt"], False),
+    (["--quiet", "extrinsics", "--camera", "c.yaml", "--points", "p.txt"], True),
+    (["extrinsics", "--camera", "c.yaml", "--points", "p.txt", "-q"], True),
+    (["slit", "pose", "--setup", "s.yaml", "--measurements", "m.csv", "--quiet"], True),
+    (["-q", "slit", "example"], True),
+])
+def test_quiet_is_taken_before_or_after_the_command(argv, quiet):
+    from calib.cli.main import build_parser
+
+    args, extra = build_parser().parse_known_args(argv)
+    assert extra == [] and args.quiet is quiet
