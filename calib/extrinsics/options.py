@@ -37,9 +37,10 @@ class ViewOptions(NamedTuple):
         The intrinsics the refinement estimates besides f (checked names of
         :data:`calib.camera.projection.ESTIMABLE`; () for the linear method).
     pixel_sigma : float or None
-    pairs : "all", "sparse" or int
-        The point pairs of the line system, the default resolved: "all" for the linear
-        method, START_LINES_PER_POINT for "refined".
+    pairs : "all", "sparse", int or None
+        The point pairs of the line system: START_LINES_PER_POINT by default for "refined";
+        None for the linear method's default, which depends on the number of points
+        (:func:`calib.extrinsics.lines.default_pairs`, resolved where the points are).
     robust : bool
     threshold_px : float or None
         MSAC's inlier threshold, px (None: derived from the data).
@@ -53,7 +54,7 @@ class ViewOptions(NamedTuple):
     pivot: int | str = "auto"
     estimate: tuple = ()
     pixel_sigma: float | None = None
-    pairs: str | int = "all"
+    pairs: str | int | None = None
     robust: bool = False
     threshold_px: float | None = None
     focal_mm: float | None = None
@@ -81,8 +82,8 @@ class ViewOptions(NamedTuple):
             raise InputError("`estimate` needs method='refined'")
         if threshold_px is not None and not threshold_px > 0:
             raise InputError(f"Expected `threshold_px` > 0, got {threshold_px!r}")
-        if pairs is None:
-            pairs = "all" if method == "linear" else START_LINES_PER_POINT
+        if pairs is None and method == "refined":
+            pairs = START_LINES_PER_POINT
         return cls(method, fix_focal, bool(fix_sx), pivot, check_estimate(rest, camera) if rest else (),
                    pixel_sigma, pairs, bool(robust), threshold_px, camera.focal_mm if fix_focal else None)
 

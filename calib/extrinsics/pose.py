@@ -28,8 +28,8 @@ from ..errors import DegenerateConfigurationError
 from ..lsq import single_threaded
 from ..transforms import apply_transform, invert_transform, make_transform
 from .geometry import check_cheirality, prepare_geometry
-from .linear import RotationSolution, rotation_from_lines
-from .lines import choose_pairs, lines_from_points
+from .linear import RotationSolution, rotation_from_points
+from .lines import default_pairs
 from .options import ViewOptions
 from .refine import WARN_NORMAL_CONDITION, refine, uncertainty
 from .result import ExtrinsicsResult
@@ -124,21 +124,24 @@ def linear(p: np.ndarray, uv: np.ndarray, camera: Camera, options: ViewOptions,
     camera : Camera
     options : ViewOptions
     pairs : "all", "sparse" or int, optional
-        In place of ``options.pairs`` (MSAC's local optimisation).
+        In place of ``options.pairs`` (MSAC's local optimisation); where both are None, the
+        linear method's default for the number of points (:func:`calib.extrinsics.lines.default_pairs`).
     """
     kind, world_from_plane = prepare_geometry(p)
     n = len(p)
     xy = camera.pixels_to_image_mm(uv)
-    chosen = choose_pairs(n, options.pairs if pairs is None else pairs)
+    pairs = options.pairs if pairs is None else pairs
+    if pairs is None:  # the linear method's default, by the number of points
+        pairs = default_pairs(n)
+    q = p
     if kind == "general":
-        lines = lines_from_points(p, xy, chosen)
         hint = (f" from {n} non-coplanar points: too few points, at least 6 in general position are needed "
                 "(the abstract's five give rank 7)") if n < 6 else f" from {n} points"
     else:
-        lines = lines_from_points(apply_transform(invert_transform(world_from_plane), p), xy, chosen)
+        q = apply_transform(invert_transform(world_from_plane), p)  # in the plane frame
         hint = f" from {n} coplanar points"
-    sol = rotation_from_lines(lines, kind, focal_mm=options.focal_mm, pivot=options.pivot, what=hint)
-    return pose_from_rotation(sol, p, uv, xy, camera, world_from_plane, options, len(lines))
+    sol, n_lines = rotation_from_points(q, xy, kind, pairs, focal_mm=options.focal_mm, pivot=options.pivot, what=hint)
+    return pose_from_rotation(sol, p, uv, xy, camera, world_from_plane, options, n_lines)
 
 
 def refine_pose(linear: LinearPose, p: np.ndarray, uv: np.ndarray, camera: Camera,

@@ -130,7 +130,7 @@ def _ransac(p: np.ndarray, uv: np.ndarray, camera: Camera, options: ViewOptions,
         raise DegenerateConfigurationError(f"robust estimation needs more than {m} points, got {n}")
     rng = np.random.default_rng(seed)
     # the hypotheses hold S_x where the final solve does (the refinement holds it at the camera's value)
-    minimal = options.replace(method="linear", estimate=(), pairs="all", fix_sx=options.linear_fix_sx)
+    minimal = options.replace(method="linear", estimate=(), pairs=None, fix_sx=options.linear_fix_sx)
     solver = MinimalSolver(p, uv, camera, kind, plane_frame(p) if kind == "coplanar" else None,
                            focal_mm=minimal.focal_mm, fix_sx=minimal.fix_sx, pivot=minimal.pivot)
     scale = (1.0 + 5.0 / (n - m)) / np.sqrt(2.0 * np.log(2.0))  # σ = scale · sqrt(median e²)

@@ -44,7 +44,7 @@ def test_build_resolves_the_defaults_once():
     assert o.linear_fix_sx  # the refinement holds S_x unless it estimates it: so does its start
     assert not ViewOptions.build(tsai, estimate="sx").linear_fix_sx
     lin = ViewOptions.build(tsai, method="linear")
-    assert lin.pairs == "all" and not lin.linear_fix_sx
+    assert lin.pairs is None and not lin.linear_fix_sx  # the linear default depends on the number of points
     kept = ViewOptions.build(tsai, fix_focal=True)
     assert kept.fix_focal and kept.focal_mm == tsai.focal_mm
     # "f" in estimate means f free; the rest is checked and ordered once
