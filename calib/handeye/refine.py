@@ -23,7 +23,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ..extrinsics.solve import rms_px
+from ..camera.points import rms_px
 from .model import JointFit, JointProblem, fit_joint, uncertainty_summary
 from .uncertainty import ROBOT_LR_THRESHOLD, cluster_covariance, estimate_error_model, ols_covariance, scaled_blocks
 from .validation import leave_one_out, loo_folds, loo_rms, observed_poses

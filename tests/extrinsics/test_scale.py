@@ -6,8 +6,8 @@ import pytest
 
 import calib.extrinsics.linear as linear
 from calib import solve_extrinsics
+from calib.camera.points import plane_frame
 from calib.errors import DegenerateConfigurationError, InputError
-from calib.extrinsics.geometry import plane_frame
 from calib.extrinsics.linear import accumulate_system, rotation_from_lines, rotation_from_points, system_matrix
 from calib.extrinsics.lines import (
     BLOCK_PAIRS,
