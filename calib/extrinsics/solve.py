@@ -4,9 +4,7 @@ correspondences).
 
 The work is done below: :mod:`.pose` (the solve from all points, linear or refined),
 :mod:`.robust` (MSAC, which calls :mod:`.pose`), :mod:`.geometry` (point classification,
-cheirality, residuals). This module also gives the names those modules define that earlier
-code imported from ``calib.extrinsics.solve``; new code imports them from
-:mod:`calib.extrinsics`.
+cheirality, residuals).
 """
 
 from __future__ import annotations
@@ -16,47 +14,14 @@ import numpy as np
 from ..camera.intrinsics import Camera
 from ..errors import InputError
 from ..transforms import apply_transform, invert_transform, make_transform
-from .geometry import (
-    PLANAR_TOL,
-    check_cheirality,
-    classify_points,
-    lone_point_off_plane,
-    plane_frame,
-    prepare_geometry,
-    reprojection_residuals,
-    rms_px,
-)
 from .linear import rotation_from_lines
 from .lines import LineCorrespondences
-from .pose import (
-    METHODS,
-    START_LINES_PER_POINT,
-    WARN_CONDITION,
-    WARN_RELATIVE_SIGMA,
-    WARN_TILT_DEG,
-    LinearPose,
-    check_options,
-    finish_extrinsics,
-    focal_choice,
-    linear_pose,
-    poorly_determined,
-    refine_result,
-    solve_pose,
-)
+from .pose import check_options, focal_choice, solve_pose
 from .result import Result
 from .robust import ransac_extrinsics
 from .translation import translation_from_lines
 
-#: The names this module gives: its own two, and those of :mod:`.pose` and :mod:`.geometry`
-#: that earlier code imported from it.
-__all__ = [
-    "solve_extrinsics", "solve_extrinsics_from_lines",
-    "METHODS", "START_LINES_PER_POINT", "WARN_CONDITION", "WARN_RELATIVE_SIGMA", "WARN_TILT_DEG", "PLANAR_TOL",
-    "LinearPose", "check_options", "finish_extrinsics", "focal_choice", "linear_pose", "poorly_determined",
-    "refine_result", "solve_pose",
-    "check_cheirality", "classify_points", "lone_point_off_plane", "plane_frame", "prepare_geometry",
-    "reprojection_residuals", "rms_px",
-]
+__all__ = ["solve_extrinsics", "solve_extrinsics_from_lines"]
 
 
 def solve_extrinsics(world_mm, pixels, camera: Camera, *, method: str = "linear", fix_focal: bool | None = None,

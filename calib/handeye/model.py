@@ -24,9 +24,9 @@ from scipy.optimize import least_squares
 
 from ..camera import Camera
 from ..errors import DegenerateConfigurationError
+from ..extrinsics.geometry import reprojection_residuals
 from ..extrinsics.lm import schur_levenberg_marquardt
 from ..extrinsics.refine import ProjectionModel
-from ..extrinsics.solve import reprojection_residuals
 from ..transforms import (
     invert_transform,
     left_jacobian_so3,

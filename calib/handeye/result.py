@@ -10,7 +10,8 @@ import numpy as np
 
 from ..camera import Camera
 from ..checks import check_array, check_transform
-from ..extrinsics.solve import reprojection_residuals, rms_px, solve_extrinsics
+from ..extrinsics.geometry import reprojection_residuals, rms_px
+from ..extrinsics.solve import solve_extrinsics
 from ..transforms import euler_zyx_from_matrix, invert_transform, quaternion_from_transform, rotation_angle_deg
 
 

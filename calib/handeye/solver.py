@@ -51,8 +51,8 @@ import numpy as np
 from ..camera import Camera
 from ..checks import check_array, check_transform
 from ..errors import DegenerateConfigurationError, InputError
+from ..extrinsics.geometry import rms_px
 from ..extrinsics.refine import check_estimate, parameter_names
-from ..extrinsics.solve import rms_px
 from ..io import robot_units_warning
 from ..transforms import invert_transform
 from .model import Station, fit_joint, station_residuals, uncertainty_summary

@@ -20,7 +20,8 @@ from scipy.spatial.transform import Rotation
 
 from ..camera import Camera
 from ..errors import CalibrationError, DegenerateConfigurationError
-from ..extrinsics.solve import rms_px, solve_extrinsics
+from ..extrinsics.geometry import rms_px
+from ..extrinsics.solve import solve_extrinsics
 from ..transforms import (
     apply_transform,
     invert_transform,

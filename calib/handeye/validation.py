@@ -6,8 +6,9 @@ from __future__ import annotations
 import numpy as np
 
 from ..errors import CalibrationError, DegenerateConfigurationError
+from ..extrinsics.geometry import rms_px
 from ..extrinsics.refine import ProjectionModel
-from ..extrinsics.solve import rms_px, solve_extrinsics
+from ..extrinsics.solve import solve_extrinsics
 from ..transforms import (
     apply_transform,
     invert_transform,

@@ -24,12 +24,8 @@ BEFORE = {
     "calib.targets": ["Batch", "Detection", "ImageError", "Mask", "MaskNotFoundError", "TYPES", "View", "detect",
                       "detect_all", "detect_file", "draw_overlay", "load_mask", "mask_from_dict", "read_image",
                       "solve_views", "write_overlays"],
-    # the front door of 0.1's calib.extrinsics module, now a module of the package
-    "calib.extrinsics.solve": ["LinearPose", "METHODS", "PLANAR_TOL", "START_LINES_PER_POINT", "WARN_CONDITION",
-                               "WARN_RELATIVE_SIGMA", "WARN_TILT_DEG", "check_cheirality", "classify_points",
-                               "finish_extrinsics", "focal_choice", "linear_pose", "lone_point_off_plane",
-                               "plane_frame", "poorly_determined", "prepare_geometry", "refine_result",
-                               "reprojection_residuals", "rms_px", "solve_extrinsics", "solve_extrinsics_from_lines"],
+    # the front door: its own two names (the names of .pose and .geometry are imported from there)
+    "calib.extrinsics.solve": ["solve_extrinsics", "solve_extrinsics_from_lines"],
 }
 
 
