@@ -1,8 +1,9 @@
 """calib: camera extrinsics from 2-D/3-D line correspondences (Tsai's camera model; paper 2),
 robot hand-eye calibration, and laser slit-light sensors (paper 1).
 
-One subpackage per concept: :mod:`calib.camera`, :mod:`calib.extrinsics`, :mod:`calib.targets`,
-:mod:`calib.handeye`, :mod:`calib.slit`, :mod:`calib.io`, and the command line :mod:`calib.cli`.
+One subpackage per concept: :mod:`calib.camera`, :mod:`calib.extrinsics`, :mod:`calib.intrinsics`,
+:mod:`calib.targets`, :mod:`calib.handeye`, :mod:`calib.slit`, :mod:`calib.io`, and the command line
+:mod:`calib.cli`.
 The names below are the API that robot scripts import.
 
 Conventions (docs/conventions.md): transforms are 4×4 ``a_from_b`` arrays
@@ -14,12 +15,9 @@ costs little, and ``calib --help`` imports neither the solvers nor scipy. ``from
 solve_extrinsics`` and ``calib.camera`` work as before.
 """
 
-from . import _compat
 from .errors import CalibrationError, DegenerateConfigurationError, InputError, PointsBehindCameraError
 
 __version__ = "0.2.0.dev0"
-
-_compat.install()
 
 __all__ = [
     "Camera", "load_camera", "camera_from_dict",

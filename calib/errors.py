@@ -66,22 +66,6 @@ class PointsBehindCameraError(DegenerateConfigurationError):
     error in the world coordinates, or points paired with the wrong pixels."""
 
 
-#: calib 0.1's ``calib.errors.EXIT_*``, deprecated: the exit codes are defined in
-#: :mod:`calib.cli.main` (the library does not import the command line, so they are copied here
-#: for one release; a test checks that the copies agree).
-DEPRECATED_EXIT_CODES = {"EXIT_OK": 0, "EXIT_PARTIAL": 1, "EXIT_USAGE": 2, "EXIT_INPUT": 3, "EXIT_DEGENERATE": 4}
-
-
-def __getattr__(name: str):
-    if name in DEPRECATED_EXIT_CODES:
-        import warnings
-
-        warnings.warn(f"calib.errors.{name} is deprecated: use calib.cli.main.{name}", DeprecationWarning,
-                      stacklevel=2)
-        return DEPRECATED_EXIT_CODES[name]
-    raise AttributeError(f"module 'calib.errors' has no attribute {name!r}")
-
-
 class ImageError(InputError):
     """An image file cannot be read or decoded."""
 
