@@ -3,7 +3,6 @@ easy_handeye forms."""
 
 from __future__ import annotations
 
-import warnings
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -281,29 +280,6 @@ class HandEyeResult:
                                    "qz": float(q[2]), "qw": float(q[3])}}
 
 
-#: The z-y-x Euler angles' names before ``tilt``, ``swing``, ``spin``: deprecated aliases, kept one release.
-DEPRECATED_EULER_KEYS = {"rz": "tilt", "ry": "swing", "rx": "spin"}
-
-
-class EulerAngles(dict):
-    """z-y-x Euler angles (deg) ``{tilt, swing, spin}``, ``R = Rz(tilt) Ry(swing) Rx(spin)``,
-    with the deprecated aliases ``rz``, ``ry``, ``rx`` (the same numbers; reading one warns)."""
-
-    def __init__(self, tilt: float, swing: float, spin: float):
-        super().__init__(tilt=float(tilt), swing=float(swing), spin=float(spin))
-        for old, new in DEPRECATED_EULER_KEYS.items():
-            dict.__setitem__(self, old, self[new])
-
-    def __getitem__(self, key):
-        if key in DEPRECATED_EULER_KEYS:
-            warnings.warn(f"euler_zyx_deg[{key!r}] is deprecated, use {DEPRECATED_EULER_KEYS[key]!r}",
-                          DeprecationWarning, stacklevel=2)
-        return dict.__getitem__(self, key)
-
-    def get(self, key, default=None):
-        return self[key] if key in self else default
-
-
 def pose_summary(T: np.ndarray) -> dict:
     """Translation, z-y-x Euler angles and unit quaternion of a transform.
 
@@ -315,10 +291,10 @@ def pose_summary(T: np.ndarray) -> dict:
     Returns
     -------
     dict
-        ``translation_mm`` (3,), ``euler_zyx_deg`` (:class:`EulerAngles`: ``tilt``,
-        ``swing``, ``spin`` with ``R = Rz(tilt) Ry(swing) Rx(spin)``, and the deprecated
-        aliases ``rz``, ``ry``, ``rx``), ``quaternion_xyzw`` (4,).
+        ``translation_mm`` (3,), ``euler_zyx_deg`` {``tilt``, ``swing``, ``spin``} with
+        ``R = Rz(tilt) Ry(swing) Rx(spin)``, ``quaternion_xyzw`` (4,).
     """
     a, b, g = np.degrees(euler_zyx_from_matrix(T[:3, :3]))
-    return {"translation_mm": T[:3, 3].tolist(), "euler_zyx_deg": EulerAngles(a, b, g),
+    return {"translation_mm": T[:3, 3].tolist(),
+            "euler_zyx_deg": {"tilt": float(a), "swing": float(b), "spin": float(g)},
             "quaternion_xyzw": quaternion_from_transform(T).tolist()}

@@ -103,18 +103,15 @@ def test_cli_skips_the_image_without_the_mask(tmp_path):
     assert sorted(p.name for p in (tmp_path / "pts").iterdir()) == sorted(f"{k}.txt" for k in STATIONS)
 
 
-def test_euler_angles_are_tilt_swing_spin_with_deprecated_aliases():
-    """pose_summary: R = Rz(tilt) Ry(swing) Rx(spin); rz, ry, rx are the same numbers, and
-    reading them warns (deprecated for one release)."""
+def test_euler_angles_are_tilt_swing_spin():
+    """pose_summary: R = Rz(tilt) Ry(swing) Rx(spin), under these three names only."""
     from calib.handeye import pose_summary
     from calib.transforms import make_transform, matrix_from_euler_zyx
 
     T = make_transform(matrix_from_euler_zyx(*np.radians([30.0, -20.0, 110.0])), [1.0, 2.0, 3.0])
     e = pose_summary(T)["euler_zyx_deg"]
     assert [e["tilt"], e["swing"], e["spin"]] == pytest.approx([30.0, -20.0, 110.0], abs=1e-12)
-    for old, new in (("rz", "tilt"), ("ry", "swing"), ("rx", "spin")):
-        with pytest.warns(DeprecationWarning, match=f"use '{new}'"):
-            assert e[old] == e[new]
+    assert sorted(e) == ["spin", "swing", "tilt"]
 
 
 def test_json_focal_length_unit_follows_the_camera(rosi_stations, tmp_path):

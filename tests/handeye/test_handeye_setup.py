@@ -206,7 +206,7 @@ def test_json_and_yaml_files(tmp_path):
     assert proc.returncode == 0, proc.stderr
     assert sorted(p.name for p in tmp_path.iterdir()) == ["he.json", "he.yaml"]
     data = json.loads((tmp_path / "he.json").read_text())
-    assert data["n_stations"] == 8 and set(data["hand_eye"]["euler_zyx_deg"]) >= {"tilt", "swing", "spin"}
+    assert data["n_stations"] == 8 and set(data["hand_eye"]["euler_zyx_deg"]) == {"tilt", "swing", "spin"}
     assert not (REPO / "handeye_out").exists()
 
 
