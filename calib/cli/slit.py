@@ -22,7 +22,6 @@ import numpy as np
 from ..errors import InputError, UsageError
 from ..io import write_json
 from ..slit import (
-    DEPRECATED_METHODS,
     METHODS,
     correct_path,
     example_data,
@@ -71,7 +70,7 @@ in the current folder and beside POSE.json; without it the command refuses.
 
 METHOD_HELP = ("refined (default): Gauss-Newton on the exact model (eqs 47-49) from the linear solution "
                "(the linear solution, with a warning, should it not converge); linear: the paper's u = A+ v "
-               "(eq 63). 'iterated' is a deprecated name of refined")
+               "(eq 63)")
 
 
 def add_parser(subparsers) -> argparse.ArgumentParser:
@@ -95,8 +94,7 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
     po = add_subcommand(sub, "pose", cmd_pose, POSE_EPILOG)
     po.add_argument("--setup", required=True, metavar="SETUP.yaml", help="sensors and feature lines")
     po.add_argument("--measurements", required=True, metavar="M.csv", help="one measured point per sensor")
-    po.add_argument("--method", choices=(*METHODS, *DEPRECATED_METHODS), default="refined",
-                    metavar="{" + ",".join(METHODS) + "}", help=METHOD_HELP)
+    po.add_argument("--method", choices=METHODS, default="refined", help=METHOD_HELP)
     po.add_argument("--json", metavar="OUT", help="write the pose as JSON to OUT ('-' for stdout)")
 
     cp = add_subcommand(sub, "correct-path", cmd_correct_path, PATH_EPILOG)
@@ -105,8 +103,7 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
     source = cp.add_mutually_exclusive_group(required=True)
     source.add_argument("--measurements", metavar="M.csv", help="estimate the pose from these (needs --setup)")
     source.add_argument("--pose", metavar="POSE.json", help="read ref_from_body from this JSON")
-    cp.add_argument("--method", choices=(*METHODS, *DEPRECATED_METHODS), default="refined",
-                    metavar="{" + ",".join(METHODS) + "}", help="with --measurements: " + METHOD_HELP)
+    cp.add_argument("--method", choices=METHODS, default="refined", help="with --measurements: " + METHOD_HELP)
     cp.add_argument("--path", required=True, metavar="PATH.csv", help="taught path: columns x,y,z (robot, mm)")
     cp.add_argument("--out", required=True, metavar="OUT.csv", help="the corrected path (same columns; '-' for stdout)")
     return slit
@@ -146,15 +143,6 @@ def cmd_example(args) -> bool:
     return True
 
 
-def method_option(args) -> str:
-    """``--method``, with the deprecated name read as its new one (and a warning on stderr)."""
-    if args.method in DEPRECATED_METHODS:
-        new = DEPRECATED_METHODS[args.method]
-        print(f"calib: warning: --method {args.method} is deprecated, use {new}", file=sys.stderr)
-        return new
-    return args.method
-
-
 def estimate(setup_path: str, measurements_path: str, method: str):
     """(setup, pose) from the two files, the pose's warnings printed on stderr."""
     setup = load_setup(setup_path)
@@ -175,12 +163,11 @@ def cmd_pose(args) -> bool:
     a warning, and the JSON `method` says so: it is always the method whose result is shown.
 
     The pose's rotation is given as z-y-x Euler angles, R = Rz(tilt) Ry(swing) Rx(spin), the
-    paper's alpha, beta, gamma (eq 29); the JSON key euler_zyx_deg holds tilt, swing, spin
-    (and, deprecated, the same values as alpha, beta, gamma).
+    paper's alpha, beta, gamma (eq 29); the JSON key euler_zyx_deg holds tilt, swing, spin.
     """
     outputs = Outputs.plan(args, [("setup file", args.setup), ("measurements file", args.measurements)],
                            files=("json",))
-    _, pose = estimate(args.setup, args.measurements, method_option(args))
+    _, pose = estimate(args.setup, args.measurements, args.method)
     data = {"setup": args.setup, "measurements": args.measurements, **pose.to_dict()}
     if not outputs.to_stdout:
         print(f"sensors: {', '.join(pose.sensors)}")
@@ -229,11 +216,10 @@ def cmd_correct_path(args) -> bool:
     """
     if args.measurements and not args.setup:
         raise UsageError("--measurements needs --setup")
-    method = method_option(args)
     outputs = Outputs.plan(args, [("setup file", args.setup), ("measurements file", args.measurements),
                                   ("pose file", args.pose), ("path file", args.path)], files=("out",))
     if args.measurements:
-        setup, pose = estimate(args.setup, args.measurements, method)
+        setup, pose = estimate(args.setup, args.measurements, args.method)
         ref_from_body, robot_from_ref = pose.ref_from_body, setup.robot_from_ref
         if not outputs.to_stdout:
             print(pose.summary())

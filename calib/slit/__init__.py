@@ -50,7 +50,6 @@ from .path import correct_path
 from .pose2d import HorizontalFeatureLineError, Pose2D, estimate_pose_2d
 from .pose3d import (
     CONDITION_WARNING,
-    DEPRECATED_METHODS,
     EULER_ZYX_NAMES,
     METHODS,
     PARALLEL_TOLERANCE,
@@ -69,7 +68,6 @@ __all__ = [
     "PARAMETERS",
     "EULER_ZYX_NAMES",
     "METHODS",
-    "DEPRECATED_METHODS",
     "RANK_TOLERANCE",
     "CONDITION_WARNING",
     "PARALLEL_TOLERANCE",

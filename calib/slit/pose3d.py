@@ -12,7 +12,6 @@ default). The pose is ``ref_from_body``, with rotation ``Rz(alpha) Ry(beta) Rx(g
 from __future__ import annotations
 
 import itertools
-import warnings
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -29,8 +28,6 @@ PARAMETERS = ("alpha", "beta", "gamma", "dx", "dy", "dz")
 EULER_ZYX_NAMES = ("tilt", "swing", "spin")
 #: The pose methods: "linear" (the paper's, eq 63) and "refined" (the exact model, eqs 47-49).
 METHODS = ("linear", "refined")
-#: Deprecated method names (removed in the next release) and the method they run.
-DEPRECATED_METHODS = {"iterated": "refined"}
 #: Singular values of the column-equilibrated A below this fraction of the largest count as zero.
 RANK_TOLERANCE = 1e-10
 #: Condition number of the column-equilibrated A above which a setup carries a warning.
@@ -256,16 +253,12 @@ class SlitPose:
     def to_dict(self) -> dict:
         """JSON-ready dict: lengths in mm, angles in degrees.
 
-        ``euler_zyx_deg`` holds ``tilt``, ``swing``, ``spin`` and, deprecated (to be removed in
-        the next release), the same three values as ``alpha``, ``beta``, ``gamma``; likewise
-        ``noise_gain`` holds ``tilt_deg_per_mm`` ... and the deprecated ``alpha_deg_per_mm`` ...
+        ``euler_zyx_deg`` holds ``tilt``, ``swing``, ``spin``; ``noise_gain`` holds
+        ``tilt_deg_per_mm``, ``swing_deg_per_mm``, ``spin_deg_per_mm`` and ``dx_mm_per_mm``, ...
         """
-        e = self.euler_zyx_deg
-        euler = {**e, **{old: e[new] for old, new in zip(PARAMETERS[:3], EULER_ZYX_NAMES)}}
         gain = {f"{p}_deg_per_mm": float(np.degrees(g)) for p, g in zip(EULER_ZYX_NAMES, self.noise_gain[:3])}
         gain.update({f"{p}_mm_per_mm": float(g) for p, g in zip(PARAMETERS[3:], self.noise_gain[3:])})
-        gain.update({f"{p}_deg_per_mm": float(np.degrees(g)) for p, g in zip(PARAMETERS[:3], self.noise_gain[:3])})
-        return {"ref_from_body": self.ref_from_body.tolist(), "euler_zyx_deg": euler,
+        return {"ref_from_body": self.ref_from_body.tolist(), "euler_zyx_deg": self.euler_zyx_deg,
                 "translation_mm": self.translation.tolist(), "method": self.method, "rank": self.rank,
                 "condition_number": self.condition_number, "noise_gain": gain,
                 "residuals_mm": self.residuals.tolist(), "rms_mm": self.rms_mm, "iterations": self.iterations,
@@ -407,7 +400,6 @@ class SlitSetup:
             Should it not converge (or leave the model's domain: a moved line parallel to its
             plane), the linear solution is returned, with ``method="linear"``,
             ``converged=False`` and a warning: "refined" works wherever "linear" does.
-            "iterated" is a deprecated name of "refined" (DeprecationWarning).
         max_iterations : int
         tol : float
 
@@ -466,12 +458,7 @@ class SlitSetup:
 
 
 def _method(method: str) -> str:
-    """``method`` checked, with the deprecated "iterated" read as "refined" (DeprecationWarning)."""
-    if method in DEPRECATED_METHODS:
-        new = DEPRECATED_METHODS[method]
-        warnings.warn(f"method {method!r} is deprecated and will be removed in the next release: use {new!r}",
-                      DeprecationWarning, stacklevel=3)
-        return new
+    """``method`` checked: one of :data:`METHODS`."""
     if method not in METHODS:
         raise InputError(f"Expected `method` to be one of {', '.join(METHODS)}, got {method!r}")
     return method
@@ -489,7 +476,7 @@ def estimate_pose_3d(planes, lines, points_ref, method: str = "refined", **optio
     points_ref : array_like, shape (S, 3)
         Measured points, ref frame, mm.
     method : {"refined", "linear"}
-        As for :meth:`SlitSetup.estimate` ("iterated": deprecated name of "refined").
+        As for :meth:`SlitSetup.estimate`.
     **options
         ``max_iterations``, ``tol`` of :meth:`SlitSetup.estimate`.
 

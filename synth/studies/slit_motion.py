@@ -12,16 +12,15 @@ from __future__ import annotations
 
 import numpy as np
 
-from calib.slit import METHODS as SLIT_METHODS
 from calib.transforms import rotation_angle_deg
 from synth.slit import SlitScene, car_body_scene, fig6_scene, measure, motion
 from synth.studies._common import add_json, add_seed, add_study, emit_json, fail, positive_sizes, print_table
 
 NAME = "slit-motion"
 MOTION_SIZES = (0.002, 0.005, 0.01, 0.02, 0.05, 0.1)
-#: calib.slit's exact-model (Gauss-Newton) method, the "iterated" rows of the studies: named "refined" where
-#: calib.slit.METHODS has that name, "iterated" before.
-EXACT_METHOD = "refined" if "refined" in SLIT_METHODS else "iterated"
+#: calib.slit's exact-model (Gauss-Newton) method, the "iterated" rows of the studies (their columns keep the
+#: method's earlier name, so that tables of different dates compare).
+EXACT_METHOD = "refined"
 
 
 def scene_by_name(name: str) -> SlitScene:

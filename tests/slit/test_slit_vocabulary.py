@@ -1,5 +1,5 @@
 """Paper 1's pose methods and angles in calib's one vocabulary: the default method ``refined``
-(the exact model) and its deprecated name ``iterated``, the fallback to ``linear``, the z-y-x
+(the exact model; the name ``iterated`` of before it is refused), the fallback to ``linear``, the z-y-x
 Euler angles ``euler_zyx_deg: {tilt, swing, spin}`` of ref_from_body, the split of calib.slit
 into modules, and the ``calib slit`` help texts that are the ``cmd_*`` docstrings.
 
@@ -20,7 +20,8 @@ from scipy.spatial.transform import Rotation
 
 import calib.slit
 from calib.cli import slit as cli_slit
-from calib.slit import EULER_ZYX_NAMES, METHODS, PARAMETERS, SlitSetup, estimate_pose_3d, paper_example_setup
+from calib.errors import InputError
+from calib.slit import EULER_ZYX_NAMES, METHODS, SlitSetup, estimate_pose_3d, paper_example_setup
 from calib.transforms import make_transform, matrix_from_euler_zyx, rotation_angle_deg
 from synth.slit import car_body_scene, measure, random_scene
 
@@ -112,34 +113,23 @@ def test_the_cli_default_is_refined(capsys):
     assert code == 0 and err == "" and json.loads(out)["method"] == "linear"
 
 
-# -- the deprecated name: iterated ------------------------------------------------------------------
+# -- iterated, the exact model's name before refined, is refused -------------------------------------
 
-def test_iterated_is_a_deprecated_name_of_refined():
+def test_iterated_is_refused():
     scene = car_body_scene()
-    setup = scene.setup()
     P = measure(scene, motions(scene, np.random.default_rng(5), 1, 5.0, 0.05)[0])
-    with pytest.warns(DeprecationWarning, match="method 'iterated' is deprecated .* use 'refined'"):
-        old = setup.estimate(P, "iterated")
-    with pytest.warns(DeprecationWarning, match="method 'iterated' is deprecated"):
-        old3d = estimate_pose_3d(scene.planes, scene.lines, P, "iterated")
-    new = setup.estimate(P, "refined")
-    assert old.method == old3d.method == "refined"
-    assert np.array_equal(old.ref_from_body, new.ref_from_body)
-    assert np.array_equal(old3d.ref_from_body, new.ref_from_body)
+    with pytest.raises(InputError, match="Expected `method` to be one of linear, refined, got 'iterated'"):
+        scene.setup().estimate(P, "iterated")
+    with pytest.raises(InputError, match="Expected `method` to be one of linear, refined, got 'iterated'"):
+        estimate_pose_3d(scene.planes, scene.lines, P, "iterated")
     assert METHODS == ("linear", "refined")
 
 
-def test_the_cli_accepts_iterated_with_a_warning(capsys, tmp_path):
-    code, out, err = run_cli(["slit", "pose", *FIG6, "--method", "iterated", "--json", "-"], capsys)
-    assert code == 0 and err == "calib: warning: --method iterated is deprecated, use refined\n"
-    assert json.loads(out)["method"] == "refined"
-    _, new, _ = run_cli(["slit", "pose", *FIG6, "--json", "-"], capsys)
-    assert json.loads(out)["ref_from_body"] == json.loads(new)["ref_from_body"]
-    path = ["--path", SAMPLES / "fig6_path.csv"]
-    code, out, err = run_cli(["slit", "correct-path", *FIG6, *path, "--method", "iterated", "--out", "-"], capsys)
-    assert code == 0 and err == "calib: warning: --method iterated is deprecated, use refined\n"
-    _, default, _ = run_cli(["slit", "correct-path", *FIG6, *path, "--out", "-"], capsys)
-    assert out == default and out.startswith("id,x,y,z\n")
+@pytest.mark.parametrize("command", [["pose"], ["correct-path", "--path", SAMPLES / "fig6_path.csv", "--out", "-"]])
+def test_the_cli_refuses_iterated(capsys, command):
+    code, out, err = run_cli(["slit", command[0], *FIG6, *command[1:], "--method", "iterated"], capsys)
+    assert code == 2 and out == ""
+    assert "argument --method: invalid choice: 'iterated' (choose from" in err
 
 
 # -- the z-y-x Euler angles: tilt, swing, spin -------------------------------------------------------
@@ -159,7 +149,7 @@ def test_euler_zyx_deg_are_the_zyx_angles_of_ref_from_body(method):
         assert np.allclose(np.degrees(pose.euler_zyx), want, rtol=0, atol=1e-10)
         d = pose.to_dict()["euler_zyx_deg"]
         assert [d[k] for k in ("tilt", "swing", "spin")] == [got["tilt"], got["swing"], got["spin"]]
-        assert [d[k] for k in PARAMETERS[:3]] == [d[k] for k in EULER_ZYX_NAMES]  # deprecated aliases
+        assert list(d) == list(EULER_ZYX_NAMES)  # tilt, swing, spin only
         text = pose.summary()
         assert f"euler z-y-x deg: tilt {got['tilt']:.6f}  swing {got['swing']:.6f}  spin {got['spin']:.6f}" in text
 
@@ -183,9 +173,9 @@ def test_the_cli_json_angles_against_scipy(capsys):
     want = Rotation.from_matrix(np.array(data["ref_from_body"])[:3, :3]).as_euler("ZYX", degrees=True)
     e = data["euler_zyx_deg"]
     assert code == 0 and np.allclose([e["tilt"], e["swing"], e["spin"]], want, rtol=0, atol=1e-10)
-    assert (e["alpha"], e["beta"], e["gamma"]) == (e["tilt"], e["swing"], e["spin"])
-    gain = data["noise_gain"]
-    assert [gain[f"{n}_deg_per_mm"] for n in EULER_ZYX_NAMES] == [gain[f"{p}_deg_per_mm"] for p in PARAMETERS[:3]]
+    assert list(e) == ["tilt", "swing", "spin"]
+    assert list(data["noise_gain"]) == ["tilt_deg_per_mm", "swing_deg_per_mm", "spin_deg_per_mm",
+                                        "dx_mm_per_mm", "dy_mm_per_mm", "dz_mm_per_mm"]
 
 
 # -- the modules and the help texts ------------------------------------------------------------------
