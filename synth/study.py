@@ -6,9 +6,6 @@ adds the study's options, its ``run(args)`` runs it and returns the exit code. T
 dispatches. Every study prints a table and, with ``--json OUT``, writes its numbers as JSON
 (with ``--json -`` the JSON goes to stdout and the table to stderr). Nothing here asserts a
 speed: the numbers depend on the machine.
-
-The names that were defined here (``synth.study.crlb``, ``points``, ...) still resolve, with a
-DeprecationWarning, to those of the study modules.
 """
 
 from __future__ import annotations
@@ -33,10 +30,6 @@ import synth.studies.slit_motion
 import synth.studies.slit_sensors
 import synth.studies.speed
 import synth.studies.throughput
-from synth.studies import moved_attribute
-
-# The study modules are imported as synth.studies.X, not as X, so that the names of the functions that were
-# defined here (synth.study.crlb, points, ...) stay free for their deprecated aliases.
 
 #: The study modules, in the order of ``python -m synth.study --help``.
 STUDIES = tuple(getattr(synth.studies, m) for m in (
@@ -58,14 +51,6 @@ def build_parser() -> argparse.ArgumentParser:
 def main(argv: list[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
     return BY_NAME[args.command].run(args)
-
-
-#: The modules whose public names ``synth.study`` used to define (deprecated aliases, one release).
-_MOVED_FROM_HERE = STUDIES[:6]  # throughput, points, ellipse_bias, crlb, speed, robust
-
-
-def __getattr__(name: str):
-    return moved_attribute(__name__, _MOVED_FROM_HERE, name)
 
 
 if __name__ == "__main__":

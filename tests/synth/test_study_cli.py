@@ -1,8 +1,7 @@
 """``python -m synth.study`` as a dispatcher: every study of synth.studies registered, in order, with
 its docstring as --help; the studies that read the test photos fail with one line, exit code 3, when
 the photos are not there (from a process whose cwd is outside the repo, and from a copy of synth
-outside any checkout, as an installed wheel is); the old module paths of the studies still resolve,
-with a DeprecationWarning."""
+outside any checkout, as an installed wheel is); the studies' functions are their modules' own."""
 
 from __future__ import annotations
 
@@ -115,26 +114,9 @@ def test_a_study_runs_outside_a_checkout(tmp_path):
     assert '"study": "slit-motion"' in proc.stdout and "log-log slope" in proc.stderr
 
 
-def test_the_old_module_paths_are_deprecated_aliases():
-    from synth.studies import crlb, handeye, handeye_real, handeye_sigma
-
-    with pytest.warns(DeprecationWarning, match=r"synth\.study\.crlb_bounds is deprecated, use synth\.studies\.crlb"):
-        assert dispatcher.crlb_bounds is crlb.crlb_bounds
-    with pytest.warns(DeprecationWarning, match=r"synth\.study\.crlb is deprecated, use synth\.studies\.crlb\.crlb"):
-        assert dispatcher.crlb is crlb.crlb  # the function, not the module
-    import synth.study_handeye as old_handeye
-    import synth.study_handeye_real as old_real
-
-    with pytest.warns(DeprecationWarning, match="use synth.studies.handeye.handeye"):
-        assert old_handeye.handeye is handeye.handeye
-    with pytest.warns(DeprecationWarning, match="use synth.studies.handeye.opencv_hand_eye"):
-        assert old_handeye.opencv_hand_eye is handeye.opencv_hand_eye
-    with pytest.warns(DeprecationWarning, match="use synth.studies.handeye_sigma.effective_transforms"):
-        assert old_handeye.effective_transforms is handeye_sigma.effective_transforms
-    with pytest.warns(DeprecationWarning, match="use synth.studies.handeye_real.handeye_real"):
-        assert old_real.handeye_real is handeye_real.handeye_real
-    for module, name in ((dispatcher, "np"), (dispatcher, "fail"), (dispatcher, "run"), (old_handeye, "_errors"),
-                         (dispatcher, "no_such_name")):
-        with pytest.raises(AttributeError):
-            getattr(module, name)
+def test_the_dispatcher_only_dispatches():
+    """synth.study gives the studies' modules, not their functions: those are the study modules' own."""
+    for name in ("crlb", "crlb_bounds", "points", "handeye", "np", "fail"):
+        assert not hasattr(dispatcher, name), name
+    assert set(dispatcher.BY_NAME.values()) == set(dispatcher.STUDIES)
     assert studies.__doc__
