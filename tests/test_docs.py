@@ -8,6 +8,8 @@
   printed digits.
 - Every "$ command" transcript prints what the page shows.
 - The README's examples run, one per command.
+- Their `calib` is this interpreter's ``-m calib.cli`` on the checkout, whatever `calib` command
+  PATH holds, if any.
 - docs/cli.md is what docs/make_cli_reference.py generates from the argparse parsers.
 - Every relative link between the pages points at a file that exists, and at a heading that
   exists in it.
@@ -30,6 +32,19 @@ ROOT = Path(__file__).resolve().parent.parent
 DOCS = ROOT / "docs"
 PAGES = sorted([ROOT / "README.md", *DOCS.rglob("*.md")])
 FENCE = re.compile(r"^```(.*)$")
+
+
+@pytest.fixture(scope="session")
+def shell_env(tmp_path_factory) -> dict:
+    """The environment of the documentation's shell commands: `calib` is ``sys.executable -m
+    calib.cli`` on this checkout (a script in a folder put first on PATH), so that they run
+    whether or not a `calib` command is installed, and run the code under test."""
+    folder = tmp_path_factory.mktemp("bin")
+    script = folder / "calib"
+    script.write_text(f'#!/bin/sh\nexec "{sys.executable}" -m calib.cli "$@"\n', encoding="utf-8")
+    script.chmod(0o755)
+    return dict(os.environ, PATH=str(folder) + os.pathsep + os.environ.get("PATH", ""),
+                PYTHONPATH=str(ROOT) + os.pathsep + os.environ.get("PYTHONPATH", ""))
 
 
 def fenced_blocks(text: str) -> list[tuple[str, str, int]]:
@@ -165,14 +180,13 @@ TRANSCRIPTS = [(page, line, steps) for page in PAGES for line, steps in transcri
 
 @pytest.mark.parametrize("page, line, steps", TRANSCRIPTS,
                          ids=[f"{p.relative_to(ROOT)}:{n}" for p, n, _ in TRANSCRIPTS])
-def test_shell_transcripts_print_what_the_page_shows(page, line, steps, tmp_path):
+def test_shell_transcripts_print_what_the_page_shows(page, line, steps, tmp_path, shell_env):
     """Every "$ command" transcript in the documentation, run from a scratch folder that sees
     samples/ and tests/, prints (stdout and stderr together) what the page shows."""
     for name in ("samples", "tests"):
         (tmp_path / name).symlink_to(ROOT / name, target_is_directory=True)
-    env = dict(os.environ, PATH=str(Path(sys.executable).parent) + os.pathsep + os.environ["PATH"])
     for command, expected in steps:
-        proc = subprocess.run(["bash", "-c", f"{{ {command}\n}} 2>&1"], cwd=tmp_path, env=env,
+        proc = subprocess.run(["bash", "-c", f"{{ {command}\n}} 2>&1"], cwd=tmp_path, env=shell_env,
                               capture_output=True, text=True, timeout=600)
         got = proc.stdout.splitlines()
         assert _matches(expected, got), f"{page.name}:{line}: $ {command}\n" + "\n".join(got)
@@ -218,7 +232,7 @@ def test_readme_has_one_example_per_command():
 
 
 @pytest.mark.parametrize("command", _readme_examples())
-def test_readme_example_runs(command, tmp_path):
+def test_readme_example_runs(command, tmp_path, shell_env):
     """Each example of the README runs from the repository root (here a scratch folder that
     sees samples/ and tests/): exit code 0, no traceback, no warning. The render example
     writes the folder that the next one reads, so the two run together."""
@@ -227,8 +241,7 @@ def test_readme_example_runs(command, tmp_path):
     examples = _readme_examples()
     if command.startswith("calib extrinsics --camera cc/"):
         command = examples[examples.index(command) - 1] + " > /dev/null && " + command
-    env = dict(os.environ, PATH=str(Path(sys.executable).parent) + os.pathsep + os.environ["PATH"])
-    proc = subprocess.run(["bash", "-c", command], cwd=tmp_path, env=env, capture_output=True, text=True,
+    proc = subprocess.run(["bash", "-c", command], cwd=tmp_path, env=shell_env, capture_output=True, text=True,
                           timeout=600)
     assert proc.returncode == 0, proc.stderr
     assert "Traceback" not in proc.stderr and "Warning" not in proc.stderr, proc.stderr
