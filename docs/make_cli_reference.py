@@ -6,13 +6,17 @@ parsers, so that the reference cannot drift from the programs.
     python docs/make_cli_reference.py          # rewrite docs/cli.md
     python docs/make_cli_reference.py --check  # exit 1 if docs/cli.md is out of date
 
-tests/test_docs.py runs the check. The help is wrapped at COLUMNS = 100.
+tests/test_docs.py runs the check. The help is wrapped at COLUMNS = 100, by the rules of
+:class:`FixedLayout` (those of Python 3.10-3.12's argparse), so that every supported Python writes
+the same file: Python 3.13's argparse aligns the subcommand lists two columns further right and
+breaks a usage line inside a group of alternatives.
 """
 
 from __future__ import annotations
 
 import argparse
 import os
+import re
 import sys
 from pathlib import Path
 
@@ -107,6 +111,77 @@ calib: error: one of the arguments --points --mask is required (see calib extrin
 """
 
 
+class FixedLayout(argparse.HelpFormatter):
+    """The layout of a parser's help that does not depend on the Python version.
+
+    A mixin before the parser's own formatter class (:func:`fixed_layout`): the help column is
+    set by the invocations without the subcommands' extra indent, and a long usage is wrapped
+    between its parts, a part being one bracketed optional or group of alternatives or one word.
+    """
+
+    #: One part of a usage: a parenthesised group, a bracketed optional, or a word.
+    USAGE_PART = re.compile(r"\(.*?\)+(?=\s|$)|\[.*?\]+(?=\s|$)|\S+")
+
+    def add_argument(self, action):
+        if action.help is not argparse.SUPPRESS:
+            invocations = [self._format_action_invocation(action)]
+            invocations += [self._format_action_invocation(a) for a in self._iter_indented_subactions(action)]
+            self._action_max_length = max(self._action_max_length,
+                                          max(map(len, invocations)) + self._current_indent)
+            self._add_item(self._format_action, [action])
+
+    def _format_usage(self, usage, actions, groups, prefix):
+        prefix = "usage: " if prefix is None else prefix
+        prog = self._prog
+        if usage is not None or not actions:
+            return super()._format_usage(usage, actions, groups, prefix)
+        optionals = [a for a in actions if a.option_strings]
+        positionals = [a for a in actions if not a.option_strings]
+        whole = " ".join([prog, self._format_actions_usage(optionals + positionals, groups)]).rstrip()
+        width = self._width - self._current_indent
+        if len(prefix) + len(whole) <= width:
+            return f"{prefix}{whole}\n\n"
+        opt_parts = self.USAGE_PART.findall(self._format_actions_usage(optionals, groups))
+        pos_parts = self.USAGE_PART.findall(self._format_actions_usage(positionals, groups))
+        if len(prefix) + len(prog) <= 0.75 * width:  # the parts follow prog
+            indent = " " * (len(prefix) + len(prog) + 1)
+            first = opt_parts or pos_parts
+            lines = _wrap([prog, *first], indent, width, len(prefix))
+            lines[0] = lines[0][len(indent):]
+            if opt_parts:
+                lines += _wrap(pos_parts, indent, width)
+        else:  # prog on its own line
+            indent = " " * len(prefix)
+            lines = _wrap(opt_parts + pos_parts, indent, width)
+            if len(lines) > 1:
+                lines = _wrap(opt_parts, indent, width) + _wrap(pos_parts, indent, width)
+            lines = [prog, *lines]
+        return f"{prefix}{chr(10).join(lines)}\n\n"
+
+
+def _wrap(parts: list, indent: str, width: int, start: int | None = None) -> list:
+    """Lines of ``indent`` and the parts, as many parts a line as fit in ``width`` (the first line
+    starting at column ``start`` when given)."""
+    lines, line, length = [], [], (len(indent) if start is None else start) - 1
+    for part in parts:
+        if length + 1 + len(part) > width and line:
+            lines.append(indent + " ".join(line))
+            line, length = [], len(indent) - 1
+        line.append(part)
+        length += len(part) + 1
+    if line:
+        lines.append(indent + " ".join(line))
+    return lines
+
+
+def fixed_layout(parser: argparse.ArgumentParser) -> argparse.ArgumentParser:
+    """``parser`` with :class:`FixedLayout` before its formatter class."""
+    if not issubclass(parser.formatter_class, FixedLayout):
+        base = parser.formatter_class
+        parser.formatter_class = type(f"Fixed{base.__name__}", (FixedLayout, base), {})
+    return parser
+
+
 def _walk(parser: argparse.ArgumentParser, seen: set):
     """(prog, parser) for a parser and all its subparsers, depth first, in definition order."""
     yield parser.prog, parser
@@ -121,6 +196,7 @@ def _walk(parser: argparse.ArgumentParser, seen: set):
 def render() -> str:
     """The text of docs/cli.md."""
     os.environ["COLUMNS"] = COLUMNS  # argparse reads it when it formats the help
+    os.environ["NO_COLOR"] = "1"  # Python 3.14's argparse colours the help unless told not to
     sys.path.insert(0, str(ROOT))
     try:
         from calib.cli.main import build_parser as calib_parser
@@ -130,7 +206,7 @@ def render() -> str:
     parts = [INTRO]
     for build in (calib_parser, study_parser):
         for prog, parser in _walk(build(), set()):
-            parts.append(f"\n## `{prog}`\n\n```\n{parser.format_help().rstrip()}\n```\n")
+            parts.append(f"\n## `{prog}`\n\n```\n{fixed_layout(parser).format_help().rstrip()}\n```\n")
     return "".join(parts)
 
 

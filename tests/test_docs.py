@@ -261,6 +261,54 @@ def test_cli_reference_is_the_generated_help():
         "docs/cli.md is out of date: run python docs/make_cli_reference.py"
 
 
+#: A parser's help as the reference lays it out, with COLUMNS=50: the usage wrapped between
+#: whole groups, the help column set by the options and the subcommands' names alone. (Python
+#: 3.13's own argparse breaks the group and puts the column two further right.)
+FIXED_LAYOUT = """\
+usage: calib tool [-h] --camera C.yaml
+                  (--pts P [P ...] | --mask MASK.yaml)
+                  [--json OUT]
+                  COMMAND ...
+
+positional arguments:
+  COMMAND
+    example           the paper's example
+    correct-robot-path
+                      correct a taught robot
+                      path
+
+options:
+  -h, --help          show this help message and
+                      exit
+  --camera C.yaml
+  --pts P [P ...]
+  --mask MASK.yaml
+  --json OUT
+"""
+
+
+def test_the_reference_layout_is_the_same_on_every_python(monkeypatch):
+    import argparse
+
+    monkeypatch.setenv("COLUMNS", "50")
+
+    def parser():
+        p = argparse.ArgumentParser(prog="calib tool")
+        p.add_argument("--camera", required=True, metavar="C.yaml")
+        group = p.add_mutually_exclusive_group(required=True)
+        group.add_argument("--pts", nargs="+", metavar="P")
+        group.add_argument("--mask", metavar="MASK.yaml")
+        p.add_argument("--json", metavar="OUT")
+        sub = p.add_subparsers(dest="cmd", metavar="COMMAND")
+        sub.add_parser("example", help="the paper's example")
+        sub.add_parser("correct-robot-path", help="correct a taught robot path")
+        return p
+
+    assert _generator().fixed_layout(parser()).format_help() == FIXED_LAYOUT
+    if sys.version_info < (3, 13):  # the layout is argparse's own up to Python 3.12
+        assert parser().format_help() == FIXED_LAYOUT
+
+
 def test_cli_reference_holds_every_command():
     text = (DOCS / "cli.md").read_text(encoding="utf-8")
     for command in ("calib extrinsics", "calib intrinsics", "calib handeye", "calib render", "calib demo",
