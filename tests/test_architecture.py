@@ -12,6 +12,7 @@ ones are.
 from __future__ import annotations
 
 import ast
+import re
 from pathlib import Path
 
 import pytest
@@ -200,7 +201,7 @@ def test_the_library_imports_neither_synth_nor_the_command_line():
 
 
 def test_every_subpackage_reexports_an_api():
-    for pkg in ("camera", "extrinsics", "targets", "handeye", "slit", "io", "cli"):
+    for pkg in ("camera", "extrinsics", "intrinsics", "targets", "handeye", "slit", "io", "cli"):
         init = ROOT / "calib" / pkg / "__init__.py"
         tree = ast.parse(init.read_text(encoding="utf-8"))
         names = [n for n in tree.body if isinstance(n, ast.Assign) and any(
@@ -215,10 +216,12 @@ def t_targets(node: ast.Assign) -> list:
 
 def test_every_package_is_in_the_wheel():
     """pyproject lists its packages explicitly: a new subpackage missing there would be left out of
-    an installed calib (tests run on the checkout would not notice; the command line would fail)."""
-    import tomllib
-
-    listed = set(tomllib.loads((ROOT / "pyproject.toml").read_text())["tool"]["setuptools"]["packages"])
+    an installed calib (tests run on the checkout would not notice; the command line would fail).
+    The list is read as a Python literal: tomllib is not in Python 3.10."""
+    text = (ROOT / "pyproject.toml").read_text(encoding="utf-8")
+    section = text[text.index("\n[tool.setuptools]\n"):]
+    listed = set(ast.literal_eval(re.search(r"^packages = (\[.*?\])", section, re.M | re.S).group(1)))
+    assert {"calib", "calib.cli", "synth.studies"} <= listed
     found = {".".join(p.parent.relative_to(ROOT).parts) for top in ("calib", "synth")
              for p in (ROOT / top).rglob("__init__.py") if "__pycache__" not in p.parts}
     assert found - listed == set()
