@@ -10,7 +10,8 @@
 - The README's examples run, one per command.
 - Their `calib` is this interpreter's ``-m calib.cli`` on the checkout, whatever `calib` command
   PATH holds, if any.
-- docs/cli.md is what docs/make_cli_reference.py generates from the argparse parsers.
+- docs/cli.md is what docs/make_cli_reference.py generates from the argparse parsers, and the
+  import graph of docs/development.md what docs/make_import_graph.py draws.
 - Every relative link between the pages points at a file that exists, and at a heading that
   exists in it.
 """
@@ -307,6 +308,36 @@ def test_the_reference_layout_is_the_same_on_every_python(monkeypatch):
     assert _generator().fixed_layout(parser()).format_help() == FIXED_LAYOUT
     if sys.version_info < (3, 13):  # the layout is argparse's own up to Python 3.12
         assert parser().format_help() == FIXED_LAYOUT
+
+
+def _graph_script():
+    spec = importlib.util.spec_from_file_location("make_import_graph", DOCS / "make_import_graph.py")
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module
+
+
+def test_the_import_graph_picture_is_current():
+    script = _graph_script()
+    current = (DOCS / "development.md").read_text(encoding="utf-8")
+    assert script.updated(current, script.render()) == current, \
+        "the import graph in docs/development.md is out of date: run python docs/make_import_graph.py"
+
+
+def test_the_import_graph_picture_shows_every_room_on_its_floor():
+    script = _graph_script()
+    graph = script.room_edges(script.module_edges())
+    rooms = {p.name for p in (ROOT / "calib").iterdir() if (p / "__init__.py").exists() and p.name != "samples"}
+    assert {f"calib/{r}/" for r in rooms} | {"calib/errors.py", "calib/transforms.py", "synth/"} <= set(graph)
+    floor = script.floors(graph)
+    assert all(floor[t] < floor[r] for r in graph for t in graph[r])
+    assert floor["calib/errors.py"] == 0 and floor["calib/cli/"] == max(floor.values())
+    # floors and arrows of a known graph: a -> b -> c and a -> c, whose reduction drops a -> c
+    toy = {"a": {"b", "c"}, "b": {"c"}, "c": set(), "d": {"c"}}
+    assert script.floors(toy) == {"a": 2, "b": 1, "c": 0, "d": 1}
+    assert script.reduction(toy) == {"a": {"b"}, "b": {"c"}, "c": set(), "d": {"c"}}
+    assert script.room("calib.extrinsics.pose") == "calib/extrinsics/" and script.room("calib.errors") == \
+        "calib/errors.py" and script.room("synth.studies.crlb") == "synth/" and script.room("calib") is None
 
 
 def test_cli_reference_holds_every_command():
