@@ -187,7 +187,7 @@ def refine_result(linear: LinearPose, p: np.ndarray, uv: np.ndarray, camera: Cam
     check_cheirality(ref.camera_from_world, p, warnings)
     sigmas = uncertainty(ref)
     warnings += poorly_determined(ref, sigmas)
-    return Result(world_from_camera=make_transform(Rc.T, -(Rc.T @ tc)), focal_length_mm=float(ref.camera.focal_mm),
+    return Result(world_from_camera=make_transform(Rc.T, -(Rc.T @ tc)), focal_length=float(ref.camera.focal_mm),
                   sx=float(ref.camera.sx), camera=ref.camera, rms_px=rms_px(residuals), n_points=len(p),
                   n_lines=linear.n_lines, method="refined", system=sol.kind,
                   condition_number=sol.condition_number, pivot=sol.pivot, fixed=fixed,
@@ -258,7 +258,7 @@ def poorly_determined(ref, sigmas: dict) -> list:
     out = []
     c = ref.camera
     unit = "mm" if c.pitch_known else "px"
-    for name, value, label, u in (("focal_length_mm", c.focal_mm, "f", unit), ("sx", c.sx, "S_x", ""),
+    for name, value, label, u in (("focal_length", c.focal_mm, "f", unit), ("sx", c.sx, "S_x", ""),
                                   ("cx", c.cx, "the image centre cx", "px"), ("cy", c.cy, "the image centre cy", "px")):
         sd = sigmas.get(name)
         if sd is not None and not sd <= WARN_RELATIVE_SIGMA * abs(value):
@@ -297,7 +297,7 @@ def finish_extrinsics(sol: RotationSolution, p: np.ndarray, uv: np.ndarray, xy: 
     world_from_camera = make_transform(R, t)
     check_cheirality(invert_transform(world_from_camera), p, warnings)
     residuals = reprojection_residuals(solved, world_from_camera, p, uv)
-    return Result(world_from_camera=world_from_camera, focal_length_mm=sol.focal_mm, sx=float(sx), camera=solved,
+    return Result(world_from_camera=world_from_camera, focal_length=sol.focal_mm, sx=float(sx), camera=solved,
                   rms_px=rms_px(residuals), n_points=len(p), n_lines=n_lines, method=method, system=sol.kind,
                   condition_number=sol.condition_number, pivot=sol.pivot, fixed=fixed, residuals_px=residuals,
                   warnings=warnings)

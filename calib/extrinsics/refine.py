@@ -429,9 +429,7 @@ def uncertainty(ref: Refinement) -> dict:
     # the sign of G (c = −Rᵀt) does not change the variances
     out["position_mm"] = np.sqrt(np.maximum(((G @ cov[:6, :6]) * G).sum(axis=1), 0.0)).tolist()
     for i, n in enumerate(names[6:], start=6):
-        if n == "f":  # f in mm, or px for a camera without pixel pitch; focal_length_mm is the deprecated name
-            out["focal_length"] = float(sd[i])
-        out["focal_length_mm" if n == "f" else n] = float(sd[i])
+        out["focal_length" if n == "f" else n] = float(sd[i])  # f in mm, or px for a camera without pixel pitch
     out["pixel_sigma_px"] = ref.sigma_px
     out["covariance"] = {"parameters": list(names), "matrix": cov.tolist()}
     return out

@@ -19,11 +19,11 @@ class Result:
     ----------
     world_from_camera : ndarray, shape (4, 4)
         ʷₛT of paper 2 (eq 17): ``p_world = world_from_camera @ p_camera``, mm.
-    focal_length_mm : float
-        Effective focal length f, the value of :attr:`focal_length`. Despite its name it is
-        in px for a camera without pixel pitch (an ``opencv`` camera file without
-        ``pixel_size_mm``). Deprecated in that meaning: read :attr:`focal_length` and
-        :attr:`focal_length_unit`; the name stays for one release.
+    focal_length : float
+        Effective focal length f, in :attr:`focal_length_unit`: mm for a camera whose pixel
+        pitch is known (``tsai``, or ``opencv`` with ``pixel_size_mm``), else px (an ``opencv``
+        camera matrix alone: f is then its fy, and fx = S_x f). :attr:`focal_length_mm` is f
+        in mm, or None when the camera has no pixel pitch.
     sx : float
         Horizontal scale factor S_x.
     camera : Camera
@@ -54,8 +54,7 @@ class Result:
     uncertainty : dict or None
         Standard deviations from the refinement (``method="refined"``): ``rotation_deg``
         (3, of world_from_camera's rotation vector), ``position_mm`` (3, camera centre),
-        ``focal_length`` (in :attr:`focal_length_unit`; also as ``focal_length_mm``, the
-        deprecated name) and any other estimated parameter, ``pixel_sigma_px``, and
+        ``focal_length`` (in :attr:`focal_length_unit`) and any other estimated parameter, ``pixel_sigma_px``, and
         ``covariance`` {``parameters``, ``matrix``}.
     warnings : list of str
         E.g. a near-singular linear system, with its condition number.
@@ -69,7 +68,7 @@ class Result:
     """
 
     world_from_camera: np.ndarray
-    focal_length_mm: float
+    focal_length: float
     sx: float
     camera: Camera
     rms_px: float
@@ -88,11 +87,10 @@ class Result:
     inlier_threshold_px: float | None = None
 
     @property
-    def focal_length(self) -> float:
-        """Effective focal length f, in :attr:`focal_length_unit`: mm for a camera whose pixel
-        pitch is known (``tsai``, or ``opencv`` with ``pixel_size_mm``), else px (an ``opencv``
-        camera matrix alone: f is then its fy, and fx = S_x f)."""
-        return float(self.focal_length_mm)
+    def focal_length_mm(self) -> float | None:
+        """Effective focal length f in mm; None for a camera without pixel pitch, whose f is
+        known in px only (:attr:`focal_length`)."""
+        return float(self.focal_length) if self.camera.pitch_known else None
 
     @property
     def focal_length_unit(self) -> str:
@@ -135,15 +133,14 @@ class Result:
         """The JSON mapping of the README's "JSON result" (docs/file-formats.md, "JSON result").
 
         ``focal_length`` and ``focal_length_unit`` ("mm" or "px") give f; ``focal_length_mm``
-        (the same value, px for a camera without pixel pitch) and ``focal_units`` (the same as
-        ``focal_length_unit``) are their deprecated names, kept for one release.
+        is f in mm, null for a camera without pixel pitch.
         """
         d = {
             "world_from_camera": self.world_from_camera.tolist(),
             "camera_from_world": {"rvec": self.rvec.tolist(), "tvec": self.tvec.tolist()},
-            "focal_length": self.focal_length,
+            "focal_length": float(self.focal_length),
             "focal_length_unit": self.focal_length_unit,
-            "focal_length_mm": float(self.focal_length_mm),
+            "focal_length_mm": self.focal_length_mm,
             "sx": float(self.sx),
             "euler_zyx_deg": self.euler_zyx_deg,
             "camera_matrix": self.camera_matrix.tolist(),
@@ -157,7 +154,6 @@ class Result:
             "pivot": self.pivot,
             "fixed": list(self.fixed),
             "focal_estimated": self.focal_estimated,
-            "focal_units": self.focal_length_unit,
             "warnings": list(self.warnings),
         }
         if self.inliers is not None:
@@ -202,8 +198,7 @@ class Result:
             u = self.uncertainty
             lines.append("1-sigma: rotation (deg) " + "  ".join(f"{v:.3g}" for v in u["rotation_deg"])
                          + "   position (mm) " + "  ".join(f"{v:.3g}" for v in u["position_mm"])
-                         + (f"   f {u.get('focal_length', u.get('focal_length_mm')):.3g} {unit}"
-                            if "focal_length" in u or "focal_length_mm" in u else ""))
+                         + (f"   f {u['focal_length']:.3g} {unit}" if "focal_length" in u else ""))
         if self.inliers is not None:
             n = len(self.inliers)
             k = int(np.count_nonzero(self.inliers))

@@ -290,7 +290,7 @@ def _start_of(result, start: LinearPose) -> LinearPose:
     """The pose, f and S_x of a refined ``result`` as the next refinement's start, with the
     line system of ``start``."""
     W, sol = result.world_from_camera, start.solution
-    return _start(sol.kind, W[:3, :3], W[:3, 3], result.focal_length_mm, result.sx, sol.condition_number, sol.pivot,
+    return _start(sol.kind, W[:3, :3], W[:3, 3], result.focal_length, result.sx, sol.condition_number, sol.pivot,
                   start.n_lines)
 
 
@@ -315,7 +315,7 @@ def _single_hypothesis(p, uv, camera, sample, minimal):
     try:
         hyp = solve_pose(p[sample], uv[sample], camera, method="linear", **minimal)
         W = hyp.world_from_camera
-        return _errors(hyp, p, uv)[1], _start(hyp.system, W[:3, :3], W[:3, 3], hyp.focal_length_mm, hyp.sx,
+        return _errors(hyp, p, uv)[1], _start(hyp.system, W[:3, :3], W[:3, 3], hyp.focal_length, hyp.sx,
                                               hyp.condition_number, hyp.pivot, hyp.n_lines)
     except PointsBehindCameraError:
         return _BEHIND

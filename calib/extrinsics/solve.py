@@ -133,7 +133,7 @@ def solve_extrinsics_from_lines(lines: LineCorrespondences, camera: Camera, *, f
     xy = sol.focal_mm * p_cam[:, :2] / p_cam[:, 2:3]
     dist_px = (np.sum(lines.lines_image[:, :2] * xy, axis=1) + lines.lines_image[:, 2]) / camera.sensor_dy_mm
     solved = camera.replace(focal_mm=sol.focal_mm)
-    return Result(world_from_camera=world_from_camera, focal_length_mm=sol.focal_mm, sx=camera.sx, camera=solved,
+    return Result(world_from_camera=world_from_camera, focal_length=sol.focal_mm, sx=camera.sx, camera=solved,
                   rms_px=float(np.sqrt(np.mean(dist_px**2))), n_points=0, n_lines=len(lines), method="linear",
                   system="general", condition_number=sol.condition_number, pivot=sol.pivot,
                   fixed=("sx",) + (("focal",) if fix_focal else ()))

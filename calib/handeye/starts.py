@@ -140,7 +140,7 @@ def single_view_poses(stations, camera, fix_focal, warnings) -> Camera:
             r = solve_extrinsics(s.p_mask, s.uv, camera, method="refined", fix_focal=fix_focal)
             s.camera_from_mask = r.camera_from_world
             s.single_view_camera = r.camera if fix_focal else None
-            f.append(r.focal_length_mm)
+            f.append(r.focal_length)
         except CalibrationError:
             s.camera_from_mask = s.single_view_camera = None
             retry.append(s)

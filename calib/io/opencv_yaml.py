@@ -115,8 +115,8 @@ def write_opencv_yaml(path: str | os.PathLike, views: list, camera=None) -> None
     ----------
     views : list of (str, Result)
         Written as the sequence ``views`` of maps with image, rvec, tvec (camera_from_world,
-        mm), the view's solved camera, focal_length and focal_length_unit ("mm" or "px";
-        focal_length_mm is the deprecated name of focal_length), sx, rms_px, n_points.
+        mm), the view's solved camera, focal_length and focal_length_unit ("mm" or "px"),
+        focal_length_mm (when the camera's pixel pitch is known), sx, rms_px, n_points.
     camera : Camera, optional
         The top-level camera; default the first view's solved camera.
     """
@@ -135,7 +135,8 @@ def write_opencv_yaml(path: str | os.PathLike, views: list, camera=None) -> None
         _write_camera(fs, result.camera)
         fs.write("focal_length", float(result.focal_length))
         fs.write("focal_length_unit", result.focal_length_unit)
-        fs.write("focal_length_mm", float(result.focal_length_mm))  # deprecated name of focal_length
+        if result.focal_length_mm is not None:
+            fs.write("focal_length_mm", result.focal_length_mm)
         fs.write("sx", float(result.sx))
         fs.write("rms_px", float(result.rms_px))
         fs.write("n_points", int(result.n_points))

@@ -38,7 +38,7 @@ def cartesian(trials: int = 50, stations: int = 6, noise_px: float = 0.3, seed: 
         a, b = hand_eye_errors(r.flange_from_camera, cell.X)
         rot.append(a)
         trans.append(b)
-        f_err.append(abs(r.focal_length_mm - cell.camera.focal_mm))
+        f_err.append(abs(r.focal_length - cell.camera.focal_mm))
         sx_err.append(abs(r.sx - cell.camera.sx))
         cv = opencv_hand_eye(cell, views)
         cv_fail += sum(X is None or hand_eye_errors(X, cell.X)[1] > 50 for X in cv.values())

@@ -168,7 +168,7 @@ def solve_view(method: str, p_world, uv, ctx: dict):
     except DegenerateConfigurationError:
         return None
     if r is not None:
-        return r.camera_from_world, float(r.focal_length_mm)
+        return r.camera_from_world, float(r.focal_length)
     if method in ("solvePnP ITERATIVE", "solvePnP SQPNP"):
         flag = cv2.SOLVEPNP_ITERATIVE if method == "solvePnP ITERATIVE" else cv2.SOLVEPNP_SQPNP
         try:

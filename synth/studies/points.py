@@ -72,7 +72,7 @@ def pose_errors(result, world_from_camera_true, focal_true: float) -> tuple[floa
     p_true = world_from_camera_true[:3, 3]
     return (rotation_angle_deg(T[:3, :3], world_from_camera_true[:3, :3]),
             float(np.linalg.norm(T[:3, 3] - p_true) / np.linalg.norm(p_true)),
-            abs(result.focal_length_mm / focal_true - 1.0))
+            abs(result.focal_length / focal_true - 1.0))
 
 
 def pose_difference(a, b) -> float:
@@ -82,7 +82,7 @@ def pose_difference(a, b) -> float:
     from calib.transforms import rotation_angle_deg
 
     pa, pb = a.world_from_camera[:3, 3], b.world_from_camera[:3, 3]
-    return max(abs(a.focal_length_mm / b.focal_length_mm - 1.0), float(np.linalg.norm(pa - pb) / np.linalg.norm(pb)),
+    return max(abs(a.focal_length / b.focal_length - 1.0), float(np.linalg.norm(pa - pb) / np.linalg.norm(pb)),
                np.radians(rotation_angle_deg(a.world_from_camera[:3, :3], b.world_from_camera[:3, :3])))
 
 

@@ -344,7 +344,7 @@ def test_good_run_json_contract(good_run):
     assert d["n_lines"] == 1200  # refined starts from 4 lines per point (START_LINES_PER_POINT; all pairs: 44850)
     assert d["method"] == "refined"
     u = d["uncertainty"]
-    assert len(u["rotation_deg"]) == 3 and len(u["position_mm"]) == 3 and u["focal_length_mm"] > 0
+    assert len(u["rotation_deg"]) == 3 and len(u["position_mm"]) == 3 and u["focal_length"] > 0
     assert u["covariance"]["parameters"] == ["rx", "ry", "rz", "tx", "ty", "tz", "f"]
     assert all(isinstance(v, float) for v in d["euler_zyx_deg"].values())
 

@@ -350,7 +350,7 @@ def test_good_run_json_batch_format(good_run):
         np.testing.assert_allclose(v["camera_from_world"]["tvec"], -T[:3, :3].T @ T[:3, 3], atol=1e-6)
         assert np.array(v["camera_matrix"]).shape == (3, 3)
         # --fix-focal: the camera file's fx = 535.9 px; a good chessboard view reprojects to under 2 px
-        assert v["focal_length_mm"] == pytest.approx(535.91573396163199)
+        assert v["focal_length"] == pytest.approx(535.91573396163199) and v["focal_length_mm"] is None
         assert 0 < v["rms_px"] < 2.0
         assert 200 < v["camera_from_world"]["tvec"][2] < 600  # the board is 0.3-0.4 m away
 
@@ -386,7 +386,7 @@ def test_good_run_yaml_opencv_filestorage(good_run):
                                        rtol=0, atol=1e-9)
             np.testing.assert_allclose(node.getNode("tvec").mat().ravel(), v["camera_from_world"]["tvec"],
                                        rtol=0, atol=1e-9)
-            for key in ("focal_length_mm", "sx", "rms_px"):
+            for key in ("focal_length", "sx", "rms_px"):
                 assert node.getNode(key).real() == pytest.approx(v[key], abs=1e-9), key
             np.testing.assert_allclose(node.getNode("camera_matrix").mat(), v["camera_matrix"], atol=1e-9)
             assert int(node.getNode("n_points").real()) == N_CORNERS

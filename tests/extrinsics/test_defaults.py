@@ -152,7 +152,7 @@ def test_f_warning_when_sigma_exceeds_5_percent_and_the_sigma_is_real():
     rng = np.random.default_rng(21)
     cam, p, uv, _ = _frontal_plane_scene(rng, 6.0, 0.3)
     r = solve_extrinsics(p, uv, cam, method="refined")
-    sigma = r.uncertainty["focal_length_mm"]
+    sigma = r.uncertainty["focal_length"]
     assert sigma > 0.05 * r.focal_length_mm
     assert any(w.startswith("f is poorly determined") for w in r.warnings)
     fs = [solve_extrinsics(p, _frontal_plane_scene(np.random.default_rng(100 + k), 6.0, 0.3)[2], cam,
@@ -161,7 +161,7 @@ def test_f_warning_when_sigma_exceeds_5_percent_and_the_sigma_is_real():
     assert 0.6 < np.std(fs) / sigma < 1.6
     cam, p, uv, _ = _frontal_plane_scene(rng, 40.0, 0.3)
     good = solve_extrinsics(p, uv, cam, method="refined")
-    assert good.uncertainty["focal_length_mm"] < 0.05 * good.focal_length_mm
+    assert good.uncertainty["focal_length"] < 0.05 * good.focal_length_mm
     assert not any("poorly determined" in w for w in good.warnings)
 
 
@@ -182,10 +182,10 @@ def test_asymmetric_circle_view_f_ill_determined_with_estimate_f():
     d = detect_file(str(ASYM / "Image__2018-02-12__15-13-40.png"), mask)
     free = solve_extrinsics(d.p_mask, d.uv_px, camera, method="refined", estimate=("f",))
     # measured: f 29689 ± 24900 px (84%) from a 2700 px start
-    assert free.uncertainty["focal_length_mm"] > 0.5 * free.focal_length_mm
+    assert free.uncertainty["focal_length"] > 0.5 * free.focal_length
     assert any(w.startswith("f is poorly determined") for w in free.warnings)
     kept = solve_extrinsics(d.p_mask, d.uv_px, camera, method="refined")
-    assert kept.focal_length_mm == camera.focal_mm and not any("poorly" in w for w in kept.warnings)
+    assert kept.focal_length == camera.focal_mm and not any("poorly" in w for w in kept.warnings)
 
 
 def test_thin_target_linear_condition_warning():

@@ -108,7 +108,7 @@ def test_monte_carlo_spread_matches_the_predicted_uncertainty():
         obs.append(np.concatenate([-rvec_from_matrix(r.camera_from_world[:3, :3]), r.world_from_camera[:3, 3],
                                    [r.focal_length_mm]]))
         u = r.uncertainty
-        pred.append(np.concatenate([np.radians(u["rotation_deg"]), u["position_mm"], [u["focal_length_mm"]]]))
+        pred.append(np.concatenate([np.radians(u["rotation_deg"]), u["position_mm"], [u["focal_length"]]]))
     ratio = np.std(obs, axis=0, ddof=1) / np.mean(pred, axis=0)
     print("\nMonte Carlo observed/predicted sigma (rx ry rz, cx cy cz, f):", np.round(ratio, 3))
     assert np.all((ratio > 0.8) & (ratio < 1.25)), ratio
@@ -131,9 +131,9 @@ def test_ncc_full_optimisation_against_willson():
     r = solve_extrinsics(p, uv, cam, method="refined", estimate=("kappa1", "center", "sx"))
     T, R_deg = _willson(r)
     u = r.uncertainty
-    print(f"\nNCC refined: f={r.focal_length_mm:.4f}±{u['focal_length_mm']:.3f} T={T.round(3)} R={R_deg.round(4)} "
+    print(f"\nNCC refined: f={r.focal_length_mm:.4f}±{u['focal_length']:.3f} T={T.round(3)} R={R_deg.round(4)} "
           f"kappa1={r.camera.kappa1:.5e} C=({r.camera.cx:.3f}, {r.camera.cy:.3f}) sx={r.sx:.6f}")
-    assert abs(r.focal_length_mm - w["f"]) < 0.6 * u["focal_length_mm"]
+    assert abs(r.focal_length_mm - w["f"]) < 0.6 * u["focal_length"]
     assert abs(T[2] - w["T"][2]) < 0.6 * u["position_mm"][2] + 1.0
     np.testing.assert_allclose(R_deg, w["R_deg"], atol=0.02)
     assert r.camera.kappa1 == pytest.approx(w["kappa1"], rel=0.01)
@@ -152,10 +152,10 @@ def test_cc_coplanar_full_optimisation_against_willson():
     r = solve_extrinsics(p, uv, cam, method="refined", estimate=("kappa1", "center"))
     T, R_deg = _willson(r)
     u = r.uncertainty
-    print(f"\nCC refined: f={r.focal_length_mm:.3f}±{u['focal_length_mm']:.2f} T={T.round(3)} R={R_deg.round(4)} "
+    print(f"\nCC refined: f={r.focal_length_mm:.3f}±{u['focal_length']:.2f} T={T.round(3)} R={R_deg.round(4)} "
           f"kappa1={r.camera.kappa1:.5e} C=({r.camera.cx:.3f}, {r.camera.cy:.3f})")
     assert r.system == "coplanar"
-    assert abs(r.focal_length_mm - w["f"]) < u["focal_length_mm"]
+    assert abs(r.focal_length_mm - w["f"]) < u["focal_length"]
     assert abs(T[2] - w["T"][2]) < u["position_mm"][2] + 5.0
     np.testing.assert_allclose(R_deg, w["R_deg"], atol=0.03)
     assert r.camera.kappa1 == pytest.approx(w["kappa1"], rel=0.02)

@@ -1,5 +1,6 @@
 """One vocabulary for the extrinsics result: ``focal_length`` with ``focal_length_unit`` ("mm" or
-"px") beside the deprecated ``focal_length_mm``, and ``method`` saying which method ran.
+"px"), ``focal_length_mm`` f in mm only (None, JSON null, for a camera without pixel pitch), and
+``method`` saying which method ran.
 
 Independent truth: the pixels are OpenCV's projection (cv2.projectPoints) of known points
 through a known camera matrix, so the focal length to find is the matrix's, in px, or the
@@ -46,10 +47,10 @@ def test_opencv_camera_focal_length_is_in_px(method, coplanar):
     r = solve_extrinsics(p, uv, camera, method=method)  # an opencv camera keeps f: K's
     assert r.focal_length_unit == "px"
     assert r.focal_length == pytest.approx(K[0, 0], rel=1e-12)
-    assert r.focal_length_mm == r.focal_length  # the deprecated name: the same value, in px
+    assert r.focal_length_mm is None  # f is known in px only
     d = json.loads(r.to_json())
     assert d["focal_length"] == pytest.approx(K[0, 0], rel=1e-12) and d["focal_length_unit"] == "px"
-    assert d["focal_length_mm"] == d["focal_length"] and d["focal_units"] == "px"
+    assert d["focal_length_mm"] is None and "focal_units" not in d
     assert d["method"] == method == r.method
     assert f"f  = {K[0, 0]:.6f} px (fixed)" in r.summary()
     # f estimated from exact pixels: K's again
@@ -58,7 +59,7 @@ def test_opencv_camera_focal_length_is_in_px(method, coplanar):
     assert "px (estimated)" in free.summary()
     if method == "refined":
         u = free.uncertainty
-        assert u["focal_length"] == u["focal_length_mm"] > 0
+        assert u["focal_length"] > 0 and "focal_length_mm" not in u
 
 
 def test_opencv_camera_with_fx_not_fy_gives_fy_and_sx():
@@ -79,7 +80,8 @@ def test_tsai_camera_focal_length_is_in_mm(method):
     r = solve_extrinsics(p, uv, camera, method=method)  # a tsai camera estimates f
     assert r.focal_length_unit == "mm" and r.focal_length == pytest.approx(1500.0 * 0.008, rel=1e-8)
     d = r.to_dict()
-    assert d["focal_length_unit"] == "mm" == d["focal_units"] and d["focal_length"] == d["focal_length_mm"]
+    assert d["focal_length_unit"] == "mm" and d["focal_length"] == d["focal_length_mm"] == r.focal_length_mm
+    assert "focal_units" not in d
     assert "mm (estimated)" in r.summary()
 
 
@@ -127,5 +129,5 @@ def test_cli_json_and_yaml_give_the_focal_length_and_its_unit(tmp_path):
     view = fs.getNode("views").at(0)
     assert view.getNode("focal_length").real() == pytest.approx(K[0, 0], rel=1e-12)
     assert view.getNode("focal_length_unit").string() == "px"
-    assert view.getNode("focal_length_mm").real() == view.getNode("focal_length").real()
+    assert view.getNode("focal_length_mm").empty()  # f is known in px only
     fs.release()

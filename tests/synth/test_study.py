@@ -302,7 +302,7 @@ def test_crlb_equals_the_covariance_refine_reports(fix_focal, start):
     assert np.linalg.norm(np.radians(u["rotation_deg"])) == pytest.approx(b["rot_rad"], rel=1e-6)
     assert np.linalg.norm(u["position_mm"]) == pytest.approx(b["pos_mm"], rel=1e-6)
     if not fix_focal:
-        assert u["focal_length_mm"] == pytest.approx(b["f_mm"], rel=1e-6)
+        assert u["focal_length"] == pytest.approx(b["f_mm"], rel=1e-6)
 
 
 def test_crlb_from_an_independent_jacobian():

@@ -149,7 +149,7 @@ def test_circle_grid_pose_has_opencv_frame(folder):
             z = _points_in_camera(r, d.p_mask)[:, 2]
             cos = _z_towards_line_of_sight(r, d.p_mask)
             print(f"{'':{len(folder.name) + 2}s}{name:34s}{'fixed' if fix_focal else 'free':>6s}"
-                  f"{r.focal_length_mm:8.0f}{r.rms_px:8.3f}{z.min():8.1f}{cos:12.3f}")
+                  f"{r.focal_length:8.0f}{r.rms_px:8.3f}{z.min():8.1f}{cos:12.3f}")
             assert np.all(z > 0), name
             # Measured: 0.971-0.999; the ordering flipped in handedness would give about -1.
             assert cos > 0.9, name
