@@ -145,7 +145,7 @@ def uncertainty_summary(cov, lay, intr, eye_in_hand, sigma_px) -> dict:
     if lay["y"] is not None:
         unc[Y_name] = {"rotation_deg": np.degrees(sd[6:9]).tolist(), "position_mm": sd[9:12].tolist()}
     for i, n in enumerate(intr):
-        unc["focal_length_mm" if n == "f" else n] = float(sd[lay["intr"] + i])
+        unc["focal_length" if n == "f" else n] = float(sd[lay["intr"] + i])
     if sigma_px is not None:
         unc["pixel_sigma_px"] = float(sigma_px)
         names = lay["names"][:len(cov)]

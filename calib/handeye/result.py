@@ -32,10 +32,9 @@ class HandEyeResult:
         The mask on the flange, mm (eye-to-hand; given or estimated).
     camera : Camera
         With the refined f, S_x and any estimated extras.
-    focal_length_mm : float
-        f in the camera's unit: mm, or px when the camera file has no pixel pitch (an OpenCV
-        camera matrix); the name is kept for compatibility, :attr:`focal_length` and
-        :attr:`focal_length_unit` say which.
+    focal_length : float
+        f in :attr:`focal_length_unit`: mm, or px when the camera file has no pixel pitch (an
+        OpenCV camera matrix). :attr:`focal_length_mm` is f in mm, or None without pixel pitch.
     sx : float
     rms_px : float
         Over all points of all stations, px.
@@ -104,7 +103,7 @@ class HandEyeResult:
     world_from_camera: np.ndarray | None
     flange_from_mask: np.ndarray | None
     camera: Camera
-    focal_length_mm: float
+    focal_length: float
     sx: float
     rms_px: float
     n_points: int
@@ -173,7 +172,7 @@ class HandEyeResult:
             lines.append(f"per-station estimates (eq 18) spread: rotation rms {sp['rotation_deg_rms']:.4f} deg, "
                          f"translation rms {sp['translation_mm_rms']:.3f} mm")
         unit = "mm" if result.focal_length_unit == "mm" else "px (no pixel pitch in the camera file)"
-        lines.append(f"f = {result.focal_length_mm:.6g} {unit}, sx = {result.sx:.6g}, rms = {result.rms_px:.4f} px")
+        lines.append(f"f = {result.focal_length:.6g} {unit}, sx = {result.sx:.6g}, rms = {result.rms_px:.4f} px")
         if result.robot_exact_rms_px is not None:
             deg = [st["robot_correction_deg"] for st in result.stations]
             mm = [st["robot_correction_mm"] for st in result.stations]
@@ -216,9 +215,9 @@ class HandEyeResult:
                 "translation_mm": float(np.linalg.norm(predicted[:3, 3] - observed[:3, 3]))}
 
     @property
-    def focal_length(self) -> float:
-        """f in :attr:`focal_length_unit` (the same number as ``focal_length_mm``)."""
-        return self.focal_length_mm
+    def focal_length_mm(self) -> float | None:
+        """f in mm; None for a camera without pixel pitch, whose f is known in px only."""
+        return float(self.focal_length) if self.camera.pitch_known else None
 
     @property
     def focal_length_unit(self) -> str:

@@ -228,7 +228,7 @@ def calibrate_hand_eye(world_from_flange, views, camera: Camera, *, world_from_m
         eye_in_hand=eye_in_hand,
         flange_from_camera=X if eye_in_hand else None, world_from_mask=Y if eye_in_hand else None,
         world_from_camera=None if eye_in_hand else X, flange_from_mask=None if eye_in_hand else Y,
-        camera=camera, focal_length_mm=float(camera.focal_mm), sx=float(camera.sx), rms_px=rms,
+        camera=camera, focal_length=float(camera.focal_mm), sx=float(camera.sx), rms_px=rms,
         n_points=int(len(all_r)), stations=rows, mask_known=known is not None, initialisation=initialisation,
         cartesian_groups=groups_used, paper=paper, candidates=candidates,
         uncertainty=fit["uncertainty"], warnings=warnings, residuals_px=residuals,
@@ -254,7 +254,7 @@ def _focal_choice(estimate, fix_focal, camera):
 def _quality_warnings(fit, valid, camera_file, eye_in_hand) -> list:
     """Ill-determined intrinsics, a near-singular system, f far from the file's, σ against the jackknife."""
     out, unc, cam = [], fit["uncertainty"], fit["camera"]
-    values = {"focal_length_mm": ("f", cam.focal_mm), "sx": ("S_x", cam.sx), "cx": ("the centre's cx", cam.cx),
+    values = {"focal_length": ("f", cam.focal_mm), "sx": ("S_x", cam.sx), "cx": ("the centre's cx", cam.cx),
               "cy": ("the centre's cy", cam.cy)}
     for key, (what, value) in values.items():
         if key in unc and value and unc[key] > ILL_DETERMINED_FRACTION * abs(value):
@@ -263,8 +263,8 @@ def _quality_warnings(fit, valid, camera_file, eye_in_hand) -> list:
     if fit["condition_number"] > NEAR_SINGULAR_CONDITION:
         out.append(f"the joint problem is near-singular (condition number {fit['condition_number']:.3g}): some "
                    "parameters are barely determined; add tilted stations or estimate fewer intrinsics")
-    if "focal_length_mm" in unc and camera_file.focal_mm is not None and unc["focal_length_mm"] > 0:
-        z = (cam.focal_mm - camera_file.focal_mm) / unc["focal_length_mm"]
+    if "focal_length" in unc and camera_file.focal_mm is not None and unc["focal_length"] > 0:
+        z = (cam.focal_mm - camera_file.focal_mm) / unc["focal_length"]
         if abs(z) > FOCAL_SHIFT_SIGMAS:
             out.append(f"f moved from the camera file's {camera_file.focal_mm:.6g} to {cam.focal_mm:.6g} "
                        f"({100 * (cam.focal_mm / camera_file.focal_mm - 1):+.2g}%, {z:+.1f}σ): the free f is "

@@ -130,7 +130,7 @@ def handeye_real(data: Path | None = None, sets=tuple(REAL_SETS), robot_sigma=(0
             X = "world_from_camera" if e2h else "flange_from_camera"
             u, v = r.uncertainty[X], r.validation
             jk = v["jackknife"][X]
-            rows[config] = {"robot_model": r.robot_model, "focal": r.focal_length_mm, "rms_px": r.rms_px,
+            rows[config] = {"robot_model": r.robot_model, "focal": r.focal_length, "rms_px": r.rms_px,
                             "reported_rotation_deg": _rms(u["rotation_deg"]),
                             "reported_position_mm": _rms(u["position_mm"]),
                             "jackknife_rotation_deg": _rms(jk["rotation_deg"]),

@@ -115,15 +115,16 @@ def test_euler_angles_are_tilt_swing_spin():
 
 
 def test_json_focal_length_unit_follows_the_camera(rosi_stations, tmp_path):
-    """An OpenCV camera matrix (no pixel pitch): f in px, focal_length_unit "px"; focal_length_mm
-    keeps the same number (deprecated meaning)."""
+    """An OpenCV camera matrix (no pixel pitch): f in px, focal_length_unit "px", focal_length_mm
+    null; with the pitch known, f in mm under both names."""
     camera, _, B, names, dets = rosi_stations
     result = calibrate_hand_eye(B, [(d.p_mask, d.uv_px) for d in dets], camera, fix_focal=True,
                                 robot_model="exact", validation=False)
     d = result.to_dict()
     assert not camera.pitch_known
-    assert d["focal_length_unit"] == "px" and d["focal_length"] == d["focal_length_mm"] == camera.focal_mm
+    assert d["focal_length_unit"] == "px" and d["focal_length"] == camera.focal_mm and d["focal_length_mm"] is None
     assert result.focal_length_unit == "px"
     mm = calibrate_hand_eye(B, [(d.p_mask, d.uv_px) for d in dets], camera.replace(pitch_known=True),
                             fix_focal=True, robot_model="exact", validation=False)
-    assert mm.to_dict()["focal_length_unit"] == "mm"
+    d = mm.to_dict()
+    assert d["focal_length_unit"] == "mm" and d["focal_length_mm"] == d["focal_length"] == mm.focal_length_mm

@@ -180,12 +180,12 @@ def test_f_default_follows_the_camera_file():
     tsai = cell.camera.replace(focal_mm=12.3)
     opencv = tsai.replace(model="opencv")
     kw = {"world_from_mask": cell.Y, "validation": False}
-    assert calibrate_hand_eye(cell.world_from_flange, views, opencv, **kw).focal_length_mm == 12.3
-    f_tsai = calibrate_hand_eye(cell.world_from_flange, views, tsai, **kw).focal_length_mm
+    assert calibrate_hand_eye(cell.world_from_flange, views, opencv, **kw).focal_length == 12.3
+    f_tsai = calibrate_hand_eye(cell.world_from_flange, views, tsai, **kw).focal_length
     assert f_tsai == pytest.approx(12.0, abs=0.02)
     r = calibrate_hand_eye(cell.world_from_flange, views, opencv, estimate=("f",), **kw)
-    assert r.focal_length_mm == pytest.approx(12.0, abs=0.02) and "focal_length_mm" in r.uncertainty
-    assert calibrate_hand_eye(cell.world_from_flange, views, tsai, fix_focal=True, **kw).focal_length_mm == 12.3
+    assert r.focal_length == pytest.approx(12.0, abs=0.02) and "focal_length" in r.uncertainty
+    assert calibrate_hand_eye(cell.world_from_flange, views, tsai, fix_focal=True, **kw).focal_length == 12.3
     with pytest.raises(InputError, match="contradict"):
         calibrate_hand_eye(cell.world_from_flange, views, tsai, fix_focal=True, estimate="f", **kw)
     with pytest.raises(InputError, match="robot_model"):
@@ -198,8 +198,8 @@ def test_f_far_from_the_camera_file_is_flagged():
     views = cell.views(0.2, np.random.default_rng(3))
     r = calibrate_hand_eye(cell.world_from_flange, views, cell.camera.replace(focal_mm=12.24), world_from_mask=cell.Y,
                            validation=False)
-    assert abs(r.focal_length_mm - 12.0) < 3 * r.uncertainty["focal_length_mm"]
-    assert (12.24 - r.focal_length_mm) / r.uncertainty["focal_length_mm"] > 3
+    assert abs(r.focal_length - 12.0) < 3 * r.uncertainty["focal_length"]
+    assert (12.24 - r.focal_length) / r.uncertainty["focal_length"] > 3
     assert any(w.startswith("f moved from the camera file's 12.24") for w in r.warnings)
     ok = calibrate_hand_eye(cell.world_from_flange, views, cell.camera, world_from_mask=cell.Y, validation=False)
     assert not any("f moved" in w for w in ok.warnings)
@@ -233,13 +233,14 @@ def test_cli_handeye_estimate_f_and_validation(tmp_path):
     out = run_cli(*common, "--json", tmp_path / "a.json")
     assert out.returncode == 0, out.stderr
     a = json.loads((tmp_path / "a.json").read_text())
-    assert a["focal_length_mm"] == pytest.approx(1356.14287)  # a calibrated camera matrix keeps f
+    assert a["focal_length"] == pytest.approx(1356.14287)  # a calibrated camera matrix keeps f
+    assert a["focal_length_unit"] == "px" and a["focal_length_mm"] is None
     assert a["validation"]["loo"]["n_folds"] == 8 and "a new station is predicted" in out.stdout
     assert "jackknife over stations" in out.stdout
     out = run_cli(*common, "--estimate", "f", "--json", tmp_path / "b.json")
     assert out.returncode == 0, out.stderr
     b = json.loads((tmp_path / "b.json").read_text())
-    assert abs(b["focal_length_mm"] / 1356.14287 - 1) > 0.005 and "focal_length_mm" in b["uncertainty"]
+    assert abs(b["focal_length"] / 1356.14287 - 1) > 0.005 and "focal_length" in b["uncertainty"]
     out = run_cli(*common, "--robot-exact", "--json", tmp_path / "c.json")
     c = json.loads((tmp_path / "c.json").read_text())
     assert c["robot_model"] == "exact" and "calib: warning: world_from_camera rotation: the spread" in out.stderr
