@@ -13,8 +13,7 @@ The robot is reached through the small :class:`Robot` interface. Two backends:
 - :class:`CsvRobot` (``--robot POSES.csv IMAGE...``): a controller export, one pose per
   image, replayed. The options are those of ``calib handeye`` (``--camera``, ``--mask``,
   ``--robot``, ``--robot-units``, ``--robot-rotation``, ``--eye-to-hand``, ``--fix-focal``,
-  ``--estimate``, ``--json``, ``--yaml``); ``--csv`` and ``--images DIR`` are deprecated
-  spellings of ``--robot`` and of the images' folder.
+  ``--estimate``, ``--json``, ``--yaml``).
 
 For a real cell, write a backend whose methods call the robot controller and the camera
 driver; the rest of the script stays as it is.
@@ -278,7 +277,7 @@ def setup_csv(args):
     if args.mask_known and not has:
         raise UsageError(f"--mask-known: the mask file {args.mask} gives no {what}")
     known = pose if has and args.mask_known is not False else None
-    robot = CsvRobot(args.robot, args.image_files, args.images, args.robot_units, args.robot_rotation)
+    robot = CsvRobot(args.robot, args.image_files, units=args.robot_units, rotation=args.robot_rotation)
     rows = robot.stations[:args.stations + args.holdout if args.stations else None]
     held = {round(i) for i in np.linspace(0, len(rows) - 1, args.holdout + 2)[1:-1]} if args.holdout else set()
     return robot, camera, mask, known, [(n, B, i in held) for i, (n, B, _) in enumerate(rows)], None
@@ -408,12 +407,9 @@ def build_parser() -> argparse.ArgumentParser:
     src.add_argument("--simulate", action="store_true", help="a simulated robot cell (the default)")
     src.add_argument("--robot", metavar="POSES.csv",
                      help="replay a controller export: world_from_flange per image (CSV as for calib handeye)")
-    src.add_argument("--csv", dest="robot_csv", metavar="POSES.csv", help="deprecated: use --robot")
     p.add_argument("image_files", nargs="*", metavar="IMAGE",
                    help="with --robot: the images, one per station, matched to the rows by path, file name or stem "
                    "(default: every row's image in the CSV's folder)")
-    p.add_argument("--images", metavar="DIR", help="deprecated: give the images as IMAGE... (with --robot and no "
-                   "IMAGE: the folder of the rows' images)")
     p.add_argument("--camera", metavar="CAMERA.yaml", help="with --robot: the camera file")
     p.add_argument("--mask", metavar="MASK.yaml", help="with --robot: the mask file")
     p.add_argument("--robot-units", choices=("mm", "m"), default="mm", help="unit of x, y, z in the CSV (default mm)")
@@ -429,12 +425,12 @@ def build_parser() -> argparse.ArgumentParser:
                    help="also write handeye.json and handeye.yaml into DIR (default, without --json and --yaml: "
                    "handeye_out/)")
     p.add_argument("--stations", type=int, metavar="N",
-                   help="calibration stations (default: 12 in simulation, all rows but the held-out ones for --csv)")
+                   help="calibration stations (default: 12 in simulation, all rows but the held-out ones for --robot)")
     p.add_argument("--holdout", type=int, default=3, metavar="K", help="stations kept for validation (default 3)")
     p.add_argument("--seed", type=int, default=0, help="simulation: random seed (default 0)")
     known = p.add_mutually_exclusive_group()
     known.add_argument("--mask-known", dest="mask_known", action="store_true", default=None,
-                       help="the mask pose in the world is known, as in paper 2 (simulation: surveyed; --csv: "
+                       help="the mask pose in the world is known, as in paper 2 (simulation: surveyed; --robot: "
                        "world_from_mask in the mask file, used by default when there)")
     known.add_argument("--mask-unknown", dest="mask_known", action="store_false",
                        help="estimate the mask pose too (the default in simulation)")
@@ -449,16 +445,8 @@ def build_parser() -> argparse.ArgumentParser:
 
 def main(argv=None) -> int:
     args = build_parser().parse_args(argv)
-    if args.robot_csv is not None:
-        print("handeye_setup: warning: --csv is deprecated, use --robot", file=sys.stderr)
-        args.robot = args.robot_csv
-    if args.images is not None:
-        print("handeye_setup: warning: --images is deprecated, give the images as IMAGE... arguments",
-              file=sys.stderr)
     if args.image_files and not args.robot:
         return _fail("IMAGE arguments need --robot POSES.csv (see --help)", EXIT_USAGE)
-    if args.image_files and args.images:
-        return _fail("give the images as IMAGE... or --images DIR, not both (see --help)", EXIT_USAGE)
     if (args.stations is not None and args.stations < 1) or args.holdout < 0:
         return _fail("--stations must be at least 1 and --holdout at least 0 (see --help)", EXIT_USAGE)
     try:

@@ -184,19 +184,13 @@ def test_options_match_calib_handeye():
         assert option in sample and option in handeye, option
 
 
-def test_deprecated_csv_and_images_still_work_with_a_warning(tmp_path):
-    """--csv POSES.csv and --images DIR (the old spellings of --robot and of the images), one release."""
-    images = tmp_path / "images"
-    shutil.copytree(ROSI, images)
-    out = tmp_path / "out"
-    proc = run_script("--csv", images / "poses.csv", "--images", images, *ROSI_ARGS[2:],
-                      "--holdout", 0, "--out", out)
-    assert proc.returncode == 0, proc.stderr
-    assert proc.stderr.splitlines() == [
-        "handeye_setup: warning: --csv is deprecated, use --robot",
-        "handeye_setup: warning: --images is deprecated, give the images as IMAGE... arguments"]
-    data, _ = outputs(out)
-    assert data["n_stations"] == 15
+def test_the_old_csv_and_images_options_are_refused(tmp_path):
+    """--csv and --images DIR, the spellings of --robot and of the images before calib handeye's
+    options, are usage errors."""
+    for old in (["--csv", ROSI / "poses.csv"], ["--robot", ROSI / "poses.csv", "--images", ROSI]):
+        proc = run_script(*old, *ROSI_ARGS[2:], "--holdout", 0, "--out", tmp_path / "out")
+        assert proc.returncode == 2 and "unrecognized arguments" in proc.stderr and "Traceback" not in proc.stderr
+        assert not (tmp_path / "out").exists()
 
 
 def test_json_and_yaml_files(tmp_path):
