@@ -11,7 +11,8 @@ from __future__ import annotations
 import sys
 
 from ..targets import Failure, detect_all
-from ..targets.views import output_stems, progress_bar
+from ..targets.views import output_stems
+from . import _progress
 
 
 def plan_image_outputs(outputs, images: list, *, overlay: str | None, points_out: str | None, mask=None) -> dict:
@@ -37,8 +38,11 @@ def plan_image_outputs(outputs, images: list, *, overlay: str | None, points_out
 
 
 def detect_images(images: list, mask, jobs: int) -> list:
-    """:func:`calib.targets.detect_all` in ``jobs`` processes, with a progress bar on a terminal."""
-    return detect_all(images, mask, jobs=jobs, progress=progress_bar())
+    """:func:`calib.targets.detect_all` in ``jobs`` processes, with its progress on a terminal
+    (:mod:`calib.cli._progress`)."""
+    detected = detect_all(images, mask, jobs=jobs, progress=_progress.counter("detecting", "images"))
+    _progress.stage(f"solving the views of {len(images)} images")
+    return detected
 
 
 def split_detections(detected: list) -> tuple[list, list]:

@@ -31,6 +31,7 @@ from ..extrinsics.robust import THRESHOLD_SIGMAS
 from ..io import load_points, save_points, write_json, write_opencv_yaml
 from ..pictures import write_overlays
 from ..targets import load_mask
+from . import _progress
 from ._batch import detect_images, plan_image_outputs, report_failures
 from ._output import Outputs
 from ._parsing import add_command, check_image_source, check_positive, parse_estimate
@@ -103,6 +104,7 @@ def run(args) -> bool:
     if args.mask:
         return _from_images(args, camera, options, outputs)
     p_world, uv_px = load_points(args.points)
+    _progress.stage(f"solving {len(p_world)} points")
     try:
         result = solve_extrinsics(p_world, uv_px, camera, **options)
     except InputError as exc:
