@@ -8,7 +8,10 @@
   printed digits.
 - Every "$ command" transcript prints what the page shows.
 - The README's examples run, one per command.
-- docs/cli.md is what docs/make_cli_reference.py generates from the argparse parsers.
+- Their `calib` is this interpreter's ``-m calib.cli`` on the checkout, whatever `calib` command
+  PATH holds, if any.
+- docs/cli.md is what docs/make_cli_reference.py generates from the argparse parsers, and the
+  import graph of docs/development.md what docs/make_import_graph.py draws.
 - Every relative link between the pages points at a file that exists, and at a heading that
   exists in it.
 """
@@ -30,6 +33,19 @@ ROOT = Path(__file__).resolve().parent.parent
 DOCS = ROOT / "docs"
 PAGES = sorted([ROOT / "README.md", *DOCS.rglob("*.md")])
 FENCE = re.compile(r"^```(.*)$")
+
+
+@pytest.fixture(scope="session")
+def shell_env(tmp_path_factory) -> dict:
+    """The environment of the documentation's shell commands: `calib` is ``sys.executable -m
+    calib.cli`` on this checkout (a script in a folder put first on PATH), so that they run
+    whether or not a `calib` command is installed, and run the code under test."""
+    folder = tmp_path_factory.mktemp("bin")
+    script = folder / "calib"
+    script.write_text(f'#!/bin/sh\nexec "{sys.executable}" -m calib.cli "$@"\n', encoding="utf-8")
+    script.chmod(0o755)
+    return dict(os.environ, PATH=str(folder) + os.pathsep + os.environ.get("PATH", ""),
+                PYTHONPATH=str(ROOT) + os.pathsep + os.environ.get("PYTHONPATH", ""))
 
 
 def fenced_blocks(text: str) -> list[tuple[str, str, int]]:
@@ -165,14 +181,13 @@ TRANSCRIPTS = [(page, line, steps) for page in PAGES for line, steps in transcri
 
 @pytest.mark.parametrize("page, line, steps", TRANSCRIPTS,
                          ids=[f"{p.relative_to(ROOT)}:{n}" for p, n, _ in TRANSCRIPTS])
-def test_shell_transcripts_print_what_the_page_shows(page, line, steps, tmp_path):
+def test_shell_transcripts_print_what_the_page_shows(page, line, steps, tmp_path, shell_env):
     """Every "$ command" transcript in the documentation, run from a scratch folder that sees
     samples/ and tests/, prints (stdout and stderr together) what the page shows."""
     for name in ("samples", "tests"):
         (tmp_path / name).symlink_to(ROOT / name, target_is_directory=True)
-    env = dict(os.environ, PATH=str(Path(sys.executable).parent) + os.pathsep + os.environ["PATH"])
     for command, expected in steps:
-        proc = subprocess.run(["bash", "-c", f"{{ {command}\n}} 2>&1"], cwd=tmp_path, env=env,
+        proc = subprocess.run(["bash", "-c", f"{{ {command}\n}} 2>&1"], cwd=tmp_path, env=shell_env,
                               capture_output=True, text=True, timeout=600)
         got = proc.stdout.splitlines()
         assert _matches(expected, got), f"{page.name}:{line}: $ {command}\n" + "\n".join(got)
@@ -218,7 +233,7 @@ def test_readme_has_one_example_per_command():
 
 
 @pytest.mark.parametrize("command", _readme_examples())
-def test_readme_example_runs(command, tmp_path):
+def test_readme_example_runs(command, tmp_path, shell_env):
     """Each example of the README runs from the repository root (here a scratch folder that
     sees samples/ and tests/): exit code 0, no traceback, no warning. The render example
     writes the folder that the next one reads, so the two run together."""
@@ -227,8 +242,7 @@ def test_readme_example_runs(command, tmp_path):
     examples = _readme_examples()
     if command.startswith("calib extrinsics --camera cc/"):
         command = examples[examples.index(command) - 1] + " > /dev/null && " + command
-    env = dict(os.environ, PATH=str(Path(sys.executable).parent) + os.pathsep + os.environ["PATH"])
-    proc = subprocess.run(["bash", "-c", command], cwd=tmp_path, env=env, capture_output=True, text=True,
+    proc = subprocess.run(["bash", "-c", command], cwd=tmp_path, env=shell_env, capture_output=True, text=True,
                           timeout=600)
     assert proc.returncode == 0, proc.stderr
     assert "Traceback" not in proc.stderr and "Warning" not in proc.stderr, proc.stderr
@@ -246,6 +260,84 @@ def test_cli_reference_is_the_generated_help():
     expected = _generator().render()
     assert (DOCS / "cli.md").read_text(encoding="utf-8") == expected, \
         "docs/cli.md is out of date: run python docs/make_cli_reference.py"
+
+
+#: A parser's help as the reference lays it out, with COLUMNS=50: the usage wrapped between
+#: whole groups, the help column set by the options and the subcommands' names alone. (Python
+#: 3.13's own argparse breaks the group and puts the column two further right.)
+FIXED_LAYOUT = """\
+usage: calib tool [-h] --camera C.yaml
+                  (--pts P [P ...] | --mask MASK.yaml)
+                  [--json OUT]
+                  COMMAND ...
+
+positional arguments:
+  COMMAND
+    example           the paper's example
+    correct-robot-path
+                      correct a taught robot
+                      path
+
+options:
+  -h, --help          show this help message and
+                      exit
+  --camera C.yaml
+  --pts P [P ...]
+  --mask MASK.yaml
+  --json OUT
+"""
+
+
+def test_the_reference_layout_is_the_same_on_every_python(monkeypatch):
+    import argparse
+
+    monkeypatch.setenv("COLUMNS", "50")
+
+    def parser():
+        p = argparse.ArgumentParser(prog="calib tool")
+        p.add_argument("--camera", required=True, metavar="C.yaml")
+        group = p.add_mutually_exclusive_group(required=True)
+        group.add_argument("--pts", nargs="+", metavar="P")
+        group.add_argument("--mask", metavar="MASK.yaml")
+        p.add_argument("--json", metavar="OUT")
+        sub = p.add_subparsers(dest="cmd", metavar="COMMAND")
+        sub.add_parser("example", help="the paper's example")
+        sub.add_parser("correct-robot-path", help="correct a taught robot path")
+        return p
+
+    assert _generator().fixed_layout(parser()).format_help() == FIXED_LAYOUT
+    if sys.version_info < (3, 13):  # the layout is argparse's own up to Python 3.12
+        assert parser().format_help() == FIXED_LAYOUT
+
+
+def _graph_script():
+    spec = importlib.util.spec_from_file_location("make_import_graph", DOCS / "make_import_graph.py")
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module
+
+
+def test_the_import_graph_picture_is_current():
+    script = _graph_script()
+    current = (DOCS / "development.md").read_text(encoding="utf-8")
+    assert script.updated(current, script.render()) == current, \
+        "the import graph in docs/development.md is out of date: run python docs/make_import_graph.py"
+
+
+def test_the_import_graph_picture_shows_every_room_on_its_floor():
+    script = _graph_script()
+    graph = script.room_edges(script.module_edges())
+    rooms = {p.name for p in (ROOT / "calib").iterdir() if (p / "__init__.py").exists() and p.name != "samples"}
+    assert {f"calib/{r}/" for r in rooms} | {"calib/errors.py", "calib/transforms.py", "synth/"} <= set(graph)
+    floor = script.floors(graph)
+    assert all(floor[t] < floor[r] for r in graph for t in graph[r])
+    assert floor["calib/errors.py"] == 0 and floor["calib/cli/"] == max(floor.values())
+    # floors and arrows of a known graph: a -> b -> c and a -> c, whose reduction drops a -> c
+    toy = {"a": {"b", "c"}, "b": {"c"}, "c": set(), "d": {"c"}}
+    assert script.floors(toy) == {"a": 2, "b": 1, "c": 0, "d": 1}
+    assert script.reduction(toy) == {"a": {"b"}, "b": {"c"}, "c": set(), "d": {"c"}}
+    assert script.room("calib.extrinsics.pose") == "calib/extrinsics/" and script.room("calib.errors") == \
+        "calib/errors.py" and script.room("synth.studies.crlb") == "synth/" and script.room("calib") is None
 
 
 def test_cli_reference_holds_every_command():

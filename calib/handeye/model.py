@@ -28,9 +28,9 @@ from scipy.optimize import least_squares
 
 from ..camera import Camera
 from ..errors import DegenerateConfigurationError
+from ..extrinsics.geometry import reprojection_residuals
 from ..extrinsics.lm import schur_levenberg_marquardt
 from ..extrinsics.refine import ProjectionModel
-from ..extrinsics.solve import reprojection_residuals
 from ..transforms import (
     invert_transform,
     left_jacobian_so3,
@@ -149,7 +149,7 @@ def uncertainty_summary(cov, lay, intr, eye_in_hand, sigma_px) -> dict:
     if lay["y"] is not None:
         unc[Y_name] = {"rotation_deg": np.degrees(sd[6:9]).tolist(), "position_mm": sd[9:12].tolist()}
     for i, n in enumerate(intr):
-        unc["focal_length_mm" if n == "f" else n] = float(sd[lay["intr"] + i])
+        unc["focal_length" if n == "f" else n] = float(sd[lay["intr"] + i])
     if sigma_px is not None:
         unc["pixel_sigma_px"] = float(sigma_px)
         names = lay["names"][:len(cov)]

@@ -3,14 +3,14 @@ easy_handeye forms."""
 
 from __future__ import annotations
 
-import warnings
 from dataclasses import dataclass, field
 
 import numpy as np
 
 from ..camera import Camera
 from ..checks import check_array, check_transform
-from ..extrinsics.solve import reprojection_residuals, rms_px, solve_extrinsics
+from ..extrinsics.geometry import reprojection_residuals, rms_px
+from ..extrinsics.solve import solve_extrinsics
 from ..transforms import euler_zyx_from_matrix, invert_transform, quaternion_from_transform, rotation_angle_deg
 
 
@@ -32,10 +32,9 @@ class HandEyeResult:
         The mask on the flange, mm (eye-to-hand; given or estimated).
     camera : Camera
         With the refined f, S_x and any estimated extras.
-    focal_length_mm : float
-        f in the camera's unit: mm, or px when the camera file has no pixel pitch (an OpenCV
-        camera matrix); the name is kept for compatibility, :attr:`focal_length` and
-        :attr:`focal_length_unit` say which.
+    focal_length : float
+        f in :attr:`focal_length_unit`: mm, or px when the camera file has no pixel pitch (an
+        OpenCV camera matrix). :attr:`focal_length_mm` is f in mm, or None without pixel pitch.
     sx : float
     rms_px : float
         Over all points of all stations, px.
@@ -104,7 +103,7 @@ class HandEyeResult:
     world_from_camera: np.ndarray | None
     flange_from_mask: np.ndarray | None
     camera: Camera
-    focal_length_mm: float
+    focal_length: float
     sx: float
     rms_px: float
     n_points: int
@@ -173,7 +172,7 @@ class HandEyeResult:
             lines.append(f"per-station estimates (eq 18) spread: rotation rms {sp['rotation_deg_rms']:.4f} deg, "
                          f"translation rms {sp['translation_mm_rms']:.3f} mm")
         unit = "mm" if result.focal_length_unit == "mm" else "px (no pixel pitch in the camera file)"
-        lines.append(f"f = {result.focal_length_mm:.6g} {unit}, sx = {result.sx:.6g}, rms = {result.rms_px:.4f} px")
+        lines.append(f"f = {result.focal_length:.6g} {unit}, sx = {result.sx:.6g}, rms = {result.rms_px:.4f} px")
         if result.robot_exact_rms_px is not None:
             deg = [st["robot_correction_deg"] for st in result.stations]
             mm = [st["robot_correction_mm"] for st in result.stations]
@@ -216,9 +215,9 @@ class HandEyeResult:
                 "translation_mm": float(np.linalg.norm(predicted[:3, 3] - observed[:3, 3]))}
 
     @property
-    def focal_length(self) -> float:
-        """f in :attr:`focal_length_unit` (the same number as ``focal_length_mm``)."""
-        return self.focal_length_mm
+    def focal_length_mm(self) -> float | None:
+        """f in mm; None for a camera without pixel pitch, whose f is known in px only."""
+        return float(self.focal_length) if self.camera.pitch_known else None
 
     @property
     def focal_length_unit(self) -> str:
@@ -280,29 +279,6 @@ class HandEyeResult:
                                    "qz": float(q[2]), "qw": float(q[3])}}
 
 
-#: The z-y-x Euler angles' names before ``tilt``, ``swing``, ``spin``: deprecated aliases, kept one release.
-DEPRECATED_EULER_KEYS = {"rz": "tilt", "ry": "swing", "rx": "spin"}
-
-
-class EulerAngles(dict):
-    """z-y-x Euler angles (deg) ``{tilt, swing, spin}``, ``R = Rz(tilt) Ry(swing) Rx(spin)``,
-    with the deprecated aliases ``rz``, ``ry``, ``rx`` (the same numbers; reading one warns)."""
-
-    def __init__(self, tilt: float, swing: float, spin: float):
-        super().__init__(tilt=float(tilt), swing=float(swing), spin=float(spin))
-        for old, new in DEPRECATED_EULER_KEYS.items():
-            dict.__setitem__(self, old, self[new])
-
-    def __getitem__(self, key):
-        if key in DEPRECATED_EULER_KEYS:
-            warnings.warn(f"euler_zyx_deg[{key!r}] is deprecated, use {DEPRECATED_EULER_KEYS[key]!r}",
-                          DeprecationWarning, stacklevel=2)
-        return dict.__getitem__(self, key)
-
-    def get(self, key, default=None):
-        return self[key] if key in self else default
-
-
 def pose_summary(T: np.ndarray) -> dict:
     """Translation, z-y-x Euler angles and unit quaternion of a transform.
 
@@ -314,10 +290,10 @@ def pose_summary(T: np.ndarray) -> dict:
     Returns
     -------
     dict
-        ``translation_mm`` (3,), ``euler_zyx_deg`` (:class:`EulerAngles`: ``tilt``,
-        ``swing``, ``spin`` with ``R = Rz(tilt) Ry(swing) Rx(spin)``, and the deprecated
-        aliases ``rz``, ``ry``, ``rx``), ``quaternion_xyzw`` (4,).
+        ``translation_mm`` (3,), ``euler_zyx_deg`` {``tilt``, ``swing``, ``spin``} with
+        ``R = Rz(tilt) Ry(swing) Rx(spin)``, ``quaternion_xyzw`` (4,).
     """
     a, b, g = np.degrees(euler_zyx_from_matrix(T[:3, :3]))
-    return {"translation_mm": T[:3, 3].tolist(), "euler_zyx_deg": EulerAngles(a, b, g),
+    return {"translation_mm": T[:3, 3].tolist(),
+            "euler_zyx_deg": {"tilt": float(a), "swing": float(b), "spin": float(g)},
             "quaternion_xyzw": quaternion_from_transform(T).tolist()}

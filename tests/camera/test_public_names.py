@@ -26,12 +26,8 @@ BEFORE = {
                       "detect", "detect_all", "detect_file", "load_mask", "mask_from_dict", "read_image",
                       "views_from_detections"],
     "calib.pictures": ["GAIN", "Reprojection", "draw_overlay", "write_overlays"],
-    # the front door of 0.1's calib.extrinsics module, now a module of the package
-    "calib.extrinsics.solve": ["LinearPose", "METHODS", "PLANAR_TOL", "START_LINES_PER_POINT", "WARN_CONDITION",
-                               "WARN_RELATIVE_SIGMA", "WARN_TILT_DEG", "check_cheirality", "classify_points",
-                               "finish_extrinsics", "focal_choice", "linear_pose", "lone_point_off_plane",
-                               "plane_frame", "poorly_determined", "prepare_geometry", "refine_result",
-                               "reprojection_residuals", "rms_px", "solve_extrinsics", "solve_extrinsics_from_lines"],
+    # the front door: its own two names (the names of .pose and .geometry are imported from there)
+    "calib.extrinsics.solve": ["solve_extrinsics", "solve_extrinsics_from_lines"],
 }
 
 
