@@ -7,6 +7,8 @@ Each returns a float64 copy of its argument in the expected shape, or raises
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 
 from .errors import InputError
@@ -14,6 +16,25 @@ from .errors import InputError
 #: Largest magnitude of a coordinate: 1e9 mm (1000 km) for points, 1e9 px for pixels. Beyond it
 #: a value is a unit or typing error, and squares of it overflow in the solvers.
 COORDINATE_LIMIT = 1e9
+#: Largest magnitude of any number read from a file (YAML, JSON, CSV): 1e12. A larger value is a
+#: typing or unit error in every file calib reads, and its squares and products would overflow.
+NUMBER_LIMIT = 1e12
+
+
+def brief(value, limit: int = 40) -> str:
+    """A short printable form of ``value`` for an error message: its ``repr`` (a string in
+    quotes), non-printable characters escaped, cut at ``limit`` characters with "...".
+    Messages never show more of a file than this.
+
+    >>> brief("x" * 50)
+    "'xxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxx...'"
+    """
+    if isinstance(value, str):
+        cut = value[:limit]
+        return repr(cut)[:-1] + "...'" if len(value) > limit else repr(cut)
+    text = repr(value)
+    text = text if text.isprintable() else text.encode("unicode_escape").decode("ascii")
+    return text if len(text) <= limit else text[:limit] + "..."
 
 
 def check_array(x, name: str, shape: tuple) -> np.ndarray:
@@ -30,7 +51,8 @@ def check_array(x, name: str, shape: tuple) -> np.ndarray:
     try:
         a = np.array(x, dtype=np.float64)
     except (TypeError, ValueError) as exc:
-        raise InputError(f"Expected `{name}` to be numeric, got {type(x).__name__} ({exc})") from None
+        raise InputError(f"Expected `{name}` to be numeric, got {type(x).__name__} "
+                         f"({brief(str(exc), 80)[1:-1]})") from None
     if a.ndim != len(shape) or any(s is not None and s != d for s, d in zip(shape, a.shape)):
         want = "(" + ", ".join("N" if s is None else str(s) for s in shape) + ("," if len(shape) == 1 else "") + ")"
         raise InputError(f"Expected `{name}` to have shape {want}, got {a.shape}")
@@ -56,16 +78,21 @@ def check_numbers(fields: list, line_no: int) -> list:
     Raises
     ------
     InputError
-        "line N: 'x' is not a number", or a non-finite value (nan, inf).
+        "line N: 'x' is not a number", a non-finite value (nan, inf), or one over
+        :data:`NUMBER_LIMIT` in magnitude.
     """
     out = []
     for f in fields:
         try:
             v = float(f)
         except ValueError:
-            raise InputError(f"line {line_no}: {f.strip()!r} is not a number") from None
-        if not np.isfinite(v):
-            raise InputError(f"line {line_no}: non-finite value {f.strip()!r}")
+            raise InputError(f"line {line_no}: {brief(f.strip())} is not a number") from None
+        if "_" in f:  # Python's float() reads 1_000 as 1000
+            raise InputError(f"line {line_no}: {brief(f.strip())} is not a number")
+        if not math.isfinite(v):
+            raise InputError(f"line {line_no}: non-finite value {brief(f.strip())}")
+        if abs(v) > NUMBER_LIMIT:
+            raise InputError(f"line {line_no}: {f.strip()[:40]} is out of range (|value| <= {NUMBER_LIMIT:g})")
         out.append(v)
     return out
 
@@ -152,6 +179,9 @@ def check_transform(T, name: str = "transform", tol: float = 1e-6) -> np.ndarray
     if not np.allclose(T[3], [0, 0, 0, 1], atol=tol):
         raise InputError(f"Expected `{name}` to have last row (0, 0, 0, 1), got {T[3].tolist()}")
     R = T[:3, :3]
+    if np.abs(R).max() > 2.0:  # not a rotation; and its RᵀR could overflow
+        raise InputError(f"Expected the rotation of `{name}` to be orthonormal with det +1 "
+                         f"(an entry is {np.abs(R).max():.3g} in magnitude)")
     err = np.abs(R.T @ R - np.eye(3)).max()
     if err > tol or np.linalg.det(R) < 0:
         raise InputError(f"Expected the rotation of `{name}` to be orthonormal with det +1 "

@@ -14,11 +14,10 @@ import re
 
 import cv2
 import numpy as np
-import yaml
 
-from ..checks import check_array
+from ..checks import brief, check_array
 from ..errors import InputError
-from ..io.safe import safe_load_yaml
+from ..io.read import MAX_DOCUMENT_BYTES, MAX_FILESTORAGE_BYTES, decode_utf8, parse_yaml, read_bytes
 from .intrinsics import Camera
 
 _TSAI_REQUIRED = ("ncx", "nfx", "sensor_dx_mm", "sensor_dy_mm", "cx", "cy")
@@ -58,28 +57,21 @@ def load_camera(path: str | os.PathLike) -> Camera:
         the file (and the key).
     """
     path = os.fspath(path)
-    try:
-        with open(path, "rb") as fh:
-            raw = fh.read()
-    except OSError as exc:
-        raise InputError(f"cannot read: {exc.strerror}", f"camera file {path}") from None
-    text = raw.decode("utf-8-sig", errors="replace")
+    source = f"camera file {path}"
+    text = decode_utf8(read_bytes(path, source, MAX_FILESTORAGE_BYTES), source)
     if not text.strip():
-        raise InputError("the file is empty", f"camera file {path}")
+        raise InputError("the file is empty", source)
     try:
         if text.lstrip().startswith(("%YAML:1.0", "<?xml", "<opencv_storage")) or "!!opencv-matrix" in text:
-            return _camera_from_filestorage(path)
-        try:
-            data = safe_load_yaml(text)
-        except yaml.YAMLError as exc:
-            mark = getattr(exc, "problem_mark", None)
-            where = f" at line {mark.line + 1}" if mark is not None else ""
-            raise InputError(f"not valid YAML{where}: {getattr(exc, 'problem', exc)}") from None
+            return _camera_from_filestorage(text)
+        if len(text.encode("utf-8")) > MAX_DOCUMENT_BYTES:
+            raise InputError(f"the file is over the limit of {MAX_DOCUMENT_BYTES:,} bytes for a YAML camera file")
+        data = parse_yaml(text)
         if not isinstance(data, dict):
             raise InputError(f"expected a YAML mapping of camera keys, got {type(data).__name__}")
         return camera_from_dict(data)
     except InputError as exc:
-        raise exc.with_source(f"camera file {path}") from None
+        raise exc.with_source(source) from None
 
 
 def camera_from_dict(data: dict) -> Camera:
@@ -93,7 +85,7 @@ def camera_from_dict(data: dict) -> Camera:
     """
     model = data.get("model")
     if model not in ("tsai", "opencv"):
-        raise InputError(f"key 'model' must be 'tsai' or 'opencv', got {model!r}")
+        raise InputError(f"key 'model' must be 'tsai' or 'opencv', got {brief(model)}")
     if model == "tsai":
         _check_keys(data, _TSAI_REQUIRED, _TSAI_OPTIONAL, model)
         values = {k: _plausible(_number(data[k], k), k) for k in _TSAI_REQUIRED}
@@ -116,7 +108,7 @@ def camera_from_dict(data: dict) -> Camera:
         else:
             pitch = [_number(pitch, "pixel_size_mm")]
         if len(pitch) not in (1, 2) or min(pitch) <= 0:
-            raise InputError(f"`pixel_size_mm` must be one or two numbers > 0, got {data.get('pixel_size_mm')!r}")
+            raise InputError(f"`pixel_size_mm` must be one or two numbers > 0, got {brief(data.get('pixel_size_mm'))}")
     return _from_opencv(K, dist, pitch, "camera_matrix", "dist_coeffs")
 
 
@@ -137,7 +129,7 @@ def _plausible(v: float, name: str, key: str | None = None) -> float:
     if not (math.isfinite(v) and lo <= v <= hi):
         label = f"`{name}`" if key is None or key == name else f"`{key}` {name}"
         if lo > 0 and not v > 0:
-            raise InputError(f"{label} must be a number > 0, got {v!r}")
+            raise InputError(f"{label} must be a number > 0, got {brief(v)}")
         unit = _PLAUSIBLE_UNITS.get(name, "mm")
         unit = f" {unit}" if unit else ""
         raise InputError(f"{label} = {v:g}{unit} is outside the plausible range [{lo:g}, {hi:g}]{unit}")
@@ -178,9 +170,9 @@ def _from_opencv(K, dist, pitch, k_key: str, dist_key: str) -> Camera:
 _FS_PREFIX = "OpenCV could not parse this FileStorage file"
 
 
-def _camera_from_filestorage(path: str) -> Camera:
+def _camera_from_filestorage(text: str) -> Camera:
     try:
-        fs = cv2.FileStorage(path, cv2.FILE_STORAGE_READ)
+        fs = cv2.FileStorage(text, cv2.FILE_STORAGE_READ | cv2.FILE_STORAGE_MEMORY)
     except (cv2.error, SystemError) as exc:  # a parse error: cv2 raises SystemError with the cv2.error inside
         raise InputError(f"{_FS_PREFIX}: {_cv_message(exc)}") from None
     try:
@@ -266,7 +258,7 @@ def _tsai_camera_node(fs, opencv_camera: Camera) -> Camera:
         values[k] = _plausible(n.real(), k, f"tsai_camera {k}")
     model = node.getNode("model").string() or "tsai"
     if model not in ("tsai", "opencv"):
-        raise InputError(f"'tsai_camera' key 'model' must be tsai or opencv, got {model!r}")
+        raise InputError(f"'tsai_camera' key 'model' must be tsai or opencv, got {brief(model)}")
     for k in ("dist_coeffs", "distortion_matrix"):
         if not node.getNode(k).empty():
             m = node.getNode(k).mat()
@@ -291,19 +283,19 @@ def _check_keys(data: dict, required, optional, model):
         raise InputError(f"missing key '{missing[0]}' (model: {model} needs {', '.join(required)})")
     unknown = sorted(set(data) - set(required) - set(optional) - {"model"})
     if unknown:
-        raise InputError(f"unknown key '{unknown[0]}' for model: {model} "
+        raise InputError(f"unknown key {brief(unknown[0])} for model: {model} "
                          f"(allowed: {', '.join(required + optional)})")
 
 
 def _number(v, name) -> float:
     if isinstance(v, bool) or not isinstance(v, (int, float)):
-        raise InputError(f"`{name}` must be a number, got {v!r}")
+        raise InputError(f"`{name}` must be a number, got {brief(v)}")
     return float(v)
 
 
 def _number_list(v, name) -> list:
     if not isinstance(v, (list, tuple)):
-        raise InputError(f"`{name}` must be a list of numbers, got {v!r}")
+        raise InputError(f"`{name}` must be a list of numbers, got {brief(v)}")
     return [_number(x, name) for x in np.ravel(np.array(v, dtype=object))]
 
 
@@ -311,7 +303,7 @@ def _matrix(v, name) -> np.ndarray:
     if isinstance(v, dict) and {"rows", "cols", "data"} <= set(v):
         rows, cols, data = v["rows"], v["cols"], _number_list(v["data"], name)
         if not all(isinstance(n, int) and not isinstance(n, bool) and n > 0 for n in (rows, cols)):
-            raise InputError(f"`{name}`: rows and cols must be integers > 0, got {rows!r} and {cols!r}")
+            raise InputError(f"`{name}`: rows and cols must be integers > 0, got {brief(rows)} and {brief(cols)}")
         if rows * cols != len(data):
             raise InputError(f"`{name}`: rows x cols = {rows} x {cols} = {rows * cols}, "
                              f"but data has {len(data)} values")

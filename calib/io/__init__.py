@@ -1,8 +1,9 @@
 """Files: points files (:mod:`.points`), robot poses (:mod:`.robot`), OpenCV FileStorage output
-(:mod:`.opencv_yaml`), safe YAML reading and atomic writes (:mod:`.safe`)."""
+(:mod:`.opencv_yaml`), hardened reading of every input (:mod:`.read`) and atomic writes (:mod:`.safe`)."""
 
 from .opencv_yaml import DISTORTION_FIT_GRID, opencv_distortion, write_camera_yaml, write_opencv_yaml
 from .points import load_points, save_points
+from .read import safe_load_yaml
 from .robot import (
     MATRIX_LAST_ROW_TOL,
     MATRIX_ORTHONORMAL_TOL,
@@ -16,7 +17,7 @@ from .robot import (
     poses_for_images,
     robot_units_warning,
 )
-from .safe import safe_load_yaml, write_atomic, write_in_place, write_json
+from .safe import write_atomic, write_in_place, write_json
 
 __all__ = [
     "safe_load_yaml",

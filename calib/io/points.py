@@ -10,13 +10,13 @@ Forms:
 
 from __future__ import annotations
 
-import csv
 import os
 
 import numpy as np
 
-from ..checks import COORDINATE_LIMIT, check_numbers
+from ..checks import COORDINATE_LIMIT, brief, check_numbers
 from ..errors import InputError
+from .read import csv_fields, read_text
 from .safe import write_atomic
 
 _CSV_COLUMNS = ("x", "y", "z", "u", "v")
@@ -44,11 +44,7 @@ def load_points(path: str | os.PathLike) -> tuple[np.ndarray, np.ndarray]:
         the line.
     """
     path = os.fspath(path)
-    try:
-        with open(path, encoding="utf-8-sig", errors="replace", newline="") as fh:
-            text = fh.read()
-    except OSError as exc:
-        raise InputError(f"cannot read: {exc.strerror}", f"points file {path}") from None
+    text = read_text(path, f"points file {path}")
     try:
         rows = _parse(text)
     except InputError as exc:
@@ -89,15 +85,15 @@ def _check_repeats(rows: list, line_numbers: list) -> None:
 
 def _parse_csv(lines: list) -> list:
     header_no, header = lines[0]
-    names = [h.strip().lower() for h in next(csv.reader([header]))]
+    names = [h.strip().lower() for h in csv_fields(header, header_no)]
     missing = [c for c in _CSV_COLUMNS if c not in names]
     if missing:
         raise InputError(f"line {header_no}: CSV header must name the columns x,y,z,u,v; "
-                         f"missing {','.join(missing)} in {header!r}")
+                         f"missing {','.join(missing)} in {brief(header)}")
     idx = [names.index(c) for c in _CSV_COLUMNS]
     rows = []
     for no, line in lines[1:]:
-        fields = next(csv.reader([line]))
+        fields = csv_fields(line, no)
         if len(fields) != len(names):
             raise InputError(f"line {no}: expected {len(names)} columns as in the header, got {len(fields)}")
         rows.append(_point([fields[i] for i in idx], no))

@@ -3,14 +3,14 @@ the check that its positions are not metres read as mm (or the reverse)."""
 
 from __future__ import annotations
 
-import csv
 import os
 
 import numpy as np
 
-from ..checks import COORDINATE_LIMIT, check_numbers
+from ..checks import COORDINATE_LIMIT, brief, check_numbers
 from ..errors import InputError
 from ..transforms import make_transform, matrix_from_euler_zyx, matrix_from_rvec, nearest_rotation, rotation_class
+from .read import csv_fields, read_text
 
 #: Ratios of the camera-side spread of the stations to the robot's that suggest a unit error
 #: (metres read as mm gives 1000; mm read as metres 1/1000).
@@ -89,7 +89,7 @@ def _robot_form(names: list, rotation: str | None, header: str, header_no: int) 
         if len(found) != 1:
             want = " or ".join(",".join(c) if len(c) < 16 else "m00..m33" for c in _ROTATION_COLUMNS[kind])
             raise InputError(f"line {header_no}: --robot-rotation {rotation} needs the columns {want}"
-                             f"{' (not both)' if found else ''}, got {header.strip()!r}")
+                             f"{' (not both)' if found else ''}, got {brief(header.strip())}")
         return rotation, found[0]
     forms = []
     if have >= {"qx", "qy", "qz", "qw"}:
@@ -100,17 +100,17 @@ def _robot_form(names: list, rotation: str | None, header: str, header_no: int) 
         forms.append(("matrix", _MATRIX_COLUMNS))
     if have >= {"rx", "ry", "rz"}:
         if not names.index("rz") < names.index("ry") < names.index("rx"):
-            raise InputError(f"line {header_no}: the header {header.strip()!r} does not say what rx,ry,rz are "
+            raise InputError(f"line {header_no}: the header {brief(header.strip())} does not say what rx,ry,rz are "
                              "(a UR rotation vector in radians, or Euler angles): give --robot-rotation "
                              f"({_FORMS_HELP})")
         forms.append(("zyx-deg", ("rz", "ry", "rx")))
     if len(forms) > 1:
-        raise InputError(f"line {header_no}: the header {header.strip()!r} names more than one rotation form "
+        raise InputError(f"line {header_no}: the header {brief(header.strip())} names more than one rotation form "
                          f"({', '.join(','.join(c) if len(c) < 16 else 'm00..m33' for _, c in forms)}): "
                          f"give --robot-rotation ({_FORMS_HELP})")
     if not forms:
         raise InputError(f"line {header_no}: expected a header image,x,y,z and a rotation ({_FORMS_HELP}), "
-                         f"got {header.strip()!r}")
+                         f"got {brief(header.strip())}")
     return forms[0]
 
 
@@ -187,35 +187,31 @@ def load_robot_poses(path: str | os.PathLike, units: str = "mm", rotation: str |
         raise InputError(f"unknown unit {units!r}: expected mm or m", source)
     if rotation is not None and rotation not in ROBOT_ROTATIONS:
         raise InputError(f"unknown rotation form {rotation!r}: expected one of {', '.join(ROBOT_ROTATIONS)}", source)
-    try:
-        with open(path, encoding="utf-8-sig", errors="replace", newline="") as fh:
-            text = fh.read()
-    except OSError as exc:
-        raise InputError(f"cannot read: {exc.strerror}", source) from None
+    text = read_text(path, source)
     lines = [(no, line) for no, line in enumerate(text.splitlines(), start=1)
              if line.strip() and not line.lstrip().startswith("#")]
     try:
         if not lines:
             raise InputError("no poses (the file is empty)")
         header_no, header = lines[0]
-        names = [h.strip().lower() for h in next(csv.reader([header]))]
+        names = [h.strip().lower() for h in csv_fields(header, header_no)]
         form, rot_cols = _robot_form(names, rotation, header, header_no)
         pos_cols = () if form == "matrix" else ("x", "y", "z")
         missing = [c for c in ("image", *pos_cols) if c not in names]
         if missing:
-            raise InputError(f"line {header_no}: the header has no column {missing[0]!r} "
-                             f"(expected image{',x,y,z' if pos_cols else ''} and the rotation), got {header.strip()!r}")
+            raise InputError(f"line {header_no}: the header has no column {brief(missing[0])} (expected "
+                             f"image{',x,y,z' if pos_cols else ''} and the rotation), got {brief(header.strip())}")
         idx = [names.index(c) for c in ("image", *pos_cols, *rot_cols)]
         poses = {}
         for no, line in lines[1:]:
-            fields = next(csv.reader([line]))
+            fields = csv_fields(line, no)
             if len(fields) != len(names):
                 raise InputError(f"line {no}: expected {len(names)} columns as in the header, got {len(fields)}")
             image = fields[idx[0]].strip()
             if not image:
                 raise InputError(f"line {no}: empty image name")
             if image in poses:
-                raise InputError(f"line {no}: image {image!r} appears twice")
+                raise InputError(f"line {no}: image {brief(image)} appears twice")
             v = np.array(check_numbers([fields[i] for i in idx[1:]], no))
             t = v[:3] if pos_cols else v[[3, 7, 11]]
             if float(np.abs(t).max()) * ROBOT_UNITS[units] > COORDINATE_LIMIT:  # Python floats: no overflow warning
@@ -251,7 +247,7 @@ def pose_for_image(path: str, poses: dict, source: str) -> tuple[str, np.ndarray
     for key in (path, name, os.path.splitext(name)[0]):
         if key in poses:
             return key, poses[key]
-    raise InputError(f"no row for image {path!r} (rows name e.g. {next(iter(poses))!r})", source)
+    raise InputError(f"no row for image {path!r} (rows name e.g. {brief(next(iter(poses)))})", source)
 
 
 def poses_for_images(paths: list, poses: dict, source: str) -> list:
@@ -264,7 +260,7 @@ def poses_for_images(paths: list, poses: dict, source: str) -> list:
     for path in paths:
         key, pose = pose_for_image(path, poses, source)
         if key in rows:
-            raise InputError(f"images {rows[key]!r} and {path!r} both match the row {key!r}: one row is one "
+            raise InputError(f"images {rows[key]!r} and {path!r} both match the row {brief(key)}: one row is one "
                              "station (name the rows by the images' paths to tell them apart)", source)
         rows[key] = path
         out.append(pose)

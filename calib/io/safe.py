@@ -1,31 +1,13 @@
-"""Safe file access: YAML read with YAML 1.2 numbers and no object construction, and writes
-that never leave a partial file nor replace what is not a regular file (atomic writes through
-a temporary file and a rename; FIFOs and devices written in place)."""
+"""Safe writes (reading is :mod:`.read`): writes that never leave a partial file nor replace
+what is not a regular file (atomic writes through a temporary file and a rename; FIFOs and
+devices written in place)."""
 
 from __future__ import annotations
 
 import errno
 import json
 import os
-import re
 import stat
-
-import yaml
-
-
-class _Yaml12Loader(yaml.SafeLoader):
-    """PyYAML's safe loader with YAML 1.2 floats: ``-6e-4`` and ``1e10`` are numbers (YAML 1.1,
-    which PyYAML follows, needs a dot and a signed exponent, and reads them as strings)."""
-
-
-_Yaml12Loader.add_implicit_resolver(
-    "tag:yaml.org,2002:float",
-    re.compile(r"^[-+]?(?:\.[0-9]+|[0-9]+(?:\.[0-9]*)?)(?:[eE][-+]?[0-9]+)?$"), list("-+.0123456789"))
-
-
-def safe_load_yaml(text: str):
-    """``yaml.safe_load`` with YAML 1.2 numbers (see :class:`_Yaml12Loader`); raises yaml.YAMLError."""
-    return yaml.load(text, Loader=_Yaml12Loader)
 
 
 def write_atomic(path: str | os.PathLike, content: str | bytes) -> None:

@@ -5,14 +5,13 @@ from __future__ import annotations
 
 import csv
 import io
-import json
 import os
 
 import numpy as np
 
-from ..checks import check_array, check_transform
+from ..checks import brief, check_array, check_numbers, check_transform
 from ..errors import DegenerateConfigurationError, InputError
-from ..io import safe_load_yaml
+from ..io.read import csv_fields, load_json, load_yaml, read_text
 from .pose3d import SlitSetup
 from .sensor import light_plane, sensor_transform
 
@@ -46,9 +45,9 @@ def _setup_from_dict(data) -> SlitSetup:
         raise InputError(f"expected a mapping with the key `sensors`, got {type(data).__name__}")
     unknown = set(data) - {"sensors", "robot_from_ref", "description", "units"}
     if unknown:
-        raise InputError(f"unknown key {min(unknown)!r}; expected sensors, robot_from_ref, description, units")
+        raise InputError(f"unknown key {brief(min(unknown))}; expected sensors, robot_from_ref, description, units")
     if data.get("units", "mm") != "mm":
-        raise InputError(f"`units` must be mm, got {data['units']!r}")
+        raise InputError(f"`units` must be mm, got {brief(data['units'])}")
     sensors = data.get("sensors")
     if not isinstance(sensors, list) or not sensors:
         raise InputError("`sensors` must be a non-empty list of sensors (each with `line` and one of "
@@ -62,7 +61,7 @@ def _setup_from_dict(data) -> SlitSetup:
         where = f"sensor {i + 1} ({name})"
         bad = set(s) - set(SETUP_KEYS)
         if bad:
-            raise InputError(f"{where}: unknown key {min(bad)!r}; expected {', '.join(SETUP_KEYS)}")
+            raise InputError(f"{where}: unknown key {brief(min(bad))}; expected {', '.join(SETUP_KEYS)}")
         given = [k for k in ("plane", "ref_from_sensor", "calibration") if k in s]
         if len(given) != 1:
             raise InputError(f"{where}: give exactly one of `plane`, `ref_from_sensor`, `calibration`, got "
@@ -101,7 +100,7 @@ def _calibration(c) -> np.ndarray:
         raise InputError(f"`calibration` must be a mapping with keys {', '.join(CALIBRATION_KEYS)}")
     bad = set(c) - set(CALIBRATION_KEYS)
     if bad:
-        raise InputError(f"`calibration`: unknown key {min(bad)!r}; expected {', '.join(CALIBRATION_KEYS)}")
+        raise InputError(f"`calibration`: unknown key {brief(min(bad))}; expected {', '.join(CALIBRATION_KEYS)}")
     missing = [k for k in CALIBRATION_KEYS[:5] if k not in c]
     if missing:
         raise InputError(f"`calibration`: missing key `{missing[0]}`")
@@ -140,42 +139,31 @@ def load_setup(path) -> SlitSetup:
     InputError, DegenerateConfigurationError
         The message starts with ``setup file PATH:``.
     """
-    import yaml
-
     path = os.fspath(path)
     source = f"setup file {path}"
-    try:
-        with open(path, encoding="utf-8") as fh:
-            text = fh.read()
-    except OSError as exc:
-        raise InputError(f"cannot read: {exc.strerror}", source) from None
-    if not text.strip():
+    data = load_yaml(path, source)
+    if data is None:
         raise InputError("the file is empty", source)
-    try:
-        data = safe_load_yaml(text)
-    except yaml.YAMLError as exc:
-        raise InputError(f"not valid YAML: {' '.join(str(exc).split())}", source) from None
     return setup_from_dict(data, source)
 
 
 def _read_csv(path, source: str) -> tuple[list, list]:
     """(header names, [(line number, fields)]) of a CSV file; '#' starts a comment."""
-    try:
-        with open(path, encoding="utf-8", newline="") as fh:
-            text = fh.read()
-    except OSError as exc:
-        raise InputError(f"cannot read: {exc.strerror}", source) from None
+    text = read_text(path, source)
     lines = [(i + 1, line.split("#", 1)[0].strip()) for i, line in enumerate(text.splitlines())]
     lines = [(no, line) for no, line in lines if line]
     if not lines:
         raise InputError("the file is empty", source)
-    header = [h.strip() for h in next(csv.reader([lines[0][1]]))]
-    rows = []
-    for no, line in lines[1:]:
-        fields = [f.strip() for f in next(csv.reader([line]))]
-        if len(fields) != len(header):
-            raise InputError(f"line {no}: expected {len(header)} columns as in the header, got {len(fields)}", source)
-        rows.append((no, fields))
+    try:
+        header = [h.strip() for h in csv_fields(lines[0][1], lines[0][0])]
+        rows = []
+        for no, line in lines[1:]:
+            fields = [f.strip() for f in csv_fields(line, no)]
+            if len(fields) != len(header):
+                raise InputError(f"line {no}: expected {len(header)} columns as in the header, got {len(fields)}")
+            rows.append((no, fields))
+    except InputError as exc:
+        raise exc.with_source(source) from None
     if not rows:
         raise InputError("no rows (only a header)", source)
     return header, rows
@@ -183,12 +171,9 @@ def _read_csv(path, source: str) -> tuple[list, list]:
 
 def _number(text: str, no: int, source: str) -> float:
     try:
-        v = float(text)
-    except ValueError:
-        raise InputError(f"line {no}: {text!r} is not a number", source) from None
-    if not np.isfinite(v):
-        raise InputError(f"line {no}: non-finite value {text!r}", source)
-    return v
+        return check_numbers([text], no)[0]
+    except InputError as exc:
+        raise exc.with_source(source) from None
 
 
 def load_measurements(path, setup: SlitSetup) -> np.ndarray:
@@ -220,9 +205,9 @@ def load_measurements(path, setup: SlitSetup) -> np.ndarray:
     for no, fields in rows:
         name = fields[si]
         if name not in setup.names:
-            raise InputError(f"line {no}: unknown sensor {name!r}; the setup has {', '.join(setup.names)}", source)
+            raise InputError(f"line {no}: unknown sensor {brief(name)}; the setup has {', '.join(setup.names)}", source)
         if name in seen:
-            raise InputError(f"line {no}: sensor {name!r} again (also on line {seen[name]}): one row per sensor",
+            raise InputError(f"line {no}: sensor {brief(name)} again (also on line {seen[name]}): one row per sensor",
                              source)
         seen[name] = no
         values[name] = [_number(fields[j], no, source) for j in idx]
@@ -281,13 +266,7 @@ def load_pose_json(path) -> np.ndarray:
     """ref_from_body (4, 4) from a JSON file with the key ``ref_from_body`` (as ``calib slit pose --json`` writes)."""
     path = os.fspath(path)
     source = f"pose file {path}"
-    try:
-        with open(path, encoding="utf-8") as fh:
-            data = json.load(fh)
-    except OSError as exc:
-        raise InputError(f"cannot read: {exc.strerror}", source) from None
-    except json.JSONDecodeError as exc:
-        raise InputError(f"not valid JSON: {exc}", source) from None
+    data = load_json(path, source)
     if not isinstance(data, dict) or "ref_from_body" not in data:
         raise InputError("missing key `ref_from_body`", source)
     try:

@@ -77,11 +77,10 @@ from dataclasses import dataclass, field
 
 import cv2
 import numpy as np
-import yaml
 
-from ..checks import check_transform
+from ..checks import brief, check_transform
 from ..errors import InputError
-from ..io.safe import safe_load_yaml
+from ..io.read import parse_yaml, read_document
 
 TYPES = ("circles", "acircles", "chessboard", "charuco", "aruco", "apriltag")
 #: The marker types: a grid of square fiducials, rows × cols of them (1 × 1: a single marker).
@@ -205,7 +204,8 @@ class Mask:
         if self.dictionary is None:
             raise InputError(f"a {self.type} mask has no marker dictionary")
         if not isinstance(getattr(cv2.aruco, str(self.dictionary), None), int):
-            raise InputError(f"unknown marker dictionary {self.dictionary!r} (an OpenCV name such as DICT_5X5_100, "
+            raise InputError(f"unknown marker dictionary {brief(self.dictionary)} (an OpenCV name such as "
+                             "DICT_5X5_100, "
                              f"or for apriltag one of {', '.join(APRILTAG_FAMILIES)})")
         return cv2.aruco.getPredefinedDictionary(getattr(cv2.aruco, self.dictionary))
 
@@ -243,18 +243,11 @@ def load_mask(path: str | os.PathLike) -> Mask:
     """
     path = os.fspath(path)
     source = f"mask file {path}"
+    text = read_document(path, source)
+    data = parse_yaml(text, source)
+    if not isinstance(data, dict):
+        raise InputError("expected a YAML mapping of mask keys" if text.strip() else "the file is empty", source)
     try:
-        with open(path, encoding="utf-8", errors="replace") as fh:
-            text = fh.read()
-    except OSError as exc:
-        raise InputError(f"cannot read: {exc.strerror}", source) from None
-    try:
-        try:
-            data = safe_load_yaml(text)
-        except yaml.YAMLError as exc:
-            raise InputError(f"not valid YAML: {getattr(exc, 'problem', exc)}") from None
-        if not isinstance(data, dict):
-            raise InputError("expected a YAML mapping of mask keys" if text.strip() else "the file is empty")
         return mask_from_dict(data)
     except InputError as exc:
         raise exc.with_source(source) from None
@@ -264,14 +257,14 @@ def mask_from_dict(data: dict) -> Mask:
     """Build a :class:`Mask` from a mask-file mapping."""
     unknown = sorted(set(data) - _KEYS)
     if unknown:
-        raise InputError(f"unknown key '{unknown[0]}' (allowed: {', '.join(sorted(_KEYS))})")
+        raise InputError(f"unknown key {brief(unknown[0])} (allowed: {', '.join(sorted(_KEYS))})")
     kind = data.get("type")
     if kind not in TYPES:
-        raise InputError(f"unknown mask type {kind!r}: expected one of {', '.join(TYPES)}")
+        raise InputError(f"unknown mask type {brief(kind)}: expected one of {', '.join(TYPES)}")
     rows, cols = (_int(data.get(k), k, 1 if kind in MARKER_TYPES else 2) for k in ("rows", "cols"))
     origin_dot = data.get("origin_dot", False)
     if not isinstance(origin_dot, bool):
-        raise InputError(f"`origin_dot` must be true or false, got {origin_dot!r}")
+        raise InputError(f"`origin_dot` must be true or false, got {brief(origin_dot)}")
     if origin_dot and kind != "circles":
         raise InputError(f"`origin_dot` applies to type circles only, not {kind}")
     extra = {}
@@ -282,7 +275,7 @@ def mask_from_dict(data: dict) -> Mask:
             raise InputError("`marker_mm` must be smaller than `square_mm`")
         name = data.get("dictionary", "DICT_6X6_250")
         if not (isinstance(name, str) and name.startswith("DICT_") and hasattr(cv2.aruco, name)):
-            raise InputError(f"unknown ArUco `dictionary` {name!r} (e.g. DICT_6X6_250)")
+            raise InputError(f"unknown ArUco `dictionary` {brief(name)} (e.g. DICT_6X6_250)")
         extra["dictionary"] = name
         spacing = extra["square_mm"]
         if data.get("spacing_mm") is not None and _positive(data["spacing_mm"], "spacing_mm") != spacing:
@@ -312,7 +305,7 @@ def mask_from_dict(data: dict) -> Mask:
         except (TypeError, ValueError):
             v = np.zeros(0)
         if v.shape != (3,) or not np.all(np.isfinite(v)):
-            raise InputError(f"shot {name!r}: expected a translation [x, y, z] in mm, got {t!r}")
+            raise InputError(f"shot {brief(name)}: expected a translation [x, y, z] in mm, got {brief(t)}")
         parsed[str(name)] = v
     if data.get("flange_from_mask") is not None:
         extra["flange_from_mask"] = check_transform(data["flange_from_mask"], "flange_from_mask")
@@ -331,7 +324,7 @@ def _marker_keys(data: dict, kind: str, rows: int, cols: int) -> dict:
     sep = data.get("separation_mm", 0.0) or 0.0
     if isinstance(sep, bool) or not isinstance(sep, (int, float)) or not np.isfinite(sep) or sep < 0 \
             or (n > 1 and sep <= 0):
-        raise InputError(f"`separation_mm` must be a number > 0, got {data.get('separation_mm')!r}")
+        raise InputError(f"`separation_mm` must be a number > 0, got {brief(data.get('separation_mm'))}")
     out["separation_mm"] = float(sep)
     name = data.get("dictionary")
     if kind == "apriltag":
@@ -340,7 +333,7 @@ def _marker_keys(data: dict, kind: str, rows: int, cols: int) -> dict:
         if dict_name is None and isinstance(name, str) and name.upper().startswith("DICT_APRILTAG_"):
             dict_name = APRILTAG_FAMILIES.get(name[len("DICT_APRILTAG_"):].lower())
         if dict_name is None:
-            raise InputError(f"unknown AprilTag family `dictionary` {name!r} (expected one of "
+            raise InputError(f"unknown AprilTag family `dictionary` {brief(name)} (expected one of "
                              f"{', '.join(APRILTAG_FAMILIES)})")
     else:
         if name is None:
@@ -348,7 +341,7 @@ def _marker_keys(data: dict, kind: str, rows: int, cols: int) -> dict:
         dict_name = name if isinstance(name, str) and name.startswith("DICT_") and hasattr(cv2.aruco, name) \
             else None
         if dict_name is None:
-            raise InputError(f"unknown ArUco `dictionary` {name!r} (e.g. DICT_4X4_50, DICT_5X5_100, "
+            raise InputError(f"unknown ArUco `dictionary` {brief(name)} (e.g. DICT_4X4_50, DICT_5X5_100, "
                              "DICT_ARUCO_ORIGINAL)")
         if dict_name.upper().startswith("DICT_APRILTAG_"):
             raise InputError(f"`dictionary` {name} is an AprilTag family: use type apriltag")
@@ -360,13 +353,13 @@ def _marker_keys(data: dict, kind: str, rows: int, cols: int) -> dict:
     if ids is None:
         first = 0 if first is None else first
         if isinstance(first, bool) or not isinstance(first, int) or first < 0:
-            raise InputError(f"`first_id` must be an integer ≥ 0, got {first!r}")
+            raise InputError(f"`first_id` must be an integer ≥ 0, got {brief(first)}")
         if first + n > size:
             raise InputError(f"`first_id` {first} + {n} markers runs past the {size} ids of {dict_name} "
                              f"(ids 0..{size - 1})")
         ids = list(range(first, first + n))
     if not isinstance(ids, list) or not all(isinstance(i, int) and not isinstance(i, bool) for i in ids):
-        raise InputError(f"`ids` must be a list of integer marker ids, got {ids!r}")
+        raise InputError(f"`ids` must be a list of integer marker ids, got {brief(ids)}")
     if len(ids) != n:
         raise InputError(f"`ids` lists {len(ids)} ids but rows x cols = {rows}x{cols} makes {n} markers")
     bad = [i for i in ids if not 0 <= i < size]
@@ -383,7 +376,7 @@ def _int(v, name, minimum):
     if v is None:
         raise InputError(f"missing key '{name}'")
     if isinstance(v, bool) or not isinstance(v, int) or v < minimum:
-        raise InputError(f"`{name}` must be an integer ≥ {minimum}, got {v!r}")
+        raise InputError(f"`{name}` must be an integer ≥ {minimum}, got {brief(v)}")
     return v
 
 
@@ -391,5 +384,5 @@ def _positive(v, name):
     if v is None:
         raise InputError(f"missing key '{name}'")
     if isinstance(v, bool) or not isinstance(v, (int, float)) or not np.isfinite(v) or v <= 0:
-        raise InputError(f"`{name}` must be a number > 0, got {v!r}")
+        raise InputError(f"`{name}` must be a number > 0, got {brief(v)}")
     return float(v)
