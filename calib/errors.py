@@ -10,7 +10,11 @@ from __future__ import annotations
 
 
 class CalibrationError(Exception):
-    """Base class of every error that calib raises on purpose."""
+    """Base class of every error that calib raises on purpose. Its text is always one line (any
+    line break in a message, such as that of a printed array, becomes a space)."""
+
+    def __str__(self) -> str:
+        return " ".join(super().__str__().split())
 
 
 class InputError(CalibrationError, ValueError):

@@ -2,12 +2,12 @@
 
 from __future__ import annotations
 
-import json
 from dataclasses import dataclass, field
 
 import numpy as np
 
 from ..camera.intrinsics import Camera
+from ..io import strict_json
 from ..transforms import euler_zyx_from_matrix, invert_transform, rvec_from_matrix
 
 
@@ -174,7 +174,7 @@ class Result:
         return d
 
     def to_json(self, indent: int = 2) -> str:
-        return json.dumps(self.to_dict(), indent=indent, allow_nan=True)
+        return strict_json.dumps(self.to_dict(), indent=indent)
 
     def summary(self) -> str:
         """A human-readable, multi-line summary."""

@@ -2,13 +2,13 @@
 
 from __future__ import annotations
 
-import json
 from dataclasses import dataclass, field
 
 import cv2
 import numpy as np
 
 from ..camera.intrinsics import Camera
+from ..io import strict_json
 from ..io.opencv_yaml import opencv_distortion, write_camera_yaml
 from ..transforms import make_transform
 from .projection import projection_sigma_map, projection_sigma_summary
@@ -190,7 +190,7 @@ class IntrinsicsResult:
         return d
 
     def to_json(self, indent: int = 2) -> str:
-        return json.dumps(self.to_dict(), indent=indent)
+        return strict_json.dumps(self.to_dict(), indent=indent)
 
     def summary(self) -> str:
         """A few lines for the terminal."""

@@ -5,7 +5,6 @@ devices written in place)."""
 from __future__ import annotations
 
 import errno
-import json
 import os
 import stat
 
@@ -77,5 +76,8 @@ def _umask() -> int:
 
 
 def write_json(path: str | os.PathLike, data) -> None:
-    """Write ``data`` as indented JSON, atomically."""
-    write_atomic(path, json.dumps(data, indent=2) + "\n")
+    """Write ``data`` as indented strict JSON (:func:`.strict_json.dumps`: a non-finite number is
+    ``null`` with a warning), atomically."""
+    from .strict_json import dumps
+
+    write_atomic(path, dumps(data, indent=2) + "\n")
