@@ -62,7 +62,7 @@ def check_array(x, name: str, shape: tuple) -> np.ndarray:
     return a
 
 
-def check_numbers(fields: list, line_no: int) -> list:
+def check_numbers(fields: list, line_no: int, limit: float | None = NUMBER_LIMIT) -> list:
     """The fields of one line of a text file as finite floats.
 
     Parameters
@@ -70,6 +70,9 @@ def check_numbers(fields: list, line_no: int) -> list:
     fields : list of str
     line_no : int
         The line's number (1-based), used in messages.
+    limit : float or None
+        The largest magnitude allowed (default :data:`NUMBER_LIMIT`); None for the caller's own
+        check, made before any arithmetic.
 
     Returns
     -------
@@ -91,8 +94,8 @@ def check_numbers(fields: list, line_no: int) -> list:
             raise InputError(f"line {line_no}: {brief(f.strip())} is not a number")
         if not math.isfinite(v):
             raise InputError(f"line {line_no}: non-finite value {brief(f.strip())}")
-        if abs(v) > NUMBER_LIMIT:
-            raise InputError(f"line {line_no}: {f.strip()[:40]} is out of range (|value| <= {NUMBER_LIMIT:g})")
+        if limit is not None and abs(v) > limit:
+            raise InputError(f"line {line_no}: {f.strip()[:40]} is out of range (|value| <= {limit:g})")
         out.append(v)
     return out
 

@@ -299,8 +299,8 @@ def _read(kind: str, path: str, folder: Path):
     from calib.slit import files as slit_files
 
     if kind == "camera":
-        cam = calib.load_camera(path)
-        return _finite(cam.camera_matrix()), None
+        cam = calib.load_camera(path)  # a tsai camera without focal_mm has no matrix until f is estimated
+        return _finite(cam.cx, cam.cy, cam.dx_mm, *(cam.camera_matrix() if cam.focal_mm else ())), None
     if kind == "mask":
         mask = calib.load_mask(path)
         return _finite(mask.points_mask()), None

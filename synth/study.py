@@ -19,6 +19,7 @@ import sys
 import synth.studies.cartesian
 import synth.studies.crlb
 import synth.studies.ellipse_bias
+import synth.studies.fuzz
 import synth.studies.handeye
 import synth.studies.handeye_real
 import synth.studies.handeye_sigma
@@ -42,7 +43,7 @@ from synth.studies import moved_attribute
 STUDIES = tuple(getattr(synth.studies, m) for m in (
     "throughput", "points", "ellipse_bias", "crlb", "speed", "robust", "handeye", "cartesian", "handeye_sigma",
     "handeye_real", "slit_motion", "slit_sensors", "handeye_speed", "intrinsics", "intrinsics_accuracy",
-    "markers", "huge"))
+    "markers", "huge", "fuzz"))
 #: Study name (the subcommand) -> its module.
 BY_NAME = {study.NAME: study for study in STUDIES}
 

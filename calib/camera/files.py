@@ -15,7 +15,7 @@ import re
 import cv2
 import numpy as np
 
-from ..checks import NUMBER_LIMIT, brief, check_array
+from ..checks import brief, check_array
 from ..errors import InputError
 from ..io.read import MAX_DOCUMENT_BYTES, MAX_FILESTORAGE_BYTES, decode_utf8, parse_yaml, read_bytes
 from .intrinsics import Camera
@@ -234,10 +234,7 @@ def _fs_matrix(fs, key: str, required: bool = False):
         raise InputError(f"'{key}' is not a valid !!opencv-matrix: {_cv_message(exc)}") from None
     if m is None:
         raise InputError(f"'{key}' is not an !!opencv-matrix")
-    m = np.asarray(m, dtype=float)
-    if not np.isfinite(m).all() or np.abs(m).max(initial=0.0) > NUMBER_LIMIT:
-        raise InputError(f"'{key}' has a value that is not finite or over {NUMBER_LIMIT:g} in magnitude")
-    return m
+    return np.asarray(m, dtype=float)
 
 
 #: The keys of the ``tsai_camera`` node that ``calib extrinsics --yaml`` writes.

@@ -105,7 +105,7 @@ def _parse_csv(lines: list) -> list:
 
 def _point(fields: list, no: int) -> list:
     """The five numbers of a points-file line, each finite and within :data:`COORDINATE_LIMIT`."""
-    row = check_numbers(fields, no)
+    row = check_numbers(fields, no, limit=None)  # COORDINATE_LIMIT, below
     for k, v in enumerate(row):
         if abs(v) > COORDINATE_LIMIT:
             what, unit = ("world coordinate", "mm") if k < 3 else ("pixel coordinate", "px")

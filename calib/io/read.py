@@ -131,7 +131,25 @@ class _Loader(getattr(yaml, "CSafeLoader", yaml.SafeLoader)):
                 None, None, f"the value tagged {brief(node.tag)[1:-1]} is not valid", node.start_mark) from None
 
     def construct_mapping(self, node, deep=False):
-        return {k if isinstance(k, str) else str(k): v for k, v in super().construct_mapping(node, deep).items()}
+        """SafeConstructor's mapping with text keys; an error in a value names its key."""
+        if isinstance(node, yaml.MappingNode):
+            self.flatten_mapping(node)
+        out = {}
+        for key_node, value_node in getattr(node, "value", ()):
+            key = self.construct_object(key_node, deep=deep)
+            try:
+                hash(key)
+            except TypeError:
+                raise yaml.constructor.ConstructorError(None, None, "a mapping key is a list or a mapping",
+                                                        key_node.start_mark) from None
+            try:
+                value = self.construct_object(value_node, deep=deep)
+            except yaml.constructor.ConstructorError as exc:
+                if exc.context is None and isinstance(key, str) and exc.problem_mark is value_node.start_mark:
+                    exc.problem = f"`{brief(key)[1:-1]}`: {exc.problem}"
+                raise
+            out[key if isinstance(key, str) else str(key)] = value
+        return out
 
     def _number(self, node, value):
         try:
@@ -179,6 +197,10 @@ def _yaml_problem(exc: yaml.YAMLError) -> str:
     if problem is None:
         return " ".join(str(exc).split())
     where = f" at line {mark.line + 1}" if mark is not None else ""
+    if "maximum nesting depth" in problem:  # libyaml's own cap (1000), met before MAX_NESTING is counted
+        return f"line {mark.line + 1 if mark is not None else 1}: nested deeper than {MAX_NESTING} levels"
+    if isinstance(exc, yaml.constructor.ConstructorError) and mark is not None:
+        return f"line {mark.line + 1}: {' '.join(problem.split())}"
     return f"not valid YAML{where}: {' '.join(problem.split())}"
 
 
@@ -220,7 +242,17 @@ def _json_int(text: str) -> int:
     if len(text.lstrip("-")) > 40:
         raise InputError(f"an integer of {len(text)} digits is out of range "
                          f"(|value| <= {NUMBER_LIMIT:g})")
-    return check_number(int(text), "JSON")
+    try:
+        return check_number(int(text), "JSON")
+    except InputError as exc:
+        raise InputError(exc.detail.split(": ", 1)[1]) from None
+
+
+def _json_float(text: str) -> float:
+    try:
+        return check_number(float(text), "JSON")
+    except InputError as exc:
+        raise InputError(exc.detail.split(": ", 1)[1]) from None
 
 
 def _json_constant(name: str):
@@ -246,7 +278,7 @@ def load_json(path: str | os.PathLike, source: str):
         if _json_depth(text) > MAX_NESTING:
             raise InputError(f"nested deeper than {MAX_NESTING} levels")
         return json.loads(text, parse_int=_json_int, parse_constant=_json_constant,
-                          parse_float=lambda s: check_number(float(s), "JSON"))
+                          parse_float=_json_float)
     except json.JSONDecodeError as exc:
         raise InputError(f"not valid JSON: {exc.msg} at line {exc.lineno} column {exc.colno}", source) from None
     except InputError as exc:

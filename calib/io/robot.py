@@ -212,11 +212,12 @@ def load_robot_poses(path: str | os.PathLike, units: str = "mm", rotation: str |
                 raise InputError(f"line {no}: empty image name")
             if image in poses:
                 raise InputError(f"line {no}: image {brief(image)} appears twice")
-            v = np.array(check_numbers([fields[i] for i in idx[1:]], no))
+            v = np.array(check_numbers([fields[i] for i in idx[1:]], no, limit=None))
             t = v[:3] if pos_cols else v[[3, 7, 11]]
             if float(np.abs(t).max()) * ROBOT_UNITS[units] > COORDINATE_LIMIT:  # Python floats: no overflow warning
                 raise InputError(f"line {no}: position {t.tolist()} is out of range (|value| <= "
                                  f"{COORDINATE_LIMIT:.0e} mm)")
+            check_numbers([fields[i] for i in idx[1:]], no)  # the rotation too, before any arithmetic
             t_mm = t * ROBOT_UNITS[units]
             poses[image] = make_transform(_robot_rotation(form, v[len(pos_cols):], no), t_mm)
         if not poses:

@@ -183,15 +183,22 @@ def case_cx_absurd(tmp):
 
 
 def case_focal_absurd(tmp):
-    args, cam, inputs, outputs = _extrinsics(tmp, TSAI.replace("focal_mm: 70.0", "focal_mm: 1e300"))
+    args, cam, inputs, outputs = _extrinsics(tmp, TSAI.replace("focal_mm: 70.0", "focal_mm: 1e11"))
     return {"args": args, "names": cam, "inputs": inputs, "outputs": outputs,
-                "problem": r"`focal_mm` = 1e\+300 mm is outside the plausible range \[0.001, 100000\] mm"}
+                "problem": r"`focal_mm` = 1e\+11 mm is outside the plausible range \[0.001, 100000\] mm"}
 
 
 def case_sensor_dx_absurd(tmp):
-    args, cam, inputs, outputs = _extrinsics(tmp, TSAI.replace("sensor_dx_mm: 0.023", "sensor_dx_mm: 1e300"))
+    args, cam, inputs, outputs = _extrinsics(tmp, TSAI.replace("sensor_dx_mm: 0.023", "sensor_dx_mm: 1e11"))
     return {"args": args, "names": cam, "inputs": inputs, "outputs": outputs,
-                "problem": r"`sensor_dx_mm` = 1e\+300 mm is outside the plausible range \[1e-05, 10\] mm"}
+                "problem": r"`sensor_dx_mm` = 1e\+11 mm is outside the plausible range \[1e-05, 10\] mm"}
+
+
+def case_focal_1e300(tmp):
+    """Beyond every file's number limit: refused by the reader, naming the line and the key."""
+    args, cam, inputs, outputs = _extrinsics(tmp, TSAI.replace("focal_mm: 70.0", "focal_mm: 1e300"))
+    return {"args": args, "names": cam, "inputs": inputs, "outputs": outputs,
+            "problem": r"line \d+: `focal_mm`: the number 1e\+300 is out of range \(\|value\| <= 1e\+12\)"}
 
 
 def case_kappa1_absurd(tmp):

@@ -1,0 +1,85 @@
+"""Fuzz: every input reader of calib on seeded mutations of valid files; counts of each outcome.
+
+Mutates a valid seed file of every reader (camera in its YAML, FileStorage YAML and XML forms,
+masks of every type, points in Tsai's text and CSV, robot poses, the slit setup, measurements,
+path and pose JSON) by one to three seeded mutations: byte flips, truncation, huge and
+non-finite numbers, deep nesting, YAML aliases and tags, bad encodings, long lines and fields,
+lines removed or repeated, values of the wrong type (synth/fuzz.py). --cases of them run the
+reader in this process, --cli of them run "calib ..." as a fresh process. A case is "clean" (a
+one-line calib error that names the file and shows no long piece of it; for the command line:
+one "calib: error:" line, exit 3 or 4), "exit 0" (a valid result; strict JSON), "traceback"
+(any other exception or output), "warning" (a Python warning), "hang" (over --hang-s seconds),
+"changed" (the input changed) or "bad-json" (NaN or Infinity written). Every case but clean and
+exit 0 is listed with its mutations. Exit code 1 when any case failed.
+"""
+
+from __future__ import annotations
+
+import collections
+import shutil
+import tempfile
+import time
+from pathlib import Path
+
+from synth import fuzz
+from synth.studies._common import add_json, add_seed, add_study, emit_json, positive_int, print_table
+
+NAME = "fuzz"
+_COLUMNS = ("cases", "clean", "ok", "traceback", "warning", "hang", "changed", "bad-json")
+
+
+def fuzz_study(n_cases: int, n_cli: int, seed: int, hang_s: float = fuzz.HANG_S) -> dict:
+    """Run ``n_cases`` in-process cases and ``n_cli`` command-line cases from ``seed``; the counts
+    (per run and per reader), the failures, and the slowest case."""
+    out = {"seed": seed, "hang_s": hang_s, "runs": {}}
+    for run, n, runner in (("in-process", n_cases, fuzz.run_case), ("cli", n_cli, fuzz.run_cli_case)):
+        results, failures, by_target = [], [], collections.defaultdict(list)
+        t0 = time.perf_counter()
+        with tempfile.TemporaryDirectory(prefix="calib-fuzz-") as tmp:
+            for i, target, data, names in fuzz.cases(n, seed + (0 if run == "in-process" else 1)):
+                folder = Path(tmp) / str(i)
+                folder.mkdir()
+                r = runner(target, data, folder, hang_s) if run == "in-process" else runner(target, data, folder)
+                results.append(r)
+                by_target[target.name].append(r)
+                if r["outcome"] not in ("clean", "ok"):
+                    failures.append({"case": i, "target": target.name, "mutations": names, **r})
+                shutil.rmtree(folder)
+        out["runs"][run] = {"total": fuzz.summarise(results), "seconds": time.perf_counter() - t0,
+                            "by_target": {k: fuzz.summarise(v) for k, v in by_target.items()},
+                            "failures": failures}
+    return out
+
+
+def fuzz_table(data: dict) -> str:
+    head = f"{'run / reader':26s}" + "".join(f"{c.replace('ok', 'exit 0'):>10s}" for c in _COLUMNS) + "  slowest s"
+    lines = [f"seed {data['seed']}, hang bound {data['hang_s']:g} s", head]
+    for run, r in data["runs"].items():
+        if not r["total"]["cases"]:
+            continue
+        for name, counts in [*r["by_target"].items(), (f"{run} total", r["total"])]:
+            lines.append(f"{name:26s}" + "".join(f"{counts[c]:10d}" for c in _COLUMNS)
+                         + f"  {counts['slowest_s']:9.2f}")
+        lines.append(f"{run}: {r['seconds']:.1f} s")
+        for f in r["failures"]:
+            lines.append(f"  FAILED case {f['case']} {f['target']} {'+'.join(f['mutations'])}: {f['outcome']}: "
+                         f"{f['detail'][:160]}")
+    return "\n".join(lines)
+
+
+def add_parser(sub) -> None:
+    st = add_study(sub, NAME, __doc__)
+    st.add_argument("--cases", type=positive_int, default=2000, metavar="N",
+                    help="cases run in this process (default 2000)")
+    st.add_argument("--cli", type=int, default=40, metavar="N", help="cases run as 'calib ...' (default 40)")
+    st.add_argument("--hang-s", type=float, default=fuzz.HANG_S, metavar="S",
+                    help=f"a case over S seconds is a hang (default {fuzz.HANG_S:g})")
+    add_seed(st)
+    add_json(st)
+
+
+def run(args) -> int:
+    data = fuzz_study(args.cases, max(args.cli, 0), args.seed, args.hang_s)
+    print_table(fuzz_table(data), args)
+    emit_json(data, args.json)
+    return 1 if any(r["failures"] for r in data["runs"].values()) else 0
