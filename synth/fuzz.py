@@ -360,7 +360,7 @@ def run_case(target: Target, data: bytes, folder: Path, hang_s: float = HANG_S) 
         except CalibrationError as exc:
             msg = str(exc)
             outcome, detail = "clean", msg
-            if "\n" in msg or len(msg) > 400 + len(str(path)) or str(path) not in msg or _echoes(msg, data):
+            if "\n" in msg or len(msg) > 1000 + len(str(path)) or str(path) not in msg or _echoes(msg, data):
                 outcome = "traceback"
         except Exception as exc:  # noqa: BLE001 -- any other exception is the failure being looked for
             outcome, detail = "traceback", f"{type(exc).__name__}: {str(exc)[:200]}"

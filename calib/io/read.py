@@ -132,8 +132,10 @@ class _Loader(getattr(yaml, "CSafeLoader", yaml.SafeLoader)):
 
     def construct_mapping(self, node, deep=False):
         """SafeConstructor's mapping with text keys; an error in a value names its key."""
-        if isinstance(node, yaml.MappingNode):
-            self.flatten_mapping(node)
+        if not isinstance(node, yaml.MappingNode):  # e.g. !!map [1, 2]
+            raise yaml.constructor.ConstructorError(None, None, f"expected a mapping, found a {node.id}",
+                                                    node.start_mark)
+        self.flatten_mapping(node)
         out = {}
         for key_node, value_node in getattr(node, "value", ()):
             key = self.construct_object(key_node, deep=deep)
@@ -220,6 +222,9 @@ def parse_yaml(text: str, source: str | None = None):
         raise InputError(_yaml_problem(exc), source) from None
     except RecursionError:  # not reached after _check_events; kept so that no input gives a traceback
         raise InputError(f"nested deeper than {MAX_NESTING} levels", source) from None
+    except (ValueError, TypeError, AttributeError, KeyError, IndexError, OverflowError) as exc:
+        # a constructor's error after its first value (PyYAML builds collections in two steps)
+        raise InputError(f"not valid YAML: {type(exc).__name__} while building a value", source) from None
 
 
 def safe_load_yaml(text: str):
