@@ -390,8 +390,9 @@ def cases(n: int, seed: int, selected: list | None = None):
 
 # -- the command line ------------------------------------------------------------------------
 
-#: The CLI command of each reader kind, given the mutated file's name (the other inputs are samples).
-def _cli_args(kind: str, name: str, folder: Path) -> list:
+def cli_args(kind: str, name: str, folder: Path) -> list:
+    """The ``calib`` arguments that read the file ``name`` (in ``folder``) with the reader ``kind``;
+    the other inputs are the bundled samples."""
     s = _samples()
     cam, mask = str(s / "ncc" / "camera.yaml"), str(s / "ncc" / "mask.yaml")
     setup, meas = str(s / "slit" / "fig6_setup.yaml"), str(s / "slit" / "fig6_measurements.csv")
@@ -426,7 +427,7 @@ def run_cli_case(target: Target, data: bytes, folder: Path, timeout: float = 60.
     path = folder / target.filename
     path.write_bytes(data)
     digest = hashlib.sha256(data).hexdigest()
-    args = _cli_args(target.kind, target.filename, folder)
+    args = cli_args(target.kind, target.filename, folder)
     env = dict(os.environ, PYTHONWARNINGS="default", OMP_NUM_THREADS="1")
     t0 = time.perf_counter()
     try:
@@ -465,3 +466,103 @@ def summarise(results: list) -> dict:
         counts[r["outcome"]] += 1
     slowest = max((r["seconds"] for r in results), default=math.nan)
     return {"cases": len(results), **counts, "slowest_s": slowest}
+
+
+# -- the known cases -------------------------------------------------------------------------
+
+def known_cases(folder: Path) -> list:
+    """Write the hostile files of the known cases into ``folder`` (billion laughs, deep nesting, a
+    bad tag, non-UTF-8 bytes, CSV fields over 131,072 characters, huge integers, 2 MB and 10 MB
+    lines, 1e308 and -1e308); return [(name, calib arguments)], to run in ``folder``."""
+    s = _samples()
+    setup = (s / "slit" / "fig6_setup.yaml").read_text(encoding="utf-8")
+    meas = (s / "slit" / "fig6_measurements.csv").read_text(encoding="utf-8")
+    path_csv = (s / "slit" / "fig6_path.csv").read_text(encoding="utf-8")
+    cam = (s / "ncc" / "camera.yaml").read_text(encoding="utf-8")
+    pose = json.dumps({"setup": "setup.yaml", "ref_from_body": [[1.0, 0.0, 0.0, 1.2], [0.0, 1.0, 0.0, -0.7],
+                                                                [0.0, 0.0, 1.0, 0.4], [0.0, 0.0, 0.0, 1.0]]})
+    laughs = "a: &a [lol,lol,lol,lol,lol,lol,lol,lol,lol]\n" + "".join(
+        f"{c}: &{c} [{', '.join(['*' + p] * 9)}]\n" for p, c in zip("abcdefgh", "bcdefghi"))
+    big, mask = "x" * 140_000, "type: circles\nrows: 10\ncols: 10\nspacing_mm: 20\nworld_from_mask: ["
+    files = {"setup.yaml": setup, "meas.csv": meas, "path.csv": path_csv, "camera.yaml": cam, "pose.json": pose,
+             "points.txt": (s / "ncc" / "points.txt").read_text(encoding="utf-8"),
+             "laughs.yaml": laughs + "model: *i\n", "deep.yaml": "model: " + "[" * 1000 + "]" * 1000 + "\n",
+             "tag.yaml": cam.replace("ncx: 576", "ncx: !!int x"),
+             "setup_bad.yaml": setup.replace("units: mm", "units: mm # \xff").encode("latin-1"),
+             "meas_bad.csv": meas.encode() + b"# \xff\n", "pose_bad.json": pose.encode().replace(b'"setup"',
+                                                                                                  b'"setup\xff"'),
+             "points_big.csv": "x,y,z,u,v\n1,2,3,4," + big + "\n",
+             "poses_big.csv": "image,x,y,z,qx,qy,qz,qw\nz00.png,0,0,0,0,0,0," + big + "\n",
+             "meas_big.csv": meas + "s9," + big + ",1,1\n", "path_big.csv": path_csv + "p9," + big + ",1,1\n",
+             "aruco.yaml": "type: aruco\nrows: 2\ncols: 2\nmarker_mm: -9223372036854775809\nseparation_mm: 5\n"
+                           "dictionary: DICT_4X4_50\n",
+             "pose_5000.json": pose.replace('"ref_from_body": [[', '"ref_from_body": [[' + "9" * 5000 + ", ", 1),
+             "mask_2mb.yaml": mask + "1, " * 660_000 + "1]\n", "mask_10mb.yaml": mask + "1, " * 3_300_000 + "1]\n",
+             "meas_m1e308.csv": meas.replace("199.801278", "-1e308"),
+             "poses_1e308.csv": "image,x,y,z,qx,qy,qz,qw\nz00.png,0,0,0,1e308,0,0,1\n",
+             "setup_1e308.yaml": setup.replace("plane: [0, 1, 0, -100]", "plane: [0, 1e308, 0, -100]"),
+             "pose_1e308.json": pose.replace("[[1.0,", "[[1e308,", 1)}
+    for name, data in files.items():
+        (folder / name).write_bytes(data if isinstance(data, bytes) else data.encode("utf-8"))
+    (folder / "z00.png").write_bytes((s / "ncc" / "z00.png").read_bytes())
+    x, he = ["extrinsics", "--camera"], ["handeye", "--camera", "camera.yaml", "--mask", str(s / "ncc" / "mask.yaml")]
+    pose_cmd = ["slit", "pose", "--setup"]
+    return [("billion laughs under model:", x + ["laughs.yaml", "--points", "points.txt"]),
+            ("1000-deep YAML nesting", x + ["deep.yaml", "--points", "points.txt"]),
+            ("ncx: !!int x", x + ["tag.yaml", "--points", "points.txt"]),
+            ("non-UTF-8 byte in a slit setup", pose_cmd + ["setup_bad.yaml", "--measurements", "meas.csv"]),
+            ("non-UTF-8 byte in measurements", pose_cmd + ["setup.yaml", "--measurements", "meas_bad.csv"]),
+            ("non-UTF-8 byte in a pose JSON", ["slit", "correct-path", "--pose", "pose_bad.json", "--path", "path.csv",
+                                               "--out", "out.csv"]),
+            ("CSV field > 131072 in a points CSV", x + ["camera.yaml", "--points", "points_big.csv"]),
+            ("CSV field > 131072 in robot poses", he + ["--robot", "poses_big.csv", "z00.png"]),
+            ("CSV field > 131072 in measurements", pose_cmd + ["setup.yaml", "--measurements", "meas_big.csv"]),
+            ("CSV field > 131072 in a slit path", ["slit", "correct-path", "--setup", "setup.yaml", "--measurements",
+                                                   "meas.csv", "--path", "path_big.csv", "--out", "out.csv"]),
+            ("marker_mm: -9223372036854775809", x + ["camera.yaml", "--mask", "aruco.yaml", "z00.png"]),
+            ("5000-digit integer in a pose JSON", ["slit", "correct-path", "--pose", "pose_5000.json", "--path",
+                                                   "path.csv", "--out", "out.csv"]),
+            ("2 MB line in a mask", x + ["camera.yaml", "--mask", "mask_2mb.yaml", "z00.png"]),
+            ("10 MB line in a mask", x + ["camera.yaml", "--mask", "mask_10mb.yaml", "z00.png"]),
+            ("measurement -1e308, --json -", pose_cmd + ["setup.yaml", "--measurements", "meas_m1e308.csv",
+                                                         "--json", "-"]),
+            ("1e308 in poses.csv", he + ["--robot", "poses_1e308.csv", "z00.png"]),
+            ("1e308 in a slit setup", pose_cmd + ["setup_1e308.yaml", "--measurements", "meas.csv"]),
+            ("1e308 in a pose JSON", ["slit", "correct-path", "--pose", "pose_1e308.json", "--path", "path.csv",
+                                      "--out", "out.csv"])]
+
+
+def _limit_memory() -> None:
+    """In the child: at most 3 GB of address space (a billion laughs grows without end)."""
+    import resource
+
+    resource.setrlimit(resource.RLIMIT_AS, (3 << 30, 3 << 30))
+
+
+def run_known(args: list, folder: Path, timeout: float, calib_path: str | None = None) -> dict:
+    """Run ``calib ARGS`` in ``folder`` (with ``calib_path`` first on the module path, to measure
+    another checkout); exit code (or "hang"), seconds, stderr's line count and first line, whether
+    it holds a traceback or a warning, and whether a JSON on stdout is strict (None: no JSON)."""
+    env = dict(os.environ, PYTHONWARNINGS="default", OMP_NUM_THREADS="1")
+    if calib_path:
+        env["PYTHONPATH"] = calib_path
+    (folder / "out.csv").unlink(missing_ok=True)
+    t0 = time.perf_counter()
+    try:
+        proc = subprocess.run([sys.executable, "-m", "calib.cli", *args], cwd=folder, env=env, capture_output=True,
+                              timeout=timeout, preexec_fn=_limit_memory)
+    except subprocess.TimeoutExpired:
+        return {"exit": "hang", "seconds": timeout, "lines": 0, "first": "", "traceback": False, "warning": False,
+                "strict_json": None}
+    err, out = proc.stderr.decode("utf-8", "replace"), proc.stdout.decode("utf-8", "replace")
+    strict = None
+    if "--json" in args and "{" in out:
+        try:
+            _strict_loads(out[out.index("{"):out.rindex("}") + 1])
+            strict = True
+        except ValueError:
+            strict = False
+    lines = err.splitlines()
+    return {"exit": proc.returncode, "seconds": time.perf_counter() - t0, "lines": len(lines),
+            "first": lines[0][:200] if lines else "", "traceback": "Traceback" in err,
+            "warning": bool(re.search(r"\w+Warning\b", err)), "strict_json": strict}

@@ -11,6 +11,12 @@ one "calib: error:" line, exit 3 or 4), "exit 0" (a valid result; strict JSON), 
 (any other exception or output), "warning" (a Python warning), "hang" (over --hang-s seconds),
 "changed" (the input changed) or "bad-json" (NaN or Infinity written). Every case but clean and
 exit 0 is listed with its mutations. Exit code 1 when any case failed.
+
+With --known, runs instead the known hostile files (a billion laughs, 1000-deep nesting, a bad
+tag, non-UTF-8 bytes, CSV fields over 131,072 characters, huge integers, 2 MB and 10 MB lines,
+1e308 and -1e308) as "calib ..." processes, each stopped at --known-timeout seconds, and prints
+each one's exit code, time and first stderr line; --calib-path DIR measures the calib package
+in DIR (another checkout) instead.
 """
 
 from __future__ import annotations
@@ -67,6 +73,25 @@ def fuzz_table(data: dict) -> str:
     return "\n".join(lines)
 
 
+def known_study(timeout: float, calib_path: str | None) -> dict:
+    """The known hostile cases (:func:`synth.fuzz.known_cases`), each as a fresh process."""
+    rows = []
+    with tempfile.TemporaryDirectory(prefix="calib-known-") as tmp:
+        for name, args in fuzz.known_cases(Path(tmp)):
+            rows.append({"case": name, "command": "calib " + " ".join(args).replace(str(fuzz._samples()), "samples"),
+                         **fuzz.run_known(args, Path(tmp), timeout, calib_path)})
+    return {"calib_path": calib_path, "timeout_s": timeout, "known": rows}
+
+
+def known_table(data: dict) -> str:
+    lines = [f"{'case':36s} {'exit':>5s} {'s':>6s} {'lines':>5s}  first stderr line"]
+    for r in data["known"]:
+        first = ("(traceback) " if r["traceback"] else "") + r["first"][:110]
+        bad_json = "  [--json not strict]" if r["strict_json"] is False else ""
+        lines.append(f"{r['case']:36s} {r['exit']!s:>5s} {r['seconds']:6.2f} {r['lines']:5d}  {first}{bad_json}")
+    return "\n".join(lines)
+
+
 def add_parser(sub) -> None:
     st = add_study(sub, NAME, __doc__)
     st.add_argument("--cases", type=positive_int, default=2000, metavar="N",
@@ -74,11 +99,20 @@ def add_parser(sub) -> None:
     st.add_argument("--cli", type=int, default=40, metavar="N", help="cases run as 'calib ...' (default 40)")
     st.add_argument("--hang-s", type=float, default=fuzz.HANG_S, metavar="S",
                     help=f"a case over S seconds is a hang (default {fuzz.HANG_S:g})")
+    st.add_argument("--known", action="store_true", help="run the known hostile files instead (see above)")
+    st.add_argument("--known-timeout", type=float, default=30.0, metavar="S",
+                    help="with --known: stop each case after S seconds (default 30)")
+    st.add_argument("--calib-path", metavar="DIR", help="with --known: measure the calib package in DIR")
     add_seed(st)
     add_json(st)
 
 
 def run(args) -> int:
+    if args.known:
+        data = known_study(args.known_timeout, args.calib_path)
+        print_table(known_table(data), args)
+        emit_json(data, args.json)
+        return 0
     data = fuzz_study(args.cases, max(args.cli, 0), args.seed, args.hang_s)
     print_table(fuzz_table(data), args)
     emit_json(data, args.json)

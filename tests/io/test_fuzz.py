@@ -5,15 +5,18 @@ study ``python -m synth.study fuzz --cases N`` runs it long."""
 
 from __future__ import annotations
 
+import json
 import random
+import re
 
 import pytest
 
 from synth import fuzz
+from tests.badinput import EXIT_DEGENERATE, EXIT_INPUT, EXIT_OK, EXIT_PARTIAL, run_calib
 
 TARGETS = fuzz.targets()
 #: In-process cases per reader (CI budget) and the seed.
-PER_TARGET, SEED = 16, 20211225
+PER_TARGET, SEED = 12, 20211225
 
 
 def test_every_reader_and_mask_type_is_a_target():
@@ -58,15 +61,29 @@ def test_mutated_inputs_fail_cleanly_in_process(tmp_path, target):
 
 @pytest.mark.parametrize("kind", ["camera", "mask", "points", "robot", "setup", "measurements", "path", "pose"])
 def test_mutated_inputs_fail_cleanly_from_the_command_line(tmp_path, kind):
-    """One case per reader through ``calib ...`` (the contract of tests/badinput.py: one
-    ``calib: error:`` line with exit 3 or 4, or exit 0 with strict JSON; inputs unchanged)."""
+    """One case per reader through ``calib ...`` with tests/badinput.py's runner and its contract:
+    one ``calib: error:`` line and a documented exit code, or exit 0 with strict JSON; no traceback
+    or warning; inputs unchanged; no temporary left."""
     target = next(t for t in TARGETS if t.kind == kind)
     rng = random.Random(f"{SEED}-cli-{kind}")
-    data, names = fuzz.mutate(target.seed.encode("utf-8"), rng)
-    r = fuzz.run_cli_case(target, data, tmp_path)
-    assert r["outcome"] in ("clean", "ok"), (names, r)
-    assert r["exit"] in (0, 1, 3, 4)
-    assert not list(tmp_path.rglob(".calib-*.tmp"))
+    for i in range(1):
+        folder = tmp_path / str(i)
+        folder.mkdir()
+        data, names = fuzz.mutate(target.seed.encode("utf-8"), rng)
+        (folder / target.filename).write_bytes(data)
+        args = fuzz.cli_args(kind, target.filename, folder)
+        proc = run_calib(*args, cwd=folder, timeout=120)
+        context = f"{names}: calib {' '.join(args)}\nexit {proc.returncode}\n{proc.stderr}"
+        assert proc.returncode in (EXIT_OK, EXIT_PARTIAL, EXIT_INPUT, EXIT_DEGENERATE), context
+        assert "Traceback" not in proc.stderr and not re.search(r"\w+Warning\b", proc.stderr), context
+        if proc.returncode in (EXIT_INPUT, EXIT_DEGENERATE):
+            lines = proc.stderr.splitlines()
+            assert len(lines) == 1 and lines[0].startswith("calib: error: "), context
+        elif "--json" in args:
+            out = proc.stdout
+            json.loads(out[out.index("{"):out.rindex("}") + 1], parse_constant=lambda c: pytest.fail(c))
+        assert (folder / target.filename).read_bytes() == data, context
+        assert not list(folder.rglob(".calib-*.tmp")), context
 
 
 def test_the_classifier_sees_failures(tmp_path, monkeypatch):
