@@ -33,10 +33,10 @@ from ..errors import InputError
 #: Largest YAML or JSON input, bytes (256 KiB; calib's camera, mask, setup and pose files are a
 #: few kilobytes).
 MAX_DOCUMENT_BYTES = 256 * 1024
-#: Largest table (points, robot poses, slit measurements and paths) or OpenCV FileStorage file, bytes.
-MAX_TABLE_BYTES = 1 << 30
-#: Largest OpenCV FileStorage camera file, bytes (16 MiB; OpenCV's own parser reads it).
-MAX_FILESTORAGE_BYTES = 16 << 20
+#: Largest table (points, robot poses, slit measurements and paths), bytes (256 MiB: some 4 million points).
+MAX_TABLE_BYTES = 256 << 20
+#: Largest OpenCV FileStorage camera file, bytes (4 MiB; OpenCV's own parser reads it).
+MAX_FILESTORAGE_BYTES = 4 << 20
 #: Longest line of a table, characters.
 MAX_LINE_CHARS = 65536
 #: Deepest nesting of YAML or JSON lists and mappings.

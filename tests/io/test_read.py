@@ -19,8 +19,10 @@ from calib.errors import DegenerateConfigurationError, InputError
 from calib.io import load_points, load_robot_poses, strict_json
 from calib.io.read import (
     MAX_DOCUMENT_BYTES,
+    MAX_FILESTORAGE_BYTES,
     MAX_LINE_CHARS,
     MAX_NESTING,
+    MAX_TABLE_BYTES,
     csv_fields,
     load_json,
     parse_yaml,
@@ -131,6 +133,15 @@ def test_a_document_over_the_size_cap_names_the_limit(tmp_path):
                + "x" * 2_000_000 + "\n")
     msg = _error(load_mask, p)
     assert f"the file is {p.stat().st_size:,} bytes, over the limit of 262,144 bytes" in msg
+
+
+def test_a_filestorage_camera_over_its_cap_names_the_limit(tmp_path):
+    assert MAX_FILESTORAGE_BYTES == 4 * 1024 * 1024 and MAX_TABLE_BYTES == 256 * 1024 * 1024
+    p = _write(tmp_path, "cam.yml", "%YAML:1.0\n---\nx: [" + "1, " * 1_500_000 + "1]\n")
+    msg = _error(load_camera, p)
+    assert msg.endswith(f"the file is {p.stat().st_size:,} bytes, over the limit of 4,194,304 bytes")
+    p = _write(tmp_path, "cam.yaml", "model: tsai\nname: [" + "1, " * 100_000 + "1]\n")
+    assert _error(load_camera, p).endswith("over the limit of 262,144 bytes for a YAML camera file")
 
 
 def test_a_fifo_over_the_cap_is_refused_without_its_size(tmp_path):
