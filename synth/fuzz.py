@@ -84,7 +84,8 @@ _POSES_MATRIX = ("image," + ",".join(f"m{i}{j}" for i in range(4) for j in range
                  "z00,1,0,0,100,0,1,0,20,0,0,1,500,0,0,0,1\nz20,0,-1,0,10,1,0,0,20,0,0,1,480,0,0,0,1\n")
 
 
-def _samples() -> Path:
+def samples_dir() -> Path:
+    """The bundled samples/ folder of this checkout (the seeds and the other inputs of the cases)."""
     return Path(__file__).resolve().parents[1] / "samples"
 
 
@@ -102,7 +103,7 @@ class Target:
 
 def targets() -> list:
     """Every input reader of calib with a valid seed (see the module docstring)."""
-    s = _samples() / "slit"
+    s = samples_dir() / "slit"
     setup = (s / "fig6_setup.yaml").read_text(encoding="utf-8")
     pose = {"setup": "setup.yaml", "ref_from_body": [[0.9998644508, -0.0140076753, -0.0086524597, 1.2],
                                                      [0.0139616477, 0.9998881797, -0.0053572891, -0.7],
@@ -315,7 +316,7 @@ def _read(kind: str, path: str, folder: Path):
         return _finite(setup.planes, setup.lines), None
     if kind in ("measurements", "measurements-yz"):
         sample = "fig6_setup.yaml" if kind == "measurements" else "car_setup.yaml"
-        setup = slit_files.load_setup(_samples() / "slit" / sample)
+        setup = slit_files.load_setup(samples_dir() / "slit" / sample)
         points = slit_files.load_measurements(path, setup)
         pose = setup.estimate(points, "refined")
         text = strict_json.dumps(pose.to_dict())
@@ -393,7 +394,7 @@ def cases(n: int, seed: int, selected: list | None = None):
 def cli_args(kind: str, name: str, folder: Path) -> list:
     """The ``calib`` arguments that read the file ``name`` (in ``folder``) with the reader ``kind``;
     the other inputs are the bundled samples."""
-    s = _samples()
+    s = samples_dir()
     cam, mask = str(s / "ncc" / "camera.yaml"), str(s / "ncc" / "mask.yaml")
     setup, meas = str(s / "slit" / "fig6_setup.yaml"), str(s / "slit" / "fig6_measurements.csv")
     if kind == "camera":
@@ -420,19 +421,23 @@ def cli_args(kind: str, name: str, folder: Path) -> list:
     raise ValueError(kind)
 
 
-def run_cli_case(target: Target, data: bytes, folder: Path, timeout: float = 60.0) -> dict:
+def run_cli_case(target: Target, data: bytes, folder: Path, timeout: float = 60.0,
+                 calib_path: str | None = None) -> dict:
     """Run the case as ``python -m calib.cli ...`` in ``folder`` and classify it: one
     ``calib: error:`` line with exit 3 or 4 (``clean``), exit 0 or 1 with strict JSON (``ok``),
-    anything else a failure (:data:`OUTCOMES`)."""
+    anything else a failure (:data:`OUTCOMES`). With ``calib_path``, the calib package in that
+    folder runs (another checkout)."""
     path = folder / target.filename
     path.write_bytes(data)
     digest = hashlib.sha256(data).hexdigest()
     args = cli_args(target.kind, target.filename, folder)
     env = dict(os.environ, PYTHONWARNINGS="default", OMP_NUM_THREADS="1")
+    if calib_path:
+        env["PYTHONPATH"] = calib_path
     t0 = time.perf_counter()
     try:
         proc = subprocess.run([sys.executable, "-m", "calib.cli", *args], cwd=folder, env=env, capture_output=True,
-                              timeout=timeout)
+                              timeout=timeout, preexec_fn=_limit_memory)
     except subprocess.TimeoutExpired:
         return {"outcome": "hang", "seconds": time.perf_counter() - t0, "detail": f"over {timeout:g} s"}
     seconds = time.perf_counter() - t0
@@ -445,8 +450,7 @@ def run_cli_case(target: Target, data: bytes, folder: Path, timeout: float = 60.
     elif re.search(r"\w+Warning\b", err):
         outcome, detail = "warning", err[:300]
     elif outcome == "clean" and (len(lines) != 1 or not lines[0].startswith("calib: error: ")
-                                 or target.filename not in lines[0] and "calib: error:" not in lines[0]
-                                 or _echoes(lines[0], data)):
+                                 or _echoes(lines[0], data)):  # (the error may name another input)
         outcome, detail = "traceback", err[:300]
     elif outcome == "ok" and "--json" in args:
         try:
@@ -474,7 +478,7 @@ def known_cases(folder: Path) -> list:
     """Write the hostile files of the known cases into ``folder`` (billion laughs, deep nesting, a
     bad tag, non-UTF-8 bytes, CSV fields over 131,072 characters, huge integers, 2 MB and 10 MB
     lines, 1e308 and -1e308); return [(name, calib arguments)], to run in ``folder``."""
-    s = _samples()
+    s = samples_dir()
     setup = (s / "slit" / "fig6_setup.yaml").read_text(encoding="utf-8")
     meas = (s / "slit" / "fig6_measurements.csv").read_text(encoding="utf-8")
     path_csv = (s / "slit" / "fig6_path.csv").read_text(encoding="utf-8")

@@ -16,7 +16,8 @@ With --known, runs instead the known hostile files (a billion laughs, 1000-deep 
 tag, non-UTF-8 bytes, CSV fields over 131,072 characters, huge integers, 2 MB and 10 MB lines,
 1e308 and -1e308) as "calib ..." processes, each stopped at --known-timeout seconds, and prints
 each one's exit code, time and first stderr line; --calib-path DIR measures the calib package
-in DIR (another checkout) instead.
+in DIR (another checkout) instead; so does it for the --cli cases (no in-process cases are
+run then).
 """
 
 from __future__ import annotations
@@ -34,11 +35,15 @@ NAME = "fuzz"
 _COLUMNS = ("cases", "clean", "ok", "traceback", "warning", "hang", "changed", "bad-json")
 
 
-def fuzz_study(n_cases: int, n_cli: int, seed: int, hang_s: float = fuzz.HANG_S) -> dict:
+def fuzz_study(n_cases: int, n_cli: int, seed: int, hang_s: float = fuzz.HANG_S,
+               calib_path: str | None = None) -> dict:
     """Run ``n_cases`` in-process cases and ``n_cli`` command-line cases from ``seed``; the counts
-    (per run and per reader), the failures, and the slowest case."""
-    out = {"seed": seed, "hang_s": hang_s, "runs": {}}
-    for run, n, runner in (("in-process", n_cases, fuzz.run_case), ("cli", n_cli, fuzz.run_cli_case)):
+    (per run and per reader), the failures, and the slowest case. With ``calib_path`` (another
+    checkout's calib), the command-line cases only."""
+    out = {"seed": seed, "hang_s": hang_s, "calib_path": calib_path, "runs": {}}
+    runs = [("in-process", 0 if calib_path else n_cases, fuzz.run_case),
+            ("cli", n_cli, lambda t, d, f: fuzz.run_cli_case(t, d, f, hang_s, calib_path))]
+    for run, n, runner in runs:
         results, failures, by_target = [], [], collections.defaultdict(list)
         t0 = time.perf_counter()
         with tempfile.TemporaryDirectory(prefix="calib-fuzz-") as tmp:
@@ -78,7 +83,7 @@ def known_study(timeout: float, calib_path: str | None) -> dict:
     rows = []
     with tempfile.TemporaryDirectory(prefix="calib-known-") as tmp:
         for name, args in fuzz.known_cases(Path(tmp)):
-            rows.append({"case": name, "command": "calib " + " ".join(args).replace(str(fuzz._samples()), "samples"),
+            rows.append({"case": name, "command": "calib " + " ".join(args).replace(str(fuzz.samples_dir()), "samples"),
                          **fuzz.run_known(args, Path(tmp), timeout, calib_path)})
     return {"calib_path": calib_path, "timeout_s": timeout, "known": rows}
 
@@ -102,7 +107,8 @@ def add_parser(sub) -> None:
     st.add_argument("--known", action="store_true", help="run the known hostile files instead (see above)")
     st.add_argument("--known-timeout", type=float, default=30.0, metavar="S",
                     help="with --known: stop each case after S seconds (default 30)")
-    st.add_argument("--calib-path", metavar="DIR", help="with --known: measure the calib package in DIR")
+    st.add_argument("--calib-path", metavar="DIR",
+                    help="measure the calib package in DIR (another checkout): the --known or --cli cases only")
     add_seed(st)
     add_json(st)
 
@@ -113,7 +119,7 @@ def run(args) -> int:
         print_table(known_table(data), args)
         emit_json(data, args.json)
         return 0
-    data = fuzz_study(args.cases, max(args.cli, 0), args.seed, args.hang_s)
+    data = fuzz_study(args.cases, max(args.cli, 0), args.seed, args.hang_s, args.calib_path)
     print_table(fuzz_table(data), args)
     emit_json(data, args.json)
     return 1 if any(r["failures"] for r in data["runs"].values()) else 0
