@@ -2,7 +2,8 @@
 robot hand-eye calibration, and laser slit-light sensors (paper 1).
 
 One subpackage per concept: :mod:`calib.camera`, :mod:`calib.extrinsics`, :mod:`calib.targets`,
-:mod:`calib.handeye`, :mod:`calib.slit`, :mod:`calib.io`, and the command line :mod:`calib.cli`.
+:mod:`calib.handeye`, :mod:`calib.intrinsics`, :mod:`calib.pictures`, :mod:`calib.slit`, :mod:`calib.io`,
+and the command line :mod:`calib.cli`.
 The names below are the API that robot scripts import.
 
 Conventions (docs/conventions.md): transforms are 4×4 ``a_from_b`` arrays
@@ -27,13 +28,13 @@ __all__ = [
     "solve_extrinsics", "solve_extrinsics_from_lines", "calibrate_hand_eye", "HandEyeResult",
     "calibrate_intrinsics", "IntrinsicsResult",
     "LineCorrespondences", "lines_from_points", "lines_from_explicit",
-    "Result", "IncrementalExtrinsics", "RecursiveLeastSquares",
+    "ExtrinsicsResult", "Result", "IncrementalExtrinsics", "RecursiveLeastSquares",
     "Mask", "load_mask", "Detection", "detect", "detect_file", "read_image", "ImageError", "MaskNotFoundError",
 ]
 
 _CAMERA = ("Camera", "load_camera", "camera_from_dict")
 _EXTRINSICS = ("solve_extrinsics", "solve_extrinsics_from_lines", "LineCorrespondences", "lines_from_points",
-               "lines_from_explicit", "Result", "IncrementalExtrinsics", "RecursiveLeastSquares")
+               "lines_from_explicit", "ExtrinsicsResult", "Result", "IncrementalExtrinsics", "RecursiveLeastSquares")
 _HANDEYE = ("calibrate_hand_eye", "HandEyeResult")
 _INTRINSICS = ("calibrate_intrinsics", "IntrinsicsResult")
 _TARGETS = ("Mask", "load_mask", "Detection", "detect", "detect_file", "read_image", "ImageError", "MaskNotFoundError")
