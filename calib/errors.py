@@ -14,7 +14,8 @@ class CalibrationError(Exception):
     line break in a message, such as that of a printed array, becomes a space)."""
 
     def __str__(self) -> str:
-        return " ".join(super().__str__().split())
+        text = super().__str__()
+        return " ".join(part.strip() for part in text.splitlines()) if "\n" in text or "\r" in text else text
 
 
 class InputError(CalibrationError, ValueError):

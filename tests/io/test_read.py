@@ -255,8 +255,9 @@ def test_an_unknown_key_is_cut_at_40_characters(tmp_path):
 
 
 def test_errors_are_one_line_even_when_an_array_is_printed():
-    err = DegenerateConfigurationError("a\nb   c")
-    assert str(err) == "a b c"
+    err = DegenerateConfigurationError("a\n  b   c")
+    assert str(err) == "a b   c"
+    assert str(InputError("[1.,  2.]")) == "[1.,  2.]"
 
 
 # -- strict JSON -----------------------------------------------------------------------------
