@@ -32,6 +32,7 @@ from ..intrinsics.pictures import coverage_warning, picture_names, view_reprojec
 from ..io import load_points, save_points, write_json
 from ..pictures import write_overlays
 from ..targets import DetectedView, load_mask, views_from_detections
+from . import _progress
 from ._batch import detect_images, plan_image_outputs, report_failures
 from ._output import Outputs
 from ._parsing import add_command, check_image_source, check_positive
@@ -126,6 +127,7 @@ def _points_views(paths: list) -> list:
 
 def _calibrate(args, views: list, camera, from_images: bool):
     """:func:`calib.calibrate_intrinsics`, a degenerate configuration named by the inputs."""
+    _progress.stage(f"fitting {len(views)} views")
     try:
         return calibrate_intrinsics(views, camera, model=args.model, estimate=args.estimate, robust=args.robust)
     except DegenerateConfigurationError as exc:
