@@ -10,7 +10,12 @@ from __future__ import annotations
 
 
 class CalibrationError(Exception):
-    """Base class of every error that calib raises on purpose."""
+    """Base class of every error that calib raises on purpose. Its text is always one line (any
+    line break in a message, such as that of a printed array, becomes a space)."""
+
+    def __str__(self) -> str:
+        text = super().__str__()
+        return " ".join(part.strip() for part in text.splitlines()) if "\n" in text or "\r" in text else text
 
 
 class InputError(CalibrationError, ValueError):

@@ -1,34 +1,15 @@
-"""Safe file access: YAML read with YAML 1.2 numbers and no object construction, and writes
-that never leave a partial file nor replace what is not a regular file (atomic writes through
-a temporary file and a rename; FIFOs and devices written in place), that never follow a
-symbolic link planted by another user in a shared sticky folder (:func:`output_path`), and
-whose temporaries a killed run left behind the next run removes (:func:`remove_stale`)."""
+"""Safe writes (reading is :mod:`.read`): writes that never leave a partial file nor replace
+what is not a regular file (atomic writes through a temporary file and a rename; FIFOs and
+devices written in place), that never follow a symbolic link planted by another user in a
+shared sticky folder (:func:`output_path`), and whose temporaries a killed run left behind the
+next run removes (:func:`remove_stale`)."""
 
 from __future__ import annotations
 
 import errno
-import json
 import os
 import re
 import stat
-
-import yaml
-
-
-class _Yaml12Loader(yaml.SafeLoader):
-    """PyYAML's safe loader with YAML 1.2 floats: ``-6e-4`` and ``1e10`` are numbers (YAML 1.1,
-    which PyYAML follows, needs a dot and a signed exponent, and reads them as strings)."""
-
-
-_Yaml12Loader.add_implicit_resolver(
-    "tag:yaml.org,2002:float",
-    re.compile(r"^[-+]?(?:\.[0-9]+|[0-9]+(?:\.[0-9]*)?)(?:[eE][-+]?[0-9]+)?$"), list("-+.0123456789"))
-
-
-def safe_load_yaml(text: str):
-    """``yaml.safe_load`` with YAML 1.2 numbers (see :class:`_Yaml12Loader`); raises yaml.YAMLError."""
-    return yaml.load(text, Loader=_Yaml12Loader)
-
 
 #: What calib's temporaries are named: ``.calib-PID-XXXXXXXX.tmp`` (PID: the process that made
 #: it), files or folders, in the output folder or the system's temporary folder.
@@ -209,5 +190,8 @@ def _umask() -> int:
 
 
 def write_json(path: str | os.PathLike, data) -> None:
-    """Write ``data`` as indented JSON, atomically."""
-    write_atomic(path, json.dumps(data, indent=2) + "\n")
+    """Write ``data`` as indented strict JSON (:func:`.strict_json.dumps`: a non-finite number is
+    ``null`` with a warning), atomically."""
+    from .strict_json import dumps
+
+    write_atomic(path, dumps(data, indent=2) + "\n")
