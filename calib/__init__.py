@@ -15,12 +15,9 @@ costs little, and ``calib --help`` imports neither the solvers nor scipy. ``from
 solve_extrinsics`` and ``calib.camera`` work as before.
 """
 
-from . import _compat
 from .errors import CalibrationError, DegenerateConfigurationError, InputError, PointsBehindCameraError
 
 __version__ = "0.2.0.dev0"
-
-_compat.install()
 
 __all__ = [
     "Camera", "load_camera", "camera_from_dict",

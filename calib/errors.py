@@ -10,7 +10,12 @@ from __future__ import annotations
 
 
 class CalibrationError(Exception):
-    """Base class of every error that calib raises on purpose."""
+    """Base class of every error that calib raises on purpose. Its text is always one line (any
+    line break in a message, such as that of a printed array, becomes a space)."""
+
+    def __str__(self) -> str:
+        text = super().__str__()
+        return " ".join(part.strip() for part in text.splitlines()) if "\n" in text or "\r" in text else text
 
 
 class InputError(CalibrationError, ValueError):
@@ -64,22 +69,6 @@ class PointsBehindCameraError(DegenerateConfigurationError):
     """Every point is behind the camera (camera-frame z ≤ 0) in the solved pose: the
     pixels cannot be images of these world points, usually through a sign or axis
     error in the world coordinates, or points paired with the wrong pixels."""
-
-
-#: calib 0.1's ``calib.errors.EXIT_*``, deprecated: the exit codes are defined in
-#: :mod:`calib.cli.main` (the library does not import the command line, so they are copied here
-#: for one release; a test checks that the copies agree).
-DEPRECATED_EXIT_CODES = {"EXIT_OK": 0, "EXIT_PARTIAL": 1, "EXIT_USAGE": 2, "EXIT_INPUT": 3, "EXIT_DEGENERATE": 4}
-
-
-def __getattr__(name: str):
-    if name in DEPRECATED_EXIT_CODES:
-        import warnings
-
-        warnings.warn(f"calib.errors.{name} is deprecated: use calib.cli.main.{name}", DeprecationWarning,
-                      stacklevel=2)
-        return DEPRECATED_EXIT_CODES[name]
-    raise AttributeError(f"module 'calib.errors' has no attribute {name!r}")
 
 
 class ImageError(InputError):
