@@ -2,7 +2,8 @@
 or MSAC with ``robust=True``) and :func:`solve_extrinsics_from_lines` (explicit line
 correspondences).
 
-The work is done below: :mod:`.pose` (the solve from all points, linear or refined),
+The options are checked once, into a :class:`~.options.ViewOptions`; the work is done below:
+:mod:`.pose` (the solve from all points, linear or refined),
 :mod:`.robust` (MSAC, which calls :mod:`.pose`), :mod:`.geometry` (point classification,
 cheirality, residuals).
 """
@@ -16,7 +17,8 @@ from ..errors import InputError
 from ..transforms import apply_transform, invert_transform, make_transform
 from .linear import rotation_from_lines
 from .lines import LineCorrespondences
-from .pose import check_options, focal_choice, solve_pose
+from .options import ViewOptions, focal_choice
+from .pose import solve_pose
 from .result import ExtrinsicsResult
 from .robust import ransac_extrinsics
 from .translation import translation_from_lines
@@ -24,7 +26,7 @@ from .translation import translation_from_lines
 __all__ = ["solve_extrinsics", "solve_extrinsics_from_lines"]
 
 
-def solve_extrinsics(world_mm, pixels, camera: Camera, *, method: str = "linear", fix_focal: bool | None = None,
+def solve_extrinsics(world_mm, pixels, camera: Camera, *, method: str = "refined", fix_focal: bool | None = None,
                      fix_sx: bool = False, pivot: int | str = "auto", estimate=(),
                      pixel_sigma: float | None = None, pairs: str | None = None, robust: bool = False,
                      ransac_threshold_px: float | None = None) -> ExtrinsicsResult:
@@ -39,10 +41,11 @@ def solve_extrinsics(world_mm, pixels, camera: Camera, *, method: str = "linear"
     camera : Camera
         Intrinsics; its S_x is a starting value unless fixed, its f is kept or a starting
         value as ``fix_focal`` says.
-    method : {"linear", "refined"}
-        "linear" is paper 2's method (line system, then translation); "refined" adds
+    method : {"refined", "linear"}
+        "refined" (default, as the command line's) is paper 2's linear solution followed by
         maximum-likelihood Levenberg–Marquardt on pixel error over the pose and f
-        (:mod:`calib.extrinsics.refine`), with the uncertainty.
+        (:mod:`calib.extrinsics.refine`), with the uncertainty; "linear" is paper 2's method
+        alone (line system, then translation).
     estimate : iterable of str
         "f": estimate f even for a calibrated (``opencv``) camera. With "refined": also
         estimate any of "sx", "center", "kappa1", "k1", "k2".
@@ -89,12 +92,12 @@ def solve_extrinsics(world_mm, pixels, camera: Camera, *, method: str = "linear"
         :class:`~calib.errors.PointsBehindCameraError` when the solved pose puts every
         point behind the camera.
     """
+    options = ViewOptions.build(camera, method=method, fix_focal=fix_focal, fix_sx=fix_sx, pivot=pivot,
+                                estimate=estimate, pixel_sigma=pixel_sigma, pairs=pairs, robust=robust,
+                                threshold_px=ransac_threshold_px)
     if not robust:
-        return solve_pose(world_mm, pixels, camera, method=method, fix_focal=fix_focal, fix_sx=fix_sx, pivot=pivot,
-                          estimate=estimate, pixel_sigma=pixel_sigma, pairs=pairs)
-    return ransac_extrinsics(world_mm, pixels, camera, threshold_px=ransac_threshold_px, method=method,
-                             fix_focal=fix_focal, fix_sx=fix_sx, pivot=pivot, estimate=estimate,
-                             pixel_sigma=pixel_sigma, pairs=pairs)
+        return solve_pose(world_mm, pixels, camera, options)
+    return ransac_extrinsics(world_mm, pixels, camera, options)
 
 
 def solve_extrinsics_from_lines(lines: LineCorrespondences, camera: Camera, *, fix_focal: bool | None = None,
@@ -125,7 +128,7 @@ def solve_extrinsics_from_lines(lines: LineCorrespondences, camera: Camera, *, f
     fix_focal, rest = focal_choice(camera, fix_focal, estimate)
     if rest:
         raise InputError(f"cannot estimate {rest[0]!r} from line correspondences: only 'f'")
-    focal = check_options(camera, "linear", fix_focal)
+    focal = ViewOptions.build(camera, method="linear", fix_focal=fix_focal).focal_mm
     if lines.points_world is None:
         raise InputError("the line correspondences need a point on each world line for the translation")
     sol = rotation_from_lines(lines, "general", focal_mm=focal, pivot=pivot, what=f" from {len(lines)} lines")

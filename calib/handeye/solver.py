@@ -56,11 +56,11 @@ from dataclasses import dataclass
 import numpy as np
 
 from ..camera import Camera
+from ..camera.points import rms_px
+from ..camera.projection import check_estimate, parameter_names
 from ..checks import check_array, check_transform
 from ..errors import DegenerateConfigurationError, InputError
-from ..extrinsics.geometry import rms_px
-from ..extrinsics.pose import focal_choice
-from ..extrinsics.refine import check_estimate, parameter_names
+from ..extrinsics.options import focal_choice
 from ..io import robot_units_warning
 from ..transforms import invert_transform
 from .model import JointProblem, Station, station_residuals

@@ -5,8 +5,8 @@ from __future__ import annotations
 
 import numpy as np
 
+from ..camera.points import rms_px
 from ..errors import CalibrationError, DegenerateConfigurationError
-from ..extrinsics.geometry import rms_px
 from ..extrinsics.solve import solve_extrinsics
 from ..transforms import (
     apply_transform,

@@ -13,19 +13,14 @@ from scipy.optimize import least_squares
 
 import calib
 from calib import DegenerateConfigurationError, InputError, solve_extrinsics
+from calib.camera.projection import ProjectionModel, parameter_names
 from calib.extrinsics.geometry import lone_point_off_plane
 from calib.extrinsics.linear import build_system, rotation_from_lines, solve_system
 from calib.extrinsics.lines import choose_pairs, lines_from_points, sparse_pair_indices
-from calib.extrinsics.pose import START_LINES_PER_POINT
-from calib.extrinsics.refine import (
-    SIGMA_TOL,
-    ProjectionModel,
-    levenberg_marquardt,
-    parameter_names,
-    refine,
-    uncertainty,
-)
+from calib.extrinsics.options import START_LINES_PER_POINT
+from calib.extrinsics.refine import refine, uncertainty
 from calib.extrinsics.translation import translation_from_points, translation_system
+from calib.lsq import SIGMA_TOL, levenberg_marquardt
 from calib.transforms import (
     invert_transform,
     make_transform,
@@ -110,7 +105,7 @@ def _problem(seed, kind):
 
 
 def _start(scene, camera, estimate, fix_focal):
-    lin = solve_extrinsics(scene.p_world, scene.uv_px, camera, fix_focal=fix_focal, pairs="sparse",
+    lin = solve_extrinsics(scene.p_world, scene.uv_px, camera, method="linear", fix_focal=fix_focal, pairs="sparse",
                            fix_sx="sx" not in estimate)
     start = lin.camera if "sx" in estimate else lin.camera.replace(sx=camera.sx)
     return start, lin.camera_from_world
@@ -322,7 +317,7 @@ def test_compressed_line_system_solves_as_the_full_one(kind):
         scene = make_scene(rng, n_points=int(rng.integers(8, 300)), noise_px=0.5, coplanar=kind == "coplanar")
         p = scene.p_world
         if kind == "coplanar":
-            from calib.extrinsics.geometry import plane_frame
+            from calib.camera.points import plane_frame
             from calib.transforms import apply_transform
 
             p = apply_transform(invert_transform(plane_frame(p)), p)
@@ -462,7 +457,7 @@ def test_statistical_stop_saves_jacobian_evaluations():
         scene = make_scene(rng, n_points=int(rng.integers(20, 500)), noise_px=float(rng.uniform(0.1, 1.0)),
                            focal_mm=25.0, coplanar=seed % 3 == 0)
         cam = scene.camera.replace(focal_mm=None)
-        lin = solve_extrinsics(scene.p_world, scene.uv_px, cam, pairs=START_LINES_PER_POINT)
+        lin = solve_extrinsics(scene.p_world, scene.uv_px, cam, method="linear", pairs=START_LINES_PER_POINT)
         for out, tol in ((default, SIGMA_TOL), (exact, 0)):
             out.append(refine(scene.p_world, scene.uv_px, cam, lin.camera_from_world, focal_mm=lin.focal_length_mm,
                               sigma_tol=tol).iterations)

@@ -45,8 +45,8 @@ def test_outliers_are_found_and_the_pose_matches_the_clean_solve(coplanar, fract
 def test_robust_is_reproducible_and_reports_inliers_in_json(tmp_path):
     scene = make_scene(np.random.default_rng(9), n_points=40, noise_px=0.3, focal_mm=25.0)
     uv, truth = _corrupt(scene, 0.2, 10)
-    a = solve_extrinsics(scene.p_world, uv, scene.camera, robust=True)
-    b = solve_extrinsics(scene.p_world, uv, scene.camera, robust=True)
+    a = solve_extrinsics(scene.p_world, uv, scene.camera, method="linear", robust=True)
+    b = solve_extrinsics(scene.p_world, uv, scene.camera, method="linear", robust=True)
     np.testing.assert_array_equal(a.world_from_camera, b.world_from_camera)
     pts = tmp_path / "p.txt"
     save_points(pts, scene.p_world, uv)
@@ -66,7 +66,7 @@ def test_too_many_outliers_is_an_explained_error():
     scene = make_scene(np.random.default_rng(11), n_points=20, focal_mm=25.0)
     uv = np.random.default_rng(12).uniform(0, 500, scene.uv_px.shape)
     with pytest.raises(calib.DegenerateConfigurationError, match="inliers|minimal"):
-        solve_extrinsics(scene.p_world, uv, scene.camera, robust=True, ransac_threshold_px=0.5)
+        solve_extrinsics(scene.p_world, uv, scene.camera, method="linear", robust=True, ransac_threshold_px=0.5)
 
 
 # -- the batched minimal solves and LO-MSAC ---------------------------------------------------
@@ -209,7 +209,8 @@ def test_the_refined_pose_is_the_maximum_likelihood_fit_on_the_true_inliers(fix_
     solution, so it stops at another point within the refinement's tolerance of the same
     minimum (SIGMA_TOL σ of each parameter from it): the two agree to a few thousandths of a σ,
     and both are that minimum when run to the numerical end."""
-    from calib.extrinsics.refine import SIGMA_TOL, refine
+    from calib.extrinsics.refine import refine
+    from calib.lsq import SIGMA_TOL
     from calib.transforms import rvec_from_matrix
 
     scene = make_scene(np.random.default_rng(21), n_points=100, noise_px=0.3, focal_mm=25.0, coplanar=coplanar)
@@ -247,12 +248,13 @@ def test_the_draws_are_counted_in_the_errors():
     p_camera = -apply_transform(invert_transform(scene.world_from_camera), scene.p_world)
     with pytest.raises(calib.PointsBehindCameraError,
                        match=f"^{BEHIND_DRAWS} of {BEHIND_DRAWS} minimal sets of 6 points put all their points"):
-        solve_extrinsics(apply_transform(scene.world_from_camera, p_camera), scene.uv_px, scene.camera, robust=True)
+        solve_extrinsics(apply_transform(scene.world_from_camera, p_camera), scene.uv_px, scene.camera, method="linear",
+                         robust=True)
     scene = make_scene(np.random.default_rng(11), n_points=20, focal_mm=25.0)
     uv = np.random.default_rng(12).uniform(0, 500, scene.uv_px.shape)
     with pytest.raises(calib.DegenerateConfigurationError,
                        match=f"within 0.5 px after {MAX_ITERATIONS} draws: too many outliers, or raise the threshold"):
-        solve_extrinsics(scene.p_world, uv, scene.camera, robust=True, ransac_threshold_px=0.5)
+        solve_extrinsics(scene.p_world, uv, scene.camera, method="linear", robust=True, ransac_threshold_px=0.5)
 
 
 def test_draws_are_distinct_points():
@@ -267,21 +269,22 @@ def test_draws_are_distinct_points():
 @pytest.mark.parametrize("coplanar", [False, True])
 @pytest.mark.parametrize("fix_focal", [True, False])
 def test_the_subset_solves_of_msac_are_solve_pose_without_its_checks(coplanar, fix_focal):
-    # MSAC's solves on inliers (solve_checked) and its local optimisation's fits (linear_fit)
+    # MSAC's solves on inliers (solve_prepared) and its local optimisation's fits (linear)
     # skip the input checks; the numbers must be solve_pose's own
-    from calib.extrinsics.pose import linear_fit, solve_checked, solve_pose
+    from calib.extrinsics.options import ViewOptions
+    from calib.extrinsics.pose import linear, solve_pose, solve_prepared
 
     scene = make_scene(np.random.default_rng(11), n_points=60, noise_px=0.3, focal_mm=25.0, coplanar=coplanar)
     p, uv, camera = scene.p_world, scene.uv_px, scene.camera
     for method in ("linear", "refined"):
         a = solve_pose(p, uv, camera, method=method, fix_focal=fix_focal)
-        b = solve_checked(p, uv, camera, method=method, fix_focal=fix_focal)
+        b = solve_prepared(p, uv, camera, ViewOptions.build(camera, method=method, fix_focal=fix_focal))
         np.testing.assert_array_equal(a.world_from_camera, b.world_from_camera)
         assert (a.focal_length_mm, a.sx, a.rms_px) == (b.focal_length_mm, b.sx, b.rms_px)
     lin = solve_pose(p, uv, camera, method="linear", fix_focal=fix_focal, pairs=4)
     from calib.transforms import make_transform
 
-    fit = linear_fit(p, uv, camera, fix_focal=fix_focal, pairs=4)
+    fit = linear(p, uv, camera, ViewOptions.build(camera, method="linear", fix_focal=fix_focal), pairs=4)
     world_from_camera = make_transform(fit.R, fit.t)
     np.testing.assert_array_equal(world_from_camera, lin.world_from_camera)
     assert camera.replace(focal_mm=fit.solution.focal_mm, sx=fit.sx) == lin.camera
