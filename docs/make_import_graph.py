@@ -6,7 +6,7 @@
 
 The graph is the one tests/test_architecture.py checks (every import statement of the source,
 read with :mod:`ast`). Its modules are grouped into rooms: a subpackage of calib
-(``calib/extrinsics/``), a module at calib's top (``calib/errors.py``), and ``synth/``. A room's
+(``calib/extrinsics/``), a module at calib's top (``calib/errors.py``), and ``calib_synth/``. A room's
 floor is 0 when it imports no other room, else one more than the highest floor it imports;
 the library's facade ``calib/__init__.py`` and the package ``calib.samples`` are left out.
 The picture is a Mermaid flowchart (drawn by GitHub and most Markdown viewers), floor 0 at
@@ -39,8 +39,8 @@ def module_edges() -> dict:
 def room(module: str) -> str | None:
     """The room of a module (``calib.extrinsics.pose`` -> ``calib/extrinsics/``), None when left out."""
     parts = module.split(".")
-    if parts[0] == "synth":
-        return "synth/"
+    if parts[0] == "calib_synth":
+        return "calib_synth/"
     if module == "calib" or parts[1] == "samples":
         return None
     path = ROOT.joinpath(*parts[:2])

@@ -7,7 +7,7 @@ stations that the calibration did not see, and write the result files.
 
 The robot is reached through the small :class:`Robot` interface. Two backends:
 
-- :class:`SimulatedRobot` (the default, ``--simulate``): a cell from :mod:`synth.cell`
+- :class:`SimulatedRobot` (the default, ``--simulate``): a cell from :mod:`calib_synth.cell`
   with a true hand-eye transform and mask pose; its reported poses are a little off the
   true ones, and it renders the image its camera would take.
 - :class:`CsvRobot` (``--robot POSES.csv IMAGE...``): a controller export, one pose per
@@ -74,7 +74,7 @@ class SimulatedRobot(Robot):
 
     Parameters
     ----------
-    cell : synth.cell.Cell
+    cell : calib_synth.cell.Cell
         Gives the camera, the mask and the truth: ``X`` (flange_from_camera) and ``Y``
         (world_from_mask); its own stations are not used.
     noise : (float, float)
@@ -88,7 +88,7 @@ class SimulatedRobot(Robot):
         self._reported = self._true = cell.world_from_flange_true[0]
 
     def move_to(self, world_from_flange):
-        from synth.cell import perturb_pose
+        from calib_synth.cell import perturb_pose
 
         self._reported = np.array(world_from_flange, float)
         self._true = perturb_pose(self._reported, *self.noise, self._rng)
@@ -100,9 +100,9 @@ class SimulatedRobot(Robot):
         return invert_transform(self.cell.X) @ invert_transform(self._true) @ self.cell.Y
 
     def capture(self):
-        from synth.render import render_view
+        from calib_synth.render import render_view
 
-        # supersample 2 renders 4x faster than synth's default of 4, with detections as accurate
+        # supersample 2 renders 4x faster than calib_synth's default of 4, with detections as accurate
         image, _ = render_view(self.cell.mask, self.cell.camera, self.true_camera_from_mask(), self.cell.image_size,
                                supersample=2, blur_px=0.8, vignetting=0.2, noise=2.0, rng=self._rng)
         return image
@@ -166,7 +166,7 @@ def plan_stations(mask, camera, image_size, world_from_mask, flange_from_camera,
     -------
     list of (kind, world_from_flange)
     """
-    from synth.render import camera_from_mask_looking_at
+    from calib_synth.render import camera_from_mask_looking_at
 
     high = np.subtract(image_size, PLAN_MARGIN_PX)
 
@@ -245,7 +245,7 @@ def validate(result, held) -> dict:
 
 def setup_simulation(args):
     """A simulated cell, its robot, the stations planned from nominal values, and the truth."""
-    from synth.cell import make_cell, perturb_pose
+    from calib_synth.cell import make_cell, perturb_pose
 
     rng = np.random.default_rng(args.seed)
     cell = make_cell(rng, 1)

@@ -1,6 +1,6 @@
 """The layout's rules, checked on the source: no import cycles (counting imports inside
 functions), no private name used outside the module that defines it, no module over
-:data:`MAX_LINES` lines, and the library never imports ``synth`` or the command line.
+:data:`MAX_LINES` lines, and the library never imports ``calib_synth`` or the command line.
 
 The import graph is read from the source with :mod:`ast`, not by importing: every
 ``import`` and ``from ... import`` statement, wherever it is, is an edge. Importing a
@@ -18,14 +18,16 @@ from pathlib import Path
 import pytest
 
 ROOT = Path(__file__).resolve().parents[1]
-PACKAGES = ("calib", "synth")
+PACKAGES = ("calib", "calib_synth")
 MAX_LINES = 800
-#: modules that may import synth (lazily: the commands that render synthetic data)
+#: the longest function body in calib/, docstring excluded: a longer one does more than one thing
+MAX_FUNCTION_LINES = 80
+#: modules that may import calib_synth (lazily: the commands that render synthetic data)
 SYNTH_USERS = {"calib.cli.render", "calib.cli.demo"}
 
 
 def module_files() -> dict:
-    """Dotted module name -> path of every module of calib and synth (``samples/`` is ``calib.samples``)."""
+    """Dotted module name -> path of every module of calib and calib_synth (``samples/`` is ``calib.samples``)."""
     out = {}
     for top in PACKAGES:
         for path in sorted((ROOT / top).rglob("*.py")):
@@ -186,6 +188,36 @@ def test_no_module_is_longer_than_the_limit(module):
     assert lines <= MAX_LINES, f"{MODULES[module].relative_to(ROOT)} has {lines} lines (limit {MAX_LINES})"
 
 
+def function_lengths(path: Path) -> list:
+    """(body lines without the docstring, line, name) of every function and method in ``path``."""
+    out = []
+    for node in ast.walk(ast.parse(path.read_text(encoding="utf-8"))):
+        if isinstance(node, (ast.FunctionDef, ast.AsyncFunctionDef)):
+            body = node.body
+            first = body[0]
+            docstring = isinstance(first, ast.Expr) and isinstance(first.value, ast.Constant)
+            if docstring and isinstance(first.value.value, str):
+                if len(body) == 1:
+                    continue
+                first = body[1]
+            start = min([first.lineno] + [d.lineno for d in getattr(first, "decorator_list", [])])
+            out.append((node.end_lineno - start + 1, node.lineno, node.name))
+    return out
+
+
+def test_no_function_in_the_library_is_longer_than_the_limit():
+    bad = [f"{path.relative_to(ROOT)}:{line}: {name} has {n} lines"
+           for module, path in MODULES.items() if module.startswith("calib.")
+           for n, line, name in function_lengths(path) if n > MAX_FUNCTION_LINES]
+    assert bad == [], f"functions over {MAX_FUNCTION_LINES} lines (docstring excluded):\n" + "\n".join(bad)
+
+
+def test_the_function_length_counts_the_body_without_the_docstring(tmp_path):
+    source = tmp_path / "m.py"
+    source.write_text('def f():\n    """Doc\n    string."""\n    a = 1\n    return a\n\n\ndef g():\n    return 2\n')
+    assert sorted(function_lengths(source)) == [(1, 8, "g"), (2, 1, "f")]
+
+
 def test_the_library_imports_neither_synth_nor_the_command_line():
     graph = edges()
     bad = []
@@ -193,7 +225,7 @@ def test_the_library_imports_neither_synth_nor_the_command_line():
         if not m.startswith("calib.") or m.startswith("calib.samples"):
             continue
         for t in targets:
-            if t.split(".")[0] == "synth" and m not in SYNTH_USERS:
+            if t.split(".")[0] == "calib_synth" and m not in SYNTH_USERS:
                 bad.append(f"{m} imports {t}")
             if t.startswith("calib.cli") and not m.startswith("calib.cli"):
                 bad.append(f"{m} imports {t}")
@@ -221,7 +253,7 @@ def test_every_package_is_in_the_wheel():
     text = (ROOT / "pyproject.toml").read_text(encoding="utf-8")
     section = text[text.index("\n[tool.setuptools]\n"):]
     listed = set(ast.literal_eval(re.search(r"^packages = (\[.*?\])", section, re.M | re.S).group(1)))
-    assert {"calib", "calib.cli", "synth.studies"} <= listed
-    found = {".".join(p.parent.relative_to(ROOT).parts) for top in ("calib", "synth")
+    assert {"calib", "calib.cli", "calib_synth.studies"} <= listed
+    found = {".".join(p.parent.relative_to(ROOT).parts) for top in ("calib", "calib_synth")
              for p in (ROOT / top).rglob("__init__.py") if "__pycache__" not in p.parts}
     assert found - listed == set()

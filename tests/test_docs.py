@@ -328,7 +328,7 @@ def test_the_import_graph_picture_shows_every_room_on_its_floor():
     script = _graph_script()
     graph = script.room_edges(script.module_edges())
     rooms = {p.name for p in (ROOT / "calib").iterdir() if (p / "__init__.py").exists() and p.name != "samples"}
-    assert {f"calib/{r}/" for r in rooms} | {"calib/errors.py", "calib/transforms.py", "synth/"} <= set(graph)
+    assert {f"calib/{r}/" for r in rooms} | {"calib/errors.py", "calib/transforms.py", "calib_synth/"} <= set(graph)
     floor = script.floors(graph)
     assert all(floor[t] < floor[r] for r in graph for t in graph[r])
     assert floor["calib/errors.py"] == 0 and floor["calib/cli/"] == max(floor.values())
@@ -337,13 +337,14 @@ def test_the_import_graph_picture_shows_every_room_on_its_floor():
     assert script.floors(toy) == {"a": 2, "b": 1, "c": 0, "d": 1}
     assert script.reduction(toy) == {"a": {"b"}, "b": {"c"}, "c": set(), "d": {"c"}}
     assert script.room("calib.extrinsics.pose") == "calib/extrinsics/" and script.room("calib.errors") == \
-        "calib/errors.py" and script.room("synth.studies.crlb") == "synth/" and script.room("calib") is None
+        "calib/errors.py" and script.room("calib_synth.studies.crlb") == "calib_synth/" and script.room("calib") is None
 
 
 def test_cli_reference_holds_every_command():
     text = (DOCS / "cli.md").read_text(encoding="utf-8")
     for command in ("calib extrinsics", "calib intrinsics", "calib handeye", "calib render", "calib demo",
-                    "calib slit pose", "calib slit example", "calib slit correct-path", "python -m synth.study speed"):
+                    "calib slit pose", "calib slit example", "calib slit correct-path",
+                    "python -m calib_synth.study speed"):
         assert f"## `{command}`" in text
         assert f"usage: {command}" in text
 
@@ -357,7 +358,7 @@ def slug(heading: str) -> str:
 
 def test_slug_is_githubs():
     assert slug("Recursive least squares (eqs 19–20)") == "recursive-least-squares-eqs-1920"
-    assert slug("`python -m synth.study`") == "python--m-synthstudy"
+    assert slug("`python -m calib_synth.study`") == "python--m-synthstudy"
     assert slug("The sign of eq 6, and the branch of θ'") == "the-sign-of-eq-6-and-the-branch-of-θ"
 
 
@@ -425,7 +426,7 @@ def test_no_reference_users_cannot_follow_in_the_code():
     """Docstrings and comments of the package, the simulator, the samples and the tests point to
     docs/ pages, never to design notes, issue numbers or seed file names."""
     this = Path(__file__).resolve()
-    files = [f for folder in ("calib", "synth", "samples", "tests") for f in sorted((ROOT / folder).rglob("*.py"))
+    files = [f for folder in ("calib", "calib_synth", "samples", "tests") for f in sorted((ROOT / folder).rglob("*.py"))
              if f.resolve() != this]
     assert len(files) > 20
     found = [f"{f.relative_to(ROOT)}:{n}: {line.strip()}"

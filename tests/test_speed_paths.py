@@ -13,8 +13,8 @@ from calib import solve_extrinsics
 from calib.extrinsics import plane_frame
 from calib.lsq import SIGMA_TOL
 from calib.transforms import rvec_from_matrix
-from synth.scenes import CAMERAS, make_scene
-from synth.studies.speed import speed_scene
+from calib_synth.scenes import CAMERAS, make_scene
+from calib_synth.studies.speed import speed_scene
 
 #: (scene, f): (rvec, t) of camera_from_world (rad, mm) and f (mm, None when fixed), from commit 236f26c
 BEFORE = {

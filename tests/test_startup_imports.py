@@ -15,7 +15,7 @@ import numpy as np
 BOARD = Path(__file__).parent / "data" / "images" / "opencv_chessboard_9x6"
 #: Module prefixes that the extrinsics path must not import.
 NOT_NEEDED = ("scipy.spatial", "scipy.optimize", "scipy.special", "scipy.sparse", "calib.handeye", "calib.slit",
-              "synth")
+              "calib_synth")
 
 
 def _modules_after(code: str) -> list:

@@ -45,7 +45,7 @@ def add_parser(sub) -> None:
 
 def run(args) -> bool:
     """Run ``calib render``."""
-    from synth.presets import preset, render_dataset  # synth is the validation kit: imported only here
+    from calib_synth.presets import preset, render_dataset  # calib_synth is the validation kit: imported only here
 
     p = preset(args.preset)
     for name in ("noise_px", "sensor_noise", "blur", "vignetting"):

@@ -1,4 +1,4 @@
-description: six slit sensors on the corner lines of a car body on a sealing line (synth.slit.car_body_scene); made by synth.slit.write_samples
+description: six slit sensors on the corner lines of a car body on a sealing line (calib_synth.slit.car_body_scene); made by calib_synth.slit.write_samples
 units: mm
 sensors:
   - name: a-pillar-left

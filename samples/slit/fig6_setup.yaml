@@ -1,4 +1,4 @@
-description: paper 1, Fig 6 (section 5) at 100 mm per unit, a 200 mm box; made by synth.slit.write_samples
+description: paper 1, Fig 6 (section 5) at 100 mm per unit, a 200 mm box; made by calib_synth.slit.write_samples
 units: mm
 robot_from_ref: [[0, -1, 0, 1500], [1, 0, 0, 200], [0, 0, 1, -750], [0, 0, 0, 1]]
 sensors:

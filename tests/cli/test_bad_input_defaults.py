@@ -16,7 +16,7 @@ from badinput import EXIT_DEGENERATE, EXIT_INPUT, EXIT_USAGE, check_clean_failur
 
 from calib.io import save_points
 from calib.transforms import apply_transform, invert_transform
-from synth import make_scene
+from calib_synth import make_scene
 
 TESTS = Path(__file__).resolve().parents[1]
 NCC = TESTS / "data" / "NCC_CD.DAT"

@@ -9,7 +9,7 @@ from badinput import EXIT_DEGENERATE, EXIT_INPUT, check_clean_failure
 
 from calib.camera import Camera
 from calib.targets.masks import mask_from_dict
-from synth.render import camera_from_mask_looking_at, render_view
+from calib_synth.render import camera_from_mask_looking_at, render_view
 
 K = [[1000.0, 0.0, 642.5], [0.0, 1000.0, 481.5], [0.0, 0.0, 1.0]]
 BOARD = {"type": "aruco", "rows": 3, "cols": 4, "marker_mm": 40.0, "separation_mm": 10.0,

@@ -534,10 +534,10 @@ def test_same_image_name_in_two_folders_loses_no_output(tmp_path):
 
 
 # ---------------------------------------------------------------------------
-# synth.study throughput (structure only; no timing threshold)
+# calib_synth.study throughput (structure only; no timing threshold)
 
 def test_study_throughput_json_structure(tmp_path):
-    proc = subprocess.run([sys.executable, "-m", "synth.study", "throughput", "--repeat", "1", "--json", "-"],
+    proc = subprocess.run([sys.executable, "-m", "calib_synth.study", "throughput", "--repeat", "1", "--json", "-"],
                           cwd=REPO, capture_output=True, text=True, timeout=300)
     assert proc.returncode == 0, proc.stderr
     assert "Traceback" not in proc.stderr

@@ -19,7 +19,7 @@ from calib.errors import PointsBehindCameraError
 from calib.targets.detection import detect_file
 from calib.targets.masks import load_mask
 from calib.transforms import apply_transform, invert_transform, make_transform, matrix_from_rvec, rotation_angle_deg
-from synth import make_scene
+from calib_synth import make_scene
 
 IMAGES = Path(__file__).parents[1] / "data" / "images"
 CHESS = IMAGES / "opencv_chessboard_9x6"

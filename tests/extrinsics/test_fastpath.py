@@ -27,7 +27,7 @@ from calib.transforms import (
     matrix_from_rvec,
     rvec_from_matrix,
 )
-from synth import CAMERAS, make_scene
+from calib_synth import CAMERAS, make_scene
 
 OPENCV_CAMERA = calib.Camera.from_camera_matrix([[810, 0, 322.5], [0, 790, 241.5], [0, 0, 1]],
                                                 [-0.21, 0.09, 0.001, -0.0007, 0.01], pixel_size_mm=0.0055)
@@ -476,7 +476,7 @@ def test_the_line_systems_qr_is_the_same_with_and_without_scipy(monkeypatch):
     import scipy.linalg.lapack  # noqa: F401  (loaded: the scipy path)
 
     from calib import solve_extrinsics
-    from synth.scenes import CAMERAS, make_scene
+    from calib_synth.scenes import CAMERAS, make_scene
 
     scene = make_scene(np.random.default_rng(9), n_points=60, noise_px=0.3, camera=CAMERAS["photometrics-star-i"])
     before = [solve_extrinsics(scene.p_world, scene.uv_px, scene.camera, method=m) for m in ("linear", "refined")]

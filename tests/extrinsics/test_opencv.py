@@ -6,7 +6,7 @@ import pytest
 
 from calib import solve_extrinsics
 from calib.transforms import invert_transform, make_transform, matrix_from_rvec, rotation_angle_deg
-from synth import make_scene
+from calib_synth import make_scene
 
 NOISE_PX = 0.5
 

@@ -10,7 +10,7 @@ from calib import InputError, solve_extrinsics
 from calib.extrinsics import ViewOptions, ransac_extrinsics, solve_pose
 from calib.extrinsics.options import START_LINES_PER_POINT
 from calib.extrinsics.pose import linear, linear_result, prepare, refine_pose, solve_prepared
-from synth.scenes import make_scene
+from calib_synth.scenes import make_scene
 
 
 def _scene(coplanar=False, seed=3):

@@ -22,7 +22,7 @@ from calib.transforms import (
     rotation_angle_deg,
     rvec_from_matrix,
 )
-from synth import CAMERAS, make_scene
+from calib_synth import CAMERAS, make_scene
 
 
 def _fd_check(model, x, uv):
@@ -190,7 +190,7 @@ def test_near_singular_warning_and_parallel_mask():
 
 def test_k1_k2_estimated_from_a_camera_without_distortion():
     """A camera file with no dist_coeffs: k1, k2 start at zero and come out exactly (noise-free)."""
-    from synth.scenes import make_scene
+    from calib_synth.scenes import make_scene
 
     truth = calib.Camera(ncx=640, nfx=640, sensor_dx_mm=0.006, sensor_dy_mm=0.006, cx=322.0, cy=238.0,
                          focal_mm=6.0, dist_coeffs=(-0.21, 0.09, 0.0, 0.0, 0.0))

@@ -5,7 +5,7 @@ import pytest
 
 from calib import IncrementalExtrinsics, RecursiveLeastSquares, solve_extrinsics
 from calib.transforms import rotation_angle_deg
-from synth import make_scene, tsai_target
+from calib_synth import make_scene, tsai_target
 
 
 def test_rls_equals_batch_at_every_step_after_the_first_estimate():

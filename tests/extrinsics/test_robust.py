@@ -11,7 +11,7 @@ import calib
 from calib import solve_extrinsics
 from calib.io import save_points
 from calib.transforms import rotation_angle_deg
-from synth import make_scene
+from calib_synth import make_scene
 
 
 def _corrupt(scene, fraction, seed):
@@ -308,7 +308,7 @@ def test_ransac_extrinsics_checks_the_points_it_is_given():
 
 
 def test_the_robust_study_goal_line_follows_its_rows():
-    from synth.studies.robust import robust_goals
+    from calib_synth.studies.robust import robust_goals
 
     def rows(fraction, ratio, recall):
         return [{"method": "calib robust refined", "outlier_fraction": fraction, "ratio_to_cv2_median": ratio,

@@ -19,7 +19,7 @@ from calib.extrinsics.lines import (
     sparse_pair_indices,
 )
 from calib.transforms import apply_transform, invert_transform
-from synth.scenes import make_scene
+from calib_synth.scenes import make_scene
 
 #: Linear all-pairs solutions of the code before the system was accumulated in blocks (one QR of
 #: all N(N-1)/2 rows), on make_scene(default_rng(seed), n_points=N, noise_px=0.3[, coplanar]):

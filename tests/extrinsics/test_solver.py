@@ -8,7 +8,7 @@ from calib import DegenerateConfigurationError, solve_extrinsics
 from calib.extrinsics.linear import analyse_system, build_system
 from calib.extrinsics.lines import lines_from_explicit, lines_from_points, pair_indices
 from calib.transforms import apply_transform, invert_transform, rotation_angle_deg
-from synth import CAMERAS, make_scene
+from calib_synth import CAMERAS, make_scene
 
 SEEDS = range(40)
 

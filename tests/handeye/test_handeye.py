@@ -27,8 +27,8 @@ from calib.transforms import (
     mean_transform,
     rotation_angle_deg,
 )
-from synth.cell import make_cell
-from synth.studies.handeye import opencv_hand_eye
+from calib_synth.cell import make_cell
+from calib_synth.studies.handeye import opencv_hand_eye
 
 ROSI = Path(__file__).parents[1] / "data" / "images" / "rosi_10x10"
 
@@ -440,7 +440,7 @@ def test_rosi_charuco_eye_to_hand(tmp_path):
 
 
 def test_rendered_cell_end_to_end():
-    """Images rendered by synth.cell, found by calib.detection, calibrated: the truth to a small
+    """Images rendered by calib_synth.cell, found by calib.detection, calibrated: the truth to a small
     fraction of a degree and a millimetre (eye-in-hand, mask pose known, f free from a wrong start)."""
     from calib.targets.detection import detect
 

@@ -17,7 +17,7 @@ from calib.transforms import (
     matrix_from_rvec,
     rvec_from_matrix,
 )
-from synth.cell import make_cell
+from calib_synth.cell import make_cell
 
 ROBOT_SIGMA = (0.02, 0.1)  # deg, mm
 

@@ -21,7 +21,7 @@ from calib.handeye.starts import (
     spread_stations,
 )
 from calib.transforms import make_transform, matrix_from_rvec
-from synth.cell import make_cell
+from calib_synth.cell import make_cell
 
 
 def reference_groups(stations, tol_deg):

@@ -19,7 +19,7 @@ from calib.handeye.model import (
 )
 from calib.handeye.uncertainty import SIGMA_BOUNDS, profiled_reml, scaled_blocks
 from calib.transforms import invert_transform
-from synth.cell import make_cell
+from calib_synth.cell import make_cell
 
 
 def cell_stations(seed, K, eye_in_hand=True, robot_noise=(0.0, 0.0)):

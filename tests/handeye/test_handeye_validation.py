@@ -17,7 +17,7 @@ from calib.handeye import calibrate_hand_eye, cluster_covariance
 from calib.io import load_robot_poses
 from calib.targets.detection import detect_file
 from calib.transforms import invert_transform, make_transform, matrix_from_rvec
-from synth.cell import make_cell
+from calib_synth.cell import make_cell
 
 IMAGES = Path(__file__).parents[1] / "data" / "images"
 
@@ -247,9 +247,9 @@ def test_cli_handeye_estimate_f_and_validation(tmp_path):
 
 
 def test_handeye_real_study_on_the_charuco_set():
-    """``python -m synth.study handeye-real``'s rows on tests/data (the ChArUco set only, to keep it short):
+    """``python -m calib_synth.study handeye-real``'s rows on tests/data (the ChArUco set only, to keep it short):
     before (pixel-only σ) 4-6x under the jackknife, the default within 0.5-2, and its goals met."""
-    from synth.studies.handeye_real import handeye_real, handeye_real_table
+    from calib_synth.studies.handeye_real import handeye_real, handeye_real_table
 
     data = handeye_real(sets=("rosi_charuco",))
     rows = data["sets"]["rosi_charuco"]["rows"]

@@ -9,7 +9,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from synth.studies.intrinsics_accuracy import run_case
+from calib_synth.studies.intrinsics_accuracy import run_case
 
 REPO = Path(__file__).resolve().parents[2]
 
@@ -36,8 +36,8 @@ def test_noise_free_and_monte_carlo(model, target):
 
 def test_the_study_command(tmp_path):
     out = tmp_path / "acc.json"
-    proc = subprocess.run([sys.executable, "-m", "synth.study", "intrinsics-accuracy", "--trials", "3", "--views", "3",
-                           "--json", str(out)], cwd=REPO, capture_output=True, text=True, timeout=600)
+    proc = subprocess.run([sys.executable, "-m", "calib_synth.study", "intrinsics-accuracy", "--trials", "3",
+                           "--views", "3", "--json", str(out)], cwd=REPO, capture_output=True, text=True, timeout=600)
     assert proc.returncode == 0, proc.stderr
     data = json.loads(out.read_text())
     assert [(c["model"], c["target"], c["views"]) for c in data["cases"]] == [

@@ -14,7 +14,7 @@ import yaml
 
 from calib.camera import Camera
 from calib.targets.masks import mask_from_dict
-from synth.render import camera_from_mask_looking_at, render_view
+from calib_synth.render import camera_from_mask_looking_at, render_view
 
 K_TRUE = np.array([[1000.0, 0.0, 642.5], [0.0, 1004.0, 479.5], [0.0, 0.0, 1.0]])
 SIZE = (1280, 960)

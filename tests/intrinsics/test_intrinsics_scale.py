@@ -9,7 +9,7 @@ from calib import calibrate_intrinsics
 from calib.intrinsics import projection_sigma_px
 from calib.intrinsics.covariance import ViewBlockCovariance
 from calib.intrinsics.solver import covariance_blocks, covariance_of
-from synth.studies.intrinsics import IMAGE_SIZE, make_views
+from calib_synth.studies.intrinsics import IMAGE_SIZE, make_views
 
 #: calibrate_intrinsics(make_views(30, 0.3, default_rng(2103)), f = 1000 px start, image_size=IMAGE_SIZE)
 #: by the code before the covariance was kept in blocks: fx, fy, cx, cy, k1, k2, p1, p2; their sigmas;

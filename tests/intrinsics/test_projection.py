@@ -15,7 +15,7 @@ from calib.intrinsics.projection import (
     projection_sigma_summary,
 )
 from calib.transforms import apply_transform, make_transform, matrix_from_rvec, rvec_from_matrix
-from synth.studies.intrinsics_accuracy import crlb
+from calib_synth.studies.intrinsics_accuracy import crlb
 
 SIZE = (1280, 960)
 NAMES = {"opencv": ("fx", "fy", "cx", "cy", "k1", "k2", "p1", "p2", "k3"), "tsai": ("f", "sx", "cx", "cy", "kappa1")}

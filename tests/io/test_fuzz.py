@@ -1,7 +1,7 @@
-"""The fuzz test: every input reader of calib on seeded mutations of a valid file (synth/fuzz.py)
+"""The fuzz test: every input reader of calib on seeded mutations of a valid file (calib_synth/fuzz.py)
 gives a clean one-line calib error or a valid result, within the hang bound, with no traceback,
 no Python warning, the input unchanged, and strict JSON. A fixed seed and a small budget; the
-study ``python -m synth.study fuzz --cases N`` runs it long."""
+study ``python -m calib_synth.study fuzz --cases N`` runs it long."""
 
 from __future__ import annotations
 
@@ -11,7 +11,7 @@ import re
 
 import pytest
 
-from synth import fuzz
+from calib_synth import fuzz
 from tests.badinput import EXIT_DEGENERATE, EXIT_INPUT, EXIT_OK, EXIT_PARTIAL, run_calib
 
 TARGETS = fuzz.targets()

@@ -1,7 +1,7 @@
-"""Paper 1 (laser slit-light sensors): calib.slit, calib.cli.slit and synth.slit.
+"""Paper 1 (laser slit-light sensors): calib.slit, calib.cli.slit and calib_synth.slit.
 
 Every number is checked against an independent truth: the defining property of the sensor
-rotation (axis inclinations and sweep), exact synthetic geometry (synth.slit), finite
+rotation (axis inclinations and sweep), exact synthetic geometry (calib_synth.slit), finite
 differences of the exact model, rendered stripes with known centre lines, and the paper's
 printed example (with the printed entries that the derivation contradicts listed here).
 """
@@ -48,7 +48,7 @@ from calib.slit import (
     stripe_centres,
 )
 from calib.transforms import make_transform, matrix_from_euler_zyx, rot_x, rot_y, rot_z, rotation_angle_deg
-from synth.slit import (
+from calib_synth.slit import (
     car_body_scene,
     fig6_scene,
     measure,
@@ -59,8 +59,8 @@ from synth.slit import (
     render_stripe,
     stripe_rows,
 )
-from synth.studies.slit_motion import slit_motion
-from synth.studies.slit_sensors import slit_sensors
+from calib_synth.studies.slit_motion import slit_motion
+from calib_synth.studies.slit_sensors import slit_sensors
 
 REPO = Path(__file__).resolve().parents[2]
 SAMPLES = REPO / "samples" / "slit"
@@ -592,7 +592,7 @@ def test_slit_sensors_study():
 
 
 def test_study_commands_are_registered():
-    proc = subprocess.run([sys.executable, "-m", "synth.study", "slit-motion", "--trials", "2", "--sizes",
+    proc = subprocess.run([sys.executable, "-m", "calib_synth.study", "slit-motion", "--trials", "2", "--sizes",
                            "0.01,0.04", "--json", "-"], cwd=REPO, capture_output=True, text=True, timeout=120,
                           check=False)
     assert proc.returncode == 0, proc.stderr

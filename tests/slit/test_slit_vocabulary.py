@@ -3,7 +3,7 @@
 Euler angles ``euler_zyx_deg: {tilt, swing, spin}`` of ref_from_body, the split of calib.slit
 into modules, and the ``calib slit`` help texts that are the ``cmd_*`` docstrings.
 
-Truths are independent: exact synthetic measurements of known poses (synth.slit), and
+Truths are independent: exact synthetic measurements of known poses (calib_synth.slit), and
 scipy's Euler angles of the returned matrix.
 """
 
@@ -23,7 +23,7 @@ from calib.cli import slit as cli_slit
 from calib.errors import InputError
 from calib.slit import EULER_ZYX_NAMES, METHODS, SlitSetup, estimate_pose_3d, paper_example_setup
 from calib.transforms import make_transform, matrix_from_euler_zyx, rotation_angle_deg
-from synth.slit import car_body_scene, measure, random_scene
+from calib_synth.slit import car_body_scene, measure, random_scene
 
 SAMPLES = Path(__file__).resolve().parents[2] / "samples" / "slit"
 FIG6 = ["--setup", str(SAMPLES / "fig6_setup.yaml"), "--measurements", str(SAMPLES / "fig6_measurements.csv")]

@@ -11,7 +11,7 @@ import pytest
 from calib.camera import Camera
 from calib.targets.detection import CHESSBOARD_DETECTORS, chessboard_corners, detect, read_image
 from calib.targets.masks import Mask
-from synth.render import camera_from_mask_looking_at, render_view
+from calib_synth.render import camera_from_mask_looking_at, render_view
 
 K = [[800.0, 0.0, 400.0], [0.0, 800.0, 300.0], [0.0, 0.0, 1.0]]
 CAMERA = Camera.from_camera_matrix(K)

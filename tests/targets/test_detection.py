@@ -1,4 +1,4 @@
-"""Detection on noise-free synth renders, against their exact truth (synth.render).
+"""Detection on noise-free calib_synth renders, against their exact truth (calib_synth.render).
 
 Measured accuracy of the simple renderer: circle centres about 0.04 px, chessboard and
 ChArUco corners 0.1-0.3 px; the tolerances below are 0.1 px and 0.35 px.
@@ -16,7 +16,7 @@ from calib.targets.detection import Detection, ImageError, MaskNotFoundError, de
 from calib.targets.masks import Mask
 from calib.targets.views import detect_all
 from calib.transforms import invert_transform, make_transform, matrix_from_rvec, rotation_angle_deg
-from synth.render import camera_from_mask_looking_at, render_view
+from calib_synth.render import camera_from_mask_looking_at, render_view
 
 K = [[800.0, 0.0, 322.5], [0.0, 800.0, 241.5], [0.0, 0.0, 1.0]]
 CAMERA = Camera.from_camera_matrix(K)  # f in px

@@ -1,8 +1,8 @@
 """Images above calib.targets.detection.DETECT_MAX_PIXELS: searched on a reduced copy, refined
-on the full image, against the exact truth of large renders (synth.studies.huge.render_large).
+on the full image, against the exact truth of large renders (calib_synth.studies.huge.render_large).
 
 Truth: the corners' projections; for dots, the centres of their images (the ellipse of each
-circle, synth.studies.huge.dot_centres), which differ from the projected dot centres by up to
+circle, calib_synth.studies.huge.dot_centres), which differ from the projected dot centres by up to
 0.6 px in these views. The tolerances are those of the small renders in test_detection.py
 (0.35 px for corners, 0.1 px for dots); measured: chessboard corners 0.12 px RMS, dot
 centres 0.01 px.
@@ -17,8 +17,8 @@ from calib.targets.charuco import refine_charuco_corners
 from calib.targets.circles import refine_centres
 from calib.targets.detection import DETECT_MAX_PIXELS, MaskNotFoundError, detect, detect_reduced
 from calib.targets.masks import Mask
-from synth.render import camera_from_mask_looking_at
-from synth.studies.huge import MASKS, POSE, dot_centres, large_camera, render_large
+from calib_synth.render import camera_from_mask_looking_at
+from calib_synth.studies.huge import MASKS, POSE, dot_centres, large_camera, render_large
 
 TOL_PX = {"chessboard": 0.35, "circles": 0.1, "charuco": 0.35, "apriltag": 0.1}
 CHARUCO = Mask("charuco", rows=7, cols=5, spacing_mm=30.0, square_mm=30.0, marker_mm=22.0, dictionary="DICT_6X6_250")

@@ -1,5 +1,5 @@
 """ArUco and AprilTag masks: layout, detection on noise-free renders against their exact truth
-(synth.render), poses through ``calib extrinsics`` and hand-eye calibration on rendered cells.
+(calib_synth.render), poses through ``calib extrinsics`` and hand-eye calibration on rendered cells.
 
 Measured (docs/validation/markers.md): the side-line refinement of calib.targets.markers
 recovers rendered corners to 0.001-0.02 px RMS; the tolerance below is 0.05 px.
@@ -21,8 +21,8 @@ from calib.targets.detection import detect
 from calib.targets.markers import refine_marker_corners
 from calib.targets.masks import Mask, mask_from_dict
 from calib.transforms import invert_transform, rotation_angle_deg
-from synth.cell import make_cell
-from synth.render import camera_from_mask_looking_at, render_view
+from calib_synth.cell import make_cell
+from calib_synth.render import camera_from_mask_looking_at, render_view
 
 K = [[1000.0, 0.0, 642.5], [0.0, 1000.0, 481.5], [0.0, 0.0, 1.0]]
 CAMERA = Camera.from_camera_matrix(K)  # f in px

@@ -1,0 +1,466 @@
+"""Reported sigma of the hand-eye transform against Monte Carlo and jackknife, robot with kinematic errors.
+
+Eye-in-hand cells on a 6-axis arm whose true joint offsets and link lengths differ from the
+nominal model it reports its poses with (a new robot each trial): flange_from_camera's
+reported sigma against the Monte Carlo spread of its error and a station jackknife, and the
+prediction of held-out stations, for the robot poses taken as exact, a per-station prior
+(--robot-sigma) and calibrate_hand_eye's default.
+
+The arm is calib_synth.cell's IRB4600 with KinematicErrors (--joint-deg, --link-mm, --encoder-deg):
+smooth, station-correlated pose errors, as a real robot's. The error is measured against the
+true flange_from_camera and against the best one for the robot's reported poses (over
+--effective-stations further stations): the part of the error that data can show.
+"""
+
+from __future__ import annotations
+
+import argparse
+import inspect
+
+import numpy as np
+
+from calib.errors import CalibrationError
+from calib.handeye import calibrate_hand_eye
+from calib.transforms import (
+    apply_transform,
+    invert_transform,
+    make_transform,
+    matrix_from_rvec,
+    rotation_angle_deg,
+    rvec_from_matrix,
+)
+from calib_synth.cell import IRB4600, KinematicErrors, draw_camera_from_mask, make_cell
+from calib_synth.studies._common import (
+    add_json,
+    add_seed,
+    add_study,
+    deg_mm_levels,
+    emit_json,
+    non_negative,
+    positive_int,
+    print_table,
+)
+
+NAME = "handeye-sigma"
+
+SIGMA_DEFAULTS = {"trials": 100, "stations": 12, "heldout": 6, "noise_px": 0.3, "joint_deg": 0.03, "link_mm": 0.3,
+                  "encoder_deg": 0.002, "robot_sigma": (0.04, 0.7), "jackknife_trials": 5,
+                  "effective_stations": 200}
+#: The robot models compared: the reported poses taken as exact, the per-station prior ``robot_sigma``,
+#: and calibrate_hand_eye's default.
+SIGMA_MODELS = ("exact", "robot-sigma", "default")
+AXES = ("rx_deg", "ry_deg", "rz_deg", "x_mm", "y_mm", "z_mm")
+
+
+def _supports_robot_model() -> bool:
+    return "robot_model" in inspect.signature(calibrate_hand_eye).parameters
+
+
+def model_kwargs(model: str, robot_sigma: tuple) -> dict:
+    """calibrate_hand_eye's keyword arguments for one of :data:`SIGMA_MODELS`."""
+    if model == "exact":
+        # before calibrate_hand_eye had robot_model, no robot_sigma meant the poses were exact
+        return {"robot_model": "exact"} if _supports_robot_model() else {}
+    if model == "robot-sigma":
+        return {"robot_sigma": tuple(robot_sigma)}
+    if model == "default":
+        return {}
+    raise ValueError(f"unknown robot model {model!r}: expected one of {', '.join(SIGMA_MODELS)}")
+
+
+def transform_error(T: np.ndarray, T_true: np.ndarray) -> np.ndarray:
+    """(6,) error of a transform (4, 4): the small rotation ``Exp(δ) R_true = R`` (deg, about the
+    axes of the transform's left-hand frame, as ``result.uncertainty`` gives its σ) and the
+    translation difference (mm)."""
+    return np.r_[np.degrees(rvec_from_matrix(T[:3, :3] @ T_true[:3, :3].T)), T[:3, 3] - T_true[:3, 3]]
+
+
+def station_jackknife(world_from_flange: list, views: list, camera, full: np.ndarray, **kwargs) -> np.ndarray:
+    """Leave-one-station-out jackknife σ (6,) of the hand-eye transform (deg, mm per axis, as
+    :func:`transform_error`), from n refits of n − 1 stations about the full fit ``full`` (4, 4)."""
+    n = len(views)
+    d = []
+    if _supports_robot_model():
+        kwargs = {**kwargs, "validation": False}  # the refits' own leave-one-out is not needed
+    for i in range(n):
+        keep = [k for k in range(n) if k != i]
+        r = calibrate_hand_eye([world_from_flange[k] for k in keep], [views[k] for k in keep], camera, **kwargs)
+        d.append(transform_error(r.hand_eye, full))
+    d = np.array(d)
+    return np.sqrt((n - 1) / n * np.sum((d - d.mean(axis=0)) ** 2, axis=0))
+
+
+def effective_transforms(cell, rng: np.random.Generator, n: int = 200, n_points: int = 25, *,
+                         mask_known: bool = False) -> dict:
+    """The identifiable truth of a cell whose robot has kinematic errors: the flange_from_camera
+    and world_from_mask (4, 4), mm, that best predict the true camera_from_mask from the poses
+    the robot REPORTS, over ``n`` further stations drawn like the cell's (:func:`make_cell`),
+    reached by the true arm (in the cell's wrist configuration) and reported by the nominal one
+    without encoder noise.
+
+    "Best" is least squares in pixels over ``n_points`` of the mask's points (evenly spread) at
+    every station, the poses taken as exact: the limit of calibrate_hand_eye for exact pixels
+    and ever more stations. It differs from the true transforms by the part of the robot's
+    error that is the same rigid change of the flange frame at every station
+    (``B_reported = B_true E`` gives ``X_eff = E⁻¹ X``): no data set can tell it from the
+    hand-eye transform, and it does no harm to predictions from the reported poses. Stations
+    out of the true arm's reach are skipped. With ``mask_known`` world_from_mask is kept at
+    the truth (the calibration is given it).
+
+    Returns ``{"pixels": (flange_from_camera, world_from_mask), "constant": (...)}``: the fit
+    above, and the constant part of the robot's error alone: ``W`` and ``E`` with
+    ``B_reported ≈ W B_true E`` in least squares over the same stations (flange-frame pose
+    difference, 1 rad = 1000 mm), giving ``(E⁻¹ X, W Y)``. Where the error is not the same
+    rigid change at every station the two differ, and the first depends on how a fit weighs
+    the stations.
+    """
+    from scipy.optimize import least_squares
+
+    X, Y, true_arm = cell.X, cell.Y, cell.robot_true
+    p = cell.mask.points_mask()
+    p = p[np.linspace(0, len(p) - 1, min(n_points, len(p))).round().astype(int)]
+    flange_from_world, world_from_flange_true, uv_true = [], [], []
+    q_prev = cell.joints_rad[-1]
+    wrist = np.sign(np.median(np.sin(cell.joints_rad[:, 4])))  # the cell's wrist configuration
+    while len(uv_true) < n:
+        cm = draw_camera_from_mask(rng, cell.mask, cell.camera, cell.image_size)
+        B = Y @ invert_transform(cm) @ invert_transform(X)
+        try:
+            q = true_arm.inverse(B, [q_prev] + true_arm.seeds(B))
+        except ValueError:
+            continue
+        if np.sign(np.sin(q[4])) != wrist:  # the other wrist configuration: the robot would not use it
+            continue
+        q_prev = q
+        flange_from_world.append(invert_transform(cell.robot_nominal.forward(q)))
+        world_from_flange_true.append(B)
+        uv_true.append(cell.camera.project(apply_transform(cm, p)))
+    F = np.array(flange_from_world)
+    uv_true = np.concatenate(uv_true)
+
+    def transforms(x):
+        if mask_known:
+            x = np.r_[x, np.zeros(6)]
+        return (make_transform(matrix_from_rvec(x[:3]) @ X[:3, :3], X[:3, 3] + x[3:6]),
+                make_transform(matrix_from_rvec(x[6:9]) @ Y[:3, :3], Y[:3, 3] + x[9:]))
+
+    def residuals(x):
+        Xe, Ye = transforms(x)
+        p_world = apply_transform(Ye, p)
+        p_flange = np.einsum("kij,mj->kmi", F[:, :3, :3], p_world) + F[:, None, :3, 3]
+        p_camera = apply_transform(invert_transform(Xe), p_flange.reshape(-1, 3))
+        return (cell.camera.project(p_camera) - uv_true).ravel()
+
+    scale = np.tile(np.r_[np.full(3, 1e-3), np.ones(3)], 1 if mask_known else 2)
+    fit = least_squares(residuals, np.zeros(len(scale)), x_scale=scale, xtol=1e-12, ftol=1e-12)
+    Bt = np.array(world_from_flange_true)
+
+    def constant_residuals(x):
+        W = make_transform(matrix_from_rvec(x[:3]), x[3:6])
+        E = make_transform(matrix_from_rvec(x[6:9]), x[9:])
+        D = F @ W @ Bt @ E  # flange_reported_from_flange_true-ish discrepancy, identity when exact
+        return np.concatenate([1000.0 * np.array([rvec_from_matrix(d[:3, :3]) for d in D]).ravel(),
+                               D[:, :3, 3].ravel()])
+
+    c = least_squares(constant_residuals, np.zeros(12), xtol=1e-12, ftol=1e-12).x
+    E = make_transform(matrix_from_rvec(c[6:9]), c[9:])
+    W = make_transform(matrix_from_rvec(c[:3]), c[3:6])
+    return {"pixels": transforms(fit.x), "constant": (invert_transform(E) @ X, Y if mask_known else W @ Y)}
+
+
+def heldout_errors(result, cell, stations: list) -> dict:
+    """Prediction of held-out stations through the calibrated chain from the robot's reported
+    poses: per station the camera_from_mask rotation (deg) and translation (mm) error against
+    the truth, and the RMS (px) of the predicted against the exact pixels of the mask points."""
+    rot, mm, px = [], [], []
+    p = cell.mask.points_mask()
+    for k in stations:
+        predicted = result.predict_camera_from_mask(cell.world_from_flange[k])
+        true = cell.camera_from_mask(k)
+        rot.append(rotation_angle_deg(predicted[:3, :3], true[:3, :3]))
+        mm.append(float(np.linalg.norm(predicted[:3, 3] - true[:3, 3])))
+        uv = result.camera.project(apply_transform(predicted, p)) - cell.camera.project(apply_transform(true, p))
+        px.append(float(np.sqrt(np.mean(np.sum(uv**2, axis=1)))))
+    return {"rotation_deg": rot, "translation_mm": mm, "rms_px": px}
+
+
+def _rms(a, axis=None):
+    return np.sqrt(np.mean(np.square(a), axis=axis))
+
+
+def sigma_summary(records: list) -> dict:
+    """Per-model figures from the per-trial ``records`` of :func:`handeye_sigma` (the test
+    recomputes them from the same records)."""
+    ok = [r for r in records if r is not None]
+    if not ok:
+        return {"trials": 0}
+    err = np.array([r["error"] for r in ok])
+    sig = np.array([r["reported_sigma"] for r in ok])
+    mc, rep = _rms(err, 0), _rms(sig, 0)
+    out = {"trials": len(ok), "monte_carlo_sigma": mc.tolist(), "reported_sigma": rep.tolist(),
+           "mc_over_reported": (mc / rep).tolist(), "z_rms": _rms(err / sig, 0).tolist()}
+    if all(r.get("error_effective") is not None for r in ok):
+        eff = _rms(np.array([r["error_effective"] for r in ok]), 0)
+        out["monte_carlo_sigma_effective"] = eff.tolist()
+        out["mc_effective_over_reported"] = (eff / rep).tolist()
+        const = _rms(np.array([r["error_constant"] for r in ok]), 0)
+        out["monte_carlo_sigma_constant"] = const.tolist()
+        out["mc_constant_over_reported"] = (const / rep).tolist()
+    lib = [r for r in ok if r.get("library_jackknife_sigma") is not None]
+    if lib:
+        jks = _rms(np.array([r["library_jackknife_sigma"] for r in lib]), 0)
+        out["library_jackknife_trials"] = len(lib)
+        out["library_jackknife_sigma"] = jks.tolist()
+        out["library_jackknife_over_reported"] = (jks / _rms(np.array([r["reported_sigma"] for r in lib]), 0)).tolist()
+        out["mc_over_library_jackknife"] = (mc / jks).tolist()
+    used = [r.get("robot_model_used") for r in ok if r.get("robot_model_used")]
+    if used:
+        out["robot_model_used"] = {k: used.count(k) for k in sorted(set(used))}
+    jk = [r for r in ok if r["jackknife_sigma"] is not None]
+    if jk:
+        jks = _rms(np.array([r["jackknife_sigma"] for r in jk]), 0)
+        out["jackknife_trials"] = len(jk)
+        out["jackknife_sigma"] = jks.tolist()
+        out["jackknife_over_reported"] = (jks / _rms(np.array([r["reported_sigma"] for r in jk]), 0)).tolist()
+        out["mc_over_jackknife"] = (mc / jks).tolist()
+    for key in ("rotation_deg", "translation_mm", "rms_px"):
+        v = np.concatenate([r["heldout"][key] for r in ok])
+        out[f"heldout_{key}_rms"] = float(_rms(v))
+        out[f"heldout_{key}_median"] = float(np.median(v))
+    out["fit_rms_px_median"] = float(np.median([r["rms_px"] for r in ok]))
+    return out
+
+
+def handeye_sigma(trials: int = 100, stations: int = 12, heldout: int = 6, noise_px: float = 0.3,
+                  joint_deg: float = 0.03, link_mm: float = 0.3, encoder_deg: float = 0.002,
+                  robot_sigma: tuple = (0.04, 0.7), jackknife_trials: int = 20, mask_known: bool = False,
+                  models=SIGMA_MODELS, seed: int = 0, effective_stations: int = 200) -> dict:
+    """Reported σ of flange_from_camera against its Monte Carlo and jackknife σ, and held-out
+    prediction, on eye-in-hand cells whose robot has kinematic errors (``calib_synth.cell``).
+
+    Each trial draws a new robot (joint-offset σ ``joint_deg``, DH-length σ ``link_mm``,
+    encoder noise ``encoder_deg``), ``stations`` + ``heldout`` stations (a cell with a station
+    out of the arm's reach is drawn again) and Gaussian pixel noise, and calibrates with each
+    robot model (f fixed at the truth; the mask pose estimated unless ``mask_known``). The first
+    ``jackknife_trials`` trials also get the study's own leave-one-station-out jackknife; the
+    library's (``result.validation["jackknife"]``) is recorded on every trial that has it.
+
+    The error is measured against the true flange_from_camera and, with ``effective_stations``
+    > 0, against the best one for the robot's reported poses (:func:`effective_transforms`
+    over that many stations): the part of the error that data can show.
+    """
+    errors = KinematicErrors(joint_deg=joint_deg, link_mm=link_mm, encoder_deg=encoder_deg)
+    rng = np.random.default_rng(seed)
+    records = {m: [] for m in models}
+    failures = {m: 0 for m in models}
+    robot_err, redraws, true_minus_effective, true_minus_constant = [], 0, [], []
+    for t in range(trials):
+        for _ in range(100):
+            try:
+                cell = make_cell(rng, stations + heldout, kinematic_errors=errors)
+                break
+            except ValueError:
+                redraws += 1
+        else:
+            raise RuntimeError("100 cells in a row had a station out of the arm's reach")
+        views = cell.views(noise_px, rng)
+        fit = list(range(stations))
+        B = [cell.world_from_flange[k] for k in fit]
+        V = [views[k] for k in fit]
+        robot_err += [transform_error(cell.world_from_flange[k], cell.world_from_flange_true[k])
+                      for k in range(cell.n_stations)]
+        X_eff = X_const = None
+        if effective_stations:  # its own random stream: the trials' draws do not depend on it
+            eff = effective_transforms(cell, np.random.default_rng([seed, t]), effective_stations,
+                                       mask_known=mask_known)
+            X_eff, X_const = eff["pixels"][0], eff["constant"][0]
+            true_minus_effective.append(transform_error(cell.X, X_eff))
+            true_minus_constant.append(transform_error(cell.X, X_const))
+        done = {}
+        for m in models:
+            kw = {"fix_focal": True, "world_from_mask": cell.Y if mask_known else None,
+                  **model_kwargs(m, robot_sigma)}
+            key = repr(sorted(_jsonable(model_kwargs(m, robot_sigma)).items()))
+            if key in done:  # the same fit under another name (the default before robot_model existed)
+                records[m].append(records[done[key]][-1])
+                failures[m] += records[m][-1] is None
+                continue
+            done[key] = m
+            try:
+                r = calibrate_hand_eye(B, V, cell.camera, **kw)
+                jk = station_jackknife(B, V, cell.camera, r.hand_eye, **kw) if t < jackknife_trials else None
+            except CalibrationError:
+                failures[m] += 1
+                records[m].append(None)
+                continue
+            u = r.uncertainty["flange_from_camera"]
+            v = getattr(r, "validation", None) or {}
+            lib = (v.get("jackknife") or {}).get("flange_from_camera")
+            records[m].append({"error": transform_error(r.hand_eye, cell.X).tolist(),
+                               "error_effective": None if X_eff is None else
+                               transform_error(r.hand_eye, X_eff).tolist(),
+                               "error_constant": None if X_const is None else
+                               transform_error(r.hand_eye, X_const).tolist(),
+                               "reported_sigma": list(u["rotation_deg"]) + list(u["position_mm"]),
+                               "jackknife_sigma": None if jk is None else jk.tolist(),
+                               "library_jackknife_sigma": None if lib is None else
+                               list(lib["rotation_deg"]) + list(lib["position_mm"]),
+                               "robot_model_used": v.get("robot_model"),
+                               "heldout": heldout_errors(r, cell, range(stations, stations + heldout)),
+                               "rms_px": r.rms_px, "warnings": len(r.warnings)})
+    rows = {m: {**sigma_summary(records[m]), "failures": failures[m], "kwargs": _jsonable(model_kwargs(m, robot_sigma))}
+            for m in models}
+    return {"study": "handeye-sigma", "trials": trials, "stations": stations, "heldout": heldout,
+            "noise_px": noise_px, "mask_known": mask_known, "seed": seed, "axes": list(AXES),
+            "kinematic_errors": errors.to_dict(), "robot": IRB4600.name,
+            "robot_pose_error_rms": _rms(np.array(robot_err), 0).tolist(), "unreachable_redraws": redraws,
+            "effective_stations": effective_stations,
+            "true_minus_effective_rms": _rms(np.array(true_minus_effective), 0).tolist() if true_minus_effective
+            else None,
+            "true_minus_constant_rms": _rms(np.array(true_minus_constant), 0).tolist() if true_minus_constant
+            else None,
+            "robot_sigma": list(robot_sigma), "jackknife_trials": min(jackknife_trials, trials),
+            "default_has_robot_model": _supports_robot_model(), "rows": rows, "goals": sigma_goals(rows),
+            "records": records}
+
+
+def _jsonable(kw: dict) -> dict:
+    return {k: (list(v) if isinstance(v, tuple) else v) for k, v in kw.items()}
+
+
+def sigma_goals(rows: dict) -> list:
+    """The goals: Monte Carlo σ / reported σ within 0.7-1.4 on every axis with the default model, and
+    its held-out prediction no worse than with the poses taken as exact."""
+    out = []
+    d, e = rows.get("default"), rows.get("exact")
+    if d and d.get("trials"):
+        # judged on the identifiable error: against the best transform for the reported poses
+        key = "mc_effective_over_reported" if "mc_effective_over_reported" in d else "mc_over_reported"
+        against = "the best transform for the reported poses" if key != "mc_over_reported" else "the truth"
+        lo, hi = min(d[key]), max(d[key])
+        out.append({"goal": f"default: Monte Carlo (against {against}) / reported sigma within 0.7-1.4 on every "
+                    "axis", "value": [lo, hi], "met": 0.7 <= lo and hi <= 1.4})
+    if d and e and d.get("trials") and e.get("trials"):
+        for key, unit in (("rms_px", "px"), ("translation_mm", "mm"), ("rotation_deg", "deg")):
+            a, b = d[f"heldout_{key}_rms"], e[f"heldout_{key}_rms"]
+            out.append({"goal": f"default: held-out {unit} rms <= exact", "value": [a, b], "met": a <= b})
+    return out
+
+
+def handeye_sigma_table(data: dict) -> str:
+    """Markdown tables of :func:`handeye_sigma`."""
+    ke, pe = data["kinematic_errors"], data["robot_pose_error_rms"]
+    lines = [f"{data['trials']} robots ({data['robot']}, joint offsets {ke['joint_deg']} deg, DH lengths "
+             f"{ke['link_mm']} mm, encoder {ke['encoder_deg']} deg), {data['stations']} stations + "
+             f"{data['heldout']} held out, {data['noise_px']} px noise, mask pose "
+             f"{'known' if data['mask_known'] else 'estimated'}, f fixed; reported-minus-true flange pose rms "
+             f"per axis {', '.join(f'{v:.3f}' for v in pe[:3])} deg, {', '.join(f'{v:.2f}' for v in pe[3:])} mm; "
+             f"robot-sigma model: {data['robot_sigma'][0]} deg, {data['robot_sigma'][1]} mm"
+             + ("" if data["default_has_robot_model"] else "; calibrate_hand_eye has no robot_model yet: "
+                "its default is the exact model"), "",
+             "flange_from_camera σ per axis (rx ry rz deg, x y z mm): reported (rms over trials), Monte Carlo "
+             "(rms error against the truth, and against the best transform for the robot's reported poses), "
+             "calib's station jackknife (result.validation, every trial), and the "
+             f"study's own jackknife (first {data['jackknife_trials']} trials)"
+             + ("" if not data.get("true_minus_effective_rms") else
+                "; the best transform is the one that best predicts the true camera poses from the reported robot "
+                f"poses over {data['effective_stations']} further stations (pixel least squares), and differs from "
+                "the true one by (rms, true minus best) "
+                + " ".join(f"{v:.4f}" for v in data["true_minus_effective_rms"])
+                + "; the constant part of the robot error (reported = W true E) moves it by "
+                + " ".join(f"{v:.4f}" for v in data["true_minus_constant_rms"])), "",
+             "| model | figure | rx | ry | rz | x | y | z |", "|---|---|---|---|---|---|---|---|"]
+    for m, r in data["rows"].items():
+        if not r.get("trials"):
+            lines.append(f"| {m} | all {r['failures']} fits failed | | | | | | |")
+            continue
+        figs = [("reported σ", r["reported_sigma"], "{:.4f}"), ("Monte Carlo σ", r["monte_carlo_sigma"], "{:.4f}"),
+                ("MC σ / reported (against the true transform)", r["mc_over_reported"], "{:.2f}")]
+        if "monte_carlo_sigma_effective" in r:
+            figs.append(("Monte Carlo σ, against the best transform", r["monte_carlo_sigma_effective"], "{:.4f}"))
+            figs.append(("MC σ / reported (against the best transform for this robot's reported poses)",
+                         r["mc_effective_over_reported"], "{:.2f}"))
+            figs.append(("MC σ / reported (against the truth with the constant part of the robot error removed)",
+                         r["mc_constant_over_reported"], "{:.2f}"))
+        if "library_jackknife_sigma" in r:
+            figs.append(("calib jackknife σ", r["library_jackknife_sigma"], "{:.4f}"))
+            figs.append(("calib jackknife / reported", r["library_jackknife_over_reported"], "{:.2f}"))
+        if "jackknife_sigma" in r:
+            figs.append(("study jackknife / reported", r["jackknife_over_reported"], "{:.2f}"))
+        for label, v, f in figs:
+            lines.append(f"| {m} | {label} | " + " | ".join(f.format(x) for x in v) + " |")
+    lines += ["", "held-out stations predicted from the reported robot poses (rms over all; median):", "",
+              "| model | camera_from_mask rot deg | translation mm | reprojection px | fit rms px | failed | "
+              "robot model used |", "|---|---|---|---|---|---|---|"]
+    for m, r in data["rows"].items():
+        if r.get("trials"):
+            lines.append(f"| {m} | {r['heldout_rotation_deg_rms']:.4f} ({r['heldout_rotation_deg_median']:.4f}) | "
+                         f"{r['heldout_translation_mm_rms']:.3f} ({r['heldout_translation_mm_median']:.3f}) | "
+                         f"{r['heldout_rms_px_rms']:.2f} ({r['heldout_rms_px_median']:.2f}) | "
+                         f"{r['fit_rms_px_median']:.2f} | {r['failures']} | "
+                         + ", ".join(f"{k} {n}" for k, n in r.get("robot_model_used", {}).items()) + " |")
+    if data["goals"]:
+        lines.append("")
+    for g in data["goals"]:
+        lines.append(f"- {g['goal']}: {', '.join(f'{v:.3g}' for v in g['value'])} ({'met' if g['met'] else 'NOT met'})")
+    return "\n".join(lines)
+
+
+def run(args) -> int:
+    data = handeye_sigma(args.trials, args.stations, args.heldout, args.noise_px, args.joint_deg, args.link_mm,
+                         args.encoder_deg, args.robot_sigma, args.jackknife_trials, args.mask_known, args.models,
+                         args.seed, args.effective_stations)
+    print_table(handeye_sigma_table(data), args)
+    if not args.records:
+        data.pop("records")
+    emit_json(data, args.json)
+    return 0
+
+
+def robot_sigma_pair(text: str) -> tuple:
+    """argparse type: two positive numbers DEG,MM."""
+    levels = deg_mm_levels(text)
+    if len(levels) != 1 or min(levels[0]) <= 0:
+        raise argparse.ArgumentTypeError(f"expected two positive numbers DEG,MM, got {text!r}")
+    return levels[0]
+
+
+def model_list(text: str) -> list:
+    """argparse type: a comma-separated list of :data:`SIGMA_MODELS`."""
+    names = [m.strip() for m in text.split(",") if m.strip()]
+    bad = [m for m in names if m not in SIGMA_MODELS]
+    if bad or not names:
+        raise argparse.ArgumentTypeError(f"expected a comma-separated list of {', '.join(SIGMA_MODELS)}, got {text!r}")
+    return names
+
+
+def add_parser(sub) -> None:
+    d = SIGMA_DEFAULTS
+    hs = add_study(sub, NAME, __doc__)
+    hs.add_argument("--trials", type=positive_int, default=d["trials"], metavar="N", help="robots (default 100)")
+    hs.add_argument("--stations", type=positive_int, default=d["stations"], metavar="K",
+                    help="stations in the fit (default 12)")
+    hs.add_argument("--heldout", type=positive_int, default=d["heldout"], metavar="H",
+                    help="held-out stations per robot (default 6)")
+    hs.add_argument("--noise-px", type=non_negative, default=d["noise_px"], metavar="S",
+                    help="pixel noise (default 0.3)")
+    hs.add_argument("--joint-deg", type=non_negative, default=d["joint_deg"], metavar="DEG",
+                    help="sigma of each joint's zero offset (default 0.03)")
+    hs.add_argument("--link-mm", type=non_negative, default=d["link_mm"], metavar="MM",
+                    help="sigma of each Denavit-Hartenberg length a, d (default 0.3)")
+    hs.add_argument("--encoder-deg", type=non_negative, default=d["encoder_deg"], metavar="DEG",
+                    help="sigma of each joint reading, independent per station (default 0.002)")
+    hs.add_argument("--robot-sigma", type=robot_sigma_pair, default=d["robot_sigma"], metavar="DEG,MM",
+                    help="the robot-sigma model's prior (default 0.04,0.7: about the simulated robot's pose error "
+                    "per axis)")
+    hs.add_argument("--jackknife-trials", type=int, default=d["jackknife_trials"], metavar="J",
+                    help="trials that also get the study's own leave-one-station-out jackknife (default 5; 0: none)")
+    hs.add_argument("--models", type=model_list, default=list(SIGMA_MODELS), metavar="M1,M2",
+                    help="robot models to compare (default exact,robot-sigma,default)")
+    hs.add_argument("--effective-stations", type=int, default=d["effective_stations"], metavar="S",
+                    help="stations over which the best transform for each robot's reported poses is found (default "
+                    "200; 0: errors against the true transform only)")
+    hs.add_argument("--mask-known", action="store_true", help="give the calibration the true mask pose")
+    add_seed(hs)
+    hs.add_argument("--records", action="store_true", help="include the per-trial records in the JSON")
+    add_json(hs)

@@ -1,0 +1,152 @@
+"""``python -m calib_synth.study handeye``, ``cartesian`` and ``handeye-sigma``: structure and the facts that hold for
+any seed (small runs; the full tables are in the README)."""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+
+REPO = Path(__file__).resolve().parents[2]
+
+
+def run_study(*args):
+    return subprocess.run([sys.executable, "-m", "calib_synth.study", *map(str, args)], cwd=REPO, capture_output=True,
+                          text=True, timeout=300)
+
+
+def test_handeye_study_json_and_table():
+    proc = run_study("handeye", "--trials", 3, "--stations", 8, "--json", "-")
+    assert proc.returncode == 0, proc.stderr
+    assert "| cv2.PARK |" in proc.stderr and "mask known" in proc.stderr  # the table goes to stderr
+    data = json.loads(proc.stdout)
+    rows = data["rows"]
+    assert set(rows) >= {"cv2.TSAI", "cv2.PARK", "cv2.HORAUD", "cv2.ANDREFF", "cv2.DANIILIDIS",
+                         "calib, mask known", "calib, mask unknown, robot noise modelled"}
+    assert all(r["failures"] == 0 for r in rows.values())
+    best = min(rows[f"cv2.{m}"]["rot_deg_rms"] for m in ("TSAI", "PARK", "HORAUD", "ANDREFF", "DANIILIDIS"))
+    assert abs(min(r["rot_vs_best_cv2"] for n, r in rows.items() if n.startswith("cv2")) - 1) < 1e-12
+    assert rows["calib, mask known"]["rot_deg_rms"] / best == rows["calib, mask known"]["rot_vs_best_cv2"]
+    assert [g["goal"] for g in data["goals"]][0].startswith("mask known")
+
+
+def test_cartesian_study_and_bad_options(tmp_path):
+    out = tmp_path / "c.json"
+    proc = run_study("cartesian", "--trials", 2, "--stations", 4, "--json", out)
+    assert proc.returncode == 0, proc.stderr
+    assert f"wrote {out}" in proc.stdout and "pure-translation" in proc.stdout
+    data = json.loads(out.read_text())
+    assert data["median"]["trans_mm"] < 5.0 and data["median"]["f_mm"] < 0.1
+    assert data["cv2_failed_or_off_by_50mm"] == data["cv2_runs"] == 10  # AX = XB has no rotation to use
+    assert run_study("handeye", "--trials", 0).returncode == 2
+    assert run_study("handeye", "--robot-noise", "x").returncode == 2
+
+
+def _rms(a, axis=0):
+    return np.sqrt(np.mean(np.square(np.asarray(a, dtype=float)), axis=axis))
+
+
+def test_handeye_sigma_study_json_and_ratios_from_the_records():
+    proc = run_study("handeye-sigma", "--trials", 3, "--stations", 8, "--heldout", 2, "--jackknife-trials", 1,
+                     "--records", "--json", "-")
+    assert proc.returncode == 0, proc.stderr
+    assert "| exact | MC σ / reported (against the true transform) |" in proc.stderr
+    assert "| default | MC σ / reported (against the best transform for this robot's reported poses) |" in proc.stderr
+    assert "| robot-sigma | study jackknife / reported |" in proc.stderr
+    data = json.loads(proc.stdout)
+    assert data["study"] == "handeye-sigma" and data["axes"] == ["rx_deg", "ry_deg", "rz_deg", "x_mm", "y_mm", "z_mm"]
+    assert set(data["rows"]) == set(data["records"]) == {"exact", "robot-sigma", "default"}
+    assert data["rows"]["robot-sigma"]["kwargs"] == {"robot_sigma": [0.04, 0.7]}
+    for model, recs in data["records"].items():
+        row = data["rows"][model]
+        assert row["failures"] == 0 and row["trials"] == len(recs) == 3
+        # the ratios, recomputed here from the same per-trial records
+        err = np.array([r["error"] for r in recs])
+        sig = np.array([r["reported_sigma"] for r in recs])
+        assert err.shape == sig.shape == (3, 6) and np.all(sig > 0)
+        assert np.allclose(row["monte_carlo_sigma"], np.sqrt((err**2).mean(axis=0)), rtol=1e-12)
+        assert np.allclose(row["mc_over_reported"], _rms(err) / _rms(sig), rtol=1e-12)
+        assert np.allclose(row["z_rms"], _rms(err / sig), rtol=1e-12)
+        eff = np.array([r["error_effective"] for r in recs])
+        assert np.allclose(row["mc_effective_over_reported"], _rms(eff) / _rms(sig), rtol=1e-12)
+        jk = [r for r in recs if r["jackknife_sigma"] is not None]
+        assert len(jk) == row["jackknife_trials"] == 1
+        assert np.allclose(row["jackknife_over_reported"],
+                           np.array(jk[0]["jackknife_sigma"]) / np.array(jk[0]["reported_sigma"]), rtol=1e-12)
+        lib = np.array([r["library_jackknife_sigma"] for r in recs])  # calib's own, result.validation
+        assert lib.shape == (3, 6)
+        assert np.allclose(row["library_jackknife_over_reported"], _rms(lib) / _rms(sig), rtol=1e-12)
+        px = np.concatenate([r["heldout"]["rms_px"] for r in recs])
+        assert px.shape == (6,) and abs(row["heldout_rms_px_rms"] - _rms(px)) < 1e-12
+    # a real robot error: the reported poses are off by tenths of a mm and hundredths of a degree
+    pe = np.array(data["robot_pose_error_rms"])
+    assert np.all((pe[:3] > 0.005) & (pe[:3] < 0.2)) and np.all((pe[3:] > 0.05) & (pe[3:] < 3))
+
+
+def test_handeye_sigma_exact_under_reports_and_the_default_matches_monte_carlo():
+    # robot poses with systematic kinematic errors, taken as exact: the reported sigma of the hand-eye
+    # transform is several times too small on every axis (as on real robots). The default (robot errors
+    # found, the robot-exact estimate with the station-cluster CR2 covariance) matches the Monte Carlo
+    # spread about the best transform for each robot's reported poses (the part of the error that data
+    # can show): pooled over the six axes, sqrt(mean(ratio^2)) is 1.15 on these 8 trials (per axis
+    # 0.59-1.70, noisy at 8 trials; 0.76-1.09 at 40 trials, docs/validation/handeye.md). Its held-out
+    # prediction is that of the robot-exact estimate.
+    proc = run_study("handeye-sigma", "--trials", 8, "--jackknife-trials", 0, "--models", "exact,default",
+                     "--seed", 1, "--json", "-")
+    assert proc.returncode == 0, proc.stderr
+    rows = json.loads(proc.stdout)["rows"]
+    exact, default = np.array(rows["exact"]["mc_over_reported"]), np.array(rows["default"]["mc_over_reported"])
+    assert "jackknife_sigma" not in rows["exact"] and rows["exact"]["robot_model_used"] == {"exact": 8}
+    assert rows["default"]["robot_model_used"] == {"exact+robot": 8}
+    assert exact.min() > 4.0, exact
+    assert np.all(default < exact / 2)
+    default_eff = np.array(rows["default"]["mc_effective_over_reported"])
+    exact_eff = np.array(rows["exact"]["mc_effective_over_reported"])
+    pooled = float(np.sqrt(np.mean(default_eff ** 2)))
+    assert 0.7 < pooled < 1.4, default_eff
+    assert float(np.sqrt(np.mean(exact_eff ** 2))) > 4.0, exact_eff
+    assert exact_eff[5] < 0.8 * exact[5], (exact_eff, exact)
+    for key in ("heldout_translation_mm_rms", "heldout_rotation_deg_rms"):
+        assert rows["default"][key] <= rows["exact"][key]
+
+
+def test_effective_transforms_absorb_a_constant_robot_error_exactly():
+    # errors of joint 1 (offset, d1) and joint 6 (offset, d6) only: the reported flange pose is
+    # W B_true E with W, E the same at every station, so the best transforms for the reported poses
+    # are exactly E⁻¹ X and W Y (noise-free: to near machine precision), whatever the stations
+    from dataclasses import replace
+
+    from calib_synth.cell import IRB4600, KinematicErrors, make_cell
+    from calib_synth.studies.handeye_sigma import effective_transforms, transform_error
+
+    cell = make_cell(np.random.default_rng(3), 6, kinematic_errors=KinematicErrors(0.0, 0.0))
+    off = np.radians([0.05, 0, 0, 0, 0, -0.08])
+    arm = replace(IRB4600, theta_offset_rad=IRB4600.theta_offset_rad + off,
+                  d_mm=IRB4600.d_mm + [0.4, 0, 0, 0, 0, 0.6])
+    cell = replace(cell, robot_true=arm)
+    q = cell.joints_rad[0]
+    n1 = IRB4600.frames(q)
+    # reported = nominal(q) = W true(q) E: E from the last link, W from the first
+    E = np.linalg.inv(arm.links(q)[5]) @ IRB4600.links(q)[5]
+    W = IRB4600.links(q)[0] @ np.linalg.inv(arm.links(q)[0])
+    assert np.allclose(W @ arm.forward(q) @ E, n1[6], atol=1e-9)
+    q2 = cell.joints_rad[3]  # the same W and E at another station
+    assert np.allclose(W @ arm.forward(q2) @ E, IRB4600.forward(q2), atol=1e-9)
+    eff = effective_transforms(cell, np.random.default_rng(0), 30)
+    for kind in ("pixels", "constant"):
+        X_eff, Y_eff = eff[kind]
+        assert np.abs(transform_error(X_eff, np.linalg.inv(E) @ cell.X)).max() < 1e-7, kind
+        assert np.abs(transform_error(Y_eff, W @ cell.Y)).max() < 1e-6, kind
+    # and the true transform is off by E: 0.08 deg about the flange axis, 0.6 mm along it
+    d = transform_error(cell.X, eff["pixels"][0])
+    assert abs(np.linalg.norm(d[:3]) - 0.08) < 1e-6 and abs(abs(d[5]) - 0.6) < 1e-6
+
+
+def test_handeye_sigma_bad_options():
+    for args in (["--robot-sigma", "x"], ["--robot-sigma", "0,1"], ["--models", "exact,nope"], ["--trials", "0"],
+                 ["--joint-deg", "-1"]):
+        proc = run_study("handeye-sigma", *args)
+        assert proc.returncode == 2 and "usage:" in proc.stderr, args
