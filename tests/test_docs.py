@@ -351,14 +351,16 @@ def test_cli_reference_holds_every_command():
 
 def slug(heading: str) -> str:
     """GitHub's anchor for a heading."""
-    text = re.sub(r"[`*_]", "", heading.strip().lower())
+    parts = re.split(r"(`[^`]*`)", heading.strip().lower())  # emphasis marks go; a code span keeps its _
+    text = "".join(s[1:-1] if s.startswith("`") else re.sub(r"[*_]", "", s) for s in parts)
     text = re.sub(r"[^\w\- ]", "", text)
     return text.replace(" ", "-")
 
 
 def test_slug_is_githubs():
     assert slug("Recursive least squares (eqs 19–20)") == "recursive-least-squares-eqs-1920"
-    assert slug("`python -m calib_synth.study`") == "python--m-synthstudy"
+    assert slug("`python -m calib_synth.study`") == "python--m-calib_synthstudy"
+    assert slug("The _emphasis_ and **strong**") == "the-emphasis-and-strong"
     assert slug("The sign of eq 6, and the branch of θ'") == "the-sign-of-eq-6-and-the-branch-of-θ"
 
 
