@@ -15,7 +15,7 @@ import re
 import cv2
 import numpy as np
 
-from ..checks import brief, check_array
+from ..checks import brief, check_array, check_image_size
 from ..errors import InputError
 from ..io.read import MAX_DOCUMENT_BYTES, MAX_FILESTORAGE_BYTES, decode_utf8, parse_yaml, read_bytes
 from .intrinsics import Camera
@@ -72,6 +72,29 @@ def load_camera(path: str | os.PathLike) -> Camera:
         return camera_from_dict(data)
     except InputError as exc:
         raise exc.with_source(source) from None
+
+
+def camera_image_size(path: str | os.PathLike) -> tuple | None:
+    """The image size (width, height) px that a camera file holds (``image_size: [W, H]`` in
+    YAML, ``image_width`` and ``image_height`` in FileStorage, as ``calib intrinsics --yaml``
+    writes them), or None. The file is read as :func:`load_camera` reads it (call that first:
+    its errors are the file's)."""
+    path = os.fspath(path)
+    source = f"camera file {path}"
+    text = decode_utf8(read_bytes(path, source, MAX_FILESTORAGE_BYTES), source)
+    try:
+        if text.lstrip().startswith(("%YAML:1.0", "<?xml", "<opencv_storage")) or "!!opencv-matrix" in text:
+            fs = cv2.FileStorage(text, cv2.FILE_STORAGE_READ | cv2.FILE_STORAGE_MEMORY)
+            try:
+                w, h = fs.getNode("image_width"), fs.getNode("image_height")
+                size = None if w.empty() or h.empty() else (w.real(), h.real())
+            finally:
+                fs.release()
+        else:
+            size = parse_yaml(text).get("image_size")
+        return None if size is None else check_image_size(size)
+    except (InputError, AttributeError, cv2.error, SystemError) as exc:
+        raise InputError(f"image size: {exc}", source) from None
 
 
 def camera_from_dict(data: dict) -> Camera:

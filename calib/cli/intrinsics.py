@@ -7,9 +7,13 @@ maximum-likelihood Levenberg-Marquardt on the pixels of all views together (docs
 
 --estimate lists the terms to estimate. Distortion terms are estimated only when listed
 (default: k1,k2,p1,p2 for opencv, kappa1 for tsai); the projection terms (fx,fy,cx,cy or
-f,sx,cx,cy) are all estimated unless some of them are listed. The camera file gives the pixel
-pitch and the values of the terms that are kept. Tsai's S_x needs a non-coplanar view (a 3-D
-target or z-stage shots).
+f,sx,cx,cy) are all estimated unless some of them are listed. The camera file (optional for
+opencv) gives the pixel pitch and the values of the terms that are kept; without one, the start
+is Zhang's closed form with the centre at the image's centre. Tsai's S_x needs a non-coplanar
+view (a 3-D target or z-stage shots).
+
+The image size is the images' (with --mask); with --points it is --image-size W,H, or the start
+camera file's (image_width, image_height as --yaml writes them).
 
 With --mask, every image is one view, and the images listed in the mask's `shots` together
 form one non-coplanar view; an image in which the mask is not found is reported and skipped
@@ -23,12 +27,11 @@ import os
 import sys
 from dataclasses import dataclass
 
-import numpy as np
-
-from ..camera import load_camera
+from ..camera import camera_image_size, load_camera
 from ..errors import DegenerateConfigurationError, InputError, UsageError
 from ..intrinsics import MODELS, calibrate_intrinsics, parameter_names
-from ..intrinsics.pictures import coverage_warning, picture_names, view_reprojections, write_pictures
+from ..intrinsics.pictures import picture_names, view_reprojections, write_pictures
+from ..intrinsics.solver import resolve_image_size
 from ..io import load_points, save_points, write_json
 from ..pictures import write_overlays
 from ..targets import DetectedView, load_mask, views_from_detections
@@ -38,16 +41,20 @@ from ._output import Outputs
 from ._parsing import add_command, check_image_source, check_positive
 
 EPILOG = """examples:
-  calib intrinsics --camera start.yaml --mask board.yaml left*.jpg --yaml camera.yml --json result.json
-  calib intrinsics --camera start.yaml --points view1.txt view2.txt view3.txt --model tsai
+  calib intrinsics --mask board.yaml left*.jpg --yaml camera.yml --json result.json
+  calib intrinsics --points view1.txt view2.txt view3.txt --image-size 1280,960
+  calib intrinsics --camera start.yaml --points view1.txt view2.txt view3.txt --model tsai --image-size 1280,960
 """
 
 
 def add_parser(sub) -> None:
     """Add ``calib intrinsics`` to the subcommands ``sub``."""
     p = add_command(sub, "intrinsics", sys.modules[__name__], epilog=EPILOG)
-    p.add_argument("--camera", required=True, metavar="START.yaml",
-                   help="start camera file (pixel pitch, and the values of the terms that are kept)")
+    p.add_argument("--camera", metavar="START.yaml",
+                   help="start camera file (pixel pitch, and the values of the terms that are kept); required for "
+                   "tsai; default (opencv): the centre at the image's centre, f from Zhang's closed form")
+    p.add_argument("--image-size", metavar="W,H",
+                   help="image width and height, px; required with --points unless the start camera file gives them")
     source = p.add_mutually_exclusive_group(required=True)
     source.add_argument("--points", nargs="+", metavar="VIEW.txt",
                         help="points files, one per view: 'xw yw zw Xf Yf' lines (Tsai) or CSV x,y,z,u,v")
@@ -93,12 +100,17 @@ def run(args) -> bool:
     inputs = [("camera file", args.camera), ("mask file", args.mask), *(("image", p) for p in args.images),
               *(("points file", p) for p in args.points or ())]
     outputs = Outputs.plan(args, inputs, files=("json", "yaml"), folders=("overlay", "points_out", "plot"))
-    camera = load_camera(args.camera)
+    camera = load_camera(args.camera) if args.camera else None
+    size = _image_size(args, camera)
     views, images = _image_views(args, outputs) if args.mask else (_points_views(args.points), None)
+    try:
+        size = resolve_image_size(views, camera, size)[0]
+    except InputError as exc:
+        raise UsageError(f"--image-size: {exc}") from None
     stems = {v.name: _picture_stem(v, images.stems if images is not None else {}) for v in views}
     if args.plot:
         outputs.folder("--plot", args.plot, picture_names(list(stems.values()), projection=True))
-    result = _calibrate(args, views, camera, images is not None)
+    result = _calibrate(args, views, camera, images is not None, size)
     data = result.to_dict(args.distance)
     if images is not None:
         data["errors"] = [{"image": f.image, "error": f.message} for f in images.failures]
@@ -125,11 +137,32 @@ def _points_views(paths: list) -> list:
     return [DetectedView(*load_points(path), path) for path in paths]
 
 
-def _calibrate(args, views: list, camera, from_images: bool):
+def _image_size(args, camera) -> tuple | None:
+    """--image-size as (W, H), else the start camera file's; a usage error when neither gives it
+    with --points, or for tsai without --camera."""
+    if camera is None and args.model == "tsai":
+        raise UsageError("--camera: the tsai model needs a start camera file (the pixel pitch)")
+    if args.image_size is not None:
+        parts = args.image_size.split(",")
+        try:
+            size = tuple(int(p) for p in parts)
+        except ValueError:
+            size = ()
+        if len(size) != 2 or min(size) <= 0:
+            raise UsageError(f"--image-size must be W,H, two integers > 0 px, got {args.image_size!r}")
+        return size
+    size = camera_image_size(args.camera) if args.camera else None
+    if size is None and args.points:
+        raise UsageError("--image-size: needed with --points (W,H px), as the start camera file gives no image size")
+    return size
+
+
+def _calibrate(args, views: list, camera, from_images: bool, size):
     """:func:`calib.calibrate_intrinsics`, a degenerate configuration named by the inputs."""
     _progress.stage(f"fitting {len(views)} views")
     try:
-        return calibrate_intrinsics(views, camera, model=args.model, estimate=args.estimate, robust=args.robust)
+        return calibrate_intrinsics(views, camera, model=args.model, estimate=args.estimate, robust=args.robust,
+                                    image_size=size)
     except DegenerateConfigurationError as exc:
         n = len(views)
         what = f"the {n} view{'s' if n != 1 else ''} of the {'images' if from_images else 'points files'}"
@@ -139,10 +172,8 @@ def _calibrate(args, views: list, camera, from_images: bool):
 
 def _report(result, data: dict, images: _Images | None, outputs) -> None:
     """The warnings on stderr, and the summary (unless the JSON goes to stdout)."""
-    uv_all = np.vstack([v.uv_px for v in result.views])
-    for warning in [*result.warnings, coverage_warning(result.image_size, uv_all)]:
-        if warning:
-            print(f"calib: warning: {warning}", file=sys.stderr)
+    for warning in result.warnings:
+        print(f"calib: warning: {warning}", file=sys.stderr)
     if outputs.to_stdout:
         return
     print(result.summary())

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import os
 from dataclasses import dataclass, field
 
 import cv2
@@ -220,9 +221,35 @@ class IntrinsicsResult:
             what = "dropped" if self.rejected["dropped"] else "flagged (use robust to drop them)"
             lines.append(f"  outliers {what}: {len(self.rejected['views'])} views, {len(self.rejected['points'])} "
                          f"points beyond {self.rejected['threshold_px']:.3g} px")
-        return "\n".join(lines)
+        return "\n".join(lines + self.view_table())
+
+    def view_table(self) -> list:
+        """The summary's lines of the per-view table: each view's rms and largest residual (px),
+        its points (those fitted) and its rejected points ("view" when the view itself is an
+        outlier; "dropped" for a view dropped by robust, which has no fit)."""
+        width = max([len(_short(v.name)) for v in self.views] + [len(_short(v["view"])) for v in self.rejected["views"]]
+                    + [4])
+        lines = [f"  {'view':<{width}}  {'rms px':>8}  {'max px':>8}  {'points':>6}  rejected"]
+        bad_views = {v["view"] for v in self.rejected["views"]}
+        counts = {}
+        for p in self.rejected["points"]:
+            counts[p["view"]] = counts.get(p["view"], 0) + 1
+        for v in self.views:
+            e = np.hypot(v.residuals_px[:, 0], v.residuals_px[:, 1])
+            bad = "view" if v.name in bad_views else str(counts.get(v.name, 0))
+            lines.append(f"  {_short(v.name):<{width}}  {v.rms_px:8.4f}  {e.max():8.4f}  {len(e):6d}  {bad}")
+        if self.rejected["dropped"]:
+            for v in self.rejected["views"]:
+                lines.append(f"  {_short(v['view']):<{width}}  {v['rms_px']:8.4f}  {'':>8}  {'':>6}  dropped")
+        return lines
 
     def write_camera(self, path: str) -> None:
         """Write the camera file (OpenCV FileStorage YAML) that :func:`calib.load_camera` reads back."""
         write_camera_yaml(path, self.camera, image_size=self.image_size,
                           extra={"rms_px": self.rms_px, "n_views": len(self.views)})
+
+
+def _short(name: str, width: int = 40) -> str:
+    """A view's name for a table: its file name, cut to its last ``width`` characters."""
+    name = os.path.basename(name) or name
+    return name if len(name) <= width else "…" + name[-(width - 1):]

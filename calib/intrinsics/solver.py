@@ -32,16 +32,18 @@ import numpy as np
 
 from ..camera.intrinsics import Camera
 from ..camera.points import classify_points
+from ..checks import check_image_size
 from ..errors import DegenerateConfigurationError, InputError
 from ..lsq import MAX_NORMAL_CONDITION, schur_levenberg_marquardt, schur_step, single_threaded
 from .covariance import ViewBlockCovariance
 from .model import ViewModel, camera_from_values, parameter_names, start_values
+from .pictures import coverage_warning
 from .result import IntrinsicsResult, ViewFit
-from .start import is_planar, start_intrinsics
+from .start import default_camera, is_planar, start_intrinsics
 from .views import as_views
 
-__all__ = ["calibrate_intrinsics", "refine_intrinsics", "linearise", "schur_step", "covariance_of",
-           "covariance_blocks", "Fit",
+__all__ = ["calibrate_intrinsics", "resolve_image_size", "refine_intrinsics", "linearise", "schur_step",
+           "covariance_of", "covariance_blocks", "Fit",
            "REJECT_SIGMAS", "REJECT_FLOOR_PX", "RELATIVE_COST_TOL", "MAX_ITERATIONS", "MAX_ROBUST_ROUNDS", "MAD_SCALE"]
 
 #: A view or point this many robust sigmas beyond zero is an outlier.
@@ -181,8 +183,8 @@ def _outliers(views, fit, point_index):
     return {"sigma_px": sigma, "threshold_px": thr}, bad_views, bad_points
 
 
-def calibrate_intrinsics(views, camera: Camera, *, model: str = "opencv", estimate=None, robust: bool = False,
-                         image_size=None) -> IntrinsicsResult:
+def calibrate_intrinsics(views, camera: Camera | None = None, *, model: str = "opencv", estimate=None,
+                         robust: bool = False, image_size=None) -> IntrinsicsResult:
     """Camera intrinsics and every view's pose from many views of known points.
 
     Parameters
@@ -190,9 +192,12 @@ def calibrate_intrinsics(views, camera: Camera, *, model: str = "opencv", estima
     views : list of (p_view_mm (N, 3), uv_px (N, 2)) or of :class:`~calib.targets.DetectedView`
         The points of each view in its own frame (mm; planar, or 3-D, or z-stage shots
         combined) and their observed pixels (distorted).
-    camera : Camera
+    camera : Camera or None
         The start camera: its pixel pitch (and N_cx, N_fx for tsai), and the values of the
-        terms that are not estimated.
+        terms that are not estimated. None (opencv only): the centre at the image's centre
+        ((W − 1)/2, (H − 1)/2, as OpenCV's), fx and fy from Zhang's closed form with that
+        centre, no distortion, the pixel pitch unknown
+        (:func:`calib.intrinsics.start.default_camera`).
     model : {"opencv", "tsai"}
         "opencv": fx, fy, cx, cy and OpenCV's dist_coeffs (k1, k2, p1, p2, k3, k4-k6);
         "tsai": f, S_x, C_x, C_y and κ1 (calib.camera.Camera).
@@ -202,7 +207,8 @@ def calibrate_intrinsics(views, camera: Camera, *, model: str = "opencv", estima
     robust : bool
         Drop the views and points in ``rejected`` and fit again (module docstring).
     image_size : (int, int) or None
-        (width, height), px; default the views' own, else ``(2 C_x, 2 C_y)`` of the camera.
+        (width, height), px (:func:`resolve_image_size`); default the views' own, else
+        ``(2 C_x, 2 C_y)`` of the camera, with a warning.
 
     Returns
     -------
@@ -211,7 +217,8 @@ def calibrate_intrinsics(views, camera: Camera, *, model: str = "opencv", estima
     Raises
     ------
     InputError
-        Bad views, an unknown term or one the model lacks, a camera that is not a Camera.
+        Bad views, an unknown term or one the model lacks, a camera that is not a Camera; no
+        camera for tsai; an image size that is bad, disagrees with the views', or is unknown.
     DegenerateConfigurationError
         Too few views or points, frontal or parallel views, Tsai's S_x without a non-coplanar
         view, or a near-singular system (with its condition number).
@@ -221,21 +228,17 @@ def calibrate_intrinsics(views, camera: Camera, *, model: str = "opencv", estima
 
 
 def _calibrate(views, camera, model, estimate, robust, image_size) -> IntrinsicsResult:
-    if not isinstance(camera, Camera):
+    if camera is not None and not isinstance(camera, Camera):
         raise InputError(f"Expected `camera` to be a calib.Camera (see calib.load_camera), got {type(camera).__name__}")
+    if camera is None and model == "tsai":
+        raise InputError("the tsai model needs a start camera (its pixel pitch, N_cx and N_fx)")
     views = as_views(views)
     names = parameter_names(model, estimate)
-    for v in views:
-        if classify_points(v.p_view_mm) == "collinear":
-            raise DegenerateConfigurationError(f"{v.name}: its {len(v.p_view_mm)} points are collinear")
-        need = 4 if is_planar(v.p_view_mm) else 6
-        if len(v.p_view_mm) < need:
-            raise DegenerateConfigurationError(f"{v.name}: {len(v.p_view_mm)} points; a view needs at least {need} "
-                                               f"({'planar' if need == 4 else 'non-coplanar'})")
+    _check_views(views)
     _check_counts([len(v.p_view_mm) for v in views], names)
-    if image_size is None:
-        image_size = next((v.image_size for v in views if v.image_size), None) or \
-            (int(round(2 * camera.cx)), int(round(2 * camera.cy)))
+    image_size, warnings = resolve_image_size(views, camera, image_size)
+    if camera is None:
+        camera = default_camera([(v.p_view_mm, v.uv_px) for v in views], image_size)
     fixed = start_values(model, camera)
     pairs = [(v.p_view_mm, v.uv_px) for v in views]
     values, poses = start_intrinsics(model, names, fixed, pairs, camera)
@@ -267,8 +270,64 @@ def _calibrate(views, camera, model, estimate, robust, image_size) -> Intrinsics
         a, poses = fit.a, fit.poses[keep_rows]
         kept = [kept[j] for j in keep_rows]
         _check_counts([len(point_index[k]) for k in kept], names, robust=True)
-    return _result(model, names, fixed, camera, [views[k] for k in kept], [point_index[k] for k in kept], fit,
-                   rejected, tuple(image_size))
+    result = _result(model, names, fixed, camera, [views[k] for k in kept], [point_index[k] for k in kept], fit,
+                     rejected, tuple(image_size))
+    coverage = coverage_warning(result.image_size, np.vstack([v.uv_px for v in result.views]))
+    result.warnings[:0] = warnings
+    result.warnings += [coverage] if coverage else []
+    return result
+
+
+def _check_views(views) -> None:
+    """Collinear views, and views with too few points for their kind."""
+    for v in views:
+        if classify_points(v.p_view_mm) == "collinear":
+            raise DegenerateConfigurationError(f"{v.name}: its {len(v.p_view_mm)} points are collinear")
+        need = 4 if is_planar(v.p_view_mm) else 6
+        if len(v.p_view_mm) < need:
+            raise DegenerateConfigurationError(f"{v.name}: {len(v.p_view_mm)} points; a view needs at least {need} "
+                                               f"({'planar' if need == 4 else 'non-coplanar'})")
+
+
+def resolve_image_size(views, camera: Camera | None, image_size=None) -> tuple[tuple, list]:
+    """The image size of a calibration, and the warnings it gives.
+
+    Parameters
+    ----------
+    views : list of :class:`~calib.targets.DetectedView` (or pairs, :func:`calibrate_intrinsics`)
+    camera : Camera or None
+    image_size : (int, int) or None
+        (width, height), px, as given.
+
+    Returns
+    -------
+    image_size : (int, int)
+        ``image_size`` when given (it must equal the views' own), else the views' own, else
+        ``(2 C_x, 2 C_y)`` of the camera (with a warning: the corner coverage is judged on it).
+    warnings : list of str
+
+    Raises
+    ------
+    InputError
+        ``image_size`` not two integers > 0, or not the size of the views' images; views of
+        images of different sizes; no size and no camera.
+    """
+    own = sorted({tuple(int(s) for s in v.image_size) for v in as_views(views) if v.image_size})
+    if len(own) > 1:
+        raise InputError(f"the views come from images of {len(own)} sizes: "
+                         f"{', '.join(f'{w}x{h}' for w, h in own)}")
+    if image_size is not None:
+        size = check_image_size(image_size)
+        if own and size != own[0]:
+            raise InputError(f"the image size {size[0]}x{size[1]} is not that of the images ({own[0][0]}x{own[0][1]})")
+        return size, []
+    if own:
+        return own[0], []
+    if camera is None:
+        raise InputError("the image size is unknown: give image_size (width, height), or views of images")
+    size = (int(round(2 * camera.cx)), int(round(2 * camera.cy)))
+    return size, [f"the image size {size[0]}x{size[1]} is guessed as twice the start camera's centre: the corner "
+                  "coverage is judged on it; give the image size"]
 
 
 def _check_counts(counts: list, names, robust: bool = False) -> None:

@@ -27,8 +27,8 @@ from ..extrinsics.solve import solve_extrinsics
 from ..transforms import apply_transform, invert_transform, make_transform
 from .model import camera_from_values
 
-__all__ = ["FRONTAL_DEG", "PARALLEL_DEG", "homography", "homography_pose", "zhang_camera_matrix", "view_poses",
-           "start_intrinsics", "is_planar", "plane_normal"]
+__all__ = ["FRONTAL_DEG", "PARALLEL_DEG", "default_camera", "homography", "homography_pose", "zhang_camera_matrix",
+           "view_poses", "start_intrinsics", "is_planar", "plane_normal"]
 
 #: Planar views all closer than this to parallel with the image plane leave f unobservable.
 FRONTAL_DEG = 3.0
@@ -121,6 +121,40 @@ def zhang_camera_matrix(homographies: list, centre_px=None) -> np.ndarray:
                                            "or frontal): tilt the target between views")
     Kn = np.array([[np.sqrt(lam / B11), 0.0, cx], [0.0, np.sqrt(lam / B22), cy], [0.0, 0.0, 1.0]])
     return np.linalg.solve(T, Kn)
+
+
+def default_camera(views: list, image_size) -> Camera:
+    """The start camera when none is given: the centre at the image's centre, ((W − 1)/2,
+    (H − 1)/2) px as OpenCV's calibrateCamera starts it; fx and fy from Zhang's closed form
+    with that centre held (:func:`zhang_camera_matrix`) on the planar views, else max(W, H) px
+    (paper 2's linear method then starts f from a non-coplanar view); no distortion; the pixel
+    pitch unknown (f in px).
+
+    Parameters
+    ----------
+    views : list of (p_view (N, 3) mm, uv_px (N, 2))
+    image_size : (int, int)
+        (width, height), px.
+
+    Returns
+    -------
+    Camera
+    """
+    w, h = image_size
+    centre = ((w - 1) / 2.0, (h - 1) / 2.0)
+    fx = fy = float(max(w, h))
+    Hs = []
+    for p, uv in views:
+        frame = plane_frame(p) if is_planar(p) else None
+        if frame is not None:
+            Hs.append(homography(apply_transform(invert_transform(frame), p)[:, :2], uv))
+    if Hs:
+        try:
+            K = zhang_camera_matrix(Hs, centre)
+            fx, fy = float(K[0, 0]), float(K[1, 1])
+        except DegenerateConfigurationError:
+            pass  # frontal or parallel views: start_intrinsics says so with the placeholder focal
+    return Camera.from_camera_matrix(np.array([[fx, 0.0, centre[0]], [0.0, fy, centre[1]], [0.0, 0.0, 1.0]]))
 
 
 def view_poses(views: list, K: np.ndarray) -> np.ndarray:

@@ -210,7 +210,8 @@ def intrinsics_rows(views_list, seed: int, before: str | None) -> list:
     with tempfile.TemporaryDirectory(prefix="calib-scale-") as tmp:
         start = os.path.join(tmp, "start.yaml")
         with open(start, "w", encoding="utf-8") as f:
-            f.write("model: opencv\ncamera_matrix: [[1000.0, 0, 640.0], [0, 1000.0, 480.0], [0, 0, 1]]\n")
+            f.write("model: opencv\ncamera_matrix: [[1000.0, 0, 640.0], [0, 1000.0, 480.0], [0, 0, 1]]\n"
+                    "image_size: [1280, 960]\n")
         for k in views_list:
             folder = os.path.join(tmp, f"views{k}")
             os.makedirs(folder)

@@ -10,7 +10,7 @@ from badinput import EXIT_DEGENERATE, EXIT_INPUT, EXIT_PARTIAL, EXIT_USAGE, chec
 from intrinsics_scenes import OPENCV_START, TSAI_START, TSAI_TRUE, board, project, views
 
 from calib import calibrate_intrinsics, load_camera
-from calib.io import save_points
+from calib.io import load_points, save_points
 from calib.transforms import make_transform, matrix_from_rvec
 
 DATA = Path(__file__).resolve().parents[1] / "data"
@@ -62,8 +62,8 @@ def test_points_files_give_the_json_keys(tmp_path):
     vs, _ = views("tsai", ["3d", "planar", "planar", "planar"], rng)
     paths = _write_views(tmp_path, vs)
     start = _start(tmp_path, TSAI_START)
-    proc = run_calib("intrinsics", "--camera", start, "--points", *paths, "--model", "tsai", "--json",
-                     tmp_path / "out.json", "--yaml", tmp_path / "cam.yml", "--distance", "400", cwd=tmp_path)
+    proc = run_calib("intrinsics", "--camera", start, "--points", *paths, "--image-size", "1280,960", "--model", "tsai",
+                     "--json", tmp_path / "out.json", "--yaml", tmp_path / "cam.yml", "--distance", "400", cwd=tmp_path)
     assert proc.returncode == 0, proc.stderr
     assert "model tsai: 4 views, 249 points" in proc.stdout and f"wrote {tmp_path / 'out.json'}" in proc.stdout
     d = json.loads((tmp_path / "out.json").read_text())
@@ -152,6 +152,100 @@ def test_bad_input(tmp_path, case, code, names, problem):
     start = _start(tmp_path)
     options = {"unknown": ["--estimate", "k1,k9"], "lacks": ["--estimate", "kappa1"]}.get(case, [])
     out, cam = tmp_path / "out.json", tmp_path / "cam.yml"
-    check_clean_failure(["intrinsics", "--camera", start, "--points", *paths, *options, "--json", out, "--yaml", cam],
+    check_clean_failure(["intrinsics", "--camera", start, "--points", *paths, "--image-size", "1280,960", *options,
+                         "--json", out, "--yaml", cam],
                         cwd=tmp_path, code=code, names=names, problem=problem, inputs=[start, *paths],
                         outputs=[out, cam])
+
+
+def test_points_without_a_start_camera_equal_those_with_one(tmp_path):
+    """With --image-size and no --camera, the start is Zhang's closed form: the same minimum as from
+    a start camera file; the coverage warning is in the JSON, and the summary has the per-view table."""
+    rng = np.random.default_rng(2)
+    vs, _ = views("opencv", ["planar"] * 5, rng)
+    paths = _write_views(tmp_path, [(p, uv + rng.normal(0, 0.1, uv.shape)) for p, uv in vs])
+    start = _start(tmp_path)
+    ref = calibrate_intrinsics([(p, uv) for p, uv in (load_points(q) for q in paths)], OPENCV_START,
+                               image_size=(1280, 960))
+    outs = {}
+    for case, camera in (("with", ["--camera", start]), ("without", [])):
+        out = tmp_path / f"{case}.json"
+        proc = run_calib("intrinsics", *camera, "--points", *paths, "--image-size", "1280,960", "--json", out,
+                         cwd=tmp_path)
+        assert proc.returncode == 0, proc.stderr
+        outs[case] = json.loads(out.read_text())
+        lines = proc.stdout.splitlines()
+        header = next(i for i, line in enumerate(lines) if line.split()[:3] == ["view", "rms", "px"])
+        rows = [line.split() for line in lines[header + 1:header + 6]]
+        assert [r[0] for r in rows] == [f"view{k + 1}.txt" for k in range(5)]
+        for r, v in zip(rows, ref.views):
+            e = np.hypot(*v.residuals_px.T)
+            assert float(r[1]) == pytest.approx(v.rms_px, abs=1e-4) and float(r[2]) == pytest.approx(e.max(), abs=1e-4)
+            assert int(r[3]) == len(e) and r[4] == "0"
+        warning = next(w for w in outs[case]["warnings"] if w.startswith("no calibration points in the"))
+        assert f"calib: warning: {warning}" in proc.stderr
+    assert outs["with"]["image_size"] == outs["without"]["image_size"] == [1280, 960]
+    np.testing.assert_allclose(outs["without"]["camera_matrix"], ref.camera_matrix, rtol=1e-9)
+    np.testing.assert_allclose(outs["with"]["camera_matrix"], ref.camera_matrix, rtol=1e-9)
+    np.testing.assert_allclose(outs["without"]["dist_coeffs"], ref.dist_coeffs, rtol=1e-7, atol=1e-12)
+
+
+def test_images_without_a_start_camera_equal_opencv(tmp_path):
+    """From images, no start camera: the size is the images', the minimum cv2.calibrateCamera's."""
+    import cv2
+
+    images = sorted(str(p) for p in LEFT.glob("left*.jpg"))
+    out = tmp_path / "out.json"
+    proc = run_calib("intrinsics", "--mask", LEFT / "mask.yaml", *images, "--json", out, "--points-out",
+                     tmp_path / "pts", cwd=tmp_path)
+    assert proc.returncode == 0, proc.stderr
+    d = json.loads(out.read_text())
+    assert d["image_size"] == [640, 480]
+    obj, img = [], []
+    for path in sorted((tmp_path / "pts").glob("*.txt")):
+        p, uv = load_points(path)
+        obj.append(p.astype(np.float32))
+        img.append(uv.astype(np.float32))
+    flags = cv2.CALIB_FIX_K3
+    crit = (cv2.TERM_CRITERIA_COUNT + cv2.TERM_CRITERIA_EPS, 500, 1e-15)
+    _, K, dist, _, _ = cv2.calibrateCamera(obj, img, (640, 480), None, None, flags=flags, criteria=crit)
+    np.testing.assert_allclose(d["camera_matrix"], K, rtol=1e-6)
+
+
+@pytest.mark.parametrize("size, names, problem", [
+    ("640", "--image-size", "must be W,H, two integers > 0 px, got '640'"),
+    ("640,0", "--image-size", "must be W,H, two integers > 0 px"),
+    ("640.5,480", "--image-size", "must be W,H, two integers > 0 px"),
+    (None, "--image-size", "needed with --points"),
+])
+def test_bad_image_size_is_one_line(tmp_path, size, names, problem):
+    rng = np.random.default_rng(1)
+    paths = _write_views(tmp_path, views("opencv", ["planar"] * 3, rng)[0])
+    start = _start(tmp_path)
+    out = tmp_path / "out.json"
+    option = [] if size is None else ["--image-size", size]
+    check_clean_failure(["intrinsics", "--camera", start, "--points", *paths, *option, "--json", out],
+                        cwd=tmp_path, code=EXIT_USAGE, names=names, problem=problem, inputs=[start, *paths],
+                        outputs=[out])
+
+
+def test_image_size_that_is_not_the_images_is_one_line(tmp_path):
+    images = sorted(str(p) for p in LEFT.glob("left*.jpg"))[:4]
+    out = tmp_path / "out.json"
+    check_clean_failure(["intrinsics", "--mask", LEFT / "mask.yaml", *images, "--image-size", "1280,960", "--json",
+                         out], cwd=tmp_path, code=EXIT_USAGE, names="--image-size",
+                        problem="the image size 1280x960 is not that of the images \\(640x480\\)",
+                        inputs=[LEFT / "mask.yaml", *images], outputs=[out])
+
+
+def test_the_image_size_of_the_start_camera_file(tmp_path):
+    """A camera file written by --yaml gives --points its image size."""
+    rng = np.random.default_rng(2)
+    vs, _ = views("opencv", ["planar"] * 5, rng)
+    vs = [(p, uv + rng.normal(0, 0.1, uv.shape)) for p, uv in vs]
+    paths = _write_views(tmp_path, vs)
+    calibrate_intrinsics(vs, OPENCV_START, image_size=(1280, 960)).write_camera(tmp_path / "cam.yml")
+    out = tmp_path / "out.json"
+    proc = run_calib("intrinsics", "--camera", tmp_path / "cam.yml", "--points", *paths, "--json", out, cwd=tmp_path)
+    assert proc.returncode == 0, proc.stderr
+    assert json.loads(out.read_text())["image_size"] == [1280, 960]

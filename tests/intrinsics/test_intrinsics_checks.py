@@ -2,11 +2,12 @@
 
 import numpy as np
 import pytest
-from intrinsics_scenes import OPENCV_START, TSAI_START, board, project, views
+from intrinsics_scenes import DIST_TRUE, K_TRUE, OPENCV_START, TSAI_START, board, project, views
 
 from calib import calibrate_intrinsics
 from calib.errors import DegenerateConfigurationError, InputError
 from calib.intrinsics import parameter_names
+from calib.targets import DetectedView
 from calib.transforms import make_transform, matrix_from_rvec
 
 
@@ -139,10 +140,50 @@ def test_a_held_nonzero_distortion_term_is_warned_about():
     vs, _ = views("opencv", ["planar"] * 6, rng)
     K = OPENCV_START.camera_matrix()
     with_k3 = type(OPENCV_START).from_camera_matrix(K, (0.0, 0.0, 0.0, 0.0, 0.05))
-    held = calibrate_intrinsics(vs, with_k3)
+    held = calibrate_intrinsics(vs, with_k3, image_size=(1280, 960))
     assert held.values["k3"] == 0.05
-    assert len(held.warnings) == 1 and held.warnings[0].startswith("k3 is not estimated: held at the start "
-                                                                    "camera's value 0.05")
+    k3 = [w for w in held.warnings if w.startswith("k3")]
+    assert len(k3) == 1 and k3[0].startswith("k3 is not estimated: held at the start camera's value 0.05")
     assert held.to_dict()["warnings"] == held.warnings
-    assert calibrate_intrinsics(vs, with_k3, estimate="k1,k2,p1,p2,k3").warnings == []
-    assert calibrate_intrinsics(vs, OPENCV_START).warnings == []
+    for res in (calibrate_intrinsics(vs, with_k3, estimate="k1,k2,p1,p2,k3", image_size=(1280, 960)),
+                calibrate_intrinsics(vs, OPENCV_START, image_size=(1280, 960))):
+        assert not [w for w in res.warnings if w.startswith("k3")]
+
+
+def test_the_image_size_warnings_and_errors():
+    """The image size guessed from the start camera is warned about; one that disagrees with the
+    views' images, or none at all without a start camera, is an error."""
+    rng = np.random.default_rng(11)
+    vs, _ = views("opencv", ["planar"] * 6, rng)
+    guessed = calibrate_intrinsics(vs, OPENCV_START)
+    assert guessed.image_size == (1280, 960)
+    assert guessed.warnings[0].startswith("the image size 1280x960 is guessed as twice the start camera's centre")
+    given = calibrate_intrinsics(vs, OPENCV_START, image_size=(1280, 960))
+    assert not [w for w in given.warnings if "guessed" in w]
+    np.testing.assert_array_equal(given.camera_matrix, guessed.camera_matrix)
+    with pytest.raises(InputError, match="the image size is unknown"):
+        calibrate_intrinsics(vs)
+    with pytest.raises(InputError, match="the tsai model needs a start camera"):
+        calibrate_intrinsics(vs, model="tsai", image_size=(1280, 960))
+    with pytest.raises(InputError, match="image_size"):
+        calibrate_intrinsics(vs, image_size=(1280, 0))
+    imaged = [DetectedView(p, uv, f"v{k}", image_size=(1280, 960)) for k, (p, uv) in enumerate(vs)]
+    with pytest.raises(InputError, match="the image size 640x480 is not that of the images \\(1280x960\\)"):
+        calibrate_intrinsics(imaged, image_size=(640, 480))
+    mixed = imaged[:-1] + [DetectedView(*vs[-1], "odd", image_size=(640, 480))]
+    with pytest.raises(InputError, match="images of 2 sizes"):
+        calibrate_intrinsics(mixed)
+
+
+def test_no_start_camera_reaches_the_same_minimum():
+    """Without a start camera, Zhang's start with the centre at the image's centre: noise-free views
+    give the truth, and noisy ones the minimum reached from a start camera."""
+    rng = np.random.default_rng(5)
+    vs, _ = views("opencv", ["planar"] * 6, rng)
+    exact = calibrate_intrinsics(vs, image_size=(1280, 960))
+    np.testing.assert_allclose(exact.camera_matrix, K_TRUE, rtol=1e-9)
+    np.testing.assert_allclose(exact.dist_coeffs[:4], DIST_TRUE[:4], rtol=1e-7)
+    noisy = [(p, uv + rng.normal(0, 0.2, uv.shape)) for p, uv in vs]
+    a = calibrate_intrinsics(noisy, image_size=(1280, 960))
+    b = calibrate_intrinsics(noisy, OPENCV_START, image_size=(1280, 960))
+    np.testing.assert_allclose(a.x[:8], b.x[:8], rtol=1e-8, atol=1e-12)
