@@ -1,12 +1,14 @@
 """Camera intrinsics from many views of a mask (images) or of known points (points files).
 
-Calibrate the camera: OpenCV's model (fx, fy, cx, cy and dist_coeffs k1, k2, p1, p2, k3,
-k4-k6) or Tsai's (f, S_x, C_x, C_y and kappa1), with every view's pose. The start is Zhang's
-closed-form method on the planar views, or paper 2's linear method on a non-coplanar one; then
-maximum-likelihood Levenberg-Marquardt on the pixels of all views together (docs/intrinsics.md).
+Calibrate the camera: OpenCV's model (fx, fy, cx, cy and dist_coeffs k1, k2, p1, p2, k3, the
+rational k4-k6, the thin prism s1-s4, the tilted sensor's tau_x, tau_y) or Tsai's (f, S_x, C_x,
+C_y and kappa1), with every view's pose. The start is Zhang's closed-form method on the planar
+views, or paper 2's linear method on a non-coplanar one; then maximum-likelihood
+Levenberg-Marquardt on the pixels of all views together (docs/intrinsics.md).
 
 --estimate lists the terms to estimate. Distortion terms are estimated only when listed
-(default: k1,k2,p1,p2 for opencv, kappa1 for tsai); the projection terms (fx,fy,cx,cy or
+(default: k1,k2,p1,p2 for opencv, kappa1 for tsai; "rational", "thin_prism" and "tilted" name
+OpenCV's groups k4,k5,k6, s1,s2,s3,s4 and tau_x,tau_y); the projection terms (fx,fy,cx,cy or
 f,sx,cx,cy) are all estimated unless some of them are listed. The camera file (optional for
 opencv) gives the pixel pitch and the values of the terms that are kept; without one, the start
 is Zhang's closed form with the centre at the image's centre. Tsai's S_x needs a non-coplanar

@@ -8,9 +8,12 @@ with ``rvec_k`` (rad) and ``tvec_k`` (mm) those of camera_from_view_k (OpenCV's,
 ``cv2.solvePnP`` gives them; the view frame is the view's world or mask frame).
 
 - model ``"opencv"``: ``names`` is the estimated subset, in this order, of
-  :data:`OPENCV_TERMS` = (fx, fy, cx, cy, k1, k2, p1, p2, k3, k4, k5, k6): fx, fy, cx, cy in
-  px, the distortion as OpenCV's ``dist_coeffs``. The projection and its Jacobian are
-  ``cv2.projectPoints``' own (d/d rvec, tvec, fx, fy, cx, cy, dist).
+  :data:`OPENCV_TERMS` = (fx, fy, cx, cy, k1, k2, p1, p2, k3, k4, k5, k6, s1, s2, s3, s4,
+  tau_x, tau_y): fx, fy, cx, cy in px, the distortion as OpenCV's ``dist_coeffs`` (k4-k6 the
+  rational model's denominator, s1-s4 the thin prism, tau_x, tau_y the tilted sensor's angles,
+  rad). The projection and its Jacobian are ``cv2.projectPoints``' own (d/d rvec, tvec, fx, fy,
+  cx, cy, dist), with the shortest of OpenCV's 5, 8, 12 or 14 coefficients that holds every
+  estimated or non-zero term.
 - model ``"tsai"``: the estimated subset, in this order, of :data:`TSAI_TERMS` = (f, sx, cx,
   cy, kappa1), as :class:`calib.camera.Camera` defines them (f mm, S_x, C_x, C_y px, κ1 1/mm²);
   the projection and its analytic Jacobian are
@@ -27,10 +30,13 @@ from ..camera.projection import ProjectionModel
 from ..errors import InputError
 
 __all__ = ["MODELS", "OPENCV_TERMS", "TSAI_TERMS", "TERMS", "DEFAULT_ESTIMATE", "POSE_NAMES", "parameter_names",
-           "ViewModel", "start_values", "camera_from_values"]
+           "ViewModel", "start_values", "camera_from_values", "opencv_dist", "dist_length"]
 
 MODELS = ("opencv", "tsai")
-OPENCV_TERMS = ("fx", "fy", "cx", "cy", "k1", "k2", "p1", "p2", "k3", "k4", "k5", "k6")
+OPENCV_TERMS = ("fx", "fy", "cx", "cy", "k1", "k2", "p1", "p2", "k3", "k4", "k5", "k6", "s1", "s2", "s3", "s4",
+                "tau_x", "tau_y")
+#: OpenCV's lengths of dist_coeffs: (k1, k2, p1, p2, k3), + (k4, k5, k6), + (s1 ... s4), + (tau_x, tau_y).
+_DIST_LENGTHS = (5, 8, 12, 14)
 TSAI_TERMS = ("f", "sx", "cx", "cy", "kappa1")
 TERMS = {"opencv": OPENCV_TERMS, "tsai": TSAI_TERMS}
 #: The distortion terms estimated by default; the projection terms (fx, fy, cx, cy or f, sx,
@@ -38,7 +44,8 @@ TERMS = {"opencv": OPENCV_TERMS, "tsai": TSAI_TERMS}
 DEFAULT_ESTIMATE = {"opencv": ("k1", "k2", "p1", "p2"), "tsai": ("kappa1",)}
 PROJECTION_TERMS = {"opencv": ("fx", "fy", "cx", "cy"), "tsai": ("f", "sx", "cx", "cy")}
 POSE_NAMES = ("rx", "ry", "rz", "tx", "ty", "tz")
-_ALIASES = {"center": ("cx", "cy"), "centre": ("cx", "cy"), "f": ("fx", "fy")}
+_ALIASES = {"center": ("cx", "cy"), "centre": ("cx", "cy"), "f": ("fx", "fy"), "rational": ("k4", "k5", "k6"),
+            "thin_prism": ("s1", "s2", "s3", "s4"), "tilted": ("tau_x", "tau_y")}
 
 
 def parameter_names(model: str, estimate=None) -> tuple:
@@ -52,7 +59,9 @@ def parameter_names(model: str, estimate=None) -> tuple:
         only when named (None: :data:`DEFAULT_ESTIMATE`). The projection terms (opencv: fx, fy,
         cx, cy; tsai: f, sx, cx, cy) are all estimated unless some of them are named: then
         only those named are, and the others are kept from the camera file. For opencv,
-        "f" means fx and fy, and "center" cx and cy.
+        "f" means fx and fy, "center" cx and cy, "rational" k4, k5, k6 (OpenCV's
+        CALIB_RATIONAL_MODEL), "thin_prism" s1 ... s4 (CALIB_THIN_PRISM_MODEL) and "tilted"
+        tau_x, tau_y (CALIB_TILTED_MODEL).
 
     Returns
     -------
@@ -99,9 +108,9 @@ def start_values(model: str, camera: Camera) -> dict:
                 "kappa1": camera.kappa1}
     K = camera.camera_matrix(focal_mm=camera.focal_mm or camera.sensor_dy_mm)
     v = {"fx": K[0, 0], "fy": K[1, 1], "cx": K[0, 2], "cy": K[1, 2]}
-    dist = np.zeros(8)
+    dist = np.zeros(len(OPENCV_TERMS) - 4)
     if camera.dist_coeffs is not None and np.allclose(camera.distortion_matrix, K.ravel(), rtol=1e-12, atol=0):
-        d = np.asarray(camera.dist_coeffs[:8])
+        d = np.asarray(camera.dist_coeffs)
         dist[:len(d)] = d
     v.update(zip(OPENCV_TERMS[4:], dist.tolist()))
     return {k: float(x) for k, x in v.items()}
@@ -111,8 +120,8 @@ def camera_from_values(model: str, values: dict, camera: Camera) -> Camera:
     """The solved :class:`~calib.camera.Camera` of every term's value.
 
     opencv: ``Camera.from_camera_matrix(K, dist, pixel_size_mm)`` with the start camera's pixel
-    pitch (d_x, d_y) where it is known (else f in px), ``dist`` (k1, k2, p1, p2, k3), or all
-    eight when k4-k6 are non-zero. tsai: the start camera with f, S_x, C_x, C_y and κ1 set.
+    pitch (d_x, d_y) where it is known (else f in px), ``dist`` (:func:`opencv_dist`). tsai: the
+    start camera with f, S_x, C_x, C_y and κ1 set.
     """
     if model == "tsai":
         return camera.replace(focal_mm=float(values["f"]), sx=float(values["sx"]), cx=float(values["cx"]),
@@ -124,9 +133,17 @@ def camera_from_values(model: str, values: dict, camera: Camera) -> Camera:
 
 
 def opencv_dist(values: dict) -> np.ndarray:
-    """OpenCV's dist_coeffs of the values: 5, or 8 when any of k4, k5, k6 is non-zero."""
+    """OpenCV's dist_coeffs of the values: the shortest of 5, 8, 12 or 14 that holds every
+    non-zero term."""
     d = np.array([values[n] for n in OPENCV_TERMS[4:]], dtype=float)
-    return d if np.any(d[5:]) else d[:5]
+    return d[:dist_length(np.flatnonzero(d))]
+
+
+def dist_length(indices) -> int:
+    """The shortest of OpenCV's lengths of dist_coeffs (5, 8, 12, 14) that holds the
+    coefficients of ``indices`` (0 for k1)."""
+    last = max(indices, default=0)
+    return next(n for n in _DIST_LENGTHS if n > last)
 
 
 class ViewModel:
@@ -152,8 +169,8 @@ class ViewModel:
         self.uv = np.ascontiguousarray(uv_px, dtype=float)
         self.obs = self.uv.reshape(-1)
         if model == "opencv":
-            rational = any(n in names for n in ("k4", "k5", "k6")) or any(fixed[n] for n in ("k4", "k5", "k6"))
-            self._ndist = 8 if rational else 5
+            used = [i for i, n in enumerate(OPENCV_TERMS[4:]) if n in self.names or fixed[n]]
+            self._ndist = dist_length(used)
             self._cols = [6 + OPENCV_TERMS.index(n) for n in self.names]
             self._index = [OPENCV_TERMS.index(n) for n in self.names]
             self._base = np.array([fixed[n] for n in OPENCV_TERMS])

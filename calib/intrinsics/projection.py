@@ -38,16 +38,14 @@ from ..checks import check_array, check_image_size, check_transform
 from ..errors import InputError
 from ..transforms import rvec_from_matrix
 from .covariance import ViewBlockCovariance
+from .model import OPENCV_TERMS, TSAI_TERMS, dist_length
 
 __all__ = ["INTRINSIC_NAMES", "camera_with", "check_image_size", "intrinsic_values", "project_with_jacobian",
            "projection_sigma_map", "projection_sigma_px", "projection_sigma_summary"]
 
 #: The intrinsic parameters of each model, in the order of the parameter vector (a calibration
 #: estimates a subset, in this order).
-INTRINSIC_NAMES = {
-    "opencv": ("fx", "fy", "cx", "cy", "k1", "k2", "p1", "p2", "k3", "k4", "k5", "k6"),
-    "tsai": ("f", "sx", "cx", "cy", "kappa1"),
-}
+INTRINSIC_NAMES = {"opencv": OPENCV_TERMS, "tsai": TSAI_TERMS}
 
 _POSE_NAMES = ("rx", "ry", "rz", "tx", "ty", "tz")
 #: Points per block of the σ computation (bounds the memory of the (M, 2, P) Jacobian).
@@ -82,13 +80,13 @@ def _check_model(camera: Camera, model: str, names) -> tuple:
     return names
 
 
-def _opencv_parts(camera: Camera) -> tuple[np.ndarray, np.ndarray]:
-    """Camera matrix (3, 3) and the dist_coeffs padded to at least 8 values."""
-    dist = np.zeros(8)
-    if camera.dist_coeffs is not None:
-        d = np.asarray(camera.dist_coeffs, dtype=float)
-        dist = d if len(d) >= 8 else np.concatenate([d, np.zeros(8 - len(d))])
-    return camera.camera_matrix(), dist
+def _opencv_parts(camera: Camera, names=()) -> tuple[np.ndarray, np.ndarray]:
+    """Camera matrix (3, 3) and the dist_coeffs padded to at least 8 values, and to the length
+    of OpenCV's (12, 14) that holds the distortion terms ``names``."""
+    d = np.zeros(0) if camera.dist_coeffs is None else np.asarray(camera.dist_coeffs, dtype=float)
+    terms = INTRINSIC_NAMES["opencv"][4:]
+    n = max(8, len(d), dist_length([terms.index(t) for t in names if t in terms]))
+    return camera.camera_matrix(), np.concatenate([d, np.zeros(n - len(d))])
 
 
 def intrinsic_values(camera: Camera, model: str, names) -> np.ndarray:
@@ -103,9 +101,9 @@ def intrinsic_values(camera: Camera, model: str, names) -> np.ndarray:
     if model == "tsai":
         v = {"f": camera.focal_mm, "sx": camera.sx, "cx": camera.cx, "cy": camera.cy, "kappa1": camera.kappa1}
     else:
-        K, dist = _opencv_parts(camera)
+        K, dist = _opencv_parts(camera, INTRINSIC_NAMES["opencv"])
         v = {"fx": K[0, 0], "fy": K[1, 1], "cx": K[0, 2], "cy": K[1, 2]}
-        v.update(zip(INTRINSIC_NAMES["opencv"][4:], dist[:8]))
+        v.update(zip(INTRINSIC_NAMES["opencv"][4:], dist))
     return np.array([v[n] for n in names], dtype=float)
 
 
@@ -123,11 +121,11 @@ def camera_with(camera: Camera, model: str, names, values) -> Camera:
         return camera.replace(focal_mm=v.get("f", camera.focal_mm), sx=v.get("sx", camera.sx),
                               cx=v.get("cx", camera.cx), cy=v.get("cy", camera.cy),
                               kappa1=v.get("kappa1", camera.kappa1))
-    K, dist = _opencv_parts(camera)
+    K, dist = _opencv_parts(camera, names)
     for i, n in enumerate(("fx", "fy", "cx", "cy")):
         if n in v:
             K[(0, 1, 0, 1)[i], (0, 1, 2, 2)[i]] = v[n]
-    for i, n in enumerate(INTRINSIC_NAMES["opencv"][4:]):
+    for i, n in enumerate(INTRINSIC_NAMES["opencv"][4:len(dist) + 4]):
         if n in v:
             dist[i] = v[n]
     pitch = (camera.dx_mm, camera.sensor_dy_mm) if camera.pitch_known else None
@@ -170,7 +168,7 @@ def project_with_jacobian(camera: Camera, model: str, names, camera_from_view: n
         r, J = pm.residuals_and_jacobian(x, np.zeros((n, 2)))  # observed 0: the residuals are the pixels
         J = J.reshape(n, 2, -1)
         return r.reshape(n, 2), J[:, :, 6:].copy(), J[:, :, :6].copy()
-    K, dist = _opencv_parts(camera)
+    K, dist = _opencv_parts(camera, names)
     uv, jac = cv2.projectPoints(p, x_pose[:3], x_pose[3:], K, dist)
     jac = jac.reshape(n, 2, -1)
     column = {"fx": 6, "fy": 7, "cx": 8, "cy": 9}

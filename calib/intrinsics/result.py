@@ -139,7 +139,8 @@ class IntrinsicsResult:
 
     @property
     def dist_coeffs(self) -> np.ndarray:
-        """OpenCV's coefficients (k1, k2, p1, p2, k3[, k4, k5, k6]) of :attr:`camera_matrix`; for
+        """OpenCV's coefficients (k1, k2, p1, p2, k3[, k4, k5, k6[, s1 ... s4[, tau_x, tau_y]]]) of
+        :attr:`camera_matrix`; for
         tsai fitted to κ1 (:func:`calib.io.opencv_distortion`)."""
         return opencv_distortion(self.camera)[0]
 

@@ -36,7 +36,7 @@ from ..checks import check_image_size
 from ..errors import DegenerateConfigurationError, InputError
 from ..lsq import MAX_NORMAL_CONDITION, schur_levenberg_marquardt, schur_step, single_threaded
 from .covariance import ViewBlockCovariance
-from .model import ViewModel, camera_from_values, parameter_names, start_values
+from .model import OPENCV_TERMS, ViewModel, camera_from_values, parameter_names, start_values
 from .pictures import coverage_warning
 from .result import IntrinsicsResult, ViewFit
 from .start import default_camera, is_planar, start_intrinsics
@@ -199,7 +199,8 @@ def calibrate_intrinsics(views, camera: Camera | None = None, *, model: str = "o
         centre, no distortion, the pixel pitch unknown
         (:func:`calib.intrinsics.start.default_camera`).
     model : {"opencv", "tsai"}
-        "opencv": fx, fy, cx, cy and OpenCV's dist_coeffs (k1, k2, p1, p2, k3, k4-k6);
+        "opencv": fx, fy, cx, cy and OpenCV's dist_coeffs (k1, k2, p1, p2, k3, k4-k6, s1-s4,
+        tau_x, tau_y);
         "tsai": f, S_x, C_x, C_y and κ1 (calib.camera.Camera).
     estimate : iterable of str, str or None
         The terms to estimate (:func:`calib.intrinsics.model.parameter_names`). Default: the
@@ -367,6 +368,6 @@ def _result(model, names, fixed, camera, views, point_index, fit, rejected, imag
 def held_terms(model: str, names, fixed: dict) -> list:
     """A warning for each distortion term that is not estimated but held at a non-zero value of
     the start camera (a previous calibration's k3, say): the other terms are fitted around it."""
-    terms = ("kappa1",) if model == "tsai" else ("k1", "k2", "p1", "p2", "k3", "k4", "k5", "k6")
+    terms = ("kappa1",) if model == "tsai" else OPENCV_TERMS[4:]
     return [f"{t} is not estimated: held at the start camera's value {fixed[t]:.6g} (estimate it, or start from "
             f"a camera file without it)" for t in terms if t not in names and fixed.get(t, 0.0) != 0.0]
