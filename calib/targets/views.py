@@ -87,23 +87,36 @@ def _detect_job(args) -> tuple:
         return path, None, ImageError(f"{type(exc).__name__}: {' '.join(str(exc).split())}", f"image {path}")
 
 
+def _default_signals() -> None:
+    """In a worker process: SIGINT ignored (Ctrl-C reaches the whole process group; the parent
+    stops the workers) and SIGTERM and SIGHUP back to their default action unless they are ignored
+    (``nohup``), so that the parent's ``terminate`` ends a worker at once. A handler written in
+    Python, inherited through the fork, would run only when the worker's OpenCV call returns
+    (seconds to minutes on a large image)."""
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+    for name in ("SIGTERM", "SIGHUP"):
+        signum = getattr(signal, name, None)
+        if signum is not None and signal.getsignal(signum) != signal.SIG_IGN:
+            signal.signal(signum, signal.SIG_DFL)
+
+
 def _worker_start() -> None:
-    """Initializer of the ``jobs`` worker processes: SIGINT ignored (Ctrl-C reaches the whole
-    process group; the parent stops the workers), and every BLAS library (threadpoolctl) on one
-    thread for the worker's life. The workers already use one core each; threads of their own
-    would compete with the other workers for the same cores. OpenCV's threads are left alone:
+    """Initializer of the ``jobs`` worker processes: the signals of :func:`_default_signals`, and
+    every BLAS library (threadpoolctl) on one thread for the worker's life. The workers already
+    use one core each; threads of their own would compete with the other workers for the same
+    cores. OpenCV's threads are left alone:
     ``cv2.setNumThreads`` in a forked worker, once the parent has run OpenCV's parallel loops,
     waits forever for the parent's pool threads, which a fork does not copy (measured: the
     second ``jobs=2`` batch of the throughput study hung)."""
     from threadpoolctl import threadpool_limits
 
-    signal.signal(signal.SIGINT, signal.SIG_IGN)
+    _default_signals()
     threadpool_limits(1)
 
 
 def _child_detection(conn, path: str, mask: Mask, gray: np.ndarray) -> None:
     """The body of :func:`_detect_in_child`'s process: detect, send the result, end."""
-    signal.signal(signal.SIGINT, signal.SIG_IGN)
+    _default_signals()
     conn.send(_detect_job((path, mask, gray)))
     conn.close()
 
