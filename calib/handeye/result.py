@@ -81,14 +81,16 @@ class HandEyeResult:
           against its own single-view pose (intrinsics kept): ``translation_mm`` (rms over
           stations of the distance at the mask points' centroid), ``rotation_deg`` (rms
           angle), ``rms_px`` (the station's pixels reprojected through the prediction, rms
-          over all points), their maxima, ``n_folds``, ``subsampled`` (more than
-          MAX_LOO_FOLDS stations: every n-th left out), ``one_step`` (more than
+          over all points), their maxima, ``n_folds``, ``subsampled`` (only part of the
+          stations left out: never by default), ``one_step`` (more than
           LOO_REFIT_MAX_STATIONS stations: each refit is one Gauss–Newton step from the full
           fit) and per-station ``stations``;
           None with too few stations;
         - ``loo_robot_exact``: the same for the robot-exact fit, when another model is used;
         - ``jackknife``: {transform name: {``rotation_deg``, ``position_mm``}} σ over the
-          refits, ``σ_J² = (K−1)/K Σ_k (θ_(k) − θ̄)²`` per axis (the axes of ``uncertainty``);
+          refits, the full jackknife ``σ_J² = (n−1)/n Σ_i (θ_(i) − θ̄)²`` over n stations per axis
+          (the axes of ``uncertainty``; a subsample of K folds is scaled for n,
+          :func:`calib.handeye.validation.jackknife`);
           ``jackknife_ratio``: rms jackknife σ over rms reported σ, rotation and position;
         - ``sandwich``: the station-cluster (linearised jackknife) σ of the same estimate;
         - ``robot_sigma`` {``rotation_deg``, ``position_mm``}: the robot-pose σ per axis

@@ -175,8 +175,8 @@ def calibrate_hand_eye(world_from_flange, views, camera: Camera, *, world_from_m
     cartesian_tol_deg : float
         Flange rotations that agree to this angle make a pure-translation group.
     validation : bool
-        Leave each station out in turn (at most MAX_LOO_FOLDS, evenly spaced) and predict
-        it: ``result.validation``. "auto" always does when it finds robot errors. With more
+        Leave each station out in turn and predict it, and the station jackknife:
+        ``result.validation``. "auto" always does when it finds robot errors. With more
         than LOO_REFIT_MAX_STATIONS stations each left-out solution is one Gauss–Newton step
         from the full fit rather than a full refit (the same to well below its σ).
 

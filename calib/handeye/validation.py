@@ -21,7 +21,8 @@ from .uncertainty import scaled_blocks, whitening
 
 # --- leave one station out -----------------------------------------------------------------
 
-#: At most this many leave-one-out refits; with more stations, an evenly spaced subset is left out.
+#: At most this many full leave-one-out refits; above it, every station is still left out when
+#: the refits are one Gauss–Newton step each (cheap at any n), else an evenly spaced subset.
 MAX_LOO_FOLDS = 50
 #: With more stations than this, each left-out solution is one Gauss–Newton step from the full
 #: fit (:func:`one_step_refits`) instead of a full Levenberg–Marquardt refit: leaving one of
@@ -31,8 +32,10 @@ LOO_REFIT_MAX_STATIONS = 50
 
 
 def loo_folds(n_stations: int) -> list:
-    """Indices of the stations left out in turn: all, or MAX_LOO_FOLDS evenly spaced."""
-    if n_stations <= MAX_LOO_FOLDS:
+    """Indices of the stations left out in turn: all of them when there are at most
+    MAX_LOO_FOLDS or the refits are one-step (more than LOO_REFIT_MAX_STATIONS stations),
+    else MAX_LOO_FOLDS evenly spaced (:func:`jackknife` scales for the subsample)."""
+    if n_stations <= MAX_LOO_FOLDS or n_stations > LOO_REFIT_MAX_STATIONS:
         return list(range(n_stations))
     return sorted(set(np.rint(np.linspace(0, n_stations - 1, MAX_LOO_FOLDS)).astype(int).tolist()))
 
@@ -144,11 +147,27 @@ def loo_summary(loo: dict, n_stations: int, n_folds: int) -> dict:
     return out
 
 
-def jackknife(transforms: list, full: np.ndarray) -> dict:
-    """σ_J (rotation deg about the left frame's axes, position mm) over leave-one-out refits."""
+def jackknife(transforms: list, full: np.ndarray, n_stations: int | None = None) -> dict:
+    """σ_J (rotation deg about the left frame's axes, position mm) over leave-one-out refits.
+
+    ``transforms``: the K refits θ_(k), each without one station, of a fit on
+    ``n_stations`` = n stations (default K: every station left out once). With all n
+    single deletions this is the full jackknife (Efron and Tibshirani 1993, eq. 11.5),
+    ``σ_J² = (n−1)/n Σ_{i=1..n} (θ_(i) − θ̄)² = (n−1)²/n · S²`` per axis, where
+    ``S² = Σ_i (θ_(i) − θ̄)² / (n−1)`` is the spread of the n leave-one-out values. When
+    only K < n of them are computed (a subsample of the single deletions), S² is
+    estimated without bias, as for a simple random sample drawn without replacement, by
+    ``s² = Σ_{k=1..K} (θ_(k) − θ̄_K)² / (K−1)``, so
+
+        ``σ_J² = (n−1)² / (n (K−1)) · Σ_k (θ_(k) − θ̄_K)²``,
+
+    which is the full formula at K = n. Using the subsample's own (K−1)/K instead
+    understates σ_J by sqrt((K−1)/(n−1)) (0.48 for 50 folds of 214 stations).
+    """
     d = np.array([_transform_delta(T, full) for T in transforms])
     K = len(d)
-    sd = np.sqrt((K - 1) / K * np.sum((d - d.mean(axis=0)) ** 2, axis=0))
+    n = K if n_stations is None else n_stations
+    sd = np.sqrt((n - 1) ** 2 / (n * max(K - 1, 1)) * np.sum((d - d.mean(axis=0)) ** 2, axis=0))
     return {"rotation_deg": sd[:3].tolist(), "position_mm": sd[3:].tolist()}
 
 
@@ -196,9 +215,9 @@ def validation_summary(fit, eye_in_hand) -> dict:
     if fit.loo_exact is not None and fit.kind != "exact":
         out["loo_robot_exact"] = loo_summary(fit.loo_exact, K, n_folds)
         out["loo_robot_exact"].pop("stations")
-    out["jackknife"] = {X_name: jackknife(loo["X"], fit.joint.X)}
+    out["jackknife"] = {X_name: jackknife(loo["X"], fit.joint.X, K)}
     if fit.joint.lay["y"] is not None:
-        out["jackknife"][Y_name] = jackknife(loo["Y"], fit.joint.Y)
+        out["jackknife"][Y_name] = jackknife(loo["Y"], fit.joint.Y, K)
     out["jackknife_ratio"] = {}
     for name, jk in out["jackknife"].items():
         u = fit.uncertainty[name]

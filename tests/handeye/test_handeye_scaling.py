@@ -128,8 +128,9 @@ def test_one_step_leave_one_out_matches_the_refits(monkeypatch, kwargs):
     views = cell.views(0.3, rng)
     fast = calibrate_hand_eye(cell.world_from_flange, views, cell.camera, fix_focal=True, **kwargs).validation
     monkeypatch.setattr(validation, "LOO_REFIT_MAX_STATIONS", 10**6)
+    monkeypatch.setattr(validation, "MAX_LOO_FOLDS", 10**6)
     slow = calibrate_hand_eye(cell.world_from_flange, views, cell.camera, fix_focal=True, **kwargs).validation
-    assert fast["loo"]["n_folds"] == slow["loo"]["n_folds"] == 50
+    assert fast["loo"]["n_folds"] == slow["loo"]["n_folds"] == 56
     for key in ("rms_px", "translation_mm", "rotation_deg"):
         assert fast["loo"][key] == pytest.approx(slow["loo"][key], rel=1e-3)
     for name, jk in slow["jackknife"].items():
