@@ -14,7 +14,9 @@ robot-pose σ as its prior (the MAP), and --robot-sigma DEG,MM gives that σ ins
 result is validated by leaving each station out in turn: the summary says how well a new
 station is predicted.
 
-Images are matched to POSES.csv rows by their path, file name or file stem. An image in which
+Images are matched to POSES.csv rows by their path, file name or file stem, whatever the row's
+extension (a row pos0.bmp names the image pos0.png); two images matched to one row are an
+error naming both. An image in which
 the mask is not found is reported and skipped (exit code 1 if the rest succeed).
 
 --overlay draws each station's detections and their reprojection through the joint hand-eye

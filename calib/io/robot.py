@@ -233,7 +233,10 @@ def pose_for_image(path: str, poses: dict, source: str) -> tuple[str, np.ndarray
     Parameters
     ----------
     path : str
-        An image path; a row matches it by the whole path, the file name or the file stem.
+        An image path; a row matches it by the whole path, the file name or the file stem,
+        else by the stem of the row's own file name whatever its extension (a row
+        ``pos0.bmp`` names the image ``pos0.png``). Two rows with that one stem are an
+        :class:`~calib.errors.InputError` naming both.
     poses : dict
         Row name -> world_from_flange (4, 4), mm.
     source : str
@@ -245,24 +248,32 @@ def pose_for_image(path: str, poses: dict, source: str) -> tuple[str, np.ndarray
         The row name and its world_from_flange.
     """
     name = os.path.basename(path)
-    for key in (path, name, os.path.splitext(name)[0]):
+    stem = os.path.splitext(name)[0]
+    for key in (path, name, stem):
         if key in poses:
             return key, poses[key]
+    rows = [k for k in poses if os.path.splitext(os.path.basename(k))[0] == stem]
+    if len(rows) > 1:
+        raise InputError(f"image {path!r} matches the rows {brief(rows[0])} and {brief(rows[1])} by its stem "
+                         f"{stem!r}: one station has one row", source)
+    if rows:
+        return rows[0], poses[rows[0]]
     raise InputError(f"no row for image {path!r} (rows name e.g. {brief(next(iter(poses)))})", source)
 
 
 def poses_for_images(paths: list, poses: dict, source: str) -> list:
     """world_from_flange (4, 4), mm, of each image, matched as :func:`pose_for_image` does.
 
-    Two images matched to one row (the same file name in two folders, or an image given twice)
-    are an :class:`~calib.errors.InputError`, not two stations at one pose.
+    Two images matched to one row (the same file name in two folders, two images with one stem
+    and different extensions, or an image given twice) are an
+    :class:`~calib.errors.InputError`, not two stations at one pose.
     """
     rows, out = {}, []
     for path in paths:
         key, pose = pose_for_image(path, poses, source)
         if key in rows:
             raise InputError(f"images {rows[key]!r} and {path!r} both match the row {brief(key)}: one row is one "
-                             "station (name the rows by the images' paths to tell them apart)", source)
+                             "station (name the rows by the images' paths or file names to tell them apart)", source)
         rows[key] = path
         out.append(pose)
     return out

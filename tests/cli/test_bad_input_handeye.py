@@ -100,3 +100,25 @@ def test_failed_run_makes_no_output_folder(tmp_path):
     check_clean_failure(args, cwd=tmp_path, code=EXIT_DEGENERATE, names=blank,
                         problem=r"not found|no .*found", inputs=inputs, outputs=[tmp_path / "he.json"],
                         folders=[new, tmp_path])
+
+
+def test_two_images_with_one_stem(tmp_path):
+    """Rows match images by stem whatever the extension: 0.png and 0.jpg both name the row 0.png."""
+    inputs, args = _run(tmp_path)
+    twin = inputs[3].with_suffix(".jpg")
+    twin.write_bytes(inputs[3].read_bytes())
+    out = tmp_path / "he.json"
+    check_clean_failure([*args, twin, "--json", out], cwd=tmp_path, code=EXIT_INPUT, names="0.jpg",
+                        problem=r"images .*0\.png.* and .*0\.jpg.* both match the row .?0\.png",
+                        inputs=[*inputs, twin], outputs=[out])
+
+
+def test_two_rows_with_one_stem(tmp_path):
+    """An image matched by its stem alone to the rows 0.bmp and 0.tif: ambiguous, both named."""
+    inputs, args = _run(tmp_path)
+    lines = inputs[2].read_text().splitlines()
+    row = next(line for line in lines if line.startswith("0.png,"))
+    rows = [row.replace("0.png", "0.bmp", 1), row.replace("0.png", "0.tif", 1)]
+    inputs[2].write_text("\n".join([line for line in lines if line != row] + rows) + "\n")
+    check_clean_failure(args, cwd=tmp_path, code=EXIT_INPUT, names="0.tif",
+                        problem=r"0\.png.* matches the rows .?0\.bmp.? and .?0\.tif.? by its stem", inputs=inputs)
