@@ -19,6 +19,11 @@ extension (a row pos0.bmp names the image pos0.png); two images matched to one r
 error naming both. An image in which
 the mask is not found is reported and skipped (exit code 1 if the rest succeed).
 
+--points VIEW.txt... gives the stations as detected correspondences instead of images: one
+points file per station (Tsai's 'xw yw zw Xf Yf' lines in the mask frame, mm, or CSV x,y,z,u,v,
+as --points-out writes them), matched to the rows by stem like images (a row pos0.png names
+pos0.txt). --mask is then optional (it only gives a known mask pose); --overlay needs images.
+
 --overlay draws each station's detections and their reprojection through the joint hand-eye
 solution (residuals magnified, the mask's axes); --points-out writes each station's detected
 correspondences (mask frame, mm; pixels) in Tsai's points format. Both name the files by the
@@ -33,10 +38,10 @@ import numpy as np
 import yaml
 
 from ..camera import load_camera
-from ..errors import UsageError
+from ..errors import InputError, UsageError
 from ..handeye import ROBOT_MODELS, calibrate_hand_eye, write_station_overlays, write_station_points
-from ..io import ROBOT_ROTATIONS, load_robot_poses, poses_for_images, write_atomic, write_json
-from ..targets import load_mask
+from ..io import ROBOT_ROTATIONS, load_points, load_robot_poses, poses_for_images, write_atomic, write_json
+from ..targets import Detection, load_mask
 from ._batch import detect_images, plan_image_outputs, report_failures, split_detections
 from ._output import Outputs
 from ._parsing import add_command, check_jobs, parse_estimate
@@ -47,6 +52,7 @@ EPILOG = """examples:
   calib handeye --camera cam.yaml --mask board_on_flange.yaml --robot poses.csv --eye-to-hand img*.png
   calib handeye --camera cam.yaml --mask mask.yaml --robot poses.csv --robot-model estimated images/*.png
   calib handeye --camera cam.yaml --mask mask.yaml --robot poses.csv --robot-sigma 0.02,0.2 images/*.png
+  calib handeye --camera cam.yaml --robot poses.csv --robot-units m --points points/*.txt --json handeye.json
   calib handeye --camera cam.yaml --mask mask.yaml --robot ur_poses.csv --robot-units m \\
                 --robot-rotation rotvec images/*.png          # UR: image,x,y,z,rx,ry,rz (rotation vector, rad)
 """
@@ -56,13 +62,16 @@ def add_parser(sub) -> None:
     """Add ``calib handeye`` to the subcommands ``sub``."""
     he = add_command(sub, "handeye", sys.modules[__name__], epilog=EPILOG)
     he.add_argument("--camera", required=True, metavar="CAMERA.yaml", help="camera file (as for extrinsics)")
-    he.add_argument("--mask", required=True, metavar="MASK.yaml",
-                    help="mask file; world_from_mask (eye-in-hand) or flange_from_mask (eye-to-hand) in it "
-                    "makes the mask pose known")
+    he.add_argument("--mask", metavar="MASK.yaml",
+                    help="mask file (needed with images); world_from_mask (eye-in-hand) or flange_from_mask "
+                    "(eye-to-hand) in it makes the mask pose known")
     he.add_argument("--robot", required=True, metavar="POSES.csv",
                     help="world_from_flange per image: CSV image,x,y,z,qx,qy,qz,qw; image,x,y,z,rz,ry,rx or "
                     "image,x,y,z,a,b,c (z-y-x, deg); image,m00..m33; see --robot-rotation")
-    he.add_argument("images", nargs="+", metavar="IMAGE", help="images of the mask, one per robot station")
+    he.add_argument("images", nargs="*", metavar="IMAGE", help="images of the mask, one per robot station")
+    he.add_argument("--points", nargs="+", metavar="VIEW.txt",
+                    help="instead of images: one points file per station (Tsai 'xw yw zw Xf Yf' in the mask "
+                    "frame, or CSV x,y,z,u,v), matched to the rows by stem")
     he.add_argument("--robot-units", choices=("mm", "m"), default="mm", help="unit of x, y, z in POSES.csv")
     he.add_argument("--robot-rotation", choices=ROBOT_ROTATIONS, default=None,
                     help="rotation form of POSES.csv, needed when the header does not say it (e.g. rx,ry,rz): "
@@ -142,28 +151,61 @@ def in_cli_words(message: str) -> str:
     return " ".join(message.split())
 
 
-def run(args) -> bool:
-    """Run ``calib handeye``; True when every image gave a station."""
+def check_station_source(args) -> list:
+    """The stations' files, images (with --mask) or --points files, never both; --overlay and
+    --jobs only with images."""
+    if args.points and args.images:
+        raise UsageError(f"give images or --points, not both (got the image {args.images[0]!r})")
+    if not args.points and not args.images:
+        raise UsageError("give the images of the mask after the options, or --points VIEW.txt...")
+    if args.images and not args.mask:
+        raise UsageError("images need --mask MASK.yaml (the mask to detect in them)")
+    if args.points and args.overlay:
+        raise UsageError("--overlay draws on the images: it cannot be given with --points (no image to draw on)")
+    if args.points and args.jobs != 1:
+        raise UsageError("--jobs sets the processes that detect in images: it does nothing with --points")
     check_jobs(args.jobs)
+    return args.points or args.images
+
+
+def load_station_points(paths: list) -> list:
+    """(path, Detection, error) of each --points file, as :func:`detect_images` gives for images:
+    a file that cannot be read is one failure, not the end of the batch."""
+    out = []
+    for path in paths:
+        try:
+            p_mask, uv_px = load_points(path)
+        except InputError as exc:
+            out.append((path, None, exc))
+            continue
+        out.append((path, Detection(np.arange(len(p_mask)), uv_px, p_mask, None), None))
+    return out
+
+
+def run(args) -> bool:
+    """Run ``calib handeye``; True when every image (or points file) gave a station."""
+    files = check_station_source(args)
     robot = robot_model_arguments(args)
     estimate = parse_estimate(args.estimate, fix_focal=args.fix_focal)
-    outputs = Outputs.plan(args, [("camera file", args.camera), ("mask file", args.mask),
-                                  ("robot poses", args.robot), *(("image", p) for p in args.images)],
+    kind = "points file" if args.points else "image"
+    outputs = Outputs.plan(args, [("camera file", args.camera), *([("mask file", args.mask)] if args.mask else []),
+                                  ("robot poses", args.robot), *((kind, p) for p in files)],
                            files=("json", "yaml"), folders=("overlay", "points_out"))
-    stems = plan_image_outputs(outputs, args.images, overlay=args.overlay, points_out=args.points_out)
+    stems = plan_image_outputs(outputs, files, overlay=args.overlay, points_out=args.points_out)
     camera = load_camera(args.camera)
-    mask = load_mask(args.mask)
+    mask = load_mask(args.mask) if args.mask else None
     poses = load_robot_poses(args.robot, args.robot_units, args.robot_rotation)
-    flange_of = dict(zip(args.images, poses_for_images(args.images, poses, f"robot poses {args.robot}")))
-    found, failures = split_detections(detect_images(args.images, mask, args.jobs))
-    report_failures(failures, fatal=not found)  # nothing to calibrate: the first image's error
+    flange_of = dict(zip(files, poses_for_images(files, poses, f"robot poses {args.robot}")))
+    detected = load_station_points(files) if args.points else detect_images(files, mask, args.jobs)
+    found, failures = split_detections(detected)
+    report_failures(failures, fatal=not found)  # nothing to calibrate: the first file's error
     names, detections = [p for p, _ in found], [d for _, d in found]
     views = [(d.p_mask, d.uv_px) for d in detections]
     world_from_flange = [flange_of[p] for p in names]
     known = {}
-    if args.eye_to_hand and mask.flange_from_mask is not None:
+    if mask is not None and args.eye_to_hand and mask.flange_from_mask is not None:
         known["flange_from_mask"] = mask.flange_from_mask
-    if not args.eye_to_hand and mask.world_from_mask_known:
+    if mask is not None and not args.eye_to_hand and mask.world_from_mask_known:
         known["world_from_mask"] = mask.world_from_mask
     result = calibrate_hand_eye(world_from_flange, views, camera, eye_to_hand=args.eye_to_hand,
                                 fix_focal=True if args.fix_focal else None, estimate=estimate,

@@ -7,7 +7,11 @@ from pathlib import Path
 import cv2
 import numpy as np
 import pytest
-from badinput import EXIT_DEGENERATE, EXIT_INPUT, EXIT_USAGE, check_clean_failure
+from badinput import EXIT_DEGENERATE, EXIT_INPUT, EXIT_USAGE, check_clean_failure, run_calib
+
+from calib.io import save_points
+from calib.targets import load_mask
+from calib.targets.detection import detect_file
 
 ROSI = Path(__file__).resolve().parents[1] / "data" / "images" / "rosi_10x10"
 
@@ -122,3 +126,53 @@ def test_two_rows_with_one_stem(tmp_path):
     inputs[2].write_text("\n".join([line for line in lines if line != row] + rows) + "\n")
     check_clean_failure(args, cwd=tmp_path, code=EXIT_INPUT, names="0.tif",
                         problem=r"0\.png.* matches the rows .?0\.bmp.? and .?0\.tif.? by its stem", inputs=inputs)
+
+
+# -- --points ---------------------------------------------------------------------------------
+
+def _points_run(tmp_path):
+    """Six stations as points files (written from the images' detections) and the rest of a run."""
+    inputs, args = _run(tmp_path)
+    mask = load_mask(inputs[1])
+    points = []
+    for image in [*inputs[3:], ROSI / "6.png", ROSI / "9.png", ROSI / "12.png"]:
+        d = detect_file(image, mask)
+        points.append(inputs[0].parent / (image.stem + ".txt"))
+        save_points(points[-1], d.p_mask, d.uv_px)
+    return inputs[:3] + points, ["handeye", "--camera", inputs[0], "--robot", inputs[2], "--robot-units", "m",
+                                 "--points", *points]
+
+
+@pytest.mark.parametrize("options, names, problem", [
+    (["--overlay", "ov"], "--overlay", "cannot be given with --points"),
+    (["--jobs", "2"], "--jobs", "does nothing with --points"),
+])
+def test_image_only_options_with_points(tmp_path, options, names, problem):
+    inputs, args = _points_run(tmp_path)
+    out = tmp_path / "he.json"
+    check_clean_failure([*args, *options, "--json", out], cwd=tmp_path, code=EXIT_USAGE, names=names,
+                        problem=problem, inputs=inputs, outputs=[out], folders=[tmp_path / "ov"])
+
+
+def test_images_and_points_together(tmp_path):
+    inputs, args = _points_run(tmp_path)
+    image = ROSI / "0.png"
+    check_clean_failure([*args[:7], "--mask", ROSI / "mask.yaml", image, *args[7:]], cwd=tmp_path,
+                        code=EXIT_USAGE, names="0.png", problem="images or --points, not both", inputs=inputs)
+
+
+def test_images_without_a_mask(tmp_path):
+    inputs, args = _run(tmp_path)
+    check_clean_failure([a for a in args if a not in ("--mask", inputs[1])], cwd=tmp_path, code=EXIT_USAGE,
+                        names="--mask", problem="images need --mask", inputs=inputs)
+
+
+def test_a_bad_points_file_among_good_ones(tmp_path):
+    """A points file that cannot be read is reported and skipped: the station is lost, not the run."""
+    inputs, args = _points_run(tmp_path)
+    inputs[4].write_text("1 2 3 4\n")
+    proc = run_calib(*args, cwd=tmp_path)
+    assert proc.returncode == 1, proc.stderr
+    lines = [line for line in proc.stderr.splitlines() if line.startswith("calib: error:")]
+    assert len(lines) == 1 and "1.txt" in lines[0] and "line 1" in lines[0], proc.stderr
+    assert "Traceback" not in proc.stderr
