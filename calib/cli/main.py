@@ -60,6 +60,8 @@ def command_module(name: str):
         from . import intrinsics as module
     elif name == "handeye":
         from . import handeye as module
+    elif name == "rig":
+        from . import rig as module
     elif name == "slit":
         from . import slit as module
     elif name == "render":
@@ -90,7 +92,7 @@ class _Commands(Mapping):
 
 
 #: The commands, in the order of ``calib --help``: name -> module (imported on lookup: :func:`command_module`).
-COMMANDS = _Commands(("extrinsics", "intrinsics", "handeye", "slit", "render", "demo"))
+COMMANDS = _Commands(("extrinsics", "intrinsics", "handeye", "rig", "slit", "render", "demo"))
 
 
 def exit_code(exc: BaseException) -> int:
