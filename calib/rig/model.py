@@ -111,6 +111,9 @@ class RigModel:
                                       self.cameras[o.camera], o.p_board_mm, o.uv_px) for o in self.observations]
         self.shared_columns = [np.concatenate([self._pose_columns(o.camera), self.intrinsic_index[o.camera]])
                                .astype(int) for o in self.observations]
+        # per observation: the Jacobian's buffer [shared | placement | r] and where its blocks go
+        self._buffers = [(np.empty((2 * len(o.uv_px), len(cols) + 7)), cols, np.ix_(cols, cols))
+                         for o, cols in zip(self.observations, self.shared_columns)]
 
     def _pose_columns(self, c: int) -> np.ndarray:
         return np.zeros(0) if c == self.reference else np.arange(self.pose_index[c], self.pose_index[c] + 6)
@@ -197,13 +200,19 @@ class RigModel:
         for i, (m, ob) in enumerate(zip(self.view_models, self.observations)):
             pose, d_board, d_camera = self.composed(a, b, i)
             r, B, A = m.evaluate(a[self.intrinsic_index[ob.camera]], pose)
-            parts = [A] if d_camera is None else [B @ d_camera, A]
-            s = 6 * (d_camera is not None) + A.shape[1]
-            M = np.column_stack(parts + [B @ d_board, r])
+            M, cols, grid = self._buffers[i]
+            s = len(cols)
+            if d_camera is None:
+                M[:, :s] = A
+            else:
+                M[:, :6] = B @ d_camera
+                M[:, 6:s] = A
+            M[:, s:s + 6] = B @ d_board
+            M[:, -1] = r
             G = M.T @ M
-            cols, k = self.shared_columns[i], ob.placement
-            U[np.ix_(cols, cols)] += G[:s, :s]
-            W[k][cols] += G[:s, s:s + 6]
+            k = ob.placement
+            U[grid] += G[:s, :s]
+            W[k, cols] += G[:s, s:s + 6]
             V[k] += G[s:s + 6, s:s + 6]
             ga_k[k, cols] += G[:s, -1]
             gb[k] += G[s:s + 6, -1]

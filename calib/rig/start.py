@@ -30,7 +30,7 @@ __all__ = ["view_poses", "spanning_tree", "start_rig", "check_connected"]
 def view_poses(cameras: list, observations: list) -> list:
     """camera_from_board (4, 4), mm, of every observation alone: OpenCV's PnP for an
     OpenCV-model camera (``cv2.solvePnP``, IPPE for a planar target, SQPnP otherwise, refined by
-    its Levenberg-Marquardt: 0.1 ms a view), else calib's single-view solver
+    0.05 ms a view: the joint fit refines it), else calib's single-view solver
     (:func:`calib.extrinsics.solve_pose`, f held).
 
     Raises
@@ -52,7 +52,7 @@ def view_poses(cameras: list, observations: list) -> list:
 
 
 def _opencv_pnp(o, camera) -> np.ndarray | None:
-    """camera_from_board by ``cv2.solvePnP`` and ``cv2.solvePnPRefineLM``, or None where OpenCV
+    """camera_from_board by ``cv2.solvePnP``, or None where OpenCV
     fails (the single-view solver then says why)."""
     K, dist = camera.camera_matrix(), np.asarray(camera.dist_coeffs if camera.dist_coeffs is not None else (), float)
     p, uv = np.ascontiguousarray(o.p_board_mm, float), np.ascontiguousarray(o.uv_px, float)
@@ -63,7 +63,6 @@ def _opencv_pnp(o, camera) -> np.ndarray | None:
         ok, r, t = cv2.solvePnP(p, uv, K, dist, flags=cv2.SOLVEPNP_IPPE if planar else cv2.SOLVEPNP_SQPNP)
         if not ok:
             return None
-        r, t = cv2.solvePnPRefineLM(p, uv, K, dist, r, t)
     except cv2.error:
         return None
     if not (np.isfinite(r).all() and np.isfinite(t).all()) or t[2, 0] <= 0:
