@@ -182,6 +182,24 @@ def rig_views(p: RigPreset, noise_px: float = 0.0, rng: np.random.Generator | No
     return out
 
 
+class _OpenCVLens:
+    """A camera for :func:`calib_synth.render.render_view` whose ``undistort_pixels`` is OpenCV's
+    (``cv2.undistortPoints`` iterated to 1e-12: the image grid's 10⁶ points in a fraction of a
+    second, against seconds for the general iteration); everything else is the camera's."""
+
+    def __init__(self, camera: Camera):
+        self._camera = camera
+
+    def __getattr__(self, name):
+        return getattr(self._camera, name)
+
+    def undistort_pixels(self, uv_px: np.ndarray) -> np.ndarray:
+        K, d = self._camera.camera_matrix(), np.asarray(self._camera.dist_coeffs, float)
+        criteria = (cv2.TERM_CRITERIA_COUNT + cv2.TERM_CRITERIA_EPS, 100, 1e-12)
+        pts = np.ascontiguousarray(uv_px, dtype=np.float64).reshape(-1, 1, 2)
+        return cv2.undistortPoints(pts, K, d, R=None, P=K, criteria=criteria).reshape(-1, 2)
+
+
 def render_rig(p: RigPreset, out_dir: str, *, seed: int = 0, blur_px: float = 0.7, vignetting: float = 0.25,
                sensor_noise: float = 2.0, supersample: int = 4) -> list:
     """Write a rig preset's dataset into ``out_dir`` (which must exist); return the paths written.
@@ -199,7 +217,7 @@ def render_rig(p: RigPreset, out_dir: str, *, seed: int = 0, blur_px: float = 0.
             uv = p.pixels(n, k)
             if uv is None:
                 continue
-            image, _ = render_view(p.mask, cam, p.camera_from_rig[n] @ T, p.image_size, supersample=supersample,
+            image, _ = render_view(p.mask, _OpenCVLens(cam), p.camera_from_rig[n] @ T, p.image_size, supersample=supersample,
                                    blur_px=blur_px, vignetting=vignetting, noise=sensor_noise, rng=rng, background=60)
             path = os.path.join(out_dir, f"{n}-{k + 1:02d}.png")
             write_atomic(path, cv2.imencode(".png", image, [cv2.IMWRITE_PNG_COMPRESSION, 9])[1].tobytes())

@@ -17,16 +17,21 @@ from ..errors import UsageError
 from ._output import Outputs
 from ._parsing import add_command
 
-EPILOG = """example:
+EPILOG = """examples:
   calib render --preset tsai-ncc --out ncc/ --seed 1
   calib extrinsics --camera ncc/camera.yaml --mask ncc/mask.yaml ncc/*.png
+  calib render --preset stereo --out pair/
+  cd pair && calib rig --mask mask.yaml --camera left=left.yaml --images left='left-*.png' \\
+                       --camera right=right.yaml --images right='right-*.png'
 """
 
 
 def add_parser(sub) -> None:
     """Add ``calib render`` to the subcommands ``sub``."""
     ren = add_command(sub, "render", sys.modules[__name__], epilog=EPILOG)
-    ren.add_argument("--preset", required=True, help="tsai-ncc (z-stage, 3 images) or tsai-cc (coplanar)")
+    ren.add_argument("--preset", required=True,
+                     help="tsai-ncc (z-stage, 3 images), tsai-cc (coplanar), or a camera rig: stereo (two cameras, "
+                     "13 placements) or rig4 (four cameras around a station, 30 placements, partial overlap)")
     ren.add_argument("--out", required=True, metavar="DIR", help="output folder (made if missing)")
     ren.add_argument("--seed", type=int, default=0, help="seed of the noise (default 0)")
     ren.add_argument("--noise-px", type=float, default=0.0, metavar="S",
@@ -46,7 +51,10 @@ def add_parser(sub) -> None:
 def run(args) -> bool:
     """Run ``calib render``."""
     from calib_synth.presets import preset, render_dataset  # calib_synth is the validation kit: imported only here
+    from calib_synth.rig import RIG_PRESETS
 
+    if args.preset in RIG_PRESETS:
+        return _render_rig(args)
     p = preset(args.preset)
     for name in ("noise_px", "sensor_noise", "blur", "vignetting"):
         v = getattr(args, name)
@@ -73,5 +81,24 @@ def run(args) -> bool:
         for path in render_dataset(p, staged, seed=args.seed, noise_px=args.noise_px, blur_px=args.blur,
                                    vignetting=args.vignetting, sensor_noise=args.sensor_noise,
                                    supersample=args.supersample):
+            outputs.add_staged(os.path.join(args.out, os.path.relpath(path, staged)), path)
+    return True
+
+
+def _render_rig(args) -> bool:
+    """``calib render --preset stereo`` or ``rig4``: the rig's images, camera files, mask and truth."""
+    from calib_synth.presets import DEFAULTS
+    from calib_synth.rig import render_rig, rig_preset
+
+    for name in ("noise_px", "kappa1", "k1", "k2"):
+        if getattr(args, name) not in (None, 0.0):
+            raise UsageError(f"--{name.replace('_', '-')} is not an option of the rig presets")
+    opts = {k: (DEFAULTS[k] if getattr(args, a) is None else getattr(args, a)) for k, a in
+            (("blur_px", "blur"), ("vignetting", "vignetting"), ("sensor_noise", "sensor_noise"),
+             ("supersample", "supersample"))}
+    outputs = Outputs.plan(args, [], folders=("out",))
+    with outputs:
+        staged = outputs.stage_folder(args.out)
+        for path in render_rig(rig_preset(args.preset), staged, seed=args.seed, **opts):
             outputs.add_staged(os.path.join(args.out, os.path.relpath(path, staged)), path)
     return True
