@@ -1,0 +1,256 @@
+"""Camera rigs: calib rig against OpenCV's stereoCalibrate and calibrateMultiview, and against truth.
+
+1. OpenCV's 13 stereo pairs (tests/data/images/opencv_chessboard_9x6, left*/right*): each camera's
+   intrinsics from calib.calibrate_intrinsics, then held (stereoCalibrate CALIB_FIX_INTRINSIC) or
+   estimated jointly (fx, fy, cx, cy, k1, k2, p1, p2: CALIB_USE_INTRINSIC_GUESS | CALIB_FIX_K3), on
+   the same corners; the epipolar error as OpenCV's stereo sample computes it.
+2. The renders (calib_synth.rig: stereo, and rig4, four cameras with partial overlap): noise-free
+   recovery; RMSE / CRLB and Monte Carlo sigma / reported sigma of every camera's pose over noisy
+   trials; calibrateMultiview on the same points of rig4 (both against the truth).
+3. Speed, as ratios measured in this run (median of interleaved rounds, one thread): calib.calibrate_rig
+   (without the leave-one-out refits) over stereoCalibrate at the 13 pairs, and over
+   calibrateMultiview at rig4's 4 cameras x 30 placements.
+"""
+
+from __future__ import annotations
+
+import glob
+import os
+import time
+
+import cv2
+import numpy as np
+
+from calib_synth.studies._common import (add_json, add_seed, checkout_images, emit_json, fail, limited_threads,
+                                         print_table)
+
+NAME = "rig"
+TIGHT = (cv2.TERM_CRITERIA_COUNT + cv2.TERM_CRITERIA_EPS, 1000, 1e-16)
+
+
+def _pairs():
+    """OpenCV's pairs: each side's cameras (calib intrinsics) and views by placement key."""
+    from calib import calibrate_intrinsics
+    from calib.targets import detect_all, load_mask, views_from_detections
+
+    root = checkout_images()
+    if root is None:
+        fail("the OpenCV stereo pairs are not here (run from a calib checkout)")
+    folder = root / "opencv_chessboard_9x6"
+    mask = load_mask(folder / "mask.yaml")
+    cameras, views = {}, {}
+    for side in ("left", "right"):
+        found = views_from_detections(detect_all(sorted(glob.glob(str(folder / f"{side}*.jpg"))), mask), mask)[0]
+        views[side] = {os.path.basename(v.name)[len(side):-4]: v for v in found}
+        cameras[side] = calibrate_intrinsics(found).camera
+    return cameras, views
+
+
+def _stereo_calibrate(cameras, views, flags, criteria=TIGHT):
+    keys = sorted(views["left"])
+    obj = [views["left"][k].p_view_mm.astype(np.float32) for k in keys]
+    uv = [[np.asarray(views[s][k].uv_px if hasattr(views[s][k], "uv_px") else views[s][k][1], np.float32)
+           for k in keys] for s in cameras]
+    K = [cameras[s].camera_matrix() for s in cameras]
+    D = [np.array(cameras[s].dist_coeffs, float) for s in cameras]
+    return cv2.stereoCalibrate(obj, uv[0], uv[1], K[0], D[0], K[1], D[1], (640, 480), flags=flags, criteria=criteria)
+
+
+def opencv_equality(cameras, views) -> list:
+    """One row per intrinsics choice: calib against stereoCalibrate on the pairs."""
+    from calib.rig import calibrate_rig
+
+    rows = []
+    for label, estimate, flags in (("held", False, cv2.CALIB_FIX_INTRINSIC),
+                                   ("estimated", True, cv2.CALIB_USE_INTRINSIC_GUESS | cv2.CALIB_FIX_K3)):
+        r = calibrate_rig(cameras, views, estimate_intrinsics=estimate, validation=not estimate)
+        rms, K1, _, K2, _, R, T, E, F = _stereo_calibrate(cameras, views, flags)
+        s = r.stereo()
+        rows.append({"intrinsics": label, "calib_rms_px": r.rms_px, "opencv_rms_px": float(rms),
+                     "R_max_abs_diff": float(np.abs(s["R"] - R).max()),
+                     "T_rel_diff": float(np.linalg.norm(s["T"] - T.ravel()) / np.linalg.norm(T)),
+                     "E_rel_diff": float(np.abs(s["E"] - E).max() / np.abs(E).max()),
+                     "F_rel_diff": float(np.abs(s["F"] - F).max() / np.abs(F).max()),
+                     "K_rel_diff": float(max(np.abs(r.opencv_camera(0)[0] - K1).max() / K1.max(),
+                                             np.abs(r.opencv_camera(1)[0] - K2).max() / K2.max())),
+                     "T_mm": s["T"].tolist(), "epipolar_error_px": s["epipolar_error_px"],
+                     "rectified_dy_mean_px": s["rectified_error_px"]["mean_px"],
+                     "validation_rms_px": (r.validation or {}).get("rms_px")})
+    return rows
+
+
+def _pose_vector(T: np.ndarray) -> np.ndarray:
+    return np.concatenate([cv2.Rodrigues(T[:3, :3])[0].ravel(), T[:3, 3]])
+
+
+def noise_free(presets) -> list:
+    """Noise-free recovery of each preset, intrinsics held and estimated (from a start 1 % off)."""
+    from calib.rig import calibrate_rig
+    from calib_synth.rig import rig_preset, rig_views
+
+    rows = []
+    for name in presets:
+        p = rig_preset(name)
+        for estimate in (False, True):
+            cams = {n: _off(c, 0.01) for n, c in p.cameras.items()} if estimate else p.cameras
+            r = calibrate_rig(cams, rig_views(p), estimate_intrinsics=estimate, validation=False)
+            err = max(np.abs(r.camera_from_rig(c) - p.camera_from_rig[n]).max() for c, n in enumerate(p.cameras))
+            k_err = max(np.abs(r.opencv_camera(c)[0] - p.cameras[n].camera_matrix()).max()
+                        for c, n in enumerate(p.cameras))
+            rows.append({"preset": name, "intrinsics": "estimated" if estimate else "held", "rms_px": r.rms_px,
+                         "pose_max_abs_err": float(err), "K_max_abs_err_px": float(k_err)})
+    return rows
+
+
+def _off(camera, scale):
+    K = camera.camera_matrix() * [[1 + scale, 1, 1], [1, 1 - scale, 1], [1, 1, 1]]
+    return camera.from_camera_matrix(K, np.array(camera.dist_coeffs) * (1 + scale))
+
+
+def monte_carlo(name: str, trials: int, noise_px: float, seed: int, multiview: bool) -> dict:
+    """RMSE / CRLB and MC sigma / reported sigma of every camera pose (rvec, tvec of camera_from_rig)."""
+    from calib.rig import calibrate_rig
+    from calib_synth.rig import rig_preset, rig_views
+
+    p = rig_preset(name)
+    names = list(p.cameras)
+    truth = np.concatenate([_pose_vector(p.camera_from_rig[n]) for n in names[1:]])
+    exact = calibrate_rig(p.cameras, rig_views(p), validation=False)
+    P = len(truth)
+    crlb = np.sqrt(np.diag(exact.covariance)[:P] / exact.sigma_px**2) * noise_px
+    rng = np.random.default_rng(seed)
+    est, rep, jk, cv_est = [], [], [], []
+    for i in range(trials):
+        views = rig_views(p, noise_px, rng)
+        r = calibrate_rig(p.cameras, views, validation=i < max(trials // 5, 5))
+        est.append(r.a[:P].copy())
+        rep.append(np.sqrt(np.diag(r.covariance)[:P]))
+        if r.validation is not None:
+            jk.append((np.sqrt(np.diag(r.validation["covariance_jackknife"])[:P]), est[-1]))
+        if multiview:
+            cv_est.append(_multiview(p, views))
+    est, rep = np.array(est), np.array(rep)
+    rmse = np.sqrt(np.mean((est - truth) ** 2, axis=0))
+    mc = np.std(est, axis=0, ddof=1)
+    out = {"preset": name, "trials": trials, "noise_px": noise_px,
+           "rmse_over_crlb": (rmse / crlb).tolist(), "mc_sigma_over_reported": (mc / rep.mean(axis=0)).tolist(),
+           "jackknife_over_mc": (np.mean([s for s, _ in jk], axis=0) / mc).tolist() if jk else None}
+    if multiview:
+        cv_est = np.array(cv_est)
+        out["multiview_rmse_over_crlb"] = (np.sqrt(np.mean((cv_est - truth) ** 2, axis=0)) / crlb).tolist()
+        out["multiview_minus_calib_in_sigma_max"] = float(np.max(np.abs(cv_est - est) / rep))
+    return out
+
+
+def _multiview_inputs(p, views):
+    names = list(p.cameras)
+    keys = sorted({k for n in names for k in views[n]})
+    mask = np.array([[k in views[n] for k in keys] for n in names], np.uint8)
+    empty = np.full((len(p.mask.points_mask()), 2), -1.0, np.float32)
+    uv = [[np.asarray(views[n][k][1], np.float32) if k in views[n] else empty for k in keys] for n in names]
+    obj = [(p.mask.points_mask() / 1000.0).astype(np.float32)] * len(keys)  # metres: OpenCV normalises by D²
+    Ks = [p.cameras[n].camera_matrix() for n in names]
+    Ds = [np.array(p.cameras[n].dist_coeffs, float).reshape(1, -1) for n in names]
+    return obj, uv, [p.image_size] * len(names), mask, Ks, Ds
+
+
+def _multiview(p, views, inputs=None) -> np.ndarray:
+    """calibrateMultiview's camera poses (rvec, tvec mm of camera c ≥ 2 from camera 1), intrinsics held."""
+    obj, uv, sizes, mask, Ks, Ds = inputs or _multiview_inputs(p, views)
+    n = len(Ks)
+    _, _, _, Rs, Ts = cv2.calibrateMultiview(obj, uv, sizes, mask, np.zeros(n, np.uint8), [K.copy() for K in Ks],
+                                             [D.copy() for D in Ds], None, None,
+                                             np.full(n, cv2.CALIB_FIX_INTRINSIC, np.int32),
+                                             cv2.CALIB_USE_INTRINSIC_GUESS)
+    return np.concatenate([np.concatenate([np.asarray(Rs[c]).ravel(), 1000.0 * np.asarray(Ts[c]).ravel()])
+                           for c in range(1, n)])
+
+
+def speed(cameras, views, repeat: int) -> list:
+    """Median times (ms) of calib and OpenCV, interleaved, and their ratio."""
+    from calib.rig import calibrate_rig
+    from calib_synth.rig import rig_preset, rig_views
+
+    p = rig_preset("rig4")
+    v4 = rig_views(p, 0.3, np.random.default_rng(1))
+    inputs = _multiview_inputs(p, v4)
+    cases = [("13 stereo pairs, intrinsics held", lambda: calibrate_rig(cameras, views, validation=False),
+              "stereoCalibrate", lambda: _stereo_calibrate(cameras, views, cv2.CALIB_FIX_INTRINSIC,
+                                                           (cv2.TERM_CRITERIA_COUNT + cv2.TERM_CRITERIA_EPS, 30, 1e-6))),
+             ("4 cameras x 30 placements, intrinsics held", lambda: calibrate_rig(p.cameras, v4, validation=False),
+              "calibrateMultiview", lambda: _multiview(p, v4, inputs))]
+    rows = []
+    for label, ours, peer_name, peer in cases:
+        ours(), peer()  # warm
+        t_ours, t_peer = [], []
+        for _ in range(repeat):
+            t = time.perf_counter()
+            ours()
+            t_ours.append(time.perf_counter() - t)
+            t = time.perf_counter()
+            peer()
+            t_peer.append(time.perf_counter() - t)
+        a, b = float(np.median(t_ours)) * 1e3, float(np.median(t_peer)) * 1e3
+        rows.append({"case": label, "peer": peer_name, "calib_ms": a, "peer_ms": b, "ratio": a / b})
+    return rows
+
+
+def tables(data: dict) -> str:
+    """The study's tables, as Markdown."""
+    out = ["OpenCV's 13 stereo pairs: calib rig against cv2.stereoCalibrate (same corners, criteria 1000 "
+           "iterations / eps 1e-16)", "",
+           "| intrinsics | calib rms px | OpenCV rms px | max abs dR | rel dT | rel dE | rel dF | rel dK | "
+           "epipolar err px | rectified |dy| px | held-out px |", "|---|---|---|---|---|---|---|---|---|---|---|"]
+    for r in data["opencv_pairs"]:
+        held = "-" if r["validation_rms_px"] is None else f"{r['validation_rms_px']:.3f}"
+        out.append(f"| {r['intrinsics']} | {r['calib_rms_px']:.9f} | {r['opencv_rms_px']:.9f} | "
+                   f"{r['R_max_abs_diff']:.1e} | {r['T_rel_diff']:.1e} | {r['E_rel_diff']:.1e} | "
+                   f"{r['F_rel_diff']:.1e} | {r['K_rel_diff']:.1e} | {r['epipolar_error_px']:.4f} | "
+                   f"{r['rectified_dy_mean_px']:.4f} | {held} |")
+    out += ["", "Noise-free renders", "", "| preset | intrinsics | rms px | max abs error of camera_from_rig | "
+            "max abs error of K px |", "|---|---|---|---|---|"]
+    for r in data["noise_free"]:
+        out.append(f"| {r['preset']} | {r['intrinsics']} | {r['rms_px']:.1e} | {r['pose_max_abs_err']:.1e} | "
+                   f"{r['K_max_abs_err_px']:.1e} |")
+    out += ["", "Monte Carlo (intrinsics held): the worst of every camera pose's 6 parameters", "",
+            "| preset | trials | noise px | RMSE/CRLB max | MC sigma / reported min-max | jackknife / MC min-max | "
+            "calibrateMultiview RMSE/CRLB max | calibrateMultiview - calib, max in sigma |",
+            "|---|---|---|---|---|---|---|---|"]
+    for r in data["monte_carlo"]:
+        ratio, jk = r["mc_sigma_over_reported"], r["jackknife_over_mc"]
+        mv = r.get("multiview_rmse_over_crlb")
+        out.append(f"| {r['preset']} | {r['trials']} | {r['noise_px']} | {max(r['rmse_over_crlb']):.3f} | "
+                   f"{min(ratio):.3f}-{max(ratio):.3f} | "
+                   + (f"{min(jk):.2f}-{max(jk):.2f}" if jk else "-") + " | "
+                   + (f"{max(mv):.3f} | {r['multiview_minus_calib_in_sigma_max']:.3f} |" if mv else "- | - |"))
+    out += ["", "Speed (median of interleaved rounds, one thread)", "",
+            "| case | calib ms | peer | peer ms | ratio |", "|---|---|---|---|---|"]
+    for r in data["speed"]:
+        out.append(f"| {r['case']} | {r['calib_ms']:.1f} | {r['peer']} | {r['peer_ms']:.1f} | {r['ratio']:.2f} |")
+    return "\n".join(out)
+
+
+def add_parser(sub) -> None:
+    from calib_synth.studies._common import add_study
+
+    sp = add_study(sub, NAME, __doc__)
+    sp.add_argument("--trials", type=int, default=200, metavar="N", help="Monte Carlo trials per preset (default 200)")
+    sp.add_argument("--noise-px", type=float, default=0.3, metavar="S", help="pixel noise of the trials (default 0.3)")
+    sp.add_argument("--repeat", type=int, default=9, metavar="R", help="timed rounds (default 9)")
+    add_seed(sp, "seed of the trials (default 0)")
+    add_json(sp, "the results")
+
+
+def run(args) -> int:
+    if args.trials < 5 or args.repeat < 1 or not args.noise_px > 0:
+        fail("--trials must be >= 5, --repeat >= 1 and --noise-px > 0")
+    with limited_threads(1):
+        cameras, views = _pairs()
+        data = {"study": NAME, "opencv_version": cv2.__version__, "opencv_pairs": opencv_equality(cameras, views),
+                "noise_free": noise_free(("stereo", "rig4")),
+                "monte_carlo": [monte_carlo("stereo", args.trials, args.noise_px, args.seed, False),
+                                monte_carlo("rig4", args.trials, args.noise_px, args.seed + 1, True)],
+                "speed": speed(cameras, views, args.repeat)}
+    print_table(tables(data), args)
+    emit_json(data, args.json)
+    return 0
