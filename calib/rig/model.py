@@ -25,14 +25,15 @@ import numpy as np
 from ..camera.intrinsics import Camera
 from ..intrinsics.model import ViewModel, camera_from_values, parameter_names, start_values
 from ..lsq import schur_levenberg_marquardt
+from .projection import CameraBatch, rotations
 
 __all__ = ["Observation", "RigModel", "camera_model", "intrinsic_names", "refine_rig", "MAX_ITERATIONS",
            "RELATIVE_COST_TOL"]
 
 MAX_ITERATIONS = 200
 #: Converged when a near-Gauss-Newton step lowers the sum of squares by less than this fraction.
-RELATIVE_COST_TOL = 1e-14
-_STEP_TOL = 1e-13
+RELATIVE_COST_TOL = 1e-12
+_STEP_TOL = 1e-12
 _ZERO_RMS_PX = 1e-12
 
 #: The terms that ``estimate_intrinsics`` frees, per camera model: OpenCV's default (fx, fy, cx, cy,
@@ -114,6 +115,11 @@ class RigModel:
         # per observation: the Jacobian's buffer [shared | placement | r] and where its blocks go
         self._buffers = [(np.empty((2 * len(o.uv_px), len(cols) + 7)), cols, np.ix_(cols, cols))
                          for o, cols in zip(self.observations, self.shared_columns)]
+        # the OpenCV-model cameras' views, projected together (calib.rig.projection)
+        self.batches = {c: CameraBatch([(i, o) for i, o in enumerate(self.observations) if o.camera == c],
+                                       self.names[c], self.fixed[c])
+                        for c in range(len(self.cameras)) if self.models[c] == "opencv"
+                        and any(o.camera == c for o in self.observations)}
 
     def _pose_columns(self, c: int) -> np.ndarray:
         return np.zeros(0) if c == self.reference else np.arange(self.pose_index[c], self.pose_index[c] + 6)
@@ -178,10 +184,26 @@ class RigModel:
         d_camera[:3, :3], d_camera[:3, 3:], d_camera[3:, :3], d_camera[3:, 3:] = dr2, dt2r, dtr2, dtt2
         return out, d_board, d_camera
 
+    def _camera_rotation(self, a: np.ndarray, c: int):
+        """(R_c, t_c, ∂R_c/∂r_c) of camera_from_rig, or None for the reference."""
+        if c == self.reference:
+            return None
+        i = self.pose_index[c]
+        R, jac = cv2.Rodrigues(a[i:i + 3])
+        return R, a[i + 3:i + 6], jac.reshape(3, 3, 3)
+
     def residuals(self, a: np.ndarray, b: np.ndarray) -> list:
         """Projected minus observed px (2 N_o,) of every observation."""
-        return [m.evaluate(a[self.intrinsic_index[o.camera]], self.composed(a, b, i, False), jacobian=False)
-                for i, (m, o) in enumerate(zip(self.view_models, self.observations))]
+        out = [None] * len(self.observations)
+        R_k, dR_k = rotations(b[:, :3])
+        for c, batch in self.batches.items():
+            r = batch.evaluate(a[self.intrinsic_index[c]], self._camera_rotation(a, c), R_k, b[:, 3:], dR_k, False)
+            for i, rows in zip(batch.indices, batch.rows):
+                out[i] = r[rows]
+        for i, (m, o) in enumerate(zip(self.view_models, self.observations)):
+            if out[i] is None:
+                out[i] = m.evaluate(a[self.intrinsic_index[o.camera]], self.composed(a, b, i, False), jacobian=False)
+        return out
 
     def linearise(self, a: np.ndarray, b: np.ndarray):
         """Residuals and the normal blocks (U, W, V, g_a, g_b) of :func:`calib.lsq.schur_step`.
@@ -194,31 +216,66 @@ class RigModel:
         sse : float
         """
         P, K = self.n_shared, self.n_placements
-        U, W, V = np.zeros((P, P)), np.zeros((K, P, 6)), np.zeros((K, 6, 6))
-        ga_k, gb = np.zeros((K, P)), np.zeros((K, 6))
-        residuals, sse = [], 0.0
+        blocks = (np.zeros((P, P)), np.zeros((K, P, 6)), np.zeros((K, 6, 6)), np.zeros((K, P)), np.zeros((K, 6)))
+        residuals, sse = [None] * len(self.observations), 0.0
+        R_k, dR_k = rotations(b[:, :3])
+        for c, batch in self.batches.items():
+            r, Jc, A, Jb = batch.evaluate(a[self.intrinsic_index[c]], self._camera_rotation(a, c), R_k, b[:, 3:], dR_k)
+            for i, rows in zip(batch.indices, batch.rows):
+                residuals[i] = r[rows]
+            sse += self._accumulate_camera(c, batch, [A, Jb, r[:, None]] if Jc is None else [Jc, A, Jb, r[:, None]],
+                                           blocks)
         for i, (m, ob) in enumerate(zip(self.view_models, self.observations)):
-            pose, d_board, d_camera = self.composed(a, b, i)
-            r, B, A = m.evaluate(a[self.intrinsic_index[ob.camera]], pose)
-            M, cols, grid = self._buffers[i]
-            s = len(cols)
-            if d_camera is None:
-                M[:, :s] = A
-            else:
-                M[:, :6] = B @ d_camera
-                M[:, 6:s] = A
-            M[:, s:s + 6] = B @ d_board
-            M[:, -1] = r
-            G = M.T @ M
-            k = ob.placement
-            U[grid] += G[:s, :s]
-            W[k, cols] += G[:s, s:s + 6]
-            V[k] += G[s:s + 6, s:s + 6]
-            ga_k[k, cols] += G[:s, -1]
-            gb[k] += G[s:s + 6, -1]
-            sse += G[-1, -1]
-            residuals.append(r)
+            if residuals[i] is None:
+                pose, d_board, d_camera = self.composed(a, b, i)
+                r, B, A = m.evaluate(a[self.intrinsic_index[ob.camera]], pose)
+                residuals[i] = r
+                sse += self._accumulate(i, None if d_camera is None else B @ d_camera, A, B @ d_board, r, blocks)
+        U, W, V, ga_k, gb = blocks
         return (residuals, ga_k), (U, W, V, ga_k.sum(axis=0), gb), float(sse)
+
+    def _accumulate_camera(self, c: int, batch, columns: list, blocks) -> float:
+        """Add the Gram blocks of every view of camera c (``columns``: its Jacobian's blocks, shared
+        first, then the placement's, then r) to ``blocks``; their sse. A camera sees each placement
+        once, so its views' placements are distinct."""
+        U, W, V, ga_k, gb = blocks
+        M = np.hstack(columns)
+        n = {rows.stop - rows.start for rows in batch.rows}
+        if len(n) == 1:  # views of as many points each: one batched product
+            Mv = M.reshape(len(batch.rows), n.pop(), M.shape[1])
+            G = Mv.transpose(0, 2, 1) @ Mv
+        else:
+            G = np.array([M[rows].T @ M[rows] for rows in batch.rows])
+        k = np.array([self.observations[i].placement for i in batch.indices])
+        cols = self.shared_columns[batch.indices[0]]
+        s = len(cols)
+        U[np.ix_(cols, cols)] += G[:, :s, :s].sum(axis=0)
+        W[k[:, None], cols] += G[:, :s, s:s + 6]
+        V[k] += G[:, s:s + 6, s:s + 6]
+        ga_k[k[:, None], cols] += G[:, :s, -1]
+        gb[k] += G[:, s:s + 6, -1]
+        return float(G[:, -1, -1].sum())
+
+    def _accumulate(self, i: int, J_camera, A, J_board, r, blocks) -> float:
+        """Add observation i's Gram blocks to ``blocks`` (U, W, V, per-placement g_a, g_b); its sse."""
+        U, W, V, ga_k, gb = blocks
+        M, cols, grid = self._buffers[i]
+        s = len(cols)
+        if J_camera is None:
+            M[:, :s] = A
+        else:
+            M[:, :6] = J_camera
+            M[:, 6:s] = A
+        M[:, s:s + 6] = J_board
+        M[:, -1] = r
+        G = M.T @ M
+        k = self.observations[i].placement
+        U[grid] += G[:s, :s]
+        W[k, cols] += G[:s, s:s + 6]
+        V[k] += G[s:s + 6, s:s + 6]
+        ga_k[k, cols] += G[:s, -1]
+        gb[k] += G[s:s + 6, -1]
+        return float(G[-1, -1])
 
 
 def refine_rig(model: RigModel, a0: np.ndarray, b0: np.ndarray, *, max_iterations: int = MAX_ITERATIONS) -> tuple:
