@@ -200,3 +200,11 @@ def test_view_of_one_camera_alone_is_warned_about():
     result = calibrate_rig(p.cameras, views, validation=False)
     assert any("placement 'extra'" in w and "adds nothing" in w for w in result.warnings)
     assert result.rms_px < 1e-9
+
+
+def test_wrongly_paired_view_is_warned_about():
+    p = rig_preset("stereo")
+    views = rig_views(p, 0.1, np.random.default_rng(2))
+    views["right"]["01"], views["right"]["02"] = views["right"]["02"], views["right"]["01"]
+    result = calibrate_rig(p.cameras, views, validation=False)
+    assert any("is it a view of placement '01'" in w for w in result.warnings)
