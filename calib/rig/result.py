@@ -13,12 +13,10 @@ from ..io.opencv_yaml import opencv_distortion
 from ..pictures.record import Reprojection
 from ..transforms import invert_transform, make_transform, skew
 
-__all__ = ["RigResult", "JACKKNIFE_WARN_RATIO", "VIEW_WARN_RATIO"]
+__all__ = ["RigResult", "JACKKNIFE_WARN_RATIO"]
 
 #: A jackknife sigma this many times the model's (or a third of it) is warned about.
 JACKKNIFE_WARN_RATIO = 2.0
-#: A view whose rms is this many times the median view's (and above 1 px) is warned about.
-VIEW_WARN_RATIO = 5.0
 _POSE = ("rx", "ry", "rz", "tx", "ty", "tz")
 
 
@@ -148,8 +146,7 @@ class RigResult:
                 "pairs": len(pairs)}
 
     def check(self) -> list:
-        """The warnings: views seen by one camera alone, views far worse than the others (a wrong
-        pairing), and a jackknife sigma that disagrees with
+        """The warnings: views seen by one camera alone, and a jackknife sigma that disagrees with
         the model's by more than :data:`JACKKNIFE_WARN_RATIO`."""
         out = []
         count = np.bincount([o.placement for o in self.model.observations], minlength=len(self.placements))
@@ -159,13 +156,6 @@ class RigResult:
                            f"it adds nothing to the rig's extrinsics"
                            + (" (it informs the camera's intrinsics)" if self.model.names[o.camera] else
                               " and is fitted alone"))
-        views = self.view_rms()
-        median = float(np.median([v["rms_px"] for v in views]))
-        for v in views:
-            if v["rms_px"] > max(VIEW_WARN_RATIO * median, 1.0):
-                out.append(f"{v['image']}: rms {v['rms_px']:.3g} px, {v['rms_px'] / median:.0f} times the median "
-                           f"view's: is it a view of placement {v['placement']!r} (images are matched by the part "
-                           f"of their names under the glob's '*'), and is the target whole and flat in it?")
         jk = (self.validation or {}).get("covariance_jackknife")
         if jk is not None:
             for name, cov in self.pose_covariances(self.covariance).items():

@@ -50,7 +50,8 @@ def observations_of(names: list, views: Mapping) -> tuple[list, list, dict]:
             raise InputError(f"camera {name} has no views")
         for key, view in mine.items():
             v = as_views([view])[0]
-            observations.append(Observation(c, index[key], v.p_view_mm, v.uv_px, v.name or f"{name} {key}"))
+            label = v.name if hasattr(view, "name") and v.name else f"{name} {key}"
+            observations.append(Observation(c, index[key], v.p_view_mm, v.uv_px, label))
             if v.image_size:
                 sizes[name] = tuple(int(s) for s in v.image_size)
     return observations, keys, sizes
@@ -107,7 +108,7 @@ def calibrate_rig(cameras: Mapping, views: Mapping, *, reference: str | None = N
 def _calibrate(names, cameras, views, ref, estimate, validation) -> RigResult:
     observations, keys, sizes = observations_of(names, views)
     check_connected(observations, names)
-    camera_from_rig, b0, _ = start_rig(cameras, observations, len(keys), ref)
+    camera_from_rig, b0, _, outliers = start_rig(cameras, observations, len(keys), ref)
     model = RigModel(cameras, observations, len(keys), ref, estimate)
     dof = model.n_residuals - model.n_shared - 6 * len(keys)
     if dof <= 0:
@@ -123,5 +124,9 @@ def _calibrate(names, cameras, views, ref, estimate, validation) -> RigResult:
     result.covariance_clustered = clustered_covariance(blocks, ga_k)
     if validation:
         result.validation = leave_one_out(model, a, b)
+    result.warnings += [f"placement {keys[k]!r}: camera {names[c]}'s view of it puts camera {names[c]} {deg:.2g} deg "
+                        f"and {mm:.3g} mm away from where the other placements put it relative to camera {names[p]}: "
+                        f"is it paired with the right image (the part of its name under the glob's '*'), or did "
+                        f"the target move between the shots?" for p, c, k, deg, mm in outliers]
     result.warnings += result.check()
     return result

@@ -22,7 +22,8 @@ from ..errors import CalibrationError, DegenerateConfigurationError
 from ..extrinsics import solve_pose
 from ..targets.views import named
 from .model import camera_model
-from ..transforms import invert_transform, make_transform, matrix_from_rvec, mean_transform, rvec_from_matrix
+from ..transforms import (invert_transform, make_transform, matrix_from_rvec, mean_transform, nearest_rotation,
+                          rvec_from_matrix)
 
 __all__ = ["view_poses", "spanning_tree", "start_rig", "check_connected"]
 
@@ -131,15 +132,22 @@ def start_rig(cameras: list, observations: list, n_placements: int, reference: i
     placements : ndarray (K, 6)
     order : list of int
         The cameras in the order the tree reached them (the reference first).
+    outliers : list of (parent, child, placement, angle deg, distance mm)
+        Placements whose relative pose of an edge lies far from the others'
+        (:data:`OUTLIER_RATIO` times their median deviation, and OUTLIER_FLOOR): a view paired with
+        the wrong placement, or a board that moved between the cameras' shots.
     """
     poses = view_poses(cameras, observations)
     by_pair = {(o.camera, o.placement): T for o, T in zip(observations, poses)}
     camera_from_rig = [None] * len(cameras)
     camera_from_rig[reference] = np.eye(4)
     order = [reference]
+    outliers = []
     for p, c, shared in spanning_tree(observations, len(cameras), reference):
         relative = [by_pair[c, k] @ invert_transform(by_pair[p, k]) for k in shared]
-        camera_from_rig[c] = mean_transform(relative)[0] @ camera_from_rig[p]
+        keep, bad = _consistent(relative)
+        outliers += [(p, c, shared[i], angle, dist) for i, angle, dist in bad]
+        camera_from_rig[c] = mean_transform([relative[i] for i in keep])[0] @ camera_from_rig[p]
         order.append(c)
     placements = np.zeros((n_placements, 6))
     for k in range(n_placements):
@@ -147,7 +155,27 @@ def start_rig(cameras: list, observations: list, n_placements: int, reference: i
         T = invert_transform(camera_from_rig[c]) @ by_pair[c, k]
         placements[k, :3] = rvec_from_matrix(T[:3, :3])
         placements[k, 3:] = T[:3, 3]
-    return camera_from_rig, placements, order
+    return camera_from_rig, placements, order, outliers
+
+
+#: A placement's relative pose this many times the median deviation from the others' is an outlier ...
+OUTLIER_RATIO = 10.0
+#: ... and at least this far: (deg, mm).
+OUTLIER_FLOOR = (0.5, 5.0)
+
+
+def _consistent(relative: list) -> tuple[list, list]:
+    """The indices of the relative poses (4, 4) that agree with their element-wise median, and
+    (index, deg, mm) of those that do not (:data:`OUTLIER_RATIO`)."""
+    T = np.array(relative)
+    if len(T) < 3:
+        return list(range(len(T))), []
+    centre = make_transform(nearest_rotation(np.median(T[:, :3, :3], axis=0)), np.median(T[:, :3, 3], axis=0))
+    angle = np.degrees([np.arccos(np.clip((np.trace(R @ centre[:3, :3].T) - 1) / 2, -1, 1)) for R in T[:, :3, :3]])
+    dist = np.linalg.norm(T[:, :3, 3] - centre[:3, 3], axis=1)
+    bad = (angle > max(OUTLIER_RATIO * np.median(angle), OUTLIER_FLOOR[0])) | \
+          (dist > max(OUTLIER_RATIO * np.median(dist), OUTLIER_FLOOR[1]))
+    return [i for i in range(len(T)) if not bad[i]], [(i, float(angle[i]), float(dist[i])) for i in np.flatnonzero(bad)]
 
 
 def pose_matrix(pose: np.ndarray) -> np.ndarray:

@@ -142,7 +142,7 @@ def test_jacobian_matches_finite_differences():
     cameras = dict(p.cameras)
     observations, keys, _ = observations_of(list(cameras), rig_views(p, 0.5, np.random.default_rng(3)))
     model = RigModel(list(cameras.values()), observations, len(keys), 1, True)
-    T, b, _ = start_rig(model.cameras, model.observations, len(keys), 1)
+    T, b, _, _ = start_rig(model.cameras, model.observations, len(keys), 1)
     a = model.start_shared(T)
     _, (U, W, V, ga, gb), _ = model.linearise(a, b)
     x = np.concatenate([a, b.ravel()])
@@ -207,4 +207,5 @@ def test_wrongly_paired_view_is_warned_about():
     views = rig_views(p, 0.1, np.random.default_rng(2))
     views["right"]["01"], views["right"]["02"] = views["right"]["02"], views["right"]["01"]
     result = calibrate_rig(p.cameras, views, validation=False)
-    assert any("is it a view of placement '01'" in w for w in result.warnings)
+    flagged = [w for w in result.warnings if "is it paired with the right image" in w]
+    assert {w.split("'")[1] for w in flagged} == {"01", "02"}, result.warnings
