@@ -2,7 +2,8 @@
 robot hand-eye calibration, and laser slit-light sensors (paper 1).
 
 One subpackage per concept: :mod:`calib.camera`, :mod:`calib.extrinsics`, :mod:`calib.targets`,
-:mod:`calib.handeye`, :mod:`calib.intrinsics`, :mod:`calib.pictures`, :mod:`calib.slit`, :mod:`calib.io`,
+:mod:`calib.handeye`, :mod:`calib.intrinsics`, :mod:`calib.rig`, :mod:`calib.pictures`, :mod:`calib.slit`,
+:mod:`calib.io`,
 and the command line :mod:`calib.cli`.
 The names below are the API that robot scripts import.
 
@@ -23,7 +24,7 @@ __all__ = [
     "Camera", "load_camera", "camera_from_dict",
     "CalibrationError", "DegenerateConfigurationError", "InputError", "PointsBehindCameraError",
     "solve_extrinsics", "solve_extrinsics_from_lines", "calibrate_hand_eye", "HandEyeResult",
-    "calibrate_intrinsics", "IntrinsicsResult",
+    "calibrate_intrinsics", "IntrinsicsResult", "calibrate_rig", "RigResult",
     "LineCorrespondences", "lines_from_points", "lines_from_explicit",
     "ExtrinsicsResult", "Result", "IncrementalExtrinsics", "RecursiveLeastSquares",
     "Mask", "load_mask", "Detection", "detect", "detect_file", "read_image", "ImageError", "MaskNotFoundError",
@@ -34,6 +35,7 @@ _EXTRINSICS = ("solve_extrinsics", "solve_extrinsics_from_lines", "LineCorrespon
                "lines_from_explicit", "ExtrinsicsResult", "Result", "IncrementalExtrinsics", "RecursiveLeastSquares")
 _HANDEYE = ("calibrate_hand_eye", "HandEyeResult")
 _INTRINSICS = ("calibrate_intrinsics", "IntrinsicsResult")
+_RIG = ("calibrate_rig", "RigResult")
 _TARGETS = ("Mask", "load_mask", "Detection", "detect", "detect_file", "read_image", "ImageError", "MaskNotFoundError")
 #: The subpackages and modules that ``import calib`` made attributes of ``calib`` before they
 #: were imported on first use (``calib.transforms.make_transform`` after ``import calib``).
@@ -50,6 +52,8 @@ def __getattr__(name: str):
         import calib.handeye as home
     elif name in _INTRINSICS or name == "intrinsics":
         import calib.intrinsics as home
+    elif name in _RIG:
+        import calib.rig as home
     elif name in _TARGETS or name == "targets":
         import calib.targets as home
     elif name == "checks":

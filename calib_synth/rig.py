@@ -140,7 +140,8 @@ def _rig4() -> RigPreset:
              (-0.14, 0.06, 0.0002, 0.0006, 0.0), (-0.11, 0.04, -0.0007, -0.0001, 0.0)]
     cams = {n: _camera(900.0 + 10 * i, size, d, (4 - 3 * i, 2 * i - 3)) for i, (n, d) in enumerate(zip(names, dists))}
     first = _looking(positions[0], centre)
-    poses = {n: _looking(p, centre, 2.0 * i) @ invert_transform(first) for i, (n, p) in enumerate(zip(names, positions))}
+    poses = {n: _looking(p, centre, 2.0 * i) @ invert_transform(first)
+             for i, (n, p) in enumerate(zip(names, positions))}
     rng = np.random.default_rng(4)
     # a placement faces one camera or the midpoint of two neighbours
     facing = [positions[0], (positions[0] + positions[1]) / 2, positions[1], (positions[1] + positions[2]) / 2,
@@ -217,7 +218,8 @@ def render_rig(p: RigPreset, out_dir: str, *, seed: int = 0, blur_px: float = 0.
             uv = p.pixels(n, k)
             if uv is None:
                 continue
-            image, _ = render_view(p.mask, _OpenCVLens(cam), p.camera_from_rig[n] @ T, p.image_size, supersample=supersample,
+            image, _ = render_view(p.mask, _OpenCVLens(cam), p.camera_from_rig[n] @ T, p.image_size,
+                                   supersample=supersample,
                                    blur_px=blur_px, vignetting=vignetting, noise=sensor_noise, rng=rng, background=60)
             path = os.path.join(out_dir, f"{n}-{k + 1:02d}.png")
             write_atomic(path, cv2.imencode(".png", image, [cv2.IMWRITE_PNG_COMPRESSION, 9])[1].tobytes())
@@ -226,7 +228,8 @@ def render_rig(p: RigPreset, out_dir: str, *, seed: int = 0, blur_px: float = 0.
         doc = {"model": "opencv", "camera_matrix": cam.camera_matrix().tolist(),
                "dist_coeffs": [float(v) for v in cam.dist_coeffs], "image_size": list(p.image_size)}
         path = os.path.join(out_dir, f"{n}.yaml")
-        write_atomic(path, f"# calib render --preset {p.name}: the true camera {n}\n" + yaml.safe_dump(doc, sort_keys=False))
+        header = f"# calib render --preset {p.name}: the true camera {n}\n"
+        write_atomic(path, header + yaml.safe_dump(doc, sort_keys=False))
         written.append(path)
     mask = {"type": p.mask.type, "rows": p.mask.rows, "cols": p.mask.cols, "spacing_mm": p.mask.spacing_mm}
     path = os.path.join(out_dir, "mask.yaml")

@@ -229,7 +229,7 @@ def _readme_examples() -> list[str]:
 
 def test_readme_has_one_example_per_command():
     commands = {line.split()[1] for line in _readme_examples()}
-    assert commands == {"extrinsics", "intrinsics", "render", "handeye", "slit", "demo"}
+    assert commands == {"extrinsics", "intrinsics", "render", "handeye", "rig", "slit", "demo"}
 
 
 @pytest.mark.parametrize("command", _readme_examples())

@@ -185,9 +185,11 @@ class RigResult:
                 entry[f"{label}sigma_position_mm"] = self._position_sigma(c, block).tolist()
                 entry[f"{label}covariance"] = block.tolist()
             poses.append(entry)
-        return {"sigma_px": self.sigma_px, "relative_poses": poses, "parameters": self.model.parameter_names(self.names),
+        clustered = self.covariance_clustered
+        return {"sigma_px": self.sigma_px, "relative_poses": poses,
+                "parameters": self.model.parameter_names(self.names),
                 "covariance": self.covariance.tolist(),
-                "covariance_clustered": None if self.covariance_clustered is None else self.covariance_clustered.tolist(),
+                "covariance_clustered": None if clustered is None else clustered.tolist(),
                 "covariance_jackknife": None if jk is None else jk.tolist(),
                 "condition_number": self.condition_number}
 

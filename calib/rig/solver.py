@@ -17,8 +17,6 @@ from __future__ import annotations
 import math
 from collections.abc import Mapping
 
-import numpy as np
-
 from ..camera.intrinsics import Camera
 from ..errors import DegenerateConfigurationError, InputError
 from ..intrinsics.solver import covariance_blocks

@@ -21,9 +21,15 @@ import numpy as np
 from ..errors import CalibrationError, DegenerateConfigurationError
 from ..extrinsics import solve_pose
 from ..targets.views import named
+from ..transforms import (
+    invert_transform,
+    make_transform,
+    matrix_from_rvec,
+    mean_transform,
+    nearest_rotation,
+    rvec_from_matrix,
+)
 from .model import camera_model
-from ..transforms import (invert_transform, make_transform, matrix_from_rvec, mean_transform, nearest_rotation,
-                          rvec_from_matrix)
 
 __all__ = ["view_poses", "spanning_tree", "start_rig", "check_connected"]
 
@@ -116,7 +122,7 @@ def spanning_tree(observations: list, n_cameras: int, reference: int) -> list:
     seen = _shared(observations, n_cameras)
     tree, inside = [], {reference}
     while len(inside) < n_cameras:
-        best = max(((len(seen[p] & seen[c]), -p, -c) for p in inside for c in range(n_cameras) if c not in inside))
+        best = max((len(seen[p] & seen[c]), -p, -c) for p in inside for c in range(n_cameras) if c not in inside)
         p, c = -best[1], -best[2]
         tree.append((p, c, sorted(seen[p] & seen[c])))
         inside.add(c)

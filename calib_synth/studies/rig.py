@@ -21,8 +21,15 @@ import time
 import cv2
 import numpy as np
 
-from calib_synth.studies._common import (add_json, add_seed, checkout_images, emit_json, fail, limited_threads,
-                                         print_table)
+from calib_synth.studies._common import (
+    add_json,
+    add_seed,
+    checkout_images,
+    emit_json,
+    fail,
+    limited_threads,
+    print_table,
+)
 
 NAME = "rig"
 TIGHT = (cv2.TERM_CRITERIA_COUNT + cv2.TERM_CRITERIA_EPS, 1000, 1e-16)
@@ -174,9 +181,9 @@ def speed(cameras, views, repeat: int) -> list:
     p = rig_preset("rig4")
     v4 = rig_views(p, 0.3, np.random.default_rng(1))
     inputs = _multiview_inputs(p, v4)
+    default = (cv2.TERM_CRITERIA_COUNT + cv2.TERM_CRITERIA_EPS, 30, 1e-6)  # stereoCalibrate's own
     cases = [("13 stereo pairs, intrinsics held", lambda: calibrate_rig(cameras, views, validation=False),
-              "stereoCalibrate", lambda: _stereo_calibrate(cameras, views, cv2.CALIB_FIX_INTRINSIC,
-                                                           (cv2.TERM_CRITERIA_COUNT + cv2.TERM_CRITERIA_EPS, 30, 1e-6))),
+              "stereoCalibrate", lambda: _stereo_calibrate(cameras, views, cv2.CALIB_FIX_INTRINSIC, default)),
              ("4 cameras x 30 placements, intrinsics held", lambda: calibrate_rig(p.cameras, v4, validation=False),
               "calibrateMultiview", lambda: _multiview(p, v4, inputs))]
     rows = []
