@@ -110,3 +110,14 @@ def test_image_that_matches_no_other_camera_is_a_warning(workdir):
     assert proc.returncode == 0, proc.stderr
     lines = [x for x in proc.stderr.splitlines() if "placement '01'" in x]
     assert len(lines) == 1 and lines[0].startswith("calib: warning: left01.jpg: no other camera has a view")
+
+
+def test_render_rig_preset_refuses_single_camera_options(tmp_path):
+    out = tmp_path / "pair"
+    check_clean_failure(["render", "--preset", "stereo", "--out", out, "--k1", "0.1"], cwd=tmp_path, code=EXIT_USAGE,
+                        names="--k1", problem="not an option of the rig presets", folders=[out])
+
+
+def test_glob_that_matches_nothing(workdir):
+    check_clean_failure(_rig(left="nothing*.jpg"), cwd=workdir, code=EXIT_INPUT, names="nothing*.jpg",
+                        problem="no file matches")
