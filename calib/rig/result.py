@@ -258,6 +258,9 @@ class RigResult:
                 s = sigmas[name]
                 text += (f" ± ({', '.join(f'{v:.2g}' for v in s['sigma_position_mm'])}) mm, rotation ± "
                          f"{max(s['sigma_rotation_deg']):.2g} deg")
+                if "jackknife_sigma_position_mm" in s:
+                    text += (f" (jackknife ± ({', '.join(f'{v:.2g}' for v in s['jackknife_sigma_position_mm'])}) mm, "
+                             f"{max(s['jackknife_sigma_rotation_deg']):.2g} deg)")
             lines.append(text)
         v = self.validation_dict()
         if v and v["headline"]:
