@@ -108,7 +108,10 @@ class RigModel:
             self.intrinsic_index.append(np.arange(start, start + len(n)))
             start += len(n)
         self.n_shared = start
-        self.view_models = [ViewModel(self.models[o.camera], self.names[o.camera], self.fixed[o.camera],
+        batched = {c for c in range(len(self.cameras)) if self.models[c] == "opencv"}
+        # one projection per view for the cameras that are not batched (Tsai's)
+        self.view_models = [None if o.camera in batched else
+                            ViewModel(self.models[o.camera], self.names[o.camera], self.fixed[o.camera],
                                       self.cameras[o.camera], o.p_board_mm, o.uv_px) for o in self.observations]
         self.shared_columns = [np.concatenate([self._pose_columns(o.camera), self.intrinsic_index[o.camera]])
                                .astype(int) for o in self.observations]
@@ -118,8 +121,7 @@ class RigModel:
         # the OpenCV-model cameras' views, projected together (calib.rig.projection)
         self.batches = {c: CameraBatch([(i, o) for i, o in enumerate(self.observations) if o.camera == c],
                                        self.names[c], self.fixed[c])
-                        for c in range(len(self.cameras)) if self.models[c] == "opencv"
-                        and any(o.camera == c for o in self.observations)}
+                        for c in sorted(batched) if any(o.camera == c for o in self.observations)}
 
     def _pose_columns(self, c: int) -> np.ndarray:
         return np.zeros(0) if c == self.reference else np.arange(self.pose_index[c], self.pose_index[c] + 6)

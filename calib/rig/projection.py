@@ -21,6 +21,13 @@ from ..intrinsics.model import OPENCV_TERMS, dist_length
 __all__ = ["CameraBatch", "rotations"]
 
 
+def _products(D: np.ndarray, Q: np.ndarray) -> np.ndarray:
+    """``D_p Q_pᵀ`` (N, 2, 3) of D (N, 2, 3) and Q (N, 3 j, 3 a): ``Σ_a D[p, i, a] Q[p, j, a]``, by
+    three element-wise products (faster than a stack of 2 × 3 matrix products)."""
+    return (D[:, :, None, 0] * Q[:, None, :, 0] + D[:, :, None, 1] * Q[:, None, :, 1]
+            + D[:, :, None, 2] * Q[:, None, :, 2])
+
+
 def rotations(rvecs: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """R (K, 3, 3) of the rotation vectors (K, 3) and their derivatives dR[k, j] = ∂R_k/∂r_j (K, 3, 3, 3)."""
     R, dR = np.empty((len(rvecs), 3, 3)), np.empty((len(rvecs), 3, 3, 3))
@@ -47,9 +54,10 @@ class CameraBatch:
         self.indices = [i for i, _ in views]
         self.p = np.vstack([o.p_board_mm for _, o in views]).astype(float)
         self.obs = np.vstack([o.uv_px for _, o in views]).astype(float).ravel()
-        self.placement = np.concatenate([np.full(len(o.uv_px), o.placement) for _, o in views])
         ends = np.cumsum([2 * len(o.uv_px) for _, o in views])
         self.rows = [slice(int(e - 2 * len(o.uv_px)), int(e)) for e, (_, o) in zip(ends, views)]
+        self.points = [slice(r.start // 2, r.stop // 2) for r in self.rows]
+        self.placements = [o.placement for _, o in views]
         used = [i for i, n in enumerate(OPENCV_TERMS[4:]) if n in names or fixed[n]]
         self.ndist = dist_length(used)
         self.cols = [6 + OPENCV_TERMS.index(n) for n in names]
@@ -69,26 +77,25 @@ class CameraBatch:
 
         ``camera_pose``: (R_c (3, 3), t_c (3,), dR_c (3, 3, 3)) of camera_from_rig; ``R_k``, ``t_k``,
         ``dR_k``: every placement's rig_from_board rotation, translation and derivative."""
-        k = self.placement
-        y = (R_k[k] @ self.p[:, :, None])[:, :, 0] + t_k[k]
         R_c, t_c = (np.eye(3), np.zeros(3)) if camera_pose is None else camera_pose[:2]
+        y, dRp = np.empty((len(self.p), 3)), np.empty((len(self.p), 9))
+        for pts, k in zip(self.points, self.placements):  # a product per view, by BLAS
+            y[pts] = self.p[pts] @ R_k[k].T + t_k[k]
+            if jacobian:
+                dRp[pts] = self.p[pts] @ (R_c @ dR_k[k]).reshape(9, 3).T  # R_c ∂R_k/∂r_j p, as [j, a]
         X = y @ R_c.T + t_c
         uv, jac = self._project(intrinsics, X)
         r = uv.reshape(-1) - self.obs
         if not jacobian:
             return r
         D = jac[:, 3:6].reshape(-1, 2, 3)  # ∂uv/∂X
-        DR = D @ R_c
         board = np.empty((len(D), 2, 6))
-        # ∂R_k/∂r_j p, as (N, 3 a, 3 j)
-        dRp = (dR_k.reshape(-1, 9, 3)[k] @ self.p[:, :, None]).reshape(-1, 3, 3).transpose(0, 2, 1)
-        board[:, :, :3] = DR @ dRp
-        board[:, :, 3:] = DR
+        board[:, :, :3] = _products(D, dRp.reshape(-1, 3, 3))
+        board[:, :, 3:] = (D.reshape(-1, 3) @ R_c).reshape(-1, 2, 3)
         camera = None
         if camera_pose is not None:
             camera = np.empty((len(D), 2, 6))
-            dRy = (y @ camera_pose[2].reshape(9, 3).T).reshape(-1, 3, 3).transpose(0, 2, 1)  # (N, 3 a, 3 j)
-            camera[:, :, :3] = D @ dRy
+            camera[:, :, :3] = _products(D, (y @ camera_pose[2].reshape(9, 3).T).reshape(-1, 3, 3))
             camera[:, :, 3:] = D
             camera = camera.reshape(-1, 6)
         return r, camera, jac[:, self.cols], board.reshape(-1, 6)

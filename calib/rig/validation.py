@@ -76,12 +76,10 @@ def _predictions(model: RigModel, a: np.ndarray, k: int) -> list:
         rig_from_board = invert_transform(model.camera_pose(a, o.camera)) @ pose.camera_from_world
         b = np.zeros((model.n_placements, 6))
         b[k] = np.concatenate([rvec_from_matrix(rig_from_board[:3, :3]), rig_from_board[:3, 3]])
+        residuals = model.residuals(a, b)
         for j in seen:
             if j != i:
-                d = model.observations[j].camera
-                m = model.view_models[j]
-                r = m.evaluate(a[model.intrinsic_index[d]], model.composed(a, b, j, False), jacobian=False)
-                out.append((o.camera, d, r.reshape(-1, 2)))
+                out.append((o.camera, model.observations[j].camera, residuals[j].reshape(-1, 2)))
     return out
 
 
