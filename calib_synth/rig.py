@@ -30,7 +30,7 @@ from calib.targets.masks import Mask
 from calib.transforms import invert_transform, make_transform, matrix_from_euler_zyx
 from calib_synth.render import render_view
 
-__all__ = ["RigPreset", "RIG_PRESETS", "rig_preset", "rig_views", "render_rig", "random_placements"]
+__all__ = ["RigPreset", "RIG_PRESETS", "rig_preset", "rig_views", "render_rig", "random_placements", "OpenCVLens"]
 
 RIG_MASK = Mask("chessboard", 6, 9, 25.0)
 
@@ -183,7 +183,7 @@ def rig_views(p: RigPreset, noise_px: float = 0.0, rng: np.random.Generator | No
     return out
 
 
-class _OpenCVLens:
+class OpenCVLens:
     """A camera for :func:`calib_synth.render.render_view` whose ``undistort_pixels`` is OpenCV's
     (``cv2.undistortPoints`` iterated to 1e-12: the image grid's 10⁶ points in a fraction of a
     second, against seconds for the general iteration); everything else is the camera's."""
@@ -218,7 +218,7 @@ def render_rig(p: RigPreset, out_dir: str, *, seed: int = 0, blur_px: float = 0.
             uv = p.pixels(n, k)
             if uv is None:
                 continue
-            image, _ = render_view(p.mask, _OpenCVLens(cam), p.camera_from_rig[n] @ T, p.image_size,
+            image, _ = render_view(p.mask, OpenCVLens(cam), p.camera_from_rig[n] @ T, p.image_size,
                                    supersample=supersample,
                                    blur_px=blur_px, vignetting=vignetting, noise=sensor_noise, rng=rng, background=60)
             path = os.path.join(out_dir, f"{n}-{k + 1:02d}.png")

@@ -6,7 +6,7 @@ import numpy as np
 
 from calib.camera import load_camera
 from calib.targets import detect_file, load_mask
-from calib_synth.rig import RigPreset, _OpenCVLens, render_rig, rig_preset, rig_views
+from calib_synth.rig import OpenCVLens, RigPreset, render_rig, rig_preset, rig_views
 
 
 def test_stereo_preset_both_cameras_see_every_placement():
@@ -41,7 +41,7 @@ def test_views_are_the_projections_of_the_truth():
 def test_opencv_lens_undistorts_as_the_camera_does():
     cam = rig_preset("stereo").cameras["left"]
     uv = np.random.default_rng(0).uniform([0, 0], [640, 480], (200, 2))
-    assert np.abs(_OpenCVLens(cam).undistort_pixels(uv) - cam.undistort_pixels(uv)).max() < 1e-6
+    assert np.abs(OpenCVLens(cam).undistort_pixels(uv) - cam.undistort_pixels(uv)).max() < 1e-6
 
 
 def test_render_rig_writes_images_cameras_and_truth(tmp_path):
