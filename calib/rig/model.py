@@ -31,8 +31,10 @@ __all__ = ["Observation", "RigModel", "camera_model", "intrinsic_names", "refine
            "RELATIVE_COST_TOL"]
 
 MAX_ITERATIONS = 200
-#: Converged when a near-Gauss-Newton step lowers the sum of squares by less than this fraction.
-RELATIVE_COST_TOL = 1e-12
+#: Converged when a near-Gauss-Newton step lowers the sum of squares by less than this fraction:
+#: what is left of the next step is then ~1e-5 of every parameter's sigma (on OpenCV's pairs the
+#: step after it moves T by 2e-9 of itself).
+RELATIVE_COST_TOL = 1e-10
 _STEP_TOL = 1e-12
 _ZERO_RMS_PX = 1e-12
 
