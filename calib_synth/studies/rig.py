@@ -86,6 +86,27 @@ def opencv_equality(cameras, views) -> list:
     return rows
 
 
+def opencv_sample(views) -> dict:
+    """OpenCV's stereo sample (samples/cpp/stereo_calib.cpp) on the same corners: its start
+    (initCameraMatrix2D), its flags (one focal length for both cameras, no tangential terms, the
+    rational model with k3-k5 fixed) and its criteria; its rms and its average epipolar error."""
+    from calib.rig.result import epipolar_error
+
+    keys = sorted(views["left"])
+    obj = [views["left"][k].p_view_mm.astype(np.float32) for k in keys]
+    uv = [[views[s][k].uv_px.astype(np.float32) for k in keys] for s in ("left", "right")]
+    K = [cv2.initCameraMatrix2D(obj, points, (640, 480), 0) for points in uv]
+    flags = (cv2.CALIB_FIX_ASPECT_RATIO | cv2.CALIB_ZERO_TANGENT_DIST | cv2.CALIB_USE_INTRINSIC_GUESS
+             | cv2.CALIB_SAME_FOCAL_LENGTH | cv2.CALIB_RATIONAL_MODEL | cv2.CALIB_FIX_K3 | cv2.CALIB_FIX_K4
+             | cv2.CALIB_FIX_K5)
+    rms, K1, D1, K2, D2, _, T, _, F = cv2.stereoCalibrate(
+        obj, uv[0], uv[1], K[0], np.zeros(8), K[1], np.zeros(8), (640, 480), flags=flags,
+        criteria=(cv2.TERM_CRITERIA_COUNT + cv2.TERM_CRITERIA_EPS, 100, 1e-5))
+    pairs = [(views["left"][k].uv_px, views["right"][k].uv_px) for k in keys]
+    return {"rms_px": float(rms), "epipolar_error_px": epipolar_error(pairs, (K1, D1.ravel()), (K2, D2.ravel()), F),
+            "T_mm": T.ravel().tolist()}
+
+
 def _pose_vector(T: np.ndarray) -> np.ndarray:
     return np.concatenate([cv2.Rodrigues(T[:3, :3])[0].ravel(), T[:3, 3]])
 
@@ -207,13 +228,16 @@ def tables(data: dict) -> str:
     out = ["OpenCV's 13 stereo pairs: calib rig against cv2.stereoCalibrate (same corners, criteria 1000 "
            "iterations / eps 1e-16)", "",
            "| intrinsics | calib rms px | OpenCV rms px | max abs dR | rel dT | rel dE | rel dF | rel dK | "
-           "epipolar err px | rectified |dy| px | held-out px |", "|---|---|---|---|---|---|---|---|---|---|---|"]
+           "epipolar err px | rectified dy mean px | held-out px |", "|---|---|---|---|---|---|---|---|---|---|---|"]
     for r in data["opencv_pairs"]:
         held = "-" if r["validation_rms_px"] is None else f"{r['validation_rms_px']:.3f}"
         out.append(f"| {r['intrinsics']} | {r['calib_rms_px']:.9f} | {r['opencv_rms_px']:.9f} | "
                    f"{r['R_max_abs_diff']:.1e} | {r['T_rel_diff']:.1e} | {r['E_rel_diff']:.1e} | "
                    f"{r['F_rel_diff']:.1e} | {r['K_rel_diff']:.1e} | {r['epipolar_error_px']:.4f} | "
                    f"{r['rectified_dy_mean_px']:.4f} | {held} |")
+    o = data["opencv_sample"]
+    out += ["", f"OpenCV's stereo sample itself (its start, flags and criteria) on the same corners: rms "
+            f"{o['rms_px']:.4f} px, average epipolar error {o['epipolar_error_px']:.4f} px"]
     out += ["", "Noise-free renders", "", "| preset | intrinsics | rms px | max abs error of camera_from_rig | "
             "max abs error of K px |", "|---|---|---|---|---|"]
     for r in data["noise_free"]:
@@ -254,6 +278,7 @@ def run(args) -> int:
     with limited_threads(1):
         cameras, views = _pairs()
         data = {"study": NAME, "opencv_version": cv2.__version__, "opencv_pairs": opencv_equality(cameras, views),
+                "opencv_sample": opencv_sample(views),
                 "noise_free": noise_free(("stereo", "rig4")),
                 "monte_carlo": [monte_carlo("stereo", args.trials, args.noise_px, args.seed, False),
                                 monte_carlo("rig4", args.trials, args.noise_px, args.seed + 1, True)],
