@@ -22,32 +22,41 @@ import cv2
 import numpy as np
 
 from calib_synth.studies._common import (
+    IMAGES_IN_CHECKOUT,
+    MissingDataError,
+    add_data,
     add_json,
     add_seed,
-    checkout_images,
+    data_folder,
     emit_json,
     fail,
     limited_threads,
     print_table,
+    report_missing,
 )
 
 NAME = "rig"
+PAIRS = "opencv_chessboard_9x6"
+NEEDS = (f"OpenCV's 13 stereo pairs {PAIRS}/left*.jpg, right*.jpg with mask.yaml ({IMAGES_IN_CHECKOUT}/{PAIRS} "
+         f"in a calib checkout; give their parent folder as --data DIR)")
 TIGHT = (cv2.TERM_CRITERIA_COUNT + cv2.TERM_CRITERIA_EPS, 1000, 1e-16)
 
 
-def _pairs():
-    """OpenCV's pairs: each side's cameras (calib intrinsics) and views by placement key."""
+def _pairs(folder):
+    """OpenCV's pairs in ``folder``: each side's cameras (calib intrinsics) and views by placement key;
+    MissingDataError when they are not there."""
     from calib import calibrate_intrinsics
     from calib.targets import detect_all, load_mask, views_from_detections
 
-    root = checkout_images()
-    if root is None:
-        fail("the OpenCV stereo pairs are not here (run from a calib checkout)")
-    folder = root / "opencv_chessboard_9x6"
+    if not (folder / "mask.yaml").is_file():
+        raise MissingDataError(f"no mask.yaml in {folder}")
     mask = load_mask(folder / "mask.yaml")
     cameras, views = {}, {}
     for side in ("left", "right"):
-        found = views_from_detections(detect_all(sorted(glob.glob(str(folder / f"{side}*.jpg"))), mask), mask)[0]
+        images = sorted(glob.glob(str(folder / f"{side}*.jpg")))
+        if not images:
+            raise MissingDataError(f"no {side}*.jpg photos in {folder}")
+        found = views_from_detections(detect_all(images, mask), mask)[0]
         views[side] = {os.path.basename(v.name)[len(side):-4]: v for v in found}
         cameras[side] = calibrate_intrinsics(found).camera
     return cameras, views
@@ -269,14 +278,20 @@ def add_parser(sub) -> None:
     sp.add_argument("--noise-px", type=float, default=0.3, metavar="S", help="pixel noise of the trials (default 0.3)")
     sp.add_argument("--repeat", type=int, default=9, metavar="R", help="timed rounds (default 9)")
     add_seed(sp, "seed of the trials (default 0)")
+    add_data(sp, f"{PAIRS}/ (OpenCV's stereo pairs)")
     add_json(sp, "the results")
 
 
 def run(args) -> int:
     if args.trials < 5 or args.repeat < 1 or not args.noise_px > 0:
         fail("--trials must be >= 5, --repeat >= 1 and --noise-px > 0")
+    try:
+        folder = data_folder(args.data) / PAIRS
+        with limited_threads(1):
+            cameras, views = _pairs(folder)
+    except MissingDataError as exc:
+        return report_missing(NAME, NEEDS, exc)
     with limited_threads(1):
-        cameras, views = _pairs()
         data = {"study": NAME, "opencv_version": cv2.__version__, "opencv_pairs": opencv_equality(cameras, views),
                 "opencv_sample": opencv_sample(views),
                 "noise_free": noise_free(("stereo", "rig4")),
