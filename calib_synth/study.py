@@ -18,6 +18,7 @@ import calib_synth.studies.crlb
 import calib_synth.studies.ellipse_bias
 import calib_synth.studies.fuzz
 import calib_synth.studies.handeye
+import calib_synth.studies.handeye_kinhec
 import calib_synth.studies.handeye_real
 import calib_synth.studies.handeye_sigma
 import calib_synth.studies.handeye_speed
@@ -36,8 +37,8 @@ import calib_synth.studies.throughput
 #: The study modules, in the order of ``python -m calib_synth.study --help``.
 STUDIES = tuple(getattr(calib_synth.studies, m) for m in (
     "throughput", "points", "ellipse_bias", "crlb", "speed", "robust", "handeye", "cartesian", "handeye_sigma",
-    "handeye_real", "slit_motion", "slit_sensors", "handeye_speed", "intrinsics", "intrinsics_accuracy",
-    "markers", "huge", "scale", "fuzz"))
+    "handeye_real", "handeye_kinhec", "slit_motion", "slit_sensors", "handeye_speed", "intrinsics",
+    "intrinsics_accuracy", "markers", "huge", "scale", "fuzz"))
 #: Study name (the subcommand) -> its module.
 BY_NAME = {study.NAME: study for study in STUDIES}
 

@@ -253,3 +253,69 @@ def ols_covariance(lin, deg, mm, sigma_px) -> np.ndarray:
     Hi = _inv_normal(lin["JtJ"].sum(axis=0))
     meat = sigma_px**2 * lin["JtJ"].sum(axis=0) + np.einsum("kip,i,kiq->pq", lin["GtJ"], d, lin["GtJ"])
     return Hi @ meat @ Hi
+
+
+# --- independent or systematic: the structure of the robot-pose corrections ------------------
+#
+# Independent robot-pose errors (encoder noise, a controller's rounding) give corrections that
+# are independent from station to station. A robot's kinematic errors (joint offsets, link
+# lengths: Denavit–Hartenberg errors) give errors that are smooth functions of the joint angles,
+# so stations with nearby poses have similar corrections. The test compares the corrections of
+# each station and its nearest neighbours in pose space with the same over random relabellings of
+# the stations (a permutation test: exact under independence, whatever the corrections' spread).
+
+#: Each station is compared with this many nearest neighbours in pose space.
+STRUCTURE_NEIGHBOURS = 2
+#: Random relabellings of the stations in the permutation test (seeded: the same data give the
+#: same answer).
+STRUCTURE_PERMUTATIONS = 999
+
+
+def pose_distances(world_from_flange: list) -> np.ndarray:
+    """(K, K) distances between flange poses: position distance over its median between two
+    stations, and rotation angle over its median, combined as the root sum of squares."""
+    p = np.array([B[:3, 3] for B in world_from_flange])
+    R = np.array([B[:3, :3] for B in world_from_flange])
+    dp = np.linalg.norm(p[:, None] - p[None], axis=2)
+    dr = np.arccos(np.clip((np.einsum("iab,jab->ij", R, R) - 1.0) / 2.0, -1.0, 1.0))
+    off = ~np.eye(len(p), dtype=bool)
+    return np.hypot(dp / max(np.median(dp[off]), 1e-12), dr / max(np.median(dr[off]), 1e-12))
+
+
+def correction_structure(corrections, world_from_flange: list, deg: float, mm: float) -> dict:
+    """How much the robot-pose corrections of stations with nearby poses agree, against chance.
+
+    Parameters
+    ----------
+    corrections : sequence of ndarray (6,)
+        Each station's estimated robot-pose correction (ω rad, τ mm: the MAP's
+        :attr:`calib.handeye.model.JointFit.robot`).
+    world_from_flange : list of ndarray (4, 4)
+        The stations' reported flange poses, mm.
+    deg, mm : float
+        The estimated robot σ: each correction is divided by it per axis.
+
+    Returns
+    -------
+    dict
+        ``neighbour_correlation``: the mean over the pairs (each station and its
+        STRUCTURE_NEIGHBOURS nearest in :func:`pose_distances`) of ``z_i · z_j``, over the
+        mean ``|z|²`` (z: the corrections in σ, less their mean); about 0 for independent
+        errors, towards 1 for smooth ones. ``p_value``: the fraction of STRUCTURE_PERMUTATIONS
+        relabellings (and the data) at least as high (small: the corrections follow the poses).
+    """
+    z = np.asarray(corrections, dtype=float) / np.r_[np.full(3, np.radians(deg)), np.full(3, mm)]
+    z = z - z.mean(axis=0)
+    K = len(z)
+    D = pose_distances(world_from_flange) + np.diag(np.full(K, np.inf))
+    near = np.argsort(D, axis=1)[:, :STRUCTURE_NEIGHBOURS]
+    W = np.zeros((K, K))
+    W[np.arange(K)[:, None], near] = 1.0
+    i, j = np.nonzero(np.triu(W + W.T, 1))          # each neighbouring pair once
+    G = z @ z.T
+    scale = max(np.trace(G) / K, 1e-300) * len(i)
+    stat = G[i, j].sum() / scale
+    perms = np.random.default_rng(0).permuted(np.tile(np.arange(K), (STRUCTURE_PERMUTATIONS, 1)), axis=1)
+    null = G[perms[:, i], perms[:, j]].sum(axis=1) / scale
+    return {"neighbour_correlation": float(stat),
+            "p_value": float((1 + np.sum(null >= stat - 1e-12 * abs(stat))) / (STRUCTURE_PERMUTATIONS + 1))}
