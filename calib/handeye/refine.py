@@ -7,10 +7,10 @@ model (:data:`ROBOT_MODEL_FITS`) decides the estimate:
 
 - ``"given"`` (``robot_sigma``): the MAP with that robot prior, the pixel σ re-estimated;
 - ``"exact"``: the robot-exact fit, σ from the pixels alone;
-- ``"auto"``: the robot-exact fit when the error model finds no robot error; else the
-  robot-exact estimate with the station-cluster covariance (``"exact+robot"``), or the MAP of
-  the estimated error model when it predicts left-out stations clearly better
-  (AUTO_MAP_MARGIN);
+- ``"auto"``: the robot-exact fit when the error model finds no robot error; else the MAP of
+  the estimated error model when the robot errors behave as that model says, independent from
+  station to station (:func:`map_checks`), or else the robot-exact estimate with the
+  station-cluster covariance (``"exact+robot"``): a robot's systematic (kinematic) errors;
 - ``"estimated"``: the MAP of the estimated error model.
 
 :func:`refine` runs the chosen one, the leave-one-station-out validation and the
@@ -24,15 +24,27 @@ from dataclasses import dataclass
 import numpy as np
 
 from ..camera.points import rms_px
+from ..transforms import rvec_from_matrix
 from .model import JointFit, JointProblem, fit_joint, uncertainty_summary
-from .uncertainty import ROBOT_LR_THRESHOLD, cluster_covariance, estimate_error_model, ols_covariance, scaled_blocks
+from .uncertainty import (
+    ROBOT_LR_THRESHOLD,
+    cluster_covariance,
+    correction_structure,
+    estimate_error_model,
+    ols_covariance,
+    scaled_blocks,
+)
 from .validation import leave_one_out, loo_folds, loo_rms, observed_poses
 
 #: ``robot_model`` values of :func:`calib.handeye.calibrate_hand_eye`.
 ROBOT_MODELS = ("auto", "exact", "estimated")
-#: robot_model="auto" keeps the MAP of the estimated robot-error model only when its leave-one-out
-#: pixel RMS is below this fraction of the robot-exact fit's.
-AUTO_MAP_MARGIN = 0.8
+#: robot_model="auto" takes the robot corrections for systematic when stations with nearby poses
+#: have alike corrections with a permutation p-value below this
+#: (:func:`calib.handeye.uncertainty.correction_structure`).
+AUTO_STRUCTURE_P = 0.1
+#: ... or when the MAP and the robot-exact estimate differ by more than their σ allow: the mean
+#: over the transforms' axes of (difference / its σ)² above this (:func:`estimate_disagreement`).
+AUTO_DISAGREEMENT = 3.0
 
 
 @dataclass(frozen=True)
@@ -137,7 +149,8 @@ class Refinement:
 @dataclass
 class ModelChoice:
     """One robot model's estimate: the fit, its model's name, the error model, the σ it weighs
-    with ((rotation deg, position mm) or None, pixel px), and the leave-one-out runs it made."""
+    with ((rotation deg, position mm) or None, pixel px), the leave-one-out runs it made and its
+    station-cluster σ (σ summary, covariance), when it computed them."""
 
     fit: JointFit
     kind: str
@@ -145,6 +158,7 @@ class ModelChoice:
     model_sigma: tuple
     loo_model: dict | None = None
     loo_exact: dict | None = None
+    robust: tuple | None = None
 
 
 def model_sigma_of(c: dict) -> tuple:
@@ -175,21 +189,66 @@ def _exact(ref: Refinement) -> ModelChoice:
 def _auto(ref: Refinement) -> ModelChoice:
     """The robot-exact fit when no robot error is found. Else two estimates: the MAP of the estimated
     error model (station weights from the robot-pose σ), and the robot-exact one with a covariance
-    robust to errors shared within a station. The MAP is kept only when it predicts left-out
-    stations clearly better (AUTO_MAP_MARGIN): with independent robot errors it is much more
-    exact, but with a robot's systematic (kinematic) errors it predicts about as well and its σ
-    is several times too small."""
+    robust to errors shared within a station ("exact+robot"). With independent robot errors the
+    MAP is much more exact and its σ holds; with a robot's systematic (kinematic) errors its σ is
+    several times too small, and the robot-exact estimate is the one that predicts from the
+    poses the robot reports. :func:`map_checks` tells the two apart: the MAP is kept when it
+    passes them all."""
     c = ref.components
     if c["lr"] <= ROBOT_LR_THRESHOLD:
         return _exact(ref)
     choice = ModelChoice(ref.exact, "exact+robot", c, ((c["rotation_deg"], c["position_mm"]), c["pixel_sigma_px"]))
-    if ref.folds:
-        choice.loo_exact = ref.loo(ref.exact, None, 1.0)
-        m, c2 = ref.map_fit(c)
+    if not ref.folds:
+        return choice
+    choice.loo_exact = ref.loo(ref.exact, None, 1.0)
+    choice.robust = _cluster_sigma(ref, choice)
+    m, c2 = ref.map_fit(c)
+    checks = map_checks(ref, m, c2, _robust_uncertainty(ref, choice, *choice.robust))
+    choice.components = {**c, "auto_checks": checks}
+    if checks["structure_p"] >= AUTO_STRUCTURE_P and checks["disagreement"] <= AUTO_DISAGREEMENT:
         loo_m = ref.loo(m, *model_sigma_of(c2))
-        if loo_rms(loo_m) < AUTO_MAP_MARGIN * loo_rms(choice.loo_exact):
-            choice = ModelChoice(m, "estimated", c2, model_sigma_of(c2), loo_m, choice.loo_exact)
+        checks["loo_rms_px"], checks["loo_exact_rms_px"] = loo_rms(loo_m), loo_rms(choice.loo_exact)
+        if checks["loo_rms_px"] <= checks["loo_exact_rms_px"]:
+            return ModelChoice(m, "estimated", {**c2, "auto_checks": checks}, model_sigma_of(c2), loo_m,
+                               choice.loo_exact)
     return choice
+
+
+def map_checks(ref: Refinement, m: JointFit, c: dict, robust: dict) -> dict:
+    """Whether the robot errors behave as the MAP's error model says (independent per station):
+
+    - ``structure_p``: the permutation p-value of alike corrections at nearby poses
+      (:func:`calib.handeye.uncertainty.correction_structure`; small for systematic errors);
+    - ``disagreement``: :func:`estimate_disagreement` of the MAP ``m`` against the robot-exact
+      estimate with its station-cluster σ ``robust`` (under the model both estimate the same
+      transforms; with systematic errors the robot-exact one converges elsewhere).
+
+    ``"auto"`` keeps the MAP when ``structure_p`` ≥ AUTO_STRUCTURE_P, ``disagreement`` ≤
+    AUTO_DISAGREEMENT and it predicts left-out stations no worse than the robot-exact fit in px
+    (``loo_rms_px``, ``loo_exact_rms_px``, added by :func:`_auto`).
+    """
+    s = correction_structure(m.robot, [st.B for st in ref.problem.stations], c["rotation_deg"], c["position_mm"])
+    return {"structure_p": s["p_value"], "neighbour_correlation": s["neighbour_correlation"],
+            "disagreement": estimate_disagreement(m, ref.exact, m.uncertainty, robust, ref.problem.eye_in_hand)}
+
+
+def estimate_disagreement(a: JointFit, b: JointFit, sigma_a: dict, sigma_b: dict, eye_in_hand: bool) -> float:
+    """Mean over the axes of X (and Y, when estimated) of ``(a − b)² / (σ_b² − σ_a²)``: a Hausman
+    test of an efficient estimate ``a`` (the MAP) against a robust one ``b`` (robot-exact), with
+    the variance of their difference floored at σ_b²/4. About 1 or less when both models hold.
+
+    ``sigma_a``, ``sigma_b``: σ summaries (``rotation_deg``, ``position_mm`` per transform name).
+    """
+    names = ("flange_from_camera", "world_from_mask") if eye_in_hand else ("world_from_camera", "flange_from_mask")
+    t2 = []
+    for name, Ta, Tb in ((names[0], a.X, b.X), (names[1], a.Y, b.Y)):
+        if name not in sigma_a or name not in sigma_b:
+            continue
+        d = np.r_[np.degrees(rvec_from_matrix(Ta[:3, :3] @ Tb[:3, :3].T)), Ta[:3, 3] - Tb[:3, 3]]
+        va = np.square(np.r_[sigma_a[name]["rotation_deg"], sigma_a[name]["position_mm"]])
+        vb = np.square(np.r_[sigma_b[name]["rotation_deg"], sigma_b[name]["position_mm"]])
+        t2.append(d**2 / np.maximum(np.maximum(vb - va, vb / 4), 1e-300))
+    return float(np.mean(np.concatenate(t2)))
 
 
 def _estimated(ref: Refinement) -> ModelChoice:
@@ -213,7 +272,7 @@ def refine(problem: JointProblem, options: RefineOptions) -> HandEyeFit:
     ref = Refinement.start(problem, options)
     choice = ROBOT_MODEL_FITS[options.model_key](ref)
     loo, loo_exact = _validation(ref, choice)
-    sandwich, cov = _cluster_sigma(ref, choice)
+    sandwich, cov = choice.robust if choice.robust is not None else _cluster_sigma(ref, choice)
     uncertainty = choice.fit.uncertainty
     if choice.kind == "exact+robot":
         uncertainty = _robust_uncertainty(ref, choice, sandwich, cov)

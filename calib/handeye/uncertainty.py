@@ -277,7 +277,8 @@ def pose_distances(world_from_flange: list) -> np.ndarray:
     p = np.array([B[:3, 3] for B in world_from_flange])
     R = np.array([B[:3, :3] for B in world_from_flange])
     dp = np.linalg.norm(p[:, None] - p[None], axis=2)
-    dr = np.arccos(np.clip((np.einsum("iab,jab->ij", R, R) - 1.0) / 2.0, -1.0, 1.0))
+    # the angle from |R_i − R_j|_F² = 8 sin²(θ/2): exact near 0, where arccos of the trace is not
+    dr = 2.0 * np.arcsin(np.clip(np.linalg.norm(R[:, None] - R[None], axis=(2, 3)) / np.sqrt(8.0), 0.0, 1.0))
     off = ~np.eye(len(p), dtype=bool)
     return np.hypot(dp / max(np.median(dp[off]), 1e-12), dr / max(np.median(dr[off]), 1e-12))
 

@@ -202,7 +202,7 @@ def validation_summary(fit, eye_in_hand) -> dict:
         ("world_from_camera", "flange_from_mask")
     out = {"robot_model": fit.kind,
            "robot_sigma": {"rotation_deg": c["rotation_deg"], "position_mm": c["position_mm"]},
-           "pixel_sigma_px": c["pixel_sigma_px"], "robot_lr": c["lr"],
+           "pixel_sigma_px": c["pixel_sigma_px"], "robot_lr": c["lr"], "auto_checks": c.get("auto_checks"),
            "loo": None, "loo_robot_exact": None, "jackknife": None, "jackknife_ratio": None,
            "sandwich": None if fit.sandwich is None else
            {k: v for k, v in fit.sandwich.items() if k in (X_name, Y_name)}, "sentence": None}

@@ -234,7 +234,8 @@ def sigma_summary(records: list) -> dict:
 def handeye_sigma(trials: int = 100, stations: int = 12, heldout: int = 6, noise_px: float = 0.3,
                   joint_deg: float = 0.03, link_mm: float = 0.3, encoder_deg: float = 0.002,
                   robot_sigma: tuple = (0.04, 0.7), jackknife_trials: int = 20, mask_known: bool = False,
-                  models=SIGMA_MODELS, seed: int = 0, effective_stations: int = 200) -> dict:
+                  models=SIGMA_MODELS, seed: int = 0, effective_stations: int = 200,
+                  independent: tuple | None = None) -> dict:
     """Reported σ of flange_from_camera against its Monte Carlo and jackknife σ, and held-out
     prediction, on eye-in-hand cells whose robot has kinematic errors (``calib_synth.cell``).
 
@@ -248,6 +249,10 @@ def handeye_sigma(trials: int = 100, stations: int = 12, heldout: int = 6, noise
     The error is measured against the true flange_from_camera and, with ``effective_stations``
     > 0, against the best one for the robot's reported poses (:func:`effective_transforms`
     over that many stations): the part of the error that data can show.
+
+    With ``independent`` (deg, mm) the robot has no kinematic errors: its reported poses are the
+    true ones with independent Gaussian errors of that σ per axis at each station (the truth is
+    then the best transform, and ``effective_stations`` is not used).
     """
     errors = KinematicErrors(joint_deg=joint_deg, link_mm=link_mm, encoder_deg=encoder_deg)
     rng = np.random.default_rng(seed)
@@ -257,7 +262,8 @@ def handeye_sigma(trials: int = 100, stations: int = 12, heldout: int = 6, noise
     for t in range(trials):
         for _ in range(100):
             try:
-                cell = make_cell(rng, stations + heldout, kinematic_errors=errors)
+                cell = make_cell(rng, stations + heldout, kinematic_errors=errors) if independent is None else \
+                    make_cell(rng, stations + heldout, robot_noise=tuple(independent))
                 break
             except ValueError:
                 redraws += 1
@@ -270,7 +276,7 @@ def handeye_sigma(trials: int = 100, stations: int = 12, heldout: int = 6, noise
         robot_err += [transform_error(cell.world_from_flange[k], cell.world_from_flange_true[k])
                       for k in range(cell.n_stations)]
         X_eff = X_const = None
-        if effective_stations:  # its own random stream: the trials' draws do not depend on it
+        if effective_stations and independent is None:  # its own random stream: the trials' draws do not depend on it
             eff = effective_transforms(cell, np.random.default_rng([seed, t]), effective_stations,
                                        mask_known=mask_known)
             X_eff, X_const = eff["pixels"][0], eff["constant"][0]
@@ -312,7 +318,9 @@ def handeye_sigma(trials: int = 100, stations: int = 12, heldout: int = 6, noise
             for m in models}
     return {"study": "handeye-sigma", "trials": trials, "stations": stations, "heldout": heldout,
             "noise_px": noise_px, "mask_known": mask_known, "seed": seed, "axes": list(AXES),
-            "kinematic_errors": errors.to_dict(), "robot": IRB4600.name,
+            "kinematic_errors": None if independent is not None else errors.to_dict(),
+            "independent": None if independent is None else list(independent),
+            "robot": IRB4600.name if independent is None else "no arm: independent pose errors",
             "robot_pose_error_rms": _rms(np.array(robot_err), 0).tolist(), "unreachable_redraws": redraws,
             "effective_stations": effective_stations,
             "true_minus_effective_rms": _rms(np.array(true_minus_effective), 0).tolist() if true_minus_effective
@@ -350,8 +358,10 @@ def sigma_goals(rows: dict) -> list:
 def handeye_sigma_table(data: dict) -> str:
     """Markdown tables of :func:`handeye_sigma`."""
     ke, pe = data["kinematic_errors"], data["robot_pose_error_rms"]
-    lines = [f"{data['trials']} robots ({data['robot']}, joint offsets {ke['joint_deg']} deg, DH lengths "
-             f"{ke['link_mm']} mm, encoder {ke['encoder_deg']} deg), {data['stations']} stations + "
+    robot = (f"{data['robot']}, joint offsets {ke['joint_deg']} deg, DH lengths {ke['link_mm']} mm, encoder "
+             f"{ke['encoder_deg']} deg" if ke else
+             f"independent pose errors {data['independent'][0]} deg, {data['independent'][1]} mm per axis")
+    lines = [f"{data['trials']} robots ({robot}), {data['stations']} stations + "
              f"{data['heldout']} held out, {data['noise_px']} px noise, mask pose "
              f"{'known' if data['mask_known'] else 'estimated'}, f fixed; reported-minus-true flange pose rms "
              f"per axis {', '.join(f'{v:.3f}' for v in pe[:3])} deg, {', '.join(f'{v:.2f}' for v in pe[3:])} mm; "
@@ -409,7 +419,7 @@ def handeye_sigma_table(data: dict) -> str:
 def run(args) -> int:
     data = handeye_sigma(args.trials, args.stations, args.heldout, args.noise_px, args.joint_deg, args.link_mm,
                          args.encoder_deg, args.robot_sigma, args.jackknife_trials, args.mask_known, args.models,
-                         args.seed, args.effective_stations)
+                         args.seed, args.effective_stations, args.independent)
     print_table(handeye_sigma_table(data), args)
     if not args.records:
         data.pop("records")
@@ -461,6 +471,9 @@ def add_parser(sub) -> None:
                     help="stations over which the best transform for each robot's reported poses is found (default "
                     "200; 0: errors against the true transform only)")
     hs.add_argument("--mask-known", action="store_true", help="give the calibration the true mask pose")
+    hs.add_argument("--independent", type=robot_sigma_pair, default=None, metavar="DEG,MM",
+                    help="a robot without kinematic errors, its reported poses off by independent errors of this "
+                    "sigma per axis at each station (instead of --joint-deg, --link-mm, --encoder-deg)")
     add_seed(hs)
     hs.add_argument("--records", action="store_true", help="include the per-trial records in the JSON")
     add_json(hs)

@@ -1,0 +1,134 @@
+"""robot_model="auto": the MAP of the estimated robot-error model on independent robot errors, the
+robot-exact estimate with the station-cluster σ on systematic (kinematic) ones; the permutation
+test of the corrections' structure; a Monte Carlo check of the σ that auto reports."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from calib.handeye import calibrate_hand_eye
+from calib.handeye.uncertainty import correction_structure, pose_distances
+from calib.transforms import make_transform, matrix_from_rvec, rvec_from_matrix
+from calib_synth.cell import KinematicErrors, make_cell
+
+
+def _poses(rng, K):
+    return [make_transform(matrix_from_rvec(rng.normal(0, 0.5, 3)), rng.uniform(-400, 400, 3)) for _ in range(K)]
+
+
+def test_pose_distances_scale_free():
+    rng = np.random.default_rng(3)
+    B = _poses(rng, 10)
+    D = pose_distances(B)
+    moved = [make_transform(b[:3, :3], 10.0 * b[:3, 3]) for b in B]  # mm -> a tenth of the unit
+    np.testing.assert_allclose(pose_distances(moved), D, atol=1e-9)
+    assert np.allclose(np.diag(D), 0.0) and np.allclose(D, D.T)
+    # the median position and the median angle each count one unit
+    off = ~np.eye(10, dtype=bool)
+    p = np.array([b[:3, 3] for b in B])
+    dp = np.linalg.norm(p[:, None] - p[None], axis=2)
+    assert np.all(D[off] >= dp[off] / np.median(dp[off]) - 1e-12)
+
+
+def test_structure_independent_and_smooth():
+    """Independent corrections: p uniform, so over 40 draws about 10% below 0.1; corrections that
+    are a smooth function of the pose: p at its floor 1/1000 every time."""
+    rng = np.random.default_rng(0)
+    p_ind, p_smooth = [], []
+    for _ in range(40):
+        B = _poses(rng, 25)
+        z = rng.normal(size=(25, 6)) * np.r_[np.full(3, 1e-4), np.full(3, 0.1)]
+        p_ind.append(correction_structure(z, B, np.degrees(1e-4), 0.1)["p_value"])
+        M = rng.normal(size=(6, 3))
+        smooth = np.array([M @ b[:3, 3] / 400 + M @ rvec_from_matrix(b[:3, :3]) for b in B])
+        noisy = smooth + 0.3 * rng.normal(size=smooth.shape)
+        p_smooth.append(correction_structure(noisy * np.r_[np.full(3, 1e-4), np.full(3, 0.1)], B,
+                                             np.degrees(1e-4), 0.1)["p_value"])
+    p_ind, p_smooth = np.array(p_ind), np.array(p_smooth)
+    assert 0.0 <= np.mean(p_ind < 0.1) <= 0.25
+    assert 0.3 < np.median(p_ind) < 0.7
+    assert np.mean(p_smooth <= 0.01) >= 0.9
+    assert correction_structure(z, B, np.degrees(1e-4), 0.1) == correction_structure(z, B, np.degrees(1e-4), 0.1)
+
+
+def _independent(seed, K, eye_in_hand):
+    rng = np.random.default_rng(seed)
+    cell = make_cell(rng, K, eye_in_hand=eye_in_hand, robot_noise=(0.04, 0.7))
+    return cell, cell.world_from_flange, cell.views(0.3, rng)
+
+
+def _kinematic_eye_in_hand(seed, K):
+    rng = np.random.default_rng(seed)
+    for _ in range(100):
+        try:
+            cell = make_cell(rng, K, kinematic_errors=KinematicErrors(0.03, 0.3, encoder_deg=0.002))
+            break
+        except ValueError:  # a station out of the arm's reach: draw again
+            continue
+    return cell, cell.world_from_flange, cell.views(0.3, rng)
+
+
+def _smooth_eye_to_hand(seed, K):
+    """Eye-to-hand stations whose reported flange poses are off by a smooth function of the pose
+    (as a robot's kinematic errors are): about 0.04 deg and 0.7 mm per axis, no independent part."""
+    rng = np.random.default_rng(seed)
+    cell = make_cell(rng, K, eye_in_hand=False)
+    c = np.mean([B[:3, 3] for B in cell.world_from_flange_true], axis=0)
+    Mr, Mt = rng.normal(0, 0.04 / 300, (3, 3)), rng.normal(0, 0.7 / 300, (3, 3))
+    reported = []
+    for B in cell.world_from_flange_true:
+        d = B[:3, 3] - c
+        w = np.radians(Mr @ d + 0.3 * Mr @ np.sin(d / 150.0) * 300 / 150)
+        reported.append(make_transform(matrix_from_rvec(w) @ B[:3, :3], B[:3, 3] + Mt @ d + 0.002 * d @ d / 300))
+    cell.world_from_flange[:] = reported
+    return cell, reported, cell.views(0.3, rng)
+
+
+@pytest.mark.parametrize("K", [12, 25])
+@pytest.mark.parametrize("eye_in_hand", [True, False])
+def test_auto_keeps_the_map_on_independent_robot_errors(K, eye_in_hand):
+    cell, B, views = _independent(1, K, eye_in_hand)
+    auto = calibrate_hand_eye(B, views, cell.camera, fix_focal=True, eye_to_hand=not eye_in_hand)
+    assert auto.robot_model == "estimated"
+    m = calibrate_hand_eye(B, views, cell.camera, fix_focal=True, eye_to_hand=not eye_in_hand,
+                           robot_model="estimated")
+    np.testing.assert_allclose(auto.hand_eye, m.hand_eye, atol=1e-9)
+    checks = auto.validation["auto_checks"]
+    assert checks["structure_p"] >= 0.1 and checks["disagreement"] <= 3.0
+    assert checks["loo_rms_px"] <= checks["loo_exact_rms_px"]
+
+
+@pytest.mark.parametrize("K", [12, 25])
+def test_auto_keeps_robot_exact_on_kinematic_errors(K):
+    cell, B, views = _kinematic_eye_in_hand(2, K)
+    auto = calibrate_hand_eye(B, views, cell.camera, fix_focal=True)
+    assert auto.robot_model == "exact+robot"
+    checks = auto.validation["auto_checks"]
+    assert checks["structure_p"] < 0.1 or checks["disagreement"] > 3.0
+    exact = calibrate_hand_eye(B, views, cell.camera, fix_focal=True, robot_model="exact")
+    np.testing.assert_allclose(auto.hand_eye, exact.hand_eye, atol=1e-9)
+
+
+@pytest.mark.parametrize("K", [12, 25])
+def test_auto_keeps_robot_exact_on_smooth_errors_eye_to_hand(K):
+    cell, B, views = _smooth_eye_to_hand(4, K)
+    auto = calibrate_hand_eye(B, views, cell.camera, fix_focal=True, eye_to_hand=True)
+    assert auto.robot_model == "exact+robot"
+
+
+def test_monte_carlo_sigma_of_auto_on_independent_errors():
+    """Over 16 independent-error cells of 16 stations (auto picks the MAP on all but a few), the rms
+    error of flange_from_camera per axis over the rms reported σ is within 0.6-1.6."""
+    err, sig, used = [], [], []
+    for seed in range(16):
+        cell, B, views = _independent(100 + seed, 16, True)
+        r = calibrate_hand_eye(B, views, cell.camera, fix_focal=True)
+        used.append(r.robot_model)
+        X, X_true = r.hand_eye, cell.X
+        err.append(np.r_[np.degrees(rvec_from_matrix(X[:3, :3] @ X_true[:3, :3].T)), X[:3, 3] - X_true[:3, 3]])
+        u = r.uncertainty["flange_from_camera"]
+        sig.append(np.r_[u["rotation_deg"], u["position_mm"]])
+    ratio = np.sqrt(np.mean(np.square(err), axis=0)) / np.sqrt(np.mean(np.square(sig), axis=0))
+    assert used.count("estimated") >= 12
+    assert np.all(ratio > 0.6) and np.all(ratio < 1.6), ratio
