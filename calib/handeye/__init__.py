@@ -11,7 +11,7 @@ and its fit), :mod:`~calib.handeye.refine` (one fit per robot model),
 
 from .model import joint_residuals
 from .overlay import station_reprojections, write_station_overlays, write_station_points
-from .refine import AUTO_DISAGREEMENT, AUTO_STRUCTURE_P, ROBOT_MODELS
+from .refine import AUTO_DISAGREEMENT, AUTO_STRUCTURE_P, AUTO_STRUCTURE_P_RANGE, ROBOT_MODELS
 from .result import HandEyeResult, pose_summary
 from .solver import (
     FOCAL_SHIFT_SIGMAS,
@@ -40,7 +40,8 @@ __all__ = [
     "rotation_diversity",
     "station_reprojections", "write_station_overlays", "write_station_points",
     # tuning constants of the solver (module-level in the single module they came from)
-    "AUTO_DISAGREEMENT", "AUTO_STRUCTURE_P", "CARTESIAN_TOL_DEG", "FOCAL_SHIFT_SIGMAS", "ILL_DETERMINED_FRACTION",
+    "AUTO_DISAGREEMENT", "AUTO_STRUCTURE_P", "AUTO_STRUCTURE_P_RANGE", "CARTESIAN_TOL_DEG", "FOCAL_SHIFT_SIGMAS",
+    "ILL_DETERMINED_FRACTION",
     "JACKKNIFE_RATIO",
     "MAX_LOO_FOLDS", "MIN_AXIS_ANGLE_DEG", "MIN_MOTION_DEG", "NEAR_SINGULAR_CONDITION", "OUTLIER_STATION_RATIO",
     "ROBOT_EXACT_RATIO", "ROBOT_LR_THRESHOLD", "ROBOT_WORLD_METHODS", "SIGMA_BOUNDS",

@@ -39,9 +39,12 @@ from .validation import leave_one_out, loo_folds, loo_rms, observed_poses
 #: ``robot_model`` values of :func:`calib.handeye.calibrate_hand_eye`.
 ROBOT_MODELS = ("auto", "exact", "estimated")
 #: robot_model="auto" takes the robot corrections for systematic when stations with nearby poses
-#: have alike corrections with a permutation p-value below this
-#: (:func:`calib.handeye.uncertainty.correction_structure`).
-AUTO_STRUCTURE_P = 0.1
+#: have alike corrections with a permutation p-value below AUTO_STRUCTURE_P / K (K stations),
+#: within AUTO_STRUCTURE_P_RANGE (:func:`calib.handeye.uncertainty.correction_structure`): a
+#: loose level with few stations, where the test has little power and a wrong MAP costs its σ,
+#: and a strict one with many, where it has power to spare.
+AUTO_STRUCTURE_P = 6.0
+AUTO_STRUCTURE_P_RANGE = (0.05, 0.25)
 #: ... or when the MAP and the robot-exact estimate differ by more than their σ allow: the mean
 #: over the transforms' axes of (difference / its σ)² above this (:func:`estimate_disagreement`).
 AUTO_DISAGREEMENT = 3.0
@@ -205,7 +208,7 @@ def _auto(ref: Refinement) -> ModelChoice:
     m, c2 = ref.map_fit(c)
     checks = map_checks(ref, m, c2, _robust_uncertainty(ref, choice, *choice.robust))
     choice.components = {**c, "auto_checks": checks}
-    if checks["structure_p"] >= AUTO_STRUCTURE_P and checks["disagreement"] <= AUTO_DISAGREEMENT:
+    if checks["structure_p"] >= checks["structure_level"] and checks["disagreement"] <= AUTO_DISAGREEMENT:
         loo_m = ref.loo(m, *model_sigma_of(c2))
         checks["loo_rms_px"], checks["loo_exact_rms_px"] = loo_rms(loo_m), loo_rms(choice.loo_exact)
         if checks["loo_rms_px"] <= checks["loo_exact_rms_px"]:
@@ -223,12 +226,14 @@ def map_checks(ref: Refinement, m: JointFit, c: dict, robust: dict) -> dict:
       estimate with its station-cluster σ ``robust`` (under the model both estimate the same
       transforms; with systematic errors the robot-exact one converges elsewhere).
 
-    ``"auto"`` keeps the MAP when ``structure_p`` ≥ AUTO_STRUCTURE_P, ``disagreement`` ≤
+    ``"auto"`` keeps the MAP when ``structure_p`` ≥ ``structure_level`` (AUTO_STRUCTURE_P / K within
+    AUTO_STRUCTURE_P_RANGE), ``disagreement`` ≤
     AUTO_DISAGREEMENT and it predicts left-out stations no worse than the robot-exact fit in px
     (``loo_rms_px``, ``loo_exact_rms_px``, added by :func:`_auto`).
     """
     s = correction_structure(m.robot, [st.B for st in ref.problem.stations], c["rotation_deg"], c["position_mm"])
-    return {"structure_p": s["p_value"], "neighbour_correlation": s["neighbour_correlation"],
+    level = float(np.clip(AUTO_STRUCTURE_P / len(ref.problem.stations), *AUTO_STRUCTURE_P_RANGE))
+    return {"structure_p": s["p_value"], "structure_level": level, "neighbour_correlation": s["neighbour_correlation"],
             "disagreement": estimate_disagreement(m, ref.exact, m.uncertainty, robust, ref.problem.eye_in_hand)}
 
 

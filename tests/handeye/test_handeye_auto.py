@@ -95,7 +95,7 @@ def test_auto_keeps_the_map_on_independent_robot_errors(K, eye_in_hand):
                            robot_model="estimated")
     np.testing.assert_allclose(auto.hand_eye, m.hand_eye, atol=1e-9)
     checks = auto.validation["auto_checks"]
-    assert checks["structure_p"] >= 0.1 and checks["disagreement"] <= 3.0
+    assert checks["structure_p"] >= checks["structure_level"] and checks["disagreement"] <= 3.0
     assert checks["loo_rms_px"] <= checks["loo_exact_rms_px"]
 
 
@@ -105,7 +105,7 @@ def test_auto_keeps_robot_exact_on_kinematic_errors(K):
     auto = calibrate_hand_eye(B, views, cell.camera, fix_focal=True)
     assert auto.robot_model == "exact+robot"
     checks = auto.validation["auto_checks"]
-    assert checks["structure_p"] < 0.1 or checks["disagreement"] > 3.0
+    assert checks["structure_p"] < checks["structure_level"] or checks["disagreement"] > 3.0
     exact = calibrate_hand_eye(B, views, cell.camera, fix_focal=True, robot_model="exact")
     np.testing.assert_allclose(auto.hand_eye, exact.hand_eye, atol=1e-9)
 
@@ -118,17 +118,18 @@ def test_auto_keeps_robot_exact_on_smooth_errors_eye_to_hand(K):
 
 
 def test_monte_carlo_sigma_of_auto_on_independent_errors():
-    """Over 16 independent-error cells of 16 stations (auto picks the MAP on all but a few), the rms
-    error of flange_from_camera per axis over the rms reported σ is within 0.6-1.6."""
-    err, sig, used = [], [], []
+    """Over 16 independent-error cells of 16 stations (auto picks the MAP on most), the error of
+    flange_from_camera per axis over its reported σ has an rms (over the cells) within 0.6-1.6:
+    the σ of whichever model auto picked holds."""
+    z, used = [], []
     for seed in range(16):
         cell, B, views = _independent(100 + seed, 16, True)
         r = calibrate_hand_eye(B, views, cell.camera, fix_focal=True)
         used.append(r.robot_model)
         X, X_true = r.hand_eye, cell.X
-        err.append(np.r_[np.degrees(rvec_from_matrix(X[:3, :3] @ X_true[:3, :3].T)), X[:3, 3] - X_true[:3, 3]])
+        err = np.r_[np.degrees(rvec_from_matrix(X[:3, :3] @ X_true[:3, :3].T)), X[:3, 3] - X_true[:3, 3]]
         u = r.uncertainty["flange_from_camera"]
-        sig.append(np.r_[u["rotation_deg"], u["position_mm"]])
-    ratio = np.sqrt(np.mean(np.square(err), axis=0)) / np.sqrt(np.mean(np.square(sig), axis=0))
-    assert used.count("estimated") >= 12
-    assert np.all(ratio > 0.6) and np.all(ratio < 1.6), ratio
+        z.append(err / np.r_[u["rotation_deg"], u["position_mm"]])
+    z_rms = np.sqrt(np.mean(np.square(z), axis=0))
+    assert used.count("estimated") >= 10, used
+    assert np.all(z_rms > 0.6) and np.all(z_rms < 1.6), z_rms
