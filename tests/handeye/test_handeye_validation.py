@@ -139,7 +139,7 @@ def test_sandwich_is_bell_mccaffrey_and_the_jackknife_its_conservative_form():
 def test_robot_sigma_recovered_from_gaussian_robot_noise(known):
     """30 stations, robot noise 0.03 deg / 0.3 mm per axis, 0.2 px: the REML estimate recovers both σ within
     25% (measured 0.027-0.040 deg, 0.27-0.35 mm) and the pixel σ within 10%; the error model is used, predicts
-    left-out stations better than the robot-exact fit, and its σ matches the jackknife."""
+    left-out stations better than the robot-exact fit, and its σ matches the jackknife; the default picks it."""
     rng = np.random.default_rng(3 if known else 4)
     cell = make_cell(rng, 30, robot_noise=(0.03, 0.3))
     views = cell.views(0.2, rng)
@@ -147,10 +147,12 @@ def test_robot_sigma_recovered_from_gaussian_robot_noise(known):
                            world_from_mask=cell.Y if known else None, robot_model="estimated")
     v = r.validation
     assert r.robot_model == "estimated"
-    # the default finds the same error model, keeps the robot-exact estimate with the cluster σ
+    # the default finds the same error model and, the robot errors being independent per station
+    # (no structure along the poses), keeps the MAP
     d = calibrate_hand_eye(cell.world_from_flange, views, cell.camera, fix_focal=True,
                            world_from_mask=cell.Y if known else None)
-    assert d.robot_model == "exact+robot"
+    assert d.robot_model == "estimated"
+    np.testing.assert_allclose(d.hand_eye, r.hand_eye, atol=1e-9)
     for k in ("rotation_deg", "position_mm"):  # the MAP re-estimates σ once at its own solution
         assert d.validation["robot_sigma"][k] == pytest.approx(v["robot_sigma"][k], rel=0.02)
     qd = d.validation["jackknife_ratio"]["flange_from_camera"]
