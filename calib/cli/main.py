@@ -64,6 +64,8 @@ def command_module(name: str):
         from . import slit as module
     elif name == "render":
         from . import render as module
+    elif name == "export":
+        from . import export as module
     elif name == "demo":
         from . import demo as module
     else:
@@ -90,7 +92,7 @@ class _Commands(Mapping):
 
 
 #: The commands, in the order of ``calib --help``: name -> module (imported on lookup: :func:`command_module`).
-COMMANDS = _Commands(("extrinsics", "intrinsics", "handeye", "slit", "render", "demo"))
+COMMANDS = _Commands(("extrinsics", "intrinsics", "handeye", "export", "slit", "render", "demo"))
 
 
 def exit_code(exc: BaseException) -> int:
