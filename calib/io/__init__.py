@@ -1,6 +1,20 @@
-"""Files: points files (:mod:`.points`), robot poses (:mod:`.robot`), OpenCV FileStorage output
+"""Files: points files (:mod:`.points`), robot poses (:mod:`.robot`) and controllers' pose forms
+(:mod:`.controller`), OpenCV FileStorage output
 (:mod:`.opencv_yaml`), hardened reading of every input (:mod:`.read`) and atomic writes (:mod:`.safe`)."""
 
+from .controller import (
+    LITERAL_FORMS,
+    literal_form,
+    matrix_from_quaternion_wxyz,
+    matrix_from_rotvec,
+    matrix_from_xyz_deg,
+    matrix_from_zyx_deg,
+    parse_pose_literal,
+    quaternion_wxyz_from_matrix,
+    rotvec_from_matrix,
+    xyz_deg_from_matrix,
+    zyx_deg_from_matrix,
+)
 from .opencv_yaml import DISTORTION_FIT_GRID, opencv_distortion, write_camera_yaml, write_opencv_yaml
 from .points import load_points, save_points
 from .read import safe_load_yaml
@@ -20,6 +34,9 @@ from .robot import (
 from .safe import write_atomic, write_in_place, write_json
 
 __all__ = [
+    "LITERAL_FORMS", "literal_form", "parse_pose_literal",
+    "zyx_deg_from_matrix", "matrix_from_zyx_deg", "xyz_deg_from_matrix", "matrix_from_xyz_deg",
+    "quaternion_wxyz_from_matrix", "matrix_from_quaternion_wxyz", "rotvec_from_matrix", "matrix_from_rotvec",
     "safe_load_yaml",
     "load_points",
     "save_points",

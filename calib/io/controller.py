@@ -39,12 +39,35 @@ LITERAL_FORMS = ("kuka", "abb", "ur", "fanuc")
 QUATERNION_LENGTH_TOL = 1e-3
 
 
+#: For an Euler set R = R_i(a) R_j(b) R_k(c): (sin a, cos a) up to a factor cos b, from R.
+_FIRST_ANGLE = {"ZYX": lambda R: (R[1, 0], R[0, 0]), "XYZ": lambda R: (-R[1, 2], R[2, 2])}
+#: c from the row j of R_i(a)ᵀ R, which is R_k(c)'s row j.
+_THIRD_ANGLE = {"ZYX": lambda M: np.arctan2(-M[1, 2], M[1, 1]), "XYZ": lambda M: np.arctan2(M[1, 0], M[1, 1])}
+
+
 def _euler(R: np.ndarray, seq: str) -> np.ndarray:
-    """scipy's Euler angles (deg) of R; at gimbal lock scipy warns and sets the third angle to
-    zero: the matrix is still exact, so the warning is not passed on."""
-    with warnings.catch_warnings():
-        warnings.simplefilter("ignore", UserWarning)
-        return rotation_class().from_matrix(np.asarray(R, float)).as_euler(seq, degrees=True)
+    """Euler angles (deg) of R for ``seq`` ("ZYX" or "XYZ", intrinsic), exact to rounding everywhere.
+
+    scipy's angles, made consistent with R near gimbal lock: within 1e-7 rad of it scipy takes
+    the lock as exact (the third angle set to zero, with a warning), which leaves up to 1e-7 rad
+    in the matrix rebuilt from its angles. There the first angle is taken from R's entries
+    (``atan2(sin a cos b, cos a cos b)``, unless cos b is 0 to rounding) and, always, the other
+    two from ``R_i(a)ᵀ R = R_j(b) R_k(c)``, so the three angles give R back to ~1e-15 (at the
+    lock itself only a ∓ c is fixed, and c is 0)."""
+    Rotation = rotation_class()
+    R = np.asarray(R, float)
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always", UserWarning)
+        r = Rotation.from_matrix(R)
+        a = r.as_euler(seq)[0]
+    if caught:  # scipy's gimbal lock
+        s, c = _FIRST_ANGLE[seq](r.as_matrix())
+        if np.hypot(s, c) > 1e-14:
+            a = np.arctan2(s, c)
+    M = (Rotation.from_euler(seq[0], a).inv() * r).as_matrix()
+    c = _THIRD_ANGLE[seq](M)
+    b = (Rotation.from_matrix(M) * Rotation.from_euler(seq[2], c).inv()).as_rotvec()["XYZ".index(seq[1])]
+    return np.degrees([a, b, c])
 
 
 def zyx_deg_from_matrix(R: np.ndarray) -> np.ndarray:

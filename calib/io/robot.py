@@ -10,6 +10,7 @@ import numpy as np
 from ..checks import COORDINATE_LIMIT, brief, check_numbers
 from ..errors import InputError
 from ..transforms import make_transform, matrix_from_euler_zyx, matrix_from_rvec, nearest_rotation, rotation_class
+from .controller import parse_pose_literal
 from .read import csv_fields, read_text
 
 #: Ratios of the camera-side spread of the stations to the robot's that suggest a unit error
@@ -110,7 +111,7 @@ def _robot_form(names: list, rotation: str | None, header: str, header_no: int) 
                          f"give --robot-rotation ({_FORMS_HELP})")
     if not forms:
         raise InputError(f"line {header_no}: expected a header image,x,y,z and a rotation ({_FORMS_HELP}), "
-                         f"got {brief(header.strip())}")
+                         f"or image,pose (a KUKA, ABB, UR or FANUC pose), got {brief(header.strip())}")
     return forms[0]
 
 
@@ -145,6 +146,60 @@ def _robot_rotation(form: str, v: np.ndarray, no: int) -> np.ndarray:
     return nearest_rotation(R)
 
 
+_LITERAL_NAMES = {"kuka": "KUKA", "abb": "ABB", "ur": "UR", "fanuc": "FANUC"}
+
+
+def _row_fields(line: str, no: int, names: list) -> list:
+    """The fields of one row; with ``pose`` the last column, the commas of an unquoted pose
+    (KUKA's ``{X 1,Y 2,...}``, ABB's ``[[...],[...]]``) are the pose's own."""
+    fields = csv_fields(line, no)
+    if names[-1] == "pose" and len(fields) > len(names):
+        fields = fields[:len(names) - 1] + [",".join(fields[len(names) - 1:])]
+    if len(fields) != len(names):
+        raise InputError(f"line {no}: expected {len(names)} columns as in the header, got {len(fields)}")
+    return fields
+
+
+def _literal_poses(lines: list, names: list, units: str, rotation: str | None) -> dict:
+    """Image -> world_from_flange (mm) of a file whose ``pose`` column holds controller literals
+    (:func:`calib.io.controller.parse_pose_literal`), one form for the whole file."""
+    header_no = lines[0][0]
+    other = [c for c in ("x", "y", "z", "qx", "qw", "a", "rx", "m00") if c in names]
+    if other:
+        raise InputError(f"line {header_no}: the header has a pose column and the column {brief(other[0])}: "
+                         "give each pose one way, a controller pose or x,y,z and a rotation")
+    if rotation is not None:
+        raise InputError(f"line {header_no}: a pose column says its own rotation form: leave out --robot-rotation "
+                         f"{rotation} (rotation={rotation!r})")
+    if "image" not in names:
+        raise InputError(f"line {header_no}: the header has no column 'image' (expected image,pose)")
+    i_image, i_pose = names.index("image"), names.index("pose")
+    poses, first = {}, None
+    for no, line in lines[1:]:
+        fields = _row_fields(line, no, names)
+        image = fields[i_image].strip()
+        if not image:
+            raise InputError(f"line {no}: empty image name")
+        if image in poses:
+            raise InputError(f"line {no}: image {brief(image)} appears twice")
+        try:
+            form, T = parse_pose_literal(fields[i_pose])
+        except InputError as exc:
+            raise InputError(f"line {no}: {exc.detail}") from None
+        if first is None:
+            first = (form, no)
+            if units == "m" and form != "ur":
+                raise InputError(f"line {no}: a {_LITERAL_NAMES[form]} pose is in mm by definition: leave out "
+                                 "--robot-units m (units='m'; only UR's p[...] is in metres, and is read so)")
+        elif form != first[0]:
+            raise InputError(f"line {no}: this pose is in {_LITERAL_NAMES[form]} form, line {first[1]}'s in "
+                             f"{_LITERAL_NAMES[first[0]]} form: one controller form per file")
+        poses[image] = T
+    if not poses:
+        raise InputError("no poses (only a header)")
+    return poses
+
+
 def load_robot_poses(path: str | os.PathLike, units: str = "mm", rotation: str | None = None) -> dict:
     """Read a robot-pose CSV: one world_from_flange per image (docs/file-formats.md).
 
@@ -157,7 +212,12 @@ def load_robot_poses(path: str | os.PathLike, units: str = "mm", rotation: str |
     - ``rx,ry,rz`` in any other order is ambiguous: UR writes a rotation vector in radians
       under these names, so ``rotation`` must say which is meant;
     - ``m00..m33``: the 4×4 matrix, row-major (no x,y,z: the position is m03, m13, m23);
-      its last row must be (0, 0, 0, 1) to 1e-6 and its rotation orthonormal to 1e-4.
+      its last row must be (0, 0, 0, 1) to 1e-6 and its rotation orthonormal to 1e-4;
+    - ``pose`` instead of the position and rotation: each pose as its controller writes it
+      (:data:`~calib.io.controller.LITERAL_FORMS`): KUKA ``{X …,Y …,Z …,A …,B …,C …}`` or E6POS,
+      ABB ``[[x,y,z],[q1,q2,q3,q4]]``, UR ``p[x,y,z,rx,ry,rz]`` (m, rad: read as such) or FANUC
+      ``X … Y … Z … W … P … R …``; one form for the whole file. As the last column it needs no
+      CSV quotes.
 
     Parameters
     ----------
@@ -178,8 +238,9 @@ def load_robot_poses(path: str | os.PathLike, units: str = "mm", rotation: str |
     ------
     InputError
         Unreadable file, an ambiguous or incomplete header, a bad number, a quaternion that
-        is not of unit length (to 1e-3), a matrix that is not rigid, radians over 2π, or an
-        image named twice; the message names the file and line.
+        is not of unit length (to 1e-3), a matrix that is not rigid, radians over 2π, an
+        image named twice, or a pose column mixing controller forms (or given beside x,y,z);
+        the message names the file and line.
     """
     path = os.fspath(path)
     source = f"robot poses {path}"
@@ -195,6 +256,8 @@ def load_robot_poses(path: str | os.PathLike, units: str = "mm", rotation: str |
             raise InputError("no poses (the file is empty)")
         header_no, header = lines[0]
         names = [h.strip().lower() for h in csv_fields(header, header_no)]
+        if "pose" in names:
+            return _literal_poses(lines, names, units, rotation)
         form, rot_cols = _robot_form(names, rotation, header, header_no)
         pos_cols = () if form == "matrix" else ("x", "y", "z")
         missing = [c for c in ("image", *pos_cols) if c not in names]
@@ -204,9 +267,7 @@ def load_robot_poses(path: str | os.PathLike, units: str = "mm", rotation: str |
         idx = [names.index(c) for c in ("image", *pos_cols, *rot_cols)]
         poses = {}
         for no, line in lines[1:]:
-            fields = csv_fields(line, no)
-            if len(fields) != len(names):
-                raise InputError(f"line {no}: expected {len(names)} columns as in the header, got {len(fields)}")
+            fields = _row_fields(line, no, names)
             image = fields[idx[0]].strip()
             if not image:
                 raise InputError(f"line {no}: empty image name")
