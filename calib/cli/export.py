@@ -21,7 +21,7 @@ from __future__ import annotations
 
 import sys
 
-from ..errors import InputError
+from ..errors import InputError, UsageError
 from ..export import FORMATS, FRAME_KINDS, export_text
 from ..io import write_atomic
 from ._output import STDOUT, Outputs
@@ -66,8 +66,8 @@ def run(args) -> bool:
         text = export_text(args.result, args.to, frame=args.frame, name=args.name, index=args.index,
                            parent=args.parent, camera=args.camera)
     except InputError as exc:
-        if exc.source is None:  # an option's value: name the option
-            raise InputError(exc.detail, f"calib export --to {args.to}") from None
+        if exc.source is None:  # an option's value (--name, --index)
+            raise UsageError(exc.detail) from None
         raise
     if out is None:
         sys.stdout.write(text)
