@@ -24,7 +24,7 @@ from ..io.controller import (
     xyz_deg_from_matrix,
     zyx_deg_from_matrix,
 )
-from .source import load_frames
+from .source import FRAME_KINDS, load_frames
 
 
 @dataclass
@@ -57,6 +57,11 @@ def _mm(values) -> list:
     return [number(v, 10) for v in values]
 
 
+def _deg(values) -> list:
+    """Angles in degrees, −180 written as 180 (the same turn; controllers show (−180, 180])."""
+    return ["180" if t == "-180" else t for t in _mm(values)]
+
+
 def _si(values) -> list:
     return [number(v, 13) for v in values]
 
@@ -70,7 +75,7 @@ def kuka(frame, target: Target) -> str:
     """KUKA KRL ``TOOL_DATA[n]`` / ``BASE_DATA[n]`` (``$config.dat``): mm, deg, R = Rz(A) Ry(B) Rx(C)."""
     T = frame.parent_from_child
     x, y, z = _mm(T[:3, 3])
-    a, b, c = _mm(zyx_deg_from_matrix(T[:3, :3]))
+    a, b, c = _deg(zyx_deg_from_matrix(T[:3, :3]))
     data = "TOOL" if frame.kind == "tool" else "BASE"
     return (f"; calib export: {_origin(frame)}; mm, deg, R = Rz(A) Ry(B) Rx(C)\n"
             f"{data}_DATA[{target.index}]={{X {x},Y {y},Z {z},A {a},B {b},C {c}}}\n"
@@ -103,7 +108,7 @@ def ur(frame, target: Target) -> str:
 def _xyzwpr(frame) -> list:
     T = frame.parent_from_child
     r, p, w = zyx_deg_from_matrix(T[:3, :3])
-    return [*_mm(T[:3, 3]), *_mm((w, p, r))]
+    return [*_mm(T[:3, 3]), *_deg((w, p, r))]
 
 
 def fanuc(frame, target: Target) -> str:
@@ -134,7 +139,7 @@ def yaskawa(frame, target: Target) -> str:
 def staubli(frame, target: Target) -> str:
     """Stäubli VAL3 ``trsf`` {x, y, z, rx, ry, rz}: mm, deg, R = Rx(rx) Ry(ry) Rz(rz)."""
     T = frame.parent_from_child
-    v = [*_mm(T[:3, 3]), *_mm(xyz_deg_from_matrix(T[:3, :3]))]
+    v = [*_mm(T[:3, 3]), *_deg(xyz_deg_from_matrix(T[:3, :3]))]
     var = f"{'t' if frame.kind == 'tool' else 'f'}{target.name}"
     return (f"// calib export: {_origin(frame)}; mm, deg, R = Rx(rx) Ry(ry) Rz(rz)\n"
             f"{var}.trsf = {{{', '.join(v)}}}\n")
@@ -187,29 +192,32 @@ def easy_handeye(frame, target: Target) -> str:
 
 @dataclass
 class ExportFormat:
-    """A format of :data:`FORMATS`: its writer, whether it needs a hand-eye result, its default
-    frame name, and the largest frame number (0: none)."""
+    """A format of :data:`FORMATS`: its writer, a one-line summary, the default frame name of a
+    tool and of a base frame, the range of frame numbers, and whether it needs a hand-eye result."""
 
     write: object
     summary: str
-    default_name: str = "camera"
-    index_range: tuple = (1, 1)
+    default_names: tuple = ("camera", "camera")
+    index_ranges: tuple | None = None
     hand_eye_only: bool = False
 
 
 #: The formats of ``calib export --to``: name -> :class:`ExportFormat`.
 FORMATS = {
-    "kuka": ExportFormat(kuka, "KUKA KRL TOOL_DATA / BASE_DATA (mm, deg, ZYX A B C)", "CAMERA", (1, 32)),
-    "abb": ExportFormat(abb, "ABB RAPID tooldata / wobjdata (mm, quaternion q1 = w)", "tCamera"),
-    "ur": ExportFormat(ur, "UR URScript p[x,y,z,rx,ry,rz] (m, rotation vector rad)", "camera"),
-    "fanuc": ExportFormat(fanuc, "FANUC UTOOL / UFRAME X Y Z W P R (mm, deg)", "CAMERA", (1, 10)),
-    "yaskawa": ExportFormat(yaskawa, "Yaskawa tool X Y Z Rx Ry Rz / user frame ORG XX XY (mm, deg)", "CAMERA",
-                            (0, 63)),
-    "staubli": ExportFormat(staubli, "Staubli VAL3 trsf {x,y,z,rx,ry,rz} (mm, deg, XYZ)", "Camera"),
-    "urdf": ExportFormat(urdf, "URDF fixed joint, origin xyz rpy (m, rad)", "camera_optical_frame"),
-    "ros2": ExportFormat(ros2, "ROS 2 static_transform_publisher arguments (m, quaternion)", "camera_optical_frame"),
+    "kuka": ExportFormat(kuka, "KUKA KRL TOOL_DATA / BASE_DATA (mm, deg, ZYX A B C)", ("CAMERA", "CAMERA"),
+                         ((1, 16), (1, 32))),
+    "abb": ExportFormat(abb, "ABB RAPID tooldata / wobjdata (mm, quaternion q1 = w)", ("tCamera", "wobjCamera")),
+    "ur": ExportFormat(ur, "UR URScript p[x,y,z,rx,ry,rz] (m, rotation vector rad)"),
+    "fanuc": ExportFormat(fanuc, "FANUC UTOOL / UFRAME X Y Z W P R (mm, deg)", ("CAMERA", "CAMERA"),
+                          ((1, 10), (1, 9))),
+    "yaskawa": ExportFormat(yaskawa, "Yaskawa tool X Y Z Rx Ry Rz / user frame ORG XX XY (mm, deg)",
+                            ("CAMERA", "CAMERA"), ((0, 63), (1, 63))),
+    "staubli": ExportFormat(staubli, "Staubli VAL3 trsf {x,y,z,rx,ry,rz} (mm, deg, XYZ)", ("Camera", "Camera")),
+    "urdf": ExportFormat(urdf, "URDF fixed joint, origin xyz rpy (m, rad)", ("camera_optical_frame",) * 2),
+    "ros2": ExportFormat(ros2, "ROS 2 static_transform_publisher arguments (m, quaternion)",
+                         ("camera_optical_frame",) * 2),
     "easy_handeye": ExportFormat(easy_handeye, "easy_handeye calibration YAML (m, quaternion)",
-                                 "camera_optical_frame", hand_eye_only=True),
+                                 ("camera_optical_frame",) * 2, hand_eye_only=True),
 }
 
 
@@ -260,13 +268,16 @@ def export_text(path, to: str, *, frame: str | None = None, name: str | None = N
     if fmt.hand_eye_only and kind != "handeye":
         raise InputError(f"--to {to} needs a hand-eye result (calib handeye --json); this is a {kind} result",
                          f"result {os.fspath(path)}")
-    lo, hi = fmt.index_range
-    first = max(lo, 1) if index is None else index
-    if not lo <= first <= hi - len(frames) + 1:
-        raise InputError(f"frame number {first} is out of range for {to}: {lo} to {hi}")
+    first = 1 if index is None else index
+    if fmt.index_ranges is not None:
+        lo, hi = fmt.index_ranges[FRAME_KINDS.index(frames[0].kind)]
+        if not lo <= first <= hi - len(frames) + 1:
+            last = "" if len(frames) == 1 else f" (to {first + len(frames) - 1}, one per camera)"
+            raise InputError(f"{frames[0].kind} number {first}{last} is out of range for {to}: {lo} to {hi}")
     parts = []
     for k, f in enumerate(frames):
-        label = name if name is not None else (f.name if kind == "rig" else fmt.default_name)
+        label = name if name is not None else \
+            (f.name if kind == "rig" else fmt.default_names[FRAME_KINDS.index(f.kind)])
         if not _NAME.fullmatch(label):
             raise InputError(f"frame name {brief(label)} is not a name a controller takes (letters, digits and _, "
                              "starting with a letter, at most 24 characters): give --name")

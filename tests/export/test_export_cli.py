@@ -110,7 +110,7 @@ def test_wrong_result_for_the_format_or_frame(tmp_path, make, options, problem):
 
 @pytest.mark.parametrize("options, names, problem", [
     (["--to", "kuka", "--name", "my camera"], "'my camera'", "not a name a controller takes"),
-    (["--to", "kuka", "--index", "33"], "33", "out of range for kuka: 1 to 32"),
+    (["--to", "kuka", "--index", "17"], "17", "tool number 17 is out of range for kuka: 1 to 16"),
     (["--to", "siemens"], "--to", "invalid choice"),
 ])
 def test_bad_options(tmp_path, options, names, problem):
