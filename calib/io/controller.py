@@ -29,7 +29,7 @@ import warnings
 
 import numpy as np
 
-from ..checks import COORDINATE_LIMIT, brief
+from ..checks import COORDINATE_LIMIT, NUMBER_LIMIT, brief
 from ..errors import InputError
 from ..transforms import make_transform, rotation_class
 
@@ -157,8 +157,22 @@ def _kuka(s: str) -> np.ndarray:
     missing = [k for k in "XYZABC" if k not in fields]
     if missing:
         raise InputError(f"KUKA pose {brief(body)} has no {missing[0]} (expected X, Y, Z mm and A, B, C deg)")
-    v = [float(fields[k]) for k in "XYZABC"]
+    try:
+        v = [float(fields[k]) for k in "XYZABC"]
+    except ValueError:
+        raise InputError(f"KUKA pose {brief(body)}: X, Y, Z, A, B and C must be numbers") from None
+    _finite(v, s)
     return make_transform(matrix_from_zyx_deg(*v[3:]), v[:3])
+
+
+def _finite(values: list, s: str) -> list:
+    """``values`` if every one is finite and at most NUMBER_LIMIT in magnitude; else an InputError."""
+    a = np.asarray(values, float)
+    if not np.all(np.isfinite(a)):
+        raise InputError(f"pose {brief(s.strip())} has a number that is not finite (nan, inf or over 1e308)")
+    if a.size and float(np.abs(a).max()) > NUMBER_LIMIT:
+        raise InputError(f"pose {brief(s.strip())} has a number out of range (|value| <= {NUMBER_LIMIT:g})")
+    return values
 
 
 def _bracket_numbers(s: str) -> list:
@@ -167,9 +181,11 @@ def _bracket_numbers(s: str) -> list:
     for group in re.findall(r"\[([^\[\]]*)\]", s):
         items = [g.strip() for g in group.split(",")]
         try:
-            out.append([float(g) for g in items if g])
+            numbers = [float(g) for g in items if g]
         except ValueError:
             out.append(None)  # e.g. ABB's 9E9 is a number; a name is not
+            continue
+        out.append(_finite(numbers, s))
     return out
 
 
@@ -194,7 +210,7 @@ def _fanuc(s: str) -> np.ndarray:
     for k, v in _FANUC_FIELD.findall(s):
         if k.upper() in fields:
             raise InputError(f"FANUC pose {brief(s.strip())} gives {k.upper()} twice")
-        fields[k.upper()] = float(v)
+        fields[k.upper()] = _finite([float(v)], s)[0]
     missing = [k for k in "XYZWPR" if k not in fields]
     if missing:
         raise InputError(f"FANUC pose {brief(s.strip())} has no {missing[0]} (expected X, Y, Z mm and W, P, R deg)")
@@ -233,6 +249,6 @@ def parse_pose_literal(text: str, form: str | None = None) -> tuple[str, np.ndar
     form = form or literal_form(text)
     T = _PARSERS[form](text)
     if not np.all(np.isfinite(T)) or float(np.abs(T[:3, 3]).max()) > COORDINATE_LIMIT:
-        raise InputError(f"pose {brief(text.strip())}: a value is out of range (|position| <= "
+        raise InputError(f"pose {brief(text.strip())}: the position is out of range (|value| <= "
                          f"{COORDINATE_LIMIT:.0e} mm)")
     return form, T
