@@ -67,7 +67,8 @@ def add_parser(sub) -> None:
                     "(eye-to-hand) in it makes the mask pose known")
     he.add_argument("--robot", required=True, metavar="POSES.csv",
                     help="world_from_flange per image: CSV image,x,y,z,qx,qy,qz,qw; image,x,y,z,rz,ry,rx or "
-                    "image,x,y,z,a,b,c (z-y-x, deg); image,m00..m33; see --robot-rotation")
+                    "image,x,y,z,a,b,c (z-y-x, deg); image,m00..m33; see --robot-rotation; or image,pose: KUKA "
+                    "{X ...}, ABB [[x,y,z],[q]], UR p[...] or FANUC X ... R ... as the controller writes them")
     he.add_argument("images", nargs="*", metavar="IMAGE", help="images of the mask, one per robot station")
     he.add_argument("--points", nargs="+", metavar="VIEW.txt",
                     help="instead of images: one points file per station (Tsai 'xw yw zw Xf Yf' in the mask "
