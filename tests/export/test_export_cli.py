@@ -4,6 +4,7 @@ and --out, and every bad input as one line (tests/badinput.py)."""
 from __future__ import annotations
 
 import json
+import re
 from pathlib import Path
 
 import numpy as np
@@ -155,3 +156,46 @@ def test_pose_column_with_other_forms(tmp_path, header, options, problem):
     check_clean_failure(["handeye", "--camera", ROSI / "camera.yaml", "--mask", ROSI / "mask.yaml", "--robot", poses,
                          *options, ROSI / "0.png"], cwd=tmp_path, code=EXIT_INPUT, names=poses, problem=problem,
                         inputs=[poses])
+
+
+def test_a_real_extrinsics_result_is_exported_as_written(tmp_path):
+    """calib extrinsics on the bundled sample, then calib export: the base frame is the JSON's
+    world_from_camera, read back from the KUKA and UR texts."""
+    samples = Path(__file__).resolve().parents[2] / "samples"
+    out = tmp_path / "ex.json"
+    proc = run_calib("extrinsics", "--camera", samples / "ncc" / "camera.yaml", "--points", samples / "ncc" / "points.txt",
+                     "--json", out, cwd=tmp_path)
+    assert proc.returncode == 0, proc.stderr
+    W = np.array(json.loads(out.read_text())["world_from_camera"])
+    for fmt, pattern in (("kuka", r"\{X [^}]*\}"), ("ur", r"p\[[^\]]*\]")):
+        proc = run_calib("export", out, "--to", fmt, cwd=tmp_path)
+        assert proc.returncode == 0, proc.stderr
+        _, T = parse_pose_literal(re.search(pattern, proc.stdout).group(0))
+        assert np.allclose(T, W, atol=1e-9)
+
+
+def test_the_ros_industrial_poses_as_controller_literals(tmp_path):
+    """The ROS-Industrial set's robot poses (quaternions, metres) rewritten as ABB robtargets,
+    KUKA E6POS and UR poses (exported by calib from the CSV's own matrices) read back as the
+    same world_from_flange, to 1e-9 mm and rad."""
+    from calib.export import FORMATS, Frame, Target
+    from calib.io import load_robot_poses
+
+    csv = load_robot_poses(ROSI / "poses.csv", "m")
+    patterns = {"abb": r"\[\[[^\]]*\],\[[^\]]*\]\]", "kuka": r"\{X [^}]*\}", "ur": r"p\[[^\]]*\]",
+                "fanuc": r"^X = .*$"}
+    for fmt, pattern in patterns.items():
+        rows = []
+        for name, T in csv.items():
+            text = FORMATS[fmt].write(Frame("c", "base", T, "world_from_flange"), Target("P", 1, "base"))
+            literal = re.search(pattern, text, re.MULTILINE).group(0)
+            if fmt == "kuka":
+                literal = "{E6POS: " + literal[1:-1] + ", S 2, T 35, E1 0.0}"  # as $POS_ACT prints it
+            rows.append(f"{name},{literal}")
+        path = tmp_path / f"{fmt}.csv"
+        path.write_text("image,pose\n" + "\n".join(rows) + "\n")
+        got = load_robot_poses(path, "m" if fmt == "ur" else "mm")
+        assert list(got) == list(csv)
+        for name in csv:
+            assert np.abs(got[name][:3, 3] - csv[name][:3, 3]).max() < 1e-9
+            assert np.linalg.norm(got[name][:3, :3] - csv[name][:3, :3]) < 1e-9
