@@ -9,8 +9,8 @@ import numpy as np
 
 from ..checks import COORDINATE_LIMIT, brief, check_numbers
 from ..errors import InputError
-from ..transforms import make_transform, matrix_from_euler_zyx, matrix_from_rvec, nearest_rotation, rotation_class
-from .controller import parse_pose_literal
+from ..transforms import make_transform, nearest_rotation, rotation_class
+from .controller import matrix_from_rotvec, matrix_from_zyx_deg, parse_pose_literal
 from .read import csv_fields, read_text
 
 #: Ratios of the camera-side spread of the stations to the robot's that suggest a unit error
@@ -122,19 +122,19 @@ def _robot_rotation(form: str, v: np.ndarray, no: int) -> np.ndarray:
         if abs(n - 1.0) > 1e-3:
             raise InputError(f"line {no}: quaternion (qx, qy, qz, qw) = {v.tolist()} has length {n:.6g}, expected 1")
         return rotation_class().from_quat(v / n).as_matrix()
-    if form == "zyx-deg":
-        return matrix_from_euler_zyx(*np.radians(v))
+    if form == "zyx-deg":  # KUKA's A, B, C: one convention, one place (calib.io.controller)
+        return matrix_from_zyx_deg(*v)
     if form == "zyx-rad":
         if np.abs(v).max() > 2 * np.pi + 1e-9:
             raise InputError(f"line {no}: angle {v[np.argmax(np.abs(v))]:g} rad is over 2π: are the angles in "
                              "degrees? (--robot-rotation zyx-deg)")
-        return matrix_from_euler_zyx(*v)
+        return matrix_from_zyx_deg(*np.degrees(v))
     if form == "rotvec":
         n = float(np.linalg.norm(v))
         if n > 2 * np.pi + 1e-9:
             raise InputError(f"line {no}: rotation vector (rx, ry, rz) = {v.tolist()} has length {n:.6g} rad, "
                              "over 2π: a rotation vector is in radians (as UR reports it)")
-        return matrix_from_rvec(v)
+        return matrix_from_rotvec(v)
     M = v.reshape(4, 4)
     if np.abs(M[3] - (0, 0, 0, 1)).max() > MATRIX_LAST_ROW_TOL:
         raise InputError(f"line {no}: the matrix's last row m30..m33 = {M[3].tolist()}, expected 0, 0, 0, 1")
