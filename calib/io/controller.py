@@ -49,11 +49,12 @@ def _euler(R: np.ndarray, seq: str) -> np.ndarray:
     """Euler angles (deg) of R for ``seq`` ("ZYX" or "XYZ", intrinsic), exact to rounding everywhere.
 
     scipy's angles, made consistent with R near gimbal lock: within 1e-7 rad of it scipy takes
-    the lock as exact (the third angle set to zero, with a warning), which leaves up to 1e-7 rad
-    in the matrix rebuilt from its angles. There the first angle is taken from R's entries
-    (``atan2(sin a cos b, cos a cos b)``, unless cos b is 0 to rounding) and, always, the other
-    two from ``R_i(a)ᵀ R = R_j(b) R_k(c)``, so the three angles give R back to ~1e-15 (at the
-    lock itself only a ∓ c is fixed, and c is 0)."""
+    the lock as exact (the third angle set to zero, with a warning), so that the matrix rebuilt
+    from its angles is off by about twice the distance from the lock (3e-8 rad at 1e-6°). There
+    the first angle is taken from R's entries (``atan2(sin a cos b, cos a cos b)``, unless cos b
+    is 0 to rounding) and, always, the other two from ``R_i(a)ᵀ R = R_j(b) R_k(c)``, so that the
+    three angles give R back to ~1e-15 (at the lock itself only a ∓ c is fixed; c is then scipy's
+    choice, near 0)."""
     Rotation = rotation_class()
     R = np.asarray(R, float)
     with warnings.catch_warnings(record=True) as caught:

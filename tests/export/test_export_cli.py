@@ -163,8 +163,8 @@ def test_a_real_extrinsics_result_is_exported_as_written(tmp_path):
     world_from_camera, read back from the KUKA and UR texts."""
     samples = Path(__file__).resolve().parents[2] / "samples"
     out = tmp_path / "ex.json"
-    proc = run_calib("extrinsics", "--camera", samples / "ncc" / "camera.yaml", "--points", samples / "ncc" / "points.txt",
-                     "--json", out, cwd=tmp_path)
+    proc = run_calib("extrinsics", "--camera", samples / "ncc" / "camera.yaml",
+                     "--points", samples / "ncc" / "points.txt", "--json", out, cwd=tmp_path)
     assert proc.returncode == 0, proc.stderr
     W = np.array(json.loads(out.read_text())["world_from_camera"])
     for fmt, pattern in (("kuka", r"\{X [^}]*\}"), ("ur", r"p\[[^\]]*\]")):
