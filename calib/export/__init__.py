@@ -2,7 +2,7 @@
 frames"). The conventions themselves, both ways, are in :mod:`calib.io.controller`."""
 
 from .formats import DEFAULT_PARENTS, FORMATS, ExportFormat, Target, export_text
-from .source import FRAME_KINDS, Frame, check_rigid, load_frames, result_frames
+from .source import FRAME_KINDS, MAX_RESULT_BYTES, Frame, check_rigid, load_frames, result_frames
 
 __all__ = ["FORMATS", "ExportFormat", "Target", "export_text", "DEFAULT_PARENTS",
-           "FRAME_KINDS", "Frame", "check_rigid", "load_frames", "result_frames"]
+           "FRAME_KINDS", "MAX_RESULT_BYTES", "Frame", "check_rigid", "load_frames", "result_frames"]

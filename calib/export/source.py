@@ -22,6 +22,8 @@ from ..transforms import nearest_rotation
 
 #: Frame kinds: a tool (TCP) on the flange, or a base / user frame in the robot base or world frame.
 FRAME_KINDS = ("tool", "base")
+#: Largest result file, bytes (64 MiB: a hand-eye result holds every station, some 1.7 kB each).
+MAX_RESULT_BYTES = 64 << 20
 #: Tolerances on a result's 4×4: its last row against (0, 0, 0, 1), and max |RᵀR − I|.
 LAST_ROW_TOL = 1e-9
 ORTHONORMAL_TOL = 1e-6
@@ -145,7 +147,7 @@ def load_frames(path: str | os.PathLike, frame: str | None = None, camera: str |
     """
     source = f"result {os.fspath(path)}"
     try:
-        kind, frames = result_frames(load_json(path, source))
+        kind, frames = result_frames(load_json(path, source, MAX_RESULT_BYTES))
         if camera is not None:
             if kind != "rig":
                 raise InputError(f"--camera picks a camera of a rig result; this is a {kind} result")

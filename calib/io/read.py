@@ -233,9 +233,9 @@ def safe_load_yaml(text: str):
     return parse_yaml(text)
 
 
-def read_document(path: str | os.PathLike, source: str) -> str:
-    """The text of a YAML or JSON file: at most :data:`MAX_DOCUMENT_BYTES`, strict UTF-8."""
-    return decode_utf8(read_bytes(path, source, MAX_DOCUMENT_BYTES), source)
+def read_document(path: str | os.PathLike, source: str, limit: int = MAX_DOCUMENT_BYTES) -> str:
+    """The text of a YAML or JSON file: at most ``limit`` bytes, strict UTF-8."""
+    return decode_utf8(read_bytes(path, source, limit), source)
 
 
 def load_yaml(path: str | os.PathLike, source: str):
@@ -274,11 +274,11 @@ def _json_depth(text: str) -> int:
     return int(np.cumsum(step).max(initial=0))
 
 
-def load_json(path: str | os.PathLike, source: str):
+def load_json(path: str | os.PathLike, source: str, limit: int = MAX_DOCUMENT_BYTES):
     """Read and parse a JSON file under the limits of this module: strict JSON (no NaN,
-    Infinity), numbers in range, nesting at most :data:`MAX_NESTING`, at most
-    :data:`MAX_DOCUMENT_BYTES`."""
-    text = read_document(path, source)
+    Infinity), numbers in range, nesting at most :data:`MAX_NESTING`, at most ``limit`` bytes
+    (default :data:`MAX_DOCUMENT_BYTES`)."""
+    text = read_document(path, source, limit)
     try:
         if _json_depth(text) > MAX_NESTING:
             raise InputError(f"nested deeper than {MAX_NESTING} levels")

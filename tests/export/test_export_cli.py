@@ -199,3 +199,18 @@ def test_the_ros_industrial_poses_as_controller_literals(tmp_path):
         for name in csv:
             assert np.abs(got[name][:3, 3] - csv[name][:3, 3]).max() < 1e-9
             assert np.linalg.norm(got[name][:3, :3] - csv[name][:3, :3]) < 1e-9
+
+
+def test_a_result_of_many_stations_is_not_refused_as_too_large(tmp_path):
+    """A hand-eye result keeps every station (some 1.7 kB each): 400 stations are over the 256 KiB
+    of a setup file, and well under the result limit."""
+    from calib.io.read import MAX_DOCUMENT_BYTES
+
+    station = {"station": 0, "name": "x" * 40, "camera_from_mask": X.tolist(), "rms_px": 0.2,
+               "validation": {"translation_mm": 1.0, "rotation_deg": 0.1, "residuals": [0.1] * 60}}
+    path = write_json(tmp_path / "he.json", {"eye_in_hand": True, "flange_from_camera": X.tolist(),
+                                             "stations": [station] * 400})
+    assert path.stat().st_size > MAX_DOCUMENT_BYTES
+    proc = run_calib("export", path, "--to", "ur", cwd=tmp_path)
+    assert proc.returncode == 0, proc.stderr
+    assert "set_tcp(p[-0.07329," in proc.stdout
