@@ -40,8 +40,8 @@ from ..transforms import rvec_from_matrix
 from .covariance import ViewBlockCovariance
 from .model import OPENCV_TERMS, TSAI_TERMS, dist_length
 
-__all__ = ["INTRINSIC_NAMES", "camera_with", "check_image_size", "intrinsic_values", "project_with_jacobian",
-           "projection_sigma_map", "projection_sigma_px", "projection_sigma_summary"]
+__all__ = ["INTRINSIC_NAMES", "camera_with", "check_image_size", "intrinsic_values", "pixel_grid",
+           "project_with_jacobian", "projection_sigma_map", "projection_sigma_px", "projection_sigma_summary"]
 
 #: The intrinsic parameters of each model, in the order of the parameter vector (a calibration
 #: estimates a subset, in this order).
@@ -284,7 +284,9 @@ def _largest_sigma(a, b, c):
     return np.sqrt(np.maximum(lam, 0.0))
 
 
-def _grid(w: int, h: int, step_px) -> tuple[np.ndarray, np.ndarray]:
+def pixel_grid(w: int, h: int, step_px) -> tuple[np.ndarray, np.ndarray]:
+    """The grid of :func:`projection_sigma_map`: columns ``us`` and rows ``vs``, px, from 0 to
+    w − 1 (h − 1) inclusive, evenly, at most ``step_px`` apart (None: the longer side over 40)."""
     if step_px is None:
         step_px = max(w - 1, h - 1, 1) / _MAP_COLUMNS
     if not (isinstance(step_px, (int, float, np.integer, np.floating)) and math.isfinite(step_px) and step_px > 0):
@@ -318,7 +320,7 @@ def projection_sigma_map(camera: Camera, model: str, names, cov: np.ndarray, cam
         σ at (us[i], vs[j]) in ``sigma[j, i]``, px.
     """
     w, h = check_image_size(image_size)
-    us, vs = _grid(w, h, step_px)
+    us, vs = pixel_grid(w, h, step_px)
     uu, vv = np.meshgrid(us, vs)
     s = projection_sigma_px(camera, model, names, cov, camera_from_view, np.column_stack([uu.ravel(), vv.ravel()]),
                             distance_mm)

@@ -106,6 +106,8 @@ class IntrinsicsResult:
     warnings : list of str
         What may make the result wrong: e.g. a distortion term that is not estimated but held
         at a non-zero value of the start camera.
+    cross_validation : CrossValidation or None
+        The check of the lens model (:mod:`calib.intrinsics.crossval`); None when not run.
     """
 
     model: str
@@ -121,6 +123,7 @@ class IntrinsicsResult:
     iterations: int
     image_size: tuple
     warnings: list = field(default_factory=list)
+    cross_validation: object = None
     _maps: dict = field(default_factory=dict, init=False, repr=False, compare=False)  # projection_sigma_map's
     _dense: np.ndarray | None = field(default=None, init=False, repr=False, compare=False)  # covariance, once made
 
@@ -200,6 +203,7 @@ class IntrinsicsResult:
                                                    "matrix": self.covariance_blocks.intrinsics.tolist()},
                "sigma_px": self.sigma_px, "projection_sigma_px": self.projection_sigma(distance_mm)}
         d["uncertainty"] = unc
+        d["cross_validation"] = self.cross_validation.to_dict() if self.cross_validation is not None else None
         return d
 
     def to_json(self, indent: int = 2) -> str:
@@ -222,6 +226,8 @@ class IntrinsicsResult:
             what = "dropped" if self.rejected["dropped"] else "flagged (use robust to drop them)"
             lines.append(f"  outliers {what}: {len(self.rejected['views'])} views, {len(self.rejected['points'])} "
                          f"points beyond {self.rejected['threshold_px']:.3g} px")
+        if self.cross_validation is not None:
+            lines.append(self.cross_validation.summary_line())
         return "\n".join(lines + self.view_table())
 
     def view_table(self) -> list:

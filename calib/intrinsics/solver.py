@@ -36,6 +36,7 @@ from ..checks import check_image_size
 from ..errors import DegenerateConfigurationError, InputError
 from ..lsq import MAX_NORMAL_CONDITION, schur_levenberg_marquardt, schur_step, single_threaded
 from .covariance import ViewBlockCovariance
+from .crossval import CrossValidation, cross_validate_fits
 from .model import OPENCV_TERMS, ViewModel, camera_from_values, parameter_names, start_values
 from .pictures import coverage_warning
 from .result import IntrinsicsResult, ViewFit
@@ -43,7 +44,7 @@ from .start import default_camera, is_planar, start_intrinsics
 from .views import as_views
 
 __all__ = ["calibrate_intrinsics", "resolve_image_size", "refine_intrinsics", "linearise", "schur_step",
-           "covariance_of", "covariance_blocks", "Fit",
+           "covariance_of", "covariance_blocks", "Fit", "refit_views", "cross_validate",
            "REJECT_SIGMAS", "REJECT_FLOOR_PX", "RELATIVE_COST_TOL", "MAX_ITERATIONS", "MAX_ROBUST_ROUNDS", "MAD_SCALE"]
 
 #: A view or point this many robust sigmas beyond zero is an outlier.
@@ -184,7 +185,7 @@ def _outliers(views, fit, point_index):
 
 
 def calibrate_intrinsics(views, camera: Camera | None = None, *, model: str = "opencv", estimate=None,
-                         robust: bool = False, image_size=None) -> IntrinsicsResult:
+                         robust: bool = False, image_size=None, validation: bool = True) -> IntrinsicsResult:
     """Camera intrinsics and every view's pose from many views of known points.
 
     Parameters
@@ -210,6 +211,10 @@ def calibrate_intrinsics(views, camera: Camera | None = None, *, model: str = "o
     image_size : (int, int) or None
         (width, height), px (:func:`resolve_image_size`); default the views' own, else
         ``(2 C_x, 2 C_y)`` of the camera, with a warning.
+    validation : bool
+        Run the check of the lens model (:func:`cross_validate`: two halves of the views fitted
+        alone and compared over the image; ``cross_validation`` of the result, and a warning when
+        they differ by more than twice their predicted σ). False: ``cross_validation`` is None.
 
     Returns
     -------
@@ -225,7 +230,55 @@ def calibrate_intrinsics(views, camera: Camera | None = None, *, model: str = "o
         view, or a near-singular system (with its condition number).
     """
     with single_threaded():  # small dense algebra: BLAS threads only wait for a core (calib.lsq)
-        return _calibrate(views, camera, model, estimate, robust, image_size)
+        result = _calibrate(views, camera, model, estimate, robust, image_size)
+        if validation:
+            result.cross_validation = cross_validate(result)
+            check = result.cross_validation.warning()
+            result.warnings += [check] if check else []
+        return result
+
+
+def refit_views(result: IntrinsicsResult, indices) -> tuple:
+    """The calibration of some of a result's views alone, from the result's solution.
+
+    Parameters
+    ----------
+    result : IntrinsicsResult
+    indices : list of int
+        Into ``result.views`` (their points as fitted).
+
+    Returns
+    -------
+    camera : Camera
+        The solved camera of those views.
+    covariance : ndarray (P, P)
+        ``σ² S⁻¹`` of its intrinsics (``result.names``), σ the fitted pixel sigma of those views.
+
+    Raises
+    ------
+    DegenerateConfigurationError
+        Too few residuals, or a near-singular system.
+    """
+    views = [result.views[k] for k in indices]
+    names = result.names
+    _check_counts([len(v.uv_px) for v in views], names)
+    models = [ViewModel(result.model, names, result.values, result.camera, v.p_view_mm, v.uv_px) for v in views]
+    a = np.array([result.values[n] for n in names])
+    fit = refine_intrinsics(models, a, np.array([np.concatenate([v.rvec, v.tvec]) for v in views]))
+    dof = sum(len(r) for r in fit.residuals) - len(names) - 6 * len(views)
+    cov = covariance_blocks(fit.blocks, names, float(np.sqrt(fit.sse / dof)))[0]
+    values = dict(result.values)
+    values.update(zip(names, fit.a.tolist()))
+    return camera_from_values(result.model, values, result.camera), cov.intrinsics
+
+
+def cross_validate(result: IntrinsicsResult, folds: int = 2, fit_rotation: bool = True,
+                   step_px: float | None = None) -> CrossValidation:
+    """The check of the lens model (:func:`calib.intrinsics.crossval.cross_validate_fits`): the
+    views in ``folds`` groups, each fitted alone (:func:`refit_views`), compared over the image."""
+    with single_threaded():
+        return cross_validate_fits(result, lambda idx: refit_views(result, idx), folds=folds,
+                                   fit_rotation=fit_rotation, step_px=step_px)
 
 
 def _calibrate(views, camera, model, estimate, robust, image_size) -> IntrinsicsResult:

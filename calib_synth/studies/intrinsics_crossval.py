@@ -1,0 +1,142 @@
+"""The lens-model check of calib intrinsics (cross-validation of two halves) on synthetic lenses.
+
+Does the check flag a lens that the fitted model cannot represent, and leave an adequate one
+alone? Each trial draws --views random tilted views (15-40 deg, any spin, 450-650 mm away) of a
+9 x 7 planar target at 40 mm pitch, every point inside a 1280 x 960 image, projects the known
+points with the true lens of the case, adds Gaussian pixel noise (--sigma, default 0.2 px), and
+runs calib.calibrate_intrinsics with the default opencv terms (fx, fy, cx, cy, k1, k2, p1, p2),
+whose default lens-model check fits the two halves of the views (even and odd) alone and
+compares their projections over the image, the implied rotation fitted
+(calib.intrinsics.crossval). A trial is flagged when the difference is more than 2 times its
+predicted sigma. Cases (all fx 1100, fy 1095, cx 650, cy 470 px, k1 -0.12, k2 0.08, p1 4e-4,
+p2 -3e-4):
+
+- adequate: that lens (the fitted model is the true one); goal: flagged in at most 5% of trials;
+- rational: with OpenCV's rational denominator k4 = 1 (the plain model leaves ~0.2 px of
+  model error noise-free); goal: flagged in at least 95% of trials;
+- thin-prism: with thin-prism terms s1 = 0.03, s3 = -0.02 (~0.3 px of model error noise-free,
+  partly absorbed by p1, p2 and the centre); measured, no goal.
+
+The table gives per case the noise-free rms of the fit (the model error), the flag rate, the
+median and 5-95% range of the ratio over the trials, and the check's median time. The views
+are point projections (no image rendering): the check sees only the corners, as from a
+detector.
+"""
+
+from __future__ import annotations
+
+import datetime
+import time
+
+import numpy as np
+
+from calib_synth.studies._common import (
+    add_json,
+    add_seed,
+    add_study,
+    emit_json,
+    fail,
+    goal_lines,
+    limited_threads,
+    load_average,
+    positive_int,
+    print_table,
+)
+
+NAME = "intrinsics-crossval"
+
+IMAGE_SIZE = (1280, 960)
+K_TRUE = ((1100.0, 0.0, 650.0), (0.0, 1095.0, 470.0), (0.0, 0.0, 1.0))
+_BASE = (-0.12, 0.08, 4e-4, -3e-4, 0.0)
+#: The true dist_coeffs of each case.
+CASES = {"adequate": _BASE, "rational": _BASE + (1.0, 0.0, 0.0),
+         "thin-prism": _BASE + (0.0, 0.0, 0.0, 0.03, 0.0, -0.02, 0.0)}
+#: Flag-rate goals: (case, at most / at least, rate).
+GOALS = (("adequate", "at most", 0.05), ("rational", "at least", 0.95))
+
+
+def true_camera(case: str):
+    from calib.camera import Camera
+
+    return Camera.from_camera_matrix(np.array(K_TRUE), list(CASES[case]))
+
+
+def run_trial(camera, n_views: int, sigma_px: float, rng) -> dict:
+    """One trial: the noise-free fit's rms (the model error) and the noisy fit's check."""
+    from calib.intrinsics import calibrate_intrinsics
+    from calib.transforms import apply_transform
+    from calib_synth.studies.intrinsics_accuracy import draw_views, target_points
+
+    p = target_points("planar")
+    poses = draw_views(camera, p, n_views, rng)
+    exact = [(p, camera.project(apply_transform(T, p))) for T in poses]
+    model_error = calibrate_intrinsics(exact, image_size=IMAGE_SIZE, validation=False).rms_px
+    noisy = [(q, uv + rng.normal(0.0, sigma_px, uv.shape)) for q, uv in exact]
+    check = calibrate_intrinsics(noisy, image_size=IMAGE_SIZE).cross_validation
+    return {"model_error_rms_px": model_error, "ratio": check.ratio, "flagged": check.flagged,
+            "observed_rms_px": check.observed_rms_px, "predicted_rms_px": check.predicted_rms_px,
+            "seconds": check.seconds}
+
+
+def intrinsics_crossval(trials: int = 200, n_views: int = 20, sigma_px: float = 0.2, seed: int = 0,
+                        cases=tuple(CASES)) -> dict:
+    """Every case (module docstring); returns the JSON document."""
+    from calib.errors import DegenerateConfigurationError
+
+    rng = np.random.default_rng(seed)
+    rows = []
+    start = time.perf_counter()
+    with limited_threads(1):
+        for case in cases:
+            camera, out, failed = true_camera(case), [], 0
+            while len(out) < trials:
+                try:
+                    out.append(run_trial(camera, n_views, sigma_px, rng))
+                except DegenerateConfigurationError:
+                    failed += 1
+            ratio = np.array([t["ratio"] for t in out])
+            rows.append({"case": case, "dist_coeffs": list(CASES[case]), "trials": trials, "failed_trials": failed,
+                         "model_error_rms_px": float(np.median([t["model_error_rms_px"] for t in out])),
+                         "flag_rate": float(np.mean([t["flagged"] for t in out])),
+                         "ratio_median": float(np.median(ratio)), "ratio_5_95": np.percentile(ratio, [5, 95]).tolist(),
+                         "check_seconds_median": float(np.median([t["seconds"] for t in out]))})
+    by_case = {r["case"]: r for r in rows}
+    goals = [{"goal": f"{case}: flagged in {how} {rate:.0%} of trials", "value": 100 * by_case[case]["flag_rate"],
+              "met": (by_case[case]["flag_rate"] <= rate) if how == "at most" else (by_case[case]["flag_rate"] >= rate)}
+             for case, how, rate in GOALS if case in by_case]
+    return {"study": NAME, "date": datetime.datetime.now(datetime.timezone.utc).isoformat(timespec="seconds"),
+            "load_average": load_average(), "trials": trials, "views": n_views, "sigma_px": sigma_px, "seed": seed,
+            "image_size": list(IMAGE_SIZE), "camera_matrix": [list(r) for r in K_TRUE], "cases": rows,
+            "goals": goals, "seconds": time.perf_counter() - start}
+
+
+def table(data: dict) -> str:
+    lines = [f"intrinsics-crossval: {data['trials']} trials of {data['views']} views, pixel noise "
+             f"{data['sigma_px']} px, seed {data['seed']}, load average {data['load_average']}",
+             "case          model error   flagged   ratio median   ratio 5-95%    check time",
+             "              (rms px)                                              (median s)"]
+    for r in data["cases"]:
+        lo, hi = r["ratio_5_95"]
+        lines.append(f"{r['case']:12s}  {r['model_error_rms_px']:11.3f}   {100 * r['flag_rate']:6.1f}%   "
+                     f"{r['ratio_median']:12.2f}   {lo:5.2f}-{hi:5.2f}    {r['check_seconds_median']:10.3f}")
+    return "\n".join(lines + goal_lines(data["goals"], "%"))
+
+
+def add_parser(sub) -> None:
+    p = add_study(sub, NAME, __doc__)
+    p.add_argument("--trials", type=positive_int, default=200, metavar="N", help="trials per case (default 200)")
+    p.add_argument("--views", type=positive_int, default=20, metavar="K", help="views per trial (default 20)")
+    p.add_argument("--sigma", type=float, default=0.2, metavar="PX", help="pixel noise sigma, px (default 0.2)")
+    add_seed(p)
+    add_json(p)
+
+
+def run(args) -> int:
+    if not args.sigma > 0:
+        fail(f"--sigma must be a number > 0, got {args.sigma}")
+    if args.views < 6:
+        fail(f"--views must be at least 6 (3 per half), got {args.views}")
+    data = intrinsics_crossval(trials=args.trials, n_views=args.views, sigma_px=args.sigma, seed=args.seed)
+    print_table(table(data), args)
+    emit_json(data, args.json)
+    return 0
