@@ -21,6 +21,13 @@ With --mask, every image is one view, and the images listed in the mask's `shots
 form one non-coplanar view; an image in which the mask is not found is reported and skipped
 (exit code 1). --yaml writes the camera file (OpenCV FileStorage) that calib extrinsics and
 calib handeye read.
+
+The lens-model check runs by default (--no-validation skips it): the two halves of the views
+(even and odd) are fitted alone and their projections compared over the image; when they differ
+by more than twice their predicted sigma, a warning says the lens model (or the board) does not
+fit the data. --compare A.yml B.yml instead compares two camera files of one image size: the
+projection difference over the image (the implied rotation between the two camera frames fitted,
+unless --no-fit-rotation), as a summary, --json and a --plot picture (projection_diff.png).
 """
 
 from __future__ import annotations
@@ -29,10 +36,14 @@ import os
 import sys
 from dataclasses import dataclass
 
+import cv2
+import numpy as np
+
 from ..camera import camera_image_size, load_camera
 from ..errors import DegenerateConfigurationError, InputError, UsageError
 from ..intrinsics import MODELS, calibrate_intrinsics, parameter_names
-from ..intrinsics.pictures import picture_names, view_reprojections, write_pictures
+from ..intrinsics.compare import compare_camera_files
+from ..intrinsics.pictures import picture_names, projection_diff_picture, view_reprojections, write_pictures
 from ..intrinsics.solver import resolve_image_size
 from ..io import load_points, save_points, write_json
 from ..pictures import write_overlays
@@ -44,6 +55,7 @@ from ._parsing import add_command, check_image_source, check_positive
 
 EPILOG = """examples:
   calib intrinsics --mask board.yaml left*.jpg --yaml camera.yml --json result.json
+  calib intrinsics --compare old.yml new.yml --json diff.json --plot diff/
   calib intrinsics --points view1.txt view2.txt view3.txt --image-size 1280,960
   calib intrinsics --camera start.yaml --points view1.txt view2.txt view3.txt --model tsai --image-size 1280,960
 """
@@ -61,6 +73,10 @@ def add_parser(sub) -> None:
     source.add_argument("--points", nargs="+", metavar="VIEW.txt",
                         help="points files, one per view: 'xw yw zw Xf Yf' lines (Tsai) or CSV x,y,z,u,v")
     source.add_argument("--mask", metavar="MASK.yaml", help="mask file; give the images after the options")
+    source.add_argument("--compare", nargs=2, metavar=("A.yml", "B.yml"),
+                        help="compare two camera files instead: their projection difference over the image")
+    p.add_argument("--no-fit-rotation", action="store_true",
+                   help="with --compare: take the two camera frames as one (default: fit the rotation between them)")
     p.add_argument("images", nargs="*", metavar="IMAGE", help="images of the mask (with --mask)")
     p.add_argument("--model", choices=MODELS, default="opencv",
                    help="opencv (default): fx, fy, cx, cy and dist_coeffs; tsai: f, sx, cx, cy, kappa1")
@@ -69,6 +85,8 @@ def add_parser(sub) -> None:
                    "opencv, kappa1 for tsai)")
     p.add_argument("--robust", action="store_true",
                    help="drop the views and points beyond 5 robust sigmas and fit again (JSON rejected)")
+    p.add_argument("--no-validation", action="store_true",
+                   help="skip the lens-model check (two halves of the views fitted alone and compared)")
     p.add_argument("--distance", type=float, default=None, metavar="MM",
                    help="depth of the projection uncertainty (default: the median view distance)")
     p.add_argument("--json", metavar="OUT", help="write the result as JSON to OUT ('-' for stdout)")
@@ -93,6 +111,10 @@ class _Images:
 
 def run(args) -> bool:
     """Run ``calib intrinsics``; True when every input gave a result."""
+    if args.compare:
+        return _compare(args)
+    if args.no_fit_rotation:
+        raise UsageError("--no-fit-rotation applies to --compare only")
     check_image_source(args)
     check_positive("--distance", args.distance)
     try:
@@ -111,7 +133,8 @@ def run(args) -> bool:
         raise UsageError(f"--image-size: {exc}") from None
     stems = {v.name: _picture_stem(v, images.stems if images is not None else {}) for v in views}
     if args.plot:
-        outputs.folder("--plot", args.plot, picture_names(list(stems.values()), projection=True))
+        outputs.folder("--plot", args.plot, picture_names(list(stems.values()), projection=True,
+                                                          diff=not args.no_validation))
     result = _calibrate(args, views, camera, images is not None, size)
     data = result.to_dict(args.distance)
     if images is not None:
@@ -164,7 +187,7 @@ def _calibrate(args, views: list, camera, from_images: bool, size):
     _progress.stage(f"fitting {len(views)} views")
     try:
         return calibrate_intrinsics(views, camera, model=args.model, estimate=args.estimate, robust=args.robust,
-                                    image_size=size)
+                                    image_size=size, validation=not args.no_validation)
     except DegenerateConfigurationError as exc:
         n = len(views)
         what = f"the {n} view{'s' if n != 1 else ''} of the {'images' if from_images else 'points files'}"
@@ -204,8 +227,74 @@ def _write(args, outputs, result, data: dict, images: _Images | None, stems: dic
         distance = data["uncertainty"]["projection_sigma_px"]["distance_mm"]
         us, vs, sigma = result.projection_sigma_map(distance)
         for path in write_pictures(staged, image_size=result.image_size, views=view_reprojections(result, stems),
-                                   projection=(us, vs, sigma, distance)):
+                                   projection=(us, vs, sigma, distance), diff=_diff_picture(result)):
             outputs.add_staged(os.path.join(args.plot, os.path.basename(path)), path)
+
+
+def _diff_picture(result) -> dict | None:
+    """The keywords of the cross-validation picture, or None (not run, or --no-validation)."""
+    check = result.cross_validation
+    if check is None:
+        return None
+    if check.diff is None:  # not run (too few views): the picture says why
+        w, h = result.image_size
+        us, vs = [0.0, w - 1.0], [0.0, h - 1.0]
+        return {"us": us, "vs": vs, "diff_px": np.full((2, 2), np.nan), "title": "Lens-model check: not run",
+                "lines": [check.reason]}
+    return {"us": check.diff.us, "vs": check.diff.vs, "diff_px": check.diff.magnitude_px,
+            "predicted_px": check.predicted_px,
+            "title": "Lens-model check: two halves of the views, projection difference |diff| (px)",
+            "lines": [f"observed {check.observed_rms_px:.3g} px rms, predicted {check.predicted_rms_px:.3g} px: "
+                      f"ratio {check.ratio:.3g} (limit 2)",
+                      f"rotation between the halves' frames {'fitted' if check.fit_rotation else 'not fitted'}"]}
+
+
+_NOT_WITH_COMPARE = ("camera", "image_size", "images", "yaml", "overlay", "points_out", "distance", "robust",
+                     "estimate", "no_validation")
+
+
+def _compare(args) -> bool:
+    """``--compare A.yml B.yml``: the projection difference of two camera files."""
+    for name in _NOT_WITH_COMPARE:
+        if getattr(args, name) not in (None, False, []):
+            raise UsageError(f"--{name.replace('_', '-')} does not apply to --compare" if name != "images" else
+                             f"--compare takes no images (got {args.images[0]!r})")
+    if args.model != "opencv":
+        raise UsageError("--model does not apply to --compare (each camera file gives its own)")
+    a, b = args.compare
+    outputs = Outputs.plan(args, [("camera file", a), ("camera file", b)], files=("json",), folders=("plot",))
+    if args.plot:
+        outputs.folder("--plot", args.plot, ["projection_diff.png"])
+    diff = compare_camera_files(a, b, fit_rotation=not args.no_fit_rotation)
+    data = {"a": a, "b": b, "image_size": list(diff.image_size), **diff.summary()}
+    if not outputs.to_stdout:
+        print(_compare_summary(data))
+    with outputs:
+        if args.json:
+            outputs.write(args.json, write_json, data)
+        if args.plot:
+            img = projection_diff_picture(diff.image_size, diff.us, diff.vs, diff.magnitude_px,
+                                          title=f"Projection difference, {os.path.basename(b)} against "
+                                                f"{os.path.basename(a)} (px)")
+            ok, png = cv2.imencode(".png", img)
+            outputs.write_bytes(os.path.join(args.plot, "projection_diff.png"), png.tobytes())
+    return True
+
+
+def _compare_summary(d: dict) -> str:
+    def f(v):
+        return "n/a" if v is None else f"{v:.4g}"
+    rotation = f"rotation between the frames fitted: {d['rotation_deg']:.4g} deg" if d["fit_rotation"] else \
+        "rotation not fitted"
+    lines = [f"projection difference of {d['b']} against {d['a']} ({d['image_size'][0]}x{d['image_size'][1]}, "
+             f"{rotation})",
+             f"  rms {f(d['rms_px'])} px, max {f(d['max_px'])} px over a {d['grid'][0]} x {d['grid'][1]} grid; "
+             f"centre {f(d['center_px'])} px",
+             "  corners (top-left, top-right, bottom-right, bottom-left) " + ", ".join(f(c) for c in d["corners_px"])
+             + " px"]
+    if d["left_out"]:
+        lines.append(f"  {d['left_out']} grid pixels left out: no ray through {d['a']} (its distortion folds over)")
+    return "\n".join(lines)
 
 
 def _picture_stem(view, stems: dict) -> str:

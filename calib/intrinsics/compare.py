@@ -13,7 +13,8 @@ The camera frame of a calibration is defined by its own intrinsics: a shift of t
 trades against a rotation of every view's pose, and two calibrations from different views of
 different boards share no frame but the camera's. So by default ``R`` is fitted, the rotation
 that minimises ``Σ |diff(q)|²`` over the grid (Gauss-Newton from the identity): what is left is
-the difference a rotation of the camera cannot explain, i.e. a difference of the lenses. With
+the difference a rotation of the camera cannot explain, i.e. a difference of the lenses (the
+fit may weight the pixels: the cross-validation weights them by their predicted precision). With
 ``fit_rotation=False``, ``R = I`` (the two frames taken as one; any tilt between them shows up
 as a difference). The rays are directions (points at infinity): the optical centres of two
 calibrations of one camera coincide, so no translation enters.
@@ -42,7 +43,7 @@ from ..camera import camera_image_size, load_camera
 from ..camera.intrinsics import Camera
 from ..checks import check_image_size
 from ..errors import InputError
-from ..transforms import make_transform, matrix_from_rvec, rvec_from_matrix
+from ..transforms import make_transform, matrices_from_rvecs, rvec_from_matrix
 from .projection import pixel_grid, project_with_jacobian
 
 __all__ = ["ProjectionDiff", "camera_model", "unproject", "projection_diff", "compare_camera_files",
@@ -146,7 +147,7 @@ def _norm(d) -> float | None:
 
 
 def projection_diff(camera_a: Camera, camera_b: Camera, image_size, *, fit_rotation: bool = True,
-                    step_px: float | None = None, names_a=None, names_b=None) -> ProjectionDiff:
+                    step_px: float | None = None, names_a=None, names_b=None, weights=None) -> ProjectionDiff:
     """The projection difference of camera B against camera A over the image (module docstring).
 
     Parameters
@@ -162,6 +163,8 @@ def projection_diff(camera_a: Camera, camera_b: Camera, image_size, *, fit_rotat
     names_a, names_b : tuple of str, optional
         Intrinsics of each camera to differentiate by (:data:`calib.intrinsics.OPENCV_TERMS` or
         ``TSAI_TERMS`` order); both or neither.
+    weights : ndarray (ny, nx), optional
+        Weights >= 0 of the grid pixels in the rotation fit (default: all 1).
 
     Returns
     -------
@@ -183,7 +186,10 @@ def projection_diff(camera_a: Camera, camera_b: Camera, image_size, *, fit_rotat
     if not valid.any():
         raise InputError("no pixel of the grid has a ray through camera A (its distortion folds over everywhere)")
     model_b = camera_model(camera_b)
-    R = _fit_rotation(camera_b, model_b, p[valid], q[valid]) if fit_rotation else np.eye(3)
+    w_fit = np.ones(valid.sum()) if weights is None else np.asarray(weights, dtype=float).ravel()[valid]
+    if len(w_fit) != valid.sum() or not np.all(np.isfinite(w_fit) & (w_fit >= 0)) or not w_fit.any():
+        raise InputError(f"Expected `weights` of shape {(len(vs), len(us))}, finite, >= 0 and not all 0")
+    R = _fit_rotation(camera_b, model_b, p[valid], q[valid], w_fit) if fit_rotation else np.eye(3)
     T = make_transform(R, np.zeros(3))
     diff = np.full((len(q), 2), np.nan)
     uv_b, d_b, pose_b = project_with_jacobian(camera_b, model_b, tuple(names_b or ()), T, p[valid])
@@ -193,36 +199,39 @@ def projection_diff(camera_a: Camera, camera_b: Camera, image_size, *, fit_rotat
     probe = np.where(probe_ok[:, None], camera_b.project(probe_p @ R.T) - probe_q, np.nan)
     jac = None
     if names_a is not None:
-        jac = _jacobians(camera_a, tuple(names_a), p[valid], d_b, pose_b, R, fit_rotation)
+        jac = _jacobians(camera_a, tuple(names_a), p[valid], d_b, pose_b, R, w_fit if fit_rotation else None)
         jac = (*jac, valid.reshape(len(vs), len(us)))
     return ProjectionDiff((w, h), us, vs, diff.reshape(len(vs), len(us), 2), {"center": probe[0], "corners": probe[1:]},
                           R, bool(fit_rotation), jac)
 
 
-def _fit_rotation(camera_b: Camera, model_b: str, p: np.ndarray, q: np.ndarray) -> np.ndarray:
-    """The rotation R minimising Σ |project_B(R p) − q|² (Gauss-Newton on its rotation vector)."""
+def _fit_rotation(camera_b: Camera, model_b: str, p: np.ndarray, q: np.ndarray, w: np.ndarray) -> np.ndarray:
+    """The rotation R minimising Σ w |project_B(R p) − q|² (Gauss-Newton on its rotation vector)."""
     rvec = np.zeros(3)
+    sw = np.repeat(np.sqrt(w), 2)
     for _ in range(_ROTATION_ITERATIONS):
-        uv, _, d_pose = project_with_jacobian(camera_b, model_b, (), make_transform(matrix_from_rvec(rvec),
+        uv, _, d_pose = project_with_jacobian(camera_b, model_b, (), make_transform(matrices_from_rvecs(rvec)[0],
                                                                                      np.zeros(3)), p)
         J = d_pose[:, :, :3].reshape(-1, 3)
-        step = np.linalg.lstsq(J, -(uv - q).ravel(), rcond=None)[0]
+        step = np.linalg.lstsq(J * sw[:, None], -(uv - q).ravel() * sw, rcond=None)[0]
         rvec = rvec + step
         if np.linalg.norm(step) < 1e-15:
             break
-    return matrix_from_rvec(rvec)
+    return matrices_from_rvecs(rvec)[0]
 
 
-def _jacobians(camera_a, names_a, p, d_b, pose_b, R, fit_rotation):
-    """(∂diff/∂a_A, ∂diff/∂a_B), (M, 2, P) each, the rotation fit projected out (module docstring)."""
+def _jacobians(camera_a, names_a, p, d_b, pose_b, R, w):
+    """(∂diff/∂a_A, ∂diff/∂a_B), (M, 2, P) each, the rotation fit (weights ``w``, None: not fitted)
+    projected out: ``(I − J_R (J_Rᵀ W J_R)⁻¹ J_Rᵀ W)`` (module docstring)."""
     _, d_a, pose_a = project_with_jacobian(camera_a, camera_model(camera_a), names_a, np.eye(4), p)
     J_axy = pose_a[:, :, 3:5]  # ∂π_A/∂(x, y) of the ray (x, y, 1): the translation columns
     J_bxy = (pose_b[:, :, 3:6] @ R)[:, :, :2]
     G_a = -J_bxy @ np.linalg.solve(J_axy, d_a)
     G_b = d_b
-    if fit_rotation:
+    if w is not None:
         J_R = pose_b[:, :, :3].reshape(-1, 3)
-        pinv = np.linalg.pinv(J_R)
+        JW = J_R.T * np.repeat(w, 2)
+        pinv = np.linalg.solve(JW @ J_R, JW)
         G_a = G_a - (J_R @ (pinv @ G_a.reshape(-1, G_a.shape[2]))).reshape(G_a.shape)
         G_b = G_b - (J_R @ (pinv @ G_b.reshape(-1, G_b.shape[2]))).reshape(G_b.shape)
     return G_a, G_b

@@ -6,7 +6,9 @@ disjoint groups (view j in group ``j mod folds``, in the order given), the calib
 on each group alone (from the whole fit's solution), and each pair of group fits is compared
 over the image with :func:`calib.intrinsics.compare.projection_diff` (the implied rotation
 between their camera frames fitted by default: a centre shift traded against a rotation of the
-poses is no error of the lens).
+poses is no error of the lens; the fit weights each grid pixel by 1 / tr C_i of the difference
+without the rotation fit, so that the well-determined middle of the image, not the extrapolated
+corners, sets the rotation).
 
 If the model is right, the two fits differ only by their noise, and the difference at grid
 pixel i has, to first order, the covariance
@@ -182,22 +184,36 @@ def cross_validate_fits(result, refit, *, folds: int = 2, fit_rotation: bool = T
 def _compare(result, fit_a, fit_b, fit_rotation, step_px):
     """One pair: its JSON row, dᵢᵀ C_i⁻¹ dᵢ at the valid grid pixels, the difference, sqrt(tr C_i)."""
     (camera_a, cov_a), (camera_b, cov_b) = fit_a, fit_b
-    diff = projection_diff(camera_a, camera_b, result.image_size, fit_rotation=fit_rotation, step_px=step_px,
-                           names_a=result.names, names_b=result.names)
-    G_a, G_b, valid = diff.jacobians
-    C = G_a @ cov_a @ G_a.transpose(0, 2, 1) + G_b @ cov_b @ G_b.transpose(0, 2, 1)
+    kw = {"step_px": step_px, "names_a": result.names, "names_b": result.names}
+    weights = None
+    if fit_rotation:  # weight the rotation fit by the precision of the difference without it
+        raw = projection_diff(camera_a, camera_b, result.image_size, fit_rotation=False, **kw)
+        weights = np.zeros(raw.valid.shape)
+        weights[raw.jacobians[2]] = 1.0 / np.maximum(_trace(raw.jacobians, cov_a, cov_b), 1e-300)
+    diff = projection_diff(camera_a, camera_b, result.image_size, fit_rotation=fit_rotation, weights=weights, **kw)
+    C = _covariance(diff.jacobians, cov_a, cov_b)
     tr = np.trace(C, axis1=1, axis2=2)
     C = C + (_RIDGE * tr + 1e-300)[:, None, None] * np.eye(2)
+    valid = diff.jacobians[2]
     d = diff.diff_px[valid]
     z = np.einsum("mi,mij,mj->m", d, np.linalg.inv(C), d)
     predicted = np.full(valid.shape, np.nan)
     predicted[valid] = np.sqrt(tr)
     centre = diff.summary()["center_px"]
     # the predicted σ at the image centre: the grid pixel nearest it
-    j, i = np.unravel_index(np.nanargmin(np.hypot(*np.meshgrid(diff.us - (diff.image_size[0] - 1) / 2,
-                                                                diff.vs - (diff.image_size[1] - 1) / 2))),
-                            valid.shape)
+    du, dv = np.meshgrid(diff.us - (diff.image_size[0] - 1) / 2, diff.vs - (diff.image_size[1] - 1) / 2)
+    j, i = np.unravel_index(np.argmin(np.hypot(du, dv)), valid.shape)
     pair = {"ratio": float(np.sqrt(np.mean(z) / 2)), "observed_rms_px": float(np.sqrt(np.mean(np.sum(d**2, 1)))),
             "predicted_rms_px": float(np.sqrt(np.mean(tr))),
             "center": {"observed_px": centre, "predicted_px": float(predicted[j, i])}, "diff": diff.summary()}
     return pair, z, diff, predicted
+
+
+def _covariance(jacobians, cov_a, cov_b):
+    """C_i (M, 2, 2) of the difference at the valid grid pixels (module docstring)."""
+    G_a, G_b = jacobians[:2]
+    return G_a @ cov_a @ G_a.transpose(0, 2, 1) + G_b @ cov_b @ G_b.transpose(0, 2, 1)
+
+
+def _trace(jacobians, cov_a, cov_b):
+    return np.trace(_covariance(jacobians, cov_a, cov_b), axis1=1, axis2=2)

@@ -9,6 +9,7 @@ legends, colour bars and labels are in px of the camera's image.
 
 from __future__ import annotations
 
+import html
 import math
 import os
 import re
@@ -22,10 +23,10 @@ from ..io.safe import write_atomic
 from ..pictures import Reprojection, kit
 from ..transforms import apply_transform, invert_transform
 
-__all__ = ["CORNER_FRACTION", "CORNERS", "binned_residual_magnitude", "coverage_picture", "coverage_warning",
-           "empty_corners", "picture_names", "projection_sigma_picture", "residual_histogram",
-           "residual_histogram_picture", "residual_magnitude_picture", "residual_vectors_picture",
-           "view_reprojections", "write_pictures"]
+__all__ = ["CORNER_FRACTION", "CORNERS", "arrow_gain", "binned_residual_magnitude", "coverage_picture",
+           "coverage_warning", "empty_corners", "index_page", "picture_names", "projection_diff_picture",
+           "projection_sigma_picture", "residual_histogram", "residual_histogram_picture", "residual_magnitude_picture",
+           "residual_vectors_picture", "view_reprojections", "write_pictures"]
 
 #: A corner of the image is this fraction of its width by this fraction of its height.
 CORNER_FRACTION = 0.2
@@ -35,8 +36,24 @@ CORNERS = ("top-left", "top-right", "bottom-right", "bottom-left")
 
 # -- residuals ---------------------------------------------------------------------------------
 
+def arrow_gain(image_size, residual_px) -> float:
+    """The arrows' magnification of :func:`residual_vectors_picture`: 1, 2 or 5 × 10^k making the
+    95th percentile of |residual| about 5% of the image's longer side (1 without residuals).
+
+    Parameters
+    ----------
+    image_size : (int, int)
+    residual_px : ndarray (N, 2)
+        The residuals (of every view, for one scale across the views' pictures), px.
+    """
+    w, h = check_image_size(image_size)
+    r = check_array(residual_px, "residual_px", (None, 2))
+    p95 = float(np.percentile(np.hypot(r[:, 0], r[:, 1]), 95)) if len(r) else 0.0
+    return kit.nice_floor(0.05 * max(w, h) / p95 if p95 > 0 else 1.0)
+
+
 def residual_vectors_picture(image_size, uv_px, residual_px, *, gain: float | None = None, background=None,
-                             title: str = "Residuals (projected - observed)") -> np.ndarray:
+                             title: str = "Residuals (projected - observed)", scale_note: str = "") -> np.ndarray:
     """The residual of each point as an arrow from the observed point, magnified ``gain`` times.
 
     Parameters
@@ -48,11 +65,12 @@ def residual_vectors_picture(image_size, uv_px, residual_px, *, gain: float | No
     residual_px : ndarray, shape (N, 2)
         Projected minus observed, px.
     gain : float, optional
-        Arrow length over residual; by default 1, 2 or 5 × 10^k making the 95th percentile of
-        |residual| about 5% of the image's longer side.
+        Arrow length over residual; by default :func:`arrow_gain` of these residuals.
     background : ndarray, optional
         The view's image (gray or BGR, the camera's size), drawn faded under the arrows.
     title : str
+    scale_note : str
+        Written after the arrow scale (e.g. "the same in every view's picture").
 
     Returns
     -------
@@ -62,8 +80,7 @@ def residual_vectors_picture(image_size, uv_px, residual_px, *, gain: float | No
     lay = kit.Layout(image_size, title)
     mag = np.hypot(r[:, 0], r[:, 1])
     if gain is None:
-        p95 = float(np.percentile(mag, 95)) if len(mag) else 0.0
-        gain = kit.nice_floor(0.05 * max(lay.w, lay.h) / p95 if p95 > 0 else 1.0)
+        gain = arrow_gain(image_size, r)
     if not (isinstance(gain, (int, float, np.integer, np.floating)) and math.isfinite(gain) and gain > 0):
         raise InputError(f"`gain` must be a number > 0, got {gain!r}")
     area = lay.area
@@ -94,7 +111,8 @@ def residual_vectors_picture(image_size, uv_px, residual_px, *, gain: float | No
     length = ref * gain * lay.z
     cv2.arrowedLine(lay.canvas, (14, y), (14 + round(length), y), (30, 30, 220), 2, cv2.LINE_AA,
                     tipLength=min(0.3, 12 / max(length, 1)))
-    kit.text(lay.canvas, f"= {ref:g} px residual   (arrows x{gain:g})", (24 + round(length), y + 5))
+    kit.text(lay.canvas, f"= {ref:g} px residual   (arrows x{gain:g}{', ' + scale_note if scale_note else ''})",
+             (24 + round(length), y + 5), 0.5 if scale_note else 0.55)
     lay.line(2, "dots: observed points; arrows: from the observed to the projected point")
     return lay.canvas
 
@@ -153,7 +171,7 @@ def residual_magnitude_picture(image_size, uv_px, residual_px, *,
     ndarray, uint8 (H, W, 3), BGR.
     """
     u_edges, v_edges, rms, counts = binned_residual_magnitude(image_size, uv_px, residual_px)
-    lay = kit.Layout(image_size, title)
+    lay = kit.Layout(image_size, title, colour_bar=True)
     top = kit.nice_max(float(np.nanmax(rms)) if np.isfinite(rms).any() else 1.0)[0]
     cu = [lay.edge(u, 0)[0] for u in u_edges]
     cv = [lay.edge(0, v)[1] for v in v_edges]
@@ -356,71 +374,148 @@ def projection_sigma_picture(image_size, us, vs, sigma, *, distance_mm: float, t
     -------
     ndarray, uint8 (H, W, 3), BGR.
     """
+    us, vs, sigma = _check_map(us, vs, sigma, "sigma")
+    lay = kit.Layout(image_size, title or f"Projection uncertainty at {kit.fmt(float(distance_mm))} mm "
+                                       "(sigma, worst direction)", colour_bar=True)
+    log, vmin, vmax = _draw_map(lay, us, vs, sigma)
+    values = _write_probes(lay, us, vs, [sigma])
+    lay.line(0, f"distance {kit.fmt(float(distance_mm))} mm   centre {kit.fmt(values['centre'][0])} px   "
+                f"max {kit.fmt(float(np.nanmax(sigma)))} px")
+    lay.line(1, "worst corner " + kit.fmt(max(values[k][0] for k in ("tl", "tr", "br", "bl"))) + " px"
+             + ("   (log scale)" if log else ""))
+    lay.line(2, "white lines: contours at the colour bar's ticks", 0.5)
+    kit.colour_bar(lay, vmin, vmax, log, "sigma (px)")
+    return lay.canvas
+
+
+def projection_diff_picture(image_size, us, vs, diff_px, predicted_px=None, *, title: str | None = None,
+                            lines=()) -> np.ndarray:
+    """Colour map of a projection difference |diff| (:mod:`calib.intrinsics.compare`), px, with
+    contours at the colour bar's ticks and the values at the centre and corners; with
+    ``predicted_px`` (its predicted rms, :mod:`calib.intrinsics.crossval`) a red line where the
+    difference is twice its prediction, and "observed / predicted" at the centre and corners.
+
+    Parameters
+    ----------
+    image_size : (int, int)
+        (width, height), px.
+    us : ndarray (nx,), vs : ndarray (ny,)
+        The grid, px, increasing.
+    diff_px : ndarray (ny, nx)
+        |diff| at the grid, px (NaN: no ray there, drawn grey).
+    predicted_px : ndarray (ny, nx), optional
+        The predicted rms of the difference, px.
+    title : str, optional
+    lines : sequence of str
+        Up to two legend lines (default: the rms and largest difference).
+
+    Returns
+    -------
+    ndarray, uint8 (H, W, 3), BGR.
+    """
+    us, vs, diff = _check_map(us, vs, diff_px, "diff_px")
+    maps = [diff]
+    if predicted_px is not None:
+        maps.append(_check_map(us, vs, predicted_px, "predicted_px")[2])
+    lay = kit.Layout(image_size, title or "Projection difference |diff| (px)", colour_bar=True)
+    log, vmin, vmax = _draw_map(lay, us, vs, diff)
+    if predicted_px is not None:
+        ratio = np.where(maps[1] > 0, diff / np.where(maps[1] > 0, maps[1], 1.0), np.nan)
+        _contour(lay, _resample(lay, us, vs, ratio), 2.0, (40, 40, 230), 2)
+    _write_probes(lay, us, vs, maps)
+    ok = np.isfinite(diff)
+    rms = float(np.sqrt(np.mean(diff[ok] ** 2))) if ok.any() else float("nan")
+    lines = list(lines) or [f"rms {kit.fmt(rms)} px   max {kit.fmt(float(np.nanmax(diff)))} px over the grid"]
+    for k, s in enumerate(lines[:2]):
+        lay.line(k, s)
+    lay.line(2, "red line: |diff| = 2 x predicted; numbers: observed / predicted px" if predicted_px is not None
+             else "white lines: contours at the colour bar's ticks", 0.5)
+    kit.colour_bar(lay, vmin, vmax, log, "|diff| (px)")
+    return lay.canvas
+
+
+def _check_map(us, vs, values, name):
     us = check_array(us, "us", (None,))
     vs = check_array(vs, "vs", (None,))
-    sigma = check_array(sigma, "sigma", (len(vs), len(us)))
-    if len(us) < 2 or len(vs) < 2 or np.any(np.diff(us) <= 0) or np.any(np.diff(vs) <= 0) or sigma.min() < 0:
-        raise InputError("Expected increasing `us`, `vs` of at least 2 values and `sigma` >= 0")
-    lay = kit.Layout(image_size, title or f"Projection uncertainty at {kit.fmt(float(distance_mm))} mm "
-                                       "(sigma, worst direction)")
-    # canvas pixel -> image pixel -> fractional grid index
+    values = np.asarray(values, dtype=float)
+    if values.shape != (len(vs), len(us)):
+        raise InputError(f"Expected `{name}` to have shape {(len(vs), len(us))}, got {values.shape}")
+    if len(us) < 2 or len(vs) < 2 or np.any(np.diff(us) <= 0) or np.any(np.diff(vs) <= 0) \
+            or np.nanmin(values, initial=0.0) < 0 or not np.isfinite(values).any():
+        raise InputError(f"Expected increasing `us`, `vs` of at least 2 values and `{name}` >= 0")
+    return us, vs, values
+
+
+def _resample(lay, us, vs, values):
+    """The grid's values at each pixel of the image area (bilinear; NaN where a neighbour is)."""
     xs = (np.arange(lay.aw) + 0.5) / lay.z - 0.5
     ys = (np.arange(lay.ah) + 0.5) / lay.z - 0.5
     mx = np.interp(xs, us, np.arange(len(us))).astype(np.float32)
     my = np.interp(ys, vs, np.arange(len(vs))).astype(np.float32)
-    img = cv2.remap(sigma.astype(np.float32), np.broadcast_to(mx, (lay.ah, lay.aw)).copy(),
-                    np.broadcast_to(my[:, None], (lay.ah, lay.aw)).copy(), cv2.INTER_LINEAR,
-                    borderMode=cv2.BORDER_REPLICATE).astype(float)
-    smax, smin = float(sigma.max()), float(sigma.min())
-    log = smin > 0 and smax / smin > 20
-    if log:
-        vmin = 10.0 ** math.floor(math.log10(smin))
-        vmax = 10.0 ** math.ceil(math.log10(smax))
-    else:
-        vmin, vmax = 0.0, kit.nice_max(smax)[0]
-    lay.area[:] = kit.colours(img, vmin, vmax, log)
-    for level in kit.ticks(vmin, vmax, log)[1:]:
-        mask = (img > level).astype(np.uint8)
-        if not mask.any() or mask.all():
-            continue
-        contours, _ = cv2.findContours(mask, cv2.RETR_LIST, cv2.CHAIN_APPROX_NONE)
-        cv2.drawContours(lay.area, contours, -1, (255, 255, 255), 1, cv2.LINE_AA)
-        # the label at the contour's point farthest from the image's border
+    return cv2.remap(values.astype(np.float32), np.broadcast_to(mx, (lay.ah, lay.aw)).copy(),
+                     np.broadcast_to(my[:, None], (lay.ah, lay.aw)).copy(), cv2.INTER_LINEAR,
+                     borderMode=cv2.BORDER_REPLICATE).astype(float)
+
+
+def _contour(lay, img, level, colour, thickness=1, label=None):
+    mask = np.nan_to_num(img > level).astype(np.uint8)
+    if not mask.any() or mask.all():
+        return
+    contours, _ = cv2.findContours(mask, cv2.RETR_LIST, cv2.CHAIN_APPROX_NONE)
+    cv2.drawContours(lay.area, contours, -1, colour, thickness, cv2.LINE_AA)
+    if label is not None:  # at the contour's point farthest from the image's border
         c = np.vstack(contours).reshape(-1, 2)
         inner = np.minimum(np.minimum(c[:, 0], lay.aw - 1 - c[:, 0]), np.minimum(c[:, 1], lay.ah - 1 - c[:, 1]))
         x, y = c[int(np.argmax(inner))]
-        kit.text(lay.area, f"{level:g}", (min(max(x, 20), lay.aw - 20), min(max(y + 5, 16), lay.ah - 6)), 0.5,
-              (255, 255, 255), anchor="center", halo=(0, 0, 0))
+        kit.text(lay.area, label, (min(max(x, 20), lay.aw - 20), min(max(y + 5, 16), lay.ah - 6)), 0.5,
+                 (255, 255, 255), anchor="center", halo=(0, 0, 0))
+
+
+def _draw_map(lay, us, vs, values):
+    """Colour the image area by ``values`` (grey where NaN), contours at the ticks; (log, vmin, vmax)."""
+    img = _resample(lay, us, vs, values)
+    vmax_v, vmin_v = float(np.nanmax(values)), float(np.nanmin(values))
+    log = vmin_v > 0 and vmax_v / vmin_v > 20
+    if log:
+        vmin, vmax = 10.0 ** math.floor(math.log10(vmin_v)), 10.0 ** math.ceil(math.log10(vmax_v))
+    else:
+        vmin, vmax = 0.0, kit.nice_max(vmax_v)[0]
+    lay.area[:] = kit.colours(img, vmin, vmax, log)
+    lay.area[np.isnan(img)] = kit.EMPTY
+    for level in kit.ticks(vmin, vmax, log)[1:]:
+        _contour(lay, img, level, (255, 255, 255), 1, f"{level:g}")
     lay.frame()
+    return log, vmin, vmax
+
+
+def _write_probes(lay, us, vs, maps) -> dict:
+    """The maps' values at the centre and corners (bilinear), written there ("a / b" for two maps)."""
     pts = {"centre": ((lay.w - 1) / 2, (lay.h - 1) / 2), "tl": (0, 0), "tr": (lay.w - 1, 0),
            "br": (lay.w - 1, lay.h - 1), "bl": (0, lay.h - 1)}
     values = {}
     for name, (u, v) in pts.items():
-        values[name] = float(cv2.remap(sigma.astype(np.float32), np.float32([[np.interp(u, us, np.arange(len(us)))]]),
-                                       np.float32([[np.interp(v, vs, np.arange(len(vs)))]]), cv2.INTER_LINEAR,
-                                       borderMode=cv2.BORDER_REPLICATE)[0, 0])
+        gx = np.float32([[np.interp(u, us, np.arange(len(us)))]])
+        gy = np.float32([[np.interp(v, vs, np.arange(len(vs)))]])
+        values[name] = [float(cv2.remap(m.astype(np.float32), gx, gy, cv2.INTER_LINEAR,
+                                        borderMode=cv2.BORDER_REPLICATE)[0, 0]) for m in maps]
         x, y = lay.to_canvas([[u, v]])[0]
-        x = min(max(x, lay.x0 + 40), lay.x0 + lay.aw - 40)
+        label = " / ".join(kit.fmt(x) for x in values[name])
+        half = cv2.getTextSize(label, kit.FONT, 0.6, 2)[0][0] / 2 + 6
+        x = min(max(x, lay.x0 + half), lay.x0 + lay.aw - half)
         y = min(max(y + 6, lay.y0 + 22), lay.y0 + lay.ah - 10)
-        kit.text(lay.canvas, kit.fmt(values[name]), (x, y), 0.6, (255, 255, 255), anchor="center", thickness=2,
-              halo=(0, 0, 0))
-    lay.line(0, f"distance {kit.fmt(float(distance_mm))} mm   centre {kit.fmt(values['centre'])} px   "
-                f"max {kit.fmt(smax)} px")
-    lay.line(1, "worst corner " + kit.fmt(max(values[k] for k in ("tl", "tr", "br", "bl"))) + " px"
-             + ("   (log scale)" if log else ""))
-    lay.line(2, "white lines: contours at the colour bar's ticks", 0.5)
-    kit.colour_bar(lay, vmin if log else 0.0, vmax, log, "sigma (px)")
-    return lay.canvas
+        kit.text(lay.canvas, label, (x, y), 0.6, (255, 255, 255), anchor="center", thickness=2, halo=(0, 0, 0))
+    return values
 
 
 # -- files -------------------------------------------------------------------------------------
 
-def picture_names(view_names, projection: bool = False) -> list[str]:
+def picture_names(view_names, projection: bool = False, diff: bool = False) -> list[str]:
     """The file names :func:`write_pictures` writes, in its order.
 
     ``residuals_<name>.png`` per view (characters other than letters, digits, ``.``, ``_`` and
     ``-`` replaced by ``_``), then ``residual_magnitude.png``, ``residual_histogram.png``,
-    ``coverage.png`` and, with ``projection``, ``projection_sigma.png``.
+    ``coverage.png``, with ``projection`` ``projection_sigma.png``, with ``diff``
+    ``cross_validation.png``, and ``index.html`` (:func:`index_page`).
 
     Raises
     ------
@@ -437,10 +532,42 @@ def picture_names(view_names, projection: bool = False) -> list[str]:
         seen[safe] = name
         names.append(f"residuals_{safe}.png")
     names += ["residual_magnitude.png", "residual_histogram.png", "coverage.png"]
-    return names + (["projection_sigma.png"] if projection else [])
+    return names + (["projection_sigma.png"] if projection else []) + (["cross_validation.png"] if diff else []) \
+        + ["index.html"]
 
 
-def write_pictures(folder, *, image_size, views, projection=None) -> list[str]:
+def index_page(views, files: list, gain: float) -> str:
+    """``index.html``: the views' pictures ranked by rms (largest first) with their rms, largest
+    residual and points, each linked and shown small, then the other pictures.
+
+    Parameters
+    ----------
+    views : list of Reprojection
+    files : list of str
+        :func:`picture_names` of the views (and the rest after them).
+    gain : float
+        The arrows' magnification, the same in every view's picture.
+    """
+    rows = []
+    order = sorted(range(len(views)), key=lambda k: -float(views[k].rms_px))
+    for rank, k in enumerate(order, 1):
+        v = views[k]
+        e = np.hypot(*np.asarray(v.residual_px, dtype=float).T)
+        f = html.escape(files[k])
+        rows.append(f"<tr><td>{rank}</td><td>{html.escape(str(v.name))}</td><td>{float(v.rms_px):.4f}</td>"
+                    f"<td>{e.max() if len(e) else 0.0:.4f}</td><td>{len(e)}</td>"
+                    f'<td><a href="{f}"><img src="{f}" width="240"></a></td></tr>')
+    rest = "".join(f'<p><a href="{html.escape(f)}">{html.escape(f)}</a><br><img src="{html.escape(f)}" width="600"></p>'
+                   for f in files[len(views):] if f != "index.html")
+    return ("<!DOCTYPE html>\n<html><head><meta charset=\"utf-8\"><title>calib intrinsics pictures</title></head>"
+            "<body><h1>Views ranked by rms residual</h1>"
+            f"<p>{len(views)} views; residual arrows magnified {gain:g} times in every view's picture.</p>"
+            "<table border=\"1\" cellpadding=\"4\"><tr><th>rank</th><th>view</th><th>rms px</th><th>max px</th>"
+            "<th>points</th><th>residuals</th></tr>" + "".join(rows) + "</table><h1>All views</h1>" + rest
+            + "</body></html>\n")
+
+
+def write_pictures(folder, *, image_size, views, projection=None, diff=None) -> list[str]:
     """Write the pictures of a calibration into ``folder`` (made if missing).
 
     Parameters
@@ -450,9 +577,13 @@ def write_pictures(folder, *, image_size, views, projection=None) -> list[str]:
         (width, height), px.
     views : list of Reprojection
         One per view (:class:`calib.pictures.Reprojection`: ``name``, ``uv_px``, ``residual_px``, px),
-        e.g. :func:`view_reprojections` with ``stems``.
+        e.g. :func:`view_reprojections` with ``stems``. Their arrows share one scale
+        (:func:`arrow_gain` of all the residuals).
     projection : tuple, optional
         ``(us, vs, sigma, distance_mm)`` of :func:`calib.intrinsics.projection.projection_sigma_map`.
+    diff : dict, optional
+        The keywords of :func:`projection_diff_picture` but ``image_size`` (the cross-validation's
+        difference: ``us``, ``vs``, ``diff_px``, ``predicted_px``, ``title``, ``lines``).
 
     Returns
     -------
@@ -463,24 +594,32 @@ def write_pictures(folder, *, image_size, views, projection=None) -> list[str]:
     """
     if not views:
         raise InputError("Expected `views` to hold at least one view")
-    files = picture_names([v.name for v in views], projection is not None)
+    files = picture_names([v.name for v in views], projection is not None, diff is not None)
     uv = np.vstack([kit.check_points(v.uv_px, v.residual_px)[0] for v in views])
     r = np.vstack([check_array(v.residual_px, "residual_px", (None, 2)) for v in views])
-    images = [residual_vectors_picture(image_size, v.uv_px, v.residual_px,
+    gain = arrow_gain(image_size, r)
+    images = [residual_vectors_picture(image_size, v.uv_px, v.residual_px, gain=gain,
+                                       scale_note="the same in every view's picture",
                                        title=f"Residuals (projected - observed), view {v.name}") for v in views]
     images += [residual_magnitude_picture(image_size, uv, r), residual_histogram_picture(r),
                coverage_picture(image_size, uv)]
     if projection is not None:
         us, vs, sigma, distance_mm = projection
         images.append(projection_sigma_picture(image_size, us, vs, sigma, distance_mm=distance_mm))
-    os.makedirs(folder, exist_ok=True)
-    paths = []
+    if diff is not None:
+        images.append(projection_diff_picture(image_size, **diff))
+    encoded = []
     for name, img in zip(files, images):
         ok, data = cv2.imencode(".png", img)
         if not ok:
             raise CalibrationError(f"could not encode the picture {name}")
+        encoded.append(data.tobytes())
+    encoded.append(index_page(views, files, gain).encode())
+    os.makedirs(folder, exist_ok=True)
+    paths = []
+    for name, data in zip(files, encoded):
         path = os.path.join(os.fspath(folder), name)
-        write_atomic(path, data.tobytes())
+        write_atomic(path, data)
         paths.append(path)
     return paths
 

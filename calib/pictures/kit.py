@@ -88,9 +88,14 @@ def nice_max(v: float) -> tuple[float, float]:
 
 
 class Layout:
-    """The canvas of a picture of the image: title band, image area, legend band."""
+    """The canvas of a picture of the image: title band, image area, legend band.
 
-    def __init__(self, image_size, heading: str):
+    With ``colour_bar``, the legend band's right part, from :attr:`bar_left`, holds the colour bar
+    (:func:`colour_bar`) and the legend lines (:meth:`line`) are shrunk to end before it, so that
+    they never overlap on a narrow (portrait) canvas.
+    """
+
+    def __init__(self, image_size, heading: str, colour_bar: bool = False):
         self.w, self.h = check_image_size(image_size)
         self.z = PICTURE_SIDE_PX / max(self.w, self.h)
         self.aw, self.ah = max(1, round(self.w * self.z)), max(1, round(self.h * self.z))
@@ -99,6 +104,8 @@ class Layout:
         self.canvas = np.full((TITLE_PX + self.ah + LEGEND_PX, self.width, 3), 255, np.uint8)
         title(self.canvas, heading)
         self.legend_y = TITLE_PX + self.ah
+        self.bar_left = max(self.width // 2, self.width - 30 - 420)
+        self.text_right = self.bar_left - 16 if colour_bar else self.width - 12
 
     @property
     def area(self) -> np.ndarray:
@@ -116,7 +123,10 @@ class Layout:
         cv2.rectangle(self.canvas, (self.x0 - 1, self.y0 - 1), (self.x0 + self.aw, self.y0 + self.ah), INK, 1)
 
     def line(self, k: int, s: str, scale=0.55):
-        """Text on line k (0, 1, 2) of the legend band, from the left."""
+        """Text on line k (0, 1, 2) of the legend band, from the left, shrunk to end before
+        :attr:`text_right`."""
+        while scale > 0.3 and 12 + cv2.getTextSize(s, FONT, scale, 1)[0][0] > self.text_right:
+            scale -= 0.025
         text(self.canvas, s, (12, self.legend_y + 26 + 26 * k), scale)
 
 
@@ -139,9 +149,10 @@ def ticks(vmin, vmax, log):
 
 
 def colour_bar(lay: Layout, vmin, vmax, log, label, row=1):
-    """Horizontal colour bar in the legend band, right part, with ticks and numbers (px)."""
+    """Horizontal colour bar in the legend band, right part (from ``lay.bar_left``), with ticks and
+    numbers (px), its label under them."""
     img, x1 = lay.canvas, lay.width - 30
-    x0 = max(lay.width // 2, x1 - 420)
+    x0 = lay.bar_left
     y = lay.legend_y + 14 + 26 * (row - 1)
     t = np.linspace(0.0, 1.0, x1 - x0)
     vals = vmin * (vmax / vmin) ** t if log else vmin + (vmax - vmin) * t
@@ -152,7 +163,7 @@ def colour_bar(lay: Layout, vmin, vmax, log, label, row=1):
         x = int(round(x0 + f * (x1 - x0 - 1)))
         cv2.line(img, (x, y + 16), (x, y + 21), INK, 1)
         text(img, f"{v:g}", (x, y + 36), 0.45, anchor="center")
-    text(img, label, (x0 - 10, y + 13), 0.5, anchor="right")
+    text(img, label, ((x0 + x1) / 2, y + 56), 0.5, anchor="center")
 
 
 def check_points(uv_px, residual_px=None):

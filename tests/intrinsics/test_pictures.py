@@ -173,10 +173,10 @@ def test_write_pictures(tmp_path):
     paths = write_pictures(tmp_path / "pics", image_size=SIZE, views=views,
                            projection=(us, vs, np.ones((4, 5)), 500.0))
     names = ["residuals_a_1.png", "residuals_b.png", "residual_magnitude.png", "residual_histogram.png",
-             "coverage.png", "projection_sigma.png"]
+             "coverage.png", "projection_sigma.png", "index.html"]
     assert [os.path.basename(p) for p in paths] == names == picture_names(["a/1", "b"], projection=True)
     assert sorted(os.listdir(tmp_path / "pics")) == sorted(names)
-    for p in paths:
+    for p in paths[:-1]:
         img = cv2.imread(p)
         assert img is not None and img.shape[2] == 3
     assert cv2.imread(paths[3]).shape == (600, 900, 3)
