@@ -205,6 +205,8 @@ def _report(result, data: dict, images: _Images | None, outputs) -> None:
     sigma = data["uncertainty"]["projection_sigma_px"]
     print(f"  projection sigma at {sigma['distance_mm']:.4g} mm: centre {sigma['center']:.3g} px, "
           f"max {sigma['max']:.3g} px")
+    if result.cross_validation is not None:
+        print(f"  lens-model check took {result.cross_validation.seconds:.2g} s (--no-validation skips it)")
     if images is not None:
         print(f"{len(result.views)} views calibrated, {len(images.failures)} images failed")
 
@@ -273,9 +275,12 @@ def _compare(args) -> bool:
         if args.json:
             outputs.write(args.json, write_json, data)
         if args.plot:
+            rotation = f"fitted: {data['rotation_deg']:.3g} deg" if data["fit_rotation"] else "not fitted"
             img = projection_diff_picture(diff.image_size, diff.us, diff.vs, diff.magnitude_px,
                                           title=f"Projection difference, {os.path.basename(b)} against "
-                                                f"{os.path.basename(a)} (px)")
+                                                f"{os.path.basename(a)} (px)",
+                                          lines=[f"rms {data['rms_px']:.3g} px   max {data['max_px']:.3g} px over the "
+                                                 f"grid", f"rotation between the camera frames {rotation}"])
             ok, png = cv2.imencode(".png", img)
             outputs.write_bytes(os.path.join(args.plot, "projection_diff.png"), png.tobytes())
     return True

@@ -21,11 +21,13 @@ of the difference normalised by its predicted σ,
 
     ratio = sqrt(mean_i dᵢᵀ C_i⁻¹ dᵢ / 2)
 
-(over the grid's pixels and every pair), about 1 for a right model. Above :data:`RATIO_LIMIT` the
-difference is more than twice what the noise explains: the lens model (or the board, or the
-σ) does not fit the data, and :meth:`CrossValidation.warning` says so. A lens the model cannot
-follow is fitted differently by groups of views that see different parts of the image: the
-check finds it when the groups differ in coverage, which random groups of a few views do.
+(over the grid's pixels and every pair), about 1 for a right model. Above :data:`RATIO_LIMIT` (and a
+difference over :data:`DIFF_FLOOR_PX`) the difference is more than twice what the noise explains:
+the lens model (or the board, or the σ) does not fit the data, and
+:meth:`CrossValidation.warning` says so. A lens the model cannot follow is fitted differently by
+groups of views that see different parts of the image: the check finds it when the groups
+differ in coverage, which random groups of a few views do (docs/validation/intrinsics-crossval.md
+measures how often).
 """
 
 from __future__ import annotations
@@ -38,12 +40,15 @@ import numpy as np
 from ..errors import CalibrationError
 from .compare import ProjectionDiff, projection_diff
 
-__all__ = ["CrossValidation", "cross_validate_fits", "RATIO_LIMIT", "MIN_GROUP_VIEWS"]
+__all__ = ["CrossValidation", "cross_validate_fits", "RATIO_LIMIT", "DIFF_FLOOR_PX", "MIN_GROUP_VIEWS"]
 
 #: The difference over its predicted σ above which the model is said not to fit.
 RATIO_LIMIT = 2.0
+#: ... and the difference over this, rms px (noise-free data differ by rounding, ~1e-11 px, whose
+#: ratio to its predicted σ means nothing).
+DIFF_FLOOR_PX = 1e-3
 #: Each group needs at least this many views.
-MIN_GROUP_VIEWS = 3
+MIN_GROUP_VIEWS = 2
 _RIDGE = 1e-9
 
 
@@ -85,8 +90,9 @@ class CrossValidation:
 
     @property
     def flagged(self) -> bool:
-        """The difference is over :data:`RATIO_LIMIT` times its prediction."""
-        return self.ratio is not None and self.ratio > RATIO_LIMIT
+        """The difference is over :data:`RATIO_LIMIT` times its prediction (and over
+        :data:`DIFF_FLOOR_PX`)."""
+        return self.ratio is not None and self.ratio > RATIO_LIMIT and self.observed_rms_px > DIFF_FLOOR_PX
 
     @property
     def observed_rms_px(self) -> float | None:
@@ -110,7 +116,7 @@ class CrossValidation:
         if self.ratio is None:
             return f"  lens-model check ({what} of the views): not run: {self.reason}"
         verdict = "does NOT fit" if self.flagged else "fits"
-        return (f"  lens-model check ({what} of the views, {self.seconds:.2g} s): they differ by "
+        return (f"  lens-model check ({what} of the views): they differ by "
                 f"{self.observed_rms_px:.3g} px rms, predicted {self.predicted_rms_px:.3g} px: ratio {self.ratio:.3g} "
                 f"(limit {RATIO_LIMIT:g}): the model {verdict}")
 

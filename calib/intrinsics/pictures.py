@@ -578,7 +578,8 @@ def write_pictures(folder, *, image_size, views, projection=None, diff=None) -> 
     views : list of Reprojection
         One per view (:class:`calib.pictures.Reprojection`: ``name``, ``uv_px``, ``residual_px``, px),
         e.g. :func:`view_reprojections` with ``stems``. Their arrows share one scale
-        (:func:`arrow_gain` of all the residuals).
+        (:func:`arrow_gain` of all the residuals), and each title gives the view's rank by rms
+        (1: the largest), as ``index.html`` lists them.
     projection : tuple, optional
         ``(us, vs, sigma, distance_mm)`` of :func:`calib.intrinsics.projection.projection_sigma_map`.
     diff : dict, optional
@@ -598,9 +599,12 @@ def write_pictures(folder, *, image_size, views, projection=None, diff=None) -> 
     uv = np.vstack([kit.check_points(v.uv_px, v.residual_px)[0] for v in views])
     r = np.vstack([check_array(v.residual_px, "residual_px", (None, 2)) for v in views])
     gain = arrow_gain(image_size, r)
+    order = sorted(range(len(views)), key=lambda k: -float(views[k].rms_px))
+    rank = {k: i + 1 for i, k in enumerate(order)}
     images = [residual_vectors_picture(image_size, v.uv_px, v.residual_px, gain=gain,
                                        scale_note="the same in every view's picture",
-                                       title=f"Residuals (projected - observed), view {v.name}") for v in views]
+                                       title=f"Residuals (projected - observed), view {v.name}, rms rank {rank[k]} "
+                                             f"of {len(views)}") for k, v in enumerate(views)]
     images += [residual_magnitude_picture(image_size, uv, r), residual_histogram_picture(r),
                coverage_picture(image_size, uv)]
     if projection is not None:

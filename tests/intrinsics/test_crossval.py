@@ -1,0 +1,109 @@
+"""The lens-model check of calibrate_intrinsics (calib.intrinsics.crossval): two halves of the
+views fitted alone, their projection difference against its predicted σ."""
+
+import json
+
+import numpy as np
+import pytest
+from intrinsics_scenes import views
+
+from calib.intrinsics import calibrate_intrinsics
+from calib.intrinsics.crossval import RATIO_LIMIT
+from calib.intrinsics.projection import camera_with, intrinsic_values
+from calib.intrinsics.solver import cross_validate, refit_views
+from calib_synth.studies.intrinsics_crossval import intrinsics_crossval, true_camera
+
+SIZE = (1280, 960)
+
+
+def test_noise_free_views_give_halves_that_agree_to_rounding():
+    vs, _ = views("opencv", ["planar"] * 10, np.random.default_rng(0))
+    r = calibrate_intrinsics(vs, image_size=SIZE)
+    c = r.cross_validation
+    assert c.folds == 2 and c.groups[0] == [f"view {k}" for k in range(1, 11, 2)]
+    assert np.nanmax(c.diff.magnitude_px) < 1e-9 and c.observed_rms_px < 1e-10
+    assert not c.flagged and not any("lens model" in w for w in r.warnings)
+    d = r.to_dict()["cross_validation"]
+    assert set(d) >= {"ratio", "observed_rms_px", "predicted_rms_px", "seconds", "pairs", "flagged", "limit"}
+    assert d["pairs"][0]["center"].keys() == {"observed_px", "predicted_px"}
+    json.dumps(d)
+    assert calibrate_intrinsics(vs, image_size=SIZE, validation=False).cross_validation is None
+    assert calibrate_intrinsics(vs, image_size=SIZE, validation=False).to_dict()["cross_validation"] is None
+
+
+def test_the_halves_are_the_calibrations_of_their_views_alone():
+    rng = np.random.default_rng(3)
+    vs, _ = views("opencv", ["planar"] * 8, rng)
+    noisy = [(p, uv + rng.normal(0, 0.3, uv.shape)) for p, uv in vs]
+    r = calibrate_intrinsics(noisy, image_size=SIZE, validation=False)
+    camera, cov = refit_views(r, [0, 2, 4, 6])
+    alone = calibrate_intrinsics(noisy[0::2], image_size=SIZE, validation=False)
+    names = r.names
+    assert np.allclose(intrinsic_values(camera, "opencv", names), intrinsic_values(alone.camera, "opencv", names),
+                       rtol=1e-7, atol=1e-9)
+    assert np.allclose(cov, alone.covariance_blocks.intrinsics, rtol=1e-4)
+
+
+def test_the_ratio_is_the_difference_over_its_predicted_sigma():
+    """Monte Carlo: halves of noisy views of the true lens; the observed rms difference over the
+    grid against the predicted one, and the ratio near 1."""
+    rng = np.random.default_rng(5)
+    vs, _ = views("opencv", ["planar"] * 12, rng)
+    obs, pred, ratio = [], [], []
+    for _ in range(25):
+        noisy = [(p, uv + rng.normal(0, 0.3, uv.shape)) for p, uv in vs]
+        c = calibrate_intrinsics(noisy, image_size=SIZE).cross_validation
+        obs.append(c.observed_rms_px**2)
+        pred.append(c.predicted_rms_px**2)
+        ratio.append(c.ratio)
+    assert 0.6 < np.sqrt(np.mean(obs) / np.mean(pred)) < 1.4
+    assert 0.6 < np.sqrt(np.mean(np.square(ratio))) < 1.4
+
+
+def test_a_lens_the_model_cannot_follow_is_flagged_with_one_line():
+    camera = true_camera("rational")
+    from calib.transforms import apply_transform
+    from calib_synth.studies.intrinsics_accuracy import draw_views, target_points
+
+    rng = np.random.default_rng(2)
+    p = target_points("planar")
+    noisy = [(p, camera.project(apply_transform(T, p)) + rng.normal(0, 0.2, (len(p), 2)))
+             for T in draw_views(camera, p, 20, rng)]
+    r = calibrate_intrinsics(noisy, image_size=SIZE)
+    assert r.cross_validation.ratio > RATIO_LIMIT
+    lines = [w for w in r.warnings if w.startswith("the lens model (or the board) does not fit the data")]
+    assert len(lines) == 1 and "--estimate" in lines[0] and "--model" in lines[0] and "--warp" in lines[0]
+    assert "does NOT fit" in r.summary()
+    # with k3 and the rational terms the model is the lens: no flag
+    r = calibrate_intrinsics(noisy, image_size=SIZE, estimate="k1,k2,p1,p2,k3,rational")
+    assert not r.cross_validation.flagged
+
+
+def test_k_folds_and_too_few_views():
+    rng = np.random.default_rng(4)
+    vs, _ = views("opencv", ["planar"] * 9, rng)
+    noisy = [(p, uv + rng.normal(0, 0.3, uv.shape)) for p, uv in vs]
+    r = calibrate_intrinsics(noisy, image_size=SIZE)
+    c = cross_validate(r, folds=3)
+    assert [g[0] for g in c.groups] == ["view 1", "view 2", "view 3"] and len(c.pairs) == 3
+    assert c.ratio == pytest.approx(np.sqrt(np.mean([p["ratio"] ** 2 for p in c.pairs])), rel=1e-9)
+    assert cross_validate(r, folds=2, fit_rotation=False).pairs[0]["diff"]["rotation_deg"] == 0.0
+    few = calibrate_intrinsics(noisy[:3], image_size=SIZE)
+    assert few.cross_validation.ratio is None and "at least 2" in few.cross_validation.reason
+    assert "not run" in few.summary()
+
+
+def test_the_flag_rates_on_a_small_seeded_set():
+    data = intrinsics_crossval(trials=12, n_views=20, sigma_px=0.2, seed=1, cases=("adequate", "rational"))
+    rates = {row["case"]: row["flag_rate"] for row in data["cases"]}
+    # the rates themselves (0.5% and 95% over 200 trials) are the study's: here only that they part
+    assert rates["adequate"] <= 1 / 12 and rates["rational"] >= 9 / 12
+
+
+def test_camera_with_keeps_the_check_camera_model():
+    """refit_views' camera is an opencv camera of the estimated terms (what compare differentiates)."""
+    vs, _ = views("opencv", ["planar"] * 6, np.random.default_rng(0))
+    r = calibrate_intrinsics(vs, image_size=SIZE, validation=False)
+    camera, _ = refit_views(r, [0, 1, 2])
+    again = camera_with(camera, "opencv", r.names, intrinsic_values(camera, "opencv", r.names))
+    assert np.allclose(again.camera_matrix(), camera.camera_matrix(), rtol=1e-12)
