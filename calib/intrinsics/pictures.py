@@ -418,7 +418,8 @@ def projection_diff_picture(image_size, us, vs, diff_px, predicted_px=None, *, t
     if predicted_px is not None:
         maps.append(_check_map(us, vs, predicted_px, "predicted_px")[2])
     lay = kit.Layout(image_size, title or "Projection difference |diff| (px)", colour_bar=True)
-    log, vmin, vmax = _draw_map(lay, us, vs, diff)
+    # the colours span three decades at most: the difference vanishes at the rotation's fixed point
+    log, vmin, vmax = _draw_map(lay, us, vs, np.maximum(diff, 1e-3 * np.nanmax(diff)))
     if predicted_px is not None:
         ratio = np.where(maps[1] > 0, diff / np.where(maps[1] > 0, maps[1], 1.0), np.nan)
         _contour(lay, _resample(lay, us, vs, ratio), 2.0, (40, 40, 230), 2)
@@ -457,7 +458,7 @@ def _resample(lay, us, vs, values):
                      borderMode=cv2.BORDER_REPLICATE).astype(float)
 
 
-def _contour(lay, img, level, colour, thickness=1, label=None):
+def _contour(lay, img, level, colour, thickness=1, label=None, placed=None):
     mask = np.nan_to_num(img > level).astype(np.uint8)
     if not mask.any() or mask.all():
         return
@@ -467,8 +468,12 @@ def _contour(lay, img, level, colour, thickness=1, label=None):
         c = np.vstack(contours).reshape(-1, 2)
         inner = np.minimum(np.minimum(c[:, 0], lay.aw - 1 - c[:, 0]), np.minimum(c[:, 1], lay.ah - 1 - c[:, 1]))
         x, y = c[int(np.argmax(inner))]
-        kit.text(lay.area, label, (min(max(x, 20), lay.aw - 20), min(max(y + 5, 16), lay.ah - 6)), 0.5,
-                 (255, 255, 255), anchor="center", halo=(0, 0, 0))
+        at = (min(max(x, 20), lay.aw - 20), min(max(y + 5, 16), lay.ah - 6))
+        if placed is not None:  # not over another contour's label
+            if any(abs(at[0] - u) < 60 and abs(at[1] - v) < 20 for u, v in placed):
+                return
+            placed.append(at)
+        kit.text(lay.area, label, at, 0.5, (255, 255, 255), anchor="center", halo=(0, 0, 0))
 
 
 def _draw_map(lay, us, vs, values):
@@ -482,8 +487,9 @@ def _draw_map(lay, us, vs, values):
         vmin, vmax = 0.0, kit.nice_max(vmax_v)[0]
     lay.area[:] = kit.colours(img, vmin, vmax, log)
     lay.area[np.isnan(img)] = kit.EMPTY
+    placed = []
     for level in kit.ticks(vmin, vmax, log)[1:]:
-        _contour(lay, img, level, (255, 255, 255), 1, f"{level:g}")
+        _contour(lay, img, level, (255, 255, 255), 1, f"{level:g}", placed)
     lay.frame()
     return log, vmin, vmax
 

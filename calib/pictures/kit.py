@@ -105,7 +105,7 @@ class Layout:
         title(self.canvas, heading)
         self.legend_y = TITLE_PX + self.ah
         self.bar_left = max(self.width // 2, self.width - 30 - 420)
-        self.text_right = self.bar_left - 16 if colour_bar else self.width - 12
+        self.text_right = self.bar_left - 24 if colour_bar else self.width - 12
 
     @property
     def area(self) -> np.ndarray:
@@ -123,10 +123,15 @@ class Layout:
         cv2.rectangle(self.canvas, (self.x0 - 1, self.y0 - 1), (self.x0 + self.aw, self.y0 + self.ah), INK, 1)
 
     def line(self, k: int, s: str, scale=0.55):
-        """Text on line k (0, 1, 2) of the legend band, from the left, shrunk to end before
-        :attr:`text_right`."""
-        while scale > 0.3 and 12 + cv2.getTextSize(s, FONT, scale, 1)[0][0] > self.text_right:
+        """Text on line k (0, 1, 2) of the legend band, from the left, shrunk (to 0.4) and then cut
+        ("...") to end before :attr:`text_right`."""
+        def fits(t):
+            return 12 + cv2.getTextSize(t, FONT, scale, 1)[0][0] <= self.text_right
+
+        while scale > 0.4 and not fits(s):
             scale -= 0.025
+        while len(s) > 4 and not fits(s):  # still too long: cut
+            s = s[:-4].rstrip() + "..."
         text(self.canvas, s, (12, self.legend_y + 26 + 26 * k), scale)
 
 
