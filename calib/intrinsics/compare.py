@@ -147,7 +147,8 @@ def _norm(d) -> float | None:
 
 
 def projection_diff(camera_a: Camera, camera_b: Camera, image_size, *, fit_rotation: bool = True,
-                    step_px: float | None = None, names_a=None, names_b=None, weights=None) -> ProjectionDiff:
+                    step_px: float | None = None, names_a=None, names_b=None, weights=None,
+                    model: str | None = None) -> ProjectionDiff:
     """The projection difference of camera B against camera A over the image (module docstring).
 
     Parameters
@@ -165,6 +166,9 @@ def projection_diff(camera_a: Camera, camera_b: Camera, image_size, *, fit_rotat
         ``TSAI_TERMS`` order); both or neither.
     weights : ndarray (ny, nx), optional
         Weights >= 0 of the grid pixels in the rotation fit (default: all 1).
+    model : {"opencv", "tsai"}, optional
+        The model of both cameras (that of ``names_a``, ``names_b``); default each camera's
+        :func:`camera_model`.
 
     Returns
     -------
@@ -185,7 +189,7 @@ def projection_diff(camera_a: Camera, camera_b: Camera, image_size, *, fit_rotat
     p, valid = unproject(camera_a, q)
     if not valid.any():
         raise InputError("no pixel of the grid has a ray through camera A (its distortion folds over everywhere)")
-    model_b = camera_model(camera_b)
+    model_a, model_b = (model, model) if model is not None else (camera_model(camera_a), camera_model(camera_b))
     w_fit = np.ones(valid.sum()) if weights is None else np.asarray(weights, dtype=float).ravel()[valid]
     if len(w_fit) != valid.sum() or not np.all(np.isfinite(w_fit) & (w_fit >= 0)) or not w_fit.any():
         raise InputError(f"Expected `weights` of shape {(len(vs), len(us))}, finite, >= 0 and not all 0")
@@ -199,7 +203,7 @@ def projection_diff(camera_a: Camera, camera_b: Camera, image_size, *, fit_rotat
     probe = np.where(probe_ok[:, None], camera_b.project(probe_p @ R.T) - probe_q, np.nan)
     jac = None
     if names_a is not None:
-        jac = _jacobians(camera_a, tuple(names_a), p[valid], d_b, pose_b, R, w_fit if fit_rotation else None)
+        jac = _jacobians(camera_a, model_a, tuple(names_a), p[valid], d_b, pose_b, R, w_fit if fit_rotation else None)
         jac = (*jac, valid.reshape(len(vs), len(us)))
     return ProjectionDiff((w, h), us, vs, diff.reshape(len(vs), len(us), 2), {"center": probe[0], "corners": probe[1:]},
                           R, bool(fit_rotation), jac)
@@ -220,10 +224,10 @@ def _fit_rotation(camera_b: Camera, model_b: str, p: np.ndarray, q: np.ndarray, 
     return matrices_from_rvecs(rvec)[0]
 
 
-def _jacobians(camera_a, names_a, p, d_b, pose_b, R, w):
+def _jacobians(camera_a, model_a, names_a, p, d_b, pose_b, R, w):
     """(∂diff/∂a_A, ∂diff/∂a_B), (M, 2, P) each, the rotation fit (weights ``w``, None: not fitted)
     projected out: ``(I − J_R (J_Rᵀ W J_R)⁻¹ J_Rᵀ W)`` (module docstring)."""
-    _, d_a, pose_a = project_with_jacobian(camera_a, camera_model(camera_a), names_a, np.eye(4), p)
+    _, d_a, pose_a = project_with_jacobian(camera_a, model_a, names_a, np.eye(4), p)
     J_axy = pose_a[:, :, 3:5]  # ∂π_A/∂(x, y) of the ray (x, y, 1): the translation columns
     J_bxy = (pose_b[:, :, 3:6] @ R)[:, :, :2]
     G_a = -J_bxy @ np.linalg.solve(J_axy, d_a)

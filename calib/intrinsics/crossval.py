@@ -190,7 +190,7 @@ def cross_validate_fits(result, refit, *, folds: int = 2, fit_rotation: bool = T
 def _compare(result, fit_a, fit_b, fit_rotation, step_px):
     """One pair: its JSON row, dᵢᵀ C_i⁻¹ dᵢ at the valid grid pixels, the difference, sqrt(tr C_i)."""
     (camera_a, cov_a), (camera_b, cov_b) = fit_a, fit_b
-    kw = {"step_px": step_px, "names_a": result.names, "names_b": result.names}
+    kw = {"step_px": step_px, "names_a": result.names, "names_b": result.names, "model": result.model}
     weights = None
     if fit_rotation:  # weight the rotation fit by the precision of the difference without it
         raw = projection_diff(camera_a, camera_b, result.image_size, fit_rotation=False, **kw)

@@ -107,3 +107,13 @@ def test_camera_with_keeps_the_check_camera_model():
     camera, _ = refit_views(r, [0, 1, 2])
     again = camera_with(camera, "opencv", r.names, intrinsic_values(camera, "opencv", r.names))
     assert np.allclose(again.camera_matrix(), camera.camera_matrix(), rtol=1e-12)
+
+
+def test_tsai_halves_agree_noise_free_and_a_missing_kappa1_is_flagged():
+    from intrinsics_scenes import TSAI_START
+
+    vs, _ = views("tsai", ["planar"] * 8 + ["3d"] * 2, np.random.default_rng(0))
+    r = calibrate_intrinsics(vs, TSAI_START, model="tsai", image_size=SIZE)
+    assert r.names == ("f", "sx", "cx", "cy", "kappa1") and np.nanmax(r.cross_validation.diff.magnitude_px) < 1e-9
+    held = calibrate_intrinsics(vs, TSAI_START, model="tsai", estimate="f,cx,cy", image_size=SIZE)
+    assert held.cross_validation.flagged and held.cross_validation.observed_rms_px > 1.0
