@@ -176,7 +176,13 @@ def cross_validate_fits(result, refit, *, folds: int = 2, fit_rotation: bool = T
     z_all = []
     for a in range(folds):
         for b in range(a + 1, folds):
-            pair, z, diff, predicted = _compare(result, fits[a], fits[b], fit_rotation, step_px)
+            try:
+                pair, z, diff, predicted = _compare(result, fits[a], fits[b], fit_rotation, step_px)
+            except CalibrationError as exc:  # e.g. a group's distortion folds over the whole image
+                out.pairs, out.diff, out.predicted_px = [], None, None
+                out.reason = f"groups {a + 1} and {b + 1} cannot be compared ({exc})"
+                out.seconds = time.perf_counter() - start
+                return out
             pair["groups"] = [a, b]
             out.pairs.append(pair)
             z_all.append(z)
