@@ -118,7 +118,7 @@ def kinhec_problem(seed: int, mount: str = "eye-in-hand", kind: str = "independe
             "hand_eye": X if mount == "eye-in-hand" else Y, "eye_in_hand": mount == "eye-in-hand"}
 
 
-def _pose_error(T: np.ndarray, T_true: np.ndarray) -> tuple:
+def pose_error(T: np.ndarray, T_true: np.ndarray) -> tuple:
     return rotation_angle_deg(T[:3, :3], T_true[:3, :3]), float(np.linalg.norm(T[:3, 3] - T_true[:3, 3]))
 
 
@@ -166,7 +166,7 @@ def opencv_methods(A: list, C: list) -> dict:
     return out
 
 
-def _mean_pose(Ts: list) -> np.ndarray:
+def mean_pose(Ts: list) -> np.ndarray:
     U, _, Vt = np.linalg.svd(sum(T[:3, :3] for T in Ts))
     R = U @ np.diag([1.0, 1.0, np.linalg.det(U @ Vt)]) @ Vt
     return make_transform(R, np.mean([T[:3, 3] for T in Ts], axis=0))
@@ -197,7 +197,7 @@ def kinhec_methods(prob: dict, C: list) -> dict:
     def hand_eye(X, Y=None):
         if prob["eye_in_hand"]:
             return to_mm(X)
-        return to_mm(Y if Y is not None else _mean_pose([a @ X @ se3.inverse(b) for a, b in zip(Aa, Ba)]))
+        return to_mm(Y if Y is not None else mean_pose([a @ X @ se3.inverse(b) for a, b in zip(Aa, Ba)]))
 
     out = {}
     for name, fn in solvers.AXXB_SOLVERS.items():
@@ -226,7 +226,7 @@ def solve_problem(prob: dict) -> dict:
     A, C, t_pnp = _chain(prob)
     calib_rows, used = calib_methods(prob)
     rows = {**calib_rows, **opencv_methods(A, C), **kinhec_methods(prob, C)}
-    out = {name: None if T is None or not np.all(np.isfinite(T)) else (*_pose_error(T, prob["hand_eye"]), dt)
+    out = {name: None if T is None or not np.all(np.isfinite(T)) else (*pose_error(T, prob["hand_eye"]), dt)
            for name, (T, dt) in rows.items()}
     return {"errors": out, "solvepnp_s": t_pnp, "auto_used": used, "noise_px": prob["noise_px"],
             "robot": prob["robot"], "n_stations": len(prob["views"])}

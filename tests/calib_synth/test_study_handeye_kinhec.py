@@ -24,7 +24,7 @@ def test_opencv_methods_recover_the_truth_on_exact_poses(eye_in_hand):
     assert sorted(out) == sorted(["cv2.TSAI", "cv2.PARK", "cv2.HORAUD", "cv2.ANDREFF", "cv2.DANIILIDIS",
                                   "cv2.SHAH", "cv2.LI"])
     for name, (T, seconds) in out.items():
-        rot, mm = hk._pose_error(T, cell.X)
+        rot, mm = hk.pose_error(T, cell.X)
         assert rot < 1e-6 and mm < 1e-4, (name, rot, mm)
         assert seconds >= 0
 
@@ -32,7 +32,7 @@ def test_opencv_methods_recover_the_truth_on_exact_poses(eye_in_hand):
 def test_mean_pose_of_equal_poses_is_that_pose():
     cell = make_cell(np.random.default_rng(6), 3)
     T = cell.X
-    np.testing.assert_allclose(hk._mean_pose([T, T, T]), T, atol=1e-12)
+    np.testing.assert_allclose(hk.mean_pose([T, T, T]), T, atol=1e-12)
 
 
 def test_without_kinhec_one_line(tmp_path):
