@@ -261,9 +261,12 @@ def _robust_uncertainty(ref: Refinement, choice: ModelChoice, sandwich, cov) -> 
     covariance of the robot-exact estimate."""
     (deg, mm), px = choice.model_sigma
     p = ref.problem
+    model = ols_covariance(ref.lin, deg, mm, px)
     if sandwich is None:
-        cov = ols_covariance(ref.lin, deg, mm, px)
-        return uncertainty_summary(cov, ref.exact.lay, list(p.intr), p.eye_in_hand, px)
-    return {**sandwich, "pixel_sigma_px": px,
-            "covariance": {"parameters": ref.exact.uncertainty["covariance"]["parameters"], "matrix": cov.tolist()}}
+        return uncertainty_summary(model, ref.exact.lay, list(p.intr), p.eye_in_hand, px)
+    names = ref.exact.uncertainty["covariance"]["parameters"]
+    # the cluster matrix holds per axis, but from K stations it is near rank K - 1: a test of all
+    # parameters jointly (calib check) needs the error model's full-rank one
+    return {**sandwich, "pixel_sigma_px": px, "covariance": {"parameters": names, "matrix": cov.tolist()},
+            "model_covariance": {"parameters": names, "matrix": model.tolist()}}
 

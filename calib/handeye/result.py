@@ -249,7 +249,8 @@ class HandEyeResult:
                "world_from_camera": T(self.world_from_camera), "flange_from_mask": T(self.flange_from_mask),
                "focal_length": self.focal_length, "focal_length_unit": self.focal_length_unit,
                "focal_length_mm": self.focal_length_mm, "sx": self.sx,
-               "camera_matrix": self.camera.camera_matrix().tolist(), "rms_px": self.rms_px,
+               "camera_matrix": self.camera.camera_matrix().tolist(), "camera": self.camera.to_dict(),
+               "rms_px": self.rms_px,
                "n_points": self.n_points, "n_stations": len(self.stations), "mask_known": self.mask_known,
                "initialisation": self.initialisation, "cartesian_groups": self.cartesian_groups,
                "stations": [{k: (T(v) if isinstance(v, np.ndarray) else v) for k, v in s.items()}

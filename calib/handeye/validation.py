@@ -216,6 +216,7 @@ def validation_summary(fit, eye_in_hand) -> dict:
         out["loo_robot_exact"] = loo_summary(fit.loo_exact, K, n_folds)
         out["loo_robot_exact"].pop("stations")
     out["jackknife"] = {X_name: jackknife(loo["X"], fit.joint.X, K)}
+    out["refits"] = {X_name: [np.asarray(T).tolist() for T in loo["X"]]}  # e.g. a work point's jackknife
     if fit.joint.lay["y"] is not None:
         out["jackknife"][Y_name] = jackknife(loo["Y"], fit.joint.Y, K)
     out["jackknife_ratio"] = {}

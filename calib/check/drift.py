@@ -1,0 +1,271 @@
+"""Has the cell drifted? A χ² test of a stored hand-eye calibration against new stations.
+
+The test (docs/check.md derives it). Linearised at the stored calibration θ̂ = (X, Y,
+intrinsics), the pixel residuals of new station k (predicted through the stored chain minus
+observed) are
+
+    r_k = J_k (θ̂ − θ_now) − G_k b_k − e_k,   e_k ~ N(0, σ_p² I),   b_k ~ N(0, D),
+
+with J_k the Jacobian in θ, G_k the one in a correction b_k of the station's reported robot pose,
+σ_p the calibration's pixel σ and D = diag(σ_r² I₃, σ_t² I₃) its robot-pose σ. Let
+V_k = σ_p² I + G_k D G_kᵀ, H = Σ_k J_kᵀ V_k⁻¹ J_k and g = Σ_k J_kᵀ V_k⁻¹ r_k restricted to the 12
+rows of X and Y. The change of (X, Y) that the new stations ask for, with the intrinsics held, is
+the Gauss–Newton step Δ = −A⁻¹ g, A = H_XY,XY. When the cell has not moved, θ̂ − θ_now = ε is the
+calibration's own error, Cov ε = Σ_cal (the stored covariance), independent of the new shots, so
+
+    Cov g = A + M Σ_cal Mᵀ,   M = H_XY,:   (12 × P),
+
+and χ² = gᵀ (Cov g)⁻¹ g = Δᵀ (Cov Δ)⁻¹ Δ ~ χ²(12): the score test of "no change", the same number
+as the Wald test of Δ with Cov Δ = A⁻¹ + L Σ_cal Lᵀ (L = A⁻¹ M). It tests the rotation and
+translation of both X and Y jointly. With stations that cannot separate X from Y (e.g. pure
+translations) Cov g is rank deficient and the test has that rank's degrees of freedom. It is
+valid only for new shots whose noise is independent of the calibration's: the images the
+calibration used are already fitted by it, so their χ² is far too small.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from ..checks import check_array, check_transform
+from ..errors import DegenerateConfigurationError, InputError
+from ..handeye.model import JointProblem, Station
+from ..handeye.uncertainty import scaled_blocks
+from ..transforms import invert_transform, make_transform, matrix_from_rvec, rotation_angle_deg
+from .stored import StoredCalibration
+
+#: Fewest new stations a check takes.
+MIN_CHECK_STATIONS = 3
+#: The default confidence of the test.
+DEFAULT_CONFIDENCE = 0.99
+#: The new stations' pixel noise over this multiple of the calibration's is warned about.
+NOISE_RATIO_WARNING = 1.5
+#: Parts of the cell by mount (True: eye-in-hand): what X and Y moving means.
+PARTS = {True: ("the camera on the flange", "the mask or the robot base"),
+         False: ("the camera or the robot base", "the mask on the flange")}
+
+
+@dataclass
+class DriftCheck:
+    """Outcome of :func:`check_drift`.
+
+    Attributes
+    ----------
+    verdict : str
+        "pass" (the new stations agree with the calibration) or "drift".
+    chi2, dof, p_value, confidence, threshold : float, int, float, float, float
+        The test statistic, its degrees of freedom, P(χ²(dof) ≥ chi2), the confidence and the
+        χ² quantile it is compared with.
+    rotation_deg, position_mm : float
+        The estimated change at the camera: rms over the new stations of the rotation of
+        camera_from_mask and of the move of the camera centre in the mask frame.
+    work_point_mm : float or None
+        The estimated change of the work point as located through the calibration.
+    moved : str
+        "none", "camera" (X moved), "mask" (Y moved), "both" or "unresolved".
+    parts : dict
+        Per transform (X's and Y's name): estimated change ``rotation_deg`` (3,) and
+        ``position_mm`` (3,) (left increments), ``angle_deg``, ``shift_mm``, and the Wald test of
+        that part alone, ``chi2`` and ``p_value`` (6 dof; None when X and Y are not separable).
+    per_station : list of dict
+        ``name``, ``n_points``, ``rms_px`` and ``max_px`` (through the stored calibration) and the
+        camera move that station alone implies, ``shift_mm`` and ``turn_deg``.
+    warnings : list of str
+    """
+
+    verdict: str
+    chi2: float
+    dof: int
+    p_value: float
+    confidence: float
+    threshold: float
+    rotation_deg: float
+    position_mm: float
+    work_point_mm: float | None
+    moved: str
+    parts: dict
+    per_station: list
+    eye_in_hand: bool = True
+    warnings: list = field(default_factory=list)
+
+    def to_dict(self) -> dict:
+        """The JSON ``check`` mapping."""
+        return {"verdict": self.verdict, "chi2": self.chi2, "dof": self.dof, "p_value": self.p_value,
+                "confidence": self.confidence, "threshold": self.threshold, "rotation_deg": self.rotation_deg,
+                "position_mm": self.position_mm, "work_point_mm": self.work_point_mm, "moved": self.moved,
+                "parts": self.parts, "per_station": self.per_station, "warnings": list(self.warnings)}
+
+    def summary(self) -> str:
+        """The verdict, the change at the camera and the work point, which part moved, per station."""
+        head = "PASS: the cell matches the calibration" if self.verdict == "pass" else \
+            "DRIFT: the cell no longer matches the calibration"
+        lines = [f"{head} (chi2 {self.chi2:.2f} on {self.dof} dof, p = {self.p_value:.3g}; "
+                 f"threshold {self.threshold:.2f} at {100 * self.confidence:g}% confidence)",
+                 f"estimated change at the camera: {self.position_mm:.3f} mm, {self.rotation_deg:.4f} deg "
+                 "(rms over the new stations)"]
+        if self.work_point_mm is not None:
+            lines.append(f"estimated change at the work point: {self.work_point_mm:.3f} mm")
+        if self.verdict == "drift":
+            lines.append(_moved_sentence(self.moved, self.eye_in_hand))
+        for name, p in self.parts.items():
+            test = "" if p["chi2"] is None else f" (alone: chi2 {p['chi2']:.2f} on 6 dof, p = {p['p_value']:.3g})"
+            lines.append(f"  {name}: moved {p['shift_mm']:.3f} mm, turned {p['angle_deg']:.4f} deg{test}")
+        lines.append("station  rms px  max px  points  camera shift mm  turn deg  name")
+        for k, s in enumerate(self.per_station):
+            lines.append(f"{k:7d} {s['rms_px']:7.3f} {s['max_px']:7.3f} {s['n_points']:7d} {s['shift_mm']:16.3f} "
+                         f"{s['turn_deg']:9.4f}  {s['name']}")
+        return "\n".join(lines)
+
+
+def _moved_sentence(moved: str, eye_in_hand: bool) -> str:
+    x_part, y_part = PARTS[eye_in_hand]
+    return {"camera": f"what moved: {x_part}", "mask": f"what moved: {y_part}",
+            "both": f"what moved: both {x_part} and {y_part}",
+            "unresolved": "what moved: the new stations cannot tell the camera from the mask (give stations that "
+                          "turn the flange about different axes)",
+            "none": "what moved: nothing significant on its own"}[moved]
+
+
+def new_stations(cal: StoredCalibration, world_from_flange, views, names=None) -> list:
+    """The new stations (:class:`calib.handeye.model.Station`), checked: one robot pose per view,
+    at least MIN_CHECK_STATIONS of them, 4 points each."""
+    B, V = list(world_from_flange), list(views)
+    if len(B) != len(V):
+        raise InputError(f"Expected one world_from_flange per view, got {len(B)} poses and {len(V)} views")
+    if len(V) < MIN_CHECK_STATIONS:
+        raise DegenerateConfigurationError(f"a check needs at least {MIN_CHECK_STATIONS} new stations, got {len(V)}")
+    names = [f"#{k}" for k in range(len(V))] if names is None else [str(n) for n in names]
+    out = []
+    for k, (T, (p, uv)) in enumerate(zip(B, V)):
+        T = check_transform(T, f"world_from_flange[{k}]")
+        p, uv = check_array(p, f"views[{k}] points_mask", (None, 3)), check_array(uv, f"views[{k}] pixels", (None, 2))
+        if len(p) != len(uv) or len(p) < 4:
+            raise InputError(f"views[{k}] ({names[k]}): {len(p)} mask points and {len(uv)} pixels (4 or more each)")
+        out.append(Station(names[k], p, uv, T, invert_transform(T) if cal.eye_in_hand else T, cal.eye_in_hand))
+    return out
+
+
+def _score_test(g: np.ndarray, cov: np.ndarray) -> tuple:
+    """(gᵀ cov⁺ g, rank) on the equilibrated matrix (rank at 1e-10 of the largest eigenvalue)."""
+    d = 1.0 / np.sqrt(np.maximum(np.diag(cov), 1e-300))
+    w, V = np.linalg.eigh(cov * np.outer(d, d))
+    keep = w > w.max() * 1e-10
+    z = V[:, keep].T @ (d * g)
+    return float(np.sum(z**2 / w[keep])), int(keep.sum())
+
+
+def _inverse(A: np.ndarray) -> np.ndarray:
+    """Equilibrated pseudo-inverse of a symmetric positive semi-definite matrix."""
+    d = 1.0 / np.sqrt(np.maximum(np.diag(A), 1e-300))
+    return np.linalg.pinv(A * np.outer(d, d), rcond=1e-10, hermitian=True) * np.outer(d, d)
+
+
+def increment(T: np.ndarray, d: np.ndarray) -> np.ndarray:
+    """T (4, 4) moved by the left increment d = (ω rad, τ mm): ``R = Exp(ω) R``, ``t = t + τ``."""
+    return make_transform(matrix_from_rvec(d[:3]) @ T[:3, :3], T[:3, 3] + d[3:6])
+
+
+def check_drift(cal: StoredCalibration, world_from_flange, views, *, confidence: float = DEFAULT_CONFIDENCE,
+                names=None, work_point=None) -> DriftCheck:
+    """Test whether new stations agree with a stored calibration (module docstring).
+
+    Parameters
+    ----------
+    cal : StoredCalibration
+        :func:`calib.check.load_calibration`.
+    world_from_flange : sequence of ndarray (4, 4)
+        The robot's reported pose at each new station, mm.
+    views : sequence of (ndarray (N, 3), ndarray (N, 2))
+        Each station's detected mask points (mask frame, mm) and their pixels.
+    confidence : float
+        Of the test, in (0, 1); default 0.99 (a 1% false-alarm rate on an untouched cell).
+    names : sequence of str, optional
+    work_point : ndarray (3,), optional
+        In the flange frame (eye-in-hand) or the world frame (eye-to-hand), mm.
+
+    Returns
+    -------
+    DriftCheck
+    """
+    from scipy.stats import chi2 as chi2_dist
+
+    if not 0.0 < confidence < 1.0:
+        raise InputError(f"confidence must be between 0 and 1, got {confidence!r}")
+    stations = new_stations(cal, world_from_flange, views, names)
+    lin = JointProblem(stations, cal.camera, cal.X, cal.Y, False, cal.intrinsics).linearise()
+    sr, st = np.radians(max(cal.robot_sigma[0], 0.0)), max(cal.robot_sigma[1], 0.0)
+    JVJ, JVr, rVr, _ = scaled_blocks(lin, cal.pixel_sigma_px, sr, st)
+    H, g = JVJ.sum(axis=0), JVr.sum(axis=0)[:12]
+    A, M = H[:12, :12], H[:12, :]
+    cov_g = A + M @ cal.covariance @ M.T
+    stat, dof = _score_test(g, cov_g)
+    p_value = float(chi2_dist.sf(stat, dof))
+    threshold = float(chi2_dist.ppf(confidence, dof))
+    Ai = _inverse(A)
+    delta = -Ai @ g
+    cov_delta = Ai @ cov_g @ Ai
+    parts, moved = _parts(cal, delta, cov_delta, dof, confidence, stat > threshold)
+    rot, pos = _camera_change(cal, stations, delta)
+    wp = None
+    if work_point is not None:
+        p = np.asarray(work_point, dtype=float)
+        wp = float(np.linalg.norm(increment(cal.X, delta[:6]) @ invert_transform(cal.X) @ np.r_[p, 1.0] - np.r_[p, 1]))
+    warnings = []
+    n = float(lin["n"].sum())
+    ratio = np.sqrt(max(float(rVr.sum()) + float(g @ delta), 0.0) / max(n - dof, 1.0))
+    if ratio > NOISE_RATIO_WARNING:
+        warnings.append(f"the new stations fit {ratio:.2g}x worse than the calibration's pixel noise even after the "
+                        "best rigid change: either their detection is noisier (then the test calls drift on noise) "
+                        "or the cell changed in a way a move of the camera or the mask does not explain")
+    return DriftCheck("drift" if stat > threshold else "pass", stat, dof, p_value, confidence, threshold, rot, pos,
+                      wp, moved, parts, _per_station(stations, lin, JVJ, JVr), cal.eye_in_hand, warnings)
+
+
+def _parts(cal, delta, cov_delta, dof, confidence, drifted) -> tuple:
+    """(parts mapping, moved) from the joint change Δ (12,) and its covariance (DriftCheck.parts)."""
+    from scipy.stats import chi2 as chi2_dist
+
+    separable = dof == 12
+    parts, significant = {}, []
+    for name, s in zip(cal.names, (slice(0, 6), slice(6, 12))):
+        d = delta[s]
+        c2 = p = None
+        if separable:
+            c2 = _score_test(d, cov_delta[s, s])[0]
+            p = float(chi2_dist.sf(c2, 6))
+            significant.append(p < 1.0 - confidence)
+        parts[name] = {"rotation_deg": np.degrees(d[:3]).tolist(), "position_mm": d[3:].tolist(),
+                       "angle_deg": float(np.degrees(np.linalg.norm(d[:3]))), "shift_mm": float(np.linalg.norm(d[3:])),
+                       "chi2": c2, "p_value": p}
+    if not drifted:
+        return parts, "none"
+    if not separable or not any(significant):
+        return parts, "unresolved"
+    return parts, "both" if all(significant) else ("camera" if significant[0] else "mask")
+
+
+def _camera_change(cal, stations, delta) -> tuple:
+    """rms (rotation deg, camera-centre move mm) of camera_from_mask at the stations for the change Δ."""
+    X1, Y1 = increment(cal.X, delta[:6]), increment(cal.Y, delta[6:12])
+    rot, pos = [], []
+    for s in stations:
+        C0 = invert_transform(cal.X) @ s.A @ cal.Y
+        C1 = invert_transform(X1) @ s.A @ Y1
+        rot.append(rotation_angle_deg(C0[:3, :3], C1[:3, :3]))
+        pos.append(np.linalg.norm(invert_transform(C0)[:3, 3] - invert_transform(C1)[:3, 3]))
+    return float(np.sqrt(np.mean(np.square(rot)))), float(np.sqrt(np.mean(np.square(pos))))
+
+
+def _per_station(stations, lin, JVJ, JVr) -> list:
+    """DriftCheck.per_station: each station's pixels through the stored chain and the camera move
+    (X's change, intrinsics and mask held) that station alone implies."""
+    out = []
+    for k, s in enumerate(stations):
+        r = lin["r"][k].reshape(-1, 2)
+        d = -np.linalg.solve(JVJ[k][:6, :6], JVr[k][:6])
+        out.append({"name": s.name, "n_points": len(r), "rms_px": float(np.sqrt(np.mean(np.sum(r**2, axis=1)))),
+                    "max_px": float(np.linalg.norm(r, axis=1).max()), "shift_mm": float(np.linalg.norm(d[3:])),
+                    "turn_deg": float(np.degrees(np.linalg.norm(d[:3])))})
+    return out
