@@ -42,6 +42,7 @@ from ..errors import InputError, UsageError
 from ..handeye import ROBOT_MODELS, calibrate_hand_eye, write_station_overlays, write_station_points
 from ..io import ROBOT_ROTATIONS, load_points, load_robot_poses, poses_for_images, write_atomic, write_json
 from ..targets import Detection, load_mask
+from . import _workpoint
 from ._batch import detect_images, plan_image_outputs, report_failures, split_detections
 from ._output import Outputs
 from ._parsing import add_command, check_jobs, parse_estimate
@@ -107,6 +108,7 @@ def add_parser(sub) -> None:
                     help="write each station's detected correspondences as DIR/<image>.txt (Tsai format, mask "
                     "frame)")
     he.add_argument("--jobs", type=int, default=1, metavar="N", help="detect in N processes (default 1)")
+    _workpoint.add_arguments(he, "the flange frame (eye-in-hand) or the world frame (--eye-to-hand)")
 
 
 def parse_robot_sigma(text: str | None, robot_exact: bool) -> list | None:
@@ -187,10 +189,11 @@ def run(args) -> bool:
     files = check_station_source(args)
     robot = robot_model_arguments(args)
     estimate = parse_estimate(args.estimate, fix_focal=args.fix_focal)
+    _workpoint.check_arguments(args, *_workpoint.mount_frame(args.eye_to_hand))
     kind = "points file" if args.points else "image"
     outputs = Outputs.plan(args, [("camera file", args.camera), *([("mask file", args.mask)] if args.mask else []),
                                   ("robot poses", args.robot), *((kind, p) for p in files)],
-                           files=("json", "yaml"), folders=("overlay", "points_out"))
+                           files=("json", "yaml", "plot"), folders=("overlay", "points_out"))
     stems = plan_image_outputs(outputs, files, overlay=args.overlay, points_out=args.points_out)
     camera = load_camera(args.camera)
     mask = load_mask(args.mask) if args.mask else None
@@ -210,10 +213,16 @@ def run(args) -> bool:
     result = calibrate_hand_eye(world_from_flange, views, camera, eye_to_hand=args.eye_to_hand,
                                 fix_focal=True if args.fix_focal else None, estimate=estimate,
                                 pixel_sigma=args.pixel_sigma, names=names, **robot, **known)
+    X, cov, frame, x_name, refits = _workpoint.hand_eye_transform(result)
+    wp = _workpoint.work_point(args, X, cov, frame, refits=refits, n_stations=len(result.stations))
     if not outputs.to_stdout:
         print(result.summary())
+        if wp is not None:
+            print(wp.summary())
     data = result.to_dict()
     data["robot_poses"] = args.robot
+    if wp is not None:
+        data["work_point"] = wp.to_dict()
     with outputs:
         if args.json:
             outputs.write(args.json, write_json, data)
@@ -225,6 +234,7 @@ def run(args) -> bool:
             write_station_points(args.points_out, names, detections, stems, write=outputs.write)
         if args.overlay:
             write_station_overlays(args.overlay, result, names, detections, mask, stems, write=outputs.write_bytes)
+        _workpoint.write_plot(args, outputs, X, cov, frame, x_name)
     # after the outputs: a run that fails to write prints its one error line and nothing else
     for w in result.warnings:
         print(f"calib: warning: {in_cli_words(w)}", file=sys.stderr)

@@ -8,6 +8,7 @@ Exit codes (this module is the only place they are defined):
 2   usage error (bad or missing options)
 3   bad input: a missing, empty or malformed file, or invalid values
 4   the data cannot determine the result (degenerate geometry, mask not found)
+5   ``calib check``: the cell has drifted from its calibration
 130 interrupted by Ctrl-C (SIGINT); 143 by SIGTERM, 129 by SIGHUP: 128 + the signal's number
 ==  =====================================================================
 
@@ -18,8 +19,9 @@ two seconds shows what it is doing on stderr (:mod:`calib.cli._progress`); ``--q
 that off.
 
 Each command is a module of this package with a docstring (its ``--help`` description),
-``add_parser(sub)`` and ``run(args)``; ``run`` returns True when every input gave a result and
-raises a :class:`calib.errors.CalibrationError` or :class:`calib.errors.UsageError` otherwise.
+``add_parser(sub)`` and ``run(args)``; ``run`` returns True when every input gave a result
+(``calib check``: "drift" when the cell has drifted) and raises a
+:class:`calib.errors.CalibrationError` or :class:`calib.errors.UsageError` otherwise.
 
 Outputs (:mod:`calib.cli._output`): every command plans its outputs before any work. An output
 that is one of the inputs, two outputs that are one file, or ``-`` (standard output) given
@@ -46,6 +48,7 @@ EXIT_PARTIAL = 1     # a batch in which some inputs failed; the others were writ
 EXIT_USAGE = 2       # bad or missing options
 EXIT_INPUT = 3       # a missing, empty or malformed file, or an invalid value
 EXIT_DEGENERATE = 4  # the data cannot determine the result (or the mask was not found)
+EXIT_DRIFT = 5       # calib check: the cell has drifted
 EXIT_INTERRUPTED = 130  # Ctrl-C (128 + SIGINT); SIGTERM and SIGHUP: 128 + their number
 
 
@@ -60,6 +63,8 @@ def command_module(name: str):
         from . import intrinsics as module
     elif name == "handeye":
         from . import handeye as module
+    elif name == "check":
+        from . import check as module
     elif name == "slit":
         from . import slit as module
     elif name == "render":
@@ -90,7 +95,7 @@ class _Commands(Mapping):
 
 
 #: The commands, in the order of ``calib --help``: name -> module (imported on lookup: :func:`command_module`).
-COMMANDS = _Commands(("extrinsics", "intrinsics", "handeye", "slit", "render", "demo"))
+COMMANDS = _Commands(("extrinsics", "intrinsics", "handeye", "check", "slit", "render", "demo"))
 
 
 def exit_code(exc: BaseException) -> int:
@@ -159,7 +164,8 @@ def main(argv: list[str] | None = None) -> int:
 def _run(args, command: str) -> int:
     """Run the parsed command; its exit code (after one line on stderr for an error)."""
     try:
-        return EXIT_OK if COMMANDS[args.command].run(args) else EXIT_PARTIAL
+        outcome = COMMANDS[args.command].run(args)
+        return EXIT_DRIFT if outcome == "drift" else EXIT_OK if outcome else EXIT_PARTIAL
     except ParseError as exc:
         return _fail(str(exc), EXIT_USAGE)
     except UsageError as exc:

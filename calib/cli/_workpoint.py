@@ -1,0 +1,105 @@
+"""``--work-point``, ``--work-point-frame``, ``--workspace`` and ``--plot``, shared by the commands
+whose result locates points through a calibrated transform (``handeye``, ``extrinsics``,
+``check``): the σ of the work point (:func:`calib.check.workpoint.work_point_sigma`) and a picture
+of it over a workspace.
+
+The frame of a work point is the frame the calibration maps the camera into: the flange for an
+eye-in-hand camera (flange_from_camera), the world (robot base, or the mask's world frame for
+extrinsics) for an eye-to-hand camera or an extrinsics result (world_from_camera). A point may
+also be given in the camera frame (``--work-point-frame camera``: e.g. 0,0,400 is 400 mm down the
+optical axis); any other frame is a usage error that says which frame the mount needs.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from ..errors import InputError, UsageError
+
+FRAMES = ("flange", "world", "camera")
+
+
+def add_arguments(parser, natural: str) -> None:
+    """Add the work-point options to ``parser``; ``natural`` says which frame the command's points are in."""
+    parser.add_argument("--work-point", metavar="X,Y,Z",
+                        help=f"a point (mm) whose σ as located through the calibration is reported, in {natural} "
+                        "(see --work-point-frame; write --work-point=-10,0,250 when it starts with a minus)")
+    parser.add_argument("--work-point-frame", choices=FRAMES, default=None,
+                        help="the frame of --work-point: flange (eye-in-hand), world (eye-to-hand, extrinsics) "
+                        "or camera (any); default: the mount's own")
+    parser.add_argument("--workspace", metavar="X0,Y0,Z0,X1,Y1,Z1",
+                        help="a box (or a plane: one extent zero) for --plot, mm, in the flange frame (eye-in-hand) "
+                        "or the world frame (eye-to-hand, extrinsics); write --workspace=-300,... for a minus")
+    parser.add_argument("--plot", metavar="OUT.png", help="with --workspace: write a map of the σ over it as PNG")
+
+
+def parse_point(text: str, option: str = "--work-point") -> np.ndarray:
+    """Three finite numbers X,Y,Z (mm), or a UsageError."""
+    try:
+        v = np.array([float(x) for x in text.split(",")])
+    except ValueError:
+        v = np.array([])
+    if v.shape != (3,) or not np.all(np.isfinite(v)):
+        raise UsageError(f"{option} must be three numbers X,Y,Z in mm, got {text!r}")
+    return v
+
+
+def check_arguments(args, frame: str, mount: str) -> None:
+    """The options' consistency: ``frame`` is the frame of the command's transform ("flange" or
+    "world"), ``mount`` says why (e.g. "an eye-in-hand camera"); before any work."""
+    if args.work_point is not None:
+        parse_point(args.work_point)
+    given = args.work_point_frame
+    if given is not None and args.work_point is None:
+        raise UsageError("--work-point-frame needs --work-point X,Y,Z")
+    if given is not None and given not in (frame, "camera"):
+        raise UsageError(f"--work-point-frame {given}: with {mount} the calibration maps the camera into the "
+                         f"{frame} frame: give the work point in the {frame} frame (or the camera frame)")
+    if (args.plot is None) != (args.workspace is None):
+        raise UsageError("--plot and --workspace go together: the picture maps the σ over the workspace")
+    if args.workspace is not None:
+        from ..check.workpoint import parse_workspace
+
+        try:
+            parse_workspace(args.workspace)
+        except InputError as exc:
+            raise UsageError(f"--workspace: {exc}") from None
+
+
+def work_point(args, T: np.ndarray, covariance: np.ndarray, frame: str, *, refits=(), n_stations=None):
+    """The :class:`~calib.check.workpoint.WorkPointSigma` of ``--work-point`` through T (left frame
+    ``frame``), or None without it; a camera-frame point is moved into ``frame`` first."""
+    if args.work_point is None:
+        return None
+    from ..check.workpoint import work_point_sigma
+
+    p = parse_point(args.work_point)
+    if args.work_point_frame == "camera":
+        p = T[:3, :3] @ p + T[:3, 3]
+    return work_point_sigma(T, covariance, p, frame=frame, refits=refits, n_stations=n_stations)
+
+
+def write_plot(args, outputs, T: np.ndarray, covariance: np.ndarray, frame: str, what: str) -> None:
+    """Stage ``--plot``'s picture (``--workspace`` in ``frame``), when asked for."""
+    if args.plot is None:
+        return
+    from ..check.picture import sigma_map_png
+    from ..check.workpoint import parse_workspace
+
+    png = sigma_map_png(T, covariance, parse_workspace(args.workspace), frame=frame,
+                        heading=f"sigma of a point located through {what} ({frame} frame)")
+    outputs.write_bytes(args.plot, png)
+
+
+def hand_eye_transform(result) -> tuple:
+    """(X, its 6 × 6 covariance, frame, X's name, refits) of a :class:`calib.handeye.HandEyeResult`:
+    the covariance behind its reported σ (the first six parameters)."""
+    name = "flange_from_camera" if result.eye_in_hand else "world_from_camera"
+    cov = np.asarray(result.uncertainty["covariance"]["matrix"], dtype=float)[:6, :6]
+    refits = [np.asarray(T, dtype=float) for T in ((result.validation or {}).get("refits") or {}).get(name, [])]
+    return result.hand_eye, cov, "flange" if result.eye_in_hand else "world", name, refits
+
+
+def mount_frame(eye_to_hand: bool) -> tuple:
+    """(frame, mount) of :func:`check_arguments` for a hand-eye mount."""
+    return ("world", "an eye-to-hand camera") if eye_to_hand else ("flange", "an eye-in-hand camera")
