@@ -14,6 +14,7 @@ import argparse
 import sys
 
 import calib_synth.studies.cartesian
+import calib_synth.studies.check_drift
 import calib_synth.studies.crlb
 import calib_synth.studies.ellipse_bias
 import calib_synth.studies.fuzz
@@ -32,12 +33,13 @@ import calib_synth.studies.slit_motion
 import calib_synth.studies.slit_sensors
 import calib_synth.studies.speed
 import calib_synth.studies.throughput
+import calib_synth.studies.work_point
 
 #: The study modules, in the order of ``python -m calib_synth.study --help``.
 STUDIES = tuple(getattr(calib_synth.studies, m) for m in (
     "throughput", "points", "ellipse_bias", "crlb", "speed", "robust", "handeye", "cartesian", "handeye_sigma",
     "handeye_real", "slit_motion", "slit_sensors", "handeye_speed", "intrinsics", "intrinsics_accuracy",
-    "markers", "huge", "scale", "fuzz"))
+    "markers", "huge", "scale", "fuzz", "check_drift", "work_point"))
 #: Study name (the subcommand) -> its module.
 BY_NAME = {study.NAME: study for study in STUDIES}
 

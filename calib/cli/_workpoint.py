@@ -103,3 +103,32 @@ def hand_eye_transform(result) -> tuple:
 def mount_frame(eye_to_hand: bool) -> tuple:
     """(frame, mount) of :func:`check_arguments` for a hand-eye mount."""
     return ("world", "an eye-to-hand camera") if eye_to_hand else ("flange", "an eye-in-hand camera")
+
+
+def extrinsics_transform(result) -> tuple:
+    """(world_from_camera, its 6 × 6 left-increment covariance) of a
+    :class:`calib.extrinsics.ExtrinsicsResult`, or None without an uncertainty (``--method linear``)."""
+    from ..check.workpoint import world_from_camera_covariance
+
+    unc = result.uncertainty or {}
+    if "covariance" not in unc:
+        return None
+    cov = np.asarray(unc["covariance"]["matrix"], dtype=float)[:6, :6]
+    return result.world_from_camera, world_from_camera_covariance(result.camera_from_world, cov)
+
+
+def extrinsics_report(args, result, outputs, data: dict, name: str = "") -> None:
+    """``--work-point`` and ``--plot`` of one extrinsics result: the summary lines, ``work_point``
+    in ``data`` (its JSON mapping), the picture staged."""
+    if args.work_point is None and args.plot is None:
+        return
+    got = extrinsics_transform(result)
+    if got is None:
+        raise UsageError("--work-point and --plot need the uncertainty of --method refined")
+    T, cov = got
+    wp = work_point(args, T, cov, "world")
+    if wp is not None:
+        if not outputs.to_stdout:
+            print(("== " + name + ": " if name else "") + wp.summary())
+        data["work_point"] = wp.to_dict()
+    write_plot(args, outputs, T, cov, "world", "world_from_camera")

@@ -31,7 +31,7 @@ from ..extrinsics.robust import THRESHOLD_SIGMAS
 from ..io import load_points, save_points, write_json, write_opencv_yaml
 from ..pictures import write_overlays
 from ..targets import load_mask
-from . import _progress
+from . import _progress, _workpoint
 from ._batch import detect_images, plan_image_outputs, report_failures
 from ._output import Outputs
 from ._parsing import add_command, check_image_source, check_positive, parse_estimate
@@ -81,14 +81,18 @@ def add_parser(sub) -> None:
     ext.add_argument("--points-out", metavar="DIR",
                      help="with --mask: write each view's detected correspondences as DIR/<image>.txt (Tsai format)")
     ext.add_argument("--jobs", type=int, default=1, metavar="N", help="with --mask: detect in N processes (default 1)")
+    _workpoint.add_arguments(ext, "the world frame (of the points or the mask)")
 
 
 def run(args) -> bool:
     """Run ``calib extrinsics``; True when every input gave a result."""
     check_image_source(args)
+    _workpoint.check_arguments(args, "world", "an extrinsics result (world_from_camera)")
+    if (args.work_point or args.plot) and args.method != "refined":
+        raise UsageError("--work-point and --plot need the uncertainty of --method refined")
     outputs = Outputs.plan(args, [("camera file", args.camera), ("points file", args.points),
                                   ("mask file", args.mask), *(("image", p) for p in args.images)],
-                           files=("json", "yaml"), folders=("overlay", "points_out"))
+                           files=("json", "yaml", "plot"), folders=("overlay", "points_out"))
     check_positive("--pixel-sigma", args.pixel_sigma)
     estimate = parse_estimate(args.estimate, fix_focal=args.fix_focal)
     if any(e != "f" for e in estimate) and args.method != "refined":
@@ -116,9 +120,11 @@ def run(args) -> bool:
         print(f"calib: warning: points file {args.points}: {w}", file=sys.stderr)
     if not outputs.to_stdout:
         print(result.summary())
+    data = result.to_dict()
     with outputs:
+        _workpoint.extrinsics_report(args, result, outputs, data)
         if args.json:
-            outputs.write(args.json, write_json, result.to_dict())
+            outputs.write(args.json, write_json, data)
         if args.yaml:
             outputs.write(args.yaml, write_opencv_yaml, [(args.points, result)])
     return True
@@ -127,6 +133,8 @@ def run(args) -> bool:
 def _from_images(args, camera, options, outputs) -> bool:
     mask = load_mask(args.mask)
     single = len(args.images) == 1 or all(mask.shot_offset(p) is not None for p in args.images)
+    if args.plot and not single:
+        raise UsageError("--plot maps the σ of one view: give one image (or the mask's shots)")
     stems = plan_image_outputs(outputs, args.images, overlay=args.overlay, points_out=args.points_out, mask=mask)
     batch = solve_views(detect_images(args.images, mask, args.jobs), mask, camera, **options)
     report_failures(batch.errors, fatal=single and not batch.views)  # a single view: nothing to write
@@ -141,6 +149,9 @@ def _from_images(args, camera, options, outputs) -> bool:
             print(f"{len(batch.views)} views solved, {len(batch.errors)} failed")
     data = batch.views[0].to_dict() if single else batch.to_dict()
     with outputs:
+        for i, view in enumerate(batch.views):  # each view's work point into its JSON
+            _workpoint.extrinsics_report(args, view.result, outputs, data if single else data["views"][i],
+                                         "" if single else view.name)
         if args.json:
             outputs.write(args.json, write_json, data)
         if args.yaml and batch.views:
