@@ -109,7 +109,7 @@ class DriftCheck:
             lines.append(f"estimated change at the work point: {self.work_point_mm:.3f} mm")
         if self.verdict == "drift":
             lines.append(_moved_sentence(self.moved, self.eye_in_hand))
-        for name, p in self.parts.items():
+        for name, p in (self.parts.items() if self.dof == 12 else ()):
             test = "" if p["chi2"] is None else f" (alone: chi2 {p['chi2']:.2f} on 6 dof, p = {p['p_value']:.3g})"
             lines.append(f"  {name}: moved {p['shift_mm']:.3f} mm, turned {p['angle_deg']:.4f} deg{test}")
         lines.append("station  rms px  max px  points  camera shift mm  turn deg  name")
@@ -156,10 +156,14 @@ def _score_test(g: np.ndarray, cov: np.ndarray) -> tuple:
     return float(np.sum(z**2 / w[keep])), int(keep.sum())
 
 
-def _inverse(A: np.ndarray) -> np.ndarray:
-    """Equilibrated pseudo-inverse of a symmetric positive semi-definite matrix."""
+def _inverse(A: np.ndarray, rank: int) -> np.ndarray:
+    """Pseudo-inverse of a symmetric positive semi-definite matrix on its ``rank`` largest
+    equilibrated eigenvalues: the minimum-norm change when the stations see fewer than 12
+    directions (the rest is what they cannot tell apart)."""
     d = 1.0 / np.sqrt(np.maximum(np.diag(A), 1e-300))
-    return np.linalg.pinv(A * np.outer(d, d), rcond=1e-10, hermitian=True) * np.outer(d, d)
+    w, V = np.linalg.eigh(A * np.outer(d, d))
+    V, w = V[:, -rank:], w[-rank:]
+    return (V / w) @ V.T * np.outer(d, d)
 
 
 def increment(T: np.ndarray, d: np.ndarray) -> np.ndarray:
@@ -203,16 +207,19 @@ def check_drift(cal: StoredCalibration, world_from_flange, views, *, confidence:
     stat, dof = _score_test(g, cov_g)
     p_value = float(chi2_dist.sf(stat, dof))
     threshold = float(chi2_dist.ppf(confidence, dof))
-    Ai = _inverse(A)
+    Ai = _inverse(A, dof)
     delta = -Ai @ g
     cov_delta = Ai @ cov_g @ Ai
     parts, moved = _parts(cal, delta, cov_delta, dof, confidence, stat > threshold)
     rot, pos = _camera_change(cal, stations, delta)
-    wp = None
-    if work_point is not None:
+    wp, warnings = None, []
+    if dof < 12:
+        warnings.append(f"the new stations see only {dof} of the 12 directions of a change of the camera and the "
+                        "mask (their flange rotations are too alike): the test covers those, but cannot say which "
+                        "part moved nor the change at the work point; add stations turned about other axes")
+    elif work_point is not None:
         p = np.asarray(work_point, dtype=float)
         wp = float(np.linalg.norm(increment(cal.X, delta[:6]) @ invert_transform(cal.X) @ np.r_[p, 1.0] - np.r_[p, 1]))
-    warnings = []
     n = float(lin["n"].sum())
     ratio = np.sqrt(max(float(rVr.sum()) + float(g @ delta), 0.0) / max(n - dof, 1.0))
     if ratio > NOISE_RATIO_WARNING:

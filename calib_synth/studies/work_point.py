@@ -7,8 +7,8 @@ centre (0: the camera centre itself), given in the flange frame (eye-in-hand) or
 (eye-to-hand) through the true transform. For each, the error of the point located through the
 estimate, X̂ X⁻¹ p − p, is compared per axis and in 3-D with the σ that calib.check.work_point_sigma
 reports from the result's covariance (rms over trials): the ratio Monte Carlo / reported is to
-lie within 0.8-1.25. The calibrations run without their leave-one-out validation (validation=False:
-the same estimate and covariance).
+lie within 0.8-1.25. Without --validation the calibrations skip their leave-one-out validation
+(the same estimate, and with pixel noise alone the same covariance).
 """
 
 from __future__ import annotations
@@ -43,6 +43,9 @@ def add_parser(sub) -> None:
     p.add_argument("--noise-px", type=non_negative, default=0.3, help="pixel noise σ (default 0.3)")
     p.add_argument("--robot-noise", type=deg_mm_levels, default=[(0.0, 0.0)], metavar="DEG,MM",
                    help="σ of the robot's reported rotation and position (default 0,0)")
+    p.add_argument("--validation", action="store_true",
+                   help="calibrate with the leave-one-out validation, as calib handeye does (with robot noise "
+                   "the reported σ is then the station-cluster one)")
     add_seed(p)
     add_json(p)
 
@@ -57,7 +60,7 @@ def _mount(args, eye_in_hand: bool) -> list:
         rng = np.random.default_rng([args.seed, eye_in_hand, t, 1])
         B = [_perturb(T, args.robot_noise[0], rng) for T in cell.world_from_flange_true]
         res = calibrate_hand_eye(B, cell.views(args.noise_px, rng), CELL_CAMERA, fix_focal=True,
-                                 eye_to_hand=not eye_in_hand, validation=False)
+                                 eye_to_hand=not eye_in_hand, validation=args.validation)
         cov = np.asarray(res.uncertainty["covariance"]["matrix"])[:6, :6]
         X = res.hand_eye
         move = X @ invert_transform(cell.X)
@@ -93,6 +96,7 @@ def run(args) -> int:
     ratios = [v for r in rows for v in r["ratio"]]
     lines.append(f"ratios MC/reported: {min(ratios):.2f} .. {max(ratios):.2f} (goal 0.8 .. 1.25)")
     print_table("\n".join(lines), args)
-    emit_json({"study": NAME, "trials": args.trials, "stations": args.stations, "noise_px": args.noise_px,
+    emit_json({"study": NAME, "trials": args.trials, "validation": args.validation,
+               "stations": args.stations, "noise_px": args.noise_px,
                "robot_noise": list(args.robot_noise[0]), "seed": args.seed, "rows": rows}, args.json)
     return 0
