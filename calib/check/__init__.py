@@ -8,6 +8,8 @@ calibration, and its map over a workspace).
 
 from .drift import DEFAULT_CONFIDENCE, MIN_CHECK_STATIONS, PARTS, DriftCheck, check_drift
 from .stored import StoredCalibration, calibration_from_dict, load_calibration
+from .workpoint import WorkPointSigma, point_jacobian, sigma_over_points, work_point_sigma, world_from_camera_covariance
 
-__all__ = ["DEFAULT_CONFIDENCE", "MIN_CHECK_STATIONS", "PARTS", "DriftCheck", "StoredCalibration",
-           "calibration_from_dict", "check_drift", "load_calibration"]
+__all__ = ["DEFAULT_CONFIDENCE", "MIN_CHECK_STATIONS", "PARTS", "DriftCheck", "StoredCalibration", "WorkPointSigma",
+           "calibration_from_dict", "check_drift", "load_calibration", "point_jacobian", "sigma_over_points",
+           "work_point_sigma", "world_from_camera_covariance"]

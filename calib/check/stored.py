@@ -52,6 +52,9 @@ class StoredCalibration:
         Stations of the calibration.
     refits : list of ndarray (4, 4)
         X of each leave-one-station-out refit, when the JSON has them.
+    reported_covariance_x : ndarray (6, 6) or None
+        The covariance behind the reported σ of X (``uncertainty.covariance``; with
+        ``model_covariance`` stored, ``covariance`` is the error model's, this the cluster one).
     """
 
     eye_in_hand: bool
@@ -65,6 +68,7 @@ class StoredCalibration:
     robot_sigma: tuple
     n_stations: int
     refits: tuple = ()
+    reported_covariance_x: np.ndarray | None = None
 
     @property
     def names(self) -> tuple:
@@ -73,8 +77,8 @@ class StoredCalibration:
 
     @property
     def covariance_x(self) -> np.ndarray:
-        """(6, 6) covariance of X's increment (ω rad, τ mm)."""
-        return self.covariance[:6, :6]
+        """(6, 6) covariance of X's increment (ω rad, τ mm) behind its reported σ (what a work point's σ uses)."""
+        return self.covariance[:6, :6] if self.reported_covariance_x is None else self.reported_covariance_x
 
 
 def load_calibration(path: str | os.PathLike, camera: Camera) -> StoredCalibration:
@@ -115,10 +119,15 @@ def calibration_from_dict(data, camera: Camera) -> StoredCalibration:
     if not (isinstance(sigma_px, (int, float)) and sigma_px > 0):
         raise InputError("has no uncertainty.pixel_sigma_px > 0")
     refits = ((data.get("validation") or {}).get("refits") or {}).get(x_name) or []
+    reported = None
+    if unc.get("model_covariance") and (unc.get("covariance") or {}).get("parameters") == names:
+        reported = _full_covariance(names, np.asarray(unc["covariance"]["matrix"], dtype=float), x_name,
+                                    y_name)[:6, :6]
     return StoredCalibration(eye_in_hand, X, Y, calibrated_camera(camera, data.get("camera"), intr), intr, full,
                              not any(n.startswith(y_name + ".") for n in names), float(sigma_px),
                              (float(robot.get("rotation_deg", 0.0)), float(robot.get("position_mm", 0.0))),
-                             int(data.get("n_stations", 0)), tuple(np.asarray(T, dtype=float) for T in refits))
+                             int(data.get("n_stations", 0)), tuple(np.asarray(T, dtype=float) for T in refits),
+                             reported)
 
 
 def _full_covariance(names: list, matrix: np.ndarray, x_name: str, y_name: str) -> np.ndarray:

@@ -138,6 +138,8 @@ def table(summary: dict, stations: list, confidence: float) -> str:
         f = summary["false_alarms"][str(m)]
         lines.append(f"{m:8d} {100 * f['rate']:6.2f}   {100 * f['low']:5.2f} .. {100 * f['high']:5.2f}  {f['n']:8d}"
                      f"  {f['mean_chi2']:9.2f}")
+    if not summary["power"]:
+        return "\n".join(lines)
     lines.append("power (fraction of bumped cells called drift; in brackets: the fraction of those naming the camera):")
     lines.append("bump      " + "".join(f"{m:>6d} stations " for m in stations))
     for key, per in summary["power"].items():
