@@ -58,7 +58,9 @@ class HandEyeResult:
     uncertainty : dict
         Standard deviations (``rotation_deg``: small rotations about the frame axes of
         the transform's left-hand frame; ``position_mm``) of the estimated transforms,
-        the intrinsics, ``pixel_sigma_px`` and ``covariance`` {``parameters``, ``matrix``}.
+        the intrinsics, ``pixel_sigma_px`` and ``covariance`` {``parameters``, ``matrix``}; for
+        "exact+robot" also ``model_covariance``, the error model's full-rank covariance (the
+        cluster one behind the σ has rank at most K − 1; calib check needs the full one).
     warnings : list of str
     residuals_px : list of ndarray (N_k, 2)
         Reprojected minus observed pixels per station.
@@ -92,6 +94,7 @@ class HandEyeResult:
           (the axes of ``uncertainty``; a subsample of K folds is scaled for n,
           :func:`calib.handeye.validation.jackknife`);
           ``jackknife_ratio``: rms jackknife σ over rms reported σ, rotation and position;
+        - ``refits``: {X's name: X of each leave-one-out refit} (a work point's jackknife);
         - ``sandwich``: the station-cluster (linearised jackknife) σ of the same estimate;
         - ``robot_sigma`` {``rotation_deg``, ``position_mm``}: the robot-pose σ per axis
           estimated from the data (REML), ``pixel_sigma_px`` with it, and ``robot_lr``, the
