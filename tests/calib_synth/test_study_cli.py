@@ -19,7 +19,7 @@ from calib_synth import studies
 REPO = Path(__file__).resolve().parents[2]
 NAMES = ["throughput", "points", "ellipse-bias", "crlb", "speed", "robust", "handeye", "cartesian", "handeye-sigma",
          "handeye-real", "slit-motion", "slit-sensors", "handeye-speed", "intrinsics", "intrinsics-accuracy",
-         "markers", "huge", "scale", "fuzz"]
+         "markers", "huge", "scale", "fuzz", "check-drift", "work-point"]
 #: The studies that read photos, and a path that their missing-data error names.
 NEED_PHOTOS = {"throughput": "tests/data/images/opencv_chessboard_9x6",
                "handeye-real": "tests/data/images/rosi_charuco"}
