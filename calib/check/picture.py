@@ -45,7 +45,7 @@ def sigma_map_png(T, covariance, box, *, frame: str, heading: str) -> bytes:
     vmin = max(min(float(m.min()) for m in maps), 1e-6)
     vmax = max(max(float(m.max()) for m in maps), vmin * 1.001)
     top = vmax
-    margin, band, legend = 60, 44, 70
+    margin, band, legend = 60, 44, 90
     width = max(len(maps) * (SLICE_PX + margin) + margin, 820)
     canvas = np.full((band + SLICE_PX + 50 + legend, width, 3), 255, np.uint8)
     title(canvas, heading)
@@ -64,8 +64,9 @@ def sigma_map_png(T, covariance, box, *, frame: str, heading: str) -> bytes:
             py = y0 + (hi[free[1]] - c[free[1]]) / max(hi[free[1]] - lo[free[1]], 1e-9) * (SLICE_PX - 1)
             cv2.drawMarker(canvas, (int(px), int(py)), (255, 255, 255), cv2.MARKER_CROSS, 14, 2)
 
-    # colour_bar needs only a Layout's canvas, width and legend_y
-    bar = SimpleNamespace(canvas=canvas, width=width, legend_y=band + SLICE_PX + 50)
+    # colour_bar needs only a Layout's canvas, width, legend_y and bar_left
+    bar = SimpleNamespace(canvas=canvas, width=width, legend_y=band + SLICE_PX + 50,
+                          bar_left=max(width // 2, width - 30 - 420))
     colour_bar(bar, vmin, top, False, f"3-D sigma (mm), {frame} frame")
     _, png = cv2.imencode(".png", canvas)
     return png.tobytes()
