@@ -18,6 +18,18 @@ with ``rvec_k`` (rad) and ``tvec_k`` (mm) those of camera_from_view_k (OpenCV's,
   cy, kappa1), as :class:`calib.camera.Camera` defines them (f mm, S_x, C_x, C_y px, κ1 1/mm²);
   the projection and its analytic Jacobian are
   :class:`calib.extrinsics.ProjectionModel`'s (paper 2, eqs 1-2, with Tsai's κ1).
+
+Board warp (either model, planar views on z = 0 only): the intrinsics may end with
+:data:`WARP_TERMS` = (warp_x, warp_y), mm, mrcal's two-parameter bow of the target (its
+``calobject_warp``; Kogan, mrcal documentation, "Board deformation"): each point of the board
+moves along the board's z axis by ::
+
+    Δz = warp_x · (1 − u_x²) + warp_y · (1 − u_y²),   u = (p_xy − centre) / half-width
+
+with the board's extent (the bounding box of every view's points, :func:`board_extent`) scaled
+to [−1, 1]: zero at the edges, ``warp_x + warp_y`` at the centre. Its Jacobian is exact:
+``∂uv/∂Δz = (∂uv/∂t) R e_z`` (the projection depends on the camera-frame point
+``p_camera = R p_view + t``, so ∂uv/∂p_camera is the Jacobian by t), times ``1 − u²``.
 """
 
 from __future__ import annotations
@@ -29,8 +41,9 @@ from ..camera.intrinsics import Camera
 from ..camera.projection import ProjectionModel
 from ..errors import InputError
 
-__all__ = ["MODELS", "OPENCV_TERMS", "TSAI_TERMS", "TERMS", "DEFAULT_ESTIMATE", "POSE_NAMES", "parameter_names",
-           "ViewModel", "start_values", "camera_from_values", "opencv_dist", "dist_length"]
+__all__ = ["MODELS", "OPENCV_TERMS", "TSAI_TERMS", "TERMS", "DEFAULT_ESTIMATE", "POSE_NAMES", "WARP_TERMS",
+           "parameter_names", "ViewModel", "start_values", "camera_from_values", "opencv_dist", "dist_length",
+           "board_extent", "board_bend", "warped_points"]
 
 MODELS = ("opencv", "tsai")
 OPENCV_TERMS = ("fx", "fy", "cx", "cy", "k1", "k2", "p1", "p2", "k3", "k4", "k5", "k6", "s1", "s2", "s3", "s4",
@@ -44,6 +57,8 @@ TERMS = {"opencv": OPENCV_TERMS, "tsai": TSAI_TERMS}
 DEFAULT_ESTIMATE = {"opencv": ("k1", "k2", "p1", "p2"), "tsai": ("kappa1",)}
 PROJECTION_TERMS = {"opencv": ("fx", "fy", "cx", "cy"), "tsai": ("f", "sx", "cx", "cy")}
 POSE_NAMES = ("rx", "ry", "rz", "tx", "ty", "tz")
+#: The board warp's two bows, mm (module docstring); they come last among the estimated names.
+WARP_TERMS = ("warp_x", "warp_y")
 _ALIASES = {"center": ("cx", "cy"), "centre": ("cx", "cy"), "f": ("fx", "fy"), "rational": ("k4", "k5", "k6"),
             "thin_prism": ("s1", "s2", "s3", "s4"), "tilted": ("tau_x", "tau_y")}
 
@@ -146,6 +161,40 @@ def dist_length(indices) -> int:
     return next(n for n in _DIST_LENGTHS if n > last)
 
 
+def board_extent(p_views) -> tuple[np.ndarray, np.ndarray]:
+    """The board's centre and half-widths in x and y, mm (2,) each: of the bounding box of every
+    view's points (the views of one target, each in the target's frame).
+
+    Raises
+    ------
+    InputError
+        A point off the board's plane z = 0, or a board without width in x or y.
+    """
+    p = np.vstack([np.asarray(q, dtype=float) for q in p_views])
+    lo, hi = p[:, :2].min(axis=0), p[:, :2].max(axis=0)
+    half = (hi - lo) / 2
+    if np.any(np.abs(p[:, 2]) > 1e-9 * max(1.0, float(np.max(np.abs(p[:, :2]))))):
+        raise InputError("the board warp needs planar views with every point on the board's plane z = 0")
+    if not np.all(half > 0):
+        raise InputError("the board warp needs a board with points spread in both x and y")
+    return (lo + hi) / 2, half
+
+
+def board_bend(p_view: np.ndarray, extent) -> np.ndarray:
+    """``1 − u_x², 1 − u_y²`` of each point (N, 2): the board's z offset per mm of warp_x, warp_y
+    (module docstring); ``extent`` from :func:`board_extent`."""
+    centre, half = extent
+    u = (np.asarray(p_view, dtype=float)[:, :2] - centre) / half
+    return 1.0 - u * u
+
+
+def warped_points(p_view: np.ndarray, extent, warp_mm) -> np.ndarray:
+    """The board's points (N, 3) with the warp's z offsets (``warp_mm`` = (warp_x, warp_y), mm)."""
+    p = np.array(p_view, dtype=float)
+    p[:, 2] += board_bend(p, extent) @ np.asarray(warp_mm, dtype=float)
+    return p
+
+
 class ViewModel:
     """The projection of one view's points, its residuals and Jacobian.
 
@@ -160,14 +209,23 @@ class ViewModel:
         The start camera (pitches, N_cx, N_fx for tsai).
     p_view : ndarray (N, 3), mm
     uv_px : ndarray (N, 2), px, observed.
+    extent : (ndarray (2,), ndarray (2,)) or None
+        The board's centre and half-widths (:func:`board_extent`) when ``names`` ends with
+        :data:`WARP_TERMS` (the board warp estimated), else None.
     """
 
     def __init__(self, model: str, names: tuple, fixed: dict, camera: Camera, p_view: np.ndarray,
-                 uv_px: np.ndarray):
-        self.model, self.names, self.fixed = model, tuple(names), dict(fixed)
+                 uv_px: np.ndarray, extent=None):
+        self.model, self.fixed = model, dict(fixed)
         self.p = np.ascontiguousarray(p_view, dtype=float)
         self.uv = np.ascontiguousarray(uv_px, dtype=float)
         self.obs = self.uv.reshape(-1)
+        self.all_names = tuple(names)
+        self.names = tuple(n for n in names if n not in WARP_TERMS)
+        if len(self.names) != len(self.all_names) and (extent is None or self.all_names[-2:] != WARP_TERMS):
+            raise InputError("the board warp's terms come last, both, with the board's extent")
+        self._bend = None if len(self.names) == len(self.all_names) else np.repeat(board_bend(self.p, extent), 2, 0)
+        names = self.names
         if model == "opencv":
             used = [i for i, n in enumerate(OPENCV_TERMS[4:]) if n in self.names or fixed[n]]
             self._ndist = dist_length(used)
@@ -183,16 +241,31 @@ class ViewModel:
     def evaluate(self, a: np.ndarray, pose: np.ndarray, jacobian: bool = True):
         """Residuals, projected minus observed, (2N,) px (u, v of each point in turn), and
         with ``jacobian`` their derivatives: (2N, 6) by the pose (rvec, tvec) and (2N, P) by
-        the intrinsics ``a``."""
+        the intrinsics ``a`` (the warp's columns last, module docstring)."""
+        if self._bend is None:
+            return self._evaluate(self.p, a, pose, jacobian)
+        n = len(self.names)
+        p = self.p.copy()
+        p[:, 2] += self._bend[0::2] @ a[n:]
+        out = self._evaluate(p, a[:n], pose, jacobian)
+        if not jacobian:
+            return out
+        r, B, A = out
+        dz = B[:, 3:6] @ cv2.Rodrigues(np.ascontiguousarray(pose[:3]))[0][:, 2]  # ∂uv/∂t R e_z
+        return r, B, np.hstack([A, dz[:, None] * self._bend])
+
+    def _evaluate(self, p, a, pose, jacobian):
         if self.model == "opencv":
             v = self._base.copy()
             v[self._index] = a
             K = np.array([[v[0], 0.0, v[2]], [0.0, v[1], v[3]], [0.0, 0.0, 1.0]])
-            uv, jac = cv2.projectPoints(self.p, pose[:3], pose[3:6], K, v[4:4 + self._ndist])
+            uv, jac = cv2.projectPoints(p, pose[:3], pose[3:6], K, v[4:4 + self._ndist])
             r = uv.reshape(-1) - self.obs
             if not jacobian:
                 return r
             return r, jac[:, :6], jac[:, self._cols]
+        if p is not self.p:
+            self._tsai.p, self._tsai.pT = p, np.ascontiguousarray(p.T)
         x = np.concatenate([pose, a])
         if not jacobian:
             return self._tsai.residuals_px(self._tsai.residuals(x, self._tsai.observed(self.uv))).reshape(-1)

@@ -38,7 +38,7 @@ from ..checks import check_array, check_image_size, check_transform
 from ..errors import InputError
 from ..transforms import rvec_from_matrix
 from .covariance import ViewBlockCovariance
-from .model import OPENCV_TERMS, TSAI_TERMS, dist_length
+from .model import OPENCV_TERMS, TSAI_TERMS, WARP_TERMS, dist_length
 
 __all__ = ["INTRINSIC_NAMES", "camera_with", "check_image_size", "intrinsic_values", "project_with_jacobian",
            "projection_sigma_map", "projection_sigma_px", "projection_sigma_summary"]
@@ -55,11 +55,14 @@ _MAP_COLUMNS = 40
 
 
 def _check_model(camera: Camera, model: str, names) -> tuple:
+    """``names`` checked (the board warp's terms may come last: no projection depends on them)."""
     if model not in INTRINSIC_NAMES:
         raise InputError(f"Expected `model` to be 'opencv' or 'tsai', got {model!r}")
     if not isinstance(camera, Camera):
         raise InputError(f"Expected `camera` to be a calib.camera.Camera, got {type(camera).__name__}")
     names = tuple(names)
+    if names[-2:] == WARP_TERMS:
+        return _check_model(camera, model, names[:-2]) + WARP_TERMS
     order = INTRINSIC_NAMES[model]
     bad = [n for n in names if n not in order]
     if bad:
@@ -80,6 +83,13 @@ def _check_model(camera: Camera, model: str, names) -> tuple:
     return names
 
 
+def _intrinsic_names(camera: Camera, model: str, names) -> tuple:
+    names = _check_model(camera, model, names)
+    if names[-2:] == WARP_TERMS:
+        raise InputError("a camera holds no board warp: leave warp_x, warp_y out of `names`")
+    return names
+
+
 def _opencv_parts(camera: Camera, names=()) -> tuple[np.ndarray, np.ndarray]:
     """Camera matrix (3, 3) and the dist_coeffs padded to at least 8 values, and to the length
     of OpenCV's (12, 14) that holds the distortion terms ``names``."""
@@ -97,7 +107,7 @@ def intrinsic_values(camera: Camera, model: str, names) -> np.ndarray:
     ndarray, shape (len(names),)
         opencv: fx, fy, cx, cy px, distortion unitless; tsai: f mm, S_x, C_x, C_y px, κ1 1/mm².
     """
-    names = _check_model(camera, model, names)
+    names = _intrinsic_names(camera, model, names)
     if model == "tsai":
         v = {"f": camera.focal_mm, "sx": camera.sx, "cx": camera.cx, "cy": camera.cy, "kappa1": camera.kappa1}
     else:
@@ -114,7 +124,7 @@ def camera_with(camera: Camera, model: str, names, values) -> Camera:
     kept), so its dist_coeffs belong to the new matrix; for ``"tsai"`` f, S_x, C_x, C_y and κ1
     are replaced.
     """
-    names = _check_model(camera, model, names)
+    names = _intrinsic_names(camera, model, names)
     values = check_array(values, "values", (len(names),))
     v = dict(zip(names, values.tolist()))
     if model == "tsai":
@@ -142,7 +152,8 @@ def project_with_jacobian(camera: Camera, model: str, names, camera_from_view: n
         The camera (the values of the intrinsics).
     model : {"opencv", "tsai"}
     names : tuple of str
-        The intrinsics the Jacobian is taken with respect to (:data:`INTRINSIC_NAMES` order).
+        The intrinsics the Jacobian is taken with respect to (:data:`INTRINSIC_NAMES` order),
+        and optionally last the board warp's warp_x, warp_y (zero columns).
     camera_from_view : ndarray, shape (4, 4)
         The pose, mm; the Jacobian is wrt its rotation vector (rad) and translation (mm).
     p_view : ndarray, shape (N, 3)
@@ -160,6 +171,9 @@ def project_with_jacobian(camera: Camera, model: str, names, camera_from_view: n
     names = _check_model(camera, model, names)
     T = check_transform(camera_from_view, "camera_from_view")
     p = check_array(p_view, "p_view", (None, 3))
+    if names[-2:] == WARP_TERMS:  # zero columns: the point is given in the view's frame
+        uv, d_intr, d_pose = project_with_jacobian(camera, model, names[:-2], camera_from_view, p)
+        return uv, np.concatenate([d_intr, np.zeros((len(p), 2, 2))], axis=2), d_pose
     n = len(p)
     x_pose = np.concatenate([rvec_from_matrix(T[:3, :3]), T[:3, 3]])
     if model == "tsai":

@@ -13,6 +13,7 @@ from ..io import strict_json
 from ..io.opencv_yaml import opencv_distortion, write_camera_yaml
 from ..transforms import make_transform
 from .covariance import ViewBlockCovariance
+from .model import warped_points
 from .projection import projection_sigma_map, projection_sigma_summary
 
 __all__ = ["IntrinsicsResult", "ViewFit"]
@@ -106,6 +107,9 @@ class IntrinsicsResult:
     warnings : list of str
         What may make the result wrong: e.g. a distortion term that is not estimated but held
         at a non-zero value of the start camera.
+    board_extent : (ndarray (2,), ndarray (2,)) or None
+        With the board warp estimated (``names`` ends with warp_x, warp_y): the board's centre
+        and half-widths in x and y, mm (:func:`calib.intrinsics.model.board_extent`).
     """
 
     model: str
@@ -121,6 +125,7 @@ class IntrinsicsResult:
     iterations: int
     image_size: tuple
     warnings: list = field(default_factory=list)
+    board_extent: tuple | None = None
     _maps: dict = field(default_factory=dict, init=False, repr=False, compare=False)  # projection_sigma_map's
     _dense: np.ndarray | None = field(default=None, init=False, repr=False, compare=False)  # covariance, once made
 
@@ -165,6 +170,26 @@ class IntrinsicsResult:
         return dict(zip(self.names, sd.tolist()))
 
     @property
+    def board_warp(self) -> dict | None:
+        """The board warp, None when it is not estimated: ``x_mm``, ``y_mm`` (the bows warp_x,
+        warp_y), ``sigma_x_mm``, ``sigma_y_mm``, ``centre_mm`` (their sum: the z offset of the
+        board's centre) and ``extent_mm`` ([[x_min, x_max], [y_min, y_max]], where the bows are
+        zero), mm."""
+        if self.board_extent is None:
+            return None
+        s, (c, h) = self.sigma, self.board_extent
+        return {"x_mm": self.values["warp_x"], "y_mm": self.values["warp_y"], "sigma_x_mm": s["warp_x"],
+                "sigma_y_mm": s["warp_y"], "centre_mm": self.values["warp_x"] + self.values["warp_y"],
+                "extent_mm": [[float(c[i] - h[i]), float(c[i] + h[i])] for i in range(2)]}
+
+    def board_points(self, p_view: np.ndarray) -> np.ndarray:
+        """Points of the board (N, 3), mm, as the fit sees them: with the warp's z offsets when
+        it is estimated, else as given."""
+        if self.board_extent is None:
+            return np.asarray(p_view, dtype=float)
+        return warped_points(p_view, self.board_extent, (self.values["warp_x"], self.values["warp_y"]))
+
+    @property
     def distance_mm(self) -> float:
         """The median of the views' median point depths, mm."""
         return float(np.median([v.distance_mm for v in self.views]))
@@ -195,7 +220,8 @@ class IntrinsicsResult:
             d.update(focal_mm=c.focal_mm, sx=c.sx, cx=c.cx, cy=c.cy, kappa1=c.kappa1)
         d.update(rms_px=self.rms_px, n_views=len(self.views), n_points=self.n_points,
                  condition_number=self.condition_number, iterations=self.iterations,
-                 views=[v.to_dict() for v in self.views], rejected=self.rejected, warnings=list(self.warnings))
+                 views=[v.to_dict() for v in self.views], rejected=self.rejected, warnings=list(self.warnings),
+                 board_warp=self.board_warp)
         unc = {"sigma": self.sigma, "covariance": {"names": list(self.names),
                                                    "matrix": self.covariance_blocks.intrinsics.tolist()},
                "sigma_px": self.sigma_px, "projection_sigma_px": self.projection_sigma(distance_mm)}
@@ -212,17 +238,32 @@ class IntrinsicsResult:
                  f"(sigma {self.sigma_px:.4f} px)"]
         if self.model == "tsai":
             c = self.camera
-            vals = {"f": c.focal_mm, "sx": c.sx, "cx": c.cx, "cy": c.cy, "kappa1": c.kappa1}
+            vals = {**self.values, "f": c.focal_mm, "sx": c.sx, "cx": c.cx, "cy": c.cy, "kappa1": c.kappa1}
         else:
             vals = self.values
         lines.append("  " + "  ".join(f"{n} {vals[n]:.6g} ± {s[n]:.2g}" for n in self.names))
         lines.append(f"  camera_matrix fx {K[0, 0]:.6g} fy {K[1, 1]:.6g} cx {K[0, 2]:.6g} cy {K[1, 2]:.6g}")
-        n_bad = len(self.rejected["views"]) + len(self.rejected["points"])
-        if n_bad:
-            what = "dropped" if self.rejected["dropped"] else "flagged (use robust to drop them)"
-            lines.append(f"  outliers {what}: {len(self.rejected['views'])} views, {len(self.rejected['points'])} "
-                         f"points beyond {self.rejected['threshold_px']:.3g} px")
-        return "\n".join(lines + self.view_table())
+        w = self.board_warp
+        if w is not None:
+            lines.append(f"  board warp (bow, mm): x {w['x_mm']:.4g} ± {w['sigma_x_mm']:.2g}, y {w['y_mm']:.4g} ± "
+                         f"{w['sigma_y_mm']:.2g}; the board's centre {w['centre_mm']:.4g} mm off its plane")
+        return "\n".join(lines + self.outlier_lines() + self.view_table())
+
+    def outlier_lines(self, most: int = 10) -> list:
+        """The summary's lines of the outliers: their count, and the views and (up to ``most``)
+        points themselves, largest first."""
+        rv, rp = self.rejected["views"], self.rejected["points"]
+        if not (rv or rp):
+            return []
+        what = "dropped" if self.rejected["dropped"] else "kept (keep-outliers)"
+        lines = [f"  outliers {what}: {len(rv)} views, {len(rp)} points beyond {self.rejected['threshold_px']:.3g} px "
+                 f"(robust sigma {self.rejected['sigma_px']:.3g} px)"]
+        lines += [f"    view {_short(v['view'])}: median {v['median_px']:.3g} px" for v in rv]
+        worst = sorted(rp, key=lambda p: -p["residual_px"])
+        lines += [f"    {_short(p['view'])} point {p['point']}: {p['residual_px']:.3g} px" for p in worst[:most]]
+        if len(worst) > most:
+            lines.append(f"    ... {len(worst) - most} more points (JSON rejected)")
+        return lines
 
     def view_table(self) -> list:
         """The summary's lines of the per-view table: each view's rms and largest residual (px),

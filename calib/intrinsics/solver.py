@@ -20,8 +20,8 @@ The covariance of the whole parameter vector (:mod:`calib.intrinsics.model`) is
 Outliers: the pooled robust sigma of the residual components is ``1.4826 · median |r|`` (the
 MAD about zero); a view whose median residual length, or a point whose residual length,
 exceeds REJECT_SIGMAS robust sigmas (and at least REJECT_FLOOR_PX) is reported in ``rejected``
-(a few bad points do not reject their view); with ``robust=True``
-they are dropped and the fit repeated from the current solution until none is left.
+(a few bad points do not reject their view); by default (``robust=True``) they are dropped and
+the fit repeated from the current solution until none is left (``robust=False``: kept).
 """
 
 from __future__ import annotations
@@ -36,7 +36,15 @@ from ..checks import check_image_size
 from ..errors import DegenerateConfigurationError, InputError
 from ..lsq import MAX_NORMAL_CONDITION, schur_levenberg_marquardt, schur_step, single_threaded
 from .covariance import ViewBlockCovariance
-from .model import OPENCV_TERMS, ViewModel, camera_from_values, parameter_names, start_values
+from .model import (
+    OPENCV_TERMS,
+    WARP_TERMS,
+    ViewModel,
+    board_extent,
+    camera_from_values,
+    parameter_names,
+    start_values,
+)
 from .pictures import coverage_warning
 from .result import IntrinsicsResult, ViewFit
 from .start import default_camera, is_planar, start_intrinsics
@@ -184,7 +192,7 @@ def _outliers(views, fit, point_index):
 
 
 def calibrate_intrinsics(views, camera: Camera | None = None, *, model: str = "opencv", estimate=None,
-                         robust: bool = False, image_size=None) -> IntrinsicsResult:
+                         robust: bool = True, image_size=None, warp: bool = False) -> IntrinsicsResult:
     """Camera intrinsics and every view's pose from many views of known points.
 
     Parameters
@@ -206,10 +214,14 @@ def calibrate_intrinsics(views, camera: Camera | None = None, *, model: str = "o
         The terms to estimate (:func:`calib.intrinsics.model.parameter_names`). Default: the
         projection terms and, for opencv, k1, k2, p1, p2; for tsai, κ1 (f, sx, cx, cy, kappa1).
     robust : bool
-        Drop the views and points in ``rejected`` and fit again (module docstring).
+        True (default): drop the views and points in ``rejected`` and fit again (module
+        docstring); False: keep them (they are still reported).
     image_size : (int, int) or None
         (width, height), px (:func:`resolve_image_size`); default the views' own, else
         ``(2 C_x, 2 C_y)`` of the camera, with a warning.
+    warp : bool
+        Estimate the board warp (warp_x, warp_y, mm: :mod:`calib.intrinsics.model`) with the
+        rest; the views must be planar on z = 0 (one board).
 
     Returns
     -------
@@ -219,38 +231,55 @@ def calibrate_intrinsics(views, camera: Camera | None = None, *, model: str = "o
     ------
     InputError
         Bad views, an unknown term or one the model lacks, a camera that is not a Camera; no
-        camera for tsai; an image size that is bad, disagrees with the views', or is unknown.
+        camera for tsai; an image size that is bad, disagrees with the views', or is unknown;
+        the warp with views off z = 0.
     DegenerateConfigurationError
         Too few views or points, frontal or parallel views, Tsai's S_x without a non-coplanar
         view, or a near-singular system (with its condition number).
     """
     with single_threaded():  # small dense algebra: BLAS threads only wait for a core (calib.lsq)
-        return _calibrate(views, camera, model, estimate, robust, image_size)
+        return _calibrate(views, camera, model, estimate, robust, image_size, warp)
 
 
-def _calibrate(views, camera, model, estimate, robust, image_size) -> IntrinsicsResult:
+def _calibrate(views, camera, model, estimate, robust, image_size, warp) -> IntrinsicsResult:
     if camera is not None and not isinstance(camera, Camera):
         raise InputError(f"Expected `camera` to be a calib.Camera (see calib.load_camera), got {type(camera).__name__}")
     if camera is None and model == "tsai":
         raise InputError("the tsai model needs a start camera (its pixel pitch, N_cx and N_fx)")
     views = as_views(views)
-    names = parameter_names(model, estimate)
+    base = parameter_names(model, estimate)
+    extent = board_extent([v.p_view_mm for v in views]) if warp else None
+    names = base + (WARP_TERMS if warp else ())
     _check_views(views)
     _check_counts([len(v.p_view_mm) for v in views], names)
     image_size, warnings = resolve_image_size(views, camera, image_size)
     if camera is None:
         camera = default_camera([(v.p_view_mm, v.uv_px) for v in views], image_size)
     fixed = start_values(model, camera)
-    pairs = [(v.p_view_mm, v.uv_px) for v in views]
-    values, poses = start_intrinsics(model, names, fixed, pairs, camera)
-    a = np.array([values[n] for n in names])
+    values, poses = start_intrinsics(model, base, fixed, [(v.p_view_mm, v.uv_px) for v in views], camera)
+    a = np.array([values[n] for n in base] + [0.0] * (len(names) - len(base)))
     point_index = [np.arange(len(v.p_view_mm)) for v in views]
+    fit, kept, rejected = _fit_dropping_outliers(views, point_index, names, (model, fixed, camera, extent), a, poses,
+                                                 robust)
+    result = _result(model, names, fixed, camera, [views[k] for k in kept], [point_index[k] for k in kept], fit,
+                     rejected, tuple(image_size), extent)
+    coverage = coverage_warning(result.image_size, np.vstack([v.uv_px for v in result.views]))
+    result.warnings[:0] = warnings
+    result.warnings += [coverage] if coverage else []
+    return result
+
+
+def _fit_dropping_outliers(views, point_index, names, setup, a, poses, robust):
+    """The fit, the indices of the views kept and ``rejected``: with ``robust`` the outliers are
+    dropped and the fit repeated from its solution until none is left (MAX_ROBUST_ROUNDS at
+    most); ``point_index`` (each view's points used) is updated in place."""
+    model, fixed, camera, extent = setup
     rejected = {"views": [], "points": [], "dropped": bool(robust)}
     kept = list(range(len(views)))
     for _ in range(MAX_ROBUST_ROUNDS + 1):
         current = [views[k] for k in kept]
-        models = [ViewModel(model, names, fixed, camera, v.p_view_mm[point_index[k]], v.uv_px[point_index[k]])
-                  for k, v in zip(kept, current)]
+        models = [ViewModel(model, names, fixed, camera, v.p_view_mm[point_index[k]], v.uv_px[point_index[k]],
+                            extent) for k, v in zip(kept, current)]
         fit = refine_intrinsics(models, a, poses)
         stats, bad_views, bad_points = _outliers(current, fit, [point_index[k] for k in kept])
         rejected.update(stats)
@@ -271,12 +300,7 @@ def _calibrate(views, camera, model, estimate, robust, image_size) -> Intrinsics
         a, poses = fit.a, fit.poses[keep_rows]
         kept = [kept[j] for j in keep_rows]
         _check_counts([len(point_index[k]) for k in kept], names, robust=True)
-    result = _result(model, names, fixed, camera, [views[k] for k in kept], [point_index[k] for k in kept], fit,
-                     rejected, tuple(image_size))
-    coverage = coverage_warning(result.image_size, np.vstack([v.uv_px for v in result.views]))
-    result.warnings[:0] = warnings
-    result.warnings += [coverage] if coverage else []
-    return result
+    return fit, kept, rejected
 
 
 def _check_views(views) -> None:
@@ -347,7 +371,7 @@ def _check_counts(counts: list, names, robust: bool = False) -> None:
             f"residuals for {P} parameters ({len(names)} intrinsics + 6 per view); add views{need}", rank=2 * n)
 
 
-def _result(model, names, fixed, camera, views, point_index, fit, rejected, image_size) -> IntrinsicsResult:
+def _result(model, names, fixed, camera, views, point_index, fit, rejected, image_size, extent) -> IntrinsicsResult:
     values = dict(fixed)
     values.update(zip(names, fit.a.tolist()))
     solved = camera_from_values(model, values, camera)
@@ -362,7 +386,8 @@ def _result(model, names, fixed, camera, views, point_index, fit, rejected, imag
     x = np.concatenate([fit.a, fit.poses.ravel()])
     return IntrinsicsResult(model=model, names=tuple(names), camera=solved, values=values, x=x, covariance_blocks=cov,
                             sigma_px=sigma, views=fits, rejected=rejected, condition_number=cond,
-                            iterations=fit.iterations, image_size=image_size, warnings=held_terms(model, names, fixed))
+                            iterations=fit.iterations, image_size=image_size, warnings=held_terms(model, names, fixed),
+                            board_extent=extent)
 
 
 def held_terms(model: str, names, fixed: dict) -> list:
