@@ -14,6 +14,11 @@ opencv) gives the pixel pitch and the values of the terms that are kept; without
 is Zhang's closed form with the centre at the image's centre. Tsai's S_x needs a non-coplanar
 view (a 3-D target or z-stage shots).
 
+Views and points beyond 5 robust sigmas are dropped and the fit repeated (--keep-outliers keeps
+them); they are listed in the summary and the JSON's `rejected`. The board's bow in x and in y
+(mm, mrcal's board-warp model) is estimated with the rest whenever every view is of a planar
+board on z = 0 (--no-warp: the board is taken as flat).
+
 The image size is the images' (with --mask); with --points it is --image-size W,H, or the start
 camera file's (image_width, image_height as --yaml writes them).
 
@@ -67,8 +72,18 @@ def add_parser(sub) -> None:
     p.add_argument("--estimate", default=None, metavar="LIST",
                    help="terms to estimate, comma-separated (default: the projection terms and k1,k2,p1,p2 for "
                    "opencv, kappa1 for tsai)")
+    p.add_argument("--keep-outliers", action="store_true",
+                   help="keep the views and points beyond 5 robust sigmas in the fit (default: they are dropped and "
+                   "the fit repeated; either way they are listed in the summary and JSON rejected)")
     p.add_argument("--robust", action="store_true",
-                   help="drop the views and points beyond 5 robust sigmas and fit again (JSON rejected)")
+                   help="accepted for old scripts: dropping the outliers is the default now (see --keep-outliers)")
+    warp = p.add_mutually_exclusive_group()
+    warp.add_argument("--warp", action="store_true", default=None,
+                      help="estimate the board's warp, a bow in x and in y of the planar board (mm, with its sigma; "
+                      "JSON board_warp): the default whenever every view is of a planar board on z = 0; with --warp "
+                      "views that are not are an error")
+    warp.add_argument("--no-warp", dest="warp", action="store_false",
+                      help="take the board as flat (OpenCV's model, as cv2.calibrateCamera)")
     p.add_argument("--distance", type=float, default=None, metavar="MM",
                    help="depth of the projection uncertainty (default: the median view distance)")
     p.add_argument("--json", metavar="OUT", help="write the result as JSON to OUT ('-' for stdout)")
@@ -95,6 +110,8 @@ def run(args) -> bool:
     """Run ``calib intrinsics``; True when every input gave a result."""
     check_image_source(args)
     check_positive("--distance", args.distance)
+    if args.robust and args.keep_outliers:
+        raise UsageError("--robust and --keep-outliers contradict each other (dropping the outliers is the default)")
     try:
         parameter_names(args.model, args.estimate)
     except InputError as exc:
@@ -163,8 +180,8 @@ def _calibrate(args, views: list, camera, from_images: bool, size):
     """:func:`calib.calibrate_intrinsics`, a degenerate configuration named by the inputs."""
     _progress.stage(f"fitting {len(views)} views")
     try:
-        return calibrate_intrinsics(views, camera, model=args.model, estimate=args.estimate, robust=args.robust,
-                                    image_size=size)
+        return calibrate_intrinsics(views, camera, model=args.model, estimate=args.estimate,
+                                    robust=not args.keep_outliers, image_size=size, warp=args.warp)
     except DegenerateConfigurationError as exc:
         n = len(views)
         what = f"the {n} view{'s' if n != 1 else ''} of the {'images' if from_images else 'points files'}"

@@ -511,7 +511,8 @@ def view_reprojections(result, names=None, *, mask=None, detections=None) -> lis
     out = []
     for fit in result.views:
         dets = [detections[p] for p in fit.images]
-        p = np.vstack([mask.world_points(d.p_mask, mask.shot_offset(path)) for path, d in zip(fit.images, dets)])
+        p = result.board_points(np.vstack([mask.world_points(d.p_mask, mask.shot_offset(path))
+                                           for path, d in zip(fit.images, dets)]))
         uv = np.vstack([d.uv_px for d in dets])
         residuals = result.camera.project(apply_transform(fit.camera_from_view, p)) - uv
         world_from_camera = invert_transform(fit.camera_from_view)

@@ -19,7 +19,8 @@ The covariance of the whole parameter vector (:mod:`calib.intrinsics.model`) is
 
 Outliers: the pooled robust sigma of the residual components is ``1.4826 · median |r|`` (the
 MAD about zero); a view whose median residual length, or a point whose residual length,
-exceeds REJECT_SIGMAS robust sigmas (and at least REJECT_FLOOR_PX) is reported in ``rejected``
+exceeds REJECT_SIGMAS robust sigmas (and at least REJECT_FLOOR_PX; a point also REJECT_SIGMAS
+of its own view's robust sigma) is reported in ``rejected``
 (a few bad points do not reject their view); by default (``robust=True``) they are dropped and
 the fit repeated from the current solution until none is left (``robust=False``: kept).
 """
@@ -175,7 +176,9 @@ def covariance_blocks(blocks, names: tuple, sigma: float) -> tuple[ViewBlockCova
 
 
 def _outliers(views, fit, point_index):
-    """The views and points beyond REJECT_SIGMAS robust sigmas (module docstring)."""
+    """The views and points beyond REJECT_SIGMAS robust sigmas (module docstring): a point must
+    be beyond them of the pooled sigma and of its own view's (a view blurred or seen at a steep
+    angle has a wider scatter; its points within it are no gross errors)."""
     r = np.concatenate(fit.residuals)
     sigma = MAD_SCALE * float(np.median(np.abs(r))) if len(r) else 0.0
     thr = max(REJECT_SIGMAS * sigma, REJECT_FLOOR_PX)
@@ -186,13 +189,14 @@ def _outliers(views, fit, point_index):
         if median > thr:
             bad_views.append({"view": views[k].name, "median_px": median, "rms_px": float(np.sqrt(np.mean(e * e)))})
             continue
-        for i in np.flatnonzero(e > thr):
+        own = max(thr, REJECT_SIGMAS * MAD_SCALE * float(np.median(np.abs(res))))
+        for i in np.flatnonzero(e > own):
             bad_points.append({"view": views[k].name, "point": int(point_index[k][i]), "residual_px": float(e[i])})
     return {"sigma_px": sigma, "threshold_px": thr}, bad_views, bad_points
 
 
 def calibrate_intrinsics(views, camera: Camera | None = None, *, model: str = "opencv", estimate=None,
-                         robust: bool = True, image_size=None, warp: bool = False) -> IntrinsicsResult:
+                         robust: bool = True, image_size=None, warp: bool | None = None) -> IntrinsicsResult:
     """Camera intrinsics and every view's pose from many views of known points.
 
     Parameters
@@ -219,9 +223,12 @@ def calibrate_intrinsics(views, camera: Camera | None = None, *, model: str = "o
     image_size : (int, int) or None
         (width, height), px (:func:`resolve_image_size`); default the views' own, else
         ``(2 C_x, 2 C_y)`` of the camera, with a warning.
-    warp : bool
+    warp : bool or None
         Estimate the board warp (warp_x, warp_y, mm: :mod:`calib.intrinsics.model`) with the
-        rest; the views must be planar on z = 0 (one board).
+        rest. None (default): when every view is of a planar board on z = 0 (spread in x and
+        y), fitted flat (with a warning) where the views do not determine the warp; True: the
+        views must be so; False: the board is taken as flat (OpenCV's model, as
+        cv2.calibrateCamera).
 
     Returns
     -------
@@ -248,25 +255,50 @@ def _calibrate(views, camera, model, estimate, robust, image_size, warp) -> Intr
         raise InputError("the tsai model needs a start camera (its pixel pitch, N_cx and N_fx)")
     views = as_views(views)
     base = parameter_names(model, estimate)
-    extent = board_extent([v.p_view_mm for v in views]) if warp else None
-    names = base + (WARP_TERMS if warp else ())
     _check_views(views)
-    _check_counts([len(v.p_view_mm) for v in views], names)
+    _check_counts([len(v.p_view_mm) for v in views], base)
     image_size, warnings = resolve_image_size(views, camera, image_size)
     if camera is None:
         camera = default_camera([(v.p_view_mm, v.uv_px) for v in views], image_size)
     fixed = start_values(model, camera)
     values, poses = start_intrinsics(model, base, fixed, [(v.p_view_mm, v.uv_px) for v in views], camera)
-    a = np.array([values[n] for n in base] + [0.0] * (len(names) - len(base)))
+    auto = warp is None
+    extent = _auto_extent(views) if auto else board_extent([v.p_view_mm for v in views]) if warp else None
     point_index = [np.arange(len(v.p_view_mm)) for v in views]
-    fit, kept, rejected = _fit_dropping_outliers(views, point_index, names, (model, fixed, camera, extent), a, poses,
-                                                 robust)
-    result = _result(model, names, fixed, camera, [views[k] for k in kept], [point_index[k] for k in kept], fit,
-                     rejected, tuple(image_size), extent)
+    setup = (model, fixed, camera, None)
+    fit, kept, rejected = _fit_dropping_outliers(views, point_index, base, setup, np.array([values[n] for n in base]),
+                                                 poses, robust)
+    views, point_index = [views[k] for k in kept], [point_index[k] for k in kept]
+    result = None
+    if extent is not None:  # from the flat minimum, the outliers dropped: the warp's basin (module docstring)
+        names = base + WARP_TERMS
+        try:
+            _check_counts([len(i) for i in point_index], names, robust=bool(rejected["points"] or rejected["views"]))
+            fit_w, kept, rejected_w = _fit_dropping_outliers(views, point_index, names, setup[:3] + (extent,),
+                                                             np.concatenate([fit.a, [0.0, 0.0]]), fit.poses, robust)
+            if robust:
+                rejected_w["views"][:0], rejected_w["points"][:0] = rejected["views"], rejected["points"]
+            result = _result(model, names, fixed, camera, [views[k] for k in kept], [point_index[k] for k in kept],
+                             fit_w, rejected_w, tuple(image_size), extent)
+        except DegenerateConfigurationError as exc:
+            if not auto:
+                raise
+            warnings.append(f"the board warp is not determined by these views ({exc}): the board is taken as flat")
+    if result is None:
+        result = _result(model, base, fixed, camera, views, point_index, fit, rejected, tuple(image_size), None)
     coverage = coverage_warning(result.image_size, np.vstack([v.uv_px for v in result.views]))
     result.warnings[:0] = warnings
     result.warnings += [coverage] if coverage else []
     return result
+
+
+def _auto_extent(views):
+    """The board's extent (:func:`calib.intrinsics.model.board_extent`) when every view is of a
+    planar board on z = 0 spread in x and y, else None (the warp is then not estimated)."""
+    try:
+        return board_extent([v.p_view_mm for v in views])
+    except InputError:
+        return None
 
 
 def _fit_dropping_outliers(views, point_index, names, setup, a, poses, robust):

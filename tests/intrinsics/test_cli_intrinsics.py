@@ -196,7 +196,7 @@ def test_images_without_a_start_camera_equal_opencv(tmp_path):
 
     images = sorted(str(p) for p in LEFT.glob("left*.jpg"))
     out = tmp_path / "out.json"
-    proc = run_calib("intrinsics", "--mask", LEFT / "mask.yaml", *images, "--json", out, "--points-out",
+    proc = run_calib("intrinsics", "--mask", LEFT / "mask.yaml", *images, "--json", out, "--no-warp", "--points-out",
                      tmp_path / "pts", cwd=tmp_path)
     assert proc.returncode == 0, proc.stderr
     d = json.loads(out.read_text())

@@ -93,7 +93,7 @@ def test_near_singular_system_gives_its_condition_number():
     assert e.value.condition_number > 1e14
 
 
-def test_outlier_view_and_points_are_reported_and_dropped_with_robust():
+def test_outlier_view_and_points_are_dropped_by_default_and_kept_when_asked():
     rng = np.random.default_rng(4)
     vs, _ = views("opencv", ["planar"] * 8, rng)
     noisy = [(p, uv + rng.normal(0, 0.2, uv.shape)) for p, uv in vs]
@@ -103,10 +103,11 @@ def test_outlier_view_and_points_are_reported_and_dropped_with_robust():
     noisy[2] = (p, uv)
     p, uv = noisy[5]
     noisy[5] = (p, np.roll(uv, 1, axis=0))  # each point given its neighbour's pixel: the whole view is wrong
-    flagged = calibrate_intrinsics(noisy, OPENCV_START)
+    flagged = calibrate_intrinsics(noisy, OPENCV_START, robust=False)
     assert [v["view"] for v in flagged.rejected["views"]] == ["view 6"]
     assert flagged.rejected["dropped"] is False and len(flagged.views) == 8
-    res = calibrate_intrinsics(noisy, OPENCV_START, robust=True)
+    assert sum(len(v.uv_px) for v in flagged.views) == 8 * 63
+    res = calibrate_intrinsics(noisy, OPENCV_START)
     assert [v["view"] for v in res.rejected["views"]] == ["view 6"]
     assert sorted((q["view"], q["point"]) for q in res.rejected["points"]) == [("view 3", 5), ("view 3", 17)]
     assert len(res.views) == 7 and len(res.views[2].uv_px) == 61 and 5 not in res.views[2].point_index
@@ -118,6 +119,9 @@ def test_outlier_view_and_points_are_reported_and_dropped_with_robust():
     assert np.max(np.abs(res.x - clean.x) / np.sqrt(res.covariance.diagonal())) < 1e-3  # in sigmas
     assert res.rms_px == pytest.approx(clean.rms_px, rel=1e-9)
     assert 0.15 < res.sigma_px < 0.25
+    assert clean.rejected["views"] == [] and clean.rejected["points"] == []  # nothing else rejected
+    summary = res.summary()
+    assert "outliers dropped: 1 views, 2 points" in summary and "point 17" in summary and "view 6" in summary
 
 
 def test_views_are_checked():

@@ -68,7 +68,7 @@ def test_noise_free_views_recover_the_truth(group):
     against k4, ...; a condition number of 2e13 here), so only their ratio is determined."""
     dist = np.array(DIST[group])
     res = calibrate_intrinsics(_noise_free_views(dist), START, estimate=f"k1,k2,p1,p2,k3,{group}",
-                               image_size=(1280, 960))
+                               image_size=(1280, 960), warp=False)
     np.testing.assert_allclose(res.camera_matrix, K_TRUE, rtol=1e-9)
     # rational: the refinement stops in the flat valley at a relative gain of 1e-12 (measured 3e-8 px)
     assert res.rms_px < (1e-7 if group == "rational" else 1e-9) and len(res.camera.dist_coeffs) == len(dist)
@@ -91,7 +91,7 @@ def test_left_photos_equal_opencv_with_the_same_flag(left_views, group):  # noqa
     of 3e9 for rational): both solvers stop where the sum of squares agrees to ~1e-12 relative,
     which leaves the terms 1e-5 to 2e-4 apart relative."""
     pairs = [(as_float32(v.p_view_mm), as_float32(v.uv_px)) for v in left_views]
-    res = calibrate_intrinsics(pairs, START, estimate=f"k1,k2,p1,p2,k3,{group}")
+    res = calibrate_intrinsics(pairs, START, estimate=f"k1,k2,p1,p2,k3,{group}", warp=False)
     rms, K, dist, _, _ = cv2.calibrateCamera([p.astype(np.float32) for p, _ in pairs],
                                              [uv.astype(np.float32) for _, uv in pairs], (640, 480), None, None,
                                              flags=FLAGS[group], criteria=TIGHT)
@@ -104,7 +104,7 @@ def test_left_photos_equal_opencv_with_the_same_flag(left_views, group):  # noqa
 
 def test_camera_file_keeps_all_fourteen_terms(tmp_path):
     res = calibrate_intrinsics(_noise_free_views(np.array(DIST["tilted"])), START, estimate="k1,k2,p1,p2,k3,tilted",
-                               image_size=(1280, 960))
+                               image_size=(1280, 960), warp=False)
     res.write_camera(tmp_path / "camera.yml")
     back = load_camera(tmp_path / "camera.yml")
     assert back == res.camera and len(back.dist_coeffs) == 14

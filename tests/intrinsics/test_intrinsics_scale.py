@@ -27,7 +27,7 @@ def _study_calibration():
     from calib.camera import Camera
 
     start = Camera.from_camera_matrix(np.array([[1000.0, 0, 640], [0, 1000.0, 480], [0, 0, 1]]))
-    return calibrate_intrinsics(make_views(30, 0.3, np.random.default_rng(2103)), start, image_size=IMAGE_SIZE)
+    return calibrate_intrinsics(make_views(30, 0.3, np.random.default_rng(2103)), start, image_size=IMAGE_SIZE, warp=False)
 
 
 def test_results_are_those_before():
@@ -74,7 +74,7 @@ def test_block_covariance_is_the_dense_one_and_its_quadratic_form():
     """dense() is covariance_of's matrix; G Σ Gᵀ from the blocks equals the dense product for any G."""
     rng = np.random.default_rng(5)
     vs, _ = views("opencv", ["planar"] * 6, rng)
-    res = calibrate_intrinsics([(p, uv + rng.normal(0, 0.3, uv.shape)) for p, uv in vs], OPENCV_START)
+    res = calibrate_intrinsics([(p, uv + rng.normal(0, 0.3, uv.shape)) for p, uv in vs], OPENCV_START, warp=False)
     from calib.intrinsics.model import ViewModel, start_values
     from calib.intrinsics.solver import linearise
 

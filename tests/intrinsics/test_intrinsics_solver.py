@@ -34,7 +34,7 @@ def _check_truth_opencv(res, dist=DIST_TRUE):
 def test_opencv_planar_views_recover_the_truth(n_views):
     rng = np.random.default_rng(n_views)
     vs, poses = views("opencv", ["planar"] * n_views, rng)
-    res = calibrate_intrinsics(vs, OPENCV_START, image_size=SIZE)
+    res = calibrate_intrinsics(vs, OPENCV_START, image_size=SIZE, warp=False)
     assert res.names == ("fx", "fy", "cx", "cy", "k1", "k2", "p1", "p2")
     _check_truth_opencv(res)
     for fit, T in zip(res.views, poses):
@@ -153,7 +153,7 @@ def test_schur_step_and_covariance_equal_the_dense_solution():
     np.testing.assert_allclose(np.concatenate([da, db.ravel()]), dense, rtol=1e-7, atol=1e-10)
     cov, _ = covariance_of(blocks, names, 0.5)
     np.testing.assert_allclose(cov, 0.25 * np.linalg.inv(N), rtol=1e-6, atol=1e-12 * np.abs(cov).max())
-    res = calibrate_intrinsics(noisy, OPENCV_START)
+    res = calibrate_intrinsics(noisy, OPENCV_START, warp=False)
     J, r = _dense([ViewModel("opencv", names, fixed, OPENCV_START, p, uv) for p, uv in noisy], res.x[:8],
                   res.x[8:].reshape(-1, 6))
     sigma2 = r @ r / (len(r) - len(res.x))

@@ -39,7 +39,7 @@ def opencv_calibration(views, size, flags):
 
 def test_zhang_k1_k2_equals_opencv_and_is_near_zhangs_published_result():
     views = zhang_views()
-    res = calibrate_intrinsics(views, START, estimate="k1,k2")
+    res = calibrate_intrinsics(views, START, estimate="k1,k2", warp=False)
     rms, K, dist = opencv_calibration(views, (640, 480), cv2.CALIB_ZERO_TANGENT_DIST | cv2.CALIB_FIX_K3)
     ours = [res.values[n] for n in ("fx", "fy", "cx", "cy", "k1", "k2")]
     np.testing.assert_allclose(ours, [K[0, 0], K[1, 1], K[0, 2], K[1, 2], dist[0], dist[1]], rtol=1e-6)
@@ -62,7 +62,7 @@ def left_views():
 
 def test_left_photos_equal_opencv_on_the_same_corners(left_views):
     pairs = [(as_float32(v.p_view_mm), as_float32(v.uv_px)) for v in left_views]
-    res = calibrate_intrinsics(pairs, START, estimate="k1,k2,p1,p2,k3")
+    res = calibrate_intrinsics(pairs, START, estimate="k1,k2,p1,p2,k3", warp=False)
     rms, K, dist = opencv_calibration(pairs, (640, 480), 0)
     names = ("fx", "fy", "cx", "cy", "k1", "k2", "p1", "p2", "k3")
     np.testing.assert_allclose([res.values[n] for n in names], [K[0, 0], K[1, 1], K[0, 2], K[1, 2], *dist],
@@ -73,7 +73,7 @@ def test_left_photos_equal_opencv_on_the_same_corners(left_views):
 def test_left_photos_near_the_shipped_calibration(left_views):
     """left_intrinsics.yml was calibrated with fx = fy (CALIB_FIX_ASPECT_RATIO): calib's fx and
     fy (free) are within 0.6% of it, the centre within 2 px."""
-    res = calibrate_intrinsics(left_views, START, estimate="k1,k2,p1,p2,k3")
+    res = calibrate_intrinsics(left_views, START, estimate="k1,k2,p1,p2,k3", warp=False)
     shipped = load_camera(LEFT / "left_intrinsics.yml").camera_matrix()
     K = res.camera_matrix
     np.testing.assert_allclose(np.diag(K)[:2], np.diag(shipped)[:2], rtol=6e-3)
