@@ -27,7 +27,8 @@ def _study_calibration():
     from calib.camera import Camera
 
     start = Camera.from_camera_matrix(np.array([[1000.0, 0, 640], [0, 1000.0, 480], [0, 0, 1]]))
-    return calibrate_intrinsics(make_views(30, 0.3, np.random.default_rng(2103)), start, image_size=IMAGE_SIZE, warp=False)
+    return calibrate_intrinsics(make_views(30, 0.3, np.random.default_rng(2103)), start, image_size=IMAGE_SIZE,
+                                warp=False)
 
 
 def test_results_are_those_before():
