@@ -13,7 +13,10 @@ is the median over the rounds (time.perf_counter, one call per sample). Reports 
 calibration, the ratio calib / calibrateCamera, the largest difference of the intrinsics
 between the two in units of calib's standard deviation of each, their rms, and each method's
 log-log growth exponent from the fewest to the most views (1: linear in the views). Goal
-(stated): at 20 views calib at most 1.5 x calibrateCamera. The load average is recorded: other
+(stated): at 20 views calib at most 1.5 x calibrateCamera. calib runs with warp=False (the same
+model as calibrateCamera's: a flat board); "calib warp" is its default, the board warp
+estimated too (a flat fit, then the fit with the warp from its minimum), timed alongside
+(warp ms, and its ratio to calibrateCamera). The load average is recorded: other
 processes on the machine disturb the numbers. --threads limits OpenCV and the BLAS libraries
 (default 1). Nothing asserts a speed: the numbers depend on the machine.
 """
@@ -75,13 +78,17 @@ def make_views(n_views: int, noise_px: float, rng) -> list:
     return views
 
 
-def _calib(views):
+def _calib(views, warp=False):
     from calib import calibrate_intrinsics
     from calib.camera import Camera
 
     start = Camera.from_camera_matrix(np.array([[1000.0, 0, 640], [0, 1000.0, 480], [0, 0, 1]]))
-    res = calibrate_intrinsics(views, start, image_size=IMAGE_SIZE, warp=False)
+    res = calibrate_intrinsics(views, start, image_size=IMAGE_SIZE, warp=warp)
     return np.array([res.values[n] for n in TERMS]), res.rms_px, np.array([res.sigma[n] for n in TERMS])
+
+
+def _calib_warp(views):
+    return _calib(views, warp=None)
 
 
 def _opencv(views):
@@ -94,7 +101,7 @@ def _opencv(views):
     return np.array([K[0, 0], K[1, 1], K[0, 2], K[1, 2], d[0], d[1], d[2], d[3]]), float(rms), None
 
 
-METHODS = {"calib": _calib, "calibrateCamera": _opencv}
+METHODS = {"calib": _calib, "calibrateCamera": _opencv, "calib warp": _calib_warp}
 
 
 def intrinsics_speed(view_counts, repeat: int, noise_px: float, seed: int, threads) -> dict:
@@ -114,6 +121,7 @@ def intrinsics_speed(view_counts, repeat: int, noise_px: float, seed: int, threa
             med = {m: float(np.median(v)) * 1e3 for m, v in times.items()}
             (a, rms_a, sigma), (b, rms_b, _) = out["calib"], out["calibrateCamera"]
             rows.append({"views": n, "points": 54 * n, "ms": med, "ratio": med["calib"] / med["calibrateCamera"],
+                         "warp_ratio": med["calib warp"] / med["calibrateCamera"],
                          "max_difference_sigma": float(np.max(np.abs(a - b) / sigma)),
                          "rms_px": {"calib": rms_a, "calibrateCamera": rms_b}, "load_average": load_average()})
     growth = {}
@@ -132,12 +140,13 @@ def intrinsics_speed(view_counts, repeat: int, noise_px: float, seed: int, threa
 
 def intrinsics_speed_table(data: dict) -> str:
     lines = [f"{'views':>6} {'points':>7} {'calib ms':>9} {'cv2 ms':>9} {'ratio':>6} {'max diff/sd':>12} "
-             f"{'rms calib':>10} {'rms cv2':>9} {'load':>5}"]
+             f"{'rms calib':>10} {'rms cv2':>9} {'load':>5} {'warp ms':>8} {'ratio':>6}"]
     for r in data["rows"]:
         load = "" if r["load_average"] is None else f"{r['load_average']:.2f}"
         lines.append(f"{r['views']:>6} {r['points']:>7} {r['ms']['calib']:>9.2f} {r['ms']['calibrateCamera']:>9.2f} "
                      f"{r['ratio']:>6.2f} {r['max_difference_sigma']:>12.2e} {r['rms_px']['calib']:>10.5f} "
-                     f"{r['rms_px']['calibrateCamera']:>9.5f} {load:>5}")
+                     f"{r['rms_px']['calibrateCamera']:>9.5f} {load:>5} {r['ms']['calib warp']:>8.2f} "
+                     f"{r['warp_ratio']:>6.2f}")
     for m, e in data["growth_exponent"].items():
         lines.append(f"growth exponent {m}: {e:.2f}")
     return "\n".join(lines + goal_lines(data["goals"], " x"))
