@@ -224,7 +224,9 @@ class ViewModel:
         self.names = tuple(n for n in names if n not in WARP_TERMS)
         if len(self.names) != len(self.all_names) and (extent is None or self.all_names[-2:] != WARP_TERMS):
             raise InputError("the board warp's terms come last, both, with the board's extent")
-        self._bend = None if len(self.names) == len(self.all_names) else np.repeat(board_bend(self.p, extent), 2, 0)
+        warped = len(self.names) != len(self.all_names)
+        self._bend_points = board_bend(self.p, extent) if warped else None  # (N, 2)
+        self._bend = np.repeat(self._bend_points, 2, 0) if warped else None  # (2N, 2): rows u, v of each point
         names = self.names
         if model == "opencv":
             used = [i for i, n in enumerate(OPENCV_TERMS[4:]) if n in self.names or fixed[n]]
@@ -246,13 +248,16 @@ class ViewModel:
             return self._evaluate(self.p, a, pose, jacobian)
         n = len(self.names)
         p = self.p.copy()
-        p[:, 2] += self._bend[0::2] @ a[n:]
+        p[:, 2] += self._bend_points @ a[n:]
         out = self._evaluate(p, a[:n], pose, jacobian)
         if not jacobian:
             return out
         r, B, A = out
-        dz = B[:, 3:6] @ cv2.Rodrigues(np.ascontiguousarray(pose[:3]))[0][:, 2]  # ∂uv/∂t R e_z
-        return r, B, np.hstack([A, dz[:, None] * self._bend])
+        full = np.empty((len(r), n + 2))
+        full[:, :n] = A
+        dz = B[:, 3:6] @ cv2.Rodrigues(pose[:3].copy())[0][:, 2]  # ∂uv/∂t R e_z
+        np.multiply(dz[:, None], self._bend, out=full[:, n:])
+        return r, B, full
 
     def _evaluate(self, p, a, pose, jacobian):
         if self.model == "opencv":

@@ -67,6 +67,9 @@ MAX_ROBUST_ROUNDS = 5
 #: than this fraction: what is left of the step is then ~1e-6 of every parameter's sigma.
 RELATIVE_COST_TOL = 1e-12
 _STEP_TOL = 1e-12
+#: The flat fit that starts the board warp's stops at this relative gain: near enough its
+#: minimum for the warp's basin and the outliers (the warp's fit then converges to RELATIVE_COST_TOL).
+START_COST_TOL = 1e-6
 _ZERO_RMS_PX = 1e-12
 
 
@@ -116,7 +119,7 @@ def linearise(models, a, poses):
 
 
 def refine_intrinsics(models: list, a0: np.ndarray, poses0: np.ndarray, *,
-                      max_iterations: int = MAX_ITERATIONS) -> Fit:
+                      max_iterations: int = MAX_ITERATIONS, cost_tol: float = RELATIVE_COST_TOL) -> Fit:
     """Levenberg-Marquardt over the intrinsics and every pose (module docstring).
 
     Parameters
@@ -127,6 +130,9 @@ def refine_intrinsics(models: list, a0: np.ndarray, poses0: np.ndarray, *,
     poses0 : ndarray (K, 6)
         Start poses (rvec, tvec of camera_from_view).
     max_iterations : int
+    cost_tol : float
+        Converged when a near-Gauss-Newton step lowers the sum of squares by less than this
+        fraction (default RELATIVE_COST_TOL).
 
     Returns
     -------
@@ -136,7 +142,7 @@ def refine_intrinsics(models: list, a0: np.ndarray, poses0: np.ndarray, *,
     floor = _ZERO_RMS_PX**2 * sum(len(m.obs) for m in models)  # noise-free data: at the minimum
     scale = np.concatenate([np.abs(a), np.abs(poses).ravel()]) + 1e-12
     a, poses, (residuals, blocks, _), iterations = schur_levenberg_marquardt(
-        lambda a, b: linearise(models, a, b), a, poses, scale=scale, cost_tol=RELATIVE_COST_TOL, step_tol=_STEP_TOL,
+        lambda a, b: linearise(models, a, b), a, poses, scale=scale, cost_tol=cost_tol, step_tol=_STEP_TOL,
         max_iterations=max_iterations, floor=floor)
     return Fit(a, poses, residuals, blocks, iterations)
 
@@ -267,7 +273,7 @@ def _calibrate(views, camera, model, estimate, robust, image_size, warp) -> Intr
     point_index = [np.arange(len(v.p_view_mm)) for v in views]
     setup = (model, fixed, camera, None)
     fit, kept, rejected = _fit_dropping_outliers(views, point_index, base, setup, np.array([values[n] for n in base]),
-                                                 poses, robust)
+                                                 poses, robust, RELATIVE_COST_TOL if extent is None else START_COST_TOL)
     views, point_index = [views[k] for k in kept], [point_index[k] for k in kept]
     result = None
     if extent is not None:  # from the flat minimum, the outliers dropped: the warp's basin (module docstring)
@@ -301,7 +307,7 @@ def _auto_extent(views):
         return None
 
 
-def _fit_dropping_outliers(views, point_index, names, setup, a, poses, robust):
+def _fit_dropping_outliers(views, point_index, names, setup, a, poses, robust, cost_tol=RELATIVE_COST_TOL):
     """The fit, the indices of the views kept and ``rejected``: with ``robust`` the outliers are
     dropped and the fit repeated from its solution until none is left (MAX_ROBUST_ROUNDS at
     most); ``point_index`` (each view's points used) is updated in place."""
@@ -312,7 +318,7 @@ def _fit_dropping_outliers(views, point_index, names, setup, a, poses, robust):
         current = [views[k] for k in kept]
         models = [ViewModel(model, names, fixed, camera, v.p_view_mm[point_index[k]], v.uv_px[point_index[k]],
                             extent) for k, v in zip(kept, current)]
-        fit = refine_intrinsics(models, a, poses)
+        fit = refine_intrinsics(models, a, poses, cost_tol=cost_tol)
         stats, bad_views, bad_points = _outliers(current, fit, [point_index[k] for k in kept])
         rejected.update(stats)
         if not robust or not (bad_views or bad_points):
