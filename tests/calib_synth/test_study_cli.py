@@ -19,6 +19,7 @@ from calib_synth import studies
 REPO = Path(__file__).resolve().parents[2]
 NAMES = ["throughput", "points", "ellipse-bias", "crlb", "speed", "robust", "handeye", "cartesian", "handeye-sigma",
          "handeye-real", "slit-motion", "slit-sensors", "handeye-speed", "intrinsics", "intrinsics-accuracy",
+         "intrinsics-warp",
          "markers", "huge", "scale", "fuzz"]
 #: The studies that read photos, and a path that their missing-data error names.
 NEED_PHOTOS = {"throughput": "tests/data/images/opencv_chessboard_9x6",

@@ -30,3 +30,21 @@ def test_intrinsics_study_runs_and_both_methods_reach_the_same_minimum():
     assert math.isclose(e, math.log(hi["ms"]["calib"] / lo["ms"]["calib"]) / math.log(10 / 6))
     assert [g["met"] for g in data["goals"]] == [None]  # 20 views not measured
     assert "growth exponent calib" in proc.stderr
+
+
+def test_intrinsics_warp_study_recovers_the_bend_and_counts_false_rejections(tmp_path):
+    proc = subprocess.run([sys.executable, "-m", "calib_synth.study", "intrinsics-warp", "--views", "8", "--trials", "4",
+                           "--real", str(tmp_path), "--json", "-"], cwd=REPO, capture_output=True, text=True,
+                          timeout=300)
+    assert proc.returncode == 0, proc.stderr
+    data = json.loads(proc.stdout)
+    (row,) = data["rows"]
+    assert row["views"] == 8 and row["points"] == 8 * 63 and data["real"] == []  # no set in the empty folder
+    assert row["exact_warp_error_mm"] < 1e-9 and row["exact_relative_error"] < 1e-9
+    assert set(row["rmse_over_crlb"]) == {"warp_x", "warp_y", "fx", "fy", "cx", "cy"}
+    assert all(v > 0 for v in row["crlb"].values()) and 0 <= row["false_rejections"] <= row["points"] * 4
+    assert data["goals"][0]["met"] is True
+    assert "RMSE/CRLB" in proc.stderr
+    bad = subprocess.run([sys.executable, "-m", "calib_synth.study", "intrinsics-warp", "--bow", "1"], cwd=REPO,
+                         capture_output=True, text=True, timeout=300)
+    assert bad.returncode != 0 and "--bow" in bad.stderr and "Traceback" not in bad.stderr
