@@ -110,6 +110,8 @@ class IntrinsicsResult:
     board_extent : (ndarray (2,), ndarray (2,)) or None
         With the board warp estimated (``names`` ends with warp_x, warp_y): the board's centre
         and half-widths in x and y, mm (:func:`calib.intrinsics.model.board_extent`).
+    cross_validation : CrossValidation or None
+        The check of the lens model (:mod:`calib.intrinsics.crossval`); None when not run.
     """
 
     model: str
@@ -126,6 +128,7 @@ class IntrinsicsResult:
     image_size: tuple
     warnings: list = field(default_factory=list)
     board_extent: tuple | None = None
+    cross_validation: object = None
     _maps: dict = field(default_factory=dict, init=False, repr=False, compare=False)  # projection_sigma_map's
     _dense: np.ndarray | None = field(default=None, init=False, repr=False, compare=False)  # covariance, once made
 
@@ -226,6 +229,7 @@ class IntrinsicsResult:
                                                    "matrix": self.covariance_blocks.intrinsics.tolist()},
                "sigma_px": self.sigma_px, "projection_sigma_px": self.projection_sigma(distance_mm)}
         d["uncertainty"] = unc
+        d["cross_validation"] = self.cross_validation.to_dict() if self.cross_validation is not None else None
         return d
 
     def to_json(self, indent: int = 2) -> str:
@@ -247,7 +251,10 @@ class IntrinsicsResult:
         if w is not None:
             lines.append(f"  board warp (bow, mm): x {w['x_mm']:.4g} ± {w['sigma_x_mm']:.2g}, y {w['y_mm']:.4g} ± "
                          f"{w['sigma_y_mm']:.2g}; the board's centre {w['centre_mm']:.4g} mm off its plane")
-        return "\n".join(lines + self.outlier_lines() + self.view_table())
+        lines += self.outlier_lines()
+        if self.cross_validation is not None:
+            lines.append(self.cross_validation.summary_line())
+        return "\n".join(lines + self.view_table())
 
     def outlier_lines(self, most: int = 10) -> list:
         """The summary's lines of the outliers: their count, and the views and (up to ``most``)

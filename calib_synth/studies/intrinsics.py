@@ -83,7 +83,7 @@ def _calib(views, warp=False):
     from calib.camera import Camera
 
     start = Camera.from_camera_matrix(np.array([[1000.0, 0, 640], [0, 1000.0, 480], [0, 0, 1]]))
-    res = calibrate_intrinsics(views, start, image_size=IMAGE_SIZE, warp=warp)
+    res = calibrate_intrinsics(views, start, image_size=IMAGE_SIZE, warp=warp, validation=False)  # no check
     return np.array([res.values[n] for n in TERMS]), res.rms_px, np.array([res.sigma[n] for n in TERMS])
 
 

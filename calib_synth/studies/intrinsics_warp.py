@@ -118,17 +118,17 @@ def render_row(n_views: int, bow, trials: int, sigma_px: float, rng) -> dict:
 
     uvs, poses, p = bent_views(n_views, bow, rng)
     truth = np.array(list(bow) + [1100.0, 1090.0, 650.0, 470.0])
-    exact = calibrate_intrinsics([(p, uv) for uv in uvs], image_size=SIZE)
+    exact = calibrate_intrinsics([(p, uv) for uv in uvs], image_size=SIZE, validation=False)
     err = np.abs(_values(exact) - truth)
     bound = crlb(p, poses, bow, sigma_px)
     est, flat, reported, dropped = [], [], [], 0
     for _ in range(trials):
         noisy = [(p, uv + rng.normal(0.0, sigma_px, uv.shape)) for uv in uvs]
-        r = calibrate_intrinsics(noisy, image_size=SIZE)
+        r = calibrate_intrinsics(noisy, image_size=SIZE, validation=False)
         est.append(_values(r))
         reported.append([r.sigma[n] for n in TERMS])
         dropped += len(r.rejected["points"]) + len(p) * len(r.rejected["views"])
-        flat.append(_values(calibrate_intrinsics(noisy, image_size=SIZE, warp=False)))
+        flat.append(_values(calibrate_intrinsics(noisy, image_size=SIZE, warp=False, validation=False)))
     est, flat, reported = np.array(est), np.array(flat), np.array(reported)
     b = np.array([bound[n] for n in TERMS])
     rmse = np.sqrt(np.mean((est - truth) ** 2, axis=0))
@@ -157,8 +157,8 @@ def real_rows(data: str) -> list:
             continue
         mask = load_mask(str(masks / mask_dir / "mask.yaml"))
         views = views_from_detections(detect_all(paths, mask), mask)[0]
-        flat = calibrate_intrinsics(views, warp=False)
-        bent = calibrate_intrinsics(views, warp=True)
+        flat = calibrate_intrinsics(views, warp=False, validation=False)
+        bent = calibrate_intrinsics(views, warp=True, validation=False)
         w = bent.board_warp
         shift = {n: bent.values[n] - flat.values[n] for n in TERMS[2:]}
         rows.append({"set": name, "views": len(views), "rms_flat_px": flat.rms_px, "rms_warp_px": bent.rms_px,

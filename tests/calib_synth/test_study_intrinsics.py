@@ -33,8 +33,8 @@ def test_intrinsics_study_runs_and_both_methods_reach_the_same_minimum():
 
 
 def test_intrinsics_warp_study_recovers_the_bend_and_counts_false_rejections(tmp_path):
-    proc = subprocess.run([sys.executable, "-m", "calib_synth.study", "intrinsics-warp", "--views", "8", "--trials", "4",
-                           "--real", str(tmp_path), "--json", "-"], cwd=REPO, capture_output=True, text=True,
+    proc = subprocess.run([sys.executable, "-m", "calib_synth.study", "intrinsics-warp", "--views", "8", "--trials",
+                           "4", "--real", str(tmp_path), "--json", "-"], cwd=REPO, capture_output=True, text=True,
                           timeout=300)
     assert proc.returncode == 0, proc.stderr
     data = json.loads(proc.stdout)
