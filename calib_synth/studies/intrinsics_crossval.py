@@ -70,9 +70,10 @@ def run_trial(camera, n_views: int, sigma_px: float, rng) -> dict:
     p = target_points("planar")
     poses = draw_views(camera, p, n_views, rng)
     exact = [(p, camera.project(apply_transform(T, p))) for T in poses]
-    model_error = calibrate_intrinsics(exact, image_size=IMAGE_SIZE, validation=False).rms_px
+    model_error = calibrate_intrinsics(exact, image_size=IMAGE_SIZE, validation=False, warp=False,
+                                       robust=False).rms_px
     noisy = [(q, uv + rng.normal(0.0, sigma_px, uv.shape)) for q, uv in exact]
-    check = calibrate_intrinsics(noisy, image_size=IMAGE_SIZE).cross_validation
+    check = calibrate_intrinsics(noisy, image_size=IMAGE_SIZE, warp=False, robust=False).cross_validation
     return {"model_error_rms_px": model_error, "ratio": check.ratio, "flagged": check.flagged,
             "observed_rms_px": check.observed_rms_px, "predicted_rms_px": check.predicted_rms_px,
             "seconds": check.seconds}

@@ -18,7 +18,7 @@ SIZE = (1280, 960)
 
 def test_noise_free_views_give_halves_that_agree_to_rounding():
     vs, _ = views("opencv", ["planar"] * 10, np.random.default_rng(0))
-    r = calibrate_intrinsics(vs, image_size=SIZE)
+    r = calibrate_intrinsics(vs, image_size=SIZE, warp=False)
     c = r.cross_validation
     assert c.folds == 2 and c.groups[0] == [f"view {k}" for k in range(1, 11, 2)]
     assert np.nanmax(c.diff.magnitude_px) < 1e-9 and c.observed_rms_px < 1e-10
@@ -27,17 +27,17 @@ def test_noise_free_views_give_halves_that_agree_to_rounding():
     assert set(d) >= {"ratio", "observed_rms_px", "predicted_rms_px", "seconds", "pairs", "flagged", "limit"}
     assert d["pairs"][0]["center"].keys() == {"observed_px", "predicted_px"}
     json.dumps(d)
-    assert calibrate_intrinsics(vs, image_size=SIZE, validation=False).cross_validation is None
-    assert calibrate_intrinsics(vs, image_size=SIZE, validation=False).to_dict()["cross_validation"] is None
+    assert calibrate_intrinsics(vs, image_size=SIZE, validation=False, warp=False).cross_validation is None
+    assert calibrate_intrinsics(vs, image_size=SIZE, validation=False, warp=False).to_dict()["cross_validation"] is None
 
 
 def test_the_halves_are_the_calibrations_of_their_views_alone():
     rng = np.random.default_rng(3)
     vs, _ = views("opencv", ["planar"] * 8, rng)
     noisy = [(p, uv + rng.normal(0, 0.3, uv.shape)) for p, uv in vs]
-    r = calibrate_intrinsics(noisy, image_size=SIZE, validation=False)
+    r = calibrate_intrinsics(noisy, image_size=SIZE, validation=False, warp=False)
     camera, cov = refit_views(r, [0, 2, 4, 6])
-    alone = calibrate_intrinsics(noisy[0::2], image_size=SIZE, validation=False)
+    alone = calibrate_intrinsics(noisy[0::2], image_size=SIZE, validation=False, warp=False)
     names = r.names
     assert np.allclose(intrinsic_values(camera, "opencv", names), intrinsic_values(alone.camera, "opencv", names),
                        rtol=1e-7, atol=1e-9)
@@ -52,7 +52,7 @@ def test_the_ratio_is_the_difference_over_its_predicted_sigma():
     obs, pred, ratio = [], [], []
     for _ in range(25):
         noisy = [(p, uv + rng.normal(0, 0.3, uv.shape)) for p, uv in vs]
-        c = calibrate_intrinsics(noisy, image_size=SIZE).cross_validation
+        c = calibrate_intrinsics(noisy, image_size=SIZE, warp=False).cross_validation
         obs.append(c.observed_rms_px**2)
         pred.append(c.predicted_rms_px**2)
         ratio.append(c.ratio)
@@ -69,13 +69,14 @@ def test_a_lens_the_model_cannot_follow_is_flagged_with_one_line():
     p = target_points("planar")
     noisy = [(p, camera.project(apply_transform(T, p)) + rng.normal(0, 0.2, (len(p), 2)))
              for T in draw_views(camera, p, 20, rng)]
-    r = calibrate_intrinsics(noisy, image_size=SIZE)
+    # the flat board and every point kept: dropping outliers would drop the corners the model misses
+    r = calibrate_intrinsics(noisy, image_size=SIZE, warp=False, robust=False)
     assert r.cross_validation.ratio > RATIO_LIMIT
     lines = [w for w in r.warnings if w.startswith("the lens model (or the board) does not fit the data")]
     assert len(lines) == 1 and "--estimate" in lines[0] and "--model" in lines[0] and "--warp" in lines[0]
     assert "does NOT fit" in r.summary()
     # with k3 and the rational terms the model is the lens: no flag
-    r = calibrate_intrinsics(noisy, image_size=SIZE, estimate="k1,k2,p1,p2,k3,rational")
+    r = calibrate_intrinsics(noisy, image_size=SIZE, estimate="k1,k2,p1,p2,k3,rational", warp=False, robust=False)
     assert not r.cross_validation.flagged
 
 
@@ -83,12 +84,12 @@ def test_k_folds_and_too_few_views():
     rng = np.random.default_rng(4)
     vs, _ = views("opencv", ["planar"] * 9, rng)
     noisy = [(p, uv + rng.normal(0, 0.3, uv.shape)) for p, uv in vs]
-    r = calibrate_intrinsics(noisy, image_size=SIZE)
+    r = calibrate_intrinsics(noisy, image_size=SIZE, warp=False)
     c = cross_validate(r, folds=3)
     assert [g[0] for g in c.groups] == ["view 1", "view 2", "view 3"] and len(c.pairs) == 3
     assert c.ratio == pytest.approx(np.sqrt(np.mean([p["ratio"] ** 2 for p in c.pairs])), rel=1e-9)
     assert cross_validate(r, folds=2, fit_rotation=False).pairs[0]["diff"]["rotation_deg"] == 0.0
-    few = calibrate_intrinsics(noisy[:3], image_size=SIZE)
+    few = calibrate_intrinsics(noisy[:3], image_size=SIZE, warp=False)
     assert few.cross_validation.ratio is None and "at least 2" in few.cross_validation.reason
     assert "not run" in few.summary()
 
@@ -103,7 +104,7 @@ def test_the_flag_rates_on_a_small_seeded_set():
 def test_camera_with_keeps_the_check_camera_model():
     """refit_views' camera is an opencv camera of the estimated terms (what compare differentiates)."""
     vs, _ = views("opencv", ["planar"] * 6, np.random.default_rng(0))
-    r = calibrate_intrinsics(vs, image_size=SIZE, validation=False)
+    r = calibrate_intrinsics(vs, image_size=SIZE, validation=False, warp=False)
     camera, _ = refit_views(r, [0, 1, 2])
     again = camera_with(camera, "opencv", r.names, intrinsic_values(camera, "opencv", r.names))
     assert np.allclose(again.camera_matrix(), camera.camera_matrix(), rtol=1e-12)
@@ -113,7 +114,7 @@ def test_tsai_halves_agree_noise_free_and_a_missing_kappa1_is_flagged():
     from intrinsics_scenes import TSAI_START
 
     vs, _ = views("tsai", ["planar"] * 8 + ["3d"] * 2, np.random.default_rng(0))
-    r = calibrate_intrinsics(vs, TSAI_START, model="tsai", image_size=SIZE)
+    r = calibrate_intrinsics(vs, TSAI_START, model="tsai", image_size=SIZE, warp=False)
     assert r.names == ("f", "sx", "cx", "cy", "kappa1") and np.nanmax(r.cross_validation.diff.magnitude_px) < 1e-9
-    held = calibrate_intrinsics(vs, TSAI_START, model="tsai", estimate="f,cx,cy", image_size=SIZE)
+    held = calibrate_intrinsics(vs, TSAI_START, model="tsai", estimate="f,cx,cy", image_size=SIZE, warp=False)
     assert held.cross_validation.flagged and held.cross_validation.observed_rms_px > 1.0
