@@ -27,6 +27,7 @@ import calib_synth.studies.huge
 import calib_synth.studies.intrinsics
 import calib_synth.studies.intrinsics_accuracy
 import calib_synth.studies.intrinsics_crossval
+import calib_synth.studies.intrinsics_warp
 import calib_synth.studies.markers
 import calib_synth.studies.points
 import calib_synth.studies.rig
@@ -42,7 +43,8 @@ import calib_synth.studies.work_point
 STUDIES = tuple(getattr(calib_synth.studies, m) for m in (
     "throughput", "points", "ellipse_bias", "crlb", "speed", "robust", "handeye", "cartesian", "handeye_sigma",
     "handeye_real", "handeye_kinhec", "slit_motion", "slit_sensors", "handeye_speed", "intrinsics",
-    "intrinsics_accuracy", "intrinsics_crossval", "markers", "huge", "scale", "fuzz", "rig", "check_drift",
+    "intrinsics_accuracy", "intrinsics_crossval", "intrinsics_warp", "markers", "huge", "scale", "fuzz", "rig",
+    "check_drift",
     "work_point"))
 #: Study name (the subcommand) -> its module.
 BY_NAME = {study.NAME: study for study in STUDIES}

@@ -19,9 +19,10 @@ The covariance of the whole parameter vector (:mod:`calib.intrinsics.model`) is
 
 Outliers: the pooled robust sigma of the residual components is ``1.4826 · median |r|`` (the
 MAD about zero); a view whose median residual length, or a point whose residual length,
-exceeds REJECT_SIGMAS robust sigmas (and at least REJECT_FLOOR_PX) is reported in ``rejected``
-(a few bad points do not reject their view); with ``robust=True``
-they are dropped and the fit repeated from the current solution until none is left.
+exceeds REJECT_SIGMAS robust sigmas (and at least REJECT_FLOOR_PX; a point also REJECT_SIGMAS
+of its own view's robust sigma) is reported in ``rejected``
+(a few bad points do not reject their view); by default (``robust=True``) they are dropped and
+the fit repeated from the current solution until none is left (``robust=False``: kept).
 """
 
 from __future__ import annotations
@@ -37,7 +38,15 @@ from ..errors import DegenerateConfigurationError, InputError
 from ..lsq import MAX_NORMAL_CONDITION, schur_levenberg_marquardt, schur_step, single_threaded
 from .covariance import ViewBlockCovariance
 from .crossval import CrossValidation, cross_validate_fits
-from .model import OPENCV_TERMS, ViewModel, camera_from_values, parameter_names, start_values
+from .model import (
+    OPENCV_TERMS,
+    WARP_TERMS,
+    ViewModel,
+    board_extent,
+    camera_from_values,
+    parameter_names,
+    start_values,
+)
 from .pictures import coverage_warning
 from .result import IntrinsicsResult, ViewFit
 from .start import default_camera, is_planar, start_intrinsics
@@ -59,6 +68,9 @@ MAX_ROBUST_ROUNDS = 5
 #: than this fraction: what is left of the step is then ~1e-6 of every parameter's sigma.
 RELATIVE_COST_TOL = 1e-12
 _STEP_TOL = 1e-12
+#: The flat fit that starts the board warp's stops at this relative gain: near enough its
+#: minimum for the warp's basin and the outliers (the warp's fit then converges to RELATIVE_COST_TOL).
+START_COST_TOL = 1e-6
 _ZERO_RMS_PX = 1e-12
 
 
@@ -108,7 +120,7 @@ def linearise(models, a, poses):
 
 
 def refine_intrinsics(models: list, a0: np.ndarray, poses0: np.ndarray, *,
-                      max_iterations: int = MAX_ITERATIONS) -> Fit:
+                      max_iterations: int = MAX_ITERATIONS, cost_tol: float = RELATIVE_COST_TOL) -> Fit:
     """Levenberg-Marquardt over the intrinsics and every pose (module docstring).
 
     Parameters
@@ -119,6 +131,9 @@ def refine_intrinsics(models: list, a0: np.ndarray, poses0: np.ndarray, *,
     poses0 : ndarray (K, 6)
         Start poses (rvec, tvec of camera_from_view).
     max_iterations : int
+    cost_tol : float
+        Converged when a near-Gauss-Newton step lowers the sum of squares by less than this
+        fraction (default RELATIVE_COST_TOL).
 
     Returns
     -------
@@ -128,7 +143,7 @@ def refine_intrinsics(models: list, a0: np.ndarray, poses0: np.ndarray, *,
     floor = _ZERO_RMS_PX**2 * sum(len(m.obs) for m in models)  # noise-free data: at the minimum
     scale = np.concatenate([np.abs(a), np.abs(poses).ravel()]) + 1e-12
     a, poses, (residuals, blocks, _), iterations = schur_levenberg_marquardt(
-        lambda a, b: linearise(models, a, b), a, poses, scale=scale, cost_tol=RELATIVE_COST_TOL, step_tol=_STEP_TOL,
+        lambda a, b: linearise(models, a, b), a, poses, scale=scale, cost_tol=cost_tol, step_tol=_STEP_TOL,
         max_iterations=max_iterations, floor=floor)
     return Fit(a, poses, residuals, blocks, iterations)
 
@@ -168,7 +183,9 @@ def covariance_blocks(blocks, names: tuple, sigma: float) -> tuple[ViewBlockCova
 
 
 def _outliers(views, fit, point_index):
-    """The views and points beyond REJECT_SIGMAS robust sigmas (module docstring)."""
+    """The views and points beyond REJECT_SIGMAS robust sigmas (module docstring): a point must
+    be beyond them of the pooled sigma and of its own view's (a view blurred or seen at a steep
+    angle has a wider scatter; its points within it are no gross errors)."""
     r = np.concatenate(fit.residuals)
     sigma = MAD_SCALE * float(np.median(np.abs(r))) if len(r) else 0.0
     thr = max(REJECT_SIGMAS * sigma, REJECT_FLOOR_PX)
@@ -179,13 +196,15 @@ def _outliers(views, fit, point_index):
         if median > thr:
             bad_views.append({"view": views[k].name, "median_px": median, "rms_px": float(np.sqrt(np.mean(e * e)))})
             continue
-        for i in np.flatnonzero(e > thr):
+        own = max(thr, REJECT_SIGMAS * MAD_SCALE * float(np.median(np.abs(res))))
+        for i in np.flatnonzero(e > own):
             bad_points.append({"view": views[k].name, "point": int(point_index[k][i]), "residual_px": float(e[i])})
     return {"sigma_px": sigma, "threshold_px": thr}, bad_views, bad_points
 
 
 def calibrate_intrinsics(views, camera: Camera | None = None, *, model: str = "opencv", estimate=None,
-                         robust: bool = False, image_size=None, validation: bool = True) -> IntrinsicsResult:
+                         robust: bool = True, image_size=None, warp: bool | None = None,
+                         validation: bool = True) -> IntrinsicsResult:
     """Camera intrinsics and every view's pose from many views of known points.
 
     Parameters
@@ -207,10 +226,17 @@ def calibrate_intrinsics(views, camera: Camera | None = None, *, model: str = "o
         The terms to estimate (:func:`calib.intrinsics.model.parameter_names`). Default: the
         projection terms and, for opencv, k1, k2, p1, p2; for tsai, κ1 (f, sx, cx, cy, kappa1).
     robust : bool
-        Drop the views and points in ``rejected`` and fit again (module docstring).
+        True (default): drop the views and points in ``rejected`` and fit again (module
+        docstring); False: keep them (they are still reported).
     image_size : (int, int) or None
         (width, height), px (:func:`resolve_image_size`); default the views' own, else
         ``(2 C_x, 2 C_y)`` of the camera, with a warning.
+    warp : bool or None
+        Estimate the board warp (warp_x, warp_y, mm: :mod:`calib.intrinsics.model`) with the
+        rest. None (default): when every view is of a planar board on z = 0 (spread in x and
+        y), fitted flat (with a warning) where the views do not determine the warp; True: the
+        views must be so; False: the board is taken as flat (OpenCV's model, as
+        cv2.calibrateCamera).
     validation : bool
         Run the check of the lens model (:func:`cross_validate`: two halves of the views fitted
         alone and compared over the image; ``cross_validation`` of the result, and a warning when
@@ -224,13 +250,14 @@ def calibrate_intrinsics(views, camera: Camera | None = None, *, model: str = "o
     ------
     InputError
         Bad views, an unknown term or one the model lacks, a camera that is not a Camera; no
-        camera for tsai; an image size that is bad, disagrees with the views', or is unknown.
+        camera for tsai; an image size that is bad, disagrees with the views', or is unknown;
+        the warp with views off z = 0.
     DegenerateConfigurationError
         Too few views or points, frontal or parallel views, Tsai's S_x without a non-coplanar
         view, or a near-singular system (with its condition number).
     """
     with single_threaded():  # small dense algebra: BLAS threads only wait for a core (calib.lsq)
-        result = _calibrate(views, camera, model, estimate, robust, image_size)
+        result = _calibrate(views, camera, model, estimate, robust, image_size, warp)
         if validation:
             result.cross_validation = cross_validate(result)
             check = result.cross_validation.warning()
@@ -262,7 +289,8 @@ def refit_views(result: IntrinsicsResult, indices) -> tuple:
     views = [result.views[k] for k in indices]
     names = result.names
     _check_counts([len(v.uv_px) for v in views], names)
-    models = [ViewModel(result.model, names, result.values, result.camera, v.p_view_mm, v.uv_px) for v in views]
+    models = [ViewModel(result.model, names, result.values, result.camera, v.p_view_mm, v.uv_px,
+                        result.board_extent) for v in views]
     a = np.array([result.values[n] for n in names])
     fit = refine_intrinsics(models, a, np.array([np.concatenate([v.rvec, v.tvec]) for v in views]))
     dof = sum(len(r) for r in fit.residuals) - len(names) - 6 * len(views)
@@ -281,30 +309,71 @@ def cross_validate(result: IntrinsicsResult, folds: int = 2, fit_rotation: bool 
                                    fit_rotation=fit_rotation, step_px=step_px)
 
 
-def _calibrate(views, camera, model, estimate, robust, image_size) -> IntrinsicsResult:
+def _calibrate(views, camera, model, estimate, robust, image_size, warp) -> IntrinsicsResult:
     if camera is not None and not isinstance(camera, Camera):
         raise InputError(f"Expected `camera` to be a calib.Camera (see calib.load_camera), got {type(camera).__name__}")
     if camera is None and model == "tsai":
         raise InputError("the tsai model needs a start camera (its pixel pitch, N_cx and N_fx)")
     views = as_views(views)
-    names = parameter_names(model, estimate)
+    base = parameter_names(model, estimate)
     _check_views(views)
-    _check_counts([len(v.p_view_mm) for v in views], names)
+    _check_counts([len(v.p_view_mm) for v in views], base)
     image_size, warnings = resolve_image_size(views, camera, image_size)
     if camera is None:
         camera = default_camera([(v.p_view_mm, v.uv_px) for v in views], image_size)
     fixed = start_values(model, camera)
-    pairs = [(v.p_view_mm, v.uv_px) for v in views]
-    values, poses = start_intrinsics(model, names, fixed, pairs, camera)
-    a = np.array([values[n] for n in names])
+    values, poses = start_intrinsics(model, base, fixed, [(v.p_view_mm, v.uv_px) for v in views], camera)
+    auto = warp is None
+    extent = _auto_extent(views) if auto else board_extent([v.p_view_mm for v in views]) if warp else None
     point_index = [np.arange(len(v.p_view_mm)) for v in views]
+    setup = (model, fixed, camera, None)
+    fit, kept, rejected = _fit_dropping_outliers(views, point_index, base, setup, np.array([values[n] for n in base]),
+                                                 poses, robust, RELATIVE_COST_TOL if extent is None else START_COST_TOL)
+    views, point_index = [views[k] for k in kept], [point_index[k] for k in kept]
+    result = None
+    if extent is not None:  # from the flat minimum, the outliers dropped: the warp's basin (module docstring)
+        names = base + WARP_TERMS
+        try:
+            _check_counts([len(i) for i in point_index], names, robust=bool(rejected["points"] or rejected["views"]))
+            fit_w, kept, rejected_w = _fit_dropping_outliers(views, point_index, names, setup[:3] + (extent,),
+                                                             np.concatenate([fit.a, [0.0, 0.0]]), fit.poses, robust)
+            if robust:
+                rejected_w["views"][:0], rejected_w["points"][:0] = rejected["views"], rejected["points"]
+            result = _result(model, names, fixed, camera, [views[k] for k in kept], [point_index[k] for k in kept],
+                             fit_w, rejected_w, tuple(image_size), extent)
+        except DegenerateConfigurationError as exc:
+            if not auto:
+                raise
+            warnings.append(f"the board warp is not determined by these views ({exc}): the board is taken as flat")
+    if result is None:
+        result = _result(model, base, fixed, camera, views, point_index, fit, rejected, tuple(image_size), None)
+    coverage = coverage_warning(result.image_size, np.vstack([v.uv_px for v in result.views]))
+    result.warnings[:0] = warnings
+    result.warnings += [coverage] if coverage else []
+    return result
+
+
+def _auto_extent(views):
+    """The board's extent (:func:`calib.intrinsics.model.board_extent`) when every view is of a
+    planar board on z = 0 spread in x and y, else None (the warp is then not estimated)."""
+    try:
+        return board_extent([v.p_view_mm for v in views])
+    except InputError:
+        return None
+
+
+def _fit_dropping_outliers(views, point_index, names, setup, a, poses, robust, cost_tol=RELATIVE_COST_TOL):
+    """The fit, the indices of the views kept and ``rejected``: with ``robust`` the outliers are
+    dropped and the fit repeated from its solution until none is left (MAX_ROBUST_ROUNDS at
+    most); ``point_index`` (each view's points used) is updated in place."""
+    model, fixed, camera, extent = setup
     rejected = {"views": [], "points": [], "dropped": bool(robust)}
     kept = list(range(len(views)))
     for _ in range(MAX_ROBUST_ROUNDS + 1):
         current = [views[k] for k in kept]
-        models = [ViewModel(model, names, fixed, camera, v.p_view_mm[point_index[k]], v.uv_px[point_index[k]])
-                  for k, v in zip(kept, current)]
-        fit = refine_intrinsics(models, a, poses)
+        models = [ViewModel(model, names, fixed, camera, v.p_view_mm[point_index[k]], v.uv_px[point_index[k]],
+                            extent) for k, v in zip(kept, current)]
+        fit = refine_intrinsics(models, a, poses, cost_tol=cost_tol)
         stats, bad_views, bad_points = _outliers(current, fit, [point_index[k] for k in kept])
         rejected.update(stats)
         if not robust or not (bad_views or bad_points):
@@ -324,12 +393,7 @@ def _calibrate(views, camera, model, estimate, robust, image_size) -> Intrinsics
         a, poses = fit.a, fit.poses[keep_rows]
         kept = [kept[j] for j in keep_rows]
         _check_counts([len(point_index[k]) for k in kept], names, robust=True)
-    result = _result(model, names, fixed, camera, [views[k] for k in kept], [point_index[k] for k in kept], fit,
-                     rejected, tuple(image_size))
-    coverage = coverage_warning(result.image_size, np.vstack([v.uv_px for v in result.views]))
-    result.warnings[:0] = warnings
-    result.warnings += [coverage] if coverage else []
-    return result
+    return fit, kept, rejected
 
 
 def _check_views(views) -> None:
@@ -400,7 +464,7 @@ def _check_counts(counts: list, names, robust: bool = False) -> None:
             f"residuals for {P} parameters ({len(names)} intrinsics + 6 per view); add views{need}", rank=2 * n)
 
 
-def _result(model, names, fixed, camera, views, point_index, fit, rejected, image_size) -> IntrinsicsResult:
+def _result(model, names, fixed, camera, views, point_index, fit, rejected, image_size, extent) -> IntrinsicsResult:
     values = dict(fixed)
     values.update(zip(names, fit.a.tolist()))
     solved = camera_from_values(model, values, camera)
@@ -415,7 +479,8 @@ def _result(model, names, fixed, camera, views, point_index, fit, rejected, imag
     x = np.concatenate([fit.a, fit.poses.ravel()])
     return IntrinsicsResult(model=model, names=tuple(names), camera=solved, values=values, x=x, covariance_blocks=cov,
                             sigma_px=sigma, views=fits, rejected=rejected, condition_number=cond,
-                            iterations=fit.iterations, image_size=image_size, warnings=held_terms(model, names, fixed))
+                            iterations=fit.iterations, image_size=image_size, warnings=held_terms(model, names, fixed),
+                            board_extent=extent)
 
 
 def held_terms(model: str, names, fixed: dict) -> list:

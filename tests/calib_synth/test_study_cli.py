@@ -19,7 +19,8 @@ from calib_synth import studies
 REPO = Path(__file__).resolve().parents[2]
 NAMES = ["throughput", "points", "ellipse-bias", "crlb", "speed", "robust", "handeye", "cartesian", "handeye-sigma",
          "handeye-real", "handeye-kinhec", "slit-motion", "slit-sensors", "handeye-speed", "intrinsics",
-         "intrinsics-accuracy", "intrinsics-crossval", "markers", "huge", "scale", "fuzz", "rig", "check-drift",
+         "intrinsics-accuracy", "intrinsics-crossval", "intrinsics-warp", "markers", "huge", "scale", "fuzz", "rig",
+         "check-drift",
          "work-point"]
 #: The studies that read photos, and a path that their missing-data error names.
 NEED_PHOTOS = {"throughput": "tests/data/images/opencv_chessboard_9x6",
