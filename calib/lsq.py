@@ -29,6 +29,9 @@ Its statistical stop is what the single-view results are pinned to, so it keeps 
 :func:`inverse_normal` checks the rank and conditioning of a normal matrix (column-equilibrated,
 MAX_NORMAL_CONDITION) and inverts it for a covariance.
 
+:func:`cluster_covariance` is the cluster-robust (sandwich) covariance with the small-sample
+corrections (CR2, the jackknife), the clusters being hand-eye stations or calibration views.
+
 :func:`single_threaded` runs that algebra on one BLAS thread (see there why).
 """
 
@@ -40,7 +43,7 @@ import sys
 import cv2
 import numpy as np
 
-from .errors import DegenerateConfigurationError
+from .errors import DegenerateConfigurationError, InputError
 
 #: Convergence (see :func:`levenberg_marquardt`): the Gauss–Newton step h₀ is the last
 #: when the iteration contracts (ρ ≤ 0.1) and what is left after it, ρ h₀, moves the
@@ -432,6 +435,81 @@ def inverse_normal(JtJ: np.ndarray, names) -> tuple:
     inverse = (V.T / w) @ V
     inverse *= dd
     return inverse, cond
+
+
+def cluster_covariance(scores: np.ndarray, normal_blocks: np.ndarray, *, correction: str = "cr2",
+                       leverage: bool | None = None) -> np.ndarray:
+    """Cluster-robust (sandwich) covariance, the clusters being hand-eye stations or calibration views.
+
+    Parameters
+    ----------
+    scores : ndarray (K, P)
+        ``g_k = J_kᵀ W_k r_k``: station k's weighted Jacobian times its weighted residuals at
+        the solution.
+    normal_blocks : ndarray (K, P, P)
+        ``H_k = J_kᵀ W_k J_k``; the normal matrix is ``H = Σ_k H_k``.
+    correction : {"cr2", "plain", "jackknife"}
+        The small-sample correction for the pull of each station on the fit:
+
+        - "plain": ``K/(K−1) · H⁻¹ (Σ_k g_k g_kᵀ) H⁻¹``, biased low with few stations;
+        - "cr2" (default): Bell and McCaffrey's bias-reduced form, each station's residuals
+          scaled by ``(I − P_kk)^(−1/2)`` with ``P_kk = J_k H⁻¹ J_kᵀ`` its block of the hat
+          matrix; computed in parameter space as ``u_k = (I − H_k H⁻¹)^(−1/2) g_k`` (the same
+          thing, by the push-through identity), ``H⁻¹ (Σ_k u_k u_kᵀ) H⁻¹``. Unbiased when the
+          errors are independent with equal variance; the default of ``calibrate_hand_eye``;
+        - "jackknife": ``(K−1)/K · Σ_k (δ_k − δ̄)(δ_k − δ̄)ᵀ`` with ``δ_k = (H − H_k)⁻¹ g_k``,
+          the Gauss–Newton step that leaving station k out makes: the jackknife over stations
+          of the linearised problem (conservative with few stations).
+    leverage : bool, optional
+        Older spelling: True for "jackknife", False for "plain".
+
+    Returns
+    -------
+    ndarray (P, P)
+
+    Notes
+    -----
+    Parameters of one cluster only (the pose of a calibration view) are eliminated first: with
+    the Schur complement's per-cluster blocks ``H_k = U_k − W_k V_k⁻¹ W_kᵀ`` and scores
+    ``g_k = g_a,k − W_k V_k⁻¹ g_b,k`` this is the CR2 of the shared parameters of Pustejovsky and
+    Tipton ("Small-sample methods for cluster-robust variance estimation", 2018, the absorbed
+    fixed effects), :func:`calib.intrinsics.covariance.view_scores`.
+    """
+    if leverage is not None:
+        correction = "jackknife" if leverage else "plain"
+    if correction not in ("cr2", "plain", "jackknife"):
+        raise InputError(f"`correction` must be cr2, plain or jackknife, got {correction!r}")
+    g, Hk = np.asarray(scores), np.asarray(normal_blocks)
+    K = len(g)
+    H = Hk.sum(axis=0)
+    if correction == "plain":
+        Hi = equilibrated_inverse(H)
+        return K / max(K - 1, 1) * Hi @ (g.T @ g) @ Hi
+    if correction == "jackknife":
+        d = np.array([equilibrated_inverse(H - Hk[k]) @ g[k] for k in range(K)])
+        d -= d.mean(axis=0)
+        return (K - 1) / K * d.T @ d
+    # cr2, on the equilibrated problem: H~ = D H D, g~ = D g, and V = D V~ D
+    dsc = 1.0 / np.sqrt(np.maximum(np.diag(H), 1e-300))
+    Ht = H * np.outer(dsc, dsc)
+    w, V = np.linalg.eigh(Ht)
+    if w.min() <= w.max() * 1e-15:
+        raise np.linalg.LinAlgError("singular normal matrix")
+    h_half, h_mhalf = (V * np.sqrt(w)) @ V.T, (V / np.sqrt(w)) @ V.T
+    u = np.empty_like(g, dtype=float)
+    for k in range(K):
+        S = h_mhalf @ (Hk[k] * np.outer(dsc, dsc)) @ h_mhalf  # H~^-1/2 H~_k H~^-1/2, eigenvalues in [0, 1)
+        e, Q = np.linalg.eigh((S + S.T) / 2)
+        f = 1.0 / np.sqrt(np.clip(1.0 - e, 1e-12, None))
+        u[k] = h_half @ ((Q * f) @ Q.T) @ (h_mhalf @ (dsc * g[k]))
+    Hti = (V / w) @ V.T
+    return (Hti @ (u.T @ u) @ Hti) * np.outer(dsc, dsc)
+
+
+def equilibrated_inverse(H: np.ndarray) -> np.ndarray:
+    """``H⁻¹`` of a normal matrix, inverted with its columns equilibrated (no check of its condition)."""
+    d = 1.0 / np.sqrt(np.maximum(np.diag(H), 1e-300))
+    return np.linalg.inv(H * np.outer(d, d)) * np.outer(d, d)
 
 
 def blas_libraries() -> list:

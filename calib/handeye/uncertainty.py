@@ -1,12 +1,15 @@
 """The robot-pose error model estimated from the data (REML), and the cluster-robust
-(sandwich) covariance with the stations as clusters.
+(sandwich) covariance with the stations as clusters (:func:`calib.lsq.cluster_covariance`).
 """
 
 from __future__ import annotations
 
 import numpy as np
 
-from ..errors import InputError
+from ..lsq import cluster_covariance, equilibrated_inverse
+
+__all__ = ["cluster_covariance", "estimate_error_model", "ols_covariance", "profiled_reml", "reml_terms",
+           "scaled_blocks", "whitening", "SIGMA_BOUNDS", "ROBOT_LR_THRESHOLD"]
 
 # --- the robot-pose error model, estimated from the data ------------------------------------
 #
@@ -180,76 +183,10 @@ def estimate_error_model(lin) -> dict:
             "lr": float(null - best.fun), "pixel_only_sigma_px": float(null_px)}
 
 
-def cluster_covariance(scores: np.ndarray, normal_blocks: np.ndarray, *, correction: str = "cr2",
-                       leverage: bool | None = None) -> np.ndarray:
-    """Cluster-robust (sandwich) covariance with the stations as clusters.
-
-    Parameters
-    ----------
-    scores : ndarray (K, P)
-        ``g_k = J_kᵀ W_k r_k``: station k's weighted Jacobian times its weighted residuals at
-        the solution.
-    normal_blocks : ndarray (K, P, P)
-        ``H_k = J_kᵀ W_k J_k``; the normal matrix is ``H = Σ_k H_k``.
-    correction : {"cr2", "plain", "jackknife"}
-        The small-sample correction for the pull of each station on the fit:
-
-        - "plain": ``K/(K−1) · H⁻¹ (Σ_k g_k g_kᵀ) H⁻¹``, biased low with few stations;
-        - "cr2" (default): Bell and McCaffrey's bias-reduced form, each station's residuals
-          scaled by ``(I − P_kk)^(−1/2)`` with ``P_kk = J_k H⁻¹ J_kᵀ`` its block of the hat
-          matrix; computed in parameter space as ``u_k = (I − H_k H⁻¹)^(−1/2) g_k`` (the same
-          thing, by the push-through identity), ``H⁻¹ (Σ_k u_k u_kᵀ) H⁻¹``. Unbiased when the
-          errors are independent with equal variance; the default of ``calibrate_hand_eye``;
-        - "jackknife": ``(K−1)/K · Σ_k (δ_k − δ̄)(δ_k − δ̄)ᵀ`` with ``δ_k = (H − H_k)⁻¹ g_k``,
-          the Gauss–Newton step that leaving station k out makes: the jackknife over stations
-          of the linearised problem (conservative with few stations).
-    leverage : bool, optional
-        Older spelling: True for "jackknife", False for "plain".
-
-    Returns
-    -------
-    ndarray (P, P)
-    """
-    if leverage is not None:
-        correction = "jackknife" if leverage else "plain"
-    if correction not in ("cr2", "plain", "jackknife"):
-        raise InputError(f"`correction` must be cr2, plain or jackknife, got {correction!r}")
-    g, Hk = np.asarray(scores), np.asarray(normal_blocks)
-    K = len(g)
-    H = Hk.sum(axis=0)
-    if correction == "plain":
-        Hi = _inv_normal(H)
-        return K / max(K - 1, 1) * Hi @ (g.T @ g) @ Hi
-    if correction == "jackknife":
-        d = np.array([_inv_normal(H - Hk[k]) @ g[k] for k in range(K)])
-        d -= d.mean(axis=0)
-        return (K - 1) / K * d.T @ d
-    # cr2, on the equilibrated problem: H~ = D H D, g~ = D g, and V = D V~ D
-    dsc = 1.0 / np.sqrt(np.maximum(np.diag(H), 1e-300))
-    Ht = H * np.outer(dsc, dsc)
-    w, V = np.linalg.eigh(Ht)
-    if w.min() <= w.max() * 1e-15:
-        raise np.linalg.LinAlgError("singular normal matrix")
-    h_half, h_mhalf = (V * np.sqrt(w)) @ V.T, (V / np.sqrt(w)) @ V.T
-    u = np.empty_like(g, dtype=float)
-    for k in range(K):
-        S = h_mhalf @ (Hk[k] * np.outer(dsc, dsc)) @ h_mhalf  # H~^-1/2 H~_k H~^-1/2, eigenvalues in [0, 1)
-        e, Q = np.linalg.eigh((S + S.T) / 2)
-        f = 1.0 / np.sqrt(np.clip(1.0 - e, 1e-12, None))
-        u[k] = h_half @ ((Q * f) @ Q.T) @ (h_mhalf @ (dsc * g[k]))
-    Hti = (V / w) @ V.T
-    return (Hti @ (u.T @ u) @ Hti) * np.outer(dsc, dsc)
-
-
-def _inv_normal(H: np.ndarray) -> np.ndarray:
-    d = 1.0 / np.sqrt(np.maximum(np.diag(H), 1e-300))
-    return np.linalg.inv(H * np.outer(d, d)) * np.outer(d, d)
-
-
 def ols_covariance(lin, deg, mm, sigma_px) -> np.ndarray:
     """Covariance of the robot-exact (unweighted) estimate under the robot error model:
     ``H⁻¹ (Σ_k J_kᵀ V_k J_k) H⁻¹`` with ``H = Σ_k J_kᵀ J_k``."""
     d = np.r_[np.full(3, np.radians(deg)), np.full(3, mm)] ** 2
-    Hi = _inv_normal(lin["JtJ"].sum(axis=0))
+    Hi = equilibrated_inverse(lin["JtJ"].sum(axis=0))
     meat = sigma_px**2 * lin["JtJ"].sum(axis=0) + np.einsum("kip,i,kiq->pq", lin["GtJ"], d, lin["GtJ"])
     return Hi @ meat @ Hi
