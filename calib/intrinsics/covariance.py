@@ -15,13 +15,38 @@ so S⁻¹, the Y_k and the V_k⁻¹ hold all of it in O(K) numbers, where the de
 
 (expand the blocks above), which is how the projection uncertainty of a calibration of many
 views is computed (:mod:`calib.intrinsics.projection`).
+
+Errors shared within a view. ``σ² S⁻¹`` holds when the pixel errors are independent. A bent
+board, blur, a lens the model cannot follow or a corner detector's bias make errors shared by
+the points of a view, which averaging within the view cannot remove: then the views, not the
+points, are the independent units. The cluster-robust (sandwich) covariance with the views as
+clusters measures the spread of the intrinsics from the spread of the views' scores (the
+gradient of each view's squared residuals by the intrinsics, its pose eliminated, as the fit
+eliminates it)::
+
+    S_k = U_k − W_k V_k⁻¹ W_kᵀ,   g_k = A_kᵀ r_k − W_k V_k⁻¹ B_kᵀ r_k,   Σ_aa = S⁻¹ (Σ_k u_k u_kᵀ) S⁻¹
+
+with ``u_k = (I − S_k S⁻¹)^(−1/2) g_k``, Bell and McCaffrey's CR2 correction for the pull of
+each view on the fit (:func:`calib.lsq.cluster_covariance`): unbiased when the errors are in
+fact independent, and growing with the errors shared within views. The poses keep their own
+part ``σ² V_k⁻¹`` and follow the intrinsics through ``Y_k``::
+
+    Σ_ab_k = −Σ_aa Y_k,   Σ_bb_kl = δ_kl σ² V_k⁻¹ + Y_kᵀ Σ_aa Y_l
+
+(the same blocks, with ``σ² S⁻¹`` replaced by the sandwich's ``Σ_aa``).
 """
 
 from __future__ import annotations
 
 import numpy as np
 
-__all__ = ["ViewBlockCovariance"]
+from ..lsq import cluster_covariance
+
+__all__ = ["ViewBlockCovariance", "view_scores", "COVARIANCE_METHODS", "clustered"]
+
+#: How the covariance of the intrinsics is estimated: "cr2", the view-clustered sandwich with
+#: the CR2 correction (the default); "iid", ``σ² S⁻¹``, independent pixel errors.
+COVARIANCE_METHODS = ("cr2", "iid")
 
 
 class ViewBlockCovariance:
@@ -37,10 +62,25 @@ class ViewBlockCovariance:
         The inverse pose blocks.
     scale : float
         σ², px²: the covariance is ``scale`` times the inverse normal matrix.
+    intrinsics : ndarray (P, P), optional
+        ``Σ_aa``, when it is not ``scale · S⁻¹`` (the view-clustered sandwich, module docstring).
+    method : str
+        How ``Σ_aa`` was estimated (:data:`COVARIANCE_METHODS`).
     """
 
-    def __init__(self, S_inv: np.ndarray, Y: np.ndarray, V_inv: np.ndarray, scale: float):
+    def __init__(self, S_inv: np.ndarray, Y: np.ndarray, V_inv: np.ndarray, scale: float,
+                 intrinsics: np.ndarray | None = None, method: str = "iid"):
         self.S_inv, self.Y, self.V_inv, self.scale = S_inv, Y, V_inv, float(scale)
+        self._aa = S_inv * self.scale if intrinsics is None else np.asarray(intrinsics, dtype=float)
+        self.method = method
+
+    def with_intrinsics(self, intrinsics: np.ndarray, method: str) -> ViewBlockCovariance:
+        """The same blocks with ``Σ_aa`` replaced (module docstring)."""
+        return ViewBlockCovariance(self.S_inv, self.Y, self.V_inv, self.scale, intrinsics, method)
+
+    def iid(self) -> ViewBlockCovariance:
+        """The model covariance ``σ² (JᵀJ)⁻¹`` of independent pixel errors."""
+        return ViewBlockCovariance(self.S_inv, self.Y, self.V_inv, self.scale)
 
     @property
     def n_intrinsics(self) -> int:
@@ -58,13 +98,14 @@ class ViewBlockCovariance:
 
     @property
     def intrinsics(self) -> np.ndarray:
-        """The (P, P) block of the intrinsics, ``scale · S⁻¹``: the leading block of :meth:`dense`, bitwise."""
-        return self.S_inv * self.scale
+        """The (P, P) block of the intrinsics, ``Σ_aa`` (``scale · S⁻¹`` for "iid"): the leading
+        block of :meth:`dense`, bitwise."""
+        return self._aa.copy()
 
     def dense(self) -> np.ndarray:
         """The whole (P + 6K, P + 6K) matrix (O(K²) memory: 0.3 GB at 1000 views)."""
         P, K = self.n_intrinsics, self.n_views
-        Saa = self.S_inv
+        Saa = self._aa
         Z = self.Y.transpose(1, 0, 2).reshape(P, 6 * K)  # [Y_1 ... Y_K]
         cov = np.empty((P + 6 * K, P + 6 * K))
         cov[:P, :P] = Saa
@@ -73,8 +114,8 @@ class ViewBlockCovariance:
         cov[P:, P:] = Z.T @ Saa @ Z
         for k in range(K):
             s = slice(P + 6 * k, P + 6 * k + 6)
-            cov[s, s] += self.V_inv[k]
-        return cov * self.scale
+            cov[s, s] += self.V_inv[k] * self.scale
+        return cov
 
     def quadratic_form(self, G_a: np.ndarray, H: np.ndarray, D: np.ndarray) -> np.ndarray:
         """``G Σ Gᵀ`` for stacks of G (module docstring), from its sums over the views.
@@ -93,10 +134,53 @@ class ViewBlockCovariance:
         ndarray (M, r, r)
         """
         E = G_a - H
-        return (np.einsum("mip,pq,mjq->mij", E, self.S_inv, E) + D) * self.scale
+        return np.einsum("mip,pq,mjq->mij", E, self._aa, E) + D * self.scale
 
     def pose_terms(self, k: int, G_k: np.ndarray, H: np.ndarray, D: np.ndarray) -> None:
         """Add view k's ``G_k Y_kᵀ`` to H (M, r, P) and ``G_k V_k⁻¹ G_kᵀ`` to D (M, r, r), in place;
         ``G_k`` (M, r, 6) are the columns of its pose."""
         H += G_k @ self.Y[k].T
         D += (G_k @ self.V_inv[k]) @ G_k.transpose(0, 2, 1)
+
+
+def view_scores(models, a: np.ndarray, poses: np.ndarray, V_inv: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Each view's score and Schur block by the intrinsics, its pose eliminated (module docstring).
+
+    Parameters
+    ----------
+    models : list of ViewModel
+    a : ndarray (P,)
+        The intrinsics at the minimum.
+    poses : ndarray (K, 6)
+    V_inv : ndarray (K, 6, 6)
+        The inverse pose blocks ``(B_kᵀ B_k)⁻¹``.
+
+    Returns
+    -------
+    scores : ndarray (K, P)
+        ``g_k = A_kᵀ r_k − W_k V_k⁻¹ B_kᵀ r_k``, px².
+    blocks : ndarray (K, P, P)
+        ``S_k = A_kᵀ A_k − W_k V_k⁻¹ W_kᵀ``; their sum is the Schur complement S.
+    """
+    P = len(a)
+    scores, blocks = np.empty((len(models), P)), np.empty((len(models), P, P))
+    for k, (m, pose) in enumerate(zip(models, poses)):
+        r, B, A = m.evaluate(a, pose)
+        Y = (A.T @ B) @ V_inv[k]
+        scores[k] = A.T @ r - Y @ (B.T @ r)
+        blocks[k] = A.T @ A - Y @ (B.T @ A)
+    return scores, 0.5 * (blocks + blocks.transpose(0, 2, 1))
+
+
+def clustered(cov: ViewBlockCovariance, models, a: np.ndarray, poses: np.ndarray,
+              method: str = "cr2") -> ViewBlockCovariance:
+    """``cov`` (the iid blocks of the fit) with ``Σ_aa`` estimated by ``method`` (:data:`COVARIANCE_METHODS`).
+
+    "cr2": the view-clustered sandwich with the CR2 correction (module docstring); with fewer
+    views than intrinsics + 1 (the sandwich's rank is at most K − 1) it keeps "iid".
+    """
+    if method == "iid" or cov.n_views <= cov.n_intrinsics:
+        return cov.iid()
+    scores, blocks = view_scores(models, a, poses, cov.V_inv)
+    sandwich = cluster_covariance(scores, blocks, correction="cr2")
+    return cov.with_intrinsics(0.5 * (sandwich + sandwich.T), method)

@@ -38,6 +38,7 @@ from ..checks import check_array, check_image_size, check_transform
 from ..errors import InputError
 from ..transforms import rvec_from_matrix
 from .covariance import ViewBlockCovariance
+from .foldover import beyond_fold
 from .model import OPENCV_TERMS, TSAI_TERMS, dist_length
 
 __all__ = ["INTRINSIC_NAMES", "camera_with", "check_image_size", "intrinsic_values", "project_with_jacobian",
@@ -224,7 +225,8 @@ def projection_sigma_px(camera: Camera, model: str, names, cov: np.ndarray, came
     Returns
     -------
     ndarray, shape (M,)
-        sqrt of the largest eigenvalue of the 2 × 2 covariance of the projection, px.
+        sqrt of the largest eigenvalue of the 2 × 2 covariance of the projection, px; NaN beyond
+        the valid radius of the distortion, where no ray reaches (:mod:`calib.intrinsics.foldover`).
 
     Raises
     ------
@@ -236,6 +238,7 @@ def projection_sigma_px(camera: Camera, model: str, names, cov: np.ndarray, came
     out = np.empty(len(uv))
     for s in range(0, len(uv), _CHUNK):
         out[s:s + _CHUNK] = _sigma(camera, model, names, cov, poses, uv[s:s + _CHUNK], float(distance_mm))
+    out[beyond_fold(camera, uv)] = np.nan
     return out
 
 
@@ -345,7 +348,7 @@ def projection_sigma_summary(camera: Camera, model: str, names, cov: np.ndarray,
         ``distance_mm``; ``center`` (at ((w − 1)/2, (h − 1)/2)); ``corners`` [top-left, top-right,
         bottom-right, bottom-left] (pixels (0, 0), (w − 1, 0), ...); ``edges`` [top, right, bottom,
         left] (their mid-points); ``max``: the largest σ of these points and of the default map's
-        grid. All σ in px.
+        grid. All σ in px; None beyond the valid radius of the distortion (:mod:`calib.intrinsics.foldover`).
     """
     w, h = check_image_size(image_size)
     r, b, cu, cv = w - 1.0, h - 1.0, (w - 1.0) / 2, (h - 1.0) / 2
@@ -353,5 +356,8 @@ def projection_sigma_summary(camera: Camera, model: str, names, cov: np.ndarray,
     s = projection_sigma_px(camera, model, names, cov, camera_from_view, points, distance_mm)
     grid = sigma_map if sigma_map is not None else \
         projection_sigma_map(camera, model, names, cov, camera_from_view, (w, h), distance_mm)[2]
-    return {"distance_mm": float(distance_mm), "center": float(s[0]), "corners": s[1:5].tolist(),
-            "edges": s[5:9].tolist(), "max": float(max(s.max(), grid.max()))}
+    every = np.concatenate([s, grid.ravel()])
+    every = every[np.isfinite(every)]
+    s = [float(v) if np.isfinite(v) else None for v in s]
+    return {"distance_mm": float(distance_mm), "center": s[0], "corners": s[1:5], "edges": s[5:9],
+            "max": float(every.max()) if len(every) else None}

@@ -106,6 +106,11 @@ class IntrinsicsResult:
     warnings : list of str
         What may make the result wrong: e.g. a distortion term that is not estimated but held
         at a non-zero value of the start camera.
+    fold : dict
+        The valid radius of the radial distortion (:func:`calib.intrinsics.foldover.fold_report`).
+    validation : dict or None
+        The leave-one-view-out jackknife and prediction
+        (:func:`calib.intrinsics.validation.leave_one_view_out`); None when it was not run.
     """
 
     model: str
@@ -121,6 +126,8 @@ class IntrinsicsResult:
     iterations: int
     image_size: tuple
     warnings: list = field(default_factory=list)
+    fold: dict = field(default_factory=lambda: {"folds": False})
+    validation: dict | None = None
     _maps: dict = field(default_factory=dict, init=False, repr=False, compare=False)  # projection_sigma_map's
     _dense: np.ndarray | None = field(default=None, init=False, repr=False, compare=False)  # covariance, once made
 
@@ -160,8 +167,16 @@ class IntrinsicsResult:
 
     @property
     def sigma(self) -> dict:
-        """The standard deviation of each estimated intrinsic (its own unit)."""
+        """The standard deviation of each estimated intrinsic (its own unit), from
+        :attr:`covariance_blocks` (by default the view-clustered sandwich)."""
         sd = np.sqrt(np.maximum(self.covariance_blocks.intrinsics.diagonal(), 0.0))
+        return dict(zip(self.names, sd.tolist()))
+
+    @property
+    def sigma_iid(self) -> dict:
+        """The standard deviation of each estimated intrinsic if the pixel errors were
+        independent, ``σ² (JᵀJ)⁻¹`` (the model σ)."""
+        sd = np.sqrt(np.maximum(self.covariance_blocks.iid().intrinsics.diagonal(), 0.0))
         return dict(zip(self.names, sd.tolist()))
 
     @property
@@ -198,8 +213,12 @@ class IntrinsicsResult:
                  views=[v.to_dict() for v in self.views], rejected=self.rejected, warnings=list(self.warnings))
         unc = {"sigma": self.sigma, "covariance": {"names": list(self.names),
                                                    "matrix": self.covariance_blocks.intrinsics.tolist()},
-               "sigma_px": self.sigma_px, "projection_sigma_px": self.projection_sigma(distance_mm)}
+               "sigma_px": self.sigma_px, "projection_sigma_px": self.projection_sigma(distance_mm),
+               "method": self.covariance_blocks.method, "sigma_iid": self.sigma_iid,
+               "distortion_valid_radius": self.fold}
         d["uncertainty"] = unc
+        if self.validation is not None:
+            d["validation"] = {k: v for k, v in self.validation.items() if k != "warnings"}
         return d
 
     def to_json(self, indent: int = 2) -> str:
@@ -217,12 +236,33 @@ class IntrinsicsResult:
             vals = self.values
         lines.append("  " + "  ".join(f"{n} {vals[n]:.6g} ± {s[n]:.2g}" for n in self.names))
         lines.append(f"  camera_matrix fx {K[0, 0]:.6g} fy {K[1, 1]:.6g} cx {K[0, 2]:.6g} cy {K[1, 2]:.6g}")
+        lines += self.sigma_lines()
         n_bad = len(self.rejected["views"]) + len(self.rejected["points"])
         if n_bad:
             what = "dropped" if self.rejected["dropped"] else "flagged (use robust to drop them)"
             lines.append(f"  outliers {what}: {len(self.rejected['views'])} views, {len(self.rejected['points'])} "
                          f"points beyond {self.rejected['threshold_px']:.3g} px")
         return "\n".join(lines + self.view_table())
+
+    def sigma_lines(self) -> list:
+        """The summary's lines of the σ: reported (its method), iid, and the jackknife with its
+        ratio and the prediction of a left-out view; the valid radius when the distortion folds."""
+        s, iid = self.sigma, self.sigma_iid
+        method = {"cr2": "view-clustered sandwich (CR2)", "iid": "independent pixel errors"}[
+            self.covariance_blocks.method]
+        lines = [f"  sigma ({method}): " + "  ".join(f"{n} {s[n]:.2g}" for n in self.names),
+                 "  sigma if pixel errors were independent: " + "  ".join(f"{n} {iid[n]:.2g}" for n in self.names)]
+        if self.validation is not None:
+            v = self.validation
+            lines.append("  jackknife sigma (leave one view out): "
+                         + "  ".join(f"{n} {v['sigma'][n]:.2g} ({v['ratio'][n]:.2f}x)" for n in self.names))
+            lines.append(f"  a new view is predicted to within {v['prediction_rms_px']:.3g} px rms (each view left "
+                         f"out in turn; fit rms {self.rms_px:.3g} px; validation {v['time_s']:.2g} s)")
+        if self.fold.get("folds"):
+            f = self.fold
+            lines.append(f"  distortion valid to {f['px'][0]:.0f} px from the centre (normalised radius "
+                         f"{f['normalised']:.3g}); {f['corners_beyond']} image corners beyond it")
+        return lines
 
     def view_table(self) -> list:
         """The summary's lines of the per-view table: each view's rms and largest residual (px),

@@ -35,11 +35,13 @@ from ..camera.points import classify_points
 from ..checks import check_image_size
 from ..errors import DegenerateConfigurationError, InputError
 from ..lsq import MAX_NORMAL_CONDITION, schur_levenberg_marquardt, schur_step, single_threaded
-from .covariance import ViewBlockCovariance
+from .covariance import COVARIANCE_METHODS, ViewBlockCovariance, clustered
+from .foldover import fold_report
 from .model import OPENCV_TERMS, ViewModel, camera_from_values, parameter_names, start_values
 from .pictures import coverage_warning
 from .result import IntrinsicsResult, ViewFit
 from .start import default_camera, is_planar, start_intrinsics
+from .validation import leave_one_view_out
 from .views import as_views
 
 __all__ = ["calibrate_intrinsics", "resolve_image_size", "refine_intrinsics", "linearise", "schur_step",
@@ -184,7 +186,8 @@ def _outliers(views, fit, point_index):
 
 
 def calibrate_intrinsics(views, camera: Camera | None = None, *, model: str = "opencv", estimate=None,
-                         robust: bool = False, image_size=None) -> IntrinsicsResult:
+                         robust: bool = False, image_size=None, covariance: str = "cr2",
+                         validation: bool = True) -> IntrinsicsResult:
     """Camera intrinsics and every view's pose from many views of known points.
 
     Parameters
@@ -210,6 +213,14 @@ def calibrate_intrinsics(views, camera: Camera | None = None, *, model: str = "o
     image_size : (int, int) or None
         (width, height), px (:func:`resolve_image_size`); default the views' own, else
         ``(2 C_x, 2 C_y)`` of the camera, with a warning.
+    covariance : {"cr2", "iid"}
+        How the covariance of the intrinsics is estimated: "cr2" (default), the view-clustered
+        sandwich with the CR2 correction, which holds when errors are shared within views;
+        "iid", ``σ² (JᵀJ)⁻¹`` of independent pixel errors (:mod:`calib.intrinsics.covariance`;
+        the result keeps both).
+    validation : bool
+        Refit with each view left out: the jackknife σ beside the reported σ, and the
+        prediction of a left-out view (:mod:`calib.intrinsics.validation`; ``result.validation``).
 
     Returns
     -------
@@ -225,14 +236,16 @@ def calibrate_intrinsics(views, camera: Camera | None = None, *, model: str = "o
         view, or a near-singular system (with its condition number).
     """
     with single_threaded():  # small dense algebra: BLAS threads only wait for a core (calib.lsq)
-        return _calibrate(views, camera, model, estimate, robust, image_size)
+        return _calibrate(views, camera, model, estimate, robust, image_size, covariance, validation)
 
 
-def _calibrate(views, camera, model, estimate, robust, image_size) -> IntrinsicsResult:
+def _calibrate(views, camera, model, estimate, robust, image_size, covariance="cr2", validation=True):
     if camera is not None and not isinstance(camera, Camera):
         raise InputError(f"Expected `camera` to be a calib.Camera (see calib.load_camera), got {type(camera).__name__}")
     if camera is None and model == "tsai":
         raise InputError("the tsai model needs a start camera (its pixel pitch, N_cx and N_fx)")
+    if covariance not in COVARIANCE_METHODS:
+        raise InputError(f"`covariance` must be {' or '.join(COVARIANCE_METHODS)}, got {covariance!r}")
     views = as_views(views)
     names = parameter_names(model, estimate)
     _check_views(views)
@@ -276,7 +289,20 @@ def _calibrate(views, camera, model, estimate, robust, image_size) -> Intrinsics
     coverage = coverage_warning(result.image_size, np.vstack([v.uv_px for v in result.views]))
     result.warnings[:0] = warnings
     result.warnings += [coverage] if coverage else []
+    _uncertainty(result, models, fit, covariance, validation)
     return result
+
+
+def _uncertainty(result: IntrinsicsResult, models, fit, covariance: str, validation: bool) -> None:
+    """The result's covariance by ``covariance``, its fold-over radius and its leave-one-view-out
+    validation, with their warnings."""
+    result.covariance_blocks = clustered(result.covariance_blocks, models, fit.a, fit.poses, covariance)
+    result.fold, warnings = fold_report(result.camera, result.image_size)
+    result.warnings += warnings
+    if validation:
+        result.validation = leave_one_view_out(models, fit, result.names, result.sigma, result.covariance_blocks.V_inv,
+                                               refine=refine_intrinsics)
+        result.warnings += result.validation["warnings"]
 
 
 def _check_views(views) -> None:
