@@ -19,8 +19,14 @@ camera file's (image_width, image_height as --yaml writes them).
 
 With --mask, every image is one view, and the images listed in the mask's `shots` together
 form one non-coplanar view; an image in which the mask is not found is reported and skipped
-(exit code 1). --yaml writes the camera file (OpenCV FileStorage) that calib extrinsics and
-calib handeye read.
+(exit code 1).
+
+The reported sigma is the view-clustered sandwich (it holds when errors are shared within a
+view); the summary and the JSON give beside it the sigma of independent pixel errors and the
+leave-one-view-out jackknife, with the prediction of a new view (--no-validation skips the
+refits), and the valid radius of the distortion where it folds over.
+
+--yaml writes the camera file (OpenCV FileStorage) that calib extrinsics and calib handeye read.
 """
 
 from __future__ import annotations
@@ -69,6 +75,9 @@ def add_parser(sub) -> None:
                    "opencv, kappa1 for tsai)")
     p.add_argument("--robust", action="store_true",
                    help="drop the views and points beyond 5 robust sigmas and fit again (JSON rejected)")
+    p.add_argument("--no-validation", action="store_true",
+                   help="skip the leave-one-view-out refits (the jackknife sigma beside the reported sigma, and the "
+                   "prediction of a new view): K refits, the slow part with many views")
     p.add_argument("--distance", type=float, default=None, metavar="MM",
                    help="depth of the projection uncertainty (default: the median view distance)")
     p.add_argument("--json", metavar="OUT", help="write the result as JSON to OUT ('-' for stdout)")
@@ -164,7 +173,7 @@ def _calibrate(args, views: list, camera, from_images: bool, size):
     _progress.stage(f"fitting {len(views)} views")
     try:
         return calibrate_intrinsics(views, camera, model=args.model, estimate=args.estimate, robust=args.robust,
-                                    image_size=size)
+                                    image_size=size, validation=not args.no_validation)
     except DegenerateConfigurationError as exc:
         n = len(views)
         what = f"the {n} view{'s' if n != 1 else ''} of the {'images' if from_images else 'points files'}"
@@ -180,10 +189,15 @@ def _report(result, data: dict, images: _Images | None, outputs) -> None:
         return
     print(result.summary())
     sigma = data["uncertainty"]["projection_sigma_px"]
-    print(f"  projection sigma at {sigma['distance_mm']:.4g} mm: centre {sigma['center']:.3g} px, "
-          f"max {sigma['max']:.3g} px")
+    print(f"  projection sigma at {sigma['distance_mm']:.4g} mm: centre {_px(sigma['center'])}, "
+          f"max {_px(sigma['max'])}")
     if images is not None:
         print(f"{len(result.views)} views calibrated, {len(images.failures)} images failed")
+
+
+def _px(value) -> str:
+    """A σ in px for the summary; "null" beyond the distortion's valid radius."""
+    return "null (beyond the distortion's valid radius)" if value is None else f"{value:.3g} px"
 
 
 def _write(args, outputs, result, data: dict, images: _Images | None, stems: dict) -> None:

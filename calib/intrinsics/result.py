@@ -252,7 +252,9 @@ class IntrinsicsResult:
             self.covariance_blocks.method]
         lines = [f"  sigma ({method}): " + "  ".join(f"{n} {s[n]:.2g}" for n in self.names),
                  "  sigma if pixel errors were independent: " + "  ".join(f"{n} {iid[n]:.2g}" for n in self.names)]
-        if self.validation is not None:
+        if self.validation is not None and "skipped" in self.validation:
+            lines.append(f"  leave-one-view-out validation skipped: {self.validation['skipped']}")
+        elif self.validation is not None:
             v = self.validation
             lines.append("  jackknife sigma (leave one view out): "
                          + "  ".join(f"{n} {v['sigma'][n]:.2g} ({v['ratio'][n]:.2f}x)" for n in self.names))

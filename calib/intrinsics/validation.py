@@ -29,9 +29,13 @@ from ..lsq import dense_problem, dense_step, minimise
 from .covariance import view_scores
 
 __all__ = ["VALIDATION_METHODS", "RATIO_WARNING", "leave_one_view_out", "jackknife_covariance", "one_step_intrinsics",
-           "predict_view"]
+           "predict_view", "MIN_VIEWS"]
 
 VALIDATION_METHODS = ("refit", "one-step")
+#: The fewest views that are validated (each refit keeps at least two).
+MIN_VIEWS = 3
+#: Below this fit rms (px) the data are noise-free: σ and jackknife are rounding, their ratio not compared.
+_NOISE_FREE_PX = 1e-6
 #: Warn when the jackknife σ over the reported σ of fx, fy, cx or cy is beyond this factor.
 RATIO_WARNING = 2.0
 _WARN_TERMS = ("fx", "fy", "cx", "cy", "f", "sx")
@@ -100,9 +104,13 @@ def leave_one_view_out(models, fit, names, sigma: dict, V_inv: np.ndarray, *, re
     dict
         ``method``; ``sigma`` (the jackknife σ of each term) and ``ratio`` (over the reported);
         ``prediction_rms_px`` (the headline) and ``views`` (each left-out view's ``rms_px``);
-        ``covariance`` (names, matrix); ``time_s``; ``warnings``.
+        ``covariance`` (names, matrix); ``time_s``; ``warnings``. With fewer than MIN_VIEWS
+        views only ``method``, ``skipped`` (why) and ``warnings``.
     """
     t0 = time.perf_counter()
+    if len(models) < MIN_VIEWS:
+        return {"method": method, "skipped": f"{len(models)} views: leaving one out needs at least {MIN_VIEWS}",
+                "warnings": []}
     if method == "refit":
         left_out, iterations = _refits(models, fit, refine)
     else:
@@ -118,7 +126,8 @@ def leave_one_view_out(models, fit, names, sigma: dict, V_inv: np.ndarray, *, re
            "covariance": {"names": list(names), "matrix": cov.tolist()}}
     if iterations is not None:
         out["iterations"] = iterations
-    out["warnings"] = _ratio_warnings(out["ratio"], out["sigma"], sigma)
+    noise_free = np.sqrt(fit.sse / sum(len(m.obs) for m in models)) < _NOISE_FREE_PX
+    out["warnings"] = [] if noise_free else _ratio_warnings(out["ratio"], out["sigma"], sigma)
     out["time_s"] = time.perf_counter() - t0
     return out
 
@@ -126,7 +135,7 @@ def leave_one_view_out(models, fit, names, sigma: dict, V_inv: np.ndarray, *, re
 def _ratio_warnings(ratio: dict, jack: dict, sigma: dict) -> list:
     """One line when the jackknife and the reported σ of the projection terms differ by more
     than RATIO_WARNING."""
-    off = [n for n in ratio if n in _WARN_TERMS and np.isfinite(ratio[n])
+    off = [n for n in ratio if n in _WARN_TERMS and np.isfinite(ratio[n]) and ratio[n] > 0
            and not 1 / RATIO_WARNING <= ratio[n] <= RATIO_WARNING]
     if not off:
         return []

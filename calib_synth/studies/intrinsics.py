@@ -80,7 +80,7 @@ def _calib(views):
     from calib.camera import Camera
 
     start = Camera.from_camera_matrix(np.array([[1000.0, 0, 640], [0, 1000.0, 480], [0, 0, 1]]))
-    res = calibrate_intrinsics(views, start, image_size=IMAGE_SIZE)
+    res = calibrate_intrinsics(views, start, image_size=IMAGE_SIZE, validation=False)
     return np.array([res.values[n] for n in TERMS]), res.rms_px, np.array([res.sigma[n] for n in TERMS])
 
 

@@ -161,7 +161,7 @@ def run_case(model: str, target: str, n_views: int, trials: int, sigma_px: float
     exact = [camera.project(p_view @ T[:3, :3].T + T[:3, 3]) for T in poses]
     truth = intrinsic_values(camera, model, names)
     res = calibrate_intrinsics([(p_view, uv) for uv in exact], camera, model=model, estimate=names,
-                               image_size=IMAGE_SIZE)
+                               image_size=IMAGE_SIZE, validation=False)
     est0 = np.array([res.values[n] for n in names])
     rel = np.abs(est0 - truth) / np.abs(truth)
     bound, cov_true = crlb(camera, model, names, p_view, poses, sigma_px)
@@ -171,7 +171,8 @@ def run_case(model: str, target: str, n_views: int, trials: int, sigma_px: float
     for _ in range(trials):
         noisy = [(p_view, uv + rng.normal(0.0, sigma_px, uv.shape)) for uv in exact]
         try:
-            r = calibrate_intrinsics(noisy, camera, model=model, estimate=names, image_size=IMAGE_SIZE)
+            r = calibrate_intrinsics(noisy, camera, model=model, estimate=names, image_size=IMAGE_SIZE,
+                                     validation=False)
         except Exception:  # noqa: BLE001 - a failed trial is counted, not fatal
             failures += 1
             continue

@@ -1,0 +1,275 @@
+"""The intrinsics σ that holds: the view-clustered CR2 sandwich against a dense brute-force
+computation, the leave-one-view-out jackknife against exact refits from scratch, and the
+fold-over radius of the distortion against a numerically found root of OpenCV's projection."""
+
+import cv2
+import numpy as np
+import pytest
+from badinput import run_calib
+from intrinsics_scenes import K_TRUE, SIZE, board, project, random_pose, views
+from scipy.optimize import brentq
+
+from calib import calibrate_intrinsics
+from calib.camera import Camera
+from calib.intrinsics.covariance import view_scores
+from calib.intrinsics.foldover import beyond_fold, radial_fold
+from calib.intrinsics.model import ViewModel
+from calib.intrinsics.projection import projection_sigma_px
+from calib.intrinsics.validation import jackknife_covariance, one_step_intrinsics
+from calib.io import save_points
+
+
+def _shared_error_views(rng, n_views=12, noise_px=0.2, shared_px=0.3):
+    """Views with iid noise plus a smooth shift of each view's own (an error shared within the view)."""
+    vs, _ = views("opencv", ["planar"] * n_views, rng)
+    out = []
+    for p, uv in vs:
+        c = (uv - uv.mean(axis=0)) / 300.0
+        basis = np.column_stack([np.ones(len(c)), c, c * c])
+        out.append((p, uv + rng.normal(0, noise_px, uv.shape) + basis @ rng.normal(0, shared_px / 2, (5, 2))))
+    return out
+
+
+def _models(res):
+    return [ViewModel(res.model, res.names, res.values, res.camera, v.p_view_mm, v.uv_px) for v in res.views]
+
+
+def _a_poses(res):
+    P = len(res.names)
+    return res.x[:P].copy(), res.x[P:].reshape(-1, 6).copy()
+
+
+def test_sandwich_equals_a_dense_brute_force_cr2():
+    """CR2 with the poses absorbed, in residual space: (I − P̃_kk)^(−1/2) of each view's 2N × 2N hat
+    block, P̃ the hat matrix of the intrinsics with every pose projected out (Pustejovsky and Tipton)."""
+    rng = np.random.default_rng(7)
+    res = calibrate_intrinsics(_shared_error_views(rng, noise_px=0.1, shared_px=0.5), image_size=SIZE,
+                               validation=False)
+    assert res.covariance_blocks.method == "cr2"
+    a, poses = _a_poses(res)
+    parts = []
+    for m, pose in zip(_models(res), poses):
+        r, B, A = m.evaluate(a, pose)
+        M = np.eye(len(r)) - B @ np.linalg.solve(B.T @ B, B.T)  # the pose projected out
+        parts.append((M @ A, M @ r))
+    S = sum(At.T @ At for At, _ in parts)
+    Si = np.linalg.inv(S)
+    meat = np.zeros_like(S)
+    for At, rt in parts:
+        e, Q = np.linalg.eigh(np.eye(len(rt)) - At @ Si @ At.T)
+        u = At.T @ ((Q / np.sqrt(e)) @ Q.T) @ rt
+        meat += np.outer(u, u)
+    np.testing.assert_allclose(res.covariance_blocks.intrinsics, Si @ meat @ Si, rtol=1e-6, atol=0)
+    # the iid σ is σ² S⁻¹, the intrinsics block of σ² (JᵀJ)⁻¹ of the dense Jacobian
+    np.testing.assert_allclose(res.covariance_blocks.iid().intrinsics, res.sigma_px**2 * Si, rtol=1e-6)
+    # errors shared within views: the sandwich is larger than the iid σ
+    assert all(res.sigma[n] > 2 * res.sigma_iid[n] for n in ("fx", "fy", "cx", "cy"))
+
+
+def test_clustered_blocks_match_their_dense_form_and_drive_the_projection_sigma():
+    """Σ_ab_k = −Σ_aa Y_k, Σ_bb = δ σ² V⁻¹ + Yᵀ Σ_aa Y: the O(K) quadratic form of the projection
+    σ equals the one of the dense matrix, and it is the sandwich's, not the iid one."""
+    rng = np.random.default_rng(8)
+    res = calibrate_intrinsics(_shared_error_views(rng, noise_px=0.1, shared_px=0.5), image_size=SIZE,
+                               validation=False)
+    cov = res.covariance_blocks
+    P, K = cov.n_intrinsics, cov.n_views
+    dense = cov.dense()
+    np.testing.assert_array_equal(dense[:P, :P], cov.intrinsics)
+    for k in (0, K - 1):
+        s = slice(P + 6 * k, P + 6 * k + 6)
+        np.testing.assert_allclose(dense[:P, s], -cov.intrinsics @ cov.Y[k], rtol=1e-12)
+        np.testing.assert_allclose(dense[s, s], cov.scale * cov.V_inv[k] + cov.Y[k].T @ cov.intrinsics @ cov.Y[k],
+                                   rtol=1e-10)
+    uv = np.array([[100.0, 80.0], [640.0, 480.0], [1200.0, 900.0]])
+    args = (res.camera, res.model, res.names)
+    blocks = projection_sigma_px(*args, cov, res.camera_from_view, uv, res.distance_mm)
+    full = projection_sigma_px(*args, dense, res.camera_from_view, uv, res.distance_mm)
+    iid = projection_sigma_px(*args, cov.iid(), res.camera_from_view, uv, res.distance_mm)
+    np.testing.assert_allclose(blocks, full, rtol=1e-8)
+    assert np.all(blocks > 2 * iid)
+    assert res.projection_sigma()["center"] == pytest.approx(
+        projection_sigma_px(*args, cov, res.camera_from_view, [[639.5, 479.5]], res.distance_mm)[0], rel=1e-12)
+
+
+def test_sandwich_holds_in_a_monte_carlo_of_iid_noise():
+    """An adequate model with independent noise: the CR2 σ (and the iid σ) match the spread of the
+    estimates over 60 trials (sampling error of σ MC about 9 %)."""
+    rng = np.random.default_rng(3)
+    poses = [random_pose(rng) for _ in range(12)]
+    p = board()
+    exact = [project("opencv", T, p) for T in poses]
+    est, rep, rep_iid = [], [], []
+    for _ in range(60):
+        res = calibrate_intrinsics([(p, uv + rng.normal(0, 0.3, uv.shape)) for uv in exact], image_size=SIZE,
+                                   validation=False)
+        est.append([res.values[n] for n in ("fx", "fy", "cx", "cy")])
+        rep.append([res.sigma[n] for n in ("fx", "fy", "cx", "cy")])
+        rep_iid.append([res.sigma_iid[n] for n in ("fx", "fy", "cx", "cy")])
+    mc = np.std(est, axis=0, ddof=1)
+    ratio = mc / np.sqrt(np.mean(np.square(rep), axis=0))
+    ratio_iid = mc / np.sqrt(np.mean(np.square(rep_iid), axis=0))
+    assert np.all((ratio > 0.75) & (ratio < 1.3)), ratio
+    assert np.all((ratio_iid > 0.75) & (ratio_iid < 1.3)), ratio_iid
+
+
+def test_jackknife_refits_equal_fits_from_scratch_and_the_one_step_is_close():
+    rng = np.random.default_rng(4)
+    vs = _shared_error_views(rng, n_views=10, noise_px=0.1, shared_px=0.05)
+    res = calibrate_intrinsics(vs, image_size=SIZE)
+    v = res.validation
+    assert v["method"] == "refit" and len(v["views"]) == 10
+    scratch = []
+    for k in range(len(vs)):
+        r = calibrate_intrinsics(vs[:k] + vs[k + 1:], image_size=SIZE, validation=False, covariance="iid")
+        scratch.append([r.values[n] for n in res.names])
+        # the left-out view's prediction: its pose fitted alone with these intrinsics
+        cam = r.camera
+        p, uv = vs[k]
+        ok, rvec, tvec = cv2.solvePnP(p, uv, cam.camera_matrix(), np.asarray(cam.dist_coeffs),
+                                      flags=cv2.SOLVEPNP_ITERATIVE)
+        rvec, tvec = cv2.solvePnPRefineLM(p, uv, cam.camera_matrix(), np.asarray(cam.dist_coeffs), rvec, tvec,
+                                          (cv2.TERM_CRITERIA_COUNT | cv2.TERM_CRITERIA_EPS, 200, 1e-14))
+        e = cv2.projectPoints(p, rvec, tvec, cam.camera_matrix(), np.asarray(cam.dist_coeffs))[0].reshape(-1, 2) - uv
+        assert v["views"][k]["rms_px"] == pytest.approx(np.sqrt(np.mean(np.sum(e * e, axis=1))), rel=1e-6)
+    scratch = np.array(scratch)
+    jack = np.sqrt(np.diag(jackknife_covariance(scratch)))
+    np.testing.assert_allclose([v["sigma"][n] for n in res.names], jack, rtol=1e-5)
+    for n in res.names:
+        assert v["ratio"][n] == pytest.approx(v["sigma"][n] / res.sigma[n], rel=1e-12)
+    # the one-step (linearised) jackknife: each left-out estimate within 3 % of its exact move
+    a, poses = _a_poses(res)
+    one = one_step_intrinsics(_models(res), a, poses, res.covariance_blocks.V_inv)
+    moves = scratch - a
+    assert np.all(np.abs(one - scratch) <= 0.03 * np.abs(moves).max(axis=0) + 1e-12)
+    pooled = np.sqrt(np.mean([x["rms_px"] ** 2 for x in v["views"]]))
+    assert v["prediction_rms_px"] == pytest.approx(pooled, rel=1e-12)  # the views have equal point counts
+    assert v["prediction_rms_px"] > res.rms_px
+
+
+def test_view_scores_sum_to_zero_and_their_blocks_to_the_schur_complement():
+    rng = np.random.default_rng(5)
+    res = calibrate_intrinsics(_shared_error_views(rng), image_size=SIZE, validation=False)
+    a, poses = _a_poses(res)
+    g, Sk = view_scores(_models(res), a, poses, res.covariance_blocks.V_inv)
+    scale = np.abs(g).max()
+    np.testing.assert_allclose(g.sum(axis=0) / scale, 0.0, atol=1e-6)  # the gradient at the minimum
+    np.testing.assert_allclose(Sk.sum(axis=0), np.linalg.inv(res.covariance_blocks.S_inv), rtol=1e-6)
+
+
+def test_jackknife_warning_when_it_differs_more_than_twice():
+    """A model that cannot follow the lens (k3 of the truth left out at a wide angle), few views
+    with strong shared errors: the iid σ is far below the jackknife, which warns."""
+    rng = np.random.default_rng(6)
+    vs = _shared_error_views(rng, n_views=10, noise_px=0.05, shared_px=1.0)
+    res = calibrate_intrinsics(vs, image_size=SIZE, covariance="iid")
+    assert max(res.validation["ratio"][n] for n in ("fx", "fy", "cx", "cy")) > 2
+    assert any("jackknife" in w for w in res.warnings)
+    assert res.to_dict()["warnings"] == res.warnings
+    assert "validation" in res.to_dict() and "warnings" not in res.to_dict()["validation"]
+
+
+def test_validation_off_and_too_few_views():
+    rng = np.random.default_rng(9)
+    vs = _shared_error_views(rng, n_views=4)
+    res = calibrate_intrinsics(vs, image_size=SIZE, validation=False)
+    assert res.validation is None and "validation" not in res.to_dict()
+    # 4 views, 8 intrinsics: too few clusters for the sandwich, which keeps the iid σ
+    assert res.covariance_blocks.method == "iid" and res.sigma == res.sigma_iid
+    res = calibrate_intrinsics(vs[:2], image_size=SIZE, estimate="k1")
+    assert "skipped" in res.validation and "skipped" in res.summary()
+
+
+def test_cli_no_validation(tmp_path):
+    rng = np.random.default_rng(10)
+    paths = []
+    for k, (p, uv) in enumerate(_shared_error_views(rng, n_views=9)):
+        paths.append(tmp_path / f"v{k}.txt")
+        save_points(paths[-1], p, uv)
+    base = ["intrinsics", "--points", *paths, "--image-size", "1280,960"]
+    out = run_calib(*base, "--json", tmp_path / "a.json", cwd=tmp_path)
+    assert out.returncode == 0, out.stderr
+    assert "a new view is predicted to within" in out.stdout and "jackknife sigma" in out.stdout
+    import json
+
+    d = json.loads((tmp_path / "a.json").read_text())
+    assert set(d["validation"]["sigma"]) == set(d["estimated"]) and d["validation"]["time_s"] > 0
+    assert d["uncertainty"]["method"] == "cr2" and set(d["uncertainty"]["sigma_iid"]) == set(d["estimated"])
+    out = run_calib(*base, "--no-validation", "--json", tmp_path / "b.json", cwd=tmp_path)
+    assert out.returncode == 0 and "jackknife" not in out.stdout
+    assert "validation" not in json.loads((tmp_path / "b.json").read_text())
+
+
+# -- the fold-over radius ------------------------------------------------------------------------
+
+def _rho(r, dist):
+    """The distorted normalised radius of the ray at radius r on x, by OpenCV's own projection."""
+    uv = cv2.projectPoints(np.array([[r, 0.0, 1.0]]), np.zeros(3), np.zeros(3), np.eye(3), np.asarray(dist))[0]
+    return float(uv[0, 0, 0])
+
+
+def _numeric_fold(dist, r_max=3.0, h=1e-6):
+    """The first r where dρ/dr (central differences of OpenCV's projection) changes sign."""
+    d = lambda r: (_rho(r + h, dist) - _rho(r - h, dist)) / (2 * h)  # noqa: E731
+    rs = np.linspace(1e-3, r_max, 3000)
+    ds = np.array([d(r) for r in rs])
+    i = np.flatnonzero(ds <= 0)
+    if not len(i):
+        return None
+    return brentq(d, rs[i[0] - 1], rs[i[0]], xtol=1e-12)
+
+
+@pytest.mark.parametrize("dist", [[-0.25, -0.3, 0, 0, 0], [-0.3, 0.05, 0, 0, -0.2],
+                                  [0.1, -0.2, 0, 0, 0.01, 0.3, -0.1, 0.05]])
+def test_fold_radius_is_the_numerical_root_of_opencvs_radial_map(dist):
+    cam = Camera.from_camera_matrix(K_TRUE, np.array(dist, dtype=float))
+    fold = radial_fold(cam)
+    r_num = _numeric_fold(dist)
+    assert fold is not None and r_num is not None
+    assert fold["normalised"] == pytest.approx(r_num, rel=1e-6)
+    assert fold["distorted"] == pytest.approx(_rho(r_num, dist), rel=1e-9)
+    np.testing.assert_allclose(fold["px"], np.array([K_TRUE[0, 0], K_TRUE[1, 1]]) * fold["distorted"], rtol=1e-12)
+    c = K_TRUE[:2, 2]
+    inside = c + [0.999 * fold["px"][0], 0.0]
+    outside = c + [0.0, 1.001 * fold["px"][1]]
+    assert beyond_fold(cam, np.array([inside, outside])).tolist() == [False, True]
+
+
+@pytest.mark.parametrize("dist", [[-0.1, 0.01, 0, 0, 0], [0.1, 0.05, 0, 0, 0.01], [0, 0, 0, 0, 0]])
+def test_a_monotonic_distortion_does_not_fold(dist):
+    assert _numeric_fold(dist, r_max=10.0) is None
+    assert radial_fold(Camera.from_camera_matrix(K_TRUE, np.array(dist, dtype=float))) is None
+
+
+def test_tsai_fold_radius():
+    cam = Camera(ncx=1280, nfx=1280, sensor_dx_mm=0.005, sensor_dy_mm=0.005, cx=640.0, cy=480.0, sx=1.0,
+                 focal_mm=5.5, kappa1=-0.02)
+    fold = radial_fold(cam)
+    r_d = brentq(lambda r: 1 + 3 * cam.kappa1 * r * r, 0.0, 100.0)  # d r_u / d r_d = 0, mm
+    assert fold["distorted"] * 5.5 == pytest.approx(r_d, rel=1e-12)
+    assert fold["px"][0] == pytest.approx(r_d / 0.005, rel=1e-12)
+
+
+def test_a_calibration_that_folds_before_the_corners_writes_null_there():
+    """The truth folds at 0.575 (normalised, distorted) inside the image corners (0.73): the fitted
+    model finds it; the corners' projection σ are null, the centre's a number, and a warning says so."""
+    dist = np.array([-0.25, -0.3, 0.0, 0.0, 0.0])
+    rng = np.random.default_rng(11)
+    p = board()
+    vs = []
+    for _ in range(12):
+        T = random_pose(rng)
+        vs.append((p, project("opencv", T, p, dist=dist) + rng.normal(0, 0.05, (len(p), 2))))
+    res = calibrate_intrinsics(vs, image_size=SIZE, validation=False)
+    truth = radial_fold(Camera.from_camera_matrix(K_TRUE, dist))
+    assert res.fold["folds"] and res.fold["corners_beyond"] == 4
+    assert res.fold["distorted"] == pytest.approx(truth["distorted"], rel=0.02)
+    d = res.to_dict()
+    sigma = d["uncertainty"]["projection_sigma_px"]
+    assert sigma["corners"] == [None] * 4 and sigma["center"] > 0 and sigma["max"] > 0
+    assert d["uncertainty"]["distortion_valid_radius"]["folds"] is True
+    assert any("folds over" in w for w in res.warnings)
+    assert "distortion valid to" in res.summary()
+    assert np.isnan(res.projection_sigma_map()[2]).any()
+    # the default model on mild distortion: no fold
+    assert calibrate_intrinsics(_shared_error_views(rng), image_size=SIZE, validation=False).fold == {"folds": False}
