@@ -14,7 +14,12 @@ OpenCV's left 13, all 15 of the 10x10 set and a few photos of the others); a fol
 full sets (opencv_stereo_chessboard_9x6, rosi_industrial_calibration_10x10 with images/,
 rosi_industrial_calibration_charuco, camcalibAPI_asymmetric_grid_circles,
 camcalibAPI_symmetric_grid_circles) gives every set. The mask files are the checkout's.
-A set with fewer than --min-views views is skipped.
+A set with fewer than --min-views views is skipped. --bootstrap N adds a parametric bootstrap on
+each set's own geometry (its fitted camera and poses, iid Gaussian noise of its fitted pixel σ):
+σ MC over each route's reported σ and over the rms jackknife σ, which shows whether the
+linearised σ holds on that geometry when the pixel errors are independent, and how far the
+jackknife itself strays there (with few views each view pulls hard on the fit, and the
+jackknife over-states the spread: the Efron-Stein inequality).
 
 Monte Carlo (--trials N, 0 to skip): projected points of a 9 x 7 board (30 mm pitch) in
 --views views at 15-35 deg tilts about 550 mm from a 1280 x 960 camera (the opencv model with
@@ -98,7 +103,32 @@ def _ratios(result) -> dict:
             "iid": {n: jack[n] / result.sigma_iid[n] for n in TERMS}}
 
 
-def real_rows(data, sets, min_views: int) -> list:
+def bootstrap(res, trials: int, rng) -> dict:
+    """A parametric bootstrap on a real set's own geometry: its fitted camera and poses, the views'
+    points, iid Gaussian pixel noise of the fitted σ; σ MC of fx, fy, cx, cy over the trials and
+    the rms of each route's reported σ."""
+    import cv2
+
+    from calib import calibrate_intrinsics
+
+    K, dist = res.camera_matrix, res.dist_coeffs
+    exact = [cv2.projectPoints(v.p_view_mm, v.rvec, v.tvec, K, dist)[0].reshape(-1, 2) for v in res.views]
+    est, rep = [], {"cr2": [], "iid": [], "jackknife": []}
+    for _ in range(trials):
+        noisy = [(v.p_view_mm, uv + rng.normal(0.0, res.sigma_px, uv.shape)) for v, uv in zip(res.views, exact)]
+        r = calibrate_intrinsics(noisy, image_size=res.image_size)
+        est.append([r.values[n] for n in TERMS])
+        rep["cr2"].append([r.sigma[n] for n in TERMS])
+        rep["iid"].append([r.sigma_iid[n] for n in TERMS])
+        rep["jackknife"].append([r.validation["sigma"][n] for n in TERMS])
+    sd = np.std(est, axis=0, ddof=1)
+    out = {"trials": trials, "sigma_mc": dict(zip(TERMS, sd.tolist()))}
+    for route, s in rep.items():
+        out[f"ratio_{route}"] = dict(zip(TERMS, (sd / np.sqrt(np.mean(np.square(s), axis=0))).tolist()))
+    return out
+
+
+def real_rows(data, sets, min_views: int, trials: int = 0, seed: int = 0) -> list:
     """One row per real set: σ (iid, cr2), jackknife σ, their ratios, prediction, times."""
     from calib import calibrate_intrinsics
 
@@ -118,6 +148,8 @@ def real_rows(data, sets, min_views: int) -> list:
                      "jackknife": {n: res.validation["sigma"][n] for n in TERMS}, "ratio": _ratios(res),
                      "prediction_rms_px": res.validation["prediction_rms_px"], "fit_s": t_fit,
                      "validation_s": res.validation["time_s"], "warnings": res.warnings})
+        if trials > 0:
+            rows[-1]["bootstrap"] = bootstrap(res, trials, np.random.default_rng(seed))
     return rows
 
 
@@ -203,6 +235,14 @@ def table(data: dict) -> str:
         f = {k: " ".join(f"{r['ratio'][k][n]:6.2f}" for n in TERMS) for k in ("iid", "cr2")}
         lines.append(f"{r['set']:<20} {r['n_views']:>5} {r['rms_px']:7.3f}  {f['iid']:<27} {f['cr2']:<27} "
                      f"{r['prediction_rms_px']:10.3f} {r['validation_s']:8.2f}")
+    boot = [r for r in data["real"] if "bootstrap" in r]
+    if boot:
+        lines += ["", "parametric bootstrap on each set's geometry (iid noise of its sigma): sigma MC / reported",
+                  f"{'set':<20} {'trials':>6}  {'iid':<27} {'cr2 (default)':<27} {'jackknife':<27}"]
+        for r in boot:
+            b = r["bootstrap"]
+            f = {k: " ".join(f"{b[f'ratio_{k}'][n]:6.2f}" for n in TERMS) for k in ("iid", "cr2", "jackknife")}
+            lines.append(f"{r['set']:<20} {b['trials']:>6}  {f['iid']:<27} {f['cr2']:<27} {f['jackknife']:<27}")
     if data["monte_carlo"]:
         lines += ["", "Monte Carlo: sigma MC / reported (fx, fy, cx, cy)",
                   f"{'scenario':<12} {'trials':>6}  {'iid':<27} {'cr2 (default)':<27}"]
@@ -219,6 +259,8 @@ def add_parser(sub) -> None:
                    f"{', '.join(REAL_SETS)}; '' for none)")
     p.add_argument("--min-views", type=positive_int, default=8, metavar="N",
                    help="skip a set of fewer views (default 8)")
+    p.add_argument("--bootstrap", type=int, default=0, metavar="N",
+                   help="parametric bootstrap trials on each real set's own geometry (default 0: none)")
     p.add_argument("--trials", type=int, default=200, metavar="N", help="Monte Carlo trials (default 200; 0: none)")
     p.add_argument("--views", type=positive_int, default=15, metavar="K", help="Monte Carlo views (default 15)")
     add_seed(p)
@@ -231,7 +273,7 @@ def run(args) -> int:
     if unknown:
         fail(f"--sets: unknown set {unknown[0]!r} (known: {', '.join(REAL_SETS)})")
     try:
-        real = real_rows(args.data, sets, args.min_views)
+        real = real_rows(args.data, sets, args.min_views, args.bootstrap, args.seed)
     except MissingDataError as exc:
         return report_missing(NAME, NEEDS, exc)
     data = {"real": real, "monte_carlo": mc_rows(args.trials, args.views, args.seed) if args.trials > 0 else []}

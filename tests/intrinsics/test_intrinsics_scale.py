@@ -31,10 +31,11 @@ def _study_calibration():
 
 
 def test_results_are_those_before():
-    """The fit and its sigmas bitwise, the projection sigma (now from the blocks) to 1e-9."""
+    """The fit and its iid sigmas bitwise, the projection sigma (now from the blocks) to 1e-9."""
     res = _study_calibration()
     assert [res.values[n] for n in TERMS] == BEFORE_VALUES
-    assert [res.sigma[n] for n in TERMS] == BEFORE_SIGMAS
+    assert [res.sigma_iid[n] for n in TERMS] == BEFORE_SIGMAS
+    res.covariance_blocks = res.covariance_blocks.iid()
     ps = res.projection_sigma()
     np.testing.assert_allclose([ps["center"], ps["max"], *ps["corners"]], BEFORE_PROJECTION, rtol=1e-9)
 
