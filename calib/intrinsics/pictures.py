@@ -348,7 +348,7 @@ def projection_sigma_picture(image_size, us, vs, sigma, *, distance_mm: float, t
     us : ndarray (nx,), vs : ndarray (ny,)
         The grid, px, increasing.
     sigma : ndarray (ny, nx)
-        σ at the grid, px.
+        σ at the grid, px; NaN beyond the distortion's valid radius (drawn grey).
     distance_mm : float
         The distance the σ are for, mm (for the title).
 
@@ -358,7 +358,11 @@ def projection_sigma_picture(image_size, us, vs, sigma, *, distance_mm: float, t
     """
     us = check_array(us, "us", (None,))
     vs = check_array(vs, "vs", (None,))
-    sigma = check_array(sigma, "sigma", (len(vs), len(us)))
+    sigma = np.asarray(sigma, dtype=float)
+    folded = np.isnan(sigma)  # beyond the distortion's valid radius: drawn grey
+    if folded.all():
+        raise InputError("Expected `sigma` with a value inside the distortion's valid radius, got only NaN")
+    sigma = check_array(np.where(folded, np.nanmax(sigma), sigma), "sigma", (len(vs), len(us)))
     if len(us) < 2 or len(vs) < 2 or np.any(np.diff(us) <= 0) or np.any(np.diff(vs) <= 0) or sigma.min() < 0:
         raise InputError("Expected increasing `us`, `vs` of at least 2 values and `sigma` >= 0")
     lay = kit.Layout(image_size, title or f"Projection uncertainty at {kit.fmt(float(distance_mm))} mm "
@@ -379,6 +383,11 @@ def projection_sigma_picture(image_size, us, vs, sigma, *, distance_mm: float, t
     else:
         vmin, vmax = 0.0, kit.nice_max(smax)[0]
     lay.area[:] = kit.colours(img, vmin, vmax, log)
+    if folded.any():
+        grey = cv2.remap(folded.astype(np.float32), np.broadcast_to(mx, (lay.ah, lay.aw)).copy(),
+                         np.broadcast_to(my[:, None], (lay.ah, lay.aw)).copy(), cv2.INTER_NEAREST,
+                         borderMode=cv2.BORDER_REPLICATE) > 0.5
+        lay.area[grey] = 128
     for level in kit.ticks(vmin, vmax, log)[1:]:
         mask = (img > level).astype(np.uint8)
         if not mask.any() or mask.all():
@@ -399,18 +408,27 @@ def projection_sigma_picture(image_size, us, vs, sigma, *, distance_mm: float, t
         values[name] = float(cv2.remap(sigma.astype(np.float32), np.float32([[np.interp(u, us, np.arange(len(us)))]]),
                                        np.float32([[np.interp(v, vs, np.arange(len(vs)))]]), cv2.INTER_LINEAR,
                                        borderMode=cv2.BORDER_REPLICATE)[0, 0])
+        if folded[np.abs(vs - v).argmin(), np.abs(us - u).argmin()]:
+            values[name] = math.nan
         x, y = lay.to_canvas([[u, v]])[0]
         x = min(max(x, lay.x0 + 40), lay.x0 + lay.aw - 40)
         y = min(max(y + 6, lay.y0 + 22), lay.y0 + lay.ah - 10)
-        kit.text(lay.canvas, kit.fmt(values[name]), (x, y), 0.6, (255, 255, 255), anchor="center", thickness=2,
-              halo=(0, 0, 0))
-    lay.line(0, f"distance {kit.fmt(float(distance_mm))} mm   centre {kit.fmt(values['centre'])} px   "
+        kit.text(lay.canvas, _sigma_text(values[name]), (x, y), 0.6, (255, 255, 255), anchor="center",
+                 thickness=2, halo=(0, 0, 0))
+    corners = [values[k] for k in ("tl", "tr", "br", "bl")]
+    lay.line(0, f"distance {kit.fmt(float(distance_mm))} mm   centre {_sigma_text(values['centre'])} px   "
                 f"max {kit.fmt(smax)} px")
-    lay.line(1, "worst corner " + kit.fmt(max(values[k] for k in ("tl", "tr", "br", "bl"))) + " px"
-             + ("   (log scale)" if log else ""))
-    lay.line(2, "white lines: contours at the colour bar's ticks", 0.5)
+    worst = f"{kit.fmt(max(corners))} px" if not np.isnan(corners).any() else "null (beyond the valid radius)"
+    lay.line(1, f"worst corner {worst}" + ("   (log scale)" if log else ""))
+    lay.line(2, "white lines: contours at the colour bar's ticks" + ("; grey: beyond the distortion's valid radius"
+                                                                      if folded.any() else ""), 0.5)
     kit.colour_bar(lay, vmin if log else 0.0, vmax, log, "sigma (px)")
     return lay.canvas
+
+
+def _sigma_text(value: float) -> str:
+    """A σ written on the picture; "null" beyond the distortion's valid radius (NaN)."""
+    return "null" if math.isnan(value) else kit.fmt(value)
 
 
 # -- files -------------------------------------------------------------------------------------
