@@ -191,6 +191,9 @@ def _report(result, data: dict, images: _Images | None, outputs) -> None:
     sigma = data["uncertainty"]["projection_sigma_px"]
     print(f"  projection sigma at {sigma['distance_mm']:.4g} mm: centre {_px(sigma['center'])}, "
           f"max {_px(sigma['max'])}")
+    if result.validation is not None and "time_s" in result.validation:
+        print(f"  validation: {len(result.views)} leave-one-view-out refits in {result.validation['time_s']:.2g} s "
+              "(--no-validation skips them)")
     if images is not None:
         print(f"{len(result.views)} views calibrated, {len(images.failures)} images failed")
 

@@ -248,10 +248,14 @@ class IntrinsicsResult:
         """The summary's lines of the σ: reported (its method), iid, and the jackknife with its
         ratio and the prediction of a left-out view; the valid radius when the distortion folds."""
         s, iid = self.sigma, self.sigma_iid
-        method = {"cr2": "view-clustered sandwich (CR2)", "iid": "independent pixel errors"}[
-            self.covariance_blocks.method]
-        lines = [f"  sigma ({method}): " + "  ".join(f"{n} {s[n]:.2g}" for n in self.names),
-                 "  sigma if pixel errors were independent: " + "  ".join(f"{n} {iid[n]:.2g}" for n in self.names)]
+        cov = self.covariance_blocks
+        if cov.method == "cr2":
+            lines = ["  sigma (view-clustered sandwich, CR2): " + "  ".join(f"{n} {s[n]:.2g}" for n in self.names),
+                     "  sigma if pixel errors were independent: " + "  ".join(f"{n} {iid[n]:.2g}" for n in self.names)]
+        else:
+            why = f": {cov.n_views} views are too few for the view-clustered sandwich" \
+                if cov.n_views <= cov.n_intrinsics else ""
+            lines = [f"  sigma (independent pixel errors{why})"]
         if self.validation is not None and "skipped" in self.validation:
             lines.append(f"  leave-one-view-out validation skipped: {self.validation['skipped']}")
         elif self.validation is not None:
@@ -259,7 +263,7 @@ class IntrinsicsResult:
             lines.append("  jackknife sigma (leave one view out): "
                          + "  ".join(f"{n} {v['sigma'][n]:.2g} ({v['ratio'][n]:.2f}x)" for n in self.names))
             lines.append(f"  a new view is predicted to within {v['prediction_rms_px']:.3g} px rms (each view left "
-                         f"out in turn; fit rms {self.rms_px:.3g} px; validation {v['time_s']:.2g} s)")
+                         f"out in turn; fit rms {self.rms_px:.3g} px)")
         if self.fold.get("folds"):
             f = self.fold
             lines.append(f"  distortion valid to {f['px'][0]:.0f} px from the centre (normalised radius "
