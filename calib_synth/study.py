@@ -38,7 +38,7 @@ import calib_synth.studies.throughput
 STUDIES = tuple(getattr(calib_synth.studies, m) for m in (
     "throughput", "points", "ellipse_bias", "crlb", "speed", "robust", "handeye", "cartesian", "handeye_sigma",
     "handeye_real", "slit_motion", "slit_sensors", "handeye_speed", "intrinsics", "intrinsics_accuracy",
-    "intrinsics_sigma",     "markers", "huge", "scale", "fuzz"))
+    "intrinsics_sigma", "markers", "huge", "scale", "fuzz"))
 #: Study name (the subcommand) -> its module.
 BY_NAME = {study.NAME: study for study in STUDIES}
 

@@ -77,7 +77,8 @@ REAL_SETS = {
                           "circles_symmetric_5x6"),
 }
 SCENARIOS = ("iid", "bent", "bent-per-view", "view-error")
-NEEDS = f"photos of the real sets (see --help) and the mask files of {IMAGES_IN_CHECKOUT} in a calib checkout"
+NEEDS = (f"photos of the real sets (see --help; {IMAGES_IN_CHECKOUT} of a calib checkout holds some, and their mask "
+         "files) or the full sets; give their parent folder as --data DIR")
 
 
 def real_views(name: str, data: Path) -> tuple[list, list]:

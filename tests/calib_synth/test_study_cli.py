@@ -19,10 +19,10 @@ from calib_synth import studies
 REPO = Path(__file__).resolve().parents[2]
 NAMES = ["throughput", "points", "ellipse-bias", "crlb", "speed", "robust", "handeye", "cartesian", "handeye-sigma",
          "handeye-real", "slit-motion", "slit-sensors", "handeye-speed", "intrinsics", "intrinsics-accuracy",
-         "markers", "huge", "scale", "fuzz"]
+         "intrinsics-sigma", "markers", "huge", "scale", "fuzz"]
 #: The studies that read photos, and a path that their missing-data error names.
 NEED_PHOTOS = {"throughput": "tests/data/images/opencv_chessboard_9x6",
-               "handeye-real": "tests/data/images/rosi_charuco"}
+               "handeye-real": "tests/data/images/rosi_charuco", "intrinsics-sigma": "tests/data/images"}
 
 
 def run(args, cwd: Path, pythonpath: Path | None = None, code: str | None = None) -> subprocess.CompletedProcess:
