@@ -7,7 +7,9 @@ cy, k1, k2, p1, p2) on calib's own detections, and the ratio of the jackknife σ
 out, refitted) to the reported σ of fx, fy, cx, cy: "iid" is σ² (JᵀJ)⁻¹, the σ calib reported
 before (independent pixel errors), "cr2" the view-clustered sandwich with the CR2 correction
 (the default now). The goal is a ratio within 0.5-2 for every term on every set. Also the
-prediction of a left-out view (rms px, its pose fitted with the other views' intrinsics).
+prediction of a left-out view (rms px, its pose fitted with the other views' intrinsics), the
+validation's time, and the valid radius of the fitted distortion (px from the centre along u,
+where the radial map folds over; "no fold" when it is monotonic).
 
 The photos are read from --data (default tests/data/images of the calib checkout, which holds
 OpenCV's left 13, all 15 of the 10x10 set and a few photos of the others); a folder of the
@@ -148,7 +150,7 @@ def real_rows(data, sets, min_views: int, trials: int = 0, seed: int = 0) -> lis
                      "sigma_iid": {n: res.sigma_iid[n] for n in TERMS}, "sigma_cr2": {n: res.sigma[n] for n in TERMS},
                      "jackknife": {n: res.validation["sigma"][n] for n in TERMS}, "ratio": _ratios(res),
                      "prediction_rms_px": res.validation["prediction_rms_px"], "fit_s": t_fit,
-                     "validation_s": res.validation["time_s"], "warnings": res.warnings})
+                     "validation_s": res.validation["time_s"], "fold": res.fold, "warnings": res.warnings})
         if trials > 0:
             rows[-1]["bootstrap"] = bootstrap(res, trials, np.random.default_rng(seed))
     return rows
@@ -228,14 +230,16 @@ def mc_rows(trials: int, n_views: int, seed: int) -> list:
 def table(data: dict) -> str:
     lines = ["jackknife / reported sigma (fx, fy, cx, cy) on real photos; opencv model, default terms",
              f"{'set':<20} {'views':>5} {'rms px':>7}  {'before (iid)':<27} {'after (cr2, default)':<27} "
-             f"{'predict px':>10} {'valid. s':>8}"]
+             f"{'predict px':>10} {'valid. s':>8}  valid radius px"]
     for r in data["real"]:
         if "skipped" in r:
             lines.append(f"{r['set']:<20} {r['n_views']:>5}  skipped: {r['skipped']}")
             continue
         f = {k: " ".join(f"{r['ratio'][k][n]:6.2f}" for n in TERMS) for k in ("iid", "cr2")}
+        fold = f"{r['fold']['px'][0]:.0f} ({r['fold']['corners_beyond']} corners beyond)" if r["fold"]["folds"] \
+            else "no fold"
         lines.append(f"{r['set']:<20} {r['n_views']:>5} {r['rms_px']:7.3f}  {f['iid']:<27} {f['cr2']:<27} "
-                     f"{r['prediction_rms_px']:10.3f} {r['validation_s']:8.2f}")
+                     f"{r['prediction_rms_px']:10.3f} {r['validation_s']:8.2f}  {fold}")
     boot = [r for r in data["real"] if "bootstrap" in r]
     if boot:
         lines += ["", "parametric bootstrap on each set's geometry (iid noise of its sigma): sigma MC / reported",
