@@ -3,7 +3,9 @@ and every view's pose from many views of known points. The start (:mod:`.start`:
 closed-form method, or paper 2's linear method on a non-coplanar view), the parameter layout
 and the projection of a view (:mod:`.model`), the joint Levenberg-Marquardt refinement with the
 Schur complement and the front door :func:`calibrate_intrinsics` (:mod:`.solver`), the views' checks
-(:mod:`.views`), the result (:mod:`.result`), the projection uncertainty (:mod:`.projection`) and the pictures
+(:mod:`.views`), the result (:mod:`.result`), the covariance in its blocks and the view-clustered sandwich
+(:mod:`.covariance`), the leave-one-view-out validation (:mod:`.validation`), the valid radius of
+the distortion (:mod:`.foldover`), the projection uncertainty (:mod:`.projection`) and the pictures
 (:mod:`.pictures`)."""
 
 from .model import DEFAULT_ESTIMATE, MODELS, OPENCV_TERMS, TSAI_TERMS, parameter_names

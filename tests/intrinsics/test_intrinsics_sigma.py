@@ -273,3 +273,39 @@ def test_a_calibration_that_folds_before_the_corners_writes_null_there():
     assert np.isnan(res.projection_sigma_map()[2]).any()
     # the default model on mild distortion: no fold
     assert calibrate_intrinsics(_shared_error_views(rng), image_size=SIZE, validation=False).fold == {"folds": False}
+
+
+# -- OpenCV's 13 left photos -------------------------------------------------------------------
+
+@pytest.fixture(scope="module")
+def left_views():
+    from pathlib import Path
+
+    from calib.targets import detect_all, load_mask, views_from_detections
+
+    folder = Path(__file__).resolve().parents[1] / "data" / "images" / "opencv_chessboard_9x6"
+    mask = load_mask(folder / "mask.yaml")
+    vs, errors = views_from_detections(detect_all(sorted(str(p) for p in folder.glob("left*.jpg")), mask), mask)
+    assert not errors and len(vs) == 13
+    return vs
+
+
+def test_left_photos_sigma_holds_against_the_jackknife(left_views):
+    """The iid σ of cx is 3.4 times too small against the jackknife; the CR2 σ is within 0.5-2."""
+    res = calibrate_intrinsics(left_views)
+    ratio = res.validation["ratio"]
+    assert all(0.5 <= ratio[n] <= 2 for n in ("fx", "fy", "cx", "cy")), ratio
+    jack = res.validation["sigma"]
+    assert jack["cx"] / res.sigma_iid["cx"] > 3
+    assert not any("jackknife" in w for w in res.warnings)
+    assert res.validation["prediction_rms_px"] == pytest.approx(0.189, abs=0.002)
+    assert res.fold == {"folds": False}
+
+
+def test_left_photos_with_the_rational_terms_fold_before_three_corners(left_views):
+    res = calibrate_intrinsics(left_views, estimate="k1,k2,p1,p2,k3,rational", validation=False)
+    assert res.fold["folds"] and res.fold["corners_beyond"] == 3
+    assert res.fold["px"][0] == pytest.approx(383, abs=2)
+    d = res.to_dict()["uncertainty"]["projection_sigma_px"]
+    assert [c is None for c in d["corners"]] == [True, False, True, True]
+    assert sum("folds over" in w for w in res.warnings) == 1
