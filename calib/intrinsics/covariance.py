@@ -34,6 +34,14 @@ part ``σ² V_k⁻¹`` and follow the intrinsics through ``Y_k``::
     Σ_ab_k = −Σ_aa Y_k,   Σ_bb_kl = δ_kl σ² V_k⁻¹ + Y_kᵀ Σ_aa Y_l
 
 (the same blocks, with ``σ² S⁻¹`` replaced by the sandwich's ``Σ_aa``).
+
+A variance-component model, the route compared with it ("vc"): each view sees intrinsics
+perturbed by its own ``u_k ~ N(0, τ² K S⁻¹)`` (a jitter of the size of one view's own
+information), so that ``cov(â) = S⁻¹ (σ² S + τ² K Σ_k S_k S⁻¹ S_k) S⁻¹``; τ² by the method of
+moments from the CR2-adjusted scores, ``tr(S⁻¹ Σ_k u_k u_kᵀ) = σ² P + τ² K tr(S⁻¹ Σ_k S_k S⁻¹ S_k)``
+(0 when the scores spread no more than independent errors make them). One component for all
+the intrinsics: steadier than the sandwich with few views, but it assumes the shape of the
+shared errors.
 """
 
 from __future__ import annotations
@@ -45,8 +53,9 @@ from ..lsq import cluster_covariance
 __all__ = ["ViewBlockCovariance", "view_scores", "COVARIANCE_METHODS", "clustered"]
 
 #: How the covariance of the intrinsics is estimated: "cr2", the view-clustered sandwich with
-#: the CR2 correction (the default); "iid", ``σ² S⁻¹``, independent pixel errors.
-COVARIANCE_METHODS = ("cr2", "iid")
+#: the CR2 correction (the default); "iid", ``σ² S⁻¹``, independent pixel errors; "vc", the
+#: variance-component model of view jitter (module docstring).
+COVARIANCE_METHODS = ("cr2", "iid", "vc")
 
 
 class ViewBlockCovariance:
@@ -176,11 +185,25 @@ def clustered(cov: ViewBlockCovariance, models, a: np.ndarray, poses: np.ndarray
               method: str = "cr2") -> ViewBlockCovariance:
     """``cov`` (the iid blocks of the fit) with ``Σ_aa`` estimated by ``method`` (:data:`COVARIANCE_METHODS`).
 
-    "cr2": the view-clustered sandwich with the CR2 correction (module docstring); with fewer
-    views than intrinsics + 1 (the sandwich's rank is at most K − 1) it keeps "iid".
+    "cr2": the view-clustered sandwich with the CR2 correction (module docstring); "vc": the
+    variance-component model of view jitter; with fewer views than intrinsics + 1 (the
+    sandwich's rank is at most K − 1) both keep "iid".
     """
     if method == "iid" or cov.n_views <= cov.n_intrinsics:
         return cov.iid()
     scores, blocks = view_scores(models, a, poses, cov.V_inv)
     sandwich = cluster_covariance(scores, blocks, correction="cr2")
+    if method == "vc":
+        return cov.with_intrinsics(_view_jitter(cov, blocks, sandwich), method)
     return cov.with_intrinsics(0.5 * (sandwich + sandwich.T), method)
+
+
+def _view_jitter(cov: ViewBlockCovariance, blocks: np.ndarray, sandwich: np.ndarray) -> np.ndarray:
+    """``Σ_aa`` of the variance-component model (module docstring) from the sandwich's meat."""
+    S_inv, K, P = cov.S_inv, cov.n_views, cov.n_intrinsics
+    S = np.linalg.inv(S_inv)
+    meat = S @ sandwich @ S  # Σ_k u_k u_kᵀ
+    shape = K * np.einsum("kpq,qr,krs->ps", blocks, S_inv, blocks)  # K Σ_k S_k S⁻¹ S_k
+    tau2 = max(0.0, (np.trace(S_inv @ meat) - cov.scale * P) / np.trace(S_inv @ shape))
+    out = S_inv @ (cov.scale * S + tau2 * shape) @ S_inv
+    return 0.5 * (out + out.T)

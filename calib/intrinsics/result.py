@@ -249,8 +249,9 @@ class IntrinsicsResult:
         ratio and the prediction of a left-out view; the valid radius when the distortion folds."""
         s, iid = self.sigma, self.sigma_iid
         cov = self.covariance_blocks
-        if cov.method == "cr2":
-            lines = ["  sigma (view-clustered sandwich, CR2): " + "  ".join(f"{n} {s[n]:.2g}" for n in self.names),
+        if cov.method != "iid":
+            what = "view-clustered sandwich, CR2" if cov.method == "cr2" else "variance components, view jitter"
+            lines = [f"  sigma ({what}): " + "  ".join(f"{n} {s[n]:.2g}" for n in self.names),
                      "  sigma if pixel errors were independent: " + "  ".join(f"{n} {iid[n]:.2g}" for n in self.names)]
         else:
             why = f": {cov.n_views} views are too few for the view-clustered sandwich" \

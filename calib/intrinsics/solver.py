@@ -213,11 +213,11 @@ def calibrate_intrinsics(views, camera: Camera | None = None, *, model: str = "o
     image_size : (int, int) or None
         (width, height), px (:func:`resolve_image_size`); default the views' own, else
         ``(2 C_x, 2 C_y)`` of the camera, with a warning.
-    covariance : {"cr2", "iid"}
+    covariance : {"cr2", "iid", "vc"}
         How the covariance of the intrinsics is estimated: "cr2" (default), the view-clustered
         sandwich with the CR2 correction, which holds when errors are shared within views;
-        "iid", ``σ² (JᵀJ)⁻¹`` of independent pixel errors (:mod:`calib.intrinsics.covariance`;
-        the result keeps both).
+        "iid", ``σ² (JᵀJ)⁻¹`` of independent pixel errors (the result keeps it too); "vc", a
+        variance-component model of view jitter (:mod:`calib.intrinsics.covariance`).
     validation : bool
         Refit with each view left out: the jackknife σ beside the reported σ, and the
         prediction of a left-out view (:mod:`calib.intrinsics.validation`; ``result.validation``).

@@ -6,7 +6,8 @@ circle grids) calibrate_intrinsics with the opencv model and its default terms (
 cy, k1, k2, p1, p2) on calib's own detections, and the ratio of the jackknife σ (each view left
 out, refitted) to the reported σ of fx, fy, cx, cy: "iid" is σ² (JᵀJ)⁻¹, the σ calib reported
 before (independent pixel errors), "cr2" the view-clustered sandwich with the CR2 correction
-(the default now). The goal is a ratio within 0.5-2 for every term on every set. Also the
+(the default now), "vc" the variance-component model of view jitter (the route compared). The
+goal is a ratio within 0.5-2 for every term on every set. Also the
 prediction of a left-out view (rms px, its pose fitted with the other views' intrinsics), the
 validation's time, and the valid radius of the fitted distortion (px from the centre along u,
 where the radial map folds over; "no fold" when it is monotonic).
@@ -100,10 +101,22 @@ def real_views(name: str, data: Path) -> tuple[list, list]:
     return views, [f.image for f in failures]
 
 
+def vc_sigma(res) -> dict:
+    """σ of the variance-component route ("vc", :mod:`calib.intrinsics.covariance`) of a result."""
+    from calib.intrinsics.covariance import clustered
+    from calib.intrinsics.model import ViewModel
+
+    models = [ViewModel(res.model, res.names, res.values, res.camera, v.p_view_mm, v.uv_px) for v in res.views]
+    P = len(res.names)
+    cov = clustered(res.covariance_blocks, models, res.x[:P], res.x[P:].reshape(-1, 6), "vc")
+    return dict(zip(res.names, np.sqrt(np.maximum(cov.intrinsics.diagonal(), 0.0)).tolist()))
+
+
 def _ratios(result) -> dict:
-    jack = result.validation["sigma"]
+    jack, vc = result.validation["sigma"], vc_sigma(result)
     return {"cr2": {n: jack[n] / result.sigma[n] for n in TERMS},
-            "iid": {n: jack[n] / result.sigma_iid[n] for n in TERMS}}
+            "iid": {n: jack[n] / result.sigma_iid[n] for n in TERMS},
+            "vc": {n: jack[n] / vc[n] for n in TERMS}}
 
 
 def bootstrap(res, trials: int, rng) -> dict:
@@ -116,13 +129,14 @@ def bootstrap(res, trials: int, rng) -> dict:
 
     K, dist = res.camera_matrix, res.dist_coeffs
     exact = [cv2.projectPoints(v.p_view_mm, v.rvec, v.tvec, K, dist)[0].reshape(-1, 2) for v in res.views]
-    est, rep = [], {"cr2": [], "iid": [], "jackknife": []}
+    est, rep = [], {"cr2": [], "iid": [], "vc": [], "jackknife": []}
     for _ in range(trials):
         noisy = [(v.p_view_mm, uv + rng.normal(0.0, res.sigma_px, uv.shape)) for v, uv in zip(res.views, exact)]
         r = calibrate_intrinsics(noisy, image_size=res.image_size)
         est.append([r.values[n] for n in TERMS])
         rep["cr2"].append([r.sigma[n] for n in TERMS])
         rep["iid"].append([r.sigma_iid[n] for n in TERMS])
+        rep["vc"].append([vc_sigma(r)[n] for n in TERMS])
         rep["jackknife"].append([r.validation["sigma"][n] for n in TERMS])
     sd = np.std(est, axis=0, ddof=1)
     out = {"trials": trials, "sigma_mc": dict(zip(TERMS, sd.tolist()))}
@@ -211,12 +225,13 @@ def mc_rows(trials: int, n_views: int, seed: int) -> list:
     g, poses = _scene(n_views, rng)
     rows = []
     for scenario in SCENARIOS:
-        est, rep = [], {"cr2": [], "iid": []}
+        est, rep = [], {"cr2": [], "iid": [], "vc": []}
         for _ in range(trials):
             res = calibrate_intrinsics(mc_views(g, poses, scenario, rng), image_size=(1280, 960), validation=False)
             est.append([res.values[n] for n in TERMS])
             rep["cr2"].append([res.sigma[n] for n in TERMS])
             rep["iid"].append([res.sigma_iid[n] for n in TERMS])
+            rep["vc"].append([vc_sigma(res)[n] for n in TERMS])
         sd = np.std(est, axis=0, ddof=1)
         row = {"scenario": scenario, "trials": trials, "n_views": n_views, "sigma_mc": dict(zip(TERMS, sd.tolist()))}
         for route, s in rep.items():
@@ -230,30 +245,31 @@ def mc_rows(trials: int, n_views: int, seed: int) -> list:
 def table(data: dict) -> str:
     lines = ["jackknife / reported sigma (fx, fy, cx, cy) on real photos; opencv model, default terms",
              f"{'set':<20} {'views':>5} {'rms px':>7}  {'before (iid)':<27} {'after (cr2, default)':<27} "
-             f"{'predict px':>10} {'valid. s':>8}  valid radius px"]
+             f"{'vc':<27} {'predict px':>10} {'valid. s':>8}  valid radius px"]
     for r in data["real"]:
         if "skipped" in r:
             lines.append(f"{r['set']:<20} {r['n_views']:>5}  skipped: {r['skipped']}")
             continue
-        f = {k: " ".join(f"{r['ratio'][k][n]:6.2f}" for n in TERMS) for k in ("iid", "cr2")}
+        f = {k: " ".join(f"{r['ratio'][k][n]:6.2f}" for n in TERMS) for k in ("iid", "cr2", "vc")}
         fold = f"{r['fold']['px'][0]:.0f} ({r['fold']['corners_beyond']} corners beyond)" if r["fold"]["folds"] \
             else "no fold"
         lines.append(f"{r['set']:<20} {r['n_views']:>5} {r['rms_px']:7.3f}  {f['iid']:<27} {f['cr2']:<27} "
-                     f"{r['prediction_rms_px']:10.3f} {r['validation_s']:8.2f}  {fold}")
+                     f"{f['vc']:<27} {r['prediction_rms_px']:10.3f} {r['validation_s']:8.2f}  {fold}")
     boot = [r for r in data["real"] if "bootstrap" in r]
     if boot:
         lines += ["", "parametric bootstrap on each set's geometry (iid noise of its sigma): sigma MC / reported",
-                  f"{'set':<20} {'trials':>6}  {'iid':<27} {'cr2 (default)':<27} {'jackknife':<27}"]
+                  f"{'set':<20} {'trials':>6}  {'iid':<27} {'cr2 (default)':<27} {'vc':<27} {'jackknife':<27}"]
         for r in boot:
             b = r["bootstrap"]
-            f = {k: " ".join(f"{b[f'ratio_{k}'][n]:6.2f}" for n in TERMS) for k in ("iid", "cr2", "jackknife")}
-            lines.append(f"{r['set']:<20} {b['trials']:>6}  {f['iid']:<27} {f['cr2']:<27} {f['jackknife']:<27}")
+            f = {k: " ".join(f"{b[f'ratio_{k}'][n]:6.2f}" for n in TERMS) for k in ("iid", "cr2", "vc", "jackknife")}
+            lines.append(f"{r['set']:<20} {b['trials']:>6}  {f['iid']:<27} {f['cr2']:<27} {f['vc']:<27} "
+                         f"{f['jackknife']:<27}")
     if data["monte_carlo"]:
         lines += ["", "Monte Carlo: sigma MC / reported (fx, fy, cx, cy)",
-                  f"{'scenario':<12} {'trials':>6}  {'iid':<27} {'cr2 (default)':<27}"]
+                  f"{'scenario':<13} {'trials':>6}  {'iid':<27} {'cr2 (default)':<27} {'vc':<27}"]
         for r in data["monte_carlo"]:
-            f = {k: " ".join(f"{r[f'ratio_{k}'][n]:6.2f}" for n in TERMS) for k in ("iid", "cr2")}
-            lines.append(f"{r['scenario']:<12} {r['trials']:>6}  {f['iid']:<27} {f['cr2']:<27}")
+            f = {k: " ".join(f"{r[f'ratio_{k}'][n]:6.2f}" for n in TERMS) for k in ("iid", "cr2", "vc")}
+            lines.append(f"{r['scenario']:<13} {r['trials']:>6}  {f['iid']:<27} {f['cr2']:<27} {f['vc']:<27}")
     return "\n".join(lines)
 
 
