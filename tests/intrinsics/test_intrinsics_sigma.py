@@ -309,3 +309,24 @@ def test_left_photos_with_the_rational_terms_fold_before_three_corners(left_view
     d = res.to_dict()["uncertainty"]["projection_sigma_px"]
     assert [c is None for c in d["corners"]] == [True, False, True, True]
     assert sum("folds over" in w for w in res.warnings) == 1
+
+
+def test_variance_component_route_is_its_formula():
+    """"vc": S⁻¹ (σ² S + τ² K Σ S_k S⁻¹ S_k) S⁻¹, τ² from the moments of the CR2 scores; never below iid."""
+    rng = np.random.default_rng(12)
+    vs = _shared_error_views(rng, noise_px=0.1, shared_px=0.5)
+    res = calibrate_intrinsics(vs, image_size=SIZE, covariance="vc", validation=False)
+    cr2 = calibrate_intrinsics(vs, image_size=SIZE, validation=False)
+    assert res.covariance_blocks.method == "vc"
+    a, poses = _a_poses(res)
+    _, Sk = view_scores(_models(res), a, poses, res.covariance_blocks.V_inv)
+    S = Sk.sum(axis=0)
+    Si = np.linalg.inv(S)
+    K, P, s2 = len(Sk), len(a), res.sigma_px**2
+    meat = S @ cr2.covariance_blocks.intrinsics @ S
+    shape = K * sum(B @ Si @ B for B in Sk)
+    tau2 = (np.trace(Si @ meat) - s2 * P) / np.trace(Si @ shape)
+    assert tau2 > 0
+    np.testing.assert_allclose(res.covariance_blocks.intrinsics, Si @ (s2 * S + tau2 * shape) @ Si, rtol=1e-6)
+    assert all(res.sigma[n] > res.sigma_iid[n] for n in res.names)
+    assert "variance components" in res.summary()
