@@ -219,6 +219,8 @@ class IntrinsicsResult:
         d["uncertainty"] = unc
         if self.validation is not None:
             d["validation"] = {k: v for k, v in self.validation.items() if k != "warnings"}
+            if "views" in d["validation"]:
+                d["validation"]["views"] = [{"view": v.name, **x} for v, x in zip(self.views, self.validation["views"])]
         return d
 
     def to_json(self, indent: int = 2) -> str:
