@@ -111,6 +111,8 @@ class IntrinsicsResult:
     validation : dict or None
         The leave-one-view-out jackknife and prediction
         (:func:`calib.intrinsics.validation.leave_one_view_out`); None when it was not run.
+    cross_validation : CrossValidation or None
+        The check of the lens model (:mod:`calib.intrinsics.crossval`); None when not run.
     """
 
     model: str
@@ -128,6 +130,7 @@ class IntrinsicsResult:
     warnings: list = field(default_factory=list)
     fold: dict = field(default_factory=lambda: {"folds": False})
     validation: dict | None = None
+    cross_validation: object = None
     _maps: dict = field(default_factory=dict, init=False, repr=False, compare=False)  # projection_sigma_map's
     _dense: np.ndarray | None = field(default=None, init=False, repr=False, compare=False)  # covariance, once made
 
@@ -221,6 +224,7 @@ class IntrinsicsResult:
             d["validation"] = {k: v for k, v in self.validation.items() if k != "warnings"}
             if "views" in d["validation"]:
                 d["validation"]["views"] = [{"view": v.name, **x} for v, x in zip(self.views, self.validation["views"])]
+        d["cross_validation"] = self.cross_validation.to_dict() if self.cross_validation is not None else None
         return d
 
     def to_json(self, indent: int = 2) -> str:
@@ -244,6 +248,8 @@ class IntrinsicsResult:
             what = "dropped" if self.rejected["dropped"] else "flagged (use robust to drop them)"
             lines.append(f"  outliers {what}: {len(self.rejected['views'])} views, {len(self.rejected['points'])} "
                          f"points beyond {self.rejected['threshold_px']:.3g} px")
+        if self.cross_validation is not None:
+            lines.append(self.cross_validation.summary_line())
         return "\n".join(lines + self.view_table())
 
     def sigma_lines(self) -> list:
