@@ -33,6 +33,11 @@ by more than twice their predicted sigma, a warning says the lens model (or the 
 fit the data. --compare A.yml B.yml instead compares two camera files of one image size: the
 projection difference over the image (the implied rotation between the two camera frames fitted,
 unless --no-fit-rotation), as a summary, --json and a --plot picture (projection_diff.png).
+
+The reported sigma is the view-clustered sandwich (it holds when errors are shared within a
+view); the summary and the JSON give beside it the sigma of independent pixel errors and the
+leave-one-view-out jackknife, with the prediction of a new view (--no-validation skips the
+refits), and the valid radius of the distortion where it folds over.
 """
 
 from __future__ import annotations
@@ -101,7 +106,9 @@ def add_parser(sub) -> None:
     warp.add_argument("--no-warp", dest="warp", action="store_false",
                       help="take the board as flat (OpenCV's model, as cv2.calibrateCamera)")
     p.add_argument("--no-validation", action="store_true",
-                   help="skip the lens-model check (two halves of the views fitted alone and compared)")
+                   help="skip the validation: the leave-one-view-out refits (the jackknife sigma beside the "
+                   "reported sigma, the prediction of a new view) and the lens-model check (two halves of the views "
+                   "fitted alone and compared)")
     p.add_argument("--distance", type=float, default=None, metavar="MM",
                    help="depth of the projection uncertainty (default: the median view distance)")
     p.add_argument("--json", metavar="OUT", help="write the result as JSON to OUT ('-' for stdout)")
@@ -221,12 +228,20 @@ def _report(result, data: dict, images: _Images | None, outputs) -> None:
         return
     print(result.summary())
     sigma = data["uncertainty"]["projection_sigma_px"]
-    print(f"  projection sigma at {sigma['distance_mm']:.4g} mm: centre {sigma['center']:.3g} px, "
-          f"max {sigma['max']:.3g} px")
+    print(f"  projection sigma at {sigma['distance_mm']:.4g} mm: centre {_px(sigma['center'])}, "
+          f"max {_px(sigma['max'])}")
+    if result.validation is not None and "time_s" in result.validation:
+        print(f"  validation: {len(result.views)} leave-one-view-out refits in {result.validation['time_s']:.2g} s "
+              "(--no-validation skips them)")
     if result.cross_validation is not None:
         print(f"  lens-model check took {result.cross_validation.seconds:.2g} s (--no-validation skips it)")
     if images is not None:
         print(f"{len(result.views)} views calibrated, {len(images.failures)} images failed")
+
+
+def _px(value) -> str:
+    """A σ in px for the summary; "null" beyond the distortion's valid radius."""
+    return "null (beyond the distortion's valid radius)" if value is None else f"{value:.3g} px"
 
 
 def _write(args, outputs, result, data: dict, images: _Images | None, stems: dict) -> None:

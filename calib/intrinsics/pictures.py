@@ -366,7 +366,7 @@ def projection_sigma_picture(image_size, us, vs, sigma, *, distance_mm: float, t
     us : ndarray (nx,), vs : ndarray (ny,)
         The grid, px, increasing.
     sigma : ndarray (ny, nx)
-        σ at the grid, px.
+        σ at the grid, px; NaN beyond the distortion's valid radius (drawn grey, "null").
     distance_mm : float
         The distance the σ are for, mm (for the title).
 
@@ -381,9 +381,11 @@ def projection_sigma_picture(image_size, us, vs, sigma, *, distance_mm: float, t
     values = _write_probes(lay, us, vs, [sigma])
     lay.line(0, f"distance {kit.fmt(float(distance_mm))} mm   centre {kit.fmt(values['centre'][0])} px   "
                 f"max {kit.fmt(float(np.nanmax(sigma)))} px")
-    lay.line(1, "worst corner " + kit.fmt(max(values[k][0] for k in ("tl", "tr", "br", "bl"))) + " px"
-             + ("   (log scale)" if log else ""))
-    lay.line(2, "white lines: contours at the colour bar's ticks", 0.5)
+    corners = [values[k][0] for k in ("tl", "tr", "br", "bl")]
+    worst = f"{kit.fmt(max(corners))} px" if not np.isnan(corners).any() else "null (beyond the valid radius)"
+    lay.line(1, f"worst corner {worst}" + ("   (log scale)" if log else ""))
+    lay.line(2, "white lines: contours at the colour bar's ticks" + ("; grey: beyond the distortion's valid radius"
+                                                                      if np.isnan(sigma).any() else ""), 0.5)
     kit.colour_bar(lay, vmin, vmax, log, "sigma (px)")
     return lay.canvas
 
@@ -505,7 +507,7 @@ def _write_probes(lay, us, vs, maps) -> dict:
         values[name] = [float(cv2.remap(m.astype(np.float32), gx, gy, cv2.INTER_LINEAR,
                                         borderMode=cv2.BORDER_REPLICATE)[0, 0]) for m in maps]
         x, y = lay.to_canvas([[u, v]])[0]
-        label = " / ".join(kit.fmt(x) for x in values[name])
+        label = " / ".join("null" if math.isnan(x) else kit.fmt(x) for x in values[name])
         half = cv2.getTextSize(label, kit.FONT, 0.6, 2)[0][0] / 2 + 6
         x = min(max(x, lay.x0 + half), lay.x0 + lay.aw - half)
         y = min(max(y + 6, lay.y0 + 22), lay.y0 + lay.ah - 10)

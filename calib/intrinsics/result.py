@@ -110,6 +110,11 @@ class IntrinsicsResult:
     board_extent : (ndarray (2,), ndarray (2,)) or None
         With the board warp estimated (``names`` ends with warp_x, warp_y): the board's centre
         and half-widths in x and y, mm (:func:`calib.intrinsics.model.board_extent`).
+    fold : dict
+        The valid radius of the radial distortion (:func:`calib.intrinsics.foldover.fold_report`).
+    validation : dict or None
+        The leave-one-view-out jackknife and prediction
+        (:func:`calib.intrinsics.validation.leave_one_view_out`); None when it was not run.
     cross_validation : CrossValidation or None
         The check of the lens model (:mod:`calib.intrinsics.crossval`); None when not run.
     """
@@ -128,6 +133,8 @@ class IntrinsicsResult:
     image_size: tuple
     warnings: list = field(default_factory=list)
     board_extent: tuple | None = None
+    fold: dict = field(default_factory=lambda: {"folds": False})
+    validation: dict | None = None
     cross_validation: object = None
     _maps: dict = field(default_factory=dict, init=False, repr=False, compare=False)  # projection_sigma_map's
     _dense: np.ndarray | None = field(default=None, init=False, repr=False, compare=False)  # covariance, once made
@@ -168,7 +175,8 @@ class IntrinsicsResult:
 
     @property
     def sigma(self) -> dict:
-        """The standard deviation of each estimated intrinsic (its own unit)."""
+        """The standard deviation of each estimated intrinsic (its own unit), from
+        :attr:`covariance_blocks` (by default the view-clustered sandwich)."""
         sd = np.sqrt(np.maximum(self.covariance_blocks.intrinsics.diagonal(), 0.0))
         return dict(zip(self.names, sd.tolist()))
 
@@ -191,6 +199,13 @@ class IntrinsicsResult:
         if self.board_extent is None:
             return np.asarray(p_view, dtype=float)
         return warped_points(p_view, self.board_extent, (self.values["warp_x"], self.values["warp_y"]))
+
+    @property
+    def sigma_iid(self) -> dict:
+        """The standard deviation of each estimated intrinsic if the pixel errors were
+        independent, ``σ² (JᵀJ)⁻¹`` (the model σ)."""
+        sd = np.sqrt(np.maximum(self.covariance_blocks.iid().intrinsics.diagonal(), 0.0))
+        return dict(zip(self.names, sd.tolist()))
 
     @property
     def distance_mm(self) -> float:
@@ -227,8 +242,14 @@ class IntrinsicsResult:
                  board_warp=self.board_warp)
         unc = {"sigma": self.sigma, "covariance": {"names": list(self.names),
                                                    "matrix": self.covariance_blocks.intrinsics.tolist()},
-               "sigma_px": self.sigma_px, "projection_sigma_px": self.projection_sigma(distance_mm)}
+               "sigma_px": self.sigma_px, "projection_sigma_px": self.projection_sigma(distance_mm),
+               "method": self.covariance_blocks.method, "sigma_iid": self.sigma_iid,
+               "distortion_valid_radius": self.fold}
         d["uncertainty"] = unc
+        if self.validation is not None:
+            d["validation"] = {k: v for k, v in self.validation.items() if k != "warnings"}
+            if "views" in d["validation"]:
+                d["validation"]["views"] = [{"view": v.name, **x} for v, x in zip(self.views, self.validation["views"])]
         d["cross_validation"] = self.cross_validation.to_dict() if self.cross_validation is not None else None
         return d
 
@@ -251,6 +272,7 @@ class IntrinsicsResult:
         if w is not None:
             lines.append(f"  board warp (bow, mm): x {w['x_mm']:.4g} ± {w['sigma_x_mm']:.2g}, y {w['y_mm']:.4g} ± "
                          f"{w['sigma_y_mm']:.2g}; the board's centre {w['centre_mm']:.4g} mm off its plane")
+        lines += self.sigma_lines()
         lines += self.outlier_lines()
         if self.cross_validation is not None:
             lines.append(self.cross_validation.summary_line())
@@ -270,6 +292,33 @@ class IntrinsicsResult:
         lines += [f"    {_short(p['view'])} point {p['point']}: {p['residual_px']:.3g} px" for p in worst[:most]]
         if len(worst) > most:
             lines.append(f"    ... {len(worst) - most} more points (JSON rejected)")
+        return lines
+
+    def sigma_lines(self) -> list:
+        """The summary's lines of the σ: reported (its method), iid, and the jackknife with its
+        ratio and the prediction of a left-out view; the valid radius when the distortion folds."""
+        s, iid = self.sigma, self.sigma_iid
+        cov = self.covariance_blocks
+        if cov.method != "iid":
+            what = "view-clustered sandwich, CR2" if cov.method == "cr2" else "variance components, view jitter"
+            lines = [f"  sigma ({what}): " + "  ".join(f"{n} {s[n]:.2g}" for n in self.names),
+                     "  sigma if pixel errors were independent: " + "  ".join(f"{n} {iid[n]:.2g}" for n in self.names)]
+        else:
+            why = f": {cov.n_views} views are too few for the view-clustered sandwich" \
+                if cov.n_views <= cov.n_intrinsics else ""
+            lines = [f"  sigma (independent pixel errors{why})"]
+        if self.validation is not None and "skipped" in self.validation:
+            lines.append(f"  leave-one-view-out validation skipped: {self.validation['skipped']}")
+        elif self.validation is not None:
+            v = self.validation
+            lines.append("  jackknife sigma (leave one view out): "
+                         + "  ".join(f"{n} {v['sigma'][n]:.2g} ({v['ratio'][n]:.2f}x)" for n in self.names))
+            lines.append(f"  a new view is predicted to within {v['prediction_rms_px']:.3g} px rms (each view left "
+                         f"out in turn; fit rms {self.rms_px:.3g} px)")
+        if self.fold.get("folds"):
+            f = self.fold
+            lines.append(f"  distortion valid to {f['px'][0]:.0f} px from the centre (normalised radius "
+                         f"{f['normalised']:.3g}); {f['corners_beyond']} image corners beyond it")
         return lines
 
     def view_table(self) -> list:

@@ -36,8 +36,9 @@ from ..camera.points import classify_points
 from ..checks import check_image_size
 from ..errors import DegenerateConfigurationError, InputError
 from ..lsq import MAX_NORMAL_CONDITION, schur_levenberg_marquardt, schur_step, single_threaded
-from .covariance import ViewBlockCovariance
+from .covariance import COVARIANCE_METHODS, ViewBlockCovariance, clustered
 from .crossval import CrossValidation, cross_validate_fits
+from .foldover import fold_report
 from .model import (
     OPENCV_TERMS,
     WARP_TERMS,
@@ -50,6 +51,7 @@ from .model import (
 from .pictures import coverage_warning
 from .result import IntrinsicsResult, ViewFit
 from .start import default_camera, is_planar, start_intrinsics
+from .validation import leave_one_view_out
 from .views import as_views
 
 __all__ = ["calibrate_intrinsics", "resolve_image_size", "refine_intrinsics", "linearise", "schur_step",
@@ -203,7 +205,7 @@ def _outliers(views, fit, point_index):
 
 
 def calibrate_intrinsics(views, camera: Camera | None = None, *, model: str = "opencv", estimate=None,
-                         robust: bool = True, image_size=None, warp: bool | None = None,
+                         robust: bool = True, image_size=None, warp: bool | None = None, covariance: str = "cr2",
                          validation: bool = True) -> IntrinsicsResult:
     """Camera intrinsics and every view's pose from many views of known points.
 
@@ -237,10 +239,18 @@ def calibrate_intrinsics(views, camera: Camera | None = None, *, model: str = "o
         y), fitted flat (with a warning) where the views do not determine the warp; True: the
         views must be so; False: the board is taken as flat (OpenCV's model, as
         cv2.calibrateCamera).
+    covariance : {"cr2", "iid", "vc"}
+        How the covariance of the intrinsics is estimated: "cr2" (default), the view-clustered
+        sandwich with the CR2 correction, which holds when errors are shared within views;
+        "iid", ``σ² (JᵀJ)⁻¹`` of independent pixel errors (the result keeps it too); "vc", a
+        variance-component model of view jitter (:mod:`calib.intrinsics.covariance`).
     validation : bool
-        Run the check of the lens model (:func:`cross_validate`: two halves of the views fitted
-        alone and compared over the image; ``cross_validation`` of the result, and a warning when
-        they differ by more than twice their predicted σ). False: ``cross_validation`` is None.
+        Refit with each view left out: the jackknife σ beside the reported σ, and the
+        prediction of a left-out view (:mod:`calib.intrinsics.validation`; ``result.validation``);
+        and run the check of the lens model (:func:`cross_validate`: two halves of the views
+        fitted alone and compared over the image; ``cross_validation`` of the result, and a
+        warning when they differ by more than twice their predicted σ). False: neither
+        (``validation`` and ``cross_validation`` are None).
 
     Returns
     -------
@@ -257,7 +267,7 @@ def calibrate_intrinsics(views, camera: Camera | None = None, *, model: str = "o
         view, or a near-singular system (with its condition number).
     """
     with single_threaded():  # small dense algebra: BLAS threads only wait for a core (calib.lsq)
-        result = _calibrate(views, camera, model, estimate, robust, image_size, warp)
+        result = _calibrate(views, camera, model, estimate, robust, image_size, warp, covariance, validation)
         if validation:
             result.cross_validation = cross_validate(result)
             check = result.cross_validation.warning()
@@ -309,11 +319,14 @@ def cross_validate(result: IntrinsicsResult, folds: int = 2, fit_rotation: bool 
                                    fit_rotation=fit_rotation, step_px=step_px)
 
 
-def _calibrate(views, camera, model, estimate, robust, image_size, warp) -> IntrinsicsResult:
+def _calibrate(views, camera, model, estimate, robust, image_size, warp, covariance="cr2",
+               validation=True) -> IntrinsicsResult:
     if camera is not None and not isinstance(camera, Camera):
         raise InputError(f"Expected `camera` to be a calib.Camera (see calib.load_camera), got {type(camera).__name__}")
     if camera is None and model == "tsai":
         raise InputError("the tsai model needs a start camera (its pixel pitch, N_cx and N_fx)")
+    if covariance not in COVARIANCE_METHODS:
+        raise InputError(f"`covariance` must be {' or '.join(COVARIANCE_METHODS)}, got {covariance!r}")
     views = as_views(views)
     base = parameter_names(model, estimate)
     _check_views(views)
@@ -330,7 +343,7 @@ def _calibrate(views, camera, model, estimate, robust, image_size, warp) -> Intr
     fit, kept, rejected = _fit_dropping_outliers(views, point_index, base, setup, np.array([values[n] for n in base]),
                                                  poses, robust, RELATIVE_COST_TOL if extent is None else START_COST_TOL)
     views, point_index = [views[k] for k in kept], [point_index[k] for k in kept]
-    result = None
+    result, final = None, fit
     if extent is not None:  # from the flat minimum, the outliers dropped: the warp's basin (module docstring)
         names = base + WARP_TERMS
         try:
@@ -341,6 +354,7 @@ def _calibrate(views, camera, model, estimate, robust, image_size, warp) -> Intr
                 rejected_w["views"][:0], rejected_w["points"][:0] = rejected["views"], rejected["points"]
             result = _result(model, names, fixed, camera, [views[k] for k in kept], [point_index[k] for k in kept],
                              fit_w, rejected_w, tuple(image_size), extent)
+            final = fit_w
         except DegenerateConfigurationError as exc:
             if not auto:
                 raise
@@ -350,6 +364,9 @@ def _calibrate(views, camera, model, estimate, robust, image_size, warp) -> Intr
     coverage = coverage_warning(result.image_size, np.vstack([v.uv_px for v in result.views]))
     result.warnings[:0] = warnings
     result.warnings += [coverage] if coverage else []
+    models = [ViewModel(model, result.names, fixed, camera, v.p_view_mm, v.uv_px, result.board_extent)
+              for v in result.views]
+    _uncertainty(result, models, final, covariance, validation)
     return result
 
 
@@ -394,6 +411,18 @@ def _fit_dropping_outliers(views, point_index, names, setup, a, poses, robust, c
         kept = [kept[j] for j in keep_rows]
         _check_counts([len(point_index[k]) for k in kept], names, robust=True)
     return fit, kept, rejected
+
+
+def _uncertainty(result: IntrinsicsResult, models, fit, covariance: str, validation: bool) -> None:
+    """The result's covariance by ``covariance``, its fold-over radius and its leave-one-view-out
+    validation, with their warnings."""
+    result.covariance_blocks = clustered(result.covariance_blocks, models, fit.a, fit.poses, covariance)
+    result.fold, warnings = fold_report(result.camera, result.image_size)
+    result.warnings += warnings
+    if validation:
+        result.validation = leave_one_view_out(models, fit, result.names, result.sigma, result.covariance_blocks.V_inv,
+                                               refine=refine_intrinsics)
+        result.warnings += result.validation["warnings"]
 
 
 def _check_views(views) -> None:
