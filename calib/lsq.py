@@ -277,7 +277,7 @@ def schur_step(blocks, lam):
 
 
 def minimise(linearise, x0: np.ndarray, step, *, scale: np.ndarray, cost_tol: float, step_tol: float,
-             max_iterations: int, floor: float = 0.0) -> tuple:
+             max_iterations: int, floor: float = 0.0, rise_tol: float = 0.0) -> tuple:
     """Levenberg–Marquardt (Marquardt's scaling) with a given step solver: the one minimiser of
     the calibrations with many parameters (module docstring).
 
@@ -300,6 +300,11 @@ def minimise(linearise, x0: np.ndarray, step, *, scale: np.ndarray, cost_tol: fl
         Linearisations at most.
     floor : float
         Stop when the sum of squares is at or below it (noise-free data: at the minimum).
+    rise_tol : float
+        Stop when a rejected step raised the sum of squares by no more than this fraction: the
+        rounding floor of the sum, where every step, damped or not, only moves it by rounding
+        (default 0: never; without it such an iteration raises and lowers λ until
+        ``max_iterations``).
 
     Returns
     -------
@@ -330,6 +335,8 @@ def minimise(linearise, x0: np.ndarray, step, *, scale: np.ndarray, cost_tol: fl
                 break
             lam = max(lam * 0.1, 1e-12)
         else:
+            if new[2] - sse <= rise_tol * sse:
+                break  # at the rounding floor of the sum of squares
             lam *= 10.0
             if lam > 1e16:
                 break
@@ -358,7 +365,8 @@ def dense_step(normal, lam: float) -> np.ndarray:
 
 
 def schur_levenberg_marquardt(linearise, a0: np.ndarray, b0: np.ndarray, *, scale: np.ndarray, cost_tol: float,
-                              step_tol: float, max_iterations: int, floor: float = 0.0) -> tuple:
+                              step_tol: float, max_iterations: int, floor: float = 0.0,
+                              rise_tol: float = 0.0) -> tuple:
     """:func:`minimise` of a bordered problem, each step by :func:`schur_step`.
 
     Parameters
@@ -370,7 +378,7 @@ def schur_levenberg_marquardt(linearise, a0: np.ndarray, b0: np.ndarray, *, scal
     b0 : ndarray (K, 6)
     scale : ndarray (P + 6K,)
         Typical magnitudes of (a, b.ravel()): a step below ``step_tol`` of them all stops.
-    cost_tol, step_tol, max_iterations, floor
+    cost_tol, step_tol, max_iterations, floor, rise_tol
         As :func:`minimise`.
 
     Returns
@@ -394,7 +402,7 @@ def schur_levenberg_marquardt(linearise, a0: np.ndarray, b0: np.ndarray, *, scal
 
     x, state, iterations = minimise(flat, np.concatenate([a0, np.asarray(b0, dtype=float).ravel()]), step,
                                     scale=scale, cost_tol=cost_tol, step_tol=step_tol,
-                                    max_iterations=max_iterations, floor=floor)
+                                    max_iterations=max_iterations, floor=floor, rise_tol=rise_tol)
     return x[:p].copy(), x[p:].reshape(-1, 6).copy(), state, iterations
 
 

@@ -249,11 +249,24 @@ def stacked_residuals(x, stations, camera, X0, Y0, lay, intr, sigma_px, correcti
     m = ProjectionModel(camera, ("rx", "ry", "rz", "tx", "ty", "tz", *intr), p_cam)
     r, Jm = m.residuals_and_jacobian(np.r_[np.zeros(6), x[i0:i0 + n_intr]], np.concatenate([s.uv for s in stations]))
     Jm = Jm.reshape(len(idx), 2, -1)
-    Jt = Jm[:, :, 3:6]
-    Jphi = Jm[:, :, 0:3] + Jt @ skew(C.t)[idx]
-    J = Jphi @ C.dphi[idx] + Jt @ C.dt[idx]
+    # J_ω dφ_k + J_t ([t_k]× dφ_k + dt_k): one (2N_k, 6) @ (6, P) product per station
+    dphi = np.broadcast_to(C.dphi, (len(stations), 3, P))
+    M = np.concatenate([dphi, skew(C.t) @ dphi + C.dt], axis=1)
+    J = _by_station(Jm[:, :, :6], M, [len(s.p_mask) for s in stations])
     J[:, :, i0:i0 + n_intr] += Jm[:, :, 6:]
     return r / sigma_px, J.reshape(2 * len(idx), P) / sigma_px
+
+
+def _by_station(A: np.ndarray, M: np.ndarray, counts: list) -> np.ndarray:
+    """``A[n] @ M[k(n)]`` for the points n of each station k (A (N, 2, 6), M (K, 6, P), ``counts``
+    points per station, in order): (N, 2, P), one matrix product per station (all at once when
+    the stations have as many points)."""
+    K, P = len(M), M.shape[2]
+    if len(set(counts)) == 1:
+        return (A.reshape(K, 2 * counts[0], 6) @ M).reshape(-1, 2, P)
+    ends = np.cumsum(counts)
+    return np.concatenate([(A[e - n:e].reshape(-1, 6) @ M[k]).reshape(-1, 2, P)
+                           for k, (e, n) in enumerate(zip(ends, counts))])
 
 
 def joint_residuals(x, stations, camera, X0, Y0, lay, intr, w_prior, sigma_px) -> tuple:
@@ -469,6 +482,18 @@ def _split_stations(r, stations, sigma_px) -> list:
     return residuals
 
 
+def apply_whitening(r, J, stations, whiten) -> None:
+    """Whiten the pixel rows r (M,) and J (M, P) of ``stations`` in place, station k's rows by
+    ``I + U_k diag(c_k) U_kᵀ`` (``whiten[k]`` = (U_k, c_k) of
+    :func:`calib.handeye.uncertainty.whitening`)."""
+    i = 0
+    for s, (U, c) in zip(stations, whiten):
+        n = 2 * len(s.uv)
+        r[i:i + n] += U @ (c * (U.T @ r[i:i + n]))
+        J[i:i + n] += U @ (c[:, None] * (U.T @ J[i:i + n]))
+        i += n
+
+
 def _minpack_fit(problem, lay, w_prior, sigma_px, whiten) -> tuple:
     """(x, r, J, evaluations): MINPACK's LM (scipy ``least_squares(method="lm")``) on the dense Jacobian.
 
@@ -487,12 +512,7 @@ def _minpack_fit(problem, lay, w_prior, sigma_px, whiten) -> tuple:
             cache["x"] = x.copy()
             r, J = problem.residuals(x, lay, w_prior, sigma_px)
             if whiten is not None:
-                i = 0
-                for s, (U, c) in zip(problem.stations, whiten):
-                    n = 2 * len(s.uv)
-                    r[i:i + n] += U @ (c * (U.T @ r[i:i + n]))
-                    J[i:i + n] += U @ (c[:, None] * (U.T @ J[i:i + n]))
-                    i += n
+                apply_whitening(r, J, problem.stations, whiten)
             cache["r"], cache["J"] = r, J
         return cache["r"], cache["J"]
 
@@ -530,7 +550,9 @@ MAX_JOINT_CONDITION = 1e14
 #: The MAP's Levenberg–Marquardt (:func:`fit_joint`) stops when a step with damping below 1
 #: lowered χ² by less than this fraction (near the rounding of χ²; the steps then contract by
 #: about 1e-5 in χ², so what is left is far below 1e-6 of every parameter's σ) or moved no
-#: shared parameter by more than 1e-12 of its start (nor a correction by more than 1e-24) ...
+#: shared parameter by more than 1e-12 of its start (nor a correction by more than 1e-24), or when a
+#: rejected step raised χ² by no more than this fraction (its rounding floor: there every step
+#: moves χ² by rounding alone, ~1e-15, and λ would go up and down until MAP_MAX_ITERATIONS) ...
 MAP_COST_TOL = 1e-12
 MAP_MAX_ITERATIONS = 200
 #: ... or when the pixel RMS is below this (px; noise-free data).
@@ -644,7 +666,7 @@ def _fit_map(problem, lay, prior_w2, sigma_px, n_obs, light) -> JointFit:
     scale = np.r_[np.abs(a0), np.zeros(6 * K)] + 1e-12
     a, b, (r, blocks, _), nfev = schur_levenberg_marquardt(
         linear, a0, np.zeros((K, 6)), scale=scale, cost_tol=MAP_COST_TOL, step_tol=1e-12,
-        max_iterations=MAP_MAX_ITERATIONS, floor=(MAP_ZERO_RMS_PX / sigma_px) ** 2 * n_obs)
+        max_iterations=MAP_MAX_ITERATIONS, floor=(MAP_ZERO_RMS_PX / sigma_px) ** 2 * n_obs, rise_tol=MAP_COST_TOL)
     C = stacked_chain(np.r_[a, np.zeros(6)], stations, X0, Y0, lay1, b)
     X = DifferentiablePose.leaf(X0, a, 0, P0).matrix()
     Y = Y0 if lay["y"] is None else DifferentiablePose.leaf(Y0, a, lay["y"], P0).matrix()

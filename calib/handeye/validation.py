@@ -16,26 +16,40 @@ from ..transforms import (
     rotation_angle_deg,
     rvec_from_matrix,
 )
-from .model import JointFit, fit_joint, station_residuals
+from .model import JointFit, apply_whitening, fit_joint, station_residuals
 from .uncertainty import scaled_blocks, whitening
 
 # --- leave one station out -----------------------------------------------------------------
 
 #: At most this many full leave-one-out refits; above it, every station is still left out when
-#: the refits are one Gauss–Newton step each (cheap at any n), else an evenly spaced subset.
+#: the refits are Gauss–Newton steps (cheap at any n), else an evenly spaced subset.
 MAX_LOO_FOLDS = 50
-#: With more stations than this, each left-out solution is one Gauss–Newton step from the full
-#: fit (:func:`one_step_refits`) instead of a full Levenberg–Marquardt refit: leaving one of
-#: so many stations out moves the solution so little that the step lands on the refit's
-#: minimum to well below its σ, at a small fraction of the cost.
+#: Each left-out solution starts from the full fit with one Gauss–Newton step that reuses the
+#: full fit's linearisation (:func:`one_step_refits`, the influence-function step). Up to this
+#: many stations a second step follows, relinearised at the first (:func:`two_step_refits`):
+#: with few stations leaving one out moves the solution by a larger fraction of its σ, and the
+#: first step alone is off by up to 0.3 of the spread of the refits at 12 stations, the second
+#: by 1e-3 of it (tests/handeye/test_handeye_refits.py). Above it one step is already that close
+#: (the move shrinks as 1/n, what the step leaves as 1/n²), and a second would cost n² station
+#: evaluations.
 LOO_REFIT_MAX_STATIONS = 50
+#: Full Levenberg–Marquardt refits instead of the Gauss–Newton steps (for tests and studies).
+EXACT_LOO_REFITS = False
+
+
+def loo_method(n_stations: int) -> str:
+    """How the left-out solutions are found at ``n_stations``: "refit" (EXACT_LOO_REFITS),
+    "two-step" (up to LOO_REFIT_MAX_STATIONS stations) or "one-step"."""
+    if EXACT_LOO_REFITS:
+        return "refit"
+    return "two-step" if n_stations <= LOO_REFIT_MAX_STATIONS else "one-step"
 
 
 def loo_folds(n_stations: int) -> list:
-    """Indices of the stations left out in turn: all of them when there are at most
-    MAX_LOO_FOLDS or the refits are one-step (more than LOO_REFIT_MAX_STATIONS stations),
-    else MAX_LOO_FOLDS evenly spaced (:func:`jackknife` scales for the subsample)."""
-    if n_stations <= MAX_LOO_FOLDS or n_stations > LOO_REFIT_MAX_STATIONS:
+    """Indices of the stations left out in turn: all of them unless the refits are full ones
+    (EXACT_LOO_REFITS) and there are more than MAX_LOO_FOLDS stations, then MAX_LOO_FOLDS evenly
+    spaced (:func:`jackknife` scales for the subsample)."""
+    if n_stations <= MAX_LOO_FOLDS or loo_method(n_stations) != "refit":
         return list(range(n_stations))
     return sorted(set(np.rint(np.linspace(0, n_stations - 1, MAX_LOO_FOLDS)).astype(int).tolist()))
 
@@ -53,32 +67,27 @@ def leave_one_out(problem, fit, robot_sigma, sigma_px, observed, folds, lin=None
     station k's own single-view camera_from_mask (or None). With ``robot_sigma`` the refits
     integrate the robot-pose errors out (:func:`whitening`, at the full fit) rather than
     estimate a correction per station: the same estimate to first order, at the cost of a
-    robot-exact fit. With more than LOO_REFIT_MAX_STATIONS stations each refit is one
-    Gauss–Newton step (:func:`one_step_refits`). Returns per-fold rows and the refits' X and Y
-    (for the jackknife). ``lin``: the linearisation at ``fit``, when the caller has it.
+    robot-exact fit. The refits are Gauss–Newton steps from the full fit (:func:`loo_method`:
+    :func:`two_step_refits` or :func:`one_step_refits`) or full refits (:func:`exact_refits`).
+    Returns per-fold rows, the refits' X and Y (for the jackknife) and the ``method``.
+    ``lin``: the linearisation at ``fit``, when the caller has it.
     """
-    rows, Xs, Ys = [], [], []
-    whiten = None
     stations, at_fit = problem.stations, problem.restart(fit)
-    one_step = one_step_refits(at_fit, robot_sigma, sigma_px, folds, lin) \
-        if len(stations) > LOO_REFIT_MAX_STATIONS else None
-    if robot_sigma is not None and one_step is None:
-        whiten = whitening(at_fit.linearise(), sigma_px, *robot_sigma)
+    method = loo_method(len(stations))
+    if method == "refit":
+        solutions = exact_refits(at_fit, robot_sigma, sigma_px, folds, lin)
+    elif method == "two-step":
+        solutions = two_step_refits(at_fit, robot_sigma, sigma_px, folds, lin)
+    else:
+        solutions = one_step_refits(at_fit, robot_sigma, sigma_px, folds, lin)
+    rows, Xs, Ys = [], [], []
     for k in folds:
-        try:
-            if one_step is not None:
-                if k not in one_step:  # singular without station k
-                    continue
-                f = one_step[k]
-            else:
-                f = fit_joint(at_fit.without(k), None, sigma_px, given_sigma=True, light=True,
-                              whiten=None if whiten is None else [w for i, w in enumerate(whiten) if i != k])
-        except DegenerateConfigurationError:
-            continue
-        Xs.append(f.X)
-        Ys.append(f.Y)
-        rows.append(_predicted_row(k, stations[k], f, observed[k]))
-    return {"rows": rows, "X": Xs, "Y": Ys}
+        if k in solutions:  # else singular without station k
+            f = solutions[k]
+            Xs.append(f.X)
+            Ys.append(f.Y)
+            rows.append(_predicted_row(k, stations[k], f, observed[k]))
+    return {"rows": rows, "X": Xs, "Y": Ys, "method": method}
 
 
 def _predicted_row(k, s, f, observed) -> dict:
@@ -93,6 +102,27 @@ def _predicted_row(k, s, f, observed) -> dict:
     return row
 
 
+def _whitening_of(problem, robot_sigma, sigma_px, lin) -> list | None:
+    """The refits' fixed weights (:func:`whitening` at the start of ``problem``), or None without robot_sigma."""
+    if robot_sigma is None:
+        return None
+    return whitening(problem.linearise() if lin is None else lin, sigma_px, *robot_sigma)
+
+
+def exact_refits(problem, robot_sigma, sigma_px, folds, lin=None) -> dict:
+    """The leave-one-out solutions of :func:`leave_one_out` by full Levenberg–Marquardt refits from
+    the start of ``problem`` (the full fit): {k: JointFit (X, Y, camera)}."""
+    whiten = _whitening_of(problem, robot_sigma, sigma_px, lin)
+    out = {}
+    for k in folds:
+        try:
+            out[k] = fit_joint(problem.without(k), None, sigma_px, given_sigma=True, light=True,
+                               whiten=None if whiten is None else [w for i, w in enumerate(whiten) if i != k])
+        except DegenerateConfigurationError:
+            continue
+    return out
+
+
 def one_step_refits(problem, robot_sigma, sigma_px, folds, lin=None) -> dict:
     """The leave-one-out solutions of :func:`leave_one_out` by one Gauss–Newton step each.
 
@@ -100,8 +130,9 @@ def one_step_refits(problem, robot_sigma, sigma_px, folds, lin=None) -> dict:
     weighted residuals are ``r_j + J_j δ``; without station k the least-squares step is
     ``δ_k = −(H − H_k)⁻¹ (g − g_k)``, ``H_k = J_kᵀ V_k⁻¹ J_k``, ``g_k = J_kᵀ V_k⁻¹ r_k``
     (``V_k = σ_p² I``, or with ``robot_sigma`` the robot-pose errors integrated out as in the
-    refits' whitening). Returns {k: JointFit (X, Y, camera)} for the folds whose problem stays
-    non-singular. ``lin``: ``problem.linearise()``, when the caller has it.
+    refits' whitening): the full fit's normal blocks serve every fold. Returns {k: JointFit
+    (X, Y, camera)} for the folds whose problem stays non-singular. ``lin``:
+    ``problem.linearise()``, when the caller has it.
     """
     if lin is None:
         lin = problem.linearise()
@@ -110,25 +141,58 @@ def one_step_refits(problem, robot_sigma, sigma_px, folds, lin=None) -> dict:
     else:
         Hk, gk, _, _ = scaled_blocks(lin, sigma_px, np.radians(robot_sigma[0]), robot_sigma[1])
     H, g = Hk.sum(axis=0), gk.sum(axis=0)
-    lay = problem.layout(n_stations=1)
+    out = {}
+    for k in folds:
+        delta = _gauss_newton_delta(H - Hk[k], g - gk[k])
+        if delta is not None:
+            out[k] = _stepped(problem, delta)
+    return out
+
+
+def two_step_refits(problem, robot_sigma, sigma_px, folds, lin=None) -> dict:
+    """:func:`one_step_refits`, then a second Gauss–Newton step on each left-out problem,
+    relinearised at its first step (its own Jacobian and residuals; with ``robot_sigma`` the
+    weights of the refits' whitening, fixed at the full fit as in :func:`exact_refits`).
+    {k: JointFit (X, Y, camera)}."""
+    if lin is None:
+        lin = problem.linearise()
+    whiten = _whitening_of(problem, robot_sigma, sigma_px, lin)
+    out = {}
+    for k, first in one_step_refits(problem, robot_sigma, sigma_px, folds, lin).items():
+        p = problem.without(k).restart(first)
+        lay = p.layout()
+        r, J = p.stacked(p.start_vector(lay), lay, 1.0)
+        if whiten is not None:
+            apply_whitening(r, J, p.stations, [w for i, w in enumerate(whiten) if i != k])
+        delta = _gauss_newton_delta(J.T @ J, J.T @ r)
+        if delta is not None:
+            out[k] = _stepped(p, delta)
+    return out
+
+
+def _gauss_newton_delta(H: np.ndarray, g: np.ndarray) -> np.ndarray | None:
+    """``−H⁻¹ g`` on the equilibrated normal matrix; None when it is singular (condition over 1e14)."""
+    d = 1.0 / np.sqrt(np.maximum(np.diag(H), 1e-300))
+    with np.errstate(all="ignore"):
+        eq = H * np.outer(d, d)
+        cond = np.linalg.cond(eq)
+        if not np.isfinite(cond) or cond > 1e14:
+            return None
+        return -d * np.linalg.solve(eq, d * g)
+
+
+def _stepped(problem, delta: np.ndarray) -> JointFit:
+    """The solution (X, Y, camera) at the start of ``problem`` moved by the increments ``delta``
+    (X's, Y's when estimated, the intrinsics: :func:`~calib.handeye.model.parameter_layout`)."""
+    lay = problem.layout()
     model = problem.model()
     x_intr = np.array([model.camera_values[n] for n in problem.intr])
     X0, Y0 = problem.X0, problem.Y0
-    out = {}
-    for k in folds:
-        Hm = H - Hk[k]
-        d = 1.0 / np.sqrt(np.maximum(np.diag(Hm), 1e-300))
-        with np.errstate(all="ignore"):
-            eq = Hm * np.outer(d, d)
-            if not np.isfinite(np.linalg.cond(eq)) or np.linalg.cond(eq) > 1e14:
-                continue
-            delta = -d * np.linalg.solve(eq, d * (g - gk[k]))
-        X = make_transform(matrix_from_rvec(delta[0:3]) @ X0[:3, :3], X0[:3, 3] + delta[3:6])
-        Y = Y0 if lay["y"] is None else make_transform(matrix_from_rvec(delta[6:9]) @ Y0[:3, :3],
-                                                       Y0[:3, 3] + delta[9:12])
-        cam = model.camera_for(np.r_[np.zeros(6), x_intr + delta[lay["intr"]:lay["intr"] + len(problem.intr)]])
-        out[k] = JointFit(X, Y, cam)
-    return out
+    X = make_transform(matrix_from_rvec(delta[0:3]) @ X0[:3, :3], X0[:3, 3] + delta[3:6])
+    Y = Y0 if lay["y"] is None else make_transform(matrix_from_rvec(delta[6:9]) @ Y0[:3, :3],
+                                                   Y0[:3, 3] + delta[9:12])
+    cam = model.camera_for(np.r_[np.zeros(6), x_intr + delta[lay["intr"]:lay["intr"] + len(problem.intr)]])
+    return JointFit(X, Y, cam)
 
 
 def loo_summary(loo: dict, n_stations: int, n_folds: int) -> dict:
@@ -142,7 +206,7 @@ def loo_summary(loo: dict, n_stations: int, n_folds: int) -> dict:
            "rotation_deg_max": max((r["rotation_deg"] for r in pose), default=None),
            "rms_px_max": max(r["rms_px"] for r in rows),
            "n_folds": len(rows), "n_stations": n_stations, "subsampled": n_folds < n_stations,
-           "one_step": n_stations > LOO_REFIT_MAX_STATIONS,
+           "one_step": loo.get("method") == "one-step", "method": loo.get("method"),
            "stations": [{k: v for k, v in r.items() if k != "sq_px"} for r in rows]}
     return out
 

@@ -18,7 +18,8 @@ BAND = (0.8, 1.25)
 
 
 def _validation(cell, views, monkeypatch, refit_max, max_folds):
-    monkeypatch.setattr(validation, "LOO_REFIT_MAX_STATIONS", refit_max)
+    """The validation with exact refits up to ``refit_max`` stations (else the reported steps)."""
+    monkeypatch.setattr(validation, "EXACT_LOO_REFITS", len(views) <= refit_max)
     monkeypatch.setattr(validation, "MAX_LOO_FOLDS", max_folds)
     return calibrate_hand_eye(cell.world_from_flange, views, cell.camera, fix_focal=True,
                               robot_model="exact").validation

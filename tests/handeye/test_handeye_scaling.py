@@ -127,7 +127,7 @@ def test_one_step_leave_one_out_matches_the_refits(monkeypatch, kwargs):
     cell = make_cell(rng, 56, robot_noise=(0.002, 0.01))
     views = cell.views(0.3, rng)
     fast = calibrate_hand_eye(cell.world_from_flange, views, cell.camera, fix_focal=True, **kwargs).validation
-    monkeypatch.setattr(validation, "LOO_REFIT_MAX_STATIONS", 10**6)
+    monkeypatch.setattr(validation, "EXACT_LOO_REFITS", True)
     monkeypatch.setattr(validation, "MAX_LOO_FOLDS", 10**6)
     slow = calibrate_hand_eye(cell.world_from_flange, views, cell.camera, fix_focal=True, **kwargs).validation
     assert fast["loo"]["n_folds"] == slow["loo"]["n_folds"] == 56
