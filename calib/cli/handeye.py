@@ -12,7 +12,8 @@ predicts left-out stations (--robot-model auto, the default); --robot-model exac
 robot poses as exact, --robot-model estimated corrects each station's pose with the estimated
 robot-pose σ as its prior (the MAP), and --robot-sigma DEG,MM gives that σ instead. The
 result is validated by leaving each station out in turn: the summary says how well a new
-station is predicted.
+station is predicted. Robot-pose errors estimated above --robot-sigma-warn (default 0.1 deg and 1 mm
+per axis, an industrial arm) are flagged with their likely causes.
 
 Images are matched to POSES.csv rows by their path, file name or file stem, whatever the row's
 extension (a row pos0.bmp names the image pos0.png); two images matched to one row are an
@@ -39,7 +40,7 @@ import yaml
 
 from ..camera import load_camera
 from ..errors import InputError, UsageError
-from ..handeye import ROBOT_MODELS, calibrate_hand_eye, write_station_overlays, write_station_points
+from ..handeye import ROBOT_MODELS, ROBOT_SIGMA_WARN, calibrate_hand_eye, write_station_overlays, write_station_points
 from ..io import ROBOT_ROTATIONS, load_points, load_robot_poses, poses_for_images, write_atomic, write_json
 from ..targets import Detection, load_mask
 from ._batch import detect_images, plan_image_outputs, report_failures, split_detections
@@ -95,6 +96,10 @@ def add_parser(sub) -> None:
                     "robot-pose σ as the prior (alone or with --robot-model estimated; default: estimated from "
                     "the data)")
     he.add_argument("--robot-exact", action="store_true", help="the same as --robot-model exact")
+    he.add_argument("--robot-sigma-warn", default=None, metavar="DEG,MM",
+                    help="warn when the robot-pose σ per axis estimated from the data exceeds DEG or MM, with the "
+                    "likely causes (pose/image timing, units, the robot's calibration, a loose mount); default "
+                    f"{ROBOT_SIGMA_WARN[0]:g},{ROBOT_SIGMA_WARN[1]:g}, an industrial arm")
     he.add_argument("--pixel-sigma", type=float, default=None, metavar="PX",
                     help="known pixel noise (default: from the residuals)")
     he.add_argument("--json", metavar="OUT", help="write the result as JSON to OUT ('-' for stdout)")
@@ -109,16 +114,22 @@ def add_parser(sub) -> None:
     he.add_argument("--jobs", type=int, default=1, metavar="N", help="detect in N processes (default 1)")
 
 
-def parse_robot_sigma(text: str | None, robot_exact: bool) -> list | None:
-    """``--robot-sigma DEG,MM`` as two numbers, or None."""
-    if text is None:
-        return None
+def parse_deg_mm(text: str, option: str) -> list:
+    """``DEG,MM`` of ``option`` as two positive numbers."""
     try:
         sigma = [float(v) for v in text.split(",")]
     except ValueError:
         sigma = []
     if len(sigma) != 2 or not all(np.isfinite(v) and v > 0 for v in sigma):
-        raise UsageError(f"--robot-sigma must be two numbers > 0, DEG,MM (got {text!r})")
+        raise UsageError(f"{option} must be two numbers > 0, DEG,MM (got {text!r})")
+    return sigma
+
+
+def parse_robot_sigma(text: str | None, robot_exact: bool) -> list | None:
+    """``--robot-sigma DEG,MM`` as two numbers, or None."""
+    if text is None:
+        return None
+    sigma = parse_deg_mm(text, "--robot-sigma")
     if robot_exact:
         raise UsageError("give --robot-sigma or --robot-exact, not both")
     return sigma
@@ -136,19 +147,27 @@ def robot_model_arguments(args) -> dict:
                          f"with --robot-model {model} (give --robot-model estimated, or leave it out)")
     if args.robot_exact:
         model = "exact"
-    return {"robot_model": model or "auto", "robot_sigma": robot_sigma}
+    out = {"robot_model": model or "auto", "robot_sigma": robot_sigma}
+    if args.robot_sigma_warn is not None:
+        out["robot_sigma_warn"] = parse_deg_mm(args.robot_sigma_warn, "--robot-sigma-warn")
+    return out
 
 
 #: The API's words in calibrate_hand_eye's warnings, and the command line's for them.
 CLI_WORDS = {"robot_model='auto'": "--robot-model auto", "robot_model='exact'": "--robot-model exact",
-             "robot_model='estimated'": "--robot-model estimated", "fix_focal=True": "--fix-focal"}
+             "robot_model='estimated'": "--robot-model estimated", "fix_focal=True": "--fix-focal",
+             "load them with units='m' (load_robot_poses)": "give --robot-units m",
+             "load them with units='mm' (load_robot_poses, the default)": "give --robot-units mm (the default)",
+             "the robot_sigma_warn limits": "the --robot-sigma-warn limits",
+             "the given robot_sigma": "the given --robot-sigma",
+             "(result.validation['jackknife'])": "(the summary's jackknife line; validation.jackknife in --json)"}
 
 
-def in_cli_words(message: str) -> str:
-    """A warning of the API in the command line's words (CLI_WORDS), on one line."""
+def in_cli_words(message: str, one_line: bool = True) -> str:
+    """A warning (or the summary) of the API in the command line's words (CLI_WORDS), a warning on one line."""
     for api, cli in CLI_WORDS.items():
         message = message.replace(api, cli)
-    return " ".join(message.split())
+    return " ".join(message.split()) if one_line else message
 
 
 def check_station_source(args) -> list:
@@ -211,7 +230,7 @@ def run(args) -> bool:
                                 fix_focal=True if args.fix_focal else None, estimate=estimate,
                                 pixel_sigma=args.pixel_sigma, names=names, **robot, **known)
     if not outputs.to_stdout:
-        print(result.summary())
+        print(in_cli_words(result.summary(), one_line=False))
     data = result.to_dict()
     data["robot_poses"] = args.robot
     with outputs:

@@ -123,9 +123,11 @@ class HandEyeResult:
     validation: dict = field(default_factory=dict)
 
     def summary(self) -> str:
-        """Human-readable report: the transform with its σ, the mask pose, f, and per-station residuals."""
+        """Human-readable report: the transform with its σ, what the fit's rms and the estimated noise
+        are, the robot model, the validation, the mask pose, f, and per-station residuals."""
         result = self
         name = "flange_from_camera" if result.eye_in_hand else "world_from_camera (robot base)"
+        X_name = "flange_from_camera" if result.eye_in_hand else "world_from_camera"
         s = pose_summary(result.hand_eye)
         e = s["euler_zyx_deg"]
         lines = [f"{'eye-in-hand' if result.eye_in_hand else 'eye-to-hand'}, {len(result.stations)} stations, "
@@ -141,28 +143,21 @@ class HandEyeResult:
         lines.append(f"  translation mm ({t[0]:.3f}, {t[1]:.3f}, {t[2]:.3f}); "
                      f"z-y-x Euler deg tilt {e['tilt']:.4f} swing {e['swing']:.4f} spin {e['spin']:.4f}; "
                      f"quaternion xyzw ({q[0]:.6f}, {q[1]:.6f}, {q[2]:.6f}, {q[3]:.6f})")
-        u = result.uncertainty.get("flange_from_camera" if result.eye_in_hand else "world_from_camera")
+        u = result.uncertainty.get(X_name)
         if u:
             lines.append("  std: rotation deg " + ", ".join(f"{v:.4f}" for v in u["rotation_deg"]) +
                          "; position mm " + ", ".join(f"{v:.3f}" for v in u["position_mm"]))
         v = result.validation or {}
-        if v.get("robot_sigma"):
-            model = {"estimated": "estimated from the data and used to weigh the stations",
-                     "exact+robot": "robot errors found; the robot-exact estimate is kept, with σ robust to "
-                                    "errors shared within a station",
-                     "exact": "robot poses taken as exact", "given": "the given robot_sigma"}[result.robot_model]
-            rs = v["robot_sigma"]
-            lines.append(f"  robot-pose error model: {model}; estimated σ per axis {rs['rotation_deg']:.3g} deg, "
-                         f"{rs['position_mm']:.3g} mm, pixel σ {v['pixel_sigma_px']:.3g} px")
-        jk = (v.get("jackknife") or {}).get(X_name := ("flange_from_camera" if result.eye_in_hand
-                                                      else "world_from_camera"))
+        jk = (v.get("jackknife") or {}).get(X_name)
         if jk:
             q = v["jackknife_ratio"][X_name]
             lines.append("  jackknife over stations: rotation deg " + ", ".join(f"{x:.4f}" for x in jk["rotation_deg"])
                          + "; position mm " + ", ".join(f"{x:.3f}" for x in jk["position_mm"])
                          + f" ({q['rotation_deg']:.2g}× and {q['position_mm']:.2g}× the std)")
+        lines += _fit_lines(result)
         if v.get("sentence"):
             lines.append(f"validation: {v['sentence']}")
+        lines += _comparison_lines(v, result.robot_model)
         other = result.world_from_mask if result.eye_in_hand else result.flange_from_mask
         if not result.mask_known:
             o = pose_summary(other)
@@ -174,13 +169,7 @@ class HandEyeResult:
             lines.append(f"per-station estimates (eq 18) spread: rotation rms {sp['rotation_deg_rms']:.4f} deg, "
                          f"translation rms {sp['translation_mm_rms']:.3f} mm")
         unit = "mm" if result.focal_length_unit == "mm" else "px (no pixel pitch in the camera file)"
-        lines.append(f"f = {result.focal_length:.6g} {unit}, sx = {result.sx:.6g}, rms = {result.rms_px:.4f} px")
-        if result.robot_exact_rms_px is not None:
-            deg = [st["robot_correction_deg"] for st in result.stations]
-            mm = [st["robot_correction_mm"] for st in result.stations]
-            lines.append(f"robot poses corrected (robot_sigma): rms {np.sqrt(np.mean(np.square(deg))):.4f} deg, "
-                         f"{np.sqrt(np.mean(np.square(mm))):.3f} mm (max {max(deg):.4f} deg, {max(mm):.3f} mm); "
-                         f"with the reported poses taken as exact the rms is {result.robot_exact_rms_px:.4f} px")
+        lines.append(f"f = {result.focal_length:.6g} {unit}, sx = {result.sx:.6g}")
         lines.append("station  rms px  max px  points  image")
         for st in result.stations:
             lines.append(f"{st['station']:7d} {st['rms_px']:7.3f} {st['max_px']:7.3f} {st['n_points']:7d}  "
@@ -279,6 +268,63 @@ class HandEyeResult:
                 "tracking_marker_frame": tracking_marker_frame,
                 "transformation": {"x": x, "y": y, "z": z, "qx": float(q[0]), "qy": float(q[1]),
                                    "qz": float(q[2]), "qw": float(q[3])}}
+
+
+#: What each robot model did, in the summary (HandEyeResult.robot_model).
+ROBOT_MODEL_WORDS = {
+    "exact": "the robot poses are taken as exact; σ from the pixels alone",
+    "exact+robot": "robot-pose errors found; the robot-exact estimate is kept, with a σ robust to the errors "
+                   "shared within a station (station-cluster sandwich)",
+    "estimated": "robot-pose errors found; each station's pose is corrected with the estimated robot-pose σ as "
+                 "its prior (the MAP)",
+    "given": "each station's pose is corrected with the given robot_sigma as its prior (the MAP)"}
+
+
+def sigma_text(value: float, unit: str, bound: str | None, digits: str = ".3g") -> str:
+    """An estimated σ for the summary: "0.02 mm", or at a bound of the estimate "< 1e-05 deg"
+    ("lower": the data put it there or below) or "> 5 deg"."""
+    sign = {"lower": "< ", "upper": "> "}.get(bound, "")
+    return f"{sign}{value:{digits}} {unit}"
+
+
+def _fit_lines(result) -> list:
+    """The fit's rms and the estimated noise, each said for what it is, and the robot model."""
+    v = result.validation or {}
+    lines = [f"fit: rms {result.rms_px:.4g} px over all {result.n_points} points: this fit's residuals (the "
+             "pixel noise and whatever the model leaves, e.g. robot-pose errors the fit cannot absorb)"]
+    if result.robot_exact_rms_px is not None:
+        deg = [st["robot_correction_deg"] for st in result.stations]
+        mm = [st["robot_correction_mm"] for st in result.stations]
+        lines.append(f"robot poses corrected (the MAP): rms {np.sqrt(np.mean(np.square(deg))):.4f} deg, "
+                     f"{np.sqrt(np.mean(np.square(mm))):.3f} mm (max {max(deg):.4f} deg, {max(mm):.3f} mm); "
+                     f"with the reported poses taken as exact the rms is {result.robot_exact_rms_px:.4f} px")
+    if v.get("robot_sigma"):
+        rs, b = v["robot_sigma"], v.get("at_bound") or {}
+        lines.append("noise, estimated from the data (REML): pixel σ "
+                     f"{sigma_text(v['pixel_sigma_px'], 'px', b.get('pixel_sigma_px'))} (the detection noise "
+                     "alone, robot-pose errors apart); robot-pose σ per axis "
+                     f"{sigma_text(rs['rotation_deg'], 'deg', b.get('rotation_deg'))}, "
+                     f"{sigma_text(rs['position_mm'], 'mm', b.get('position_mm'))}")
+        lines.append(f"robot model: {ROBOT_MODEL_WORDS[result.robot_model]}")
+    return lines
+
+
+def _comparison_lines(v: dict, kind: str) -> list:
+    """When another robot model's estimate ("estimated", "given") was compared with the robot-exact
+    one on left-out stations: both figures, and which predicts better by the px figure, which decides."""
+    mo, ex = v.get("loo"), v.get("loo_robot_exact")
+    if kind not in ("estimated", "given") or not mo or not ex:
+        return []
+
+    def figures(w):
+        pose = f" ({w['translation_mm']:.3g} mm / {w['rotation_deg']:.3g} deg)" if w["translation_mm"] is not None \
+            else ""
+        return f"{w['rms_px']:.3g} px{pose}"
+
+    better = f"the {kind} model" if mo["rms_px"] <= ex["rms_px"] else "the robot poses taken as exact"
+    return [f"models compared on left-out stations: {kind} {figures(mo)}, robot poses as exact {figures(ex)}; "
+            f"the px figure decides ({better} predicts better): it weighs every point of a left-out station, "
+            "while mm and deg are measured against its single-view pose, which has noise of its own"]
 
 
 def pose_summary(T: np.ndarray) -> dict:

@@ -73,10 +73,11 @@ from .starts import (
     single_view_poses,
     unknown_mask_start,
 )
+from .uncertainty import ROBOT_LR_THRESHOLD
 from .validation import validation_summary
 
 __all__ = ["FOCAL_SHIFT_SIGMAS", "ILL_DETERMINED_FRACTION", "JACKKNIFE_RATIO", "NEAR_SINGULAR_CONDITION",
-           "OUTLIER_STATION_RATIO", "ROBOT_EXACT_RATIO", "calibrate_hand_eye"]
+           "OUTLIER_STATION_RATIO", "ROBOT_EXACT_RATIO", "ROBOT_SIGMA_WARN", "calibrate_hand_eye"]
 
 OUTLIER_STATION_RATIO = 4.0
 #: Without robot_sigma, a joint RMS over this multiple of the single-view RMS is flagged: the
@@ -91,6 +92,11 @@ FOCAL_SHIFT_SIGMAS = 3.0
 #: A joint problem with an equilibrated condition number above this is flagged as near-singular
 #: (above 1e14 it is refused).
 NEAR_SINGULAR_CONDITION = 1e10
+#: The robot-pose σ per axis (deg, mm) above which an estimated robot error is flagged as
+#: implausible for an industrial arm (``robot_sigma_warn``): such arms repeat to 0.02-0.1 mm and
+#: are accurate, uncalibrated, to a few tenths of a mm to about 1 mm and a few hundredths of a
+#: degree. A cobot or a large arm may need more; the defaults flag what points to another cause.
+ROBOT_SIGMA_WARN = (0.1, 1.0)
 
 
 @dataclass
@@ -125,7 +131,8 @@ def calibrate_hand_eye(world_from_flange, views, camera: Camera, *, world_from_m
                        eye_to_hand: bool = False, fix_focal: bool | None = None, estimate=None,
                        robot_model: str = "auto", robot_sigma: tuple | None = None,
                        pixel_sigma: float | None = None, names: list | None = None,
-                       cartesian_tol_deg: float = CARTESIAN_TOL_DEG, validation: bool = True) -> HandEyeResult:
+                       cartesian_tol_deg: float = CARTESIAN_TOL_DEG, validation: bool = True,
+                       robot_sigma_warn: tuple = ROBOT_SIGMA_WARN) -> HandEyeResult:
     """Hand-eye calibration from robot poses and mask views (module docstring).
 
     Parameters
@@ -178,7 +185,11 @@ def calibrate_hand_eye(world_from_flange, views, camera: Camera, *, world_from_m
         Leave each station out in turn and predict it, and the station jackknife:
         ``result.validation``. "auto" always does when it finds robot errors. With more
         than LOO_REFIT_MAX_STATIONS stations each left-out solution is one Gauss–Newton step
-        from the full fit rather than a full refit (the same to well below its σ).
+        from the full fit, else two (the same as full refits to well below their spread).
+    robot_sigma_warn : (float, float)
+        Robot-pose σ per axis (deg, mm) above which robot errors found in the data are flagged
+        as more than the robot's class makes plausible, with their likely causes (default
+        ROBOT_SIGMA_WARN, an industrial arm: 0.1 deg, 1 mm).
 
     Returns
     -------
@@ -193,6 +204,9 @@ def calibrate_hand_eye(world_from_flange, views, camera: Camera, *, world_from_m
         unknown, or a singular joint problem (with its condition number).
     """
     options = _check_options(robot_model, robot_sigma, pixel_sigma, validation)
+    robot_sigma_warn = check_array(robot_sigma_warn, "robot_sigma_warn", (2,))
+    if not np.all(robot_sigma_warn > 0):
+        raise InputError(f"`robot_sigma_warn` must be two positive numbers (deg, mm), got {robot_sigma_warn.tolist()}")
     setup = _check_inputs(world_from_flange, views, camera, world_from_mask, flange_from_mask, eye_to_hand,
                           fix_focal, estimate, names)
     warnings = []
@@ -205,6 +219,7 @@ def calibrate_hand_eye(world_from_flange, views, camera: Camera, *, world_from_m
     valid = validation_summary(fit, setup.eye_in_hand)
     rows = _station_rows(fit, setup.stations)
     warnings += _fit_warnings(fit, valid, rows, setup.stations, camera, options)
+    warnings += _plausibility_warnings(fit, robot_sigma_warn)
     return _report(setup, start, fit, valid, rows, warnings)
 
 
@@ -341,6 +356,20 @@ def _fit_warnings(fit: HandEyeFit, valid: dict, rows: list, stations: list, came
     return out
 
 
+def _plausibility_warnings(fit: HandEyeFit, limits) -> list:
+    """Robot errors found in the data (the likelihood-ratio test) above ``limits`` (deg, mm per axis):
+    more than the robot's class makes plausible, so most likely another cause."""
+    c = fit.components
+    if c["lr"] <= ROBOT_LR_THRESHOLD or (c["rotation_deg"] <= limits[0] and c["position_mm"] <= limits[1]):
+        return []
+    return [f"the robot's reported poses are off by an estimated σ of {c['rotation_deg']:.3g} deg and "
+            f"{c['position_mm']:.3g} mm per axis, more than a robot of this class should be (the "
+            f"robot_sigma_warn limits {limits[0]:g} deg, {limits[1]:g} mm): check the timing of poses and images "
+            "(the robot still moving, a pose recorded before or after its image, rows matched to the wrong "
+            "images), the units of the poses and their rotation form, the robot's own calibration (its "
+            "kinematic model), and that the camera and the mask are firmly mounted"]
+
+
 def _quality_warnings(fit: HandEyeFit, valid: dict, camera_file: Camera, eye_in_hand: bool) -> list:
     """Ill-determined intrinsics, a near-singular system, f far from the file's, σ against the jackknife."""
     out, unc, cam = [], fit.uncertainty, fit.joint.camera
@@ -368,7 +397,7 @@ def _quality_warnings(fit: HandEyeFit, valid: dict, camera_file: Camera, eye_in_
             if not 1 / JACKKNIFE_RATIO <= q <= JACKKNIFE_RATIO:
                 out.append(f"{name} {what}: the spread over left-out stations (jackknife) is {q:.2g}× the reported "
                            "σ: the error model does not describe these stations; trust the jackknife figure "
-                           "(validation.jackknife)")
+                           "(result.validation['jackknife'])")
     ex, mo = valid.get("loo_robot_exact"), valid.get("loo")
     if fit.kind in ("estimated", "given") and ex and mo and mo["rms_px"] > ex["rms_px"]:
         out.append(f"the robot-pose error model ({fit.kind}) predicts left-out stations worse than taking the "

@@ -6,6 +6,7 @@ from __future__ import annotations
 import numpy as np
 
 from ..camera.points import rms_px
+from ..camera.projection import ProjectionModel
 from ..errors import CalibrationError, DegenerateConfigurationError
 from ..extrinsics.solve import solve_extrinsics
 from ..transforms import (
@@ -15,9 +16,10 @@ from ..transforms import (
     matrix_from_rvec,
     rotation_angle_deg,
     rvec_from_matrix,
+    skew,
 )
 from .model import JointFit, apply_whitening, fit_joint, station_residuals
-from .uncertainty import scaled_blocks, whitening
+from .uncertainty import SIGMA_BOUNDS, scaled_blocks, whitening
 
 # --- leave one station out -----------------------------------------------------------------
 
@@ -69,7 +71,8 @@ def leave_one_out(problem, fit, robot_sigma, sigma_px, observed, folds, lin=None
     estimate a correction per station: the same estimate to first order, at the cost of a
     robot-exact fit. The refits are Gauss–Newton steps from the full fit (:func:`loo_method`:
     :func:`two_step_refits` or :func:`one_step_refits`) or full refits (:func:`exact_refits`).
-    Returns per-fold rows, the refits' X and Y (for the jackknife) and the ``method``.
+    Returns per-fold rows, the refits' X and Y (for the jackknife), the ``method``, and the
+    ``observed`` poses and ``stations`` they were measured on.
     ``lin``: the linearisation at ``fit``, when the caller has it.
     """
     stations, at_fit = problem.stations, problem.restart(fit)
@@ -87,7 +90,7 @@ def leave_one_out(problem, fit, robot_sigma, sigma_px, observed, folds, lin=None
             Xs.append(f.X)
             Ys.append(f.Y)
             rows.append(_predicted_row(k, stations[k], f, observed[k]))
-    return {"rows": rows, "X": Xs, "Y": Ys, "method": method}
+    return {"rows": rows, "X": Xs, "Y": Ys, "method": method, "observed": observed, "stations": stations}
 
 
 def _predicted_row(k, s, f, observed) -> dict:
@@ -100,6 +103,24 @@ def _predicted_row(k, s, f, observed) -> dict:
         row["rotation_deg"] = rotation_angle_deg(pred[:3, :3], observed[:3, :3])
         row["translation_mm"] = float(np.linalg.norm(apply_transform(pred, c) - apply_transform(observed, c)))
     return row
+
+
+def single_view_noise(s, observed: np.ndarray, camera) -> tuple:
+    """The noise of station s's own single-view pose ``observed`` (camera_from_mask, the
+    intrinsics ``camera`` kept) at a pixel σ of 1 px: (E|δc|² mm², E θ² rad²) of the position of
+    the mask points' centroid c and of the rotation angle, from the pose's covariance
+    ``(JᵀJ)⁻¹`` (J: the station's pixels by a left rotation increment and a translation of the
+    pose). Times σ_p² they are what this pose's noise adds to the squared errors of a
+    prediction measured against it (:func:`_predicted_row`)."""
+    R, t = observed[:3, :3], observed[:3, 3]
+    m = ProjectionModel(camera, ("rx", "ry", "rz", "tx", "ty", "tz"), s.p_mask @ R.T)
+    _, J = m.residuals_and_jacobian(np.r_[0.0, 0.0, 0.0, t], s.uv)
+    try:
+        cov = np.linalg.inv(J.T @ J)
+    except np.linalg.LinAlgError:
+        return np.inf, np.inf
+    A = np.hstack([-skew(R @ s.p_mask.mean(axis=0)), np.eye(3)])  # δc = −[R c]× δφ + δt
+    return float(np.trace(A @ cov @ A.T)), float(np.trace(cov[:3, :3]))
 
 
 def _whitening_of(problem, robot_sigma, sigma_px, lin) -> list | None:
@@ -267,6 +288,8 @@ def validation_summary(fit, eye_in_hand) -> dict:
     out = {"robot_model": fit.kind,
            "robot_sigma": {"rotation_deg": c["rotation_deg"], "position_mm": c["position_mm"]},
            "pixel_sigma_px": c["pixel_sigma_px"], "robot_lr": c["lr"],
+           "at_bound": {k: _at_bound(c[k], b) for k, b in (("rotation_deg", "deg"), ("position_mm", "mm"),
+                                                            ("pixel_sigma_px", "px"))},
            "loo": None, "loo_robot_exact": None, "jackknife": None, "jackknife_ratio": None,
            "sandwich": None if fit.sandwich is None else
            {k: v for k, v in fit.sandwich.items() if k in (X_name, Y_name)}, "sentence": None}
@@ -288,16 +311,49 @@ def validation_summary(fit, eye_in_hand) -> dict:
         out["jackknife_ratio"][name] = {
             k: float(np.sqrt(np.mean(np.square(jk[k]))) / max(np.sqrt(np.mean(np.square(u[k]))), 1e-300))
             for k in ("rotation_deg", "position_mm")}
+    out["loo"]["single_view_noise"] = _single_view_noise(fit, out["loo"], loo["stations"], loo["observed"])
     out["sentence"] = _sentence(out["loo"], K)
     return out
 
 
+def _single_view_noise(fit, loo: dict, stations: list, observed: list | None) -> dict | None:
+    """How much of ``loo``'s pose errors the noise of the stations' own single-view poses alone
+    explains: the rms over the left-out stations of :func:`single_view_noise` at the estimated
+    pixel σ (``translation_mm``, ``rotation_deg``), and that pixel σ, the floor of ``rms_px``."""
+    px = fit.components["pixel_sigma_px"]
+    rows = [r for r in loo["stations"] if "rotation_deg" in r]
+    if observed is None or not rows:
+        return None
+    v = np.array([single_view_noise(stations[r["station"]], observed[r["station"]], fit.joint.camera)
+                  for r in rows])
+    mm, rad = np.sqrt(np.mean(v, axis=0)) * px
+    return {"translation_mm": float(mm), "rotation_deg": float(np.degrees(rad)), "pixel_sigma_px": px}
+
+
+def _at_bound(value: float, key: str) -> str | None:
+    """"lower" or "upper" when an estimated σ sits at that bound of SIGMA_BOUNDS[key] (the data put
+    it there or beyond: it is a bound, not an estimate), else None."""
+    lo, hi = SIGMA_BOUNDS[key]
+    return "lower" if value <= lo * (1 + 1e-9) else "upper" if value >= hi * (1 - 1e-9) else None
+
+
 def _sentence(v, K) -> str:
-    """What the leave-one-out summary ``v`` means, in one line."""
-    sub = f" (every {K / v['n_folds']:.3g}th station)" if v["subsampled"] else ""
+    """What the leave-one-out summary ``v`` means, in one line: the rms of the left-out stations'
+    prediction errors, and the part of it (in quadrature) that the noise of the single-view poses
+    they are measured against explains, and the pixel noise for the px figure."""
+    sub = f", every {K / v['n_folds']:.3g}th station" if v["subsampled"] else ""
+    out = f"each of {v['n_folds']} stations left out in turn{sub}"
+    noise = v.get("single_view_noise")
+    if v["translation_mm"] is None:
+        out = f"left-out stations' pixels are predicted with an rms of {v['rms_px']:.3g} px ({out})"
+    else:
+        out = (f"left-out stations are predicted with an rms of {v['translation_mm']:.3g} mm / "
+               f"{v['rotation_deg']:.3g} deg / {v['rms_px']:.3g} px ({out})")
+    if noise is None:
+        return out
     if v["translation_mm"] is not None:
-        return (f"a new station is predicted to within {v['translation_mm']:.3g} mm and "
-                f"{v['rotation_deg']:.3g} deg ({v['rms_px']:.3g} px rms), from leaving each of "
-                f"{v['n_folds']} stations out in turn{sub}")
-    return (f"a new station's mask pixels are predicted to within {v['rms_px']:.3g} px rms, from "
-            f"leaving each of {v['n_folds']} stations out in turn{sub}")
+        out += (f"; the single-view pose noise alone accounts for about {noise['translation_mm']:.2g} mm / "
+                f"{noise['rotation_deg']:.2g} deg of it, the pixel noise for {noise['pixel_sigma_px']:.2g} px")
+    else:
+        out += f"; the pixel noise alone accounts for about {noise['pixel_sigma_px']:.2g} px of it"
+    return out + " (in quadrature)"

@@ -58,10 +58,10 @@ def robot_units_warning(world_from_flange, camera_from_mask, eye_in_hand: bool =
             f"the robot's flange positions {s_robot:.3g} mm")
     if lo <= ratio <= hi:
         return [(f"robot positions look like metres read as mm: {seen}, {ratio:.0f} times less; "
-                 "give --robot-units m (units='m')")]
+                 "load them with units='m' (load_robot_poses)")]
     if lo <= 1.0 / ratio <= hi:
         return [(f"robot positions look like mm read as metres: {seen}, {1.0 / ratio:.0f} times more; "
-                 "give --robot-units mm (units='mm', the default)")]
+                 "load them with units='mm' (load_robot_poses, the default)")]
     return []
 
 

@@ -210,8 +210,8 @@ def rosi_views():
 
 @pytest.mark.parametrize("scale, units, expected", [
     (1.0, "m", None),            # right: no warning
-    (1.0, "mm", "metres read as mm: .*give --robot-units m"),
-    (1000.0, "m", "mm read as metres: .*give --robot-units mm"),
+    (1.0, "mm", "metres read as mm: .*load them with units='m' \\(load_robot_poses\\)"),
+    (1000.0, "m", "mm read as metres: .*load them with units='mm' \\(load_robot_poses, the default\\)"),
 ])
 def test_units_warning_on_rosi(tmp_path, rosi_views, scale, units, expected):
     names, views = rosi_views
