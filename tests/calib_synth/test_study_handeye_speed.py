@@ -20,28 +20,32 @@ REPO = Path(__file__).resolve().parents[2]
 
 def test_handeye_speed_runs_and_reports_every_k():
     proc = subprocess.run([sys.executable, "-m", "calib_synth.study", "handeye-speed", "--k-list", "8,6",
-                           "--repeat", "1", "--json", "-"], cwd=REPO, capture_output=True, text=True, timeout=300)
+                           "--repeat", "1", "--json", "-"], cwd=REPO, capture_output=True, text=True, timeout=600)
     assert proc.returncode == 0, proc.stderr
     data = json.loads(proc.stdout)
     assert data["study"] == "handeye-speed" and data["k_list"] == [6, 8] and data["repeat"] == 1
-    assert [r["stations"] for r in data["rows"]] == [6, 8]
+    assert data["mounts"] == ["eye-in-hand", "eye-to-hand"] and data["robot_levels"] == [[0.0, 0.0], [0.02, 0.2]]
+    assert [(r["mount"], r["robot_noise"], r["stations"]) for r in data["rows"]] == [
+        (m, n, k) for m in data["mounts"] for n in data["robot_levels"] for k in (6, 8)]
     for r in data["rows"]:
         assert r["calib_s"] > 0 and r["opencv_s"] > 0
         assert math.isclose(r["ratio"], r["calib_s"] / r["opencv_s"])
-        # both solved the cell: 0.3 px of noise leaves far less than a degree and a few mm
-        assert r["calib_rot_deg"] < 1.0 and r["calib_trans_mm"] < 10.0
-        assert r["opencv_rot_deg"] < 1.0 and r["opencv_trans_mm"] < 10.0
-    g = data["growth"]
-    assert (g["from_k"], g["to_k"]) == (6, 8)
+        assert r["robot_model"] in ("exact", "exact+robot", "estimated")
+        # both solved the cell: far less than a few degrees and a few cm off
+        assert r["calib_rot_deg"] < 2.0 and r["calib_trans_mm"] < 30.0
+        assert r["opencv_rot_deg"] < 2.0 and r["opencv_trans_mm"] < 30.0
+    g = data["growth"][0]
+    assert (g["from_k"], g["to_k"]) == (6, 8) and len(data["growth"]) == 4
     assert math.isclose(g["calib"], math.log(data["rows"][1]["calib_s"] / data["rows"][0]["calib_s"]) / math.log(8 / 6))
-    assert [goal["met"] for goal in data["goals"]] == [None, None]  # K = 100 and 300 not measured
-    assert "| 6 |" in proc.stderr and "growth exponent K = 6 to 8" in proc.stderr
+    assert [goal["met"] for goal in data["goals"]] == [None, None]  # K = 25 and 214 not measured
+    assert "| eye-to-hand | 0.02, 0.2 | 6 |" in proc.stderr and "growth exponent K = 6 to 8" in proc.stderr
 
 
 def test_growth_exponent_and_the_opencv_pipeline():
     assert growth_exponent([100, 300], {100: 1.0, 300: 9.0}) == 2.0
-    assert growth_exponent([30, 100, 300], {30: 5.0, 100: 1.0, 300: 3.0}) == 1.0  # 100 to 300, not 30
+    assert growth_exponent([30, 100, 300], {30: 5.0, 100: 1.0, 300: 3.0}) == 1.0  # the two largest, not 30
     assert growth_exponent([30], {30: 1.0}) is None
-    cell = make_cell(np.random.default_rng(0), 8)
-    rot, trans = hand_eye_errors(opencv_pipeline(cell, cell.views(0.0)), cell.X)
-    assert rot < 1e-6 and trans < 1e-4  # noise-free: solvePnP and TSAI recover the truth
+    for eye_in_hand in (True, False):
+        cell = make_cell(np.random.default_rng(0), 8, eye_in_hand=eye_in_hand)
+        rot, trans = hand_eye_errors(opencv_pipeline(cell, cell.views(0.0)), cell.X)
+        assert rot < 1e-6 and trans < 1e-4  # noise-free: solvePnP and TSAI recover the truth

@@ -69,11 +69,11 @@ def test_real_sets_default_predicts_left_out_stations_no_worse(real):
     for key in ("translation_mm", "rotation_deg", "rms_px"):
         assert a[key] <= b[key] * 1.01, key
     assert a["n_folds"] == len(default.stations) and not a["subsampled"]
-    sentence = f"a new station is predicted to within {a['translation_mm']:.3g} mm"
+    sentence = f"left-out stations are predicted with an rms of {a['translation_mm']:.3g} mm"
     assert default.validation["sentence"].startswith(sentence)
     limits = {"rosi_10x10": (25.0, 3.5, 3.5), "rosi_charuco": (10.0, 1.5, 5.0)}[name]
     assert a["translation_mm"] < limits[0] and a["rotation_deg"] < limits[1] and a["rms_px"] < limits[2]
-    assert "validation: a new station is predicted" in default.summary()
+    assert "validation: left-out stations are predicted" in default.summary()
 
 
 def _station_jacobians(result, cell, views, h=1e-6):
@@ -235,7 +235,7 @@ def test_cli_handeye_estimate_f_and_validation(tmp_path):
     a = json.loads((tmp_path / "a.json").read_text())
     assert a["focal_length"] == pytest.approx(1356.14287)  # a calibrated camera matrix keeps f
     assert a["focal_length_unit"] == "px" and a["focal_length_mm"] is None
-    assert a["validation"]["loo"]["n_folds"] == 8 and "a new station is predicted" in out.stdout
+    assert a["validation"]["loo"]["n_folds"] == 8 and "left-out stations are predicted" in out.stdout
     assert "jackknife over stations" in out.stdout
     out = run_cli(*common, "--estimate", "f", "--json", tmp_path / "b.json")
     assert out.returncode == 0, out.stderr
