@@ -56,7 +56,7 @@ def loo_folds(n_stations: int) -> list:
     return sorted(set(np.rint(np.linspace(0, n_stations - 1, MAX_LOO_FOLDS)).astype(int).tolist()))
 
 
-def _transform_delta(T: np.ndarray, T_ref: np.ndarray) -> np.ndarray:
+def transform_delta(T: np.ndarray, T_ref: np.ndarray) -> np.ndarray:
     """(6,) small left rotation (deg, about the left frame's axes) and position change (mm) of T from T_ref."""
     return np.r_[np.degrees(rvec_from_matrix(T[:3, :3] @ T_ref[:3, :3].T)), T[:3, 3] - T_ref[:3, 3]]
 
@@ -89,11 +89,11 @@ def leave_one_out(problem, fit, robot_sigma, sigma_px, observed, folds, lin=None
             f = solutions[k]
             Xs.append(f.X)
             Ys.append(f.Y)
-            rows.append(_predicted_row(k, stations[k], f, observed[k]))
+            rows.append(predicted_row(k, stations[k], f, observed[k]))
     return {"rows": rows, "X": Xs, "Y": Ys, "method": method, "observed": observed, "stations": stations}
 
 
-def _predicted_row(k, s, f, observed) -> dict:
+def predicted_row(k, s, f, observed) -> dict:
     """A left-out station's prediction through the refit f: pixels, and the pose against its own."""
     pred = invert_transform(f.X) @ s.A @ f.Y
     r = station_residuals(f.camera, pred, s)
@@ -111,7 +111,7 @@ def single_view_noise(s, observed: np.ndarray, camera) -> tuple:
     the mask points' centroid c and of the rotation angle, from the pose's covariance
     ``(JᵀJ)⁻¹`` (J: the station's pixels by a left rotation increment and a translation of the
     pose). Times σ_p² they are what this pose's noise adds to the squared errors of a
-    prediction measured against it (:func:`_predicted_row`)."""
+    prediction measured against it (:func:`predicted_row`)."""
     R, t = observed[:3, :3], observed[:3, 3]
     m = ProjectionModel(camera, ("rx", "ry", "rz", "tx", "ty", "tz"), s.p_mask @ R.T)
     _, J = m.residuals_and_jacobian(np.r_[0.0, 0.0, 0.0, t], s.uv)
@@ -249,7 +249,7 @@ def jackknife(transforms: list, full: np.ndarray, n_stations: int | None = None)
     which is the full formula at K = n. Using the subsample's own (K−1)/K instead
     understates σ_J by sqrt((K−1)/(n−1)) (0.48 for 50 folds of 214 stations).
     """
-    d = np.array([_transform_delta(T, full) for T in transforms])
+    d = np.array([transform_delta(T, full) for T in transforms])
     K = len(d)
     n = K if n_stations is None else n_stations
     sd = np.sqrt((n - 1) ** 2 / (n * max(K - 1, 1)) * np.sum((d - d.mean(axis=0)) ** 2, axis=0))

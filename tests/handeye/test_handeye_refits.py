@@ -16,33 +16,31 @@ from badinput import run_calib
 import calib.handeye.validation as validation
 from calib.extrinsics.solve import solve_extrinsics
 from calib.handeye import ROBOT_SIGMA_WARN, calibrate_hand_eye
-from calib.handeye.model import JointProblem
+from calib.handeye.model import JointProblem, Station
 from calib.handeye.refine import Refinement, RefineOptions
 from calib.handeye.result import sigma_text
-from calib.handeye.solver import _check_inputs, _estimated_intrinsics, _start
-from calib.transforms import apply_transform, rotation_angle_deg
+from calib.transforms import apply_transform, invert_transform, rotation_angle_deg
 from calib_synth.cell import make_cell
 
 ROSI = Path(__file__).parents[1] / "data" / "images" / "rosi_10x10"
 
 
 def _refinement(n, eye_in_hand, robot_noise, seed):
-    """A simulated cell's joint problem, refined robot-exact, with its error model (Refinement.start)."""
+    """A simulated cell's joint problem (mask pose unknown, f fixed, started at the truth), refined
+    robot-exact, with its error model (Refinement.start)."""
     rng = np.random.default_rng([seed, n])
     cell = make_cell(rng, n, eye_in_hand=eye_in_hand, robot_noise=robot_noise)
-    views = cell.views(0.3, rng)
-    setup = _check_inputs(cell.world_from_flange, views, cell.camera, None, None, not eye_in_hand, True, None, None)
-    start = _start(setup, cell.camera, 0.5, [])
-    problem = JointProblem(setup.stations, start.camera, start.X0, start.Y0, False,
-                           _estimated_intrinsics(setup, start))
+    stations = [Station(str(k), p, uv, B, invert_transform(B) if eye_in_hand else B, eye_in_hand)
+                for k, ((p, uv), B) in enumerate(zip(cell.views(0.3, rng), cell.world_from_flange))]
+    problem = JointProblem(stations, cell.camera, cell.X, cell.Y, False, ())
     return Refinement.start(problem, RefineOptions())
 
 
 def _misfit(approx, exact, full_X):
     """Largest difference of the left-out X (rotation deg and position mm, per axis) between two
     sets of solutions, over the spread (sd) of the exact ones about the full fit."""
-    d = np.array([validation._transform_delta(approx[k].X, exact[k].X) for k in exact])
-    spread = np.array([validation._transform_delta(exact[k].X, full_X) for k in exact]).std(axis=0)
+    d = np.array([validation.transform_delta(approx[k].X, exact[k].X) for k in exact])
+    spread = np.array([validation.transform_delta(exact[k].X, full_X) for k in exact]).std(axis=0)
     return float((np.abs(d).max(axis=0) / spread).max())
 
 
@@ -65,7 +63,7 @@ def test_two_step_refits_match_the_exact_refits(n, eye_in_hand, robot_noise):
         assert _misfit(two, exact, ref.exact.X) < 1e-2
         one_step.append(_misfit(one, exact, ref.exact.X))
         # the held-out pixels through either: the same rms to 1e-4
-        rows = {name: [validation._predicted_row(k, ref.problem.stations[k], sol[k], ref.observed[k])
+        rows = {name: [validation.predicted_row(k, ref.problem.stations[k], sol[k], ref.observed[k])
                        for k in ref.folds] for name, sol in (("exact", exact), ("two", two))}
         assert validation.loo_rms({"rows": rows["two"]}) == pytest.approx(validation.loo_rms({"rows": rows["exact"]}),
                                                                         rel=1e-4)
