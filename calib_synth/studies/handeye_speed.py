@@ -9,7 +9,9 @@ leave-one-station-out predictions and the jackknife. The OpenCV pipeline is cv2.
 (ITERATIVE, the true K) per station and cv2.calibrateHandEye TSAI on those poses (eye-to-hand:
 on the inverted robot poses, as OpenCV documents). Each round times calib and the pipeline
 once, interleaved (their order alternating from round to round); a time is the median over
-the --repeat rounds. Reports the times (s), their ratio, calib's robot model, each one's
+the --repeat rounds; the CPU time of this process (time.process_time) is recorded beside the wall
+time, since on a shared machine the load stretches wall times. Reports the times (s), their
+ratio, calib's robot model, each one's
 log-log growth exponent between the two largest K per mount and noise level, and the rotation
 (deg) and translation (mm) error of the hand-eye transform from the truth for both. Threads of
 OpenCV and of numpy's and scipy's OpenBLAS are limited to --threads (default 1). Goals
@@ -91,18 +93,21 @@ def _timed_row(mount: str, robot: tuple, K: int, repeat: int, noise_px: float, s
     rng = np.random.default_rng([seed, K, MOUNTS.index(mount)])
     cell = make_cell(rng, K, eye_in_hand=mount == "eye-in-hand", robot_noise=robot)
     views = cell.views(noise_px, rng)
-    times, solutions = {"calib": [], "opencv": []}, {}
+    times, cpu, solutions = {"calib": [], "opencv": []}, {"calib": [], "opencv": []}, {}
     for i in range(repeat):
         order = (("calib", calib_solution), ("opencv", opencv_pipeline))
         for name, solve in order if i % 2 == 0 else order[::-1]:
-            t = time.perf_counter()
+            t, p = time.perf_counter(), time.process_time()
             solutions[name] = solve(cell, views)
             times[name].append(time.perf_counter() - t)
+            cpu[name].append(time.process_time() - p)
     c, o = float(np.median(times["calib"])), float(np.median(times["opencv"]))
+    cc, oc = float(np.median(cpu["calib"])), float(np.median(cpu["opencv"]))
     ce = hand_eye_errors(solutions["calib"].hand_eye, cell.X)
     oe = hand_eye_errors(solutions["opencv"], cell.X)
     return {"mount": mount, "robot_noise": list(robot), "stations": K, "calib_s": c, "opencv_s": o,
-            "ratio": c / o, "robot_model": solutions["calib"].robot_model,
+            "ratio": c / o, "calib_cpu_s": cc, "opencv_cpu_s": oc, "cpu_ratio": cc / max(oc, 1e-9),
+            "robot_model": solutions["calib"].robot_model,
             "calib_rot_deg": ce[0], "calib_trans_mm": ce[1], "opencv_rot_deg": oe[0], "opencv_trans_mm": oe[1]}
 
 
@@ -145,17 +150,20 @@ def handeye_speed(k_list=HANDEYE_SPEED_K, repeat: int = 3, noise_px: float = HAN
 
 def _goals(rows: list) -> list:
     """The stated goals against the rows that measure them (None when none does)."""
-    def worst(pick):
-        times = [r["calib_s"] for r in rows if pick(r)]
+    def worst(pick, key):
+        times = [r[key] for r in rows if pick(r)]
         return max(times) if times else None
 
     noisy = [r for r in rows if max(r["robot_noise"]) > 0]
-    t25 = worst(lambda r: r in noisy and r["stations"] == 25)
-    t214 = worst(lambda r: r in noisy and r["stations"] == 214 and r["mount"] == "eye-to-hand")
-    return [{"goal": f"25 stations with robot errors, either mount: calib <= {GOAL_25_S:g} s", "value": t25,
-             "met": None if t25 is None else t25 <= GOAL_25_S},
-            {"goal": f"214 eye-to-hand stations with robot errors: calib <= {GOAL_214_S:g} s", "value": t214,
-             "met": None if t214 is None else t214 <= GOAL_214_S}]
+    out = []
+    for key, what in (("calib_s", "wall"), ("calib_cpu_s", "CPU")):
+        t25 = worst(lambda r: r in noisy and r["stations"] == 25, key)
+        t214 = worst(lambda r: r in noisy and r["stations"] == 214 and r["mount"] == "eye-to-hand", key)
+        out += [{"goal": f"25 stations with robot errors, either mount: calib <= {GOAL_25_S:g} s ({what})",
+                 "value": t25, "met": None if t25 is None else t25 <= GOAL_25_S},
+                {"goal": f"214 eye-to-hand stations with robot errors: calib <= {GOAL_214_S:g} s ({what})",
+                 "value": t214, "met": None if t214 is None else t214 <= GOAL_214_S}]
+    return out
 
 
 def handeye_speed_table(data: dict) -> str:
@@ -164,12 +172,14 @@ def handeye_speed_table(data: dict) -> str:
     lines = [f"{data['noise_px']} px noise; mask pose unknown, f fixed; calibrate_hand_eye's defaults (validation "
              f"included); median of {data['repeat']} interleaved rounds; threads {data['threads']}; load average "
              f"{la['before']} before, {la['after']} after", "",
-             "| mount | robot deg, mm | K | calib s | OpenCV s | calib / OpenCV | calib model | calib rot deg | "
-             "calib trans mm | OpenCV rot deg | OpenCV trans mm |", "|---|---|---|---|---|---|---|---|---|---|---|"]
+             "| mount | robot deg, mm | K | calib s | OpenCV s | calib / OpenCV | calib CPU s | OpenCV CPU s | "
+             "CPU ratio | calib model | calib rot deg | calib trans mm | OpenCV rot deg | OpenCV trans mm |",
+             "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|"]
     for r in data["rows"]:
         rn = r["robot_noise"]
         lines.append(f"| {r['mount']} | {rn[0]:g}, {rn[1]:g} | {r['stations']} | {r['calib_s']:.3f} | "
-                     f"{r['opencv_s']:.4f} | {r['ratio']:.1f} | {r['robot_model']} | {r['calib_rot_deg']:.5f} | "
+                     f"{r['opencv_s']:.4f} | {r['ratio']:.1f} | {r['calib_cpu_s']:.3f} | {r['opencv_cpu_s']:.4f} | "
+                     f"{r['cpu_ratio']:.1f} | {r['robot_model']} | {r['calib_rot_deg']:.5f} | "
                      f"{r['calib_trans_mm']:.4f} | {r['opencv_rot_deg']:.5f} | {r['opencv_trans_mm']:.4f} |")
     for g in data["growth"]:
         lines.append(f"growth exponent K = {g['from_k']} to {g['to_k']} ({g['mount']}, robot "

@@ -29,7 +29,7 @@ def test_handeye_speed_runs_and_reports_every_k():
         (m, n, k) for m in data["mounts"] for n in data["robot_levels"] for k in (6, 8)]
     for r in data["rows"]:
         assert r["calib_s"] > 0 and r["opencv_s"] > 0
-        assert math.isclose(r["ratio"], r["calib_s"] / r["opencv_s"])
+        assert math.isclose(r["ratio"], r["calib_s"] / r["opencv_s"]) and r["calib_cpu_s"] > 0
         assert r["robot_model"] in ("exact", "exact+robot", "estimated")
         # both solved the cell: far less than a few degrees and a few cm off
         assert r["calib_rot_deg"] < 2.0 and r["calib_trans_mm"] < 30.0
@@ -37,7 +37,7 @@ def test_handeye_speed_runs_and_reports_every_k():
     g = data["growth"][0]
     assert (g["from_k"], g["to_k"]) == (6, 8) and len(data["growth"]) == 4
     assert math.isclose(g["calib"], math.log(data["rows"][1]["calib_s"] / data["rows"][0]["calib_s"]) / math.log(8 / 6))
-    assert [goal["met"] for goal in data["goals"]] == [None, None]  # K = 25 and 214 not measured
+    assert [goal["met"] for goal in data["goals"]] == [None] * 4  # K = 25 and 214 not measured
     assert "| eye-to-hand | 0.02, 0.2 | 6 |" in proc.stderr and "growth exponent K = 6 to 8" in proc.stderr
 
 
