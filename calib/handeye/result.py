@@ -82,9 +82,13 @@ class HandEyeResult:
           stations of the distance at the mask points' centroid), ``rotation_deg`` (rms
           angle), ``rms_px`` (the station's pixels reprojected through the prediction, rms
           over all points), their maxima, ``n_folds``, ``subsampled`` (only part of the
-          stations left out: never by default), ``one_step`` (more than
-          LOO_REFIT_MAX_STATIONS stations: each refit is one Gauss–Newton step from the full
-          fit) and per-station ``stations``;
+          stations left out: never by default), ``method`` ("two-step": two Gauss–Newton
+          steps from the full fit, up to LOO_REFIT_MAX_STATIONS stations; "one-step": one,
+          above; "refit": full refits), ``one_step`` (the method is "one-step"),
+          ``single_view_noise`` (``translation_mm``, ``rotation_deg``: the rms over the
+          stations of their own single-view pose's σ at the estimated pixel σ, the part of
+          the pose errors that noise explains, in quadrature; ``pixel_sigma_px``) and
+          per-station ``stations``;
           None with too few stations;
         - ``loo_robot_exact``: the same for the robot-exact fit, when another model is used;
         - ``jackknife``: {transform name: {``rotation_deg``, ``position_mm``}} σ over the
@@ -96,7 +100,11 @@ class HandEyeResult:
         - ``robot_sigma`` {``rotation_deg``, ``position_mm``}: the robot-pose σ per axis
           estimated from the data (REML), ``pixel_sigma_px`` with it, and ``robot_lr``, the
           likelihood-ratio statistic of the robot terms (over ROBOT_LR_THRESHOLD: present);
-        - ``sentence``: what ``loo`` means, in one line.
+          ``at_bound`` {``rotation_deg``, ``position_mm``, ``pixel_sigma_px``}: "lower" or
+          "upper" when that estimate sits at its bound (SIGMA_BOUNDS), a bound rather than an
+          estimate, else None;
+        - ``sentence``: what ``loo`` means, in one line (the rms of the left-out stations'
+          prediction errors, and how much of them the single-view pose noise explains).
     """
 
     eye_in_hand: bool
