@@ -87,7 +87,9 @@ class HandEyeResult:
           above; "refit": full refits), ``one_step`` (the method is "one-step"),
           ``single_view_noise`` (``translation_mm``, ``rotation_deg``: the rms over the
           stations of their own single-view pose's σ at the estimated pixel σ, the part of
-          the pose errors that noise explains, in quadrature; ``pixel_sigma_px``) and
+          the pose errors that noise explains, in quadrature; ``pixel_sigma_px``; and
+          ``pixel_noise_px``, √2 times it, the rms length per point of that pixel noise, the
+          floor of ``rms_px``) and
           per-station ``stations``;
           None with too few stations;
         - ``loo_robot_exact``: the same for the robot-exact fit, when another model is used;
@@ -299,7 +301,8 @@ def _fit_lines(result) -> list:
     """The fit's rms and the estimated noise, each said for what it is, and the robot model."""
     v = result.validation or {}
     lines = [f"fit: rms {result.rms_px:.4g} px over all {result.n_points} points: this fit's residuals (the "
-             "pixel noise and whatever the model leaves, e.g. robot-pose errors the fit cannot absorb)"]
+             "pixel noise and whatever the model leaves, e.g. robot-pose errors the fit cannot absorb), as the "
+             "rms length of the residual vectors: pixel noise alone of σ per axis gives √2 σ"]
     if result.robot_exact_rms_px is not None:
         deg = [st["robot_correction_deg"] for st in result.stations]
         mm = [st["robot_correction_mm"] for st in result.stations]

@@ -317,9 +317,10 @@ def validation_summary(fit, eye_in_hand) -> dict:
 
 
 def _single_view_noise(fit, loo: dict, stations: list, observed: list | None) -> dict | None:
-    """How much of ``loo``'s pose errors the noise of the stations' own single-view poses alone
-    explains: the rms over the left-out stations of :func:`single_view_noise` at the estimated
-    pixel σ (``translation_mm``, ``rotation_deg``), and that pixel σ, the floor of ``rms_px``."""
+    """How much of ``loo``'s errors the noise alone explains: the rms over the left-out stations
+    of their single-view poses' noise (:func:`single_view_noise`) at the estimated pixel σ
+    (``translation_mm``, ``rotation_deg``), that σ per axis (``pixel_sigma_px``), and the rms
+    length per point of pixel noise of that σ, √2 σ (``pixel_noise_px``), the floor of ``rms_px``."""
     px = fit.components["pixel_sigma_px"]
     rows = [r for r in loo["stations"] if "rotation_deg" in r]
     if observed is None or not rows:
@@ -327,7 +328,8 @@ def _single_view_noise(fit, loo: dict, stations: list, observed: list | None) ->
     v = np.array([single_view_noise(stations[r["station"]], observed[r["station"]], fit.joint.camera)
                   for r in rows])
     mm, rad = np.sqrt(np.mean(v, axis=0)) * px
-    return {"translation_mm": float(mm), "rotation_deg": float(np.degrees(rad)), "pixel_sigma_px": px}
+    return {"translation_mm": float(mm), "rotation_deg": float(np.degrees(rad)), "pixel_sigma_px": px,
+            "pixel_noise_px": float(np.sqrt(2.0) * px)}
 
 
 def _at_bound(value: float, key: str) -> str | None:
@@ -353,7 +355,7 @@ def _sentence(v, K) -> str:
         return out
     if v["translation_mm"] is not None:
         out += (f"; the single-view pose noise alone accounts for about {noise['translation_mm']:.2g} mm / "
-                f"{noise['rotation_deg']:.2g} deg of it, the pixel noise for {noise['pixel_sigma_px']:.2g} px")
+                f"{noise['rotation_deg']:.2g} deg of it, the pixel noise for {noise['pixel_noise_px']:.2g} px")
     else:
-        out += f"; the pixel noise alone accounts for about {noise['pixel_sigma_px']:.2g} px of it"
+        out += f"; the pixel noise alone accounts for about {noise['pixel_noise_px']:.2g} px of it"
     return out + " (in quadrature)"

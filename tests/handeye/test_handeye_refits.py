@@ -130,6 +130,9 @@ def test_bounds_are_shown_as_bounds():
     noise = v["loo"]["single_view_noise"]
     assert f"accounts for about {noise['translation_mm']:.2g} mm / {noise['rotation_deg']:.2g} deg" in head
     assert noise["pixel_sigma_px"] == v["pixel_sigma_px"]
+    # the left-out pixels of exact robot poses are the pixel noise: √2 σ per point (rms length)
+    assert v["loo"]["rms_px"] == pytest.approx(noise["pixel_noise_px"], rel=0.1)
+    assert f"the pixel noise for {noise['pixel_noise_px']:.2g} px" in head
 
 
 @pytest.mark.parametrize("robot_noise, warns", [((0.5, 5.0), True), ((0.0, 0.0), False)])
