@@ -312,8 +312,8 @@ def _fit_lines(result) -> list:
     if v.get("robot_sigma"):
         rs, b = v["robot_sigma"], v.get("at_bound") or {}
         lines.append("noise, estimated from the data (REML): pixel σ "
-                     f"{sigma_text(v['pixel_sigma_px'], 'px', b.get('pixel_sigma_px'))} (the detection noise "
-                     "alone, robot-pose errors apart); robot-pose σ per axis "
+                     f"{sigma_text(v['pixel_sigma_px'], 'px', b.get('pixel_sigma_px'))} per axis (the detection "
+                     "noise alone, robot-pose errors apart); robot-pose σ per axis "
                      f"{sigma_text(rs['rotation_deg'], 'deg', b.get('rotation_deg'))}, "
                      f"{sigma_text(rs['position_mm'], 'mm', b.get('position_mm'))}")
         lines.append(f"robot model: {ROBOT_MODEL_WORDS[result.robot_model]}")

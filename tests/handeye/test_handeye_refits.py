@@ -123,7 +123,7 @@ def test_bounds_are_shown_as_bounds():
     line = next(line for line in r.summary().splitlines() if line.startswith("noise, estimated"))
     assert v["at_bound"]["position_mm"] == "lower"
     assert "robot-pose σ per axis < 1e-05 deg, < 0.0001 mm" in line
-    assert f"pixel σ {v['pixel_sigma_px']:.3g} px (the detection noise" in line
+    assert f"pixel σ {v['pixel_sigma_px']:.3g} px per axis (the detection noise" in line
     assert re.search(r"^fit: rms [0-9.]+ px over all \d+ points: this fit's residuals", r.summary(), re.M)
     head = v["sentence"]
     assert head.startswith("left-out stations are predicted with an rms of ")
