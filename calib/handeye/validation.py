@@ -6,6 +6,7 @@ from __future__ import annotations
 import numpy as np
 
 from ..camera.points import rms_px
+from ..camera.projection import ProjectionModel
 from ..errors import CalibrationError, DegenerateConfigurationError
 from ..extrinsics.solve import solve_extrinsics
 from ..transforms import (
@@ -15,32 +16,47 @@ from ..transforms import (
     matrix_from_rvec,
     rotation_angle_deg,
     rvec_from_matrix,
+    skew,
 )
-from .model import JointFit, fit_joint, station_residuals
-from .uncertainty import scaled_blocks, whitening
+from .model import JointFit, apply_whitening, fit_joint, station_residuals
+from .uncertainty import SIGMA_BOUNDS, scaled_blocks, whitening
 
 # --- leave one station out -----------------------------------------------------------------
 
 #: At most this many full leave-one-out refits; above it, every station is still left out when
-#: the refits are one Gauss–Newton step each (cheap at any n), else an evenly spaced subset.
+#: the refits are Gauss–Newton steps (cheap at any n), else an evenly spaced subset.
 MAX_LOO_FOLDS = 50
-#: With more stations than this, each left-out solution is one Gauss–Newton step from the full
-#: fit (:func:`one_step_refits`) instead of a full Levenberg–Marquardt refit: leaving one of
-#: so many stations out moves the solution so little that the step lands on the refit's
-#: minimum to well below its σ, at a small fraction of the cost.
+#: Each left-out solution starts from the full fit with one Gauss–Newton step that reuses the
+#: full fit's linearisation (:func:`one_step_refits`, the influence-function step). Up to this
+#: many stations a second step follows, relinearised at the first (:func:`two_step_refits`):
+#: with few stations leaving one out moves the solution by a larger fraction of its σ, and the
+#: first step alone is off by up to 0.3 of the spread of the refits at 12 stations, the second
+#: by 1e-3 of it (tests/handeye/test_handeye_refits.py). Above it one step is already that close
+#: (the move shrinks as 1/n, what the step leaves as 1/n²), and a second would cost n² station
+#: evaluations.
 LOO_REFIT_MAX_STATIONS = 50
+#: Full Levenberg–Marquardt refits instead of the Gauss–Newton steps (for tests and studies).
+EXACT_LOO_REFITS = False
+
+
+def loo_method(n_stations: int) -> str:
+    """How the left-out solutions are found at ``n_stations``: "refit" (EXACT_LOO_REFITS),
+    "two-step" (up to LOO_REFIT_MAX_STATIONS stations) or "one-step"."""
+    if EXACT_LOO_REFITS:
+        return "refit"
+    return "two-step" if n_stations <= LOO_REFIT_MAX_STATIONS else "one-step"
 
 
 def loo_folds(n_stations: int) -> list:
-    """Indices of the stations left out in turn: all of them when there are at most
-    MAX_LOO_FOLDS or the refits are one-step (more than LOO_REFIT_MAX_STATIONS stations),
-    else MAX_LOO_FOLDS evenly spaced (:func:`jackknife` scales for the subsample)."""
-    if n_stations <= MAX_LOO_FOLDS or n_stations > LOO_REFIT_MAX_STATIONS:
+    """Indices of the stations left out in turn: all of them unless the refits are full ones
+    (EXACT_LOO_REFITS) and there are more than MAX_LOO_FOLDS stations, then MAX_LOO_FOLDS evenly
+    spaced (:func:`jackknife` scales for the subsample)."""
+    if n_stations <= MAX_LOO_FOLDS or loo_method(n_stations) != "refit":
         return list(range(n_stations))
     return sorted(set(np.rint(np.linspace(0, n_stations - 1, MAX_LOO_FOLDS)).astype(int).tolist()))
 
 
-def _transform_delta(T: np.ndarray, T_ref: np.ndarray) -> np.ndarray:
+def transform_delta(T: np.ndarray, T_ref: np.ndarray) -> np.ndarray:
     """(6,) small left rotation (deg, about the left frame's axes) and position change (mm) of T from T_ref."""
     return np.r_[np.degrees(rvec_from_matrix(T[:3, :3] @ T_ref[:3, :3].T)), T[:3, 3] - T_ref[:3, 3]]
 
@@ -53,35 +69,31 @@ def leave_one_out(problem, fit, robot_sigma, sigma_px, observed, folds, lin=None
     station k's own single-view camera_from_mask (or None). With ``robot_sigma`` the refits
     integrate the robot-pose errors out (:func:`whitening`, at the full fit) rather than
     estimate a correction per station: the same estimate to first order, at the cost of a
-    robot-exact fit. With more than LOO_REFIT_MAX_STATIONS stations each refit is one
-    Gauss–Newton step (:func:`one_step_refits`). Returns per-fold rows and the refits' X and Y
-    (for the jackknife). ``lin``: the linearisation at ``fit``, when the caller has it.
+    robot-exact fit. The refits are Gauss–Newton steps from the full fit (:func:`loo_method`:
+    :func:`two_step_refits` or :func:`one_step_refits`) or full refits (:func:`exact_refits`).
+    Returns per-fold rows, the refits' X and Y (for the jackknife), the ``method``, and the
+    ``observed`` poses and ``stations`` they were measured on.
+    ``lin``: the linearisation at ``fit``, when the caller has it.
     """
-    rows, Xs, Ys = [], [], []
-    whiten = None
     stations, at_fit = problem.stations, problem.restart(fit)
-    one_step = one_step_refits(at_fit, robot_sigma, sigma_px, folds, lin) \
-        if len(stations) > LOO_REFIT_MAX_STATIONS else None
-    if robot_sigma is not None and one_step is None:
-        whiten = whitening(at_fit.linearise(), sigma_px, *robot_sigma)
+    method = loo_method(len(stations))
+    if method == "refit":
+        solutions = exact_refits(at_fit, robot_sigma, sigma_px, folds, lin)
+    elif method == "two-step":
+        solutions = two_step_refits(at_fit, robot_sigma, sigma_px, folds, lin)
+    else:
+        solutions = one_step_refits(at_fit, robot_sigma, sigma_px, folds, lin)
+    rows, Xs, Ys = [], [], []
     for k in folds:
-        try:
-            if one_step is not None:
-                if k not in one_step:  # singular without station k
-                    continue
-                f = one_step[k]
-            else:
-                f = fit_joint(at_fit.without(k), None, sigma_px, given_sigma=True, light=True,
-                              whiten=None if whiten is None else [w for i, w in enumerate(whiten) if i != k])
-        except DegenerateConfigurationError:
-            continue
-        Xs.append(f.X)
-        Ys.append(f.Y)
-        rows.append(_predicted_row(k, stations[k], f, observed[k]))
-    return {"rows": rows, "X": Xs, "Y": Ys}
+        if k in solutions:  # else singular without station k
+            f = solutions[k]
+            Xs.append(f.X)
+            Ys.append(f.Y)
+            rows.append(predicted_row(k, stations[k], f, observed[k]))
+    return {"rows": rows, "X": Xs, "Y": Ys, "method": method, "observed": observed, "stations": stations}
 
 
-def _predicted_row(k, s, f, observed) -> dict:
+def predicted_row(k, s, f, observed) -> dict:
     """A left-out station's prediction through the refit f: pixels, and the pose against its own."""
     pred = invert_transform(f.X) @ s.A @ f.Y
     r = station_residuals(f.camera, pred, s)
@@ -93,6 +105,45 @@ def _predicted_row(k, s, f, observed) -> dict:
     return row
 
 
+def single_view_noise(s, observed: np.ndarray, camera) -> tuple:
+    """The noise of station s's own single-view pose ``observed`` (camera_from_mask, the
+    intrinsics ``camera`` kept) at a pixel σ of 1 px: (E|δc|² mm², E θ² rad²) of the position of
+    the mask points' centroid c and of the rotation angle, from the pose's covariance
+    ``(JᵀJ)⁻¹`` (J: the station's pixels by a left rotation increment and a translation of the
+    pose). Times σ_p² they are what this pose's noise adds to the squared errors of a
+    prediction measured against it (:func:`predicted_row`)."""
+    R, t = observed[:3, :3], observed[:3, 3]
+    m = ProjectionModel(camera, ("rx", "ry", "rz", "tx", "ty", "tz"), s.p_mask @ R.T)
+    _, J = m.residuals_and_jacobian(np.r_[0.0, 0.0, 0.0, t], s.uv)
+    try:
+        cov = np.linalg.inv(J.T @ J)
+    except np.linalg.LinAlgError:
+        return np.inf, np.inf
+    A = np.hstack([-skew(R @ s.p_mask.mean(axis=0)), np.eye(3)])  # δc = −[R c]× δφ + δt
+    return float(np.trace(A @ cov @ A.T)), float(np.trace(cov[:3, :3]))
+
+
+def _whitening_of(problem, robot_sigma, sigma_px, lin) -> list | None:
+    """The refits' fixed weights (:func:`whitening` at the start of ``problem``), or None without robot_sigma."""
+    if robot_sigma is None:
+        return None
+    return whitening(problem.linearise() if lin is None else lin, sigma_px, *robot_sigma)
+
+
+def exact_refits(problem, robot_sigma, sigma_px, folds, lin=None) -> dict:
+    """The leave-one-out solutions of :func:`leave_one_out` by full Levenberg–Marquardt refits from
+    the start of ``problem`` (the full fit): {k: JointFit (X, Y, camera)}."""
+    whiten = _whitening_of(problem, robot_sigma, sigma_px, lin)
+    out = {}
+    for k in folds:
+        try:
+            out[k] = fit_joint(problem.without(k), None, sigma_px, given_sigma=True, light=True,
+                               whiten=None if whiten is None else [w for i, w in enumerate(whiten) if i != k])
+        except DegenerateConfigurationError:
+            continue
+    return out
+
+
 def one_step_refits(problem, robot_sigma, sigma_px, folds, lin=None) -> dict:
     """The leave-one-out solutions of :func:`leave_one_out` by one Gauss–Newton step each.
 
@@ -100,8 +151,9 @@ def one_step_refits(problem, robot_sigma, sigma_px, folds, lin=None) -> dict:
     weighted residuals are ``r_j + J_j δ``; without station k the least-squares step is
     ``δ_k = −(H − H_k)⁻¹ (g − g_k)``, ``H_k = J_kᵀ V_k⁻¹ J_k``, ``g_k = J_kᵀ V_k⁻¹ r_k``
     (``V_k = σ_p² I``, or with ``robot_sigma`` the robot-pose errors integrated out as in the
-    refits' whitening). Returns {k: JointFit (X, Y, camera)} for the folds whose problem stays
-    non-singular. ``lin``: ``problem.linearise()``, when the caller has it.
+    refits' whitening): the full fit's normal blocks serve every fold. Returns {k: JointFit
+    (X, Y, camera)} for the folds whose problem stays non-singular. ``lin``:
+    ``problem.linearise()``, when the caller has it.
     """
     if lin is None:
         lin = problem.linearise()
@@ -110,25 +162,58 @@ def one_step_refits(problem, robot_sigma, sigma_px, folds, lin=None) -> dict:
     else:
         Hk, gk, _, _ = scaled_blocks(lin, sigma_px, np.radians(robot_sigma[0]), robot_sigma[1])
     H, g = Hk.sum(axis=0), gk.sum(axis=0)
-    lay = problem.layout(n_stations=1)
+    out = {}
+    for k in folds:
+        delta = _gauss_newton_delta(H - Hk[k], g - gk[k])
+        if delta is not None:
+            out[k] = _stepped(problem, delta)
+    return out
+
+
+def two_step_refits(problem, robot_sigma, sigma_px, folds, lin=None) -> dict:
+    """:func:`one_step_refits`, then a second Gauss–Newton step on each left-out problem,
+    relinearised at its first step (its own Jacobian and residuals; with ``robot_sigma`` the
+    weights of the refits' whitening, fixed at the full fit as in :func:`exact_refits`).
+    {k: JointFit (X, Y, camera)}."""
+    if lin is None:
+        lin = problem.linearise()
+    whiten = _whitening_of(problem, robot_sigma, sigma_px, lin)
+    out = {}
+    for k, first in one_step_refits(problem, robot_sigma, sigma_px, folds, lin).items():
+        p = problem.without(k).restart(first)
+        lay = p.layout()
+        r, J = p.stacked(p.start_vector(lay), lay, 1.0)
+        if whiten is not None:
+            apply_whitening(r, J, p.stations, [w for i, w in enumerate(whiten) if i != k])
+        delta = _gauss_newton_delta(J.T @ J, J.T @ r)
+        if delta is not None:
+            out[k] = _stepped(p, delta)
+    return out
+
+
+def _gauss_newton_delta(H: np.ndarray, g: np.ndarray) -> np.ndarray | None:
+    """``−H⁻¹ g`` on the equilibrated normal matrix; None when it is singular (condition over 1e14)."""
+    d = 1.0 / np.sqrt(np.maximum(np.diag(H), 1e-300))
+    with np.errstate(all="ignore"):
+        eq = H * np.outer(d, d)
+        cond = np.linalg.cond(eq)
+        if not np.isfinite(cond) or cond > 1e14:
+            return None
+        return -d * np.linalg.solve(eq, d * g)
+
+
+def _stepped(problem, delta: np.ndarray) -> JointFit:
+    """The solution (X, Y, camera) at the start of ``problem`` moved by the increments ``delta``
+    (X's, Y's when estimated, the intrinsics: :func:`~calib.handeye.model.parameter_layout`)."""
+    lay = problem.layout()
     model = problem.model()
     x_intr = np.array([model.camera_values[n] for n in problem.intr])
     X0, Y0 = problem.X0, problem.Y0
-    out = {}
-    for k in folds:
-        Hm = H - Hk[k]
-        d = 1.0 / np.sqrt(np.maximum(np.diag(Hm), 1e-300))
-        with np.errstate(all="ignore"):
-            eq = Hm * np.outer(d, d)
-            if not np.isfinite(np.linalg.cond(eq)) or np.linalg.cond(eq) > 1e14:
-                continue
-            delta = -d * np.linalg.solve(eq, d * (g - gk[k]))
-        X = make_transform(matrix_from_rvec(delta[0:3]) @ X0[:3, :3], X0[:3, 3] + delta[3:6])
-        Y = Y0 if lay["y"] is None else make_transform(matrix_from_rvec(delta[6:9]) @ Y0[:3, :3],
-                                                       Y0[:3, 3] + delta[9:12])
-        cam = model.camera_for(np.r_[np.zeros(6), x_intr + delta[lay["intr"]:lay["intr"] + len(problem.intr)]])
-        out[k] = JointFit(X, Y, cam)
-    return out
+    X = make_transform(matrix_from_rvec(delta[0:3]) @ X0[:3, :3], X0[:3, 3] + delta[3:6])
+    Y = Y0 if lay["y"] is None else make_transform(matrix_from_rvec(delta[6:9]) @ Y0[:3, :3],
+                                                   Y0[:3, 3] + delta[9:12])
+    cam = model.camera_for(np.r_[np.zeros(6), x_intr + delta[lay["intr"]:lay["intr"] + len(problem.intr)]])
+    return JointFit(X, Y, cam)
 
 
 def loo_summary(loo: dict, n_stations: int, n_folds: int) -> dict:
@@ -142,7 +227,7 @@ def loo_summary(loo: dict, n_stations: int, n_folds: int) -> dict:
            "rotation_deg_max": max((r["rotation_deg"] for r in pose), default=None),
            "rms_px_max": max(r["rms_px"] for r in rows),
            "n_folds": len(rows), "n_stations": n_stations, "subsampled": n_folds < n_stations,
-           "one_step": n_stations > LOO_REFIT_MAX_STATIONS,
+           "one_step": loo.get("method") == "one-step", "method": loo.get("method"),
            "stations": [{k: v for k, v in r.items() if k != "sq_px"} for r in rows]}
     return out
 
@@ -164,7 +249,7 @@ def jackknife(transforms: list, full: np.ndarray, n_stations: int | None = None)
     which is the full formula at K = n. Using the subsample's own (K−1)/K instead
     understates σ_J by sqrt((K−1)/(n−1)) (0.48 for 50 folds of 214 stations).
     """
-    d = np.array([_transform_delta(T, full) for T in transforms])
+    d = np.array([transform_delta(T, full) for T in transforms])
     K = len(d)
     n = K if n_stations is None else n_stations
     sd = np.sqrt((n - 1) ** 2 / (n * max(K - 1, 1)) * np.sum((d - d.mean(axis=0)) ** 2, axis=0))
@@ -203,6 +288,8 @@ def validation_summary(fit, eye_in_hand) -> dict:
     out = {"robot_model": fit.kind,
            "robot_sigma": {"rotation_deg": c["rotation_deg"], "position_mm": c["position_mm"]},
            "pixel_sigma_px": c["pixel_sigma_px"], "robot_lr": c["lr"], "auto_checks": c.get("auto_checks"),
+           "at_bound": {k: _at_bound(c[k], b) for k, b in (("rotation_deg", "deg"), ("position_mm", "mm"),
+                                                            ("pixel_sigma_px", "px"))},
            "loo": None, "loo_robot_exact": None, "jackknife": None, "jackknife_ratio": None,
            "sandwich": None if fit.sandwich is None else
            {k: v for k, v in fit.sandwich.items() if k in (X_name, Y_name)}, "sentence": None}
@@ -225,16 +312,51 @@ def validation_summary(fit, eye_in_hand) -> dict:
         out["jackknife_ratio"][name] = {
             k: float(np.sqrt(np.mean(np.square(jk[k]))) / max(np.sqrt(np.mean(np.square(u[k]))), 1e-300))
             for k in ("rotation_deg", "position_mm")}
+    out["loo"]["single_view_noise"] = _single_view_noise(fit, out["loo"], loo["stations"], loo["observed"])
     out["sentence"] = _sentence(out["loo"], K)
     return out
 
 
+def _single_view_noise(fit, loo: dict, stations: list, observed: list | None) -> dict | None:
+    """How much of ``loo``'s errors the noise alone explains: the rms over the left-out stations
+    of their single-view poses' noise (:func:`single_view_noise`) at the estimated pixel σ
+    (``translation_mm``, ``rotation_deg``), that σ per axis (``pixel_sigma_px``), and the rms
+    length per point of pixel noise of that σ, √2 σ (``pixel_noise_px``), the floor of ``rms_px``."""
+    px = fit.components["pixel_sigma_px"]
+    rows = [r for r in loo["stations"] if "rotation_deg" in r]
+    if observed is None or not rows:
+        return None
+    v = np.array([single_view_noise(stations[r["station"]], observed[r["station"]], fit.joint.camera)
+                  for r in rows])
+    mm, rad = np.sqrt(np.mean(v, axis=0)) * px
+    return {"translation_mm": float(mm), "rotation_deg": float(np.degrees(rad)), "pixel_sigma_px": px,
+            "pixel_noise_px": float(np.sqrt(2.0) * px)}
+
+
+def _at_bound(value: float, key: str) -> str | None:
+    """"lower" or "upper" when an estimated σ sits at that bound of SIGMA_BOUNDS[key] (the data put
+    it there or beyond: it is a bound, not an estimate), else None."""
+    lo, hi = SIGMA_BOUNDS[key]
+    return "lower" if value <= lo * (1 + 1e-9) else "upper" if value >= hi * (1 - 1e-9) else None
+
+
 def _sentence(v, K) -> str:
-    """What the leave-one-out summary ``v`` means, in one line."""
-    sub = f" (every {K / v['n_folds']:.3g}th station)" if v["subsampled"] else ""
+    """What the leave-one-out summary ``v`` means, in one line: the rms of the left-out stations'
+    prediction errors, and the part of it (in quadrature) that the noise of the single-view poses
+    they are measured against explains, and the pixel noise for the px figure."""
+    sub = f", every {K / v['n_folds']:.3g}th station" if v["subsampled"] else ""
+    out = f"each of {v['n_folds']} stations left out in turn{sub}"
+    noise = v.get("single_view_noise")
+    if v["translation_mm"] is None:
+        out = f"left-out stations' pixels are predicted with an rms of {v['rms_px']:.3g} px ({out})"
+    else:
+        out = (f"left-out stations are predicted with an rms of {v['translation_mm']:.3g} mm / "
+               f"{v['rotation_deg']:.3g} deg / {v['rms_px']:.3g} px ({out})")
+    if noise is None:
+        return out
     if v["translation_mm"] is not None:
-        return (f"a new station is predicted to within {v['translation_mm']:.3g} mm and "
-                f"{v['rotation_deg']:.3g} deg ({v['rms_px']:.3g} px rms), from leaving each of "
-                f"{v['n_folds']} stations out in turn{sub}")
-    return (f"a new station's mask pixels are predicted to within {v['rms_px']:.3g} px rms, from "
-            f"leaving each of {v['n_folds']} stations out in turn{sub}")
+        out += (f"; the single-view pose noise alone accounts for about {noise['translation_mm']:.2g} mm / "
+                f"{noise['rotation_deg']:.2g} deg of it, the pixel noise for {noise['pixel_noise_px']:.2g} px")
+    else:
+        out += f"; the pixel noise alone accounts for about {noise['pixel_noise_px']:.2g} px of it"
+    return out + " (in quadrature)"
