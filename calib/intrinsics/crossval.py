@@ -76,6 +76,9 @@ class CrossValidation:
         The first pair's difference (for the picture).
     predicted_px : ndarray (ny, nx) or None
         The first pair's predicted rms |diff| per grid pixel, sqrt(tr C_i), px (NaN where left out).
+    restored_points : int
+        The points the calibration rejected as outliers that the groups' fits take back
+        (:func:`calib.intrinsics.solver.check_points`).
     """
 
     folds: int
@@ -87,6 +90,7 @@ class CrossValidation:
     reason: str | None = None
     diff: ProjectionDiff | None = field(default=None, repr=False)
     predicted_px: np.ndarray | None = field(default=None, repr=False)
+    restored_points: int = 0
 
     @property
     def flagged(self) -> bool:
@@ -125,7 +129,7 @@ class CrossValidation:
         return {"folds": self.folds, "fit_rotation": self.fit_rotation, "ratio": self.ratio,
                 "limit": RATIO_LIMIT, "flagged": self.flagged, "observed_rms_px": self.observed_rms_px,
                 "predicted_rms_px": self.predicted_rms_px, "seconds": self.seconds, "reason": self.reason,
-                "groups": self.groups, "pairs": self.pairs}
+                "restored_points": self.restored_points, "groups": self.groups, "pairs": self.pairs}
 
 
 def _rms(values) -> float | None:

@@ -117,6 +117,10 @@ class IntrinsicsResult:
         (:func:`calib.intrinsics.validation.leave_one_view_out`); None when it was not run.
     cross_validation : CrossValidation or None
         The check of the lens model (:mod:`calib.intrinsics.crossval`); None when not run.
+    detected : dict or None
+        View name -> (p_view_mm (N, 3), uv_px (N, 2)): every point of the view as given, the
+        rejected ones too (what the lens-model check may take back,
+        :func:`calib.intrinsics.solver.check_points`); None when not known.
     """
 
     model: str
@@ -136,6 +140,7 @@ class IntrinsicsResult:
     fold: dict = field(default_factory=lambda: {"folds": False})
     validation: dict | None = None
     cross_validation: object = None
+    detected: dict | None = field(default=None, repr=False, compare=False)
     _maps: dict = field(default_factory=dict, init=False, repr=False, compare=False)  # projection_sigma_map's
     _dense: np.ndarray | None = field(default=None, init=False, repr=False, compare=False)  # covariance, once made
 

@@ -28,6 +28,7 @@ the fit repeated from the current solution until none is left (``robust=False``:
 from __future__ import annotations
 
 import math
+import time
 
 import numpy as np
 
@@ -55,7 +56,7 @@ from .validation import leave_one_view_out
 from .views import as_views
 
 __all__ = ["calibrate_intrinsics", "resolve_image_size", "refine_intrinsics", "linearise", "schur_step",
-           "covariance_of", "covariance_blocks", "Fit", "refit_views", "cross_validate",
+           "covariance_of", "covariance_blocks", "Fit", "refit_views", "cross_validate", "check_points", "RICHER_TERMS",
            "REJECT_SIGMAS", "REJECT_FLOOR_PX", "RELATIVE_COST_TOL", "MAX_ITERATIONS", "MAX_ROBUST_ROUNDS", "MAD_SCALE"]
 
 #: A view or point this many robust sigmas beyond zero is an outlier.
@@ -74,6 +75,9 @@ _STEP_TOL = 1e-12
 #: minimum for the warp's basin and the outliers (the warp's fit then converges to RELATIVE_COST_TOL).
 START_COST_TOL = 1e-6
 _ZERO_RMS_PX = 1e-12
+#: The opencv terms of the richer lens model that decides which rejected points the lens-model
+#: check takes back (:func:`check_points`): every radial, rational and thin-prism term.
+RICHER_TERMS = OPENCV_TERMS[:16]
 
 
 class Fit:
@@ -275,14 +279,17 @@ def calibrate_intrinsics(views, camera: Camera | None = None, *, model: str = "o
         return result
 
 
-def refit_views(result: IntrinsicsResult, indices) -> tuple:
+def refit_views(result: IntrinsicsResult, indices, points=None) -> tuple:
     """The calibration of some of a result's views alone, from the result's solution.
 
     Parameters
     ----------
     result : IntrinsicsResult
     indices : list of int
-        Into ``result.views`` (their points as fitted).
+        Into ``result.views``.
+    points : list of (p_view_mm (N, 3), uv_px (N, 2)) or None
+        The points of each of those views to fit (:func:`check_points`); default their points
+        as fitted.
 
     Returns
     -------
@@ -297,10 +304,11 @@ def refit_views(result: IntrinsicsResult, indices) -> tuple:
         Too few residuals, or a near-singular system.
     """
     views = [result.views[k] for k in indices]
+    points = [(v.p_view_mm, v.uv_px) for v in views] if points is None else points
     names = result.names
-    _check_counts([len(v.uv_px) for v in views], names)
-    models = [ViewModel(result.model, names, result.values, result.camera, v.p_view_mm, v.uv_px,
-                        result.board_extent) for v in views]
+    _check_counts([len(p) for p, _ in points], names)
+    models = [ViewModel(result.model, names, result.values, result.camera, p, uv, result.board_extent)
+              for p, uv in points]
     a = np.array([result.values[n] for n in names])
     fit = refine_intrinsics(models, a, np.array([np.concatenate([v.rvec, v.tvec]) for v in views]))
     dof = sum(len(r) for r in fit.residuals) - len(names) - 6 * len(views)
@@ -310,13 +318,55 @@ def refit_views(result: IntrinsicsResult, indices) -> tuple:
     return camera_from_values(result.model, values, result.camera), cov.intrinsics
 
 
+def check_points(result: IntrinsicsResult) -> tuple[list, int]:
+    """The points of each of ``result.views`` that the lens-model check fits, and how many of
+    them the fit had rejected.
+
+    The outlier rejection judges points against the fitted lens model: a lens the model cannot
+    follow leaves its largest misfit at the image's corners, and the rejection drops just the
+    points that show it. The check tests the model, so it must not lose them; but a gross
+    detection error must not pass for a model error either. The data tell the two apart: a
+    rejected point (of a view kept) that a richer lens model (the estimated terms and every one
+    of :data:`RICHER_TERMS`, the board warp as estimated), fitted to every point of the kept
+    views from the result's solution, brings within the outlier threshold (``rejected
+    ["threshold_px"]``) is a point the lens misses, and the check takes it back; a point no
+    smooth lens fits stays out. Only for opencv (tsai: the fitted points).
+    """
+    fitted = [(v.p_view_mm, v.uv_px) for v in result.views]
+    given = [(result.detected or {}).get(v.name) for v in result.views]
+    extra = [np.zeros(0, int) if g is None else np.setdiff1d(np.arange(len(g[0])), v.point_index)
+             for v, g in zip(result.views, given)]
+    if result.model != "opencv" or not any(len(e) for e in extra):
+        return fitted, 0
+    warp = WARP_TERMS if result.names[-2:] == WARP_TERMS else ()
+    names = tuple(n for n in OPENCV_TERMS if n in result.names or n in RICHER_TERMS) + warp
+    every = [f if g is None else g for f, g in zip(fitted, given)]
+    models = [ViewModel("opencv", names, result.values, result.camera, p, uv, result.board_extent) for p, uv in every]
+    poses = np.array([np.concatenate([v.rvec, v.tvec]) for v in result.views])
+    fit = refine_intrinsics(models, np.array([result.values[n] for n in names]), poses)
+    out, restored = [], 0
+    for v, (p, uv), r, e in zip(result.views, every, fit.residuals, extra):
+        back = e[np.hypot(r[0::2], r[1::2])[e] <= result.rejected["threshold_px"]]
+        use = np.union1d(v.point_index, back)
+        restored += len(back)
+        out.append((p[use], uv[use]))
+    return out, restored
+
+
 def cross_validate(result: IntrinsicsResult, folds: int = 2, fit_rotation: bool = True,
                    step_px: float | None = None) -> CrossValidation:
     """The check of the lens model (:func:`calib.intrinsics.crossval.cross_validate_fits`): the
-    views in ``folds`` groups, each fitted alone (:func:`refit_views`), compared over the image."""
+    views in ``folds`` groups, each fitted alone (:func:`refit_views`) on its points of
+    :func:`check_points` (the rejected points a richer lens explains taken back), compared over
+    the image."""
     with single_threaded():
-        return cross_validate_fits(result, lambda idx: refit_views(result, idx), folds=folds,
-                                   fit_rotation=fit_rotation, step_px=step_px)
+        start = time.perf_counter()
+        points, restored = check_points(result)
+        seconds = time.perf_counter() - start
+        out = cross_validate_fits(result, lambda idx: refit_views(result, idx, [points[k] for k in idx]),
+                                  folds=folds, fit_rotation=fit_rotation, step_px=step_px)
+        out.restored_points, out.seconds = restored, out.seconds + seconds
+        return out
 
 
 def _calibrate(views, camera, model, estimate, robust, image_size, warp, covariance="cr2",
@@ -328,6 +378,7 @@ def _calibrate(views, camera, model, estimate, robust, image_size, warp, covaria
     if covariance not in COVARIANCE_METHODS:
         raise InputError(f"`covariance` must be {' or '.join(COVARIANCE_METHODS)}, got {covariance!r}")
     views = as_views(views)
+    detected = {v.name: (v.p_view_mm, v.uv_px) for v in views}
     base = parameter_names(model, estimate)
     _check_views(views)
     _check_counts([len(v.p_view_mm) for v in views], base)
@@ -364,6 +415,7 @@ def _calibrate(views, camera, model, estimate, robust, image_size, warp, covaria
     coverage = coverage_warning(result.image_size, np.vstack([v.uv_px for v in result.views]))
     result.warnings[:0] = warnings
     result.warnings += [coverage] if coverage else []
+    result.detected = detected
     models = [ViewModel(model, result.names, fixed, camera, v.p_view_mm, v.uv_px, result.board_extent)
               for v in result.views]
     _uncertainty(result, models, final, covariance, validation)

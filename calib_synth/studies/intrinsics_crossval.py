@@ -4,7 +4,8 @@ Does the check flag a lens that the fitted model cannot represent, and leave an 
 alone? Each trial draws --views random tilted views (15-40 deg, any spin, 450-650 mm away) of a
 9 x 7 planar target at 40 mm pitch, every point inside a 1280 x 960 image, projects the known
 points with the true lens of the case, adds Gaussian pixel noise (--sigma, default 0.2 px), and
-runs calib.calibrate_intrinsics with the default opencv terms (fx, fy, cx, cy, k1, k2, p1, p2),
+runs calib.calibrate_intrinsics with its defaults (the board warp estimated, outliers dropped;
+--pinned: warp=False, robust=False) and the default opencv terms (fx, fy, cx, cy, k1, k2, p1, p2),
 whose default lens-model check fits the two halves of the views (even and odd) alone and
 compares their projections over the image, the implied rotation fitted
 (calib.intrinsics.crossval). A trial is flagged when the difference is more than 2 times its
@@ -61,8 +62,10 @@ def true_camera(case: str):
     return Camera.from_camera_matrix(np.array(K_TRUE), list(CASES[case]))
 
 
-def run_trial(camera, n_views: int, sigma_px: float, rng) -> dict:
-    """One trial: the noise-free fit's rms (the model error) and the noisy fit's check."""
+def run_trial(camera, n_views: int, sigma_px: float, rng, pinned: bool = False) -> dict:
+    """One trial: the noise-free fit's rms (the model error) and the noisy fit's check; with
+    ``pinned`` the board taken as flat and every point kept (warp=False, robust=False), else
+    calibrate_intrinsics' defaults (the warp estimated, the outliers dropped)."""
     from calib.intrinsics import calibrate_intrinsics
     from calib.transforms import apply_transform
     from calib_synth.studies.intrinsics_accuracy import draw_views, target_points
@@ -70,17 +73,20 @@ def run_trial(camera, n_views: int, sigma_px: float, rng) -> dict:
     p = target_points("planar")
     poses = draw_views(camera, p, n_views, rng)
     exact = [(p, camera.project(apply_transform(T, p))) for T in poses]
+    settings = {"warp": False, "robust": False} if pinned else {}
     model_error = calibrate_intrinsics(exact, image_size=IMAGE_SIZE, validation=False, warp=False,
                                        robust=False).rms_px
     noisy = [(q, uv + rng.normal(0.0, sigma_px, uv.shape)) for q, uv in exact]
-    check = calibrate_intrinsics(noisy, image_size=IMAGE_SIZE, warp=False, robust=False).cross_validation
+    result = calibrate_intrinsics(noisy, image_size=IMAGE_SIZE, **settings)
+    check = result.cross_validation
     return {"model_error_rms_px": model_error, "ratio": check.ratio, "flagged": check.flagged,
             "observed_rms_px": check.observed_rms_px, "predicted_rms_px": check.predicted_rms_px,
-            "seconds": check.seconds}
+            "seconds": check.seconds, "rejected_points": len(result.rejected["points"]),
+            "restored_points": check.restored_points}
 
 
 def intrinsics_crossval(trials: int = 200, n_views: int = 20, sigma_px: float = 0.2, seed: int = 0,
-                        cases=tuple(CASES)) -> dict:
+                        cases=tuple(CASES), pinned: bool = False) -> dict:
     """Every case (module docstring); returns the JSON document."""
     from calib.errors import DegenerateConfigurationError
 
@@ -92,7 +98,7 @@ def intrinsics_crossval(trials: int = 200, n_views: int = 20, sigma_px: float = 
             camera, out, failed = true_camera(case), [], 0
             while len(out) < trials:
                 try:
-                    out.append(run_trial(camera, n_views, sigma_px, rng))
+                    out.append(run_trial(camera, n_views, sigma_px, rng, pinned))
                 except DegenerateConfigurationError:
                     failed += 1
             ratio = np.array([t["ratio"] for t in out])
@@ -100,26 +106,31 @@ def intrinsics_crossval(trials: int = 200, n_views: int = 20, sigma_px: float = 
                          "model_error_rms_px": float(np.median([t["model_error_rms_px"] for t in out])),
                          "flag_rate": float(np.mean([t["flagged"] for t in out])),
                          "ratio_median": float(np.median(ratio)), "ratio_5_95": np.percentile(ratio, [5, 95]).tolist(),
-                         "check_seconds_median": float(np.median([t["seconds"] for t in out]))})
+                         "check_seconds_median": float(np.median([t["seconds"] for t in out])),
+                         "rejected_points_mean": float(np.mean([t["rejected_points"] for t in out])),
+                         "restored_points_mean": float(np.mean([t["restored_points"] for t in out]))})
     by_case = {r["case"]: r for r in rows}
     goals = [{"goal": f"{case}: flagged in {how} {rate:.0%} of trials", "value": 100 * by_case[case]["flag_rate"],
               "met": (by_case[case]["flag_rate"] <= rate) if how == "at most" else (by_case[case]["flag_rate"] >= rate)}
              for case, how, rate in GOALS if case in by_case]
     return {"study": NAME, "date": datetime.datetime.now(datetime.timezone.utc).isoformat(timespec="seconds"),
-            "load_average": load_average(), "trials": trials, "views": n_views, "sigma_px": sigma_px, "seed": seed,
+            "load_average": load_average(), "pinned": pinned, "trials": trials, "views": n_views, "sigma_px": sigma_px,
+            "seed": seed,
             "image_size": list(IMAGE_SIZE), "camera_matrix": [list(r) for r in K_TRUE], "cases": rows,
             "goals": goals, "seconds": time.perf_counter() - start}
 
 
 def table(data: dict) -> str:
+    settings = "warp=False, robust=False (--pinned)" if data["pinned"] else "the defaults"
     lines = [f"intrinsics-crossval: {data['trials']} trials of {data['views']} views, pixel noise "
-             f"{data['sigma_px']} px, seed {data['seed']}, load average {data['load_average']}",
-             "case          model error   flagged   ratio median   ratio 5-95%    check time",
-             "              (rms px)                                              (median s)"]
+             f"{data['sigma_px']} px, seed {data['seed']}, {settings}, load average {data['load_average']}",
+             "case          model error   flagged   ratio median   ratio 5-95%    check time   rejected / taken",
+             "              (rms px)                                              (median s)   back (mean pts)"]
     for r in data["cases"]:
         lo, hi = r["ratio_5_95"]
         lines.append(f"{r['case']:12s}  {r['model_error_rms_px']:11.3f}   {100 * r['flag_rate']:6.1f}%   "
-                     f"{r['ratio_median']:12.2f}   {lo:5.2f}-{hi:5.2f}    {r['check_seconds_median']:10.3f}")
+                     f"{r['ratio_median']:12.2f}   {lo:5.2f}-{hi:5.2f}    {r['check_seconds_median']:10.3f}   "
+                     f"{r['rejected_points_mean']:.1f} / {r['restored_points_mean']:.1f}")
     return "\n".join(lines + goal_lines(data["goals"], "%"))
 
 
@@ -128,6 +139,8 @@ def add_parser(sub) -> None:
     p.add_argument("--trials", type=positive_int, default=200, metavar="N", help="trials per case (default 200)")
     p.add_argument("--views", type=positive_int, default=20, metavar="K", help="views per trial (default 20)")
     p.add_argument("--sigma", type=float, default=0.2, metavar="PX", help="pixel noise sigma, px (default 0.2)")
+    p.add_argument("--pinned", action="store_true",
+                   help="fit with the board flat and every point kept (warp=False, robust=False), not the defaults")
     add_seed(p)
     add_json(p)
 
@@ -137,7 +150,8 @@ def run(args) -> int:
         fail(f"--sigma must be a number > 0, got {args.sigma}")
     if args.views < 6:
         fail(f"--views must be at least 6 (3 per half), got {args.views}")
-    data = intrinsics_crossval(trials=args.trials, n_views=args.views, sigma_px=args.sigma, seed=args.seed)
+    data = intrinsics_crossval(trials=args.trials, n_views=args.views, sigma_px=args.sigma, seed=args.seed,
+                              pinned=args.pinned)
     print_table(table(data), args)
     emit_json(data, args.json)
     return 0

@@ -8,9 +8,9 @@ import pytest
 from intrinsics_scenes import views
 
 from calib.intrinsics import calibrate_intrinsics
-from calib.intrinsics.crossval import RATIO_LIMIT
+from calib.intrinsics.crossval import RATIO_LIMIT, cross_validate_fits
 from calib.intrinsics.projection import camera_with, intrinsic_values
-from calib.intrinsics.solver import cross_validate, refit_views
+from calib.intrinsics.solver import check_points, cross_validate, refit_views
 from calib_synth.studies.intrinsics_crossval import intrinsics_crossval, true_camera
 
 SIZE = (1280, 960)
@@ -60,24 +60,45 @@ def test_the_ratio_is_the_difference_over_its_predicted_sigma():
     assert 0.6 < np.sqrt(np.mean(np.square(ratio))) < 1.4
 
 
-def test_a_lens_the_model_cannot_follow_is_flagged_with_one_line():
-    camera = true_camera("rational")
+def _rational_views(seed, n_views=20):
     from calib.transforms import apply_transform
     from calib_synth.studies.intrinsics_accuracy import draw_views, target_points
 
-    rng = np.random.default_rng(2)
+    camera, rng = true_camera("rational"), np.random.default_rng(seed)
     p = target_points("planar")
-    noisy = [(p, camera.project(apply_transform(T, p)) + rng.normal(0, 0.2, (len(p), 2)))
-             for T in draw_views(camera, p, 20, rng)]
-    # the flat board and every point kept: dropping outliers would drop the corners the model misses
-    r = calibrate_intrinsics(noisy, image_size=SIZE, warp=False, robust=False)
+    return [(p, camera.project(apply_transform(T, p)) + rng.normal(0, 0.2, (len(p), 2)))
+            for T in draw_views(camera, p, n_views, rng)]
+
+
+def test_a_lens_the_model_cannot_follow_is_flagged_with_one_line():
+    noisy = _rational_views(2)
+    r = calibrate_intrinsics(noisy, image_size=SIZE)  # the defaults: the warp estimated, outliers dropped
+    assert "warp_x" in r.names and r.rejected["points"]
+    # the corners the model misses are rejected from the fit, and the check takes every one back
+    assert r.cross_validation.restored_points == len(r.rejected["points"])
+    assert r.to_dict()["cross_validation"]["restored_points"] == len(r.rejected["points"])
     assert r.cross_validation.ratio > RATIO_LIMIT
     lines = [w for w in r.warnings if w.startswith("the lens model (or the board) does not fit the data")]
     assert len(lines) == 1 and "--estimate" in lines[0] and "--model" in lines[0] and "--warp" in lines[0]
     assert "does NOT fit" in r.summary()
-    # with k3 and the rational terms the model is the lens: no flag
-    r = calibrate_intrinsics(noisy, image_size=SIZE, estimate="k1,k2,p1,p2,k3,rational", warp=False, robust=False)
-    assert not r.cross_validation.flagged
+    # without the points taken back the check would see little of the misfit
+    kept = cross_validate_fits(r, lambda idx: refit_views(r, idx))
+    assert kept.ratio < r.cross_validation.ratio / 2
+    # with k3 and the rational terms the model is the lens: nothing rejected, no flag
+    r = calibrate_intrinsics(noisy, image_size=SIZE, estimate="k1,k2,p1,p2,k3,rational")
+    assert not r.rejected["points"] and not r.cross_validation.flagged
+
+
+def test_a_gross_detection_error_stays_out_of_the_check():
+    rng = np.random.default_rng(6)
+    vs, _ = views("opencv", ["planar"] * 12, rng)
+    noisy = [(p, uv + rng.normal(0, 0.2, uv.shape)) for p, uv in vs]
+    noisy[3][1][10] += (6.0, -4.0)  # one misdetected corner
+    r = calibrate_intrinsics(noisy, image_size=SIZE)
+    assert [(q["view"], q["point"]) for q in r.rejected["points"]] == [("view 4", 10)]
+    points, restored = check_points(r)
+    assert restored == 0 and [len(p) for p, _ in points] == [len(v.p_view_mm) for v in r.views]
+    assert r.cross_validation.restored_points == 0 and not r.cross_validation.flagged
 
 
 def test_k_folds_and_too_few_views():
@@ -95,10 +116,12 @@ def test_k_folds_and_too_few_views():
 
 
 def test_the_flag_rates_on_a_small_seeded_set():
+    """With calibrate_intrinsics' defaults (the warp estimated, outliers dropped)."""
     data = intrinsics_crossval(trials=12, n_views=20, sigma_px=0.2, seed=1, cases=("adequate", "rational"))
+    assert not data["pinned"]
     rates = {row["case"]: row["flag_rate"] for row in data["cases"]}
-    # the rates themselves (0.5% and 95% over 200 trials) are the study's: here only that they part
-    assert rates["adequate"] <= 1 / 12 and rates["rational"] >= 9 / 12
+    # the rates themselves (over 200 trials) are the study's: here only that they part
+    assert rates["adequate"] <= 1 / 12 and rates["rational"] >= 10 / 12
 
 
 def test_camera_with_keeps_the_check_camera_model():
