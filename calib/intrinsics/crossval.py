@@ -3,7 +3,9 @@
 The σ of a calibration (:mod:`calib.intrinsics.projection`) assumes that the lens model and the
 flat board are right. Whether they are, the data can say: the views are split into ``folds``
 disjoint groups (view j in group ``j mod folds``, in the order given), the calibration is fitted
-on each group alone (from the whole fit's solution), and each pair of group fits is compared
+on each group alone (from the whole fit's solution; on the points of
+:func:`calib.intrinsics.solver.check_points`: the rejected points a richer lens explains taken
+back), and each pair of group fits is compared
 over the image with :func:`calib.intrinsics.compare.projection_diff` (the implied rotation
 between their camera frames fitted by default: a centre shift traded against a rotation of the
 poses is no error of the lens; the fit weights each grid pixel by 1 / tr C_i of the difference
@@ -120,7 +122,8 @@ class CrossValidation:
         if self.ratio is None:
             return f"  lens-model check ({what} of the views): not run: {self.reason}"
         verdict = "does NOT fit" if self.flagged else "fits"
-        return (f"  lens-model check ({what} of the views): they differ by "
+        back = f", {self.restored_points} rejected points taken back" if self.restored_points else ""
+        return (f"  lens-model check ({what} of the views{back}): they differ by "
                 f"{self.observed_rms_px:.3g} px rms, predicted {self.predicted_rms_px:.3g} px: ratio {self.ratio:.3g} "
                 f"(limit {RATIO_LIMIT:g}): the model {verdict}")
 
