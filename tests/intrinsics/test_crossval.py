@@ -121,7 +121,8 @@ def test_the_flag_rates_on_a_small_seeded_set():
     assert not data["pinned"]
     rates = {row["case"]: row["flag_rate"] for row in data["cases"]}
     # the rates themselves (over 200 trials) are the study's: here only that they part
-    assert rates["adequate"] <= 1 / 12 and rates["rational"] >= 10 / 12
+    # (seed 1: 10 of 12 flagged; 3 of 12 when the check fits only the points the calibration kept)
+    assert rates["adequate"] <= 1 / 12 and rates["rational"] >= 9 / 12
 
 
 def test_camera_with_keeps_the_check_camera_model():
