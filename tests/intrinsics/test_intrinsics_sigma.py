@@ -2,6 +2,8 @@
 computation, the leave-one-view-out jackknife against exact refits from scratch, and the
 fold-over radius of the distortion against a numerically found root of OpenCV's projection."""
 
+import functools
+
 import cv2
 import numpy as np
 import pytest
@@ -9,7 +11,7 @@ from badinput import run_calib
 from intrinsics_scenes import K_TRUE, SIZE, board, project, random_pose, views
 from scipy.optimize import brentq
 
-from calib import calibrate_intrinsics
+from calib import calibrate_intrinsics as calibrate_with_defaults
 from calib.camera import Camera
 from calib.intrinsics.covariance import view_scores
 from calib.intrinsics.foldover import beyond_fold, radial_fold
@@ -17,6 +19,10 @@ from calib.intrinsics.model import ViewModel
 from calib.intrinsics.projection import projection_sigma_px
 from calib.intrinsics.validation import jackknife_covariance, one_step_intrinsics
 from calib.io import save_points
+
+#: These are tests of the sigma routes and of the fold on a flat board, as measured in
+#: docs/validation/intrinsics-sigma.md; the board warp has its own tests (test_intrinsics_warp.py).
+calibrate_intrinsics = functools.partial(calibrate_with_defaults, warp=False)
 
 
 def _shared_error_views(rng, n_views=12, noise_px=0.2, shared_px=0.3):
@@ -186,7 +192,7 @@ def test_cli_no_validation(tmp_path):
     for k, (p, uv) in enumerate(_shared_error_views(rng, n_views=9)):
         paths.append(tmp_path / f"v{k}.txt")
         save_points(paths[-1], p, uv)
-    base = ["intrinsics", "--points", *paths, "--image-size", "1280,960"]
+    base = ["intrinsics", "--points", *paths, "--image-size", "1280,960", "--no-warp"]
     out = run_calib(*base, "--json", tmp_path / "a.json", cwd=tmp_path)
     assert out.returncode == 0, out.stderr
     assert "a new view is predicted to within" in out.stdout and "jackknife sigma" in out.stdout
