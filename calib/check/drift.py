@@ -57,7 +57,7 @@ class DriftCheck:
         "pass" (the new stations agree with the calibration) or "drift".
     chi2, dof, p_value, confidence, threshold : float, int, float, float, float
         The test statistic, its degrees of freedom, P(χ²(dof) ≥ chi2), the confidence and the
-        χ² quantile it is compared with.
+        χ² quantile it is compared with (with a finite ``effective_dof`` ν: under dof·F(dof, ν)).
     rotation_deg, position_mm : float
         The estimated change at the camera: rms over the new stations of the rotation of
         camera_from_mask and of the move of the camera centre in the mask frame.
@@ -73,6 +73,9 @@ class DriftCheck:
         ``name``, ``n_points``, ``rms_px`` and ``max_px`` (through the stored calibration) and the
         camera move that station alone implies, ``shift_mm`` and ``turn_deg``.
     warnings : list of str
+    effective_dof : float
+        ν of the F reference, for the estimated robot σ's own spread (:func:`effective_dof`);
+        infinite (the χ² reference) without robot errors.
     """
 
     verdict: str
@@ -89,20 +92,24 @@ class DriftCheck:
     per_station: list
     eye_in_hand: bool = True
     warnings: list = field(default_factory=list)
+    effective_dof: float = float("inf")
 
     def to_dict(self) -> dict:
         """The JSON ``check`` mapping."""
         return {"verdict": self.verdict, "chi2": self.chi2, "dof": self.dof, "p_value": self.p_value,
                 "confidence": self.confidence, "threshold": self.threshold, "rotation_deg": self.rotation_deg,
                 "position_mm": self.position_mm, "work_point_mm": self.work_point_mm, "moved": self.moved,
-                "parts": self.parts, "per_station": self.per_station, "warnings": list(self.warnings)}
+                "parts": self.parts, "per_station": self.per_station, "warnings": list(self.warnings),
+                "effective_dof": self.effective_dof if np.isfinite(self.effective_dof) else None}
 
     def summary(self) -> str:
         """The verdict, the change at the camera and the work point, which part moved, per station."""
         head = "PASS: the cell matches the calibration" if self.verdict == "pass" else \
             "DRIFT: the cell no longer matches the calibration"
+        ref = "" if not np.isfinite(self.effective_dof) else \
+            f", F reference with {self.effective_dof:.0f} dof for the estimated robot sigma"
         lines = [f"{head} (chi2 {self.chi2:.2f} on {self.dof} dof, p = {self.p_value:.3g}; "
-                 f"threshold {self.threshold:.2f} at {100 * self.confidence:g}% confidence)",
+                 f"threshold {self.threshold:.2f} at {100 * self.confidence:g}% confidence{ref})",
                  f"estimated change at the camera: {self.position_mm:.3f} mm, {self.rotation_deg:.4f} deg "
                  "(rms over the new stations)"]
         if self.work_point_mm is not None:
@@ -193,20 +200,15 @@ def check_drift(cal: StoredCalibration, world_from_flange, views, *, confidence:
     -------
     DriftCheck
     """
-    from scipy.stats import chi2 as chi2_dist
-
     if not 0.0 < confidence < 1.0:
         raise InputError(f"confidence must be between 0 and 1, got {confidence!r}")
     stations = new_stations(cal, world_from_flange, views, names)
     lin = JointProblem(stations, cal.camera, cal.X, cal.Y, False, cal.intrinsics).linearise()
-    sr, st = np.radians(max(cal.robot_sigma[0], 0.0)), max(cal.robot_sigma[1], 0.0)
-    JVJ, JVr, rVr, _ = scaled_blocks(lin, cal.pixel_sigma_px, sr, st)
-    H, g = JVJ.sum(axis=0), JVr.sum(axis=0)[:12]
-    A, M = H[:12, :12], H[:12, :]
-    cov_g = A + M @ cal.covariance @ M.T
+    JVJ, JVr, rVr, A, cov_g = _score_covariance(cal, lin)
+    g = JVr.sum(axis=0)[:12]
     stat, dof = _score_test(g, cov_g)
-    p_value = float(chi2_dist.sf(stat, dof))
-    threshold = float(chi2_dist.ppf(confidence, dof))
+    nu = effective_dof(cal, lin, cov_g, dof)
+    p_value, threshold = _reference(stat, dof, nu, confidence)
     Ai = _inverse(A, dof)
     delta = -Ai @ g
     cov_delta = Ai @ cov_g @ Ai
@@ -227,7 +229,54 @@ def check_drift(cal: StoredCalibration, world_from_flange, views, *, confidence:
                         "best rigid change: either their detection is noisier (then the test calls drift on noise) "
                         "or the cell changed in a way a move of the camera or the mask does not explain")
     return DriftCheck("drift" if stat > threshold else "pass", stat, dof, p_value, confidence, threshold, rot, pos,
-                      wp, moved, parts, _per_station(stations, lin, JVJ, JVr), cal.eye_in_hand, warnings)
+                      wp, moved, parts, _per_station(stations, lin, JVJ, JVr), cal.eye_in_hand, warnings, nu)
+
+
+def _score_covariance(cal: StoredCalibration, lin, shift=(0.0, 0.0)) -> tuple:
+    """(JᵀV⁻¹J (K,P,P), JᵀV⁻¹r (K,P), rᵀV⁻¹r (K,), A (12,12), Cov g (12,12)) with the robot
+    variances σ_r², σ_t² multiplied by exp(shift) (the calibration's covariance through its
+    robot parts, when stored, and the new stations' noise alike)."""
+    e = np.exp(np.asarray(shift, dtype=float))
+    sr = np.radians(max(cal.robot_sigma[0], 0.0)) * np.sqrt(e[0])
+    st = max(cal.robot_sigma[1], 0.0) * np.sqrt(e[1])
+    JVJ, JVr, rVr, _ = scaled_blocks(lin, cal.pixel_sigma_px, sr, st)
+    H = JVJ.sum(axis=0)
+    S = cal.covariance
+    if cal.covariance_robot is not None and np.any(e != 1.0):
+        S = S + (e[0] - 1.0) * cal.covariance_robot[0] + (e[1] - 1.0) * cal.covariance_robot[1]
+    M = H[:12, :]
+    return JVJ, JVr, rVr, H[:12, :12], H[:12, :12] + M @ S @ M.T
+
+
+#: Step of log σ² in the derivative of the test's scale (:func:`effective_dof`).
+_LOG_VARIANCE_STEP = 1e-3
+
+
+def effective_dof(cal: StoredCalibration, lin, cov_g: np.ndarray, dof: int) -> float:
+    """Satterthwaite's denominator degrees of freedom ν of the test (docs/check.md): the statistic
+    over ``dof`` is referred to F(dof, ν) instead of χ²(dof)/dof, for the spread of the estimated
+    robot variances. With s = (log σ̂_r², log σ̂_t²), Cov s = 4 Cov(log σ̂) (REML, stored by the
+    calibration), the scale u = tr(Ĉ⁻¹ C)/dof has ``∂u/∂s_j = tr(Ĉ⁻¹ ∂Ĉ/∂s_j)/dof`` (by finite
+    difference) and ``ν = 2 / Var u``. Infinite (χ²) when the calibration stored no robot σ
+    uncertainty (no robot errors found, or an older result). Without the robot parts of the
+    calibration's covariance (a MAP calibration) only the new stations' share is varied."""
+    if cal.robot_log_covariance is None:
+        return float("inf")
+    P = _inverse(cov_g, dof)
+    h = _LOG_VARIANCE_STEP
+    d = np.array([(np.sum(P * _score_covariance(cal, lin, h * e)[4]) - dof) / (dof * h) for e in np.eye(2)])
+    var_u = float(d @ (4.0 * cal.robot_log_covariance) @ d)
+    return 2.0 / var_u if var_u > 0 else float("inf")
+
+
+def _reference(stat: float, dof: int, nu: float, confidence: float) -> tuple:
+    """(p value, threshold on the statistic) under dof·F(dof, ν), or χ²(dof) for an infinite ν."""
+    from scipy.stats import chi2 as chi2_dist
+    from scipy.stats import f as f_dist
+
+    if not np.isfinite(nu):
+        return float(chi2_dist.sf(stat, dof)), float(chi2_dist.ppf(confidence, dof))
+    return float(f_dist.sf(stat / dof, dof, nu)), float(dof * f_dist.ppf(confidence, dof, nu))
 
 
 def _parts(cal, delta, cov_delta, dof, confidence, drifted) -> tuple:

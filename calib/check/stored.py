@@ -55,6 +55,11 @@ class StoredCalibration:
     reported_covariance_x : ndarray (6, 6) or None
         The covariance behind the reported σ of X (``uncertainty.covariance``; with
         ``model_covariance`` stored, ``covariance`` is the error model's, this the cluster one).
+    covariance_robot : (ndarray, ndarray) or None
+        The parts of ``covariance`` proportional to σ_r² and to σ_t² (``model_covariance_robot``),
+        same shape; None when the calibration did not store them.
+    robot_log_covariance : ndarray (2, 2) or None
+        Cov of (log σ_r, log σ_t) as estimated (``validation.robot_sigma.log_covariance``, REML).
     """
 
     eye_in_hand: bool
@@ -69,6 +74,8 @@ class StoredCalibration:
     n_stations: int
     refits: tuple = ()
     reported_covariance_x: np.ndarray | None = None
+    covariance_robot: tuple | None = None
+    robot_log_covariance: np.ndarray | None = None
 
     @property
     def names(self) -> tuple:
@@ -127,7 +134,20 @@ def calibration_from_dict(data, camera: Camera) -> StoredCalibration:
                              not any(n.startswith(y_name + ".") for n in names), float(sigma_px),
                              (float(robot.get("rotation_deg", 0.0)), float(robot.get("position_mm", 0.0))),
                              int(data.get("n_stations", 0)), tuple(np.asarray(T, dtype=float) for T in refits),
-                             reported)
+                             reported, *_robot_terms(unc, robot, names, x_name, y_name))
+
+
+def _robot_terms(unc: dict, robot: dict, names: list, x_name: str, y_name: str) -> tuple:
+    """(covariance_robot, robot_log_covariance) of :class:`StoredCalibration`, or Nones."""
+    parts, logc = unc.get("model_covariance_robot"), robot.get("log_covariance")
+    if logc is not None:
+        logc = np.asarray(logc, dtype=float)
+        if logc.shape != (2, 2) or not np.all(np.isfinite(logc)):
+            raise InputError("validation.robot_sigma.log_covariance must be 2 x 2 finite numbers")
+    if not isinstance(parts, dict) or parts.get("parameters") != names:
+        return None, logc
+    return tuple(_full_covariance(names, np.asarray(parts[k], dtype=float), x_name, y_name)
+                 for k in ("rotation", "position")), logc
 
 
 def _full_covariance(names: list, matrix: np.ndarray, x_name: str, y_name: str) -> np.ndarray:

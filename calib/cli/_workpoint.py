@@ -1,13 +1,15 @@
 """``--work-point``, ``--work-point-frame``, ``--workspace`` and ``--plot``, shared by the commands
 whose result locates points through a calibrated transform (``handeye``, ``extrinsics``,
-``check``): the σ of the work point (:func:`calib.check.workpoint.work_point_sigma`) and a picture
+``check``, ``rig``): the σ of the work point (:func:`calib.check.workpoint.work_point_sigma`) and a picture
 of it over a workspace.
 
 The frame of a work point is the frame the calibration maps the camera into: the flange for an
 eye-in-hand camera (flange_from_camera), the world (robot base, or the mask's world frame for
 extrinsics) for an eye-to-hand camera or an extrinsics result (world_from_camera). A point may
 also be given in the camera frame (``--work-point-frame camera``: e.g. 0,0,400 is 400 mm down the
-optical axis); any other frame is a usage error that says which frame the mount needs.
+optical axis); any other frame is a usage error that says which frame the mount needs. For a rig
+the frame is the rig's (its reference camera's), and the point is located through each other
+camera (rig_from_camera).
 """
 
 from __future__ import annotations
@@ -16,17 +18,20 @@ import numpy as np
 
 from ..errors import InputError, UsageError
 
-FRAMES = ("flange", "world", "camera")
+FRAMES = ("flange", "world", "rig", "camera")
 
 
-def add_arguments(parser, natural: str) -> None:
-    """Add the work-point options to ``parser``; ``natural`` says which frame the command's points are in."""
+def add_arguments(parser, natural: str, picture: bool = True) -> None:
+    """Add the work-point options to ``parser``; ``natural`` says which frame the command's points are
+    in; ``picture`` False leaves out ``--workspace`` and ``--plot`` (a command whose --plot is another's)."""
     parser.add_argument("--work-point", metavar="X,Y,Z",
                         help=f"a point (mm) whose σ as located through the calibration is reported, in {natural} "
                         "(see --work-point-frame; write --work-point=-10,0,250 when it starts with a minus)")
     parser.add_argument("--work-point-frame", choices=FRAMES, default=None,
-                        help="the frame of --work-point: flange (eye-in-hand), world (eye-to-hand, extrinsics) "
-                        "or camera (any); default: the mount's own")
+                        help="the frame of --work-point: flange (eye-in-hand), world (eye-to-hand, extrinsics), "
+                        "rig (rig) or camera (any); default: the mount's own")
+    if not picture:
+        return
     parser.add_argument("--workspace", metavar="X0,Y0,Z0,X1,Y1,Z1",
                         help="a box (or a plane: one extent zero) for --plot, mm, in the flange frame (eye-in-hand) "
                         "or the world frame (eye-to-hand, extrinsics); write --workspace=-300,... for a minus")
@@ -55,6 +60,8 @@ def check_arguments(args, frame: str, mount: str) -> None:
     if given is not None and given not in (frame, "camera"):
         raise UsageError(f"--work-point-frame {given}: with {mount} the calibration maps the camera into the "
                          f"{frame} frame: give the work point in the {frame} frame (or the camera frame)")
+    if not hasattr(args, "workspace"):
+        return
     if (args.plot is None) != (args.workspace is None):
         raise UsageError("--plot and --workspace go together: the picture maps the σ over the workspace")
     if args.workspace is not None:
@@ -132,3 +139,22 @@ def extrinsics_report(args, result, outputs, data: dict, name: str = "") -> None
             print(("== " + name + ": " if name else "") + wp.summary())
         data["work_point"] = wp.to_dict()
     write_plot(args, outputs, T, cov, "world", "world_from_camera")
+
+
+def rig_report(args, result, data: dict, quiet: bool) -> None:
+    """``--work-point`` of a :class:`calib.rig.RigResult`: the point (rig frame) located through each
+    camera but the reference (rig_from_camera, with the covariance of its camera_from_rig pose), the
+    summary lines unless ``quiet``, and ``work_point`` {camera name: mapping} in ``data``."""
+    if args.work_point is None:
+        return
+    from ..check.workpoint import world_from_camera_covariance
+
+    out = {}
+    for name, block in result.pose_covariances(result.covariance).items():
+        c = result.names.index(name)
+        T = result.rig_from_camera(c)
+        wp = work_point(args, T, world_from_camera_covariance(result.camera_from_rig(c), block), "rig")
+        if not quiet:
+            print(f"== through camera {name}: " + wp.summary())
+        out[name] = wp.to_dict()
+    data["work_point"] = out

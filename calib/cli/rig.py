@@ -33,7 +33,7 @@ from ..rig import calibrate_rig
 from ..rig.files import camera_file_paths, write_camera_files, write_rig_yaml
 from ..rig.matching import match_images
 from ..targets import load_mask, views_from_detections
-from . import _progress
+from . import _progress, _workpoint
 from ._batch import detect_images, plan_image_outputs, report_failures, split_detections
 from ._output import Outputs
 from ._parsing import add_command, check_jobs
@@ -66,6 +66,8 @@ def add_parser(sub) -> None:
     p.add_argument("--plot", metavar="DIR", help="write residual pictures (PNG) into DIR/NAME/ per camera")
     p.add_argument("--overlay", metavar="DIR", help="write one reprojection PNG per image into DIR")
     p.add_argument("--jobs", type=int, default=1, metavar="N", help="detect in N processes (default 1)")
+    _workpoint.add_arguments(p, "the rig frame (the reference camera's), located through each other camera",
+                             picture=False)
 
 
 def _named(option: str, values: list) -> dict:
@@ -98,6 +100,7 @@ def _parse(args) -> tuple[dict, dict]:
     if args.yaml == "-":
         raise UsageError("--yaml writes a file and one camera file beside it per camera: give a file name, not '-'")
     check_jobs(args.jobs)
+    _workpoint.check_arguments(args, "rig", "a rig")
     return cameras, globs
 
 
@@ -131,6 +134,7 @@ def run(args) -> bool:
     if not outputs.to_stdout:
         print(result.summary())
         print(f"{len(result.model.observations)} views calibrated, {len(failures)} images failed")
+    _workpoint.rig_report(args, result, data, bool(outputs.to_stdout))
     with outputs:
         _write(args, outputs, result, data, camera_files, stems, mask)
     return not failures

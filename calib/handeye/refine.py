@@ -24,6 +24,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from ..camera.points import rms_px
+from ..lsq import equilibrated_inverse
 from ..transforms import rvec_from_matrix
 from .model import JointFit, JointProblem, fit_joint, uncertainty_summary
 from .uncertainty import (
@@ -31,7 +32,7 @@ from .uncertainty import (
     cluster_covariance,
     correction_structure,
     estimate_error_model,
-    ols_covariance,
+    ols_covariance_parts,
     scaled_blocks,
 )
 from .validation import leave_one_out, loo_folds, loo_rms, observed_poses
@@ -281,6 +282,8 @@ def refine(problem: JointProblem, options: RefineOptions) -> HandEyeFit:
     uncertainty = choice.fit.uncertainty
     if choice.kind == "exact+robot":
         uncertainty = _robust_uncertainty(ref, choice, sandwich, cov)
+    elif choice.kind == "estimated":
+        uncertainty = {**uncertainty, **_map_robot_parts(ref, choice, uncertainty)}
     return HandEyeFit(choice.fit, choice.kind, uncertainty, choice.components,
                       rms_px(np.concatenate(ref.exact.residuals)), loo, loo_exact, sandwich)
 
@@ -320,17 +323,41 @@ def _cluster_sigma(ref: Refinement, choice: ModelChoice) -> tuple:
     return uncertainty_summary(cov, ref.exact.lay, list(p.intr), p.eye_in_hand, None), cov
 
 
+def _map_robot_parts(ref: Refinement, choice: ModelChoice, uncertainty: dict) -> dict:
+    """``model_covariance_robot`` of the MAP: the derivatives of its covariance Σ = (Σ_k J_kᵀV_k⁻¹J_k)⁻¹
+    with respect to log σ_r² and log σ_t², ``Σ (Σ_k J_kᵀV_k⁻¹ G_kj D_j G_kjᵀ V_k⁻¹ J_k) Σ`` (j the
+    rotation or the position block), the first-order share of each robot variance in Σ; nothing
+    when the covariance is not over the fit's parameters."""
+    (deg, mm), px = choice.model_sigma
+    lin = ref.problem.restart(choice.fit).linearise()
+    names = (uncertainty.get("covariance") or {}).get("parameters")
+    if names is None or len(names) != lin["JtJ"].shape[1]:
+        return {}
+    sp, d = px**2, np.r_[np.full(3, np.radians(deg)), np.full(3, mm)]
+    GtG, GtJ = lin["GtG"] * np.outer(d, d), lin["GtJ"] * d[:, None]
+    Ci = np.linalg.inv(np.eye(6) + GtG / sp)
+    W = (GtJ - GtG @ Ci @ GtJ / sp) / sp                               # G_sᵀ V⁻¹ J per station
+    JVJ, _, _, _ = scaled_blocks(lin, px, np.radians(deg), mm)
+    S = equilibrated_inverse(JVJ.sum(axis=0))
+    rot, pos = (S @ np.einsum("kip,kiq->pq", W[:, sl], W[:, sl]) @ S for sl in (slice(0, 3), slice(3, 6)))
+    return {"model_covariance_robot": {"parameters": names, "rotation": rot.tolist(), "position": pos.tolist()}}
+
+
 def _robust_uncertainty(ref: Refinement, choice: ModelChoice, sandwich, cov) -> dict:
     """The reported σ of "exact+robot": the station-cluster one, or without it the model's
     covariance of the robot-exact estimate."""
     (deg, mm), px = choice.model_sigma
     p = ref.problem
-    model = ols_covariance(ref.lin, deg, mm, px)
-    if sandwich is None:
-        return uncertainty_summary(model, ref.exact.lay, list(p.intr), p.eye_in_hand, px)
+    parts = ols_covariance_parts(ref.lin, deg, mm, px)
+    model = sum(parts)
     names = ref.exact.uncertainty["covariance"]["parameters"]
+    # the robot σ's share of it, for calib check's allowance of their estimation error
+    robot = {"model_covariance_robot": {"parameters": names, "rotation": parts[1].tolist(),
+                                        "position": parts[2].tolist()}}
+    if sandwich is None:
+        return {**uncertainty_summary(model, ref.exact.lay, list(p.intr), p.eye_in_hand, px), **robot}
     # the cluster matrix holds per axis, but from K stations it is near rank K - 1: a test of all
     # parameters jointly (calib check) needs the error model's full-rank one
     return {**sandwich, "pixel_sigma_px": px, "covariance": {"parameters": names, "matrix": cov.tolist()},
-            "model_covariance": {"parameters": names, "matrix": model.tolist()}}
+            "model_covariance": {"parameters": names, "matrix": model.tolist()}, **robot}
 

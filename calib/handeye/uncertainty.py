@@ -8,8 +8,8 @@ import numpy as np
 
 from ..lsq import cluster_covariance, equilibrated_inverse
 
-__all__ = ["cluster_covariance", "estimate_error_model", "ols_covariance", "profiled_reml", "reml_terms",
-           "scaled_blocks", "whitening", "pose_distances", "correction_structure", "SIGMA_BOUNDS",
+__all__ = ["cluster_covariance", "estimate_error_model", "ols_covariance", "ols_covariance_parts", "profiled_reml",
+           "reml_terms", "scaled_blocks", "whitening", "pose_distances", "correction_structure", "SIGMA_BOUNDS",
            "ROBOT_LR_THRESHOLD"]
 
 # --- the robot-pose error model, estimated from the data ------------------------------------
@@ -181,16 +181,49 @@ def estimate_error_model(lin) -> dict:
     deg, mm = np.exp(z) * px
     px, deg, mm = (float(np.clip(v, np.exp(lo[i]), np.exp(hi[i]))) for i, v in enumerate((px, deg, mm)))
     return {"pixel_sigma_px": px, "rotation_deg": deg, "position_mm": mm,
-            "lr": float(null - best.fun), "pixel_only_sigma_px": float(null_px)}
+            "lr": float(null - best.fun), "pixel_only_sigma_px": float(null_px),
+            "log_sigma_covariance": _log_sigma_covariance(cost, z, zlo, zhi)}
+
+
+#: Step (natural log) of the finite-difference Hessian of the REML criterion.
+_LOG_STEP = 0.05
+
+
+def _log_sigma_covariance(cost, z, zlo, zhi) -> list | None:
+    """Cov of (log σ_r, log σ_t) (2 × 2) from the curvature of the profiled −2 log L at its minimum z:
+    ``2 H⁻¹`` (H its central-difference Hessian in z = log(σ/σ_p); σ_p's own spread, from
+    thousands of pixel coordinates, is negligible next to it). None when a component sits at its
+    bound or H is not positive definite (the robot σ is then not estimated at all)."""
+    h = _LOG_STEP
+    if np.any(z - h <= zlo) or np.any(z + h >= zhi):
+        return None
+    E = np.eye(2) * h
+    H = np.empty((2, 2))
+    for i in range(2):
+        for j in range(2):
+            H[i, j] = (cost(z + E[i] + E[j]) - cost(z + E[i] - E[j]) - cost(z - E[i] + E[j])
+                       + cost(z - E[i] - E[j])) / (4 * h * h)
+    w = np.linalg.eigvalsh(H)
+    if not np.all(w > 0):
+        return None
+    return (2.0 * np.linalg.inv(H)).tolist()
 
 
 def ols_covariance(lin, deg, mm, sigma_px) -> np.ndarray:
     """Covariance of the robot-exact (unweighted) estimate under the robot error model:
     ``H⁻¹ (Σ_k J_kᵀ V_k J_k) H⁻¹`` with ``H = Σ_k J_kᵀ J_k``."""
-    d = np.r_[np.full(3, np.radians(deg)), np.full(3, mm)] ** 2
+    return sum(ols_covariance_parts(lin, deg, mm, sigma_px))
+
+
+def ols_covariance_parts(lin, deg, mm, sigma_px) -> tuple:
+    """:func:`ols_covariance` as its three terms, linear in σ_p², σ_r² and σ_t²: (pixel part,
+    robot rotation part, robot position part), each (P, P)."""
     Hi = equilibrated_inverse(lin["JtJ"].sum(axis=0))
-    meat = sigma_px**2 * lin["JtJ"].sum(axis=0) + np.einsum("kip,i,kiq->pq", lin["GtJ"], d, lin["GtJ"])
-    return Hi @ meat @ Hi
+    parts = [sigma_px**2 * lin["JtJ"].sum(axis=0)]
+    for sl, v in ((slice(0, 3), np.radians(deg)), (slice(3, 6), mm)):
+        G = lin["GtJ"][:, sl]
+        parts.append(v**2 * np.einsum("kip,kiq->pq", G, G))
+    return tuple(Hi @ m @ Hi for m in parts)
 
 
 # --- independent or systematic: the structure of the robot-pose corrections ------------------
