@@ -241,7 +241,7 @@ def _score_covariance(cal: StoredCalibration, lin, shift=(0.0, 0.0)) -> tuple:
     st = max(cal.robot_sigma[1], 0.0) * np.sqrt(e[1])
     JVJ, JVr, rVr, _ = scaled_blocks(lin, cal.pixel_sigma_px, sr, st)
     H = JVJ.sum(axis=0)
-    S = cal.covariance
+    S = cal.covariance if cal.covariance_adjustment is None else cal.covariance + cal.covariance_adjustment
     if cal.covariance_robot is not None and np.any(e != 1.0):
         S = S + (e[0] - 1.0) * cal.covariance_robot[0] + (e[1] - 1.0) * cal.covariance_robot[1]
     M = H[:12, :]

@@ -60,6 +60,9 @@ class StoredCalibration:
         same shape; None when the calibration did not store them.
     robot_log_covariance : ndarray (2, 2) or None
         Cov of (log σ_r, log σ_t) as estimated (``validation.robot_sigma.log_covariance``, REML).
+    covariance_adjustment : ndarray or None
+        Kenward–Roger's addition to ``covariance`` for a MAP calibration's estimated weights
+        (``model_covariance_robot.kenward_roger``), same shape; calib check adds it.
     """
 
     eye_in_hand: bool
@@ -76,6 +79,7 @@ class StoredCalibration:
     reported_covariance_x: np.ndarray | None = None
     covariance_robot: tuple | None = None
     robot_log_covariance: np.ndarray | None = None
+    covariance_adjustment: np.ndarray | None = None
 
     @property
     def names(self) -> tuple:
@@ -138,16 +142,18 @@ def calibration_from_dict(data, camera: Camera) -> StoredCalibration:
 
 
 def _robot_terms(unc: dict, robot: dict, names: list, x_name: str, y_name: str) -> tuple:
-    """(covariance_robot, robot_log_covariance) of :class:`StoredCalibration`, or Nones."""
+    """(covariance_robot, robot_log_covariance, covariance_adjustment) of :class:`StoredCalibration`, or Nones."""
     parts, logc = unc.get("model_covariance_robot"), robot.get("log_covariance")
     if logc is not None:
         logc = np.asarray(logc, dtype=float)
         if logc.shape != (2, 2) or not np.all(np.isfinite(logc)):
             raise InputError("validation.robot_sigma.log_covariance must be 2 x 2 finite numbers")
     if not isinstance(parts, dict) or parts.get("parameters") != names:
-        return None, logc
+        return None, logc, None
+    kr = parts.get("kenward_roger")
     return tuple(_full_covariance(names, np.asarray(parts[k], dtype=float), x_name, y_name)
-                 for k in ("rotation", "position")), logc
+                 for k in ("rotation", "position")), logc, \
+        None if kr is None else _full_covariance(names, np.asarray(kr, dtype=float), x_name, y_name)
 
 
 def _full_covariance(names: list, matrix: np.ndarray, x_name: str, y_name: str) -> np.ndarray:

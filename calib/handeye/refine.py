@@ -325,9 +325,12 @@ def _cluster_sigma(ref: Refinement, choice: ModelChoice) -> tuple:
 
 def _map_robot_parts(ref: Refinement, choice: ModelChoice, uncertainty: dict) -> dict:
     """``model_covariance_robot`` of the MAP: the derivatives of its covariance Σ = (Σ_k J_kᵀV_k⁻¹J_k)⁻¹
-    with respect to log σ_r² and log σ_t², ``Σ (Σ_k J_kᵀV_k⁻¹ G_kj D_j G_kjᵀ V_k⁻¹ J_k) Σ`` (j the
-    rotation or the position block), the first-order share of each robot variance in Σ; nothing
-    when the covariance is not over the fit's parameters."""
+    with respect to log σ_r² and log σ_t², ``Σ P_j Σ``, ``P_j = Σ_k J_kᵀV_k⁻¹ G_kj D_j G_kjᵀ V_k⁻¹ J_k``
+    (j the rotation or the position block), the first-order share of each robot variance in Σ;
+    and ``kenward_roger``, what the estimated weights add to the MAP's covariance (Kenward and
+    Roger 1997, eq. 5; the covariance is linear in σ², so no second-derivative term):
+    ``2 Σ [Σ_ij W_ij (Q_ij − P_i Σ P_j)] Σ``, ``Q_ij = Σ_k J_kᵀV_k⁻¹V_kiV_k⁻¹V_kjV_k⁻¹J_k``, W the
+    covariance of (log σ̂_r², log σ̂_t²). Nothing when the covariance is not over the fit's parameters."""
     (deg, mm), px = choice.model_sigma
     lin = ref.problem.restart(choice.fit).linearise()
     names = (uncertainty.get("covariance") or {}).get("parameters")
@@ -337,10 +340,20 @@ def _map_robot_parts(ref: Refinement, choice: ModelChoice, uncertainty: dict) ->
     GtG, GtJ = lin["GtG"] * np.outer(d, d), lin["GtJ"] * d[:, None]
     Ci = np.linalg.inv(np.eye(6) + GtG / sp)
     W = (GtJ - GtG @ Ci @ GtJ / sp) / sp                               # G_sᵀ V⁻¹ J per station
+    GVG = (GtG - GtG @ Ci @ GtG / sp) / sp                             # G_sᵀ V⁻¹ G_s per station
     JVJ, _, _, _ = scaled_blocks(lin, px, np.radians(deg), mm)
     S = equilibrated_inverse(JVJ.sum(axis=0))
-    rot, pos = (S @ np.einsum("kip,kiq->pq", W[:, sl], W[:, sl]) @ S for sl in (slice(0, 3), slice(3, 6)))
-    return {"model_covariance_robot": {"parameters": names, "rotation": rot.tolist(), "position": pos.tolist()}}
+    blocks = (slice(0, 3), slice(3, 6))
+    P = [np.einsum("kip,kiq->pq", W[:, a], W[:, a]) for a in blocks]  # −∂(JᵀV⁻¹J)/∂ log σ_j²
+    out = {"parameters": names, "rotation": (S @ P[0] @ S).tolist(), "position": (S @ P[1] @ S).tolist()}
+    logc = choice.components.get("log_sigma_covariance")
+    if logc is not None:
+        # Kackar–Harville: the MAP's weights are estimated; Cov(log σ̂_j²) = 4 Cov(log σ̂_j)
+        Wc = 4.0 * np.asarray(logc)
+        inner = sum(Wc[i, j] * (np.einsum("kap,kab,kbq->pq", W[:, a], GVG[:, a][:, :, b], W[:, b]) - P[i] @ S @ P[j])
+                    for i, a in enumerate(blocks) for j, b in enumerate(blocks))
+        out["kenward_roger"] = (2.0 * S @ inner @ S).tolist()
+    return {"model_covariance_robot": out}
 
 
 def _robust_uncertainty(ref: Refinement, choice: ModelChoice, sandwich, cov) -> dict:
