@@ -59,7 +59,7 @@ class StoredCalibration:
         The parts of ``covariance`` proportional to σ_r² and to σ_t² (``model_covariance_robot``),
         same shape; None when the calibration did not store them.
     robot_log_covariance : ndarray (2, 2) or None
-        Cov of (log σ_r, log σ_t) as estimated (``validation.robot_sigma.log_covariance``, REML).
+        Cov of (log σ_r, log σ_t) as estimated (``validation.robot_sigma_log_covariance``, REML).
     covariance_adjustment : ndarray or None
         Kenward–Roger's addition to ``covariance`` for a MAP calibration's estimated weights
         (``model_covariance_robot.kenward_roger``), same shape; calib check adds it.
@@ -138,16 +138,16 @@ def calibration_from_dict(data, camera: Camera) -> StoredCalibration:
                              not any(n.startswith(y_name + ".") for n in names), float(sigma_px),
                              (float(robot.get("rotation_deg", 0.0)), float(robot.get("position_mm", 0.0))),
                              int(data.get("n_stations", 0)), tuple(np.asarray(T, dtype=float) for T in refits),
-                             reported, *_robot_terms(unc, robot, names, x_name, y_name))
+                             reported, *_robot_terms(unc, data.get("validation") or {}, names, x_name, y_name))
 
 
-def _robot_terms(unc: dict, robot: dict, names: list, x_name: str, y_name: str) -> tuple:
+def _robot_terms(unc: dict, validation: dict, names: list, x_name: str, y_name: str) -> tuple:
     """(covariance_robot, robot_log_covariance, covariance_adjustment) of :class:`StoredCalibration`, or Nones."""
-    parts, logc = unc.get("model_covariance_robot"), robot.get("log_covariance")
+    parts, logc = unc.get("model_covariance_robot"), validation.get("robot_sigma_log_covariance")
     if logc is not None:
         logc = np.asarray(logc, dtype=float)
         if logc.shape != (2, 2) or not np.all(np.isfinite(logc)):
-            raise InputError("validation.robot_sigma.log_covariance must be 2 x 2 finite numbers")
+            raise InputError("validation.robot_sigma_log_covariance must be 2 x 2 finite numbers")
     if not isinstance(parts, dict) or parts.get("parameters") != names:
         return None, logc, None
     kr = parts.get("kenward_roger")

@@ -103,7 +103,9 @@ class HandEyeResult:
         - ``refits``: {X's name: X of each leave-one-out refit} (a work point's jackknife);
         - ``sandwich``: the station-cluster (linearised jackknife) σ of the same estimate;
         - ``robot_sigma`` {``rotation_deg``, ``position_mm``}: the robot-pose σ per axis
-          estimated from the data (REML), ``pixel_sigma_px`` with it, and ``robot_lr``, the
+          estimated from the data (REML), ``robot_sigma_log_covariance`` the 2 × 2 covariance
+          of (log σ_r, log σ_t) from the REML curvature (None at a bound; calib check's F
+          reference), ``pixel_sigma_px`` with it, and ``robot_lr``, the
           likelihood-ratio statistic of the robot terms (over ROBOT_LR_THRESHOLD: present);
           ``at_bound`` {``rotation_deg``, ``position_mm``, ``pixel_sigma_px``}: "lower" or
           "upper" when that estimate sits at its bound (SIGMA_BOUNDS), a bound rather than an

@@ -286,8 +286,8 @@ def validation_summary(fit, eye_in_hand) -> dict:
     X_name, Y_name = ("flange_from_camera", "world_from_mask") if eye_in_hand else \
         ("world_from_camera", "flange_from_mask")
     out = {"robot_model": fit.kind,
-           "robot_sigma": {"rotation_deg": c["rotation_deg"], "position_mm": c["position_mm"],
-                           "log_covariance": c.get("log_sigma_covariance")},
+           "robot_sigma": {"rotation_deg": c["rotation_deg"], "position_mm": c["position_mm"]},
+           "robot_sigma_log_covariance": c.get("log_sigma_covariance"),
            "pixel_sigma_px": c["pixel_sigma_px"], "robot_lr": c["lr"], "auto_checks": c.get("auto_checks"),
            "at_bound": {k: _at_bound(c[k], b) for k, b in (("rotation_deg", "deg"), ("position_mm", "mm"),
                                                             ("pixel_sigma_px", "px"))},
