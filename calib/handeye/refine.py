@@ -24,6 +24,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from ..camera.points import rms_px
+from ..lsq import equilibrated_inverse
 from ..transforms import rvec_from_matrix
 from .model import JointFit, JointProblem, fit_joint, uncertainty_summary
 from .uncertainty import (
@@ -31,7 +32,7 @@ from .uncertainty import (
     cluster_covariance,
     correction_structure,
     estimate_error_model,
-    ols_covariance,
+    ols_covariance_parts,
     scaled_blocks,
 )
 from .validation import leave_one_out, loo_folds, loo_rms, observed_poses
@@ -281,6 +282,8 @@ def refine(problem: JointProblem, options: RefineOptions) -> HandEyeFit:
     uncertainty = choice.fit.uncertainty
     if choice.kind == "exact+robot":
         uncertainty = _robust_uncertainty(ref, choice, sandwich, cov)
+    elif choice.kind == "estimated":
+        uncertainty = {**uncertainty, **_map_robot_parts(ref, choice, uncertainty)}
     return HandEyeFit(choice.fit, choice.kind, uncertainty, choice.components,
                       rms_px(np.concatenate(ref.exact.residuals)), loo, loo_exact, sandwich)
 
@@ -320,17 +323,54 @@ def _cluster_sigma(ref: Refinement, choice: ModelChoice) -> tuple:
     return uncertainty_summary(cov, ref.exact.lay, list(p.intr), p.eye_in_hand, None), cov
 
 
+def _map_robot_parts(ref: Refinement, choice: ModelChoice, uncertainty: dict) -> dict:
+    """``model_covariance_robot`` of the MAP: the derivatives of its covariance Σ = (Σ_k J_kᵀV_k⁻¹J_k)⁻¹
+    with respect to log σ_r² and log σ_t², ``Σ P_j Σ``, ``P_j = Σ_k J_kᵀV_k⁻¹ G_kj D_j G_kjᵀ V_k⁻¹ J_k``
+    (j the rotation or the position block), the first-order share of each robot variance in Σ;
+    and ``kenward_roger``, what the estimated weights add to the MAP's covariance (Kenward and
+    Roger 1997, eq. 5; the covariance is linear in σ², so no second-derivative term):
+    ``2 Σ [Σ_ij W_ij (Q_ij − P_i Σ P_j)] Σ``, ``Q_ij = Σ_k J_kᵀV_k⁻¹V_kiV_k⁻¹V_kjV_k⁻¹J_k``, W the
+    covariance of (log σ̂_r², log σ̂_t²). Nothing when the covariance is not over the fit's parameters."""
+    (deg, mm), px = choice.model_sigma
+    lin = ref.problem.restart(choice.fit).linearise()
+    names = (uncertainty.get("covariance") or {}).get("parameters")
+    if names is None or len(names) != lin["JtJ"].shape[1]:
+        return {}
+    sp, d = px**2, np.r_[np.full(3, np.radians(deg)), np.full(3, mm)]
+    GtG, GtJ = lin["GtG"] * np.outer(d, d), lin["GtJ"] * d[:, None]
+    Ci = np.linalg.inv(np.eye(6) + GtG / sp)
+    W = (GtJ - GtG @ Ci @ GtJ / sp) / sp                               # G_sᵀ V⁻¹ J per station
+    GVG = (GtG - GtG @ Ci @ GtG / sp) / sp                             # G_sᵀ V⁻¹ G_s per station
+    JVJ, _, _, _ = scaled_blocks(lin, px, np.radians(deg), mm)
+    S = equilibrated_inverse(JVJ.sum(axis=0))
+    blocks = (slice(0, 3), slice(3, 6))
+    P = [np.einsum("kip,kiq->pq", W[:, a], W[:, a]) for a in blocks]  # −∂(JᵀV⁻¹J)/∂ log σ_j²
+    out = {"parameters": names, "rotation": (S @ P[0] @ S).tolist(), "position": (S @ P[1] @ S).tolist()}
+    logc = choice.components.get("log_sigma_covariance")
+    if logc is not None:
+        # Kackar–Harville: the MAP's weights are estimated; Cov(log σ̂_j²) = 4 Cov(log σ̂_j)
+        Wc = 4.0 * np.asarray(logc)
+        inner = sum(Wc[i, j] * (np.einsum("kap,kab,kbq->pq", W[:, a], GVG[:, a][:, :, b], W[:, b]) - P[i] @ S @ P[j])
+                    for i, a in enumerate(blocks) for j, b in enumerate(blocks))
+        out["kenward_roger"] = (2.0 * S @ inner @ S).tolist()
+    return {"model_covariance_robot": out}
+
+
 def _robust_uncertainty(ref: Refinement, choice: ModelChoice, sandwich, cov) -> dict:
     """The reported σ of "exact+robot": the station-cluster one, or without it the model's
     covariance of the robot-exact estimate."""
     (deg, mm), px = choice.model_sigma
     p = ref.problem
-    model = ols_covariance(ref.lin, deg, mm, px)
-    if sandwich is None:
-        return uncertainty_summary(model, ref.exact.lay, list(p.intr), p.eye_in_hand, px)
+    parts = ols_covariance_parts(ref.lin, deg, mm, px)
+    model = sum(parts)
     names = ref.exact.uncertainty["covariance"]["parameters"]
+    # the robot σ's share of it, for calib check's allowance of their estimation error
+    robot = {"model_covariance_robot": {"parameters": names, "rotation": parts[1].tolist(),
+                                        "position": parts[2].tolist()}}
+    if sandwich is None:
+        return {**uncertainty_summary(model, ref.exact.lay, list(p.intr), p.eye_in_hand, px), **robot}
     # the cluster matrix holds per axis, but from K stations it is near rank K - 1: a test of all
     # parameters jointly (calib check) needs the error model's full-rank one
     return {**sandwich, "pixel_sigma_px": px, "covariance": {"parameters": names, "matrix": cov.tolist()},
-            "model_covariance": {"parameters": names, "matrix": model.tolist()}}
+            "model_covariance": {"parameters": names, "matrix": model.tolist()}, **robot}
 
