@@ -2,34 +2,48 @@
 
 The σ of a calibration (:mod:`calib.intrinsics.projection`) assumes that the lens model and the
 flat board are right. Whether they are, the data can say: the views are split into ``folds``
-disjoint groups (view j in group ``j mod folds``, in the order given), the calibration is fitted
-on each group alone (from the whole fit's solution; on the points of
-:func:`calib.intrinsics.solver.check_points`: the rejected points a richer lens explains taken
-back), and each pair of group fits is compared
-over the image with :func:`calib.intrinsics.compare.projection_diff` (the implied rotation
-between their camera frames fitted by default: a centre shift traded against a rotation of the
-poses is no error of the lens; the fit weights each grid pixel by 1 / tr C_i of the difference
-without the rotation fit, so that the well-determined middle of the image, not the extrapolated
-corners, sets the rotation).
+disjoint groups, the calibration is fitted on each group alone (from the whole fit's solution;
+on the points of :func:`calib.intrinsics.solver.check_points`: the rejected points a richer lens
+explains taken back), and each pair of group fits is compared over the image with
+:func:`calib.intrinsics.compare.projection_diff` (the implied rotation between their camera
+frames fitted by default: a centre shift traded against a rotation of the poses is no error of
+the lens; the fit weights each grid pixel by 1 / tr C_i of the difference without the rotation
+fit, so that the well-determined middle of the image, not the extrapolated corners, sets the
+rotation).
 
-If the model is right, the two fits differ only by their noise, and the difference at grid
-pixel i has, to first order, the covariance
+The views are split twice (:data:`SPLITS`): in the order given (view j in group ``j mod
+folds``), and by where their points lie (the views sorted by the mean squared distance of their
+points from the image centre, cut into ``folds`` runs: the central views against the outer
+ones). A lens the model cannot follow is fitted differently by groups that see different parts
+of the image; the second split makes them differ for certain, the first keeps a split that
+does not depend on the geometry. Either split depends only on where the points are, so under
+a right model its groups' fits are independent and the reference distribution below holds for
+each.
 
-    C_i = G_A,i Σ_A G_A,iᵀ + G_B,i Σ_B G_B,iᵀ
+If the model is right, two group fits A and B differ only by their noise: to first order the
+difference over the whole grid (all M valid pixels, stacked, 2M) is ``d = Ḡ (a_B − a_A)``, with
+``Ḡ = (G_B − G_A) / 2`` (G the derivatives of the difference by each fit's intrinsics, rotation
+fit projected out; G_A ≈ −G_B) and the covariance
 
-(G the derivatives of the difference by each fit's intrinsics, rotation fit projected out;
-Σ each fit's intrinsics covariance; the groups' noise independent). The statistic is the rms
-of the difference normalised by its predicted σ,
+    C = Ḡ (Σ_A + Σ_B) Ḡᵀ
 
-    ratio = sqrt(mean_i dᵢᵀ C_i⁻¹ dᵢ / 2)
+(Σ each fit's intrinsics covariance σ² S⁻¹, the groups' noise independent), of rank r (the
+intrinsics the projection sees: not the board warp). The statistic is the Mahalanobis distance
+of the difference over the grid, ``χ² = dᵀ C⁺ d``, distributed as χ² with r degrees of freedom
+(the Wald test of a_A = a_B in the directions that change the projection), and
 
-(over the grid's pixels and every pair), about 1 for a right model. Above :data:`RATIO_LIMIT` (and a
-difference over :data:`DIFF_FLOOR_PX`) the difference is more than twice what the noise explains:
-the lens model (or the board, or the σ) does not fit the data, and
-:meth:`CrossValidation.warning` says so. A lens the model cannot follow is fitted differently by
-groups of views that see different parts of the image: the check finds it when the groups
-differ in coverage, which random groups of a few views do (docs/validation/intrinsics-crossval.md
-measures how often).
+    ratio = sqrt(χ² / r)
+
+(the pairs of a split pooled: Σχ² / Σr), about 1 for a right model: the difference in units of
+its predicted σ, per degree of freedom. The check's ``ratio`` is the larger of the two splits'.
+Above :data:`RATIO_LIMIT` (and a difference over :data:`DIFF_FLOOR_PX`) the difference is more
+than twice what the noise explains: the lens model (or the board, or the σ) does not fit the
+data, and :meth:`CrossValidation.warning` says so. For a right model a ratio over 2 (χ² over 4r;
+r = 8 for the default terms) has a probability of about 1e-4 per split
+(docs/validation/intrinsics-crossval.md measures the flag rates). Unlike a mean over the grid of
+each pixel's own dᵢᵀ C_i⁻¹ dᵢ (the pixels' differences are strongly correlated, so such a mean
+scatters widely about its expectation even for a right model), the whole-grid form weighs every
+direction of the difference by its own σ.
 """
 
 from __future__ import annotations
@@ -42,7 +56,8 @@ import numpy as np
 from ..errors import CalibrationError
 from .compare import ProjectionDiff, projection_diff
 
-__all__ = ["CrossValidation", "cross_validate_fits", "RATIO_LIMIT", "DIFF_FLOOR_PX", "MIN_GROUP_VIEWS"]
+__all__ = ["CrossValidation", "cross_validate_fits", "split_views", "chi_square", "RATIO_LIMIT", "DIFF_FLOOR_PX",
+           "MIN_GROUP_VIEWS", "SPLITS"]
 
 #: The difference over its predicted σ above which the model is said not to fit.
 RATIO_LIMIT = 2.0
@@ -51,6 +66,12 @@ RATIO_LIMIT = 2.0
 DIFF_FLOOR_PX = 1e-3
 #: Each group needs at least this many views.
 MIN_GROUP_VIEWS = 2
+#: The two ways the views are split (module docstring): in the order given, and by the distance
+#: of their points from the image centre.
+SPLITS = ("order", "radius")
+#: Singular values of the whitened Ḡ below this fraction of the largest are directions the
+#: projection does not see (the board warp), left out of χ² and its degrees of freedom.
+RANK_TOL = 1e-6
 _RIDGE = 1e-9
 
 
@@ -63,21 +84,26 @@ class CrossValidation:
     folds : int
     fit_rotation : bool
     groups : list of list of str
-        The view names of each group.
+        The view names of each group: ``folds`` groups of each split in turn (:data:`SPLITS`).
     pairs : list of dict
-        Per pair of groups: ``groups`` [a, b], ``ratio``, ``observed_rms_px`` (rms |diff| over
-        the grid), ``predicted_rms_px`` (sqrt of the mean trace of C_i), ``center`` (observed and
+        Per pair of groups of one split: ``split``, ``groups`` [a, b] (into ``groups``), ``ratio``
+        (sqrt(χ² / dof)), ``chi2``, ``dof``, ``observed_rms_px`` (rms |diff| over the grid),
+        ``predicted_rms_px`` (sqrt of the mean trace of C_i), ``center`` (observed and
         predicted, px), ``diff`` (:meth:`ProjectionDiff.summary`).
     ratio : float or None
-        Over all pairs; None when the check could not run.
+        The larger of the splits' ratios; None when the check could not run.
+    split : str or None
+        The split that gives ``ratio``.
+    splits : list of dict
+        Per split that ran: ``split``, ``ratio``, ``chi2``, ``dof`` (its pairs pooled).
     seconds : float
         Its time (the group fits and the comparisons).
     reason : str or None
-        Why it did not run.
+        Why it did not run (or why a split did not).
     diff : ProjectionDiff or None
-        The first pair's difference (for the picture).
+        The difference of the first pair of the split that gives ``ratio`` (for the picture).
     predicted_px : ndarray (ny, nx) or None
-        The first pair's predicted rms |diff| per grid pixel, sqrt(tr C_i), px (NaN where left out).
+        That pair's predicted rms |diff| per grid pixel, sqrt(tr C_i), px (NaN where left out).
     restored_points : int
         The points the calibration rejected as outliers that the groups' fits take back
         (:func:`calib.intrinsics.solver.check_points`).
@@ -93,6 +119,8 @@ class CrossValidation:
     diff: ProjectionDiff | None = field(default=None, repr=False)
     predicted_px: np.ndarray | None = field(default=None, repr=False)
     restored_points: int = 0
+    split: str | None = None
+    splits: list = field(default_factory=list)
 
     @property
     def flagged(self) -> bool:
@@ -102,11 +130,12 @@ class CrossValidation:
 
     @property
     def observed_rms_px(self) -> float | None:
-        return _rms([p["observed_rms_px"] for p in self.pairs])
+        """rms |diff| over the grid of the pairs of the split that gives ``ratio``."""
+        return _rms([p["observed_rms_px"] for p in self.pairs if p["split"] == self.split])
 
     @property
     def predicted_rms_px(self) -> float | None:
-        return _rms([p["predicted_rms_px"] for p in self.pairs])
+        return _rms([p["predicted_rms_px"] for p in self.pairs if p["split"] == self.split])
 
     def warning(self) -> str | None:
         """One line when :attr:`flagged`, else None."""
@@ -123,7 +152,8 @@ class CrossValidation:
             return f"  lens-model check ({what} of the views): not run: {self.reason}"
         verdict = "does NOT fit" if self.flagged else "fits"
         back = f", {self.restored_points} rejected points taken back" if self.restored_points else ""
-        return (f"  lens-model check ({what} of the views{back}): they differ by "
+        by = "in order" if self.split == "order" else "central against outer"
+        return (f"  lens-model check ({what} of the views, {by}{back}): they differ by "
                 f"{self.observed_rms_px:.3g} px rms, predicted {self.predicted_rms_px:.3g} px: ratio {self.ratio:.3g} "
                 f"(limit {RATIO_LIMIT:g}): the model {verdict}")
 
@@ -132,16 +162,44 @@ class CrossValidation:
         return {"folds": self.folds, "fit_rotation": self.fit_rotation, "ratio": self.ratio,
                 "limit": RATIO_LIMIT, "flagged": self.flagged, "observed_rms_px": self.observed_rms_px,
                 "predicted_rms_px": self.predicted_rms_px, "seconds": self.seconds, "reason": self.reason,
-                "restored_points": self.restored_points, "groups": self.groups, "pairs": self.pairs}
+                "restored_points": self.restored_points, "split": self.split, "splits": self.splits,
+                "groups": self.groups, "pairs": self.pairs}
 
 
 def _rms(values) -> float | None:
     return float(np.sqrt(np.mean(np.square(values)))) if values else None
 
 
+def split_views(uv_px: list, image_size, folds: int, split: str) -> list:
+    """The groups of one split (module docstring).
+
+    Parameters
+    ----------
+    uv_px : list of ndarray (N_k, 2)
+        Each view's observed points, px.
+    image_size : (int, int)
+    folds : int
+    split : {"order", "radius"}
+
+    Returns
+    -------
+    list of list of int
+        ``folds`` groups of view indices, each in increasing order.
+    """
+    n = len(uv_px)
+    if split == "order":
+        return [list(range(j, n, folds)) for j in range(folds)]
+    if split != "radius":
+        raise ValueError(f"`split` must be one of {SPLITS}, got {split!r}")
+    centre = (np.asarray(image_size, float) - 1) / 2
+    spread = [float(np.mean(np.sum((np.asarray(uv, float) - centre) ** 2, axis=1))) for uv in uv_px]
+    return [sorted(g.tolist()) for g in np.array_split(np.argsort(spread, kind="stable"), folds)]
+
+
 def cross_validate_fits(result, refit, *, folds: int = 2, fit_rotation: bool = True,
                         step_px: float | None = None) -> CrossValidation:
-    """Fit each group of views alone and compare the groups' projections (module docstring).
+    """Fit each group of views of each split alone and compare the groups' projections (module
+    docstring).
 
     Parameters
     ----------
@@ -151,7 +209,7 @@ def cross_validate_fits(result, refit, *, folds: int = 2, fit_rotation: bool = T
         ``refit(indices) -> (camera, intrinsics covariance (P, P))``: the calibration of the views
         ``result.views[indices]`` alone (:func:`calib.intrinsics.solver.cross_validate` gives it).
     folds : int
-        Groups, >= 2.
+        Groups per split, >= 2.
     fit_rotation : bool
         Fit the rotation between the groups' camera frames (default; see
         :mod:`calib.intrinsics.compare`).
@@ -162,46 +220,57 @@ def cross_validate_fits(result, refit, *, folds: int = 2, fit_rotation: bool = T
     -------
     CrossValidation
         With ``ratio`` None and a ``reason`` when a group has fewer than
-        :data:`MIN_GROUP_VIEWS` views or cannot be fitted alone.
+        :data:`MIN_GROUP_VIEWS` views, or no split's groups can be fitted alone and compared.
     """
     start = time.perf_counter()
     folds = int(folds)
     if folds < 2:
         raise ValueError(f"`folds` must be at least 2, got {folds}")
     names = [v.name for v in result.views]
-    groups = [list(range(j, len(names), folds)) for j in range(folds)]
-    out = CrossValidation(folds, bool(fit_rotation), [[names[k] for k in g] for g in groups])
-    if min(len(g) for g in groups) < MIN_GROUP_VIEWS:
+    splits = [split_views([v.uv_px for v in result.views], result.image_size, folds, s) for s in SPLITS]
+    out = CrossValidation(folds, bool(fit_rotation), [[names[k] for k in g] for groups in splits for g in groups])
+    if min(len(g) for g in splits[0]) < MIN_GROUP_VIEWS:
         out.reason = (f"{len(names)} views: each of the {folds} groups needs at least {MIN_GROUP_VIEWS}")
         return out
-    try:
-        fits = [refit(g) for g in groups]
-    except CalibrationError as exc:
-        out.reason = f"a group of views cannot be fitted alone ({exc})"
-        out.seconds = time.perf_counter() - start
-        return out
-    z_all = []
-    for a in range(folds):
-        for b in range(a + 1, folds):
-            try:
-                pair, z, diff, predicted = _compare(result, fits[a], fits[b], fit_rotation, step_px)
-            except CalibrationError as exc:  # e.g. a group's distortion folds over the whole image
-                out.pairs, out.diff, out.predicted_px = [], None, None
-                out.reason = f"groups {a + 1} and {b + 1} cannot be compared ({exc})"
-                out.seconds = time.perf_counter() - start
-                return out
-            pair["groups"] = [a, b]
+    fits, reasons = {}, []
+    for s, (split, groups) in enumerate(zip(SPLITS, splits)):
+        try:
+            pairs = _compare_split(result, refit, groups, fit_rotation, step_px, fits)
+        except CalibrationError as exc:  # a group cannot be fitted alone, or its distortion folds over the image
+            reasons.append(f"{split}: {exc}")
+            continue
+        chi2, dof = sum(p["chi2"] for p, _ in pairs), sum(p["dof"] for p, _ in pairs)
+        ratio = float(np.sqrt(chi2 / dof))
+        out.splits.append({"split": split, "ratio": ratio, "chi2": chi2, "dof": dof})
+        for pair, _ in pairs:
+            pair.update(split=split, groups=[s * folds + g for g in pair["groups"]])
             out.pairs.append(pair)
-            z_all.append(z)
-            if out.diff is None:
-                out.diff, out.predicted_px = diff, predicted
-    out.ratio = float(np.sqrt(np.mean(np.concatenate(z_all)) / 2))
+        if out.ratio is None or ratio > out.ratio:
+            out.ratio, out.split, (out.diff, out.predicted_px) = ratio, split, pairs[0][1]
+    if reasons:
+        out.reason = "groups of views cannot be fitted alone or compared (" + "; ".join(reasons) + ")"
     out.seconds = time.perf_counter() - start
     return out
 
 
+def _compare_split(result, refit, groups, fit_rotation, step_px, fits):
+    """Every pair of the groups of one split: [(JSON row, (diff, sqrt(tr C_i) map))]; ``fits``
+    caches the group fits by their views."""
+    for g in groups:
+        if tuple(g) not in fits:
+            fits[tuple(g)] = refit(g)
+    out = []
+    for a in range(len(groups)):
+        for b in range(a + 1, len(groups)):
+            pair, diff, predicted = _compare(result, fits[tuple(groups[a])], fits[tuple(groups[b])], fit_rotation,
+                                             step_px)
+            pair["groups"] = [a, b]
+            out.append((pair, (diff, predicted)))
+    return out
+
+
 def _compare(result, fit_a, fit_b, fit_rotation, step_px):
-    """One pair: its JSON row, dᵢᵀ C_i⁻¹ dᵢ at the valid grid pixels, the difference, sqrt(tr C_i)."""
+    """One pair: its JSON row (with χ² and its dof), the difference, sqrt(tr C_i)."""
     (camera_a, cov_a), (camera_b, cov_b) = fit_a, fit_b
     kw = {"step_px": step_px, "names_a": result.names, "names_b": result.names, "model": result.model}
     weights = None
@@ -210,29 +279,50 @@ def _compare(result, fit_a, fit_b, fit_rotation, step_px):
         weights = np.zeros(raw.valid.shape)
         weights[raw.jacobians[2]] = 1.0 / np.maximum(_trace(raw.jacobians, cov_a, cov_b), 1e-300)
     diff = projection_diff(camera_a, camera_b, result.image_size, fit_rotation=fit_rotation, weights=weights, **kw)
-    C = _covariance(diff.jacobians, cov_a, cov_b)
-    tr = np.trace(C, axis1=1, axis2=2)
-    C = C + (_RIDGE * tr + 1e-300)[:, None, None] * np.eye(2)
-    valid = diff.jacobians[2]
+    G_a, G_b, valid = diff.jacobians
+    tr = _trace((G_a, G_b), cov_a, cov_b)
     d = diff.diff_px[valid]
-    z = np.einsum("mi,mij,mj->m", d, np.linalg.inv(C), d)
+    chi2, dof = chi_square(d, (G_b - G_a) / 2, cov_a + cov_b)
     predicted = np.full(valid.shape, np.nan)
     predicted[valid] = np.sqrt(tr)
     centre = diff.summary()["center_px"]
     # the predicted σ at the image centre: the grid pixel nearest it
     du, dv = np.meshgrid(diff.us - (diff.image_size[0] - 1) / 2, diff.vs - (diff.image_size[1] - 1) / 2)
     j, i = np.unravel_index(np.argmin(np.hypot(du, dv)), valid.shape)
-    pair = {"ratio": float(np.sqrt(np.mean(z) / 2)), "observed_rms_px": float(np.sqrt(np.mean(np.sum(d**2, 1)))),
+    pair = {"ratio": float(np.sqrt(chi2 / dof)), "chi2": chi2, "dof": dof,
+            "observed_rms_px": float(np.sqrt(np.mean(np.sum(d**2, 1)))),
             "predicted_rms_px": float(np.sqrt(np.mean(tr))),
             "center": {"observed_px": centre, "predicted_px": float(predicted[j, i])}, "diff": diff.summary()}
-    return pair, z, diff, predicted
+    return pair, diff, predicted
 
 
-def _covariance(jacobians, cov_a, cov_b):
-    """C_i (M, 2, 2) of the difference at the valid grid pixels (module docstring)."""
-    G_a, G_b = jacobians[:2]
-    return G_a @ cov_a @ G_a.transpose(0, 2, 1) + G_b @ cov_b @ G_b.transpose(0, 2, 1)
+def chi_square(d: np.ndarray, G: np.ndarray, cov: np.ndarray) -> tuple[float, int]:
+    """``dᵀ C⁺ d`` and the rank r of ``C = G cov Gᵀ`` (module docstring).
+
+    Parameters
+    ----------
+    d : ndarray (M, 2)
+        The difference at the grid's valid pixels, px.
+    G : ndarray (M, 2, P)
+        Its derivatives by the intrinsics (Ḡ), px per unit.
+    cov : ndarray (P, P)
+        The covariance of the difference of the intrinsics (Σ_A + Σ_B).
+
+    Returns
+    -------
+    chi2 : float
+    dof : int
+        r: the singular values of ``G L`` (``L Lᵀ = cov``) over :data:`RANK_TOL` of the largest.
+    """
+    w, Q = np.linalg.eigh((cov + cov.T) / 2)
+    L = G.reshape(-1, G.shape[2]) @ (Q * np.sqrt(np.maximum(w, 0.0)))
+    U, s, _ = np.linalg.svd(L, full_matrices=False)
+    keep = s > RANK_TOL * s[0]
+    c = (U[:, keep].T @ np.asarray(d, float).reshape(-1)) / s[keep]
+    return float(c @ c), int(keep.sum())
 
 
 def _trace(jacobians, cov_a, cov_b):
-    return np.trace(_covariance(jacobians, cov_a, cov_b), axis1=1, axis2=2)
+    """tr C_i (M,) of the difference at each valid grid pixel: G_A Σ_A G_Aᵀ + G_B Σ_B G_Bᵀ."""
+    G_a, G_b = jacobians[:2]
+    return (np.einsum("mip,pq,miq->m", G_a, cov_a, G_a) + np.einsum("mip,pq,miq->m", G_b, cov_b, G_b))

@@ -6,17 +6,21 @@ alone? Each trial draws --views random tilted views (15-40 deg, any spin, 450-65
 points with the true lens of the case, adds Gaussian pixel noise (--sigma, default 0.2 px), and
 runs calib.calibrate_intrinsics with its defaults (the board warp estimated, outliers dropped;
 --pinned: warp=False, robust=False) and the default opencv terms (fx, fy, cx, cy, k1, k2, p1, p2),
-whose default lens-model check fits the two halves of the views (even and odd) alone and
-compares their projections over the image, the implied rotation fitted
+then its default lens-model check (calib.intrinsics.solver.cross_validate, as
+calibrate_intrinsics runs it; the leave-one-view-out jackknife, which does not enter the check,
+is skipped): the two halves of the views, split in order and by the distance of their points
+from the image centre, fitted alone and compared over the image, the implied rotation fitted
 (calib.intrinsics.crossval). A trial is flagged when the difference is more than 2 times its
-predicted sigma. Cases (all fx 1100, fy 1095, cx 650, cy 470 px, k1 -0.12, k2 0.08, p1 4e-4,
-p2 -3e-4):
+predicted sigma (sqrt(chi^2 / dof) over 2). Cases (all fx 1100, fy 1095, cx 650, cy 470 px,
+k1 -0.12, k2 0.08, p1 4e-4, p2 -3e-4):
 
 - adequate: that lens (the fitted model is the true one); goal: flagged in at most 5% of trials;
+- adequate-bent: that lens, the board bent by the warp study's bow (warp_x 0.8, warp_y -0.3 mm;
+  the warp estimated by default follows it); goal: flagged in at most 5% of trials;
 - rational: with OpenCV's rational denominator k4 = 1 (the plain model leaves ~0.2 px of
   model error noise-free); goal: flagged in at least 95% of trials;
 - thin-prism: with thin-prism terms s1 = 0.03, s3 = -0.02 (~0.3 px of model error noise-free,
-  partly absorbed by p1, p2 and the centre); measured, no goal.
+  partly absorbed by p1, p2 and the centre); goal: flagged in at least 95% of trials.
 
 The table gives per case the noise-free rms of the fit (the model error), the flag rate, the
 median and 5-95% range of the ratio over the trials, and the check's median time. The views
@@ -50,10 +54,13 @@ IMAGE_SIZE = (1280, 960)
 K_TRUE = ((1100.0, 0.0, 650.0), (0.0, 1095.0, 470.0), (0.0, 0.0, 1.0))
 _BASE = (-0.12, 0.08, 4e-4, -3e-4, 0.0)
 #: The true dist_coeffs of each case.
-CASES = {"adequate": _BASE, "rational": _BASE + (1.0, 0.0, 0.0),
+CASES = {"adequate": _BASE, "adequate-bent": _BASE, "rational": _BASE + (1.0, 0.0, 0.0),
          "thin-prism": _BASE + (0.0, 0.0, 0.0, 0.03, 0.0, -0.02, 0.0)}
+#: The bow of the board (warp_x, warp_y, mm) of each case (default flat).
+BOW_MM = {"adequate-bent": (0.8, -0.3)}
 #: Flag-rate goals: (case, at most / at least, rate).
-GOALS = (("adequate", "at most", 0.05), ("rational", "at least", 0.95))
+GOALS = (("adequate", "at most", 0.05), ("adequate-bent", "at most", 0.05), ("rational", "at least", 0.95),
+         ("thin-prism", "at least", 0.95))
 
 
 def true_camera(case: str):
@@ -62,27 +69,31 @@ def true_camera(case: str):
     return Camera.from_camera_matrix(np.array(K_TRUE), list(CASES[case]))
 
 
-def run_trial(camera, n_views: int, sigma_px: float, rng, pinned: bool = False) -> dict:
+def run_trial(camera, n_views: int, sigma_px: float, rng, pinned: bool = False, bow_mm=None) -> dict:
     """One trial: the noise-free fit's rms (the model error) and the noisy fit's check; with
     ``pinned`` the board taken as flat and every point kept (warp=False, robust=False), else
-    calibrate_intrinsics' defaults (the warp estimated, the outliers dropped)."""
+    calibrate_intrinsics' defaults (the warp estimated, the outliers dropped); ``bow_mm``
+    (warp_x, warp_y) bends the board that is projected (the calibration is given it flat)."""
     from calib.intrinsics import calibrate_intrinsics
+    from calib.intrinsics.model import board_extent, warped_points
+    from calib.intrinsics.solver import cross_validate
     from calib.transforms import apply_transform
     from calib_synth.studies.intrinsics_accuracy import draw_views, target_points
 
     p = target_points("planar")
-    poses = draw_views(camera, p, n_views, rng)
-    exact = [(p, camera.project(apply_transform(T, p))) for T in poses]
+    seen = p if bow_mm is None else warped_points(p, board_extent([p]), bow_mm)
+    poses = draw_views(camera, seen, n_views, rng)
+    exact = [(p, camera.project(apply_transform(T, seen))) for T in poses]
     settings = {"warp": False, "robust": False} if pinned else {}
-    model_error = calibrate_intrinsics(exact, image_size=IMAGE_SIZE, validation=False, warp=False,
+    model_error = calibrate_intrinsics(exact, image_size=IMAGE_SIZE, validation=False, warp=bow_mm is not None,
                                        robust=False).rms_px
     noisy = [(q, uv + rng.normal(0.0, sigma_px, uv.shape)) for q, uv in exact]
-    result = calibrate_intrinsics(noisy, image_size=IMAGE_SIZE, **settings)
-    check = result.cross_validation
+    result = calibrate_intrinsics(noisy, image_size=IMAGE_SIZE, validation=False, **settings)
+    check = cross_validate(result)
     return {"model_error_rms_px": model_error, "ratio": check.ratio, "flagged": check.flagged,
             "observed_rms_px": check.observed_rms_px, "predicted_rms_px": check.predicted_rms_px,
             "seconds": check.seconds, "rejected_points": len(result.rejected["points"]),
-            "restored_points": check.restored_points}
+            "restored_points": check.restored_points, "split": check.split}
 
 
 def intrinsics_crossval(trials: int = 200, n_views: int = 20, sigma_px: float = 0.2, seed: int = 0,
@@ -98,7 +109,7 @@ def intrinsics_crossval(trials: int = 200, n_views: int = 20, sigma_px: float = 
             camera, out, failed = true_camera(case), [], 0
             while len(out) < trials:
                 try:
-                    out.append(run_trial(camera, n_views, sigma_px, rng, pinned))
+                    out.append(run_trial(camera, n_views, sigma_px, rng, pinned, BOW_MM.get(case)))
                 except DegenerateConfigurationError:
                     failed += 1
             ratio = np.array([t["ratio"] for t in out])
@@ -108,7 +119,8 @@ def intrinsics_crossval(trials: int = 200, n_views: int = 20, sigma_px: float = 
                          "ratio_median": float(np.median(ratio)), "ratio_5_95": np.percentile(ratio, [5, 95]).tolist(),
                          "check_seconds_median": float(np.median([t["seconds"] for t in out])),
                          "rejected_points_mean": float(np.mean([t["rejected_points"] for t in out])),
-                         "restored_points_mean": float(np.mean([t["restored_points"] for t in out]))})
+                         "restored_points_mean": float(np.mean([t["restored_points"] for t in out])),
+                         "radius_split_decides": float(np.mean([t["split"] == "radius" for t in out]))})
     by_case = {r["case"]: r for r in rows}
     goals = [{"goal": f"{case}: flagged in {how} {rate:.0%} of trials", "value": 100 * by_case[case]["flag_rate"],
               "met": (by_case[case]["flag_rate"] <= rate) if how == "at most" else (by_case[case]["flag_rate"] >= rate)}
@@ -134,11 +146,24 @@ def table(data: dict) -> str:
     return "\n".join(lines + goal_lines(data["goals"], "%"))
 
 
+def _cases(text: str) -> list:
+    import argparse
+
+    cases = [c.strip() for c in text.split(",") if c.strip()]
+    bad = [c for c in cases if c not in CASES]
+    if bad or not cases:
+        raise argparse.ArgumentTypeError(f"unknown case {', '.join(bad) or text!r}: "
+                                         f"expected some of {', '.join(CASES)}")
+    return cases
+
+
 def add_parser(sub) -> None:
     p = add_study(sub, NAME, __doc__)
     p.add_argument("--trials", type=positive_int, default=200, metavar="N", help="trials per case (default 200)")
     p.add_argument("--views", type=positive_int, default=20, metavar="K", help="views per trial (default 20)")
     p.add_argument("--sigma", type=float, default=0.2, metavar="PX", help="pixel noise sigma, px (default 0.2)")
+    p.add_argument("--cases", type=_cases, default=list(CASES), metavar="C1,C2",
+                   help=f"the cases to run (default all: {','.join(CASES)})")
     p.add_argument("--pinned", action="store_true",
                    help="fit with the board flat and every point kept (warp=False, robust=False), not the defaults")
     add_seed(p)
@@ -151,7 +176,7 @@ def run(args) -> int:
     if args.views < 6:
         fail(f"--views must be at least 6 (3 per half), got {args.views}")
     data = intrinsics_crossval(trials=args.trials, n_views=args.views, sigma_px=args.sigma, seed=args.seed,
-                              pinned=args.pinned)
+                              pinned=args.pinned, cases=tuple(args.cases))
     print_table(table(data), args)
     emit_json(data, args.json)
     return 0
