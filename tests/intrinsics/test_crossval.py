@@ -49,15 +49,17 @@ def test_the_ratio_is_the_difference_over_its_predicted_sigma():
     grid against the predicted one, and the ratio near 1."""
     rng = np.random.default_rng(5)
     vs, _ = views("opencv", ["planar"] * 12, rng)
-    obs, pred, ratio = [], [], []
+    obs, pred, per_dof = [], [], []
     for _ in range(25):
         noisy = [(p, uv + rng.normal(0, 0.3, uv.shape)) for p, uv in vs]
         c = calibrate_intrinsics(noisy, image_size=SIZE, warp=False).cross_validation
-        obs.append(c.observed_rms_px**2)
-        pred.append(c.predicted_rms_px**2)
-        ratio.append(c.ratio)
+        obs += [q["observed_rms_px"] ** 2 for q in c.pairs if q["split"] == "order"]
+        pred += [q["predicted_rms_px"] ** 2 for q in c.pairs if q["split"] == "order"]
+        per_dof += [s["chi2"] / s["dof"] for s in c.splits]
+        assert [s["dof"] for s in c.splits] == [8, 8]
     assert 0.6 < np.sqrt(np.mean(obs) / np.mean(pred)) < 1.4
-    assert 0.6 < np.sqrt(np.mean(np.square(ratio))) < 1.4
+    # each split's chi-square has 8 degrees of freedom: chi2 / dof averages 1 (sd about 0.07 here)
+    assert 0.75 < np.mean(per_dof) < 1.3
 
 
 def _rational_views(seed, n_views=20):
@@ -81,9 +83,9 @@ def test_a_lens_the_model_cannot_follow_is_flagged_with_one_line():
     lines = [w for w in r.warnings if w.startswith("the lens model (or the board) does not fit the data")]
     assert len(lines) == 1 and "--estimate" in lines[0] and "--model" in lines[0] and "--warp" in lines[0]
     assert "does NOT fit" in r.summary()
-    # without the points taken back the check would see little of the misfit
+    # without the points taken back the check would see about half of the misfit
     kept = cross_validate_fits(r, lambda idx: refit_views(r, idx))
-    assert kept.ratio < r.cross_validation.ratio / 2
+    assert kept.ratio < 0.6 * r.cross_validation.ratio
     # with k3 and the rational terms the model is the lens: nothing rejected, no flag
     r = calibrate_intrinsics(noisy, image_size=SIZE, estimate="k1,k2,p1,p2,k3,rational")
     assert not r.rejected["points"] and not r.cross_validation.flagged
@@ -107,8 +109,13 @@ def test_k_folds_and_too_few_views():
     noisy = [(p, uv + rng.normal(0, 0.3, uv.shape)) for p, uv in vs]
     r = calibrate_intrinsics(noisy, image_size=SIZE, warp=False)
     c = cross_validate(r, folds=3)
-    assert [g[0] for g in c.groups] == ["view 1", "view 2", "view 3"] and len(c.pairs) == 3
-    assert c.ratio == pytest.approx(np.sqrt(np.mean([p["ratio"] ** 2 for p in c.pairs])), rel=1e-9)
+    # three groups in order, then three by radius; every pair of each split
+    assert [g[0] for g in c.groups[:3]] == ["view 1", "view 2", "view 3"] and len(c.groups) == 6
+    assert [p["groups"] for p in c.pairs] == [[0, 1], [0, 2], [1, 2], [3, 4], [3, 5], [4, 5]]
+    for s in c.splits:
+        pairs = [p for p in c.pairs if p["split"] == s["split"]]
+        assert s["ratio"] == pytest.approx(np.sqrt(sum(p["chi2"] for p in pairs) / sum(p["dof"] for p in pairs)))
+    assert c.ratio == max(s["ratio"] for s in c.splits) and c.split == max(c.splits, key=lambda s: s["ratio"])["split"]
     assert cross_validate(r, folds=2, fit_rotation=False).pairs[0]["diff"]["rotation_deg"] == 0.0
     few = calibrate_intrinsics(noisy[:3], image_size=SIZE, warp=False)
     assert few.cross_validation.ratio is None and "at least 2" in few.cross_validation.reason
