@@ -20,30 +20,30 @@ does not depend on the geometry. Either split depends only on where the points a
 a right model its groups' fits are independent and the reference distribution below holds for
 each.
 
-If the model is right, two group fits A and B differ only by their noise: to first order the
-difference over the whole grid (all M valid pixels, stacked, 2M) is ``d = Ḡ (a_B − a_A)``, with
-``Ḡ = (G_B − G_A) / 2`` (G the derivatives of the difference by each fit's intrinsics, rotation
-fit projected out; G_A ≈ −G_B) and the covariance
+If the model is right, two group fits A and B differ only by their noise: their lens terms
+(the intrinsics without the board warp, which does not change the projection) differ by
+``δ = a_B − a_A`` with the covariance ``Σ_A + Σ_B`` (each fit's σ² S⁻¹; the groups' noise
+independent). The statistic is the Wald test of ``a_A = a_B``,
 
-    C = Ḡ (Σ_A + Σ_B) Ḡᵀ
+    χ² = δᵀ (Σ_A + Σ_B)⁻¹ δ,    ratio = sqrt(χ² / r)
 
-(Σ each fit's intrinsics covariance σ² S⁻¹, the groups' noise independent), of rank r (the
-intrinsics the projection sees: not the board warp). The statistic is the Mahalanobis distance
-of the difference over the grid, ``χ² = dᵀ C⁺ d``, distributed as χ² with r degrees of freedom
-(the Wald test of a_A = a_B in the directions that change the projection), and
-
-    ratio = sqrt(χ² / r)
-
-(the pairs of a split pooled: Σχ² / Σr), about 1 for a right model: the difference in units of
-its predicted σ, per degree of freedom. The check's ``ratio`` is the larger of the two splits'.
-Above :data:`RATIO_LIMIT` (and a difference over :data:`DIFF_FLOOR_PX`) the difference is more
-than twice what the noise explains: the lens model (or the board, or the σ) does not fit the
-data, and :meth:`CrossValidation.warning` says so. For a right model a ratio over 2 (χ² over 4r;
-r = 8 for the default terms) has a probability of about 1e-4 per split
-(docs/validation/intrinsics-crossval.md measures the flag rates). Unlike a mean over the grid of
-each pixel's own dᵢᵀ C_i⁻¹ dᵢ (the pixels' differences are strongly correlated, so such a mean
-scatters widely about its expectation even for a right model), the whole-grid form weighs every
-direction of the difference by its own σ.
+(χ² with r degrees of freedom, r the number of lens terms: 8 for the default terms; the pairs of
+a split pooled: Σχ² / Σr), about 1 for a right model: the difference in units of its predicted
+σ, per degree of freedom. It is the Mahalanobis distance of the two projections over the image
+to first order: the difference over the whole grid (all valid pixels, stacked) is
+``d ≈ Ḡ δ`` (Ḡ = (G_B − G_A) / 2, G the derivatives of the difference by each fit's
+intrinsics, rotation fit projected out) with the covariance ``C = Ḡ (Σ_A + Σ_B) Ḡᵀ``, and
+``dᵀ C⁺ d = δᵀ (Σ_A + Σ_B)⁻¹ δ`` when Ḡ has full column rank, as it has (no combination of the
+lens terms is a rotation of the camera). The terms are compared directly because that first
+order fails when two groups differ much (a group of central views extrapolates its distortion
+to the corners), while the Wald form does not depend on it. The check's ``ratio`` is the larger
+of the two splits'. Above :data:`RATIO_LIMIT` (and a difference over :data:`DIFF_FLOOR_PX`) the
+difference is more than twice what the noise explains: the lens model (or the board, or the σ)
+does not fit the data, and :meth:`CrossValidation.warning` says so. For a right model a ratio
+over 2 (χ² over 4r) has a probability of about 1e-4 per split for r = 8
+(docs/validation/intrinsics-crossval.md measures the flag rates). A mean over the grid of each
+pixel's own dᵢᵀ C_i⁻¹ dᵢ, the statistic before, scatters more: the pixels' differences are
+strongly correlated, so it has few effective degrees of freedom.
 """
 
 from __future__ import annotations
@@ -55,8 +55,10 @@ import numpy as np
 
 from ..errors import CalibrationError
 from .compare import ProjectionDiff, projection_diff
+from .model import WARP_TERMS
+from .projection import intrinsic_values
 
-__all__ = ["CrossValidation", "cross_validate_fits", "split_views", "chi_square", "RATIO_LIMIT", "DIFF_FLOOR_PX",
+__all__ = ["CrossValidation", "cross_validate_fits", "split_views", "wald", "RATIO_LIMIT", "DIFF_FLOOR_PX",
            "MIN_GROUP_VIEWS", "SPLITS"]
 
 #: The difference over its predicted σ above which the model is said not to fit.
@@ -69,9 +71,10 @@ MIN_GROUP_VIEWS = 2
 #: The two ways the views are split (module docstring): in the order given, and by the distance
 #: of their points from the image centre.
 SPLITS = ("order", "radius")
-#: Singular values of the whitened Ḡ below this fraction of the largest are directions the
-#: projection does not see (the board warp), left out of χ² and its degrees of freedom.
-RANK_TOL = 1e-6
+#: Eigenvalues of the correlation matrix of Σ_A + Σ_B below this fraction of the largest are
+#: left out of χ² and its degrees of freedom (a pseudo-inverse; they do not occur for a fit
+#: that passed the calibration's conditioning check).
+RANK_TOL = 1e-12
 _RIDGE = 1e-9
 
 
@@ -87,7 +90,8 @@ class CrossValidation:
         The view names of each group: ``folds`` groups of each split in turn (:data:`SPLITS`).
     pairs : list of dict
         Per pair of groups of one split: ``split``, ``groups`` [a, b] (into ``groups``), ``ratio``
-        (sqrt(χ² / dof)), ``chi2``, ``dof``, ``observed_rms_px`` (rms |diff| over the grid),
+        (sqrt(χ² / dof)), ``chi2`` and ``dof`` (the Wald test of their lens terms),
+        ``observed_rms_px`` (rms |diff| over the grid),
         ``predicted_rms_px`` (sqrt of the mean trace of C_i), ``center`` (observed and
         predicted, px), ``diff`` (:meth:`ProjectionDiff.summary`).
     ratio : float or None
@@ -279,10 +283,13 @@ def _compare(result, fit_a, fit_b, fit_rotation, step_px):
         weights = np.zeros(raw.valid.shape)
         weights[raw.jacobians[2]] = 1.0 / np.maximum(_trace(raw.jacobians, cov_a, cov_b), 1e-300)
     diff = projection_diff(camera_a, camera_b, result.image_size, fit_rotation=fit_rotation, weights=weights, **kw)
-    G_a, G_b, valid = diff.jacobians
-    tr = _trace((G_a, G_b), cov_a, cov_b)
+    valid = diff.jacobians[2]
+    tr = _trace(diff.jacobians, cov_a, cov_b)
     d = diff.diff_px[valid]
-    chi2, dof = chi_square(d, (G_b - G_a) / 2, cov_a + cov_b)
+    lens = [k for k, n in enumerate(result.names) if n not in WARP_TERMS]
+    names = [result.names[k] for k in lens]
+    delta = intrinsic_values(camera_b, result.model, names) - intrinsic_values(camera_a, result.model, names)
+    chi2, dof = wald(delta, (cov_a + cov_b)[np.ix_(lens, lens)])
     predicted = np.full(valid.shape, np.nan)
     predicted[valid] = np.sqrt(tr)
     centre = diff.summary()["center_px"]
@@ -296,29 +303,28 @@ def _compare(result, fit_a, fit_b, fit_rotation, step_px):
     return pair, diff, predicted
 
 
-def chi_square(d: np.ndarray, G: np.ndarray, cov: np.ndarray) -> tuple[float, int]:
-    """``dᵀ C⁺ d`` and the rank r of ``C = G cov Gᵀ`` (module docstring).
+def wald(delta: np.ndarray, cov: np.ndarray) -> tuple[float, int]:
+    """``δᵀ cov⁺ δ`` and the rank of ``cov`` (module docstring).
 
     Parameters
     ----------
-    d : ndarray (M, 2)
-        The difference at the grid's valid pixels, px.
-    G : ndarray (M, 2, P)
-        Its derivatives by the intrinsics (Ḡ), px per unit.
+    delta : ndarray (P,)
+        The difference of two groups' lens terms (units of the terms).
     cov : ndarray (P, P)
-        The covariance of the difference of the intrinsics (Σ_A + Σ_B).
+        Its covariance, Σ_A + Σ_B.
 
     Returns
     -------
     chi2 : float
     dof : int
-        r: the singular values of ``G L`` (``L Lᵀ = cov``) over :data:`RANK_TOL` of the largest.
+        The eigenvalues of the correlation matrix of ``cov`` over :data:`RANK_TOL` of the
+        largest.
     """
-    w, Q = np.linalg.eigh((cov + cov.T) / 2)
-    L = G.reshape(-1, G.shape[2]) @ (Q * np.sqrt(np.maximum(w, 0.0)))
-    U, s, _ = np.linalg.svd(L, full_matrices=False)
-    keep = s > RANK_TOL * s[0]
-    c = (U[:, keep].T @ np.asarray(d, float).reshape(-1)) / s[keep]
+    cov = (np.asarray(cov, float) + np.asarray(cov, float).T) / 2
+    scale = np.sqrt(np.maximum(cov.diagonal(), 1e-300))
+    w, Q = np.linalg.eigh(cov / np.outer(scale, scale))
+    keep = w > RANK_TOL * w[-1]
+    c = (Q[:, keep].T @ (np.asarray(delta, float) / scale)) / np.sqrt(w[keep])
     return float(c @ c), int(keep.sum())
 
 
