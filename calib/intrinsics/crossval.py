@@ -141,13 +141,18 @@ class CrossValidation:
     def predicted_rms_px(self) -> float | None:
         return _rms([p["predicted_rms_px"] for p in self.pairs if p["split"] == self.split])
 
+    def _by(self) -> str:
+        return "in order" if self.split == "order" else "central against outer views"
+
     def warning(self) -> str | None:
         """One line when :attr:`flagged`, else None."""
         if not self.flagged:
             return None
-        return (f"the lens model (or the board) does not fit the data: fits of disjoint groups of the views project "
-                f"{self.observed_rms_px:.3g} px apart (rms over the image), {self.ratio:.3g} times what their sigma "
-                f"predicts ({self.predicted_rms_px:.3g} px); try more terms (--estimate, e.g. k3 or rational), "
+        s = next(s for s in self.splits if s["split"] == self.split)
+        return (f"the lens model (or the board) does not fit the data: fits of disjoint groups of the views "
+                f"({self._by()}) differ by {self.ratio:.3g} times their sigma (chi-square {s['chi2']:.3g} on "
+                f"{s['dof']} lens terms) and project {self.observed_rms_px:.3g} px apart (rms over the image; "
+                f"{self.predicted_rms_px:.3g} px predicted); try more terms (--estimate, e.g. k3 or rational), "
                 "another --model, a board warp (--warp), or views that cover the image better")
 
     def summary_line(self) -> str:
@@ -156,10 +161,9 @@ class CrossValidation:
             return f"  lens-model check ({what} of the views): not run: {self.reason}"
         verdict = "does NOT fit" if self.flagged else "fits"
         back = f", {self.restored_points} rejected points taken back" if self.restored_points else ""
-        by = "in order" if self.split == "order" else "central against outer"
-        return (f"  lens-model check ({what} of the views, {by}{back}): they differ by "
-                f"{self.observed_rms_px:.3g} px rms, predicted {self.predicted_rms_px:.3g} px: ratio {self.ratio:.3g} "
-                f"(limit {RATIO_LIMIT:g}): the model {verdict}")
+        return (f"  lens-model check ({what} of the views, {self._by()}{back}): they differ by {self.ratio:.3g} "
+                f"times their sigma (limit {RATIO_LIMIT:g}) and project {self.observed_rms_px:.3g} px apart, "
+                f"predicted {self.predicted_rms_px:.3g} px rms: the model {verdict}")
 
     def to_dict(self) -> dict:
         """The JSON form (docs/intrinsics.md, ``cross_validation``)."""

@@ -251,9 +251,9 @@ def calibrate_intrinsics(views, camera: Camera | None = None, *, model: str = "o
     validation : bool
         Refit with each view left out: the jackknife σ beside the reported σ, and the
         prediction of a left-out view (:mod:`calib.intrinsics.validation`; ``result.validation``);
-        and run the check of the lens model (:func:`cross_validate`: two halves of the views
-        fitted alone and compared over the image; ``cross_validation`` of the result, and a
-        warning when they differ by more than twice their predicted σ). False: neither
+        and run the check of the lens model (:func:`cross_validate`: two halves of the views,
+        split in order and by radius, fitted alone and compared; ``cross_validation`` of the
+        result, and a warning when their lens terms differ by more than twice their σ). False: neither
         (``validation`` and ``cross_validation`` are None).
 
     Returns
