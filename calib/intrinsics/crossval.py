@@ -55,11 +55,9 @@ import numpy as np
 
 from ..errors import CalibrationError
 from .compare import ProjectionDiff, projection_diff
-from .model import WARP_TERMS
-from .projection import intrinsic_values
 
-__all__ = ["CrossValidation", "cross_validate_fits", "split_views", "wald", "RATIO_LIMIT", "DIFF_FLOOR_PX",
-           "MIN_GROUP_VIEWS", "SPLITS"]
+__all__ = ["CrossValidation", "cross_validate_fits", "split_views", "chi_square", "covered", "RATIO_LIMIT",
+           "DIFF_FLOOR_PX", "MIN_GROUP_VIEWS", "SPLITS"]
 
 #: The difference over its predicted σ above which the model is said not to fit.
 RATIO_LIMIT = 2.0
@@ -71,10 +69,9 @@ MIN_GROUP_VIEWS = 2
 #: The two ways the views are split (module docstring): in the order given, and by the distance
 #: of their points from the image centre.
 SPLITS = ("order", "radius")
-#: Eigenvalues of the correlation matrix of Σ_A + Σ_B below this fraction of the largest are
-#: left out of χ² and its degrees of freedom (a pseudo-inverse; they do not occur for a fit
-#: that passed the calibration's conditioning check).
-RANK_TOL = 1e-12
+#: Singular values of the whitened Ḡ below this fraction of the largest are directions the
+#: projection does not see (the board warp), left out of χ² and its degrees of freedom.
+RANK_TOL = 1e-6
 _RIDGE = 1e-9
 
 
@@ -287,48 +284,58 @@ def _compare(result, fit_a, fit_b, fit_rotation, step_px):
         weights = np.zeros(raw.valid.shape)
         weights[raw.jacobians[2]] = 1.0 / np.maximum(_trace(raw.jacobians, cov_a, cov_b), 1e-300)
     diff = projection_diff(camera_a, camera_b, result.image_size, fit_rotation=fit_rotation, weights=weights, **kw)
-    valid = diff.jacobians[2]
-    tr = _trace(diff.jacobians, cov_a, cov_b)
+    G_a, G_b, valid = diff.jacobians
+    tr = _trace((G_a, G_b), cov_a, cov_b)
     d = diff.diff_px[valid]
-    lens = [k for k, n in enumerate(result.names) if n not in WARP_TERMS]
-    names = [result.names[k] for k in lens]
-    delta = intrinsic_values(camera_b, result.model, names) - intrinsic_values(camera_a, result.model, names)
-    chi2, dof = wald(delta, (cov_a + cov_b)[np.ix_(lens, lens)])
+    seen = covered(diff, [v.uv_px for v in result.views])[valid]
+    chi2, dof = chi_square(d[seen], ((G_b - G_a) / 2)[seen], cov_a + cov_b)
     predicted = np.full(valid.shape, np.nan)
     predicted[valid] = np.sqrt(tr)
     centre = diff.summary()["center_px"]
     # the predicted σ at the image centre: the grid pixel nearest it
     du, dv = np.meshgrid(diff.us - (diff.image_size[0] - 1) / 2, diff.vs - (diff.image_size[1] - 1) / 2)
     j, i = np.unravel_index(np.argmin(np.hypot(du, dv)), valid.shape)
-    pair = {"ratio": float(np.sqrt(chi2 / dof)), "chi2": chi2, "dof": dof,
+    pair = {"ratio": float(np.sqrt(chi2 / dof)), "chi2": chi2, "dof": dof, "covered": int(seen.sum()),
             "observed_rms_px": float(np.sqrt(np.mean(np.sum(d**2, 1)))),
             "predicted_rms_px": float(np.sqrt(np.mean(tr))),
             "center": {"observed_px": centre, "predicted_px": float(predicted[j, i])}, "diff": diff.summary()}
     return pair, diff, predicted
 
 
-def wald(delta: np.ndarray, cov: np.ndarray) -> tuple[float, int]:
-    """``δᵀ cov⁺ δ`` and the rank of ``cov`` (module docstring).
+def covered(diff: ProjectionDiff, uv_px: list) -> np.ndarray:
+    """(ny, nx) bool: the grid pixels inside the convex hull of every view's points (where the
+    calibration has data; beyond it both fits extrapolate)."""
+    import cv2
+
+    hull = cv2.convexHull(np.vstack([np.asarray(uv, np.float32).reshape(-1, 2) for uv in uv_px]))
+    uu, vv = np.meshgrid(diff.us, diff.vs)
+    inside = [cv2.pointPolygonTest(hull, (float(u), float(v)), False) >= 0 for u, v in zip(uu.ravel(), vv.ravel())]
+    return np.array(inside).reshape(uu.shape)
+
+
+def chi_square(d: np.ndarray, G: np.ndarray, cov: np.ndarray) -> tuple[float, int]:
+    """``dᵀ C⁺ d`` and the rank r of ``C = G cov Gᵀ`` (module docstring).
 
     Parameters
     ----------
-    delta : ndarray (P,)
-        The difference of two groups' lens terms (units of the terms).
+    d : ndarray (M, 2)
+        The difference at the grid's pixels, px.
+    G : ndarray (M, 2, P)
+        Its derivatives by the intrinsics (Ḡ), px per unit.
     cov : ndarray (P, P)
-        Its covariance, Σ_A + Σ_B.
+        The covariance of the difference of the intrinsics (Σ_A + Σ_B).
 
     Returns
     -------
     chi2 : float
     dof : int
-        The eigenvalues of the correlation matrix of ``cov`` over :data:`RANK_TOL` of the
-        largest.
+        r: the singular values of ``G L`` (``L Lᵀ = cov``) over :data:`RANK_TOL` of the largest.
     """
-    cov = (np.asarray(cov, float) + np.asarray(cov, float).T) / 2
-    scale = np.sqrt(np.maximum(cov.diagonal(), 1e-300))
-    w, Q = np.linalg.eigh(cov / np.outer(scale, scale))
-    keep = w > RANK_TOL * w[-1]
-    c = (Q[:, keep].T @ (np.asarray(delta, float) / scale)) / np.sqrt(w[keep])
+    w, Q = np.linalg.eigh((cov + cov.T) / 2)
+    L = G.reshape(-1, G.shape[2]) @ (Q * np.sqrt(np.maximum(w, 0.0)))
+    U, s, _ = np.linalg.svd(L, full_matrices=False)
+    keep = s > RANK_TOL * s[0]
+    c = (U[:, keep].T @ np.asarray(d, float).reshape(-1)) / s[keep]
     return float(c @ c), int(keep.sum())
 
 

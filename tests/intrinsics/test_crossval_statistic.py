@@ -68,10 +68,10 @@ def test_the_two_splits_of_the_views():
 
 
 @pytest.mark.parametrize("case, seed, ratio, split", [
-    ("rational", 0, 7.3289, "radius"), ("rational", 1, 10.7892, "radius"),
-    ("thin-prism", 0, 4.1101, "radius"), ("thin-prism", 1, 5.1658, "radius"),
-    ("adequate", 0, 0.6729, "order"), ("adequate", 1, 0.7910, "order"),
-    ("adequate-bent", 0, 0.6734, "order"), ("adequate-bent", 1, 0.7854, "order")])
+    ("rational", 0, 6.1271, "radius"), ("rational", 1, 7.8365, "radius"),
+    ("thin-prism", 0, 3.9407, "radius"), ("thin-prism", 1, 5.2793, "radius"),
+    ("adequate", 0, 0.6717, "order"), ("adequate", 1, 0.7933, "order"),
+    ("adequate-bent", 0, 0.6722, "order"), ("adequate-bent", 1, 0.7878, "order")])
 def test_seeded_renders_model_error_flagged_adequate_not(case, seed, ratio, split):
     """12 views, 0.2 px noise, calibrate_intrinsics' defaults (the warp estimated, outliers
     dropped), the check as calibrate_intrinsics runs it."""
