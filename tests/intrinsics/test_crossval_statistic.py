@@ -1,57 +1,67 @@
-"""The statistic of the lens-model check (calib.intrinsics.crossval): the Wald test of two group
-fits' lens terms against its definition, its reference distribution and the grid's Mahalanobis
-distance it equals to first order, the two splits of the views, and seeded renders: lenses the
-default terms cannot follow flagged, an adequate lens (flat or bent board) not."""
+"""The statistic of the lens-model check (calib.intrinsics.crossval): the chi-square of the
+difference of two group fits over the grid against its definition and its reference
+distribution, the grid pixels it covers, the two splits of the views, and seeded renders: lenses
+the default terms cannot follow flagged, an adequate lens (flat or bent board) not."""
 
 import numpy as np
 import pytest
 from scipy import stats
 
-from calib.intrinsics.crossval import RATIO_LIMIT, split_views, wald
+from calib.intrinsics.crossval import RATIO_LIMIT, chi_square, covered, split_views
 from calib_synth.studies.intrinsics_crossval import BOW_MM, run_trial, true_camera
 
 
-def _covariance(rng, P=8):
-    A = rng.normal(size=(P, P)) * np.logspace(0, -4, P)[:, None]  # terms of very different units
-    return A @ A.T + 1e-10 * np.diag(np.logspace(0, -8, P))
+def _problem(rng, M=40, P=6):
+    G = rng.normal(size=(M, 2, P))
+    G[:, :, -1] = 0.0  # a term the projection does not see (as the board warp)
+    A = rng.normal(size=(P, P))
+    return G, A @ A.T + 0.1 * np.eye(P)
 
 
-def test_wald_is_the_mahalanobis_distance_of_the_terms():
+def test_chi_square_is_the_mahalanobis_distance_with_the_pseudo_inverse():
     rng = np.random.default_rng(0)
-    cov = _covariance(rng)
-    delta = rng.normal(size=8) * np.logspace(0, -4, 8)
-    chi2, dof = wald(delta, cov)
-    assert dof == 8 and chi2 == pytest.approx(delta @ np.linalg.solve(cov, delta), rel=1e-8)
-    # a covariance of rank 5 (three combinations undetermined): the pseudo-inverse, 5 degrees of freedom
-    B = rng.normal(size=(8, 5))
-    low = B @ B.T
-    chi2, dof = wald(B @ rng.normal(size=5), low)
-    assert dof == 5
-    d = B @ rng.normal(size=5)
-    assert wald(d, low)[0] == pytest.approx(d @ np.linalg.pinv(low, rcond=1e-10, hermitian=True) @ d, rel=1e-7)
+    G, cov = _problem(rng)
+    d = rng.normal(size=(len(G), 2))
+    chi2, dof = chi_square(d, G, cov)
+    Gf = G.reshape(-1, G.shape[2])
+    C = Gf @ cov @ Gf.T  # (2M, 2M), rank 5
+    assert dof == np.linalg.matrix_rank(C) == 5
+    assert chi2 == pytest.approx(d.ravel() @ np.linalg.pinv(C, rcond=1e-10, hermitian=True) @ d.ravel(), rel=1e-8)
+    # in the range of G: the Mahalanobis distance of the parameter difference in the seen terms
+    delta = rng.normal(size=G.shape[2])
+    chi2, _ = chi_square(Gf @ delta, G, cov)
+    seen = slice(0, 5)
+    assert chi2 == pytest.approx(delta[seen] @ np.linalg.solve(cov[seen, seen], delta[seen]), rel=1e-8)
 
 
-def test_wald_is_the_grid_mahalanobis_distance_to_first_order():
-    """d = Ḡ δ over a grid, C = Ḡ Σ Ḡᵀ (rank 8 of 2M): dᵀ C⁺ d = δᵀ Σ⁻¹ δ (module docstring)."""
-    rng = np.random.default_rng(2)
-    cov = _covariance(rng)
-    G = rng.normal(size=(2 * 50, 8)) / np.logspace(0, -4, 8)
-    delta = rng.normal(size=8) * np.logspace(0, -4, 8)
-    d = G @ delta
-    C = G @ cov @ G.T
-    assert d @ np.linalg.pinv(C, rcond=1e-12, hermitian=True) @ d == pytest.approx(wald(delta, cov)[0], rel=1e-5)
-
-
-def test_wald_follows_its_reference_distribution():
-    """δ ~ N(0, Σ): chi-square with 8 degrees of freedom."""
+def test_chi_square_follows_its_reference_distribution():
+    """d = G δ, δ ~ N(0, cov): chi-square with rank(G cov Gᵀ) degrees of freedom; what lies
+    outside the range of G (no difference of two lenses of the model) does not count."""
     rng = np.random.default_rng(1)
-    cov = _covariance(rng)
+    G, cov = _problem(rng)
+    Gf = G.reshape(-1, G.shape[2])
     L = np.linalg.cholesky(cov)
-    values = np.array([wald(L @ rng.normal(size=8), cov)[0] for _ in range(4000)])
-    assert np.mean(values) == pytest.approx(8.0, rel=0.04) and np.var(values) == pytest.approx(16.0, rel=0.12)
-    assert abs(np.mean(values > stats.chi2.ppf(0.95, 8)) - 0.05) < 0.012
+    outside = np.linalg.svd(Gf, full_matrices=True)[0][:, 6:]  # orthogonal to the range of G
+    values = []
+    for _ in range(4000):
+        d = Gf @ (L @ rng.normal(size=G.shape[2])) + outside @ rng.normal(size=outside.shape[1])
+        values.append(chi_square(d, G, cov)[0])
+    values = np.array(values)
+    assert np.mean(values) == pytest.approx(5.0, rel=0.04) and np.var(values) == pytest.approx(10.0, rel=0.12)
+    assert abs(np.mean(values > stats.chi2.ppf(0.95, 5)) - 0.05) < 0.012
     # the check's limit: ratio 2, chi2 over 4 r: about 1e-4 for r = 8
     assert stats.chi2.sf(4 * 8, 8) < 2e-4
+
+
+def test_the_grid_pixels_inside_the_hull_of_the_points():
+    from calib.camera import Camera
+    from calib.intrinsics.compare import projection_diff
+
+    camera = Camera.from_camera_matrix(np.array([[500.0, 0, 320], [0, 500, 240], [0, 0, 1]]))
+    diff = projection_diff(camera, camera, (640, 480), step_px=40)
+    inside = covered(diff, [np.array([[100.0, 100], [500, 100]]), np.array([[500.0, 400], [100, 400]])])
+    uu, vv = np.meshgrid(diff.us, diff.vs)
+    assert np.array_equal(inside, (uu >= 100) & (uu <= 500) & (vv >= 100) & (vv <= 400))
 
 
 def test_the_two_splits_of_the_views():
@@ -68,10 +78,10 @@ def test_the_two_splits_of_the_views():
 
 
 @pytest.mark.parametrize("case, seed, ratio, split", [
-    ("rational", 0, 6.1271, "radius"), ("rational", 1, 7.8365, "radius"),
-    ("thin-prism", 0, 3.9407, "radius"), ("thin-prism", 1, 5.2793, "radius"),
-    ("adequate", 0, 0.6717, "order"), ("adequate", 1, 0.7933, "order"),
-    ("adequate-bent", 0, 0.6722, "order"), ("adequate-bent", 1, 0.7878, "order")])
+    ("rational", 0, 6.015, "radius"), ("rational", 1, 7.9403, "radius"),
+    ("thin-prism", 0, 4.0332, "radius"), ("thin-prism", 1, 5.1653, "radius"),
+    ("adequate", 0, 0.6728, "order"), ("adequate", 1, 0.7913, "order"),
+    ("adequate-bent", 0, 0.6734, "order"), ("adequate-bent", 1, 0.7858, "order")])
 def test_seeded_renders_model_error_flagged_adequate_not(case, seed, ratio, split):
     """12 views, 0.2 px noise, calibrate_intrinsics' defaults (the warp estimated, outliers
     dropped), the check as calibrate_intrinsics runs it."""
