@@ -20,30 +20,37 @@ does not depend on the geometry. Either split depends only on where the points a
 a right model its groups' fits are independent and the reference distribution below holds for
 each.
 
-If the model is right, two group fits A and B differ only by their noise: their lens terms
-(the intrinsics without the board warp, which does not change the projection) differ by
-``δ = a_B − a_A`` with the covariance ``Σ_A + Σ_B`` (each fit's σ² S⁻¹; the groups' noise
-independent). The statistic is the Wald test of ``a_A = a_B``,
+If the model is right, two group fits A and B differ only by their noise: to first order the
+difference over the grid (its valid pixels inside the convex hull of every view's points,
+stacked, 2M) is ``d = Ḡ (a_B − a_A)``, with ``Ḡ = (G_B − G_A) / 2`` (G the derivatives of the
+difference by each fit's intrinsics, rotation fit projected out; G_A ≈ −G_B) and the covariance
 
-    χ² = δᵀ (Σ_A + Σ_B)⁻¹ δ,    ratio = sqrt(χ² / r)
+    C = Ḡ (Σ_A + Σ_B) Ḡᵀ
 
-(χ² with r degrees of freedom, r the number of lens terms: 8 for the default terms; the pairs of
-a split pooled: Σχ² / Σr), about 1 for a right model: the difference in units of its predicted
-σ, per degree of freedom. It is the Mahalanobis distance of the two projections over the image
-to first order: the difference over the whole grid (all valid pixels, stacked) is
-``d ≈ Ḡ δ`` (Ḡ = (G_B − G_A) / 2, G the derivatives of the difference by each fit's
-intrinsics, rotation fit projected out) with the covariance ``C = Ḡ (Σ_A + Σ_B) Ḡᵀ``, and
-``dᵀ C⁺ d = δᵀ (Σ_A + Σ_B)⁻¹ δ`` when Ḡ has full column rank, as it has (no combination of the
-lens terms is a rotation of the camera). The terms are compared directly because that first
-order fails when two groups differ much (a group of central views extrapolates its distortion
-to the corners), while the Wald form does not depend on it. The check's ``ratio`` is the larger
-of the two splits'. Above :data:`RATIO_LIMIT` (and a difference over :data:`DIFF_FLOOR_PX`) the
-difference is more than twice what the noise explains: the lens model (or the board, or the σ)
-does not fit the data, and :meth:`CrossValidation.warning` says so. For a right model a ratio
-over 2 (χ² over 4r) has a probability of about 1e-4 per split for r = 8
-(docs/validation/intrinsics-crossval.md measures the flag rates). A mean over the grid of each
-pixel's own dᵢᵀ C_i⁻¹ dᵢ, the statistic before, scatters more: the pixels' differences are
-strongly correlated, so it has few effective degrees of freedom.
+(Σ each fit's intrinsics covariance σ² S⁻¹, the groups' noise independent), of rank r (the
+intrinsics the projection sees: not the board warp). The statistic is the Mahalanobis distance
+of the difference over the grid, ``χ² = dᵀ C⁺ d``, distributed as χ² with r degrees of freedom,
+and
+
+    ratio = sqrt(χ² / r)
+
+(the pairs of a split pooled: Σχ² / Σr), about 1 for a right model: the difference in units of
+its predicted σ, per degree of freedom. The check's ``ratio`` is the larger of the two splits'.
+Above :data:`RATIO_LIMIT` (and a difference over :data:`DIFF_FLOOR_PX`) the difference is more
+than twice what the noise explains: the lens model (or the board, or the σ) does not fit the
+data, and :meth:`CrossValidation.warning` says so. For a right model a ratio over 2 (χ² over
+4r) has a probability of about 1e-4 per split for r = 8 (docs/validation/intrinsics-crossval.md
+measures the flag rates).
+
+- The whole-grid form weighs every direction of the difference by its own σ. A mean over the
+  grid of each pixel's own dᵢᵀ C_i⁻¹ dᵢ (the statistic before) scatters more, because the
+  pixels' differences are strongly correlated: it has few effective degrees of freedom.
+- The pixels beyond the hull of the points are left out of χ² (not of the picture or the rms):
+  there both fits extrapolate, and a group of central views extrapolates its distortion so far
+  that the first order above fails.
+- To first order χ² is the Wald test of a_A = a_B (``δᵀ (Σ_A + Σ_B)⁻¹ δ`` when Ḡ has full column
+  rank), but the projections, not the terms, are compared: the terms of a rich model (k1-k6)
+  can differ far beyond their linearised σ while the lenses they describe agree.
 """
 
 from __future__ import annotations
