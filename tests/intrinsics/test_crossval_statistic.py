@@ -91,3 +91,12 @@ def test_seeded_renders_model_error_flagged_adequate_not(case, seed, ratio, spli
     assert t["flagged"] == (ratio > RATIO_LIMIT) == wrong
     # the default terms follow the adequate lens (and the warp the bent board) exactly; not the others
     assert (t["model_error_rms_px"] > 0.3) if wrong else (t["model_error_rms_px"] < 1e-9)
+
+
+def test_the_study_refuses_an_unknown_case():
+    import subprocess
+    import sys
+
+    args = [sys.executable, "-m", "calib_synth.study", "intrinsics-crossval", "--cases", "adequate,fisheye"]
+    out = subprocess.run(args, capture_output=True, text=True, timeout=120)
+    assert out.returncode == 2 and "unknown case fisheye" in out.stderr and "Traceback" not in out.stderr
