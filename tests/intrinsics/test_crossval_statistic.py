@@ -99,4 +99,4 @@ def test_the_study_refuses_an_unknown_case():
 
     args = [sys.executable, "-m", "calib_synth.study", "intrinsics-crossval", "--cases", "adequate,fisheye"]
     out = subprocess.run(args, capture_output=True, text=True, timeout=120)
-    assert out.returncode == 2 and "unknown case fisheye" in out.stderr and "Traceback" not in out.stderr
+    assert out.returncode == 2 and "unknown case 'fisheye'" in out.stderr and "Traceback" not in out.stderr
