@@ -45,7 +45,7 @@ measures the flag rates).
 - The whole-grid form weighs every direction of the difference by its own σ. A mean over the
   grid of each pixel's own dᵢᵀ C_i⁻¹ dᵢ (the statistic before) scatters more, because the
   pixels' differences are strongly correlated: it has few effective degrees of freedom.
-- The pixels beyond the hull of the points are left out of χ² (not of the picture or the rms):
+- The pixels beyond the hull of the points are left out of χ² and of the rms (not of the picture):
   there both fits extrapolate, and a group of central views extrapolates its distortion so far
   that the first order above fails.
 - To first order χ² is the Wald test of a_A = a_B (``δᵀ (Σ_A + Σ_B)⁻¹ δ`` when Ḡ has full column
@@ -94,9 +94,9 @@ class CrossValidation:
         The view names of each group: ``folds`` groups of each split in turn (:data:`SPLITS`).
     pairs : list of dict
         Per pair of groups of one split: ``split``, ``groups`` [a, b] (into ``groups``), ``ratio``
-        (sqrt(χ² / dof)), ``chi2`` and ``dof`` (the Wald test of their lens terms),
-        ``observed_rms_px`` (rms |diff| over the grid),
-        ``predicted_rms_px`` (sqrt of the mean trace of C_i), ``center`` (observed and
+        (sqrt(χ² / dof)), ``chi2``, ``dof``, ``covered`` (the grid pixels inside the points'
+        hull, over which χ² and the rms are taken), ``observed_rms_px`` (rms |diff| there),
+        ``predicted_rms_px`` (sqrt of the mean trace of C_i there), ``center`` (observed and
         predicted, px), ``diff`` (:meth:`ProjectionDiff.summary`).
     ratio : float or None
         The larger of the splits' ratios; None when the check could not run.
@@ -155,8 +155,8 @@ class CrossValidation:
         s = next(s for s in self.splits if s["split"] == self.split)
         return (f"the lens model (or the board) does not fit the data: fits of disjoint groups of the views "
                 f"({self._by()}) differ by {self.ratio:.3g} times their sigma (chi-square {s['chi2']:.3g} on "
-                f"{s['dof']} lens terms) and project {self.observed_rms_px:.3g} px apart (rms over the image; "
-                f"{self.predicted_rms_px:.3g} px predicted); try more terms (--estimate, e.g. k3 or rational), "
+                f"{s['dof']} lens terms) and project {self.observed_rms_px:.3g} px apart (rms where the views have "
+                f"points; {self.predicted_rms_px:.3g} px predicted); try more terms (--estimate, e.g. k3 or rational), "
                 "another --model, a board warp (--warp), or views that cover the image better")
 
     def summary_line(self) -> str:
@@ -295,6 +295,7 @@ def _compare(result, fit_a, fit_b, fit_rotation, step_px):
     tr = _trace((G_a, G_b), cov_a, cov_b)
     d = diff.diff_px[valid]
     seen = covered(diff, [v.uv_px for v in result.views])[valid]
+    seen = seen if seen.any() else np.ones(len(d), bool)  # points in a sliver between grid pixels: every pixel
     chi2, dof = chi_square(d[seen], ((G_b - G_a) / 2)[seen], cov_a + cov_b)
     predicted = np.full(valid.shape, np.nan)
     predicted[valid] = np.sqrt(tr)
@@ -303,8 +304,8 @@ def _compare(result, fit_a, fit_b, fit_rotation, step_px):
     du, dv = np.meshgrid(diff.us - (diff.image_size[0] - 1) / 2, diff.vs - (diff.image_size[1] - 1) / 2)
     j, i = np.unravel_index(np.argmin(np.hypot(du, dv)), valid.shape)
     pair = {"ratio": float(np.sqrt(chi2 / dof)), "chi2": chi2, "dof": dof, "covered": int(seen.sum()),
-            "observed_rms_px": float(np.sqrt(np.mean(np.sum(d**2, 1)))),
-            "predicted_rms_px": float(np.sqrt(np.mean(tr))),
+            "observed_rms_px": float(np.sqrt(np.mean(np.sum(d[seen] ** 2, 1)))),
+            "predicted_rms_px": float(np.sqrt(np.mean(tr[seen]))),
             "center": {"observed_px": centre, "predicted_px": float(predicted[j, i])}, "diff": diff.summary()}
     return pair, diff, predicted
 
