@@ -90,9 +90,13 @@ def test_the_cli_writes_the_check_and_its_picture_unless_no_validation(tmp_path)
     assert proc.returncode == 0, proc.stderr
     data = json.loads((tmp_path / "r.json").read_text())
     check = data["cross_validation"]
-    assert check["folds"] == 2 and check["fit_rotation"] and 0 < check["ratio"] < 2 and not check["flagged"]
-    assert len(check["groups"][0]) == 7 and len(check["groups"][1]) == 6
-    assert "lens-model check (two halves of the views)" in proc.stdout and "lens-model check took" in proc.stdout
+    # the halves in order agree; the central views against the outer ones do not (docs/validation)
+    ratios = {s["split"]: s["ratio"] for s in check["splits"]}
+    assert check["folds"] == 2 and check["fit_rotation"] and ratios["order"] < 2 < ratios["radius"]
+    assert check["flagged"] and check["split"] == "radius" and check["ratio"] == ratios["radius"]
+    assert [len(g) for g in check["groups"]] == [7, 6, 7, 6]
+    assert "lens-model check (two halves of the views, central against outer views)" in proc.stdout
+    assert "lens-model check took" in proc.stdout
     assert cv2.imread(str(tmp_path / "p" / "cross_validation.png")) is not None
     html = (tmp_path / "p" / "index.html").read_text()
     worst = max(data["views"], key=lambda v: v["rms_px"])
