@@ -278,7 +278,7 @@ def _diff_picture(result) -> dict | None:
                 "lines": [check.reason]}
     return {"us": check.diff.us, "vs": check.diff.vs, "diff_px": check.diff.magnitude_px,
             "predicted_px": check.predicted_px,
-            "title": "Lens-model check: two halves of the views, projection difference |diff| (px)",
+            "title": f"Lens-model check: halves of the views {check.split_label}, projection difference |diff| (px)",
             "lines": [f"observed {check.observed_rms_px:.3g} px rms, predicted {check.predicted_rms_px:.3g} px: "
                       f"ratio {check.ratio:.3g} (limit 2)",
                       f"rotation between the halves' frames {'fitted' if check.fit_rotation else 'not fitted'}"]}

@@ -145,7 +145,9 @@ class CrossValidation:
     def predicted_rms_px(self) -> float | None:
         return _rms([p["predicted_rms_px"] for p in self.pairs if p["split"] == self.split])
 
-    def _by(self) -> str:
+    @property
+    def split_label(self) -> str:
+        """How the deciding split groups the views, in words."""
         return "in order" if self.split == "order" else "central against outer views"
 
     def warning(self) -> str | None:
@@ -154,7 +156,7 @@ class CrossValidation:
             return None
         s = next(s for s in self.splits if s["split"] == self.split)
         return (f"the lens model (or the board) does not fit the data: fits of disjoint groups of the views "
-                f"({self._by()}) differ by {self.ratio:.3g} times their sigma (chi-square {s['chi2']:.3g} on "
+                f"({self.split_label}) differ by {self.ratio:.3g} times their sigma (chi-square {s['chi2']:.3g} on "
                 f"{s['dof']} lens terms) and project {self.observed_rms_px:.3g} px apart (rms where the views have "
                 f"points; {self.predicted_rms_px:.3g} px predicted); try more terms (--estimate, e.g. k3 or rational), "
                 "another --model, a board warp (--warp), or views that cover the image better")
@@ -165,7 +167,7 @@ class CrossValidation:
             return f"  lens-model check ({what} of the views): not run: {self.reason}"
         verdict = "does NOT fit" if self.flagged else "fits"
         back = f", {self.restored_points} rejected points taken back" if self.restored_points else ""
-        return (f"  lens-model check ({what} of the views, {self._by()}{back}): they differ by {self.ratio:.3g} "
+        return (f"  lens-model check ({what} of the views, {self.split_label}{back}): they differ by {self.ratio:.3g} "
                 f"times their sigma (limit {RATIO_LIMIT:g}) and project {self.observed_rms_px:.3g} px apart, "
                 f"predicted {self.predicted_rms_px:.3g} px rms: the model {verdict}")
 
