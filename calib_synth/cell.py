@@ -358,7 +358,8 @@ def make_cell(rng: np.random.Generator, n_stations: int = 12, *, eye_in_hand: bo
               robot_noise: tuple = (0.0, 0.0), distance_mm: tuple = (700.0, 950.0), max_tilt_deg: float = 35.0,
               camera: Camera = CELL_CAMERA, mask: Mask = CELL_MASK, image_size: tuple = CELL_IMAGE_SIZE,
               cartesian_step_mm: float = 60.0, kinematic_errors: KinematicErrors | None = None,
-              robot: DHRobot = IRB4600) -> Cell:
+              robot: DHRobot = IRB4600, world_from_camera: np.ndarray | None = None,
+              flange_from_mask: np.ndarray | None = None) -> Cell:
     """A random cell whose stations all see the whole mask.
 
     Parameters
@@ -408,8 +409,10 @@ def make_cell(rng: np.random.Generator, n_stations: int = 12, *, eye_in_hand: bo
     else:
         # a fixed camera 1.2-1.6 m from the base, looking at the working volume; the mask on the flange
         X = make_transform(matrix_from_euler_zyx(*np.radians([rng.uniform(-30, 30), rng.uniform(-10, 10), -120])),
-                           rng.uniform([600, -200, 1200], [900, 200, 1500]))
-        Y = make_transform(matrix_from_euler_zyx(*np.radians(rng.uniform(-20, 20, 3))),
+                           rng.uniform([600, -200, 1200], [900, 200, 1500])) if world_from_camera is None \
+            else np.asarray(world_from_camera, dtype=float)
+        Y = np.asarray(flange_from_mask, dtype=float) if flange_from_mask is not None else \
+            make_transform(matrix_from_euler_zyx(*np.radians(rng.uniform(-20, 20, 3))),
                            rng.uniform([-80, -80, 60], [80, 80, 120]) - centre * [1, 1, 0])
         B = [X @ cm @ invert_transform(Y) for cm in poses_cm]
     cartesian = []

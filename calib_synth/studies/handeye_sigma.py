@@ -1,14 +1,15 @@
 """Reported sigma of the hand-eye transform against Monte Carlo and jackknife, robot with kinematic errors.
 
-Eye-in-hand cells on a 6-axis arm whose true joint offsets and link lengths differ from the
-nominal model it reports its poses with (a new robot each trial): flange_from_camera's
-reported sigma against the Monte Carlo spread of its error and a station jackknife, and the
-prediction of held-out stations, for the robot poses taken as exact, a per-station prior
-(--robot-sigma) and calibrate_hand_eye's default.
+Eye-in-hand cells (or --eye-to-hand: a fixed camera beside the arm, the mask on the flange) on a
+6-axis arm whose true joint offsets and link lengths differ from the nominal model it reports its
+poses with (a new robot each trial): the hand-eye transform's reported sigma against the Monte
+Carlo spread of its error and a station jackknife, and the prediction of held-out stations, for
+the robot poses taken as exact (with the pixel-only sigma, "exact", and with the station-cluster
+sigma, "exact+robot"), a per-station prior (--robot-sigma) and calibrate_hand_eye's default.
 
 The arm is calib_synth.cell's IRB4600 with KinematicErrors (--joint-deg, --link-mm, --encoder-deg):
 smooth, station-correlated pose errors, as a real robot's. The error is measured against the
-true flange_from_camera and against the best one for the robot's reported poses (over
+true transform and against the best one for the robot's reported poses (over
 --effective-stations further stations): the part of the error that data can show.
 """
 
@@ -29,7 +30,7 @@ from calib.transforms import (
     rotation_angle_deg,
     rvec_from_matrix,
 )
-from calib_synth.cell import IRB4600, KinematicErrors, draw_camera_from_mask, make_cell
+from calib_synth.cell import CELL_MASK, IRB4600, KinematicErrors, draw_camera_from_mask, make_cell
 from calib_synth.studies._common import (
     add_json,
     add_seed,
@@ -45,10 +46,17 @@ NAME = "handeye-sigma"
 
 SIGMA_DEFAULTS = {"trials": 100, "stations": 12, "heldout": 6, "noise_px": 0.3, "joint_deg": 0.03, "link_mm": 0.3,
                   "encoder_deg": 0.002, "robot_sigma": (0.04, 0.7), "jackknife_trials": 5,
-                  "effective_stations": 200}
-#: The robot models compared: the reported poses taken as exact, the per-station prior ``robot_sigma``,
-#: and calibrate_hand_eye's default.
-SIGMA_MODELS = ("exact", "robot-sigma", "default")
+                  "effective_stations": None}
+#: Without --effective-stations, the best transform is found over this many stations per fitted
+#: station (at least EFFECTIVE_MIN): its own error then adds at most about 5% to the Monte Carlo σ.
+EFFECTIVE_PER_STATION, EFFECTIVE_MIN = 10, 200
+#: The robot models compared: the reported poses taken as exact, the robot-exact estimate with its
+#: station-cluster σ (``result.validation["sandwich"]``, what the default reports when it keeps the
+#: robot-exact estimate with robot errors), the per-station prior ``robot_sigma``, and
+#: calibrate_hand_eye's default.
+SIGMA_MODELS = ("exact", "exact+robot", "robot-sigma", "default")
+#: Camera-to-mask distances (mm) of the eye-to-hand cells: a camera beside the arm (:func:`side_camera`).
+EYE_TO_HAND_DISTANCE_MM = (700.0, 1200.0)
 AXES = ("rx_deg", "ry_deg", "rz_deg", "x_mm", "y_mm", "z_mm")
 
 
@@ -58,7 +66,7 @@ def _supports_robot_model() -> bool:
 
 def model_kwargs(model: str, robot_sigma: tuple) -> dict:
     """calibrate_hand_eye's keyword arguments for one of :data:`SIGMA_MODELS`."""
-    if model == "exact":
+    if model in ("exact", "exact+robot"):
         # before calibrate_hand_eye had robot_model, no robot_sigma meant the poses were exact
         return {"robot_model": "exact"} if _supports_robot_model() else {}
     if model == "robot-sigma":
@@ -66,6 +74,36 @@ def model_kwargs(model: str, robot_sigma: tuple) -> dict:
     if model == "default":
         return {}
     raise ValueError(f"unknown robot model {model!r}: expected one of {', '.join(SIGMA_MODELS)}")
+
+
+def side_camera(rng: np.random.Generator, mask=CELL_MASK) -> tuple:
+    """A fixed camera beside the arm for eye-to-hand cells: world_from_camera (4, 4), mm, 2.0-2.2 m
+    out along the base x axis at 0.8-1.0 m height, looking back at the arm (its axis along -x,
+    within 10 deg), and flange_from_mask (4, 4), mm: the mask 60-120 mm out along the flange z
+    axis, within 15 deg of it. The flange then points at the camera, ahead of the arm and within
+    its reach (make_cell's camera above the arm turns the flange back towards the base)."""
+    R0 = np.column_stack([[0.0, 1.0, 0.0], [0.0, 0.0, -1.0], [-1.0, 0.0, 0.0]])  # camera x, y, z in the world
+    X = make_transform(matrix_from_rvec(np.radians(rng.uniform(-10, 10, 3))) @ R0,
+                       rng.uniform([2000, -200, 800], [2200, 200, 1000]))
+    R = matrix_from_rvec(np.radians(rng.uniform(-15, 15, 3)))
+    centre = mask.points_mask().mean(axis=0)
+    return X, make_transform(R, rng.uniform([-60, -60, 60], [60, 60, 120]) - R @ centre * [1, 1, 0])
+
+
+def draw_cell(rng: np.random.Generator, n: int, errors: KinematicErrors, independent=None, eye_to_hand: bool = False):
+    """A cell of ``n`` stations (:func:`make_cell`): an arm with kinematic ``errors``, or with
+    ``independent`` (deg, mm) pose errors and no arm; eye-to-hand with :func:`side_camera`. A cell
+    with a station out of the arm's reach is drawn again. Returns (cell, redraws)."""
+    for redraws in range(100):
+        kw = {"kinematic_errors": errors} if independent is None else {"robot_noise": tuple(independent)}
+        if eye_to_hand:
+            X, Y = side_camera(rng)
+            kw.update(eye_in_hand=False, world_from_camera=X, flange_from_mask=Y, distance_mm=EYE_TO_HAND_DISTANCE_MM)
+        try:
+            return make_cell(rng, n, **kw), redraws
+        except ValueError:
+            continue
+    raise RuntimeError("100 cells in a row had a station out of the arm's reach")
 
 
 def transform_error(T: np.ndarray, T_true: np.ndarray) -> np.ndarray:
@@ -90,41 +128,46 @@ def station_jackknife(world_from_flange: list, views: list, camera, full: np.nda
     return np.sqrt((n - 1) / n * np.sum((d - d.mean(axis=0)) ** 2, axis=0))
 
 
-def effective_transforms(cell, rng: np.random.Generator, n: int = 200, n_points: int = 25, *,
-                         mask_known: bool = False) -> dict:
-    """The identifiable truth of a cell whose robot has kinematic errors: the flange_from_camera
-    and world_from_mask (4, 4), mm, that best predict the true camera_from_mask from the poses
-    the robot REPORTS, over ``n`` further stations drawn like the cell's (:func:`make_cell`),
-    reached by the true arm (in the cell's wrist configuration) and reported by the nominal one
-    without encoder noise.
+def effective_transforms(cell, rng: np.random.Generator, n: int = 200, n_points: int | None = None, *,
+                         mask_known: bool = False, distance_mm: tuple = (700.0, 950.0)) -> dict:
+    """The identifiable truth of a cell whose robot has kinematic errors: the hand-eye transform
+    X and the mask pose Y (flange_from_camera and world_from_mask, or eye-to-hand
+    world_from_camera and flange_from_mask; (4, 4), mm) that best predict the true
+    camera_from_mask from the poses the robot REPORTS, over ``n`` further stations drawn like
+    the cell's (:func:`make_cell`, camera-to-mask distances ``distance_mm``), reached by the true
+    arm (in the cell's wrist configuration) and reported by the nominal one without encoder
+    noise.
 
-    "Best" is least squares in pixels over ``n_points`` of the mask's points (evenly spread) at
-    every station, the poses taken as exact: the limit of calibrate_hand_eye for exact pixels
-    and ever more stations. It differs from the true transforms by the part of the robot's
-    error that is the same rigid change of the flange frame at every station
-    (``B_reported = B_true E`` gives ``X_eff = E⁻¹ X``): no data set can tell it from the
-    hand-eye transform, and it does no harm to predictions from the reported poses. Stations
-    out of the true arm's reach are skipped. With ``mask_known`` world_from_mask is kept at
-    the truth (the calibration is given it).
+    "Best" is least squares in pixels over ``n_points`` of the mask's points (evenly spread;
+    default all, as the calibration sees them) at every station, the poses taken as exact: the
+    limit of calibrate_hand_eye's robot-exact estimate for exact pixels and ever more stations.
+    It differs from the true transforms by the part of the robot's error that is the same rigid
+    change of the flange frame at every station (eye-in-hand ``B_reported = B_true E`` gives
+    ``X_eff = E⁻¹ X``): no data set can tell it from the hand-eye transform, and it does no harm
+    to predictions from the reported poses. Stations out of the true arm's reach are skipped.
+    With ``mask_known`` the mask pose is kept at the truth (the calibration is given it). The
+    fit from ``n`` stations is itself off the limit by about sqrt(K / n) of the spread of a
+    K-station calibration's robot-error part.
 
-    Returns ``{"pixels": (flange_from_camera, world_from_mask), "constant": (...)}``: the fit
-    above, and the constant part of the robot's error alone: ``W`` and ``E`` with
-    ``B_reported ≈ W B_true E`` in least squares over the same stations (flange-frame pose
-    difference, 1 rad = 1000 mm), giving ``(E⁻¹ X, W Y)``. Where the error is not the same
-    rigid change at every station the two differ, and the first depends on how a fit weighs
-    the stations.
+    Returns ``{"pixels": (X, Y), "constant": (...)}``: the fit above, and the constant part of
+    the robot's error alone: ``W`` and ``E`` with ``B_reported ≈ W B_true E`` in least squares
+    over the same stations (flange-frame pose difference, 1 rad = 1000 mm), giving
+    ``(E⁻¹ X, W Y)`` eye-in-hand and ``(W X, E⁻¹ Y)`` eye-to-hand. Where the error is not the
+    same rigid change at every station the two differ, and the first depends on how a fit
+    weighs the stations.
     """
     from scipy.optimize import least_squares
 
-    X, Y, true_arm = cell.X, cell.Y, cell.robot_true
+    X, Y, true_arm, eih = cell.X, cell.Y, cell.robot_true, cell.eye_in_hand
     p = cell.mask.points_mask()
-    p = p[np.linspace(0, len(p) - 1, min(n_points, len(p))).round().astype(int)]
-    flange_from_world, world_from_flange_true, uv_true = [], [], []
+    if n_points is not None:
+        p = p[np.linspace(0, len(p) - 1, min(n_points, len(p))).round().astype(int)]
+    reported, world_from_flange_true, uv_true = [], [], []
     q_prev = cell.joints_rad[-1]
     wrist = np.sign(np.median(np.sin(cell.joints_rad[:, 4])))  # the cell's wrist configuration
     while len(uv_true) < n:
-        cm = draw_camera_from_mask(rng, cell.mask, cell.camera, cell.image_size)
-        B = Y @ invert_transform(cm) @ invert_transform(X)
+        cm = draw_camera_from_mask(rng, cell.mask, cell.camera, cell.image_size, distance_mm)
+        B = Y @ invert_transform(cm) @ invert_transform(X) if eih else X @ cm @ invert_transform(Y)
         try:
             q = true_arm.inverse(B, [q_prev] + true_arm.seeds(B))
         except ValueError:
@@ -132,10 +175,11 @@ def effective_transforms(cell, rng: np.random.Generator, n: int = 200, n_points:
         if np.sign(np.sin(q[4])) != wrist:  # the other wrist configuration: the robot would not use it
             continue
         q_prev = q
-        flange_from_world.append(invert_transform(cell.robot_nominal.forward(q)))
+        reported.append(cell.robot_nominal.forward(q))
         world_from_flange_true.append(B)
         uv_true.append(cell.camera.project(apply_transform(cm, p)))
-    F = np.array(flange_from_world)
+    # camera_from_mask = X⁻¹ F Y with F = B⁻¹ (eye-in-hand) or B (eye-to-hand)
+    F = np.array([invert_transform(B) if eih else B for B in reported])
     uv_true = np.concatenate(uv_true)
 
     def transforms(x):
@@ -146,26 +190,30 @@ def effective_transforms(cell, rng: np.random.Generator, n: int = 200, n_points:
 
     def residuals(x):
         Xe, Ye = transforms(x)
-        p_world = apply_transform(Ye, p)
-        p_flange = np.einsum("kij,mj->kmi", F[:, :3, :3], p_world) + F[:, None, :3, 3]
-        p_camera = apply_transform(invert_transform(Xe), p_flange.reshape(-1, 3))
+        p_y = apply_transform(Ye, p)
+        p_f = np.einsum("kij,mj->kmi", F[:, :3, :3], p_y) + F[:, None, :3, 3]
+        p_camera = apply_transform(invert_transform(Xe), p_f.reshape(-1, 3))
         return (cell.camera.project(p_camera) - uv_true).ravel()
 
     scale = np.tile(np.r_[np.full(3, 1e-3), np.ones(3)], 1 if mask_known else 2)
     fit = least_squares(residuals, np.zeros(len(scale)), x_scale=scale, xtol=1e-12, ftol=1e-12)
-    Bt = np.array(world_from_flange_true)
+    Bt, Br = np.array(world_from_flange_true), np.array([invert_transform(B) for B in reported])
 
     def constant_residuals(x):
         W = make_transform(matrix_from_rvec(x[:3]), x[3:6])
         E = make_transform(matrix_from_rvec(x[6:9]), x[9:])
-        D = F @ W @ Bt @ E  # flange_reported_from_flange_true-ish discrepancy, identity when exact
+        D = Br @ W @ Bt @ E  # B_reported⁻¹ W B_true E: identity when the error is W, E
         return np.concatenate([1000.0 * np.array([rvec_from_matrix(d[:3, :3]) for d in D]).ravel(),
                                D[:, :3, 3].ravel()])
 
     c = least_squares(constant_residuals, np.zeros(12), xtol=1e-12, ftol=1e-12).x
     E = make_transform(matrix_from_rvec(c[6:9]), c[9:])
     W = make_transform(matrix_from_rvec(c[:3]), c[3:6])
-    return {"pixels": transforms(fit.x), "constant": (invert_transform(E) @ X, Y if mask_known else W @ Y)}
+    if eih:
+        constant = (invert_transform(E) @ X, Y if mask_known else W @ Y)
+    else:
+        constant = (W @ X, Y if mask_known else invert_transform(E) @ Y)
+    return {"pixels": transforms(fit.x), "constant": constant}
 
 
 def heldout_errors(result, cell, stations: list) -> dict:
@@ -231,44 +279,62 @@ def sigma_summary(records: list) -> dict:
     return out
 
 
+def _record(r, cell, model: str, stations: int, heldout: int, X_eff, X_const, jk) -> dict:
+    """One trial's figures of one model's result ``r``: its hand-eye transform's error against the
+    truth, the best transform ``X_eff`` and the constant-error one ``X_const``, its reported σ (for
+    "exact+robot" the station-cluster one), the jackknife σ and the held-out prediction."""
+    X_name = "flange_from_camera" if cell.eye_in_hand else "world_from_camera"
+    v = getattr(r, "validation", None) or {}
+    u = (v.get("sandwich") or {}).get(X_name) if model == "exact+robot" else r.uncertainty[X_name]
+    if u is None:
+        return None
+    lib = (v.get("jackknife") or {}).get(X_name)
+    return {"error": transform_error(r.hand_eye, cell.X).tolist(),
+            "error_effective": None if X_eff is None else transform_error(r.hand_eye, X_eff).tolist(),
+            "error_constant": None if X_const is None else transform_error(r.hand_eye, X_const).tolist(),
+            "reported_sigma": list(u["rotation_deg"]) + list(u["position_mm"]),
+            "jackknife_sigma": None if jk is None else jk.tolist(),
+            "library_jackknife_sigma": None if lib is None else list(lib["rotation_deg"]) + list(lib["position_mm"]),
+            "robot_model_used": "exact+robot" if model == "exact+robot" else v.get("robot_model"),
+            "heldout": heldout_errors(r, cell, range(stations, stations + heldout)),
+            "rms_px": r.rms_px, "warnings": len(r.warnings)}
+
+
 def handeye_sigma(trials: int = 100, stations: int = 12, heldout: int = 6, noise_px: float = 0.3,
                   joint_deg: float = 0.03, link_mm: float = 0.3, encoder_deg: float = 0.002,
                   robot_sigma: tuple = (0.04, 0.7), jackknife_trials: int = 20, mask_known: bool = False,
-                  models=SIGMA_MODELS, seed: int = 0, effective_stations: int = 200,
-                  independent: tuple | None = None) -> dict:
-    """Reported σ of flange_from_camera against its Monte Carlo and jackknife σ, and held-out
-    prediction, on eye-in-hand cells whose robot has kinematic errors (``calib_synth.cell``).
+                  models=SIGMA_MODELS, seed: int = 0, effective_stations: int | None = None,
+                  independent: tuple | None = None, eye_to_hand: bool = False) -> dict:
+    """Reported σ of the hand-eye transform against its Monte Carlo and jackknife σ, and held-out
+    prediction, on cells whose robot has kinematic errors (``calib_synth.cell``).
 
     Each trial draws a new robot (joint-offset σ ``joint_deg``, DH-length σ ``link_mm``,
-    encoder noise ``encoder_deg``), ``stations`` + ``heldout`` stations (a cell with a station
-    out of the arm's reach is drawn again) and Gaussian pixel noise, and calibrates with each
-    robot model (f fixed at the truth; the mask pose estimated unless ``mask_known``). The first
-    ``jackknife_trials`` trials also get the study's own leave-one-station-out jackknife; the
-    library's (``result.validation["jackknife"]``) is recorded on every trial that has it.
+    encoder noise ``encoder_deg``), ``stations`` + ``heldout`` stations (:func:`draw_cell`:
+    eye-in-hand, or eye-to-hand with a camera beside the arm) and Gaussian pixel noise, and
+    calibrates with each robot model (f fixed at the truth; the mask pose estimated unless
+    ``mask_known``). The first ``jackknife_trials`` trials also get the study's own
+    leave-one-station-out jackknife; the library's (``result.validation["jackknife"]``) is
+    recorded on every trial that has it.
 
-    The error is measured against the true flange_from_camera and, with ``effective_stations``
-    > 0, against the best one for the robot's reported poses (:func:`effective_transforms`
-    over that many stations): the part of the error that data can show.
+    The error is measured against the true transform and, with ``effective_stations`` > 0,
+    against the best one for the robot's reported poses (:func:`effective_transforms` over that
+    many stations; default EFFECTIVE_PER_STATION per fitted station, at least EFFECTIVE_MIN): the
+    part of the error that data can show.
 
     With ``independent`` (deg, mm) the robot has no kinematic errors: its reported poses are the
     true ones with independent Gaussian errors of that σ per axis at each station (the truth is
     then the best transform, and ``effective_stations`` is not used).
     """
     errors = KinematicErrors(joint_deg=joint_deg, link_mm=link_mm, encoder_deg=encoder_deg)
+    if effective_stations is None:
+        effective_stations = max(EFFECTIVE_MIN, EFFECTIVE_PER_STATION * stations)
     rng = np.random.default_rng(seed)
     records = {m: [] for m in models}
     failures = {m: 0 for m in models}
     robot_err, redraws, true_minus_effective, true_minus_constant = [], 0, [], []
     for t in range(trials):
-        for _ in range(100):
-            try:
-                cell = make_cell(rng, stations + heldout, kinematic_errors=errors) if independent is None else \
-                    make_cell(rng, stations + heldout, robot_noise=tuple(independent))
-                break
-            except ValueError:
-                redraws += 1
-        else:
-            raise RuntimeError("100 cells in a row had a station out of the arm's reach")
+        cell, n_redraws = draw_cell(rng, stations + heldout, errors, independent, eye_to_hand)
+        redraws += n_redraws
         views = cell.views(noise_px, rng)
         fit = list(range(stations))
         B = [cell.world_from_flange[k] for k in fit]
@@ -278,46 +344,33 @@ def handeye_sigma(trials: int = 100, stations: int = 12, heldout: int = 6, noise
         X_eff = X_const = None
         if effective_stations and independent is None:  # its own random stream: the trials' draws do not depend on it
             eff = effective_transforms(cell, np.random.default_rng([seed, t]), effective_stations,
-                                       mask_known=mask_known)
+                                       mask_known=mask_known,
+                                       distance_mm=EYE_TO_HAND_DISTANCE_MM if eye_to_hand else (700.0, 950.0))
             X_eff, X_const = eff["pixels"][0], eff["constant"][0]
             true_minus_effective.append(transform_error(cell.X, X_eff))
             true_minus_constant.append(transform_error(cell.X, X_const))
         done = {}
+        mask = {"flange_from_mask" if eye_to_hand else "world_from_mask": cell.Y if mask_known else None}
         for m in models:
-            kw = {"fix_focal": True, "world_from_mask": cell.Y if mask_known else None,
-                  **model_kwargs(m, robot_sigma)}
+            kw = {"fix_focal": True, "eye_to_hand": eye_to_hand, **mask, **model_kwargs(m, robot_sigma)}
             key = repr(sorted(_jsonable(model_kwargs(m, robot_sigma)).items()))
-            if key in done:  # the same fit under another name (the default before robot_model existed)
-                records[m].append(records[done[key]][-1])
-                failures[m] += records[m][-1] is None
-                continue
-            done[key] = m
-            try:
-                r = calibrate_hand_eye(B, V, cell.camera, **kw)
-                jk = station_jackknife(B, V, cell.camera, r.hand_eye, **kw) if t < jackknife_trials else None
-            except CalibrationError:
-                failures[m] += 1
-                records[m].append(None)
-                continue
-            u = r.uncertainty["flange_from_camera"]
-            v = getattr(r, "validation", None) or {}
-            lib = (v.get("jackknife") or {}).get("flange_from_camera")
-            records[m].append({"error": transform_error(r.hand_eye, cell.X).tolist(),
-                               "error_effective": None if X_eff is None else
-                               transform_error(r.hand_eye, X_eff).tolist(),
-                               "error_constant": None if X_const is None else
-                               transform_error(r.hand_eye, X_const).tolist(),
-                               "reported_sigma": list(u["rotation_deg"]) + list(u["position_mm"]),
-                               "jackknife_sigma": None if jk is None else jk.tolist(),
-                               "library_jackknife_sigma": None if lib is None else
-                               list(lib["rotation_deg"]) + list(lib["position_mm"]),
-                               "robot_model_used": v.get("robot_model"),
-                               "heldout": heldout_errors(r, cell, range(stations, stations + heldout)),
-                               "rms_px": r.rms_px, "warnings": len(r.warnings)})
+            if key in done:  # the same fit under another name (its σ read as this model's)
+                r, jk = done[key]
+            else:
+                try:
+                    r = calibrate_hand_eye(B, V, cell.camera, **kw)
+                    jk = station_jackknife(B, V, cell.camera, r.hand_eye, **kw) if t < jackknife_trials else None
+                except CalibrationError:
+                    r = jk = None
+                done[key] = r, jk
+            rec = None if r is None else _record(r, cell, m, stations, heldout, X_eff, X_const, jk)
+            failures[m] += rec is None
+            records[m].append(rec)
     rows = {m: {**sigma_summary(records[m]), "failures": failures[m], "kwargs": _jsonable(model_kwargs(m, robot_sigma))}
             for m in models}
     return {"study": "handeye-sigma", "trials": trials, "stations": stations, "heldout": heldout,
             "noise_px": noise_px, "mask_known": mask_known, "seed": seed, "axes": list(AXES),
+            "mount": "eye-to-hand" if eye_to_hand else "eye-in-hand",
             "kinematic_errors": None if independent is not None else errors.to_dict(),
             "independent": None if independent is None else list(independent),
             "robot": IRB4600.name if independent is None else "no arm: independent pose errors",
@@ -337,16 +390,20 @@ def _jsonable(kw: dict) -> dict:
 
 
 def sigma_goals(rows: dict) -> list:
-    """The goals: Monte Carlo σ / reported σ within 0.7-1.4 on every axis with the default model, and
-    its held-out prediction no worse than with the poses taken as exact."""
+    """The goals: Monte Carlo σ / reported σ within 0.7-1.4 on every axis with the default model and
+    with the robot-exact estimate's station-cluster σ, and the default's held-out prediction no
+    worse than with the poses taken as exact."""
     out = []
     d, e = rows.get("default"), rows.get("exact")
-    if d and d.get("trials"):
+    for name in ("exact+robot", "default"):
+        r = rows.get(name)
+        if not (r and r.get("trials")):
+            continue
         # judged on the identifiable error: against the best transform for the reported poses
-        key = "mc_effective_over_reported" if "mc_effective_over_reported" in d else "mc_over_reported"
+        key = "mc_effective_over_reported" if "mc_effective_over_reported" in r else "mc_over_reported"
         against = "the best transform for the reported poses" if key != "mc_over_reported" else "the truth"
-        lo, hi = min(d[key]), max(d[key])
-        out.append({"goal": f"default: Monte Carlo (against {against}) / reported sigma within 0.7-1.4 on every "
+        lo, hi = min(r[key]), max(r[key])
+        out.append({"goal": f"{name}: Monte Carlo (against {against}) / reported sigma within 0.7-1.4 on every "
                     "axis", "value": [lo, hi], "met": 0.7 <= lo and hi <= 1.4})
     if d and e and d.get("trials") and e.get("trials"):
         for key, unit in (("rms_px", "px"), ("translation_mm", "mm"), ("rotation_deg", "deg")):
@@ -368,7 +425,9 @@ def handeye_sigma_table(data: dict) -> str:
              f"robot-sigma model: {data['robot_sigma'][0]} deg, {data['robot_sigma'][1]} mm"
              + ("" if data["default_has_robot_model"] else "; calibrate_hand_eye has no robot_model yet: "
                 "its default is the exact model"), "",
-             "flange_from_camera σ per axis (rx ry rz deg, x y z mm): reported (rms over trials), Monte Carlo "
+             f"{data.get('mount', 'eye-in-hand')}: "
+             f"{'world_from_camera' if data.get('mount') == 'eye-to-hand' else 'flange_from_camera'} σ per axis "
+             "(rx ry rz deg, x y z mm): reported (rms over trials), Monte Carlo "
              "(rms error against the truth, and against the best transform for the robot's reported poses), "
              "calib's station jackknife (result.validation, every trial), and the "
              f"study's own jackknife (first {data['jackknife_trials']} trials)"
@@ -419,7 +478,7 @@ def handeye_sigma_table(data: dict) -> str:
 def run(args) -> int:
     data = handeye_sigma(args.trials, args.stations, args.heldout, args.noise_px, args.joint_deg, args.link_mm,
                          args.encoder_deg, args.robot_sigma, args.jackknife_trials, args.mask_known, args.models,
-                         args.seed, args.effective_stations, args.independent)
+                         args.seed, args.effective_stations, args.independent, args.eye_to_hand)
     print_table(handeye_sigma_table(data), args)
     if not args.records:
         data.pop("records")
@@ -466,11 +525,14 @@ def add_parser(sub) -> None:
     hs.add_argument("--jackknife-trials", type=int, default=d["jackknife_trials"], metavar="J",
                     help="trials that also get the study's own leave-one-station-out jackknife (default 5; 0: none)")
     hs.add_argument("--models", type=model_list, default=list(SIGMA_MODELS), metavar="M1,M2",
-                    help="robot models to compare (default exact,robot-sigma,default)")
+                    help="robot models to compare (default exact,exact+robot,robot-sigma,default)")
     hs.add_argument("--effective-stations", type=int, default=d["effective_stations"], metavar="S",
                     help="stations over which the best transform for each robot's reported poses is found (default "
-                    "200; 0: errors against the true transform only)")
+                    f"{EFFECTIVE_PER_STATION} per fitted station, at least {EFFECTIVE_MIN}; 0: errors against the true "
+                    "transform only)")
     hs.add_argument("--mask-known", action="store_true", help="give the calibration the true mask pose")
+    hs.add_argument("--eye-to-hand", action="store_true",
+                    help="eye-to-hand cells: a fixed camera beside the arm, the mask on the flange")
     hs.add_argument("--independent", type=robot_sigma_pair, default=None, metavar="DEG,MM",
                     help="a robot without kinematic errors, its reported poses off by independent errors of this "
                     "sigma per axis at each station (instead of --joint-deg, --link-mm, --encoder-deg)")

@@ -145,6 +145,33 @@ def test_effective_transforms_absorb_a_constant_robot_error_exactly():
     assert abs(np.linalg.norm(d[:3]) - 0.08) < 1e-6 and abs(abs(d[5]) - 0.6) < 1e-6
 
 
+def test_effective_transforms_absorb_a_constant_robot_error_exactly_eye_to_hand():
+    # the same with the camera beside the arm and the mask on the flange: reported = W true E
+    # gives the best world_from_camera W X and flange_from_mask E⁻¹ Y, and the true ones are off
+    from dataclasses import replace
+
+    from calib_synth.cell import IRB4600, KinematicErrors
+    from calib_synth.studies.handeye_sigma import draw_cell, effective_transforms, transform_error
+
+    cell, _ = draw_cell(np.random.default_rng(4), 6, KinematicErrors(0.0, 0.0), eye_to_hand=True)
+    assert not cell.eye_in_hand
+    off = np.radians([0.05, 0, 0, 0, 0, -0.08])
+    arm = replace(IRB4600, theta_offset_rad=IRB4600.theta_offset_rad + off,
+                  d_mm=IRB4600.d_mm + [0.4, 0, 0, 0, 0, 0.6])
+    cell = replace(cell, robot_true=arm)
+    q = cell.joints_rad[0]
+    E = np.linalg.inv(arm.links(q)[5]) @ IRB4600.links(q)[5]
+    W = IRB4600.links(q)[0] @ np.linalg.inv(arm.links(q)[0])
+    eff = effective_transforms(cell, np.random.default_rng(0), 30, distance_mm=(700.0, 1200.0))
+    for kind in ("pixels", "constant"):
+        X_eff, Y_eff = eff[kind]
+        assert np.abs(transform_error(X_eff, W @ cell.X)).max() < 1e-6, kind
+        assert np.abs(transform_error(Y_eff, np.linalg.inv(E) @ cell.Y)).max() < 1e-6, kind
+    # world_from_camera moves with W: 0.05 deg about the base z axis
+    d = transform_error(cell.X, eff["pixels"][0])
+    assert abs(np.linalg.norm(d[:3]) - 0.05) < 1e-6
+
+
 def test_handeye_sigma_bad_options():
     for args in (["--robot-sigma", "x"], ["--robot-sigma", "0,1"], ["--models", "exact,nope"], ["--trials", "0"],
                  ["--joint-deg", "-1"]):
