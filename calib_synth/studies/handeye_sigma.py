@@ -129,14 +129,18 @@ def station_jackknife(world_from_flange: list, views: list, camera, full: np.nda
 
 
 def effective_transforms(cell, rng: np.random.Generator, n: int = 200, n_points: int | None = None, *,
-                         mask_known: bool = False, distance_mm: tuple = (700.0, 950.0)) -> dict:
+                         mask_known: bool = False, distance_mm: tuple = (700.0, 950.0),
+                         n_fitted: int | None = None) -> dict:
     """The identifiable truth of a cell whose robot has kinematic errors: the hand-eye transform
     X and the mask pose Y (flange_from_camera and world_from_mask, or eye-to-hand
     world_from_camera and flange_from_mask; (4, 4), mm) that best predict the true
     camera_from_mask from the poses the robot REPORTS, over ``n`` further stations drawn like
     the cell's (:func:`make_cell`, camera-to-mask distances ``distance_mm``), reached by the true
-    arm (in the cell's wrist configuration) and reported by the nominal one without encoder
-    noise.
+    arm and reported by the nominal one without encoder noise. The arm reaches some stations
+    with its wrist flipped (sin of joint 5 negative), where its kinematic errors move the
+    flange differently: the further stations are in each wrist configuration in the
+    proportion of the cell's first ``n_fitted`` stations (default all), those the calibration
+    sees.
 
     "Best" is least squares in pixels over ``n_points`` of the mask's points (evenly spread;
     default all, as the calibration sees them) at every station, the poses taken as exact: the
@@ -164,7 +168,8 @@ def effective_transforms(cell, rng: np.random.Generator, n: int = 200, n_points:
         p = p[np.linspace(0, len(p) - 1, min(n_points, len(p))).round().astype(int)]
     reported, world_from_flange_true, uv_true = [], [], []
     q_prev = cell.joints_rad[-1]
-    wrist = np.sign(np.median(np.sin(cell.joints_rad[:, 4])))  # the cell's wrist configuration
+    flipped = int(round(n * float(np.mean(np.sin(cell.joints_rad[:n_fitted, 4]) < 0))))
+    quota = {True: flipped, False: n - flipped}  # stations still wanted with the wrist flipped or not
     while len(uv_true) < n:
         cm = draw_camera_from_mask(rng, cell.mask, cell.camera, cell.image_size, distance_mm)
         B = Y @ invert_transform(cm) @ invert_transform(X) if eih else X @ cm @ invert_transform(Y)
@@ -172,9 +177,11 @@ def effective_transforms(cell, rng: np.random.Generator, n: int = 200, n_points:
             q = true_arm.inverse(B, [q_prev] + true_arm.seeds(B))
         except ValueError:
             continue
-        if np.sign(np.sin(q[4])) != wrist:  # the other wrist configuration: the robot would not use it
-            continue
         q_prev = q
+        flip = bool(np.sin(q[4]) < 0)
+        if quota[flip] == 0:  # enough in this wrist configuration
+            continue
+        quota[flip] -= 1
         reported.append(cell.robot_nominal.forward(q))
         world_from_flange_true.append(B)
         uv_true.append(cell.camera.project(apply_transform(cm, p)))
@@ -344,7 +351,7 @@ def handeye_sigma(trials: int = 100, stations: int = 12, heldout: int = 6, noise
         X_eff = X_const = None
         if effective_stations and independent is None:  # its own random stream: the trials' draws do not depend on it
             eff = effective_transforms(cell, np.random.default_rng([seed, t]), effective_stations,
-                                       mask_known=mask_known,
+                                       mask_known=mask_known, n_fitted=stations,
                                        distance_mm=EYE_TO_HAND_DISTANCE_MM if eye_to_hand else (700.0, 950.0))
             X_eff, X_const = eff["pixels"][0], eff["constant"][0]
             true_minus_effective.append(transform_error(cell.X, X_eff))

@@ -58,8 +58,12 @@ def test_handeye_sigma_study_json_and_ratios_from_the_records():
     assert "| robot-sigma | study jackknife / reported |" in proc.stderr
     data = json.loads(proc.stdout)
     assert data["study"] == "handeye-sigma" and data["axes"] == ["rx_deg", "ry_deg", "rz_deg", "x_mm", "y_mm", "z_mm"]
-    assert set(data["rows"]) == set(data["records"]) == {"exact", "robot-sigma", "default"}
+    assert set(data["rows"]) == set(data["records"]) == {"exact", "exact+robot", "robot-sigma", "default"}
     assert data["rows"]["robot-sigma"]["kwargs"] == {"robot_sigma": [0.04, 0.7]}
+    # exact+robot is the same robot-exact fit, with its station-cluster σ instead of the pixel-only one
+    for a, b in zip(data["records"]["exact"], data["records"]["exact+robot"]):
+        assert a["error"] == b["error"] and a["reported_sigma"] != b["reported_sigma"]
+    assert data["rows"]["exact+robot"]["robot_model_used"] == {"exact+robot": 3}
     for model, recs in data["records"].items():
         row = data["rows"][model]
         assert row["failures"] == 0 and row["trials"] == len(recs) == 3
