@@ -243,6 +243,18 @@ def _rms(a, axis=None):
     return np.sqrt(np.mean(np.square(a), axis=axis))
 
 
+#: Bootstrap resamples of the trials for the 90% interval of a Monte Carlo / reported ratio.
+BOOTSTRAP = 1000
+
+
+def ratio_interval(err: np.ndarray, sig: np.ndarray) -> list:
+    """The 5% and 95% points (2, 6) of rms(err) / rms(sig) per axis over BOOTSTRAP resamples of the
+    trials (rows of ``err`` and ``sig``, (n, 6)): how well the trials pin the ratio down."""
+    i = np.random.default_rng(0).integers(0, len(err), (BOOTSTRAP, len(err)))
+    r = _rms(err[i], 1) / _rms(sig[i], 1)
+    return np.percentile(r, [5, 95], axis=0).tolist()
+
+
 def sigma_summary(records: list) -> dict:
     """Per-model figures from the per-trial ``records`` of :func:`handeye_sigma` (the test
     recomputes them from the same records)."""
@@ -258,6 +270,7 @@ def sigma_summary(records: list) -> dict:
         eff = _rms(np.array([r["error_effective"] for r in ok]), 0)
         out["monte_carlo_sigma_effective"] = eff.tolist()
         out["mc_effective_over_reported"] = (eff / rep).tolist()
+        out["mc_effective_over_reported_90"] = ratio_interval(np.array([r["error_effective"] for r in ok]), sig)
         const = _rms(np.array([r["error_constant"] for r in ok]), 0)
         out["monte_carlo_sigma_constant"] = const.tolist()
         out["mc_constant_over_reported"] = (const / rep).tolist()
@@ -456,6 +469,9 @@ def handeye_sigma_table(data: dict) -> str:
             figs.append(("Monte Carlo σ, against the best transform", r["monte_carlo_sigma_effective"], "{:.4f}"))
             figs.append(("MC σ / reported (against the best transform for this robot's reported poses)",
                          r["mc_effective_over_reported"], "{:.2f}"))
+            lo, hi = r["mc_effective_over_reported_90"]
+            lines_ci = [f"{a:.2f}-{b:.2f}" for a, b in zip(lo, hi)]
+            figs.append(("the same, 90% bootstrap interval over the trials", lines_ci, "{}"))
             figs.append(("MC σ / reported (against the truth with the constant part of the robot error removed)",
                          r["mc_constant_over_reported"], "{:.2f}"))
         if "library_jackknife_sigma" in r:
