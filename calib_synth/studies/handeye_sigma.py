@@ -270,7 +270,10 @@ def sigma_summary(records: list) -> dict:
         eff = _rms(np.array([r["error_effective"] for r in ok]), 0)
         out["monte_carlo_sigma_effective"] = eff.tolist()
         out["mc_effective_over_reported"] = (eff / rep).tolist()
-        out["mc_effective_over_reported_90"] = ratio_interval(np.array([r["error_effective"] for r in ok]), sig)
+        e_eff = np.array([r["error_effective"] for r in ok])
+        out["mc_effective_over_reported_90"] = ratio_interval(e_eff, sig)
+        # per trial: error over that trial's σ (the rms ratio above weighs the trials by σ²)
+        out["z_rms_effective"] = _rms(e_eff / sig, 0).tolist()
         const = _rms(np.array([r["error_constant"] for r in ok]), 0)
         out["monte_carlo_sigma_constant"] = const.tolist()
         out["mc_constant_over_reported"] = (const / rep).tolist()
@@ -472,6 +475,8 @@ def handeye_sigma_table(data: dict) -> str:
             lo, hi = r["mc_effective_over_reported_90"]
             lines_ci = [f"{a:.2f}-{b:.2f}" for a, b in zip(lo, hi)]
             figs.append(("the same, 90% bootstrap interval over the trials", lines_ci, "{}"))
+            figs.append(("rms over the trials of error / that trial's reported σ (against the best transform)",
+                         r["z_rms_effective"], "{:.2f}"))
             figs.append(("MC σ / reported (against the truth with the constant part of the robot error removed)",
                          r["mc_constant_over_reported"], "{:.2f}"))
         if "library_jackknife_sigma" in r:
