@@ -158,7 +158,8 @@ def effective_transforms(cell, rng: np.random.Generator, n: int = 200, n_points:
     over the same stations (flange-frame pose difference, 1 rad = 1000 mm), giving
     ``(E⁻¹ X, W Y)`` eye-in-hand and ``(W X, E⁻¹ Y)`` eye-to-hand. Where the error is not the
     same rigid change at every station the two differ, and the first depends on how a fit
-    weighs the stations.
+    weighs the stations. ``"wrist_flipped"``: the fraction of the further stations with the
+    wrist flipped.
     """
     from scipy.optimize import least_squares
 
@@ -220,7 +221,7 @@ def effective_transforms(cell, rng: np.random.Generator, n: int = 200, n_points:
         constant = (invert_transform(E) @ X, Y if mask_known else W @ Y)
     else:
         constant = (W @ X, Y if mask_known else invert_transform(E) @ Y)
-    return {"pixels": transforms(fit.x), "constant": constant}
+    return {"pixels": transforms(fit.x), "constant": constant, "wrist_flipped": flipped / n}
 
 
 def heldout_errors(result, cell, stations: list) -> dict:

@@ -176,6 +176,22 @@ def test_effective_transforms_absorb_a_constant_robot_error_exactly_eye_to_hand(
     assert abs(np.linalg.norm(d[:3]) - 0.05) < 1e-6
 
 
+def test_effective_transforms_keep_the_cells_mix_of_wrist_configurations():
+    # the arm reaches 3 of this cell's 10 stations with its wrist flipped (its kinematic errors move
+    # the flange differently there): the further stations of the best transform come in the same mix
+    # as the fitted ones
+    from calib_synth.cell import KinematicErrors
+    from calib_synth.studies.handeye_sigma import draw_cell, effective_transforms
+
+    cell, _ = draw_cell(np.random.default_rng(5), 10, KinematicErrors(0.03, 0.3, encoder_deg=0.002))
+    flipped = np.sin(cell.joints_rad[:, 4]) < 0
+    assert flipped.sum() == 3
+    for n_fitted in (10, 5):
+        f = flipped[:n_fitted].mean()
+        eff = effective_transforms(cell, np.random.default_rng(0), 40, 9, n_fitted=n_fitted)
+        assert eff["wrist_flipped"] == round(40 * f) / 40 and 0 < f < 1
+
+
 def test_handeye_sigma_bad_options():
     for args in (["--robot-sigma", "x"], ["--robot-sigma", "0,1"], ["--models", "exact,nope"], ["--trials", "0"],
                  ["--joint-deg", "-1"]):
