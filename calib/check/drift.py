@@ -32,7 +32,7 @@ import numpy as np
 from ..checks import check_array, check_transform
 from ..errors import DegenerateConfigurationError, InputError
 from ..handeye.model import JointProblem, Station
-from ..handeye.uncertainty import scaled_blocks
+from ..handeye.uncertainty import robot_weighted_blocks, scaled_blocks
 from ..transforms import invert_transform, make_transform, matrix_from_rvec, rotation_angle_deg
 from .stored import StoredCalibration
 
@@ -207,8 +207,9 @@ def check_drift(cal: StoredCalibration, world_from_flange, views, *, confidence:
     JVJ, JVr, rVr, A, cov_g = _score_covariance(cal, lin)
     g = JVr.sum(axis=0)[:12]
     stat, dof = _score_test(g, cov_g)
-    nu = effective_dof(cal, lin, cov_g, dof)
-    p_value, threshold = _reference(stat, dof, nu, confidence)
+    M = JVJ.sum(axis=0)[:12, :]
+    nu = effective_dof(cal, lin, M, cov_g, dof)
+    p_value, threshold = _reference(stat, dof, confidence, _scale_nodes(cal, lin, M, cov_g, dof))
     Ai = _inverse(A, dof)
     delta = -Ai @ g
     cov_delta = Ai @ cov_g @ Ai
@@ -232,51 +233,121 @@ def check_drift(cal: StoredCalibration, world_from_flange, views, *, confidence:
                       wp, moved, parts, _per_station(stations, lin, JVJ, JVr), cal.eye_in_hand, warnings, nu)
 
 
-def _score_covariance(cal: StoredCalibration, lin, shift=(0.0, 0.0)) -> tuple:
-    """(JᵀV⁻¹J (K,P,P), JᵀV⁻¹r (K,P), rᵀV⁻¹r (K,), A (12,12), Cov g (12,12)) with the robot
-    variances σ_r², σ_t² multiplied by exp(shift) (the calibration's covariance through its
-    robot parts, when stored, and the new stations' noise alike)."""
-    e = np.exp(np.asarray(shift, dtype=float))
-    sr = np.radians(max(cal.robot_sigma[0], 0.0)) * np.sqrt(e[0])
-    st = max(cal.robot_sigma[1], 0.0) * np.sqrt(e[1])
+def _score_covariance(cal: StoredCalibration, lin) -> tuple:
+    """(JᵀV⁻¹J (K,P,P), JᵀV⁻¹r (K,P), rᵀV⁻¹r (K,), A (12,12), Cov g (12,12)) at the calibration's σ."""
+    sr, st = np.radians(max(cal.robot_sigma[0], 0.0)), max(cal.robot_sigma[1], 0.0)
     JVJ, JVr, rVr, _ = scaled_blocks(lin, cal.pixel_sigma_px, sr, st)
     H = JVJ.sum(axis=0)
-    S = cal.covariance if cal.covariance_adjustment is None else cal.covariance + cal.covariance_adjustment
-    if cal.covariance_robot is not None and np.any(e != 1.0):
-        S = S + (e[0] - 1.0) * cal.covariance_robot[0] + (e[1] - 1.0) * cal.covariance_robot[1]
     M = H[:12, :]
-    return JVJ, JVr, rVr, H[:12, :12], H[:12, :12] + M @ S @ M.T
+    return JVJ, JVr, rVr, H[:12, :12], H[:12, :12] + M @ _stored_covariance(cal) @ M.T
 
 
-#: Step of log σ² in the derivative of the test's scale (:func:`effective_dof`).
-_LOG_VARIANCE_STEP = 1e-3
+def _stored_covariance(cal: StoredCalibration) -> np.ndarray:
+    """Σ_cal: the stored covariance, with Kenward–Roger's addition when stored."""
+    return cal.covariance if cal.covariance_adjustment is None else cal.covariance + cal.covariance_adjustment
 
 
-def effective_dof(cal: StoredCalibration, lin, cov_g: np.ndarray, dof: int) -> float:
+def score_covariance_derivatives(cal: StoredCalibration, lin, M: np.ndarray) -> np.ndarray:
+    """∂ Cov g / ∂ log σ_j² (2, 12, 12), j = robot rotation, position, the weights V̂_k held.
+
+    g = Σ_k J_kᵀ V̂_k⁻¹ r_k is computed with the calibration's σ̂ (V̂_k), so with the true σ its
+    covariance is ``C = Σ_k J_kᵀ V̂_k⁻¹ V_k V̂_k⁻¹ J_k + M Σ_cal(σ) Mᵀ``: at σ = σ̂ its derivative is
+    ``Σ_k W_k[j]ᵀ W_k[j] + M ∂Σ_cal/∂ log σ_j² Mᵀ`` (M (12, P) = Σ_k J_XYᵀ V̂_k⁻¹ J_k; W_k of
+    :func:`calib.handeye.uncertainty.robot_weighted_blocks`, X and Y columns; the second term from
+    the calibration's stored robot parts, each proportional to its σ_j², when it has them)."""
+    sr, st = np.radians(max(cal.robot_sigma[0], 0.0)), max(cal.robot_sigma[1], 0.0)
+    W, _ = robot_weighted_blocks(lin, cal.pixel_sigma_px, sr, st)
+    out = []
+    for j, rows in enumerate((slice(0, 3), slice(3, 6))):
+        Wj = W[:, rows, :12]
+        D = np.einsum("kip,kiq->pq", Wj, Wj)
+        if cal.covariance_robot is not None:
+            D = D + M @ cal.covariance_robot[j] @ M.T
+        out.append(D)
+    return np.array(out)
+
+
+def effective_dof(cal: StoredCalibration, lin, M: np.ndarray, cov_g: np.ndarray, dof: int) -> float:
     """Satterthwaite's denominator degrees of freedom ν of the test (docs/check.md): the statistic
     over ``dof`` is referred to F(dof, ν) instead of χ²(dof)/dof, for the spread of the estimated
-    robot variances. With s = (log σ̂_r², log σ̂_t²), Cov s = 4 Cov(log σ̂) (REML, stored by the
-    calibration), the scale u = tr(Ĉ⁻¹ C)/dof has ``∂u/∂s_j = tr(Ĉ⁻¹ ∂Ĉ/∂s_j)/dof`` (by finite
-    difference) and ``ν = 2 / Var u``. Infinite (χ²) when the calibration stored no robot σ
-    uncertainty (no robot errors found, or an older result). Without the robot parts of the
-    calibration's covariance (a MAP calibration) only the new stations' share is varied."""
+    robot variances. With s = (log σ_r², log σ_t²), Cov ŝ = 4 Cov(log σ̂) (REML, stored by the
+    calibration), the scale u = tr(Ĉ⁻¹ C)/dof of the true Cov g, C, against the one the test uses,
+    Ĉ, has ``∂u/∂s_j = tr(Ĉ⁻¹ ∂C/∂s_j)/dof`` (:func:`score_covariance_derivatives`) and
+    ``ν = 2 / Var u``. Infinite (χ²) when the calibration stored no robot σ uncertainty (no robot
+    errors found, or an older result). Without the robot parts of the calibration's covariance
+    only the new stations' share is varied."""
     if cal.robot_log_covariance is None:
         return float("inf")
     P = _inverse(cov_g, dof)
-    h = _LOG_VARIANCE_STEP
-    d = np.array([(np.sum(P * _score_covariance(cal, lin, h * e)[4]) - dof) / (dof * h) for e in np.eye(2)])
+    d = np.array([np.sum(P * D) / dof for D in score_covariance_derivatives(cal, lin, M)])
     var_u = float(d @ (4.0 * cal.robot_log_covariance) @ d)
     return 2.0 / var_u if var_u > 0 else float("inf")
 
 
-def _reference(stat: float, dof: int, nu: float, confidence: float) -> tuple:
-    """(p value, threshold on the statistic) under dof·F(dof, ν), or χ²(dof) for an infinite ν."""
-    from scipy.stats import chi2 as chi2_dist
-    from scipy.stats import f as f_dist
+#: Gauss–Hermite nodes per robot variance in the reference's average over the true σ (:func:`_scale_nodes`),
+#: and the largest |log σ² − log σ̂²| taken there.
+_REFERENCE_NODES = 12
+_REFERENCE_LOG_RANGE = 10.0
 
-    if not np.isfinite(nu):
+
+def _psd(E: np.ndarray) -> np.ndarray:
+    """The symmetric positive semi-definite part of E (its negative eigenvalues, rounding, set to 0)."""
+    w, V = np.linalg.eigh((E + E.T) / 2.0)
+    return (V * np.maximum(w, 0.0)) @ V.T
+
+
+def _scale_nodes(cal: StoredCalibration, lin, M: np.ndarray, cov_g: np.ndarray, dof: int) -> tuple | None:
+    """The reference's average over the true robot variances (docs/check.md): (weights (n,), λ (n, dof)),
+    or None without robot σ uncertainty (then χ²(dof)).
+
+    Cov g is linear in σ_r², σ_t²: ``C(s) = Ĉ + Σ_j (exp(s_j − ŝ_j) − 1) D_j`` exactly (D_j of
+    :func:`score_covariance_derivatives`; s = log σ², the weights held at ŝ), so with Z (12, dof),
+    ``Zᵀ Ĉ Z = I``, the statistic |Zᵀg|² is Σ_i λ_i χ²₁ with λ the eigenvalues of
+    ``I + Σ_j (exp(x_j) − 1) Zᵀ D_j Z`` at x = s − ŝ. x is taken as N(0, 4 Cov log σ̂) (REML)
+    and integrated by Gauss–Hermite quadrature, _REFERENCE_NODES per dimension."""
+    if cal.robot_log_covariance is None:
+        return None
+    d = 1.0 / np.sqrt(np.maximum(np.diag(cov_g), 1e-300))
+    w, V = np.linalg.eigh(cov_g * np.outer(d, d))
+    Z = d[:, None] * V[:, -dof:] / np.sqrt(w[-dof:])
+    E = np.array([_psd(Z.T @ D @ Z) for D in score_covariance_derivatives(cal, lin, M)])
+    u, hw = np.polynomial.hermite.hermgauss(_REFERENCE_NODES)
+    ww, vv = np.linalg.eigh(4.0 * cal.robot_log_covariance)
+    L = vv * np.sqrt(np.maximum(ww, 0.0))
+    grid = np.stack(np.meshgrid(u, u, indexing="ij"), axis=-1).reshape(-1, 2)
+    weights = np.outer(hw, hw).ravel() / np.pi
+    # (n, 2): s − ŝ at each node, within ±_REFERENCE_LOG_RANGE (a flat REML, robot σ at its bound)
+    x = np.clip(np.sqrt(2.0) * grid @ L.T, -_REFERENCE_LOG_RANGE, _REFERENCE_LOG_RANGE)
+    keep = weights > 1e-12 * weights.max()
+    C = np.eye(dof) + np.einsum("nj,jab->nab", np.expm1(x[keep]), E)
+    return weights[keep] / weights[keep].sum(), np.linalg.eigvalsh(C)
+
+
+def _sf(t: float, nodes: tuple) -> float:
+    """P(Σ_i λ_i χ²₁ ≥ t) averaged over the nodes, each sum by Pearson's three-moment χ²
+    (``a χ²_b + c`` with the sum's first three cumulants; Imhof 1961)."""
+    from scipy.stats import chi2 as chi2_dist
+
+    weights, lam = nodes
+    k1, k2, k3 = lam.sum(axis=1), 2.0 * np.sum(lam**2, axis=1), 8.0 * np.sum(lam**3, axis=1)
+    a, b = k3 / (4.0 * k2), 8.0 * k2**3 / k3**2
+    return float(weights @ chi2_dist.sf((t - (k1 - a * b)) / a, b))
+
+
+def _reference(stat: float, dof: int, confidence: float, nodes: tuple | None) -> tuple:
+    """(p value, threshold on the statistic) under χ²(dof), or the average of :func:`_scale_nodes`."""
+    from scipy.optimize import brentq
+    from scipy.stats import chi2 as chi2_dist
+
+    if nodes is None:
         return float(chi2_dist.sf(stat, dof)), float(chi2_dist.ppf(confidence, dof))
-    return float(f_dist.sf(stat / dof, dof, nu)), float(dof * f_dist.ppf(confidence, dof, nu))
+    lo = hi = float(chi2_dist.ppf(confidence, dof))
+    while _sf(lo, nodes) < 1.0 - confidence:
+        lo /= 2.0
+    while _sf(hi, nodes) > 1.0 - confidence:
+        hi *= 2.0
+    threshold = brentq(lambda t: _sf(t, nodes) - (1.0 - confidence), lo, hi, xtol=1e-10, rtol=1e-12)
+    return _sf(stat, nodes), float(threshold)
 
 
 def _parts(cal, delta, cov_delta, dof, confidence, drifted) -> tuple:

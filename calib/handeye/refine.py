@@ -33,6 +33,7 @@ from .uncertainty import (
     correction_structure,
     estimate_error_model,
     ols_covariance_parts,
+    robot_weighted_blocks,
     scaled_blocks,
 )
 from .validation import leave_one_out, loo_folds, loo_rms, observed_poses
@@ -336,11 +337,7 @@ def _map_robot_parts(ref: Refinement, choice: ModelChoice, uncertainty: dict) ->
     names = (uncertainty.get("covariance") or {}).get("parameters")
     if names is None or len(names) != lin["JtJ"].shape[1]:
         return {}
-    sp, d = px**2, np.r_[np.full(3, np.radians(deg)), np.full(3, mm)]
-    GtG, GtJ = lin["GtG"] * np.outer(d, d), lin["GtJ"] * d[:, None]
-    Ci = np.linalg.inv(np.eye(6) + GtG / sp)
-    W = (GtJ - GtG @ Ci @ GtJ / sp) / sp                               # G_sᵀ V⁻¹ J per station
-    GVG = (GtG - GtG @ Ci @ GtG / sp) / sp                             # G_sᵀ V⁻¹ G_s per station
+    W, GVG = robot_weighted_blocks(lin, px, np.radians(deg), mm)     # G_sᵀ V⁻¹ J, G_sᵀ V⁻¹ G_s per station
     JVJ, _, _, _ = scaled_blocks(lin, px, np.radians(deg), mm)
     S = equilibrated_inverse(JVJ.sum(axis=0))
     blocks = (slice(0, 3), slice(3, 6))

@@ -9,8 +9,8 @@ import numpy as np
 from ..lsq import cluster_covariance, equilibrated_inverse
 
 __all__ = ["cluster_covariance", "estimate_error_model", "ols_covariance", "ols_covariance_parts", "profiled_reml",
-           "reml_terms", "scaled_blocks", "whitening", "pose_distances", "correction_structure", "SIGMA_BOUNDS",
-           "ROBOT_LR_THRESHOLD"]
+           "reml_terms", "robot_weighted_blocks", "scaled_blocks", "whitening", "pose_distances",
+           "correction_structure", "SIGMA_BOUNDS", "ROBOT_LR_THRESHOLD"]
 
 # --- the robot-pose error model, estimated from the data ------------------------------------
 #
@@ -53,6 +53,21 @@ def scaled_blocks(lin, sigma_px, sigma_rad, sigma_mm):
     rVr = (lin["rtr"] - np.einsum("ki,ki->k", Gtr, CiGr) / sp) / sp
     logdet = lin["n"] * np.log(sp) + np.linalg.slogdet(C)[1]
     return JVJ, JVr, rVr, logdet
+
+
+def robot_weighted_blocks(lin, sigma_px, sigma_rad, sigma_mm) -> tuple:
+    """Per station ``W_k = G_sᵀ V_k⁻¹ J_k`` (K, 6, P) and ``G_sᵀ V_k⁻¹ G_s`` (K, 6, 6), with
+    ``G_s = G_k D^(1/2)`` (the robot Jacobian scaled by σ_r, σ_t) and ``V_k = σ_p² I + G_s G_sᵀ``.
+
+    ``V_kj = G_s,j G_s,jᵀ`` (j: the rotation rows 0:3 or the position rows 3:6 of G_s) is the
+    derivative of V_k with respect to log σ_j², so ``Σ_k J_kᵀ V_k⁻¹ V_kj V_k⁻¹ J_k`` is
+    ``Σ_k W_k[j]ᵀ W_k[j]``: the robot variance's share in a score's covariance.
+    """
+    sp = sigma_px**2
+    d = np.r_[np.full(3, sigma_rad), np.full(3, sigma_mm)]
+    GtG, GtJ = lin["GtG"] * np.outer(d, d), lin["GtJ"] * d[:, None]
+    Ci = np.linalg.inv(np.eye(6) + GtG / sp)
+    return (GtJ - GtG @ Ci @ GtJ / sp) / sp, (GtG - GtG @ Ci @ GtG / sp) / sp
 
 
 def _reml(lin, sigma_px, sigma_rad, sigma_mm) -> float:
