@@ -229,19 +229,23 @@ def _readme_examples() -> list[str]:
 
 def test_readme_has_one_example_per_command():
     commands = {line.split()[1] for line in _readme_examples()}
-    assert commands == {"extrinsics", "intrinsics", "render", "handeye", "rig", "slit", "demo"}
+    assert commands == {"extrinsics", "intrinsics", "render", "handeye", "rig", "slit", "demo", "export", "check"}
 
 
 @pytest.mark.parametrize("command", _readme_examples())
 def test_readme_example_runs(command, tmp_path, shell_env):
     """Each example of the README runs from the repository root (here a scratch folder that
     sees samples/ and tests/): exit code 0, no traceback, no warning. The render example
-    writes the folder that the next one reads, so the two run together."""
+    writes the folder that the next one reads, so the two run together; so does the hand-eye
+    example with the export and the check of the JSON it writes."""
     for name in ("samples", "tests"):
         (tmp_path / name).symlink_to(ROOT / name, target_is_directory=True)
     examples = _readme_examples()
     if command.startswith("calib extrinsics --camera cc/"):
         command = examples[examples.index(command) - 1] + " > /dev/null && " + command
+    if command.startswith(("calib export handeye.json", "calib check --calibration handeye.json")):
+        writer = next(line for line in examples if line.startswith("calib handeye") and "--json handeye.json" in line)
+        command = writer + " > /dev/null && " + command
     proc = subprocess.run(["bash", "-c", command], cwd=tmp_path, env=shell_env, capture_output=True, text=True,
                           timeout=600)
     assert proc.returncode == 0, proc.stderr
