@@ -254,16 +254,14 @@ def score_covariance_derivatives(cal: StoredCalibration, lin, M: np.ndarray) -> 
     covariance is ``C = Σ_k J_kᵀ V̂_k⁻¹ V_k V̂_k⁻¹ J_k + M Σ_cal(σ) Mᵀ``: at σ = σ̂ its derivative is
     ``Σ_k W_k[j]ᵀ W_k[j] + M ∂Σ_cal/∂ log σ_j² Mᵀ`` (M (12, P) = Σ_k J_XYᵀ V̂_k⁻¹ J_k; W_k of
     :func:`calib.handeye.uncertainty.robot_weighted_blocks`, X and Y columns; the second term from
-    the calibration's stored robot parts, each proportional to its σ_j², when it has them)."""
+    the calibration's stored robot parts, each proportional to its σ_j²)."""
     sr, st = np.radians(max(cal.robot_sigma[0], 0.0)), max(cal.robot_sigma[1], 0.0)
     W, _ = robot_weighted_blocks(lin, cal.pixel_sigma_px, sr, st)
     out = []
     for j, rows in enumerate((slice(0, 3), slice(3, 6))):
         Wj = W[:, rows, :12]
         D = np.einsum("kip,kiq->pq", Wj, Wj)
-        if cal.covariance_robot is not None:
-            D = D + M @ cal.covariance_robot[j] @ M.T
-        out.append(D)
+        out.append(D + M @ cal.covariance_robot[j] @ M.T)
     return np.array(out)
 
 
@@ -274,9 +272,9 @@ def effective_dof(cal: StoredCalibration, lin, M: np.ndarray, cov_g: np.ndarray,
     calibration), the scale u = tr(Ĉ⁻¹ C)/dof of the true Cov g, C, against the one the test uses,
     Ĉ, has ``∂u/∂s_j = tr(Ĉ⁻¹ ∂C/∂s_j)/dof`` (:func:`score_covariance_derivatives`) and
     ``ν = 2 / Var u``. Infinite (χ²) when the calibration stored no robot σ uncertainty (no robot
-    errors found, or an older result). Without the robot parts of the calibration's covariance
-    only the new stations' share is varied."""
-    if cal.robot_log_covariance is None:
+    errors found, or an older result), as for a calibration without the robot parts of its
+    covariance (one that took the robot as exact)."""
+    if cal.robot_log_covariance is None or cal.covariance_robot is None:
         return float("inf")
     P = _inverse(cov_g, dof)
     d = np.array([np.sum(P * D) / dof for D in score_covariance_derivatives(cal, lin, M)])
@@ -287,7 +285,7 @@ def effective_dof(cal: StoredCalibration, lin, M: np.ndarray, cov_g: np.ndarray,
 #: Gauss–Hermite nodes per robot variance in the reference's average over the true σ (:func:`_scale_nodes`),
 #: and the largest |log σ² − log σ̂²| taken there.
 _REFERENCE_NODES = 12
-_REFERENCE_LOG_RANGE = 10.0
+_REFERENCE_LOG_RANGE = 5.0
 
 
 def _psd(E: np.ndarray) -> np.ndarray:
@@ -304,8 +302,10 @@ def _scale_nodes(cal: StoredCalibration, lin, M: np.ndarray, cov_g: np.ndarray, 
     :func:`score_covariance_derivatives`; s = log σ², the weights held at ŝ), so with Z (12, dof),
     ``Zᵀ Ĉ Z = I``, the statistic |Zᵀg|² is Σ_i λ_i χ²₁ with λ the eigenvalues of
     ``I + Σ_j (exp(x_j) − 1) Zᵀ D_j Z`` at x = s − ŝ. x is taken as N(0, 4 Cov log σ̂) (REML)
-    and integrated by Gauss–Hermite quadrature, _REFERENCE_NODES per dimension."""
-    if cal.robot_log_covariance is None:
+    and integrated by Gauss–Hermite quadrature, _REFERENCE_NODES per dimension. Only for a
+    calibration whose covariance carries the robot errors (its robot parts stored: the MAP or
+    the robot-exact estimate with robot errors); one that found none keeps χ²."""
+    if cal.robot_log_covariance is None or cal.covariance_robot is None:
         return None
     d = 1.0 / np.sqrt(np.maximum(np.diag(cov_g), 1e-300))
     w, V = np.linalg.eigh(cov_g * np.outer(d, d))

@@ -14,6 +14,8 @@ camera (rig_from_camera).
 
 from __future__ import annotations
 
+import os
+
 import numpy as np
 
 from ..errors import InputError, UsageError
@@ -21,21 +23,37 @@ from ..errors import InputError, UsageError
 FRAMES = ("flange", "world", "rig", "camera")
 
 
-def add_arguments(parser, natural: str, picture: bool = True) -> None:
+def add_arguments(parser, natural: str, picture: bool = True, per_camera: bool = False) -> None:
     """Add the work-point options to ``parser``; ``natural`` says which frame the command's points are
-    in; ``picture`` False leaves out ``--workspace`` and ``--plot`` (a command whose --plot is another's)."""
+    in; ``picture`` False leaves out ``--workspace`` and ``--plot``; ``per_camera`` (a rig, whose --plot
+    is another's): ``--workspace`` and ``--work-point-plot DIR``, one picture per located camera."""
     parser.add_argument("--work-point", metavar="X,Y,Z",
                         help=f"a point (mm) whose σ as located through the calibration is reported, in {natural} "
                         "(see --work-point-frame; write --work-point=-10,0,250 when it starts with a minus)")
     parser.add_argument("--work-point-frame", choices=FRAMES, default=None,
                         help="the frame of --work-point: flange (eye-in-hand), world (eye-to-hand, extrinsics), "
                         "rig (rig) or camera (any); default: the mount's own")
-    if not picture:
+    if not (picture or per_camera):
         return
+    option = "--work-point-plot" if per_camera else "--plot"
+    frames = "in the rig frame" if per_camera else "in the flange frame (eye-in-hand) or the world frame " \
+        "(eye-to-hand, extrinsics)"
     parser.add_argument("--workspace", metavar="X0,Y0,Z0,X1,Y1,Z1",
-                        help="a box (or a plane: one extent zero) for --plot, mm, in the flange frame (eye-in-hand) "
-                        "or the world frame (eye-to-hand, extrinsics); write --workspace=-300,... for a minus")
-    parser.add_argument("--plot", metavar="OUT.png", help="with --workspace: write a map of the σ over it as PNG")
+                        help=f"a box (or a plane: one extent zero) for {option}, mm, {frames}; write "
+                        "--workspace=-300,... for a minus")
+    if per_camera:
+        parser.add_argument("--work-point-plot", metavar="DIR",
+                            help="with --workspace: write a map of the σ over it through each camera but the "
+                            "reference, DIR/NAME.png")
+    else:
+        parser.add_argument("--plot", metavar="OUT.png", help="with --workspace: write a map of the σ over it as PNG")
+
+
+def _picture_option(args) -> tuple:
+    """(the value, the name) of the option that asks for the σ picture: --work-point-plot or --plot."""
+    if hasattr(args, "work_point_plot"):
+        return args.work_point_plot, "--work-point-plot"
+    return args.plot, "--plot"
 
 
 def parse_point(text: str, option: str = "--work-point") -> np.ndarray:
@@ -62,8 +80,9 @@ def check_arguments(args, frame: str, mount: str) -> None:
                          f"{frame} frame: give the work point in the {frame} frame (or the camera frame)")
     if not hasattr(args, "workspace"):
         return
-    if (args.plot is None) != (args.workspace is None):
-        raise UsageError("--plot and --workspace go together: the picture maps the σ over the workspace")
+    plot, option = _picture_option(args)
+    if (plot is None) != (args.workspace is None):
+        raise UsageError(f"{option} and --workspace go together: the picture maps the σ over the workspace")
     if args.workspace is not None:
         from ..check.workpoint import parse_workspace
 
@@ -141,20 +160,48 @@ def extrinsics_report(args, result, outputs, data: dict, name: str = "") -> None
     write_plot(args, outputs, T, cov, "world", "world_from_camera")
 
 
+def _rig_transforms(result) -> dict:
+    """camera name -> (rig_from_camera, its 6 × 6 left-increment covariance), each camera but the reference."""
+    from ..check.workpoint import world_from_camera_covariance
+
+    out = {}
+    for name, block in result.pose_covariances(result.covariance).items():
+        c = result.names.index(name)
+        out[name] = result.rig_from_camera(c), world_from_camera_covariance(result.camera_from_rig(c), block)
+    return out
+
+
 def rig_report(args, result, data: dict, quiet: bool) -> None:
     """``--work-point`` of a :class:`calib.rig.RigResult`: the point (rig frame) located through each
     camera but the reference (rig_from_camera, with the covariance of its camera_from_rig pose), the
     summary lines unless ``quiet``, and ``work_point`` {camera name: mapping} in ``data``."""
     if args.work_point is None:
         return
-    from ..check.workpoint import world_from_camera_covariance
-
     out = {}
-    for name, block in result.pose_covariances(result.covariance).items():
-        c = result.names.index(name)
-        T = result.rig_from_camera(c)
-        wp = work_point(args, T, world_from_camera_covariance(result.camera_from_rig(c), block), "rig")
+    for name, (T, cov) in _rig_transforms(result).items():
+        wp = work_point(args, T, cov, "rig")
         if not quiet:
             print(f"== through camera {name}: " + wp.summary())
         out[name] = wp.to_dict()
     data["work_point"] = out
+
+
+def rig_picture_names(cameras: list, reference: str | None) -> list:
+    """The files of ``--work-point-plot``: NAME.png for each camera but the reference (default the first)."""
+    ref = cameras[0] if reference is None else reference
+    return [f"{name}.png" for name in cameras if name != ref]
+
+
+def write_rig_plots(args, outputs, result) -> None:
+    """Stage ``--work-point-plot``'s pictures: the σ over ``--workspace`` (rig frame) through each
+    camera but the reference, when asked for."""
+    if args.work_point_plot is None:
+        return
+    from ..check.picture import sigma_map_png
+    from ..check.workpoint import parse_workspace
+
+    box = parse_workspace(args.workspace)
+    for name, (T, cov) in _rig_transforms(result).items():
+        png = sigma_map_png(T, cov, box, frame="rig", heading=f"sigma of a point located through camera {name} "
+                            "(rig_from_camera, rig frame)")
+        outputs.write_bytes(os.path.join(args.work_point_plot, f"{name}.png"), png)

@@ -67,7 +67,7 @@ def add_parser(sub) -> None:
     p.add_argument("--overlay", metavar="DIR", help="write one reprojection PNG per image into DIR")
     p.add_argument("--jobs", type=int, default=1, metavar="N", help="detect in N processes (default 1)")
     _workpoint.add_arguments(p, "the rig frame (the reference camera's), located through each other camera",
-                             picture=False)
+                             picture=False, per_camera=True)
 
 
 def _named(option: str, values: list) -> dict:
@@ -111,6 +111,7 @@ def run(args) -> bool:
     every = [p for name in images for p in images[name].values()]
     inputs = [("mask file", args.mask), *(("camera file", f) for f in files.values()), *(("image", p) for p in every)]
     outputs = Outputs.plan(args, inputs, files=("json", "yaml"), folders=("overlay", "plot"))
+    outputs.folder("--work-point-plot", args.work_point_plot, _workpoint.rig_picture_names(list(files), args.reference))
     camera_files = camera_file_paths(args.yaml, list(files)) if args.yaml else []
     for path in camera_files:
         outputs.file("--yaml", path)
@@ -155,6 +156,7 @@ def _write(args, outputs, result, data: dict, camera_files: list, stems: dict, m
     if args.yaml:
         outputs.write(args.yaml, write_rig_yaml, result)
         write_camera_files(camera_files, result, outputs.write)
+    _workpoint.write_rig_plots(args, outputs, result)
     if args.overlay:
         records = result.reprojections(axis_mm=3 * mask.spacing_mm)
         write_overlays(args.overlay, records, stems, write=outputs.write_bytes)

@@ -62,3 +62,24 @@ def test_cli_rig_work_point_wrong_frame(workdir):  # noqa: F811
 def test_cli_rig_work_point_bad_point(workdir, text):  # noqa: F811
     check_clean_failure(_rig("--no-validation", f"--work-point={text}"), cwd=workdir, code=EXIT_USAGE,
                         names="--work-point", problem="three numbers")
+
+
+def test_cli_rig_work_point_plot(workdir):  # noqa: F811
+    """--workspace with --work-point-plot: one σ map (PNG) per camera but the reference."""
+    import cv2
+
+    proc = run_calib(*_rig("--no-validation", "--work-point=0,0,500", "--workspace=-200,-200,300,200,200,300",
+                           "--work-point-plot", "wpp"), cwd=workdir)
+    assert proc.returncode == 0, proc.stderr
+    assert sorted(p.name for p in (workdir / "wpp").iterdir()) == ["right.png"]
+    assert "wrote wpp/right.png" in proc.stdout
+    img = cv2.imread(str(workdir / "wpp" / "right.png"))
+    assert img is not None and img.shape[0] > 200 and img.shape[1] > 200
+    assert len(np.unique(img.reshape(-1, 3), axis=0)) > 50  # a colour map, not a blank picture
+
+
+@pytest.mark.parametrize("given, missing", [(["--workspace=0,0,100,100,100,100"], "--work-point-plot"),
+                                            (["--work-point-plot", "wpp2"], "--workspace")])
+def test_cli_rig_work_point_plot_needs_both(workdir, given, missing):  # noqa: F811
+    check_clean_failure(_rig("--no-validation", *given), cwd=workdir, code=EXIT_USAGE, names=missing,
+                        problem="go together")
