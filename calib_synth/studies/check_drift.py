@@ -71,7 +71,7 @@ def bumped(X: np.ndarray, kind: str, size: float, rng: np.random.Generator) -> n
 
 
 def _one_cell(args, trial: int, robot_noise: tuple) -> list:
-    """Rows (stations, bump kind, size, verdict, moved, chi2) of one calibrated cell."""
+    """Rows (stations, bump kind, size, verdict, moved, chi2, the calibration's robot model) of one calibrated cell."""
     rng = np.random.default_rng([args.seed, trial])
     n_max = max(args.stations)
     cell = make_cell(rng, args.cal_stations + args.sets * n_max, eye_in_hand=not args.eye_to_hand,
@@ -94,7 +94,7 @@ def _one_cell(args, trial: int, robot_noise: tuple) -> list:
             B = [cell.world_from_flange[k] for k in ks]
             for m in args.stations:
                 r = check_drift(cal, B[:m], new[:m], confidence=args.confidence)
-                rows.append((m, kind, size, r.verdict, r.moved, r.chi2))
+                rows.append((m, kind, size, r.verdict, r.moved, r.chi2, res.robot_model))
     return rows
 
 
@@ -119,6 +119,9 @@ def summarise(rows: list, stations: list, bumps: list) -> dict:
         null = [r for r in rows if r[0] == m and r[1] == "none"]
         out["false_alarms"][str(m)] = _rate(sum(r[3] == "drift" for r in null), len(null))
         out["false_alarms"][str(m)]["mean_chi2"] = float(np.mean([r[5] for r in null]))
+        out["false_alarms"][str(m)]["by_robot_model"] = {
+            model: _rate(sum(r[3] == "drift" for r in null if r[6] == model), sum(r[6] == model for r in null))
+            for model in sorted({r[6] for r in null})}
     for kind, size in bumps:
         key = f"{size:g} {kind}"
         out["power"][key] = {}
@@ -133,11 +136,12 @@ def summarise(rows: list, stations: list, bumps: list) -> dict:
 
 def table(summary: dict, stations: list, confidence: float) -> str:
     lines = [f"false alarms at {100 * confidence:g}% confidence (expected {100 * (1 - confidence):g}%):",
-             "stations  rate %   95% interval     trials  mean chi2"]
+             "stations  rate %   95% interval     trials  mean chi2  (by the calibration's robot model)"]
     for m in stations:
         f = summary["false_alarms"][str(m)]
+        by = ", ".join(f"{k} {100 * v['rate']:.2f}% of {v['n']}" for k, v in f["by_robot_model"].items())
         lines.append(f"{m:8d} {100 * f['rate']:6.2f}   {100 * f['low']:5.2f} .. {100 * f['high']:5.2f}  {f['n']:8d}"
-                     f"  {f['mean_chi2']:9.2f}")
+                     f"  {f['mean_chi2']:9.2f}  ({by})")
     if not summary["power"]:
         return "\n".join(lines)
     lines.append("power (fraction of bumped cells called drift; in brackets: the fraction of those naming the camera):")
