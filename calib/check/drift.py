@@ -56,8 +56,9 @@ class DriftCheck:
     verdict : str
         "pass" (the new stations agree with the calibration) or "drift".
     chi2, dof, p_value, confidence, threshold : float, int, float, float, float
-        The test statistic, its degrees of freedom, P(χ²(dof) ≥ chi2), the confidence and the
-        χ² quantile it is compared with (with a finite ``effective_dof`` ν: under dof·F(dof, ν)).
+        The test statistic, its degrees of freedom, its p value, the confidence and the quantile
+        of the reference it is compared with: χ²(dof), or, when the calibration estimated the
+        robot-pose σ, the statistic's distribution averaged over the true σ (:func:`_scale_nodes`).
     rotation_deg, position_mm : float
         The estimated change at the camera: rms over the new stations of the rotation of
         camera_from_mask and of the move of the camera centre in the mask frame.
@@ -74,7 +75,8 @@ class DriftCheck:
         camera move that station alone implies, ``shift_mm`` and ``turn_deg``.
     warnings : list of str
     effective_dof : float
-        ν of the F reference, for the estimated robot σ's own spread (:func:`effective_dof`);
+        Satterthwaite's ν for the estimated robot σ's own spread (:func:`effective_dof`): a summary
+        of how much that spread widens the reference (the F(dof, ν) it would be to two moments);
         infinite (the χ² reference) without robot errors.
     """
 
@@ -107,7 +109,7 @@ class DriftCheck:
         head = "PASS: the cell matches the calibration" if self.verdict == "pass" else \
             "DRIFT: the cell no longer matches the calibration"
         ref = "" if not np.isfinite(self.effective_dof) else \
-            f", F reference with {self.effective_dof:.0f} dof for the estimated robot sigma"
+            f", reference widened for the estimated robot sigma (effective dof {self.effective_dof:.0f})"
         lines = [f"{head} (chi2 {self.chi2:.2f} on {self.dof} dof, p = {self.p_value:.3g}; "
                  f"threshold {self.threshold:.2f} at {100 * self.confidence:g}% confidence{ref})",
                  f"estimated change at the camera: {self.position_mm:.3f} mm, {self.rotation_deg:.4f} deg "
@@ -266,9 +268,9 @@ def score_covariance_derivatives(cal: StoredCalibration, lin, M: np.ndarray) -> 
 
 
 def effective_dof(cal: StoredCalibration, lin, M: np.ndarray, cov_g: np.ndarray, dof: int) -> float:
-    """Satterthwaite's denominator degrees of freedom ν of the test (docs/check.md): the statistic
-    over ``dof`` is referred to F(dof, ν) instead of χ²(dof)/dof, for the spread of the estimated
-    robot variances. With s = (log σ_r², log σ_t²), Cov ŝ = 4 Cov(log σ̂) (REML, stored by the
+    """Satterthwaite's denominator degrees of freedom ν of the test (docs/check.md): to two moments
+    the statistic over ``dof`` is F(dof, ν) rather than χ²(dof)/dof, for the spread of the estimated
+    robot variances (reported; the test's reference is :func:`_scale_nodes`' average). With s = (log σ_r², log σ_t²), Cov ŝ = 4 Cov(log σ̂) (REML, stored by the
     calibration), the scale u = tr(Ĉ⁻¹ C)/dof of the true Cov g, C, against the one the test uses,
     Ĉ, has ``∂u/∂s_j = tr(Ĉ⁻¹ ∂C/∂s_j)/dof`` (:func:`score_covariance_derivatives`) and
     ``ν = 2 / Var u``. Infinite (χ²) when the calibration stored no robot σ uncertainty (no robot

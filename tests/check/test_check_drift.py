@@ -91,6 +91,22 @@ def test_false_alarm_rate_on_a_seeded_run():
     assert np.mean(stats > chi2_dist.ppf(0.99, 12)) < 0.05
 
 
+def test_false_alarm_rate_with_robot_noise_on_a_seeded_run():
+    """40 cells calibrated on 20 stations with 0.02 deg / 0.2 mm robot-pose noise x 5 new sets of 3
+    stations: the p values of untouched cells are uniform (mean 1/2, 10% below 0.1; the bands are
+    about 4 binomial σ wide, the 5 sets of a cell sharing its calibration) and the 99% test alarms
+    about 1% of the time (at most 6 of 200). Fixed seeds: not flaky."""
+    p = []
+    for seed in range(40):
+        _, cal, poses, views = calibrated_cell(300 + seed, n_cal=20, n_new=15, robot_noise=(0.02, 0.2))
+        for j in range(5):
+            p.append(check_drift(cal, poses[3 * j:3 * j + 3], views[3 * j:3 * j + 3]).p_value)
+    p = np.array(p)
+    assert 0.42 < p.mean() < 0.58
+    assert 0.04 < np.mean(p < 0.1) < 0.18
+    assert np.sum(p < 0.01) <= 6
+
+
 @pytest.mark.parametrize("eye_in_hand", [True, False])
 def test_a_5_mm_bump_is_caught_and_named(eye_in_hand):
     cell, cal, poses, _ = calibrated_cell(21, eye_in_hand=eye_in_hand)
