@@ -268,14 +268,15 @@ def score_covariance_derivatives(cal: StoredCalibration, lin, M: np.ndarray) -> 
 
 
 def effective_dof(cal: StoredCalibration, lin, M: np.ndarray, cov_g: np.ndarray, dof: int) -> float:
-    """Satterthwaite's denominator degrees of freedom ν of the test (docs/check.md): to two moments
-    the statistic over ``dof`` is F(dof, ν) rather than χ²(dof)/dof, for the spread of the estimated
-    robot variances (reported; the test's reference is :func:`_scale_nodes`' average). With s = (log σ_r², log σ_t²), Cov ŝ = 4 Cov(log σ̂) (REML, stored by the
-    calibration), the scale u = tr(Ĉ⁻¹ C)/dof of the true Cov g, C, against the one the test uses,
-    Ĉ, has ``∂u/∂s_j = tr(Ĉ⁻¹ ∂C/∂s_j)/dof`` (:func:`score_covariance_derivatives`) and
-    ``ν = 2 / Var u``. Infinite (χ²) when the calibration stored no robot σ uncertainty (no robot
-    errors found, or an older result), as for a calibration without the robot parts of its
-    covariance (one that took the robot as exact)."""
+    """Satterthwaite's denominator degrees of freedom ν of the test (docs/check.md), reported: to two
+    moments the statistic over ``dof`` is F(dof, ν) rather than χ²(dof)/dof, for the spread of the
+    estimated robot variances (the test's reference is :func:`_scale_nodes`' average).
+
+    With s = (log σ_r², log σ_t²) and Cov ŝ = 4 Cov(log σ̂) (REML, stored by the calibration), the
+    scale u = tr(Ĉ⁻¹ C)/dof of the true Cov g, C, against the one the test uses, Ĉ, has
+    ``∂u/∂s_j = tr(Ĉ⁻¹ ∂C/∂s_j)/dof`` (:func:`score_covariance_derivatives`), and ν = 2 / Var u.
+    Infinite (χ²) when the calibration stored no robot σ uncertainty or no robot parts of its
+    covariance (it found no robot errors, or an older result)."""
     if cal.robot_log_covariance is None or cal.covariance_robot is None:
         return float("inf")
     P = _inverse(cov_g, dof)
@@ -303,8 +304,9 @@ def _scale_nodes(cal: StoredCalibration, lin, M: np.ndarray, cov_g: np.ndarray, 
     Cov g is linear in σ_r², σ_t²: ``C(s) = Ĉ + Σ_j (exp(s_j − ŝ_j) − 1) D_j`` exactly (D_j of
     :func:`score_covariance_derivatives`; s = log σ², the weights held at ŝ), so with Z (12, dof),
     ``Zᵀ Ĉ Z = I``, the statistic |Zᵀg|² is Σ_i λ_i χ²₁ with λ the eigenvalues of
-    ``I + Σ_j (exp(x_j) − 1) Zᵀ D_j Z`` at x = s − ŝ. x is taken as N(0, 4 Cov log σ̂) (REML)
-    and integrated by Gauss–Hermite quadrature, _REFERENCE_NODES per dimension. Only for a
+    ``I + Σ_j (exp(x_j) − 1) Zᵀ D_j Z`` at x = s − ŝ. x is taken as N(w/2, W), W = 4 Cov log σ̂
+    (REML), w its diagonal (σ̂² is unbiased, so log σ̂² is low by half its variance), and integrated
+    by Gauss–Hermite quadrature, _REFERENCE_NODES per dimension. Only for a
     calibration whose covariance carries the robot errors (its robot parts stored: the MAP or
     the robot-exact estimate with robot errors); one that found none keeps χ²."""
     if cal.robot_log_covariance is None or cal.covariance_robot is None:
@@ -319,7 +321,8 @@ def _scale_nodes(cal: StoredCalibration, lin, M: np.ndarray, cov_g: np.ndarray, 
     grid = np.stack(np.meshgrid(u, u, indexing="ij"), axis=-1).reshape(-1, 2)
     weights = np.outer(hw, hw).ravel() / np.pi
     # (n, 2): s − ŝ at each node, within ±_REFERENCE_LOG_RANGE (a flat REML, robot σ at its bound)
-    x = np.clip(np.sqrt(2.0) * grid @ L.T, -_REFERENCE_LOG_RANGE, _REFERENCE_LOG_RANGE)
+    centre = np.diag(4.0 * cal.robot_log_covariance) / 2.0
+    x = np.clip(np.sqrt(2.0) * grid @ L.T + centre, -_REFERENCE_LOG_RANGE, _REFERENCE_LOG_RANGE)
     keep = weights > 1e-12 * weights.max()
     C = np.eye(dof) + np.einsum("nj,jab->nab", np.expm1(x[keep]), E)
     return weights[keep] / weights[keep].sum(), np.linalg.eigvalsh(C)

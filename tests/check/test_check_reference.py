@@ -56,15 +56,16 @@ def test_effective_dof_matches_a_dense_computation(robot_check):
 
 def test_the_reference_is_the_statistic_averaged_over_the_true_robot_sigma(robot_check):
     """Monte Carlo of the reference's definition: the true log σ² drawn about the estimate with the
-    REML covariance, g ~ N(0, Cov g at that σ) (dense), the statistic gᵀ Ĉ⁻¹ g against the check's
-    threshold; and the p value at the threshold is 1 − confidence."""
+    REML covariance W (mean diag(W)/2: σ̂² unbiased), g ~ N(0, Cov g at that σ) (dense), the
+    statistic gᵀ Ĉ⁻¹ g against the check's threshold and p value."""
     cal, poses, views = robot_check
     got = check_drift(cal, poses, views)
     C0 = dense_cov_g(cal, poses, views)
     # Cov g is linear in exp(shift): C(x) = C0 + Σ_j (exp(x_j) − 1) D_j
     D = [dense_cov_g(cal, poses, views, np.log(2.0) * e) - C0 for e in np.eye(2)]
     rng = np.random.default_rng(7)
-    x = rng.multivariate_normal(np.zeros(2), 4 * cal.robot_log_covariance, size=4000)
+    W = 4 * cal.robot_log_covariance
+    x = rng.multivariate_normal(np.diag(W) / 2, W, size=4000)
     Li = np.linalg.cholesky(np.linalg.inv(C0))
     stats = []
     for xj in x:
