@@ -42,6 +42,9 @@ MIN_CHECK_STATIONS = 3
 DEFAULT_CONFIDENCE = 0.99
 #: The new stations' pixel noise over this multiple of the calibration's is warned about.
 NOISE_RATIO_WARNING = 1.5
+#: Measured false alarms at 99% of checks of a robot-exact calibration with a station-cluster σ
+#: (robot_model "exact+robot") on simulated cells with independent robot errors (docs/validation/check.md).
+EXACT_ROBOT_FALSE_ALARMS = "1.5-3%"
 #: Parts of the cell by mount (True: eye-in-hand): what X and Y moving means.
 PARTS = {True: ("the camera on the flange", "the mask or the robot base"),
          False: ("the camera or the robot base", "the mask on the flange")}
@@ -225,14 +228,26 @@ def check_drift(cal: StoredCalibration, world_from_flange, views, *, confidence:
     elif work_point is not None:
         p = np.asarray(work_point, dtype=float)
         wp = float(np.linalg.norm(increment(cal.X, delta[:6]) @ invert_transform(cal.X) @ np.r_[p, 1.0] - np.r_[p, 1]))
+    warnings += _fit_warnings(cal, lin, rVr, g, delta, dof)
+    return DriftCheck("drift" if stat > threshold else "pass", stat, dof, p_value, confidence, threshold, rot, pos,
+                      wp, moved, parts, _per_station(stations, lin, JVJ, JVr), cal.eye_in_hand, warnings, nu)
+
+
+def _fit_warnings(cal: StoredCalibration, lin, rVr, g, delta, dof) -> list:
+    """The warnings on the calibration's robot model and on the new stations' fit after the change Δ."""
+    out = []
+    if cal.robot_model == "exact+robot":
+        out.append("the calibration took the robot poses as exact with robot errors beside them (robot model "
+                   "exact+robot): calib handeye chooses it where the robot-exact estimate is further off than its "
+                   f"covariance says, so an untouched cell is called drifted more often ({EXACT_ROBOT_FALSE_ALARMS} at "
+                   "99% on simulated cells) than 1 - confidence")
     n = float(lin["n"].sum())
     ratio = np.sqrt(max(float(rVr.sum()) + float(g @ delta), 0.0) / max(n - dof, 1.0))
     if ratio > NOISE_RATIO_WARNING:
-        warnings.append(f"the new stations fit {ratio:.2g}x worse than the calibration's pixel noise even after the "
-                        "best rigid change: either their detection is noisier (then the test calls drift on noise) "
-                        "or the cell changed in a way a move of the camera or the mask does not explain")
-    return DriftCheck("drift" if stat > threshold else "pass", stat, dof, p_value, confidence, threshold, rot, pos,
-                      wp, moved, parts, _per_station(stations, lin, JVJ, JVr), cal.eye_in_hand, warnings, nu)
+        out.append(f"the new stations fit {ratio:.2g}x worse than the calibration's pixel noise even after the "
+                   "best rigid change: either their detection is noisier (then the test calls drift on noise) "
+                   "or the cell changed in a way a move of the camera or the mask does not explain")
+    return out
 
 
 def _score_covariance(cal: StoredCalibration, lin) -> tuple:

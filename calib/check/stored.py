@@ -63,6 +63,8 @@ class StoredCalibration:
     covariance_adjustment : ndarray or None
         Kenward–Roger's addition to ``covariance`` for a MAP calibration's estimated weights
         (``model_covariance_robot.kenward_roger``), same shape; calib check adds it.
+    robot_model : str or None
+        The calibration's ``robot_model`` ("exact", "exact+robot", "estimated", "given"), when stored.
     """
 
     eye_in_hand: bool
@@ -80,6 +82,7 @@ class StoredCalibration:
     covariance_robot: tuple | None = None
     robot_log_covariance: np.ndarray | None = None
     covariance_adjustment: np.ndarray | None = None
+    robot_model: str | None = None
 
     @property
     def names(self) -> tuple:
@@ -138,7 +141,8 @@ def calibration_from_dict(data, camera: Camera) -> StoredCalibration:
                              not any(n.startswith(y_name + ".") for n in names), float(sigma_px),
                              (float(robot.get("rotation_deg", 0.0)), float(robot.get("position_mm", 0.0))),
                              int(data.get("n_stations", 0)), tuple(np.asarray(T, dtype=float) for T in refits),
-                             reported, *_robot_terms(unc, data.get("validation") or {}, names, x_name, y_name))
+                             reported, *_robot_terms(unc, data.get("validation") or {}, names, x_name, y_name),
+                             data.get("robot_model") if isinstance(data.get("robot_model"), str) else None)
 
 
 def _robot_terms(unc: dict, validation: dict, names: list, x_name: str, y_name: str) -> tuple:
