@@ -44,7 +44,7 @@ DEFAULT_CONFIDENCE = 0.99
 NOISE_RATIO_WARNING = 1.5
 #: Measured false alarms at 99% of checks of a robot-exact calibration with a station-cluster σ
 #: (robot_model "exact+robot") on simulated cells with independent robot errors (docs/validation/check.md).
-EXACT_ROBOT_FALSE_ALARMS = "1.5-3%"
+EXACT_ROBOT_FALSE_ALARMS = "1-2%"
 #: Parts of the cell by mount (True: eye-in-hand): what X and Y moving means.
 PARTS = {True: ("the camera on the flange", "the mask or the robot base"),
          False: ("the camera or the robot base", "the mask on the flange")}
