@@ -48,14 +48,17 @@ from __future__ import annotations
 
 import numpy as np
 
-from ..lsq import cluster_covariance
+from ..lsq import MAX_NORMAL_CONDITION, cluster_covariance
 
-__all__ = ["ViewBlockCovariance", "view_scores", "COVARIANCE_METHODS", "clustered"]
+__all__ = ["ViewBlockCovariance", "view_scores", "COVARIANCE_METHODS", "clustered", "view_jackknife", "MIN_CR3_VIEWS"]
 
 #: How the covariance of the intrinsics is estimated: "cr2", the view-clustered sandwich with
-#: the CR2 correction (the default); "iid", ``σ² S⁻¹``, independent pixel errors; "vc", the
-#: variance-component model of view jitter (module docstring).
-COVARIANCE_METHODS = ("cr2", "iid", "vc")
+#: the CR2 correction (the default); "cr3", the linearised delete-one-view jackknife; "iid",
+#: ``σ² S⁻¹``, independent pixel errors; "vc", the variance-component model of view jitter
+#: (module docstring).
+COVARIANCE_METHODS = ("cr2", "cr3", "iid", "vc")
+#: The fewest views of the "cr3" jackknife (each left-out fit keeps at least two).
+MIN_CR3_VIEWS = 3
 
 
 class ViewBlockCovariance:
@@ -187,15 +190,48 @@ def clustered(cov: ViewBlockCovariance, models, a: np.ndarray, poses: np.ndarray
 
     "cr2": the view-clustered sandwich with the CR2 correction (module docstring); "vc": the
     variance-component model of view jitter; with fewer views than intrinsics + 1 (the
-    sandwich's rank is at most K − 1) both keep "iid".
+    sandwich's rank is at most K − 1) both keep "iid". "cr3": the linearised delete-one-view
+    jackknife (:func:`view_jackknife`), from MIN_CR3_VIEWS views.
     """
-    if method == "iid" or cov.n_views <= cov.n_intrinsics:
+    few = cov.n_views < MIN_CR3_VIEWS if method == "cr3" else cov.n_views <= cov.n_intrinsics
+    if method == "iid" or few:
         return cov.iid()
     scores, blocks = view_scores(models, a, poses, cov.V_inv)
+    if method == "cr3":
+        jack = view_jackknife(cov, scores, blocks)
+        return cov.iid() if jack is None else cov.with_intrinsics(jack, method)
     sandwich = cluster_covariance(scores, blocks, correction="cr2")
     if method == "vc":
         return cov.with_intrinsics(_view_jitter(cov, blocks, sandwich), method)
     return cov.with_intrinsics(0.5 * (sandwich + sandwich.T), method)
+
+
+def view_jackknife(cov: ViewBlockCovariance, scores: np.ndarray, blocks: np.ndarray) -> np.ndarray | None:
+    """``Σ_aa`` of CR3, the linearised delete-one-view jackknife (module docstring), (P, P).
+
+    ``(K − 1)/K Σ_k (δ_k − δ̄)(δ_k − δ̄)ᵀ``, ``δ_k = (S − S_k)⁻¹ g_k`` (the Gauss-Newton step of
+    the intrinsics when view k is left out, :func:`calib.lsq.cluster_covariance`). Its rank is
+    at most K − 1: with fewer views than intrinsics + 1 the directions it leaves at zero keep
+    the iid variance (in the metric of ``σ² S⁻¹``: its eigenvalues there below 1 among the
+    P − K + 1 smallest are raised to 1). None when leaving some view out leaves the intrinsics
+    undetermined (``S − S_k`` near-singular): no jackknife exists.
+    """
+    S = blocks.sum(axis=0)
+    for Sk in blocks:
+        d = 1.0 / np.sqrt(np.maximum(np.diag(S - Sk), 1e-300))
+        if np.linalg.cond((S - Sk) * np.outer(d, d)) > MAX_NORMAL_CONDITION:
+            return None
+    jack = cluster_covariance(scores, blocks, correction="jackknife")
+    jack = 0.5 * (jack + jack.T)
+    P, K = cov.n_intrinsics, cov.n_views
+    if K - 1 >= P:
+        return jack
+    L = np.linalg.cholesky(cov.scale * cov.S_inv)
+    Li = np.linalg.inv(L)
+    w, Q = np.linalg.eigh(Li @ jack @ Li.T)
+    w[:P - K + 1] = np.maximum(w[:P - K + 1], 1.0)
+    out = (L @ Q) * w @ (L @ Q).T
+    return 0.5 * (out + out.T)
 
 
 def _view_jitter(cov: ViewBlockCovariance, blocks: np.ndarray, sandwich: np.ndarray) -> np.ndarray:

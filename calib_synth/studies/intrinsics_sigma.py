@@ -80,6 +80,8 @@ REAL_SETS = {
                           "circles_symmetric_5x6"),
 }
 SCENARIOS = ("iid", "bent", "bent-per-view", "view-error")
+#: The covariance routes compared (:data:`calib.intrinsics.covariance.COVARIANCE_METHODS`).
+ROUTES = ("iid", "cr2", "cr3", "vc")
 NEEDS = (f"photos of the real sets (see --help; {IMAGES_IN_CHECKOUT} of a calib checkout holds some, and their mask "
          "files) or the full sets; give their parent folder as --data DIR")
 
@@ -101,22 +103,26 @@ def real_views(name: str, data: Path) -> tuple[list, list]:
     return views, [f.image for f in failures]
 
 
-def vc_sigma(res) -> dict:
-    """σ of the variance-component route ("vc", :mod:`calib.intrinsics.covariance`) of a result."""
+def route_sigma(res, method: str) -> dict:
+    """σ of the intrinsics of a result by another covariance route (:mod:`calib.intrinsics.covariance`)."""
     from calib.intrinsics.covariance import clustered
     from calib.intrinsics.model import ViewModel
 
-    models = [ViewModel(res.model, res.names, res.values, res.camera, v.p_view_mm, v.uv_px) for v in res.views]
+    models = [ViewModel(res.model, res.names, res.values, res.camera, v.p_view_mm, v.uv_px, res.board_extent)
+              for v in res.views]
     P = len(res.names)
-    cov = clustered(res.covariance_blocks, models, res.x[:P], res.x[P:].reshape(-1, 6), "vc")
+    cov = clustered(res.covariance_blocks, models, res.x[:P], res.x[P:].reshape(-1, 6), method)
     return dict(zip(res.names, np.sqrt(np.maximum(cov.intrinsics.diagonal(), 0.0)).tolist()))
 
 
-def _ratios(result) -> dict:
-    jack, vc = result.validation["sigma"], vc_sigma(result)
-    return {"cr2": {n: jack[n] / result.sigma[n] for n in TERMS},
-            "iid": {n: jack[n] / result.sigma_iid[n] for n in TERMS},
-            "vc": {n: jack[n] / vc[n] for n in TERMS}}
+def _route_sigmas(res) -> dict:
+    """{route: {term: σ}} of every route."""
+    return {k: {n: s[n] for n in TERMS} for k in ROUTES for s in [route_sigma(res, k)]}
+
+
+def _ratios(result, sigmas: dict) -> dict:
+    jack = result.validation["sigma"]
+    return {k: {n: jack[n] / sigmas[k][n] for n in TERMS} for k in ROUTES}
 
 
 def bootstrap(res, trials: int, rng) -> dict:
@@ -129,14 +135,13 @@ def bootstrap(res, trials: int, rng) -> dict:
 
     K, dist = res.camera_matrix, res.dist_coeffs
     exact = [cv2.projectPoints(v.p_view_mm, v.rvec, v.tvec, K, dist)[0].reshape(-1, 2) for v in res.views]
-    est, rep = [], {"cr2": [], "iid": [], "vc": [], "jackknife": []}
+    est, rep = [], {k: [] for k in ROUTES + ("jackknife",)}
     for _ in range(trials):
         noisy = [(v.p_view_mm, uv + rng.normal(0.0, res.sigma_px, uv.shape)) for v, uv in zip(res.views, exact)]
         r = calibrate_intrinsics(noisy, image_size=res.image_size)
         est.append([r.values[n] for n in TERMS])
-        rep["cr2"].append([r.sigma[n] for n in TERMS])
-        rep["iid"].append([r.sigma_iid[n] for n in TERMS])
-        rep["vc"].append([vc_sigma(r)[n] for n in TERMS])
+        for k, s in _route_sigmas(r).items():
+            rep[k].append([s[n] for n in TERMS])
         rep["jackknife"].append([r.validation["sigma"][n] for n in TERMS])
     sd = np.std(est, axis=0, ddof=1)
     out = {"trials": trials, "sigma_mc": dict(zip(TERMS, sd.tolist()))}
@@ -160,9 +165,10 @@ def real_rows(data, sets, min_views: int, trials: int = 0, seed: int = 0) -> lis
         res = calibrate_intrinsics(views, validation=False)
         t_fit = time.perf_counter() - t0
         res = calibrate_intrinsics(views)
+        sigmas = _route_sigmas(res)
         rows.append({"set": name, "n_views": len(views), "failed": failed, "rms_px": res.rms_px,
-                     "sigma_iid": {n: res.sigma_iid[n] for n in TERMS}, "sigma_cr2": {n: res.sigma[n] for n in TERMS},
-                     "jackknife": {n: res.validation["sigma"][n] for n in TERMS}, "ratio": _ratios(res),
+                     "default": res.covariance_blocks.method, "sigma": sigmas,
+                     "jackknife": {n: res.validation["sigma"][n] for n in TERMS}, "ratio": _ratios(res, sigmas),
                      "prediction_rms_px": res.validation["prediction_rms_px"], "fit_s": t_fit,
                      "validation_s": res.validation["time_s"], "fold": res.fold, "warnings": res.warnings})
         if trials > 0:
@@ -225,13 +231,12 @@ def mc_rows(trials: int, n_views: int, seed: int) -> list:
     g, poses = _scene(n_views, rng)
     rows = []
     for scenario in SCENARIOS:
-        est, rep = [], {"cr2": [], "iid": [], "vc": []}
+        est, rep = [], {k: [] for k in ROUTES}
         for _ in range(trials):
             res = calibrate_intrinsics(mc_views(g, poses, scenario, rng), image_size=(1280, 960), validation=False)
             est.append([res.values[n] for n in TERMS])
-            rep["cr2"].append([res.sigma[n] for n in TERMS])
-            rep["iid"].append([res.sigma_iid[n] for n in TERMS])
-            rep["vc"].append([vc_sigma(res)[n] for n in TERMS])
+            for k, s in _route_sigmas(res).items():
+                rep[k].append([s[n] for n in TERMS])
         sd = np.std(est, axis=0, ddof=1)
         row = {"scenario": scenario, "trials": trials, "n_views": n_views, "sigma_mc": dict(zip(TERMS, sd.tolist()))}
         for route, s in rep.items():
@@ -242,34 +247,37 @@ def mc_rows(trials: int, n_views: int, seed: int) -> list:
     return rows
 
 
+def _cells(ratios: dict, routes) -> str:
+    return " ".join(f"{' '.join(f'{ratios[k][n]:5.2f}' for n in TERMS):<24}" for k in routes)
+
+
 def table(data: dict) -> str:
-    lines = ["jackknife / reported sigma (fx, fy, cx, cy) on real photos; opencv model, default terms",
-             f"{'set':<20} {'views':>5} {'rms px':>7}  {'before (iid)':<27} {'after (cr2, default)':<27} "
-             f"{'vc':<27} {'predict px':>10} {'valid. s':>8}  valid radius px"]
+    head = " ".join(f"{k:<24}" for k in ROUTES)
+    lines = ["jackknife / reported sigma (fx, fy, cx, cy) on real photos; opencv model, calib's defaults",
+             f"{'set':<20} {'views':>5} {'rms px':>7} {'default':>7}  {head} {'predict px':>10} {'valid. s':>8}  "
+             "valid radius px"]
     for r in data["real"]:
         if "skipped" in r:
             lines.append(f"{r['set']:<20} {r['n_views']:>5}  skipped: {r['skipped']}")
             continue
-        f = {k: " ".join(f"{r['ratio'][k][n]:6.2f}" for n in TERMS) for k in ("iid", "cr2", "vc")}
         fold = f"{r['fold']['px'][0]:.0f} ({r['fold']['corners_beyond']} corners beyond)" if r["fold"]["folds"] \
             else "no fold"
-        lines.append(f"{r['set']:<20} {r['n_views']:>5} {r['rms_px']:7.3f}  {f['iid']:<27} {f['cr2']:<27} "
-                     f"{f['vc']:<27} {r['prediction_rms_px']:10.3f} {r['validation_s']:8.2f}  {fold}")
+        lines.append(f"{r['set']:<20} {r['n_views']:>5} {r['rms_px']:7.3f} {r['default']:>7}  "
+                     f"{_cells(r['ratio'], ROUTES)} {r['prediction_rms_px']:10.3f} {r['validation_s']:8.2f}  {fold}")
     boot = [r for r in data["real"] if "bootstrap" in r]
     if boot:
         lines += ["", "parametric bootstrap on each set's geometry (iid noise of its sigma): sigma MC / reported",
-                  f"{'set':<20} {'trials':>6}  {'iid':<27} {'cr2 (default)':<27} {'vc':<27} {'jackknife':<27}"]
+                  f"{'set':<20} {'trials':>6}  {head} {'jackknife':<24}"]
         for r in boot:
             b = r["bootstrap"]
-            f = {k: " ".join(f"{b[f'ratio_{k}'][n]:6.2f}" for n in TERMS) for k in ("iid", "cr2", "vc", "jackknife")}
-            lines.append(f"{r['set']:<20} {b['trials']:>6}  {f['iid']:<27} {f['cr2']:<27} {f['vc']:<27} "
-                         f"{f['jackknife']:<27}")
+            f = {k: {n: b[f"ratio_{k}"][n] for n in TERMS} for k in ROUTES + ("jackknife",)}
+            lines.append(f"{r['set']:<20} {b['trials']:>6}  {_cells(f, ROUTES + ('jackknife',))}")
     if data["monte_carlo"]:
         lines += ["", "Monte Carlo: sigma MC / reported (fx, fy, cx, cy)",
-                  f"{'scenario':<13} {'trials':>6}  {'iid':<27} {'cr2 (default)':<27} {'vc':<27}"]
+                  f"{'scenario':<13} {'trials':>6}  {head}"]
         for r in data["monte_carlo"]:
-            f = {k: " ".join(f"{r[f'ratio_{k}'][n]:6.2f}" for n in TERMS) for k in ("iid", "cr2", "vc")}
-            lines.append(f"{r['scenario']:<13} {r['trials']:>6}  {f['iid']:<27} {f['cr2']:<27} {f['vc']:<27}")
+            f = {k: {n: r[f"ratio_{k}"][n] for n in TERMS} for k in ROUTES}
+            lines.append(f"{r['scenario']:<13} {r['trials']:>6}  {_cells(f, ROUTES)}")
     return "\n".join(lines)
 
 
