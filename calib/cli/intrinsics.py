@@ -53,6 +53,7 @@ from ..camera import camera_image_size, load_camera
 from ..errors import DegenerateConfigurationError, InputError, UsageError
 from ..intrinsics import MODELS, calibrate_intrinsics, parameter_names
 from ..intrinsics.compare import compare_camera_files
+from ..intrinsics.covariance import COVARIANCE_METHODS, DEFAULT_COVARIANCE
 from ..intrinsics.pictures import picture_names, projection_diff_picture, view_reprojections, write_pictures
 from ..intrinsics.solver import resolve_image_size
 from ..io import load_points, save_points, write_json
@@ -109,6 +110,10 @@ def add_parser(sub) -> None:
                    help="skip the validation: the leave-one-view-out refits (the jackknife sigma beside the "
                    "reported sigma, the prediction of a new view) and the lens-model check (two halves of the views "
                    "fitted alone and compared)")
+    p.add_argument("--covariance", choices=COVARIANCE_METHODS, default=DEFAULT_COVARIANCE,
+                   help=f"how the sigma of the intrinsics is estimated (default {DEFAULT_COVARIANCE}): cr3, the "
+                   "linearised leave-one-view-out jackknife; cr2, the view-clustered sandwich with the CR2 correction; "
+                   "iid, independent pixel errors; vc, a variance-component model of view jitter (docs/intrinsics.md)")
     p.add_argument("--distance", type=float, default=None, metavar="MM",
                    help="depth of the projection uncertainty (default: the median view distance)")
     p.add_argument("--json", metavar="OUT", help="write the result as JSON to OUT ('-' for stdout)")
@@ -212,7 +217,7 @@ def _calibrate(args, views: list, camera, from_images: bool, size):
     try:
         return calibrate_intrinsics(views, camera, model=args.model, estimate=args.estimate,
                                     robust=not args.keep_outliers, image_size=size, warp=args.warp,
-                                    validation=not args.no_validation)
+                                    covariance=args.covariance, validation=not args.no_validation)
     except DegenerateConfigurationError as exc:
         n = len(views)
         what = f"the {n} view{'s' if n != 1 else ''} of the {'images' if from_images else 'points files'}"

@@ -50,13 +50,16 @@ import numpy as np
 
 from ..lsq import MAX_NORMAL_CONDITION, cluster_covariance
 
-__all__ = ["ViewBlockCovariance", "view_scores", "COVARIANCE_METHODS", "clustered", "view_jackknife", "MIN_CR3_VIEWS"]
+__all__ = ["ViewBlockCovariance", "view_scores", "COVARIANCE_METHODS", "clustered", "view_jackknife", "MIN_CR3_VIEWS",
+           "DEFAULT_COVARIANCE"]
 
 #: How the covariance of the intrinsics is estimated: "cr2", the view-clustered sandwich with
 #: the CR2 correction (the default); "cr3", the linearised delete-one-view jackknife; "iid",
 #: ``σ² S⁻¹``, independent pixel errors; "vc", the variance-component model of view jitter
 #: (module docstring).
 COVARIANCE_METHODS = ("cr2", "cr3", "iid", "vc")
+#: The default of :func:`calib.calibrate_intrinsics` and ``calib intrinsics --covariance``.
+DEFAULT_COVARIANCE = "cr2"
 #: The fewest views of the "cr3" jackknife (each left-out fit keeps at least two).
 MIN_CR3_VIEWS = 3
 
@@ -85,6 +88,9 @@ class ViewBlockCovariance:
         self.S_inv, self.Y, self.V_inv, self.scale = S_inv, Y, V_inv, float(scale)
         self._aa = S_inv * self.scale if intrinsics is None else np.asarray(intrinsics, dtype=float)
         self.method = method
+        #: True when "cr3" was asked for but leaving some view out leaves the intrinsics
+        #: undetermined (no jackknife exists): the covariance is then the iid one.
+        self.undetermined = False
 
     def with_intrinsics(self, intrinsics: np.ndarray, method: str) -> ViewBlockCovariance:
         """The same blocks with ``Σ_aa`` replaced (module docstring)."""
@@ -199,7 +205,11 @@ def clustered(cov: ViewBlockCovariance, models, a: np.ndarray, poses: np.ndarray
     scores, blocks = view_scores(models, a, poses, cov.V_inv)
     if method == "cr3":
         jack = view_jackknife(cov, scores, blocks)
-        return cov.iid() if jack is None else cov.with_intrinsics(jack, method)
+        if jack is None:
+            out = cov.iid()
+            out.undetermined = True
+            return out
+        return cov.with_intrinsics(jack, method)
     sandwich = cluster_covariance(scores, blocks, correction="cr2")
     if method == "vc":
         return cov.with_intrinsics(_view_jitter(cov, blocks, sandwich), method)

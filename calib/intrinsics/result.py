@@ -181,7 +181,8 @@ class IntrinsicsResult:
     @property
     def sigma(self) -> dict:
         """The standard deviation of each estimated intrinsic (its own unit), from
-        :attr:`covariance_blocks` (by default the view-clustered sandwich)."""
+        :attr:`covariance_blocks` (by default the view-clustered estimate, ``covariance`` of
+        :func:`calib.calibrate_intrinsics`)."""
         sd = np.sqrt(np.maximum(self.covariance_blocks.intrinsics.diagonal(), 0.0))
         return dict(zip(self.names, sd.tolist()))
 
@@ -305,12 +306,14 @@ class IntrinsicsResult:
         s, iid = self.sigma, self.sigma_iid
         cov = self.covariance_blocks
         if cov.method != "iid":
-            what = "view-clustered sandwich, CR2" if cov.method == "cr2" else "variance components, view jitter"
+            what = {"cr2": "view-clustered sandwich, CR2", "cr3": "linearised leave-one-view-out jackknife, CR3",
+                    "vc": "variance components, view jitter"}[cov.method]
             lines = [f"  sigma ({what}): " + "  ".join(f"{n} {s[n]:.2g}" for n in self.names),
                      "  sigma if pixel errors were independent: " + "  ".join(f"{n} {iid[n]:.2g}" for n in self.names)]
         else:
             why = f": {cov.n_views} views are too few for the view-clustered sandwich" \
                 if cov.n_views <= cov.n_intrinsics else ""
+            why = ": leaving one view out leaves the intrinsics undetermined" if cov.undetermined else why
             lines = [f"  sigma (independent pixel errors{why})"]
         if self.validation is not None and "skipped" in self.validation:
             lines.append(f"  leave-one-view-out validation skipped: {self.validation['skipped']}")

@@ -37,7 +37,7 @@ from ..camera.points import classify_points
 from ..checks import check_image_size
 from ..errors import DegenerateConfigurationError, InputError
 from ..lsq import MAX_NORMAL_CONDITION, schur_levenberg_marquardt, schur_step, single_threaded
-from .covariance import COVARIANCE_METHODS, ViewBlockCovariance, clustered
+from .covariance import COVARIANCE_METHODS, DEFAULT_COVARIANCE, ViewBlockCovariance, clustered
 from .crossval import CrossValidation, cross_validate_fits
 from .foldover import fold_report
 from .model import (
@@ -209,8 +209,8 @@ def _outliers(views, fit, point_index):
 
 
 def calibrate_intrinsics(views, camera: Camera | None = None, *, model: str = "opencv", estimate=None,
-                         robust: bool = True, image_size=None, warp: bool | None = None, covariance: str = "cr2",
-                         validation: bool = True) -> IntrinsicsResult:
+                         robust: bool = True, image_size=None, warp: bool | None = None,
+                         covariance: str = DEFAULT_COVARIANCE, validation: bool = True) -> IntrinsicsResult:
     """Camera intrinsics and every view's pose from many views of known points.
 
     Parameters
@@ -369,7 +369,7 @@ def cross_validate(result: IntrinsicsResult, folds: int = 2, fit_rotation: bool 
         return out
 
 
-def _calibrate(views, camera, model, estimate, robust, image_size, warp, covariance="cr2",
+def _calibrate(views, camera, model, estimate, robust, image_size, warp, covariance=DEFAULT_COVARIANCE,
                validation=True) -> IntrinsicsResult:
     if camera is not None and not isinstance(camera, Camera):
         raise InputError(f"Expected `camera` to be a calib.Camera (see calib.load_camera), got {type(camera).__name__}")
