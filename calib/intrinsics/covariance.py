@@ -59,7 +59,7 @@ __all__ = ["ViewBlockCovariance", "view_scores", "COVARIANCE_METHODS", "clustere
 #: (module docstring).
 COVARIANCE_METHODS = ("cr2", "cr3", "iid", "vc")
 #: The default of :func:`calib.calibrate_intrinsics` and ``calib intrinsics --covariance``.
-DEFAULT_COVARIANCE = "cr2"
+DEFAULT_COVARIANCE = "cr3"
 #: The fewest views of the "cr3" jackknife (each left-out fit keeps at least two).
 MIN_CR3_VIEWS = 3
 

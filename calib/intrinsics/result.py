@@ -306,7 +306,7 @@ class IntrinsicsResult:
         s, iid = self.sigma, self.sigma_iid
         cov = self.covariance_blocks
         if cov.method != "iid":
-            what = {"cr2": "view-clustered sandwich, CR2", "cr3": "linearised leave-one-view-out jackknife, CR3",
+            what = {"cr2": "view-clustered sandwich, CR2", "cr3": "view-clustered, CR3: each view left out, linearised",
                     "vc": "variance components, view jitter"}[cov.method]
             lines = [f"  sigma ({what}): " + "  ".join(f"{n} {s[n]:.2g}" for n in self.names),
                      "  sigma if pixel errors were independent: " + "  ".join(f"{n} {iid[n]:.2g}" for n in self.names)]

@@ -13,7 +13,7 @@ from scipy.optimize import brentq
 
 from calib import calibrate_intrinsics as calibrate_with_defaults
 from calib.camera import Camera
-from calib.intrinsics.covariance import view_scores
+from calib.intrinsics.covariance import clustered, view_scores
 from calib.intrinsics.foldover import beyond_fold, radial_fold
 from calib.intrinsics.model import ViewModel
 from calib.intrinsics.projection import projection_sigma_px
@@ -50,7 +50,7 @@ def test_sandwich_equals_a_dense_brute_force_cr2():
     block, P̃ the hat matrix of the intrinsics with every pose projected out (Pustejovsky and Tipton)."""
     rng = np.random.default_rng(7)
     res = calibrate_intrinsics(_shared_error_views(rng, noise_px=0.1, shared_px=0.5), image_size=SIZE,
-                               validation=False)
+                               validation=False, covariance="cr2")
     assert res.covariance_blocks.method == "cr2"
     a, poses = _a_poses(res)
     parts = []
@@ -99,24 +99,27 @@ def test_clustered_blocks_match_their_dense_form_and_drive_the_projection_sigma(
 
 
 def test_sandwich_holds_in_a_monte_carlo_of_iid_noise():
-    """An adequate model with independent noise: the CR2 σ (and the iid σ) match the spread of the
-    estimates over 60 trials (sampling error of σ MC about 9 %)."""
+    """An adequate model with independent noise: the CR2 σ, the CR3 σ (the default) and the iid σ
+    match the spread of the estimates over 60 trials (sampling error of σ MC about 9 %)."""
     rng = np.random.default_rng(3)
     poses = [random_pose(rng) for _ in range(12)]
     p = board()
     exact = [project("opencv", T, p) for T in poses]
-    est, rep, rep_iid = [], [], []
+    terms = ("fx", "fy", "cx", "cy")
+    est, rep = [], {"cr2": [], "cr3": [], "iid": []}
     for _ in range(60):
         res = calibrate_intrinsics([(p, uv + rng.normal(0, 0.3, uv.shape)) for uv in exact], image_size=SIZE,
-                                   validation=False)
-        est.append([res.values[n] for n in ("fx", "fy", "cx", "cy")])
-        rep.append([res.sigma[n] for n in ("fx", "fy", "cx", "cy")])
-        rep_iid.append([res.sigma_iid[n] for n in ("fx", "fy", "cx", "cy")])
+                                   validation=False, covariance="cr2")
+        est.append([res.values[n] for n in terms])
+        rep["cr2"].append([res.sigma[n] for n in terms])
+        rep["iid"].append([res.sigma_iid[n] for n in terms])
+        a, poses_fit = _a_poses(res)
+        cr3 = clustered(res.covariance_blocks, _models(res), a, poses_fit, "cr3").intrinsics.diagonal()
+        rep["cr3"].append(np.sqrt(cr3[:4]))
     mc = np.std(est, axis=0, ddof=1)
-    ratio = mc / np.sqrt(np.mean(np.square(rep), axis=0))
-    ratio_iid = mc / np.sqrt(np.mean(np.square(rep_iid), axis=0))
-    assert np.all((ratio > 0.75) & (ratio < 1.3)), ratio
-    assert np.all((ratio_iid > 0.75) & (ratio_iid < 1.3)), ratio_iid
+    for route, s in rep.items():
+        ratio = mc / np.sqrt(np.mean(np.square(s), axis=0))
+        assert np.all((ratio > 0.75) & (ratio < 1.3)), (route, ratio)
 
 
 def test_jackknife_refits_equal_fits_from_scratch_and_the_one_step_is_close():
@@ -180,7 +183,9 @@ def test_validation_off_and_too_few_views():
     vs = _shared_error_views(rng, n_views=4)
     res = calibrate_intrinsics(vs, image_size=SIZE, validation=False)
     assert res.validation is None and "validation" not in res.to_dict()
-    # 4 views, 8 intrinsics: too few clusters for the sandwich, which keeps the iid σ
+    assert res.covariance_blocks.method == "cr3"  # the jackknife, completed by the iid σ (test_intrinsics_cr3.py)
+    # 4 views, 8 intrinsics: too few clusters for the CR2 sandwich, which keeps the iid σ
+    res = calibrate_intrinsics(vs, image_size=SIZE, validation=False, covariance="cr2")
     assert res.covariance_blocks.method == "iid" and res.sigma == res.sigma_iid
     res = calibrate_intrinsics(vs[:2], image_size=SIZE, estimate="k1")
     assert "skipped" in res.validation and "skipped" in res.summary()
@@ -200,7 +205,7 @@ def test_cli_no_validation(tmp_path):
 
     d = json.loads((tmp_path / "a.json").read_text())
     assert set(d["validation"]["sigma"]) == set(d["estimated"]) and d["validation"]["time_s"] > 0
-    assert d["uncertainty"]["method"] == "cr2" and set(d["uncertainty"]["sigma_iid"]) == set(d["estimated"])
+    assert d["uncertainty"]["method"] == "cr3" and set(d["uncertainty"]["sigma_iid"]) == set(d["estimated"])
     out = run_calib(*base, "--no-validation", "--json", tmp_path / "b.json", cwd=tmp_path)
     assert out.returncode == 0 and "jackknife" not in out.stdout
     assert "validation" not in json.loads((tmp_path / "b.json").read_text())
@@ -297,7 +302,7 @@ def left_views():
 
 
 def test_left_photos_sigma_holds_against_the_jackknife(left_views):
-    """The iid σ of cx is 3.4 times too small against the jackknife; the CR2 σ is within 0.5-2."""
+    """The iid σ of cx is 3.4 times too small against the jackknife; the CR3 σ (the default) is within 0.5-2."""
     res = calibrate_intrinsics(left_views)
     ratio = res.validation["ratio"]
     assert all(0.5 <= ratio[n] <= 2 for n in ("fx", "fy", "cx", "cy")), ratio
@@ -322,7 +327,7 @@ def test_variance_component_route_is_its_formula():
     rng = np.random.default_rng(12)
     vs = _shared_error_views(rng, noise_px=0.1, shared_px=0.5)
     res = calibrate_intrinsics(vs, image_size=SIZE, covariance="vc", validation=False)
-    cr2 = calibrate_intrinsics(vs, image_size=SIZE, validation=False)
+    cr2 = calibrate_intrinsics(vs, image_size=SIZE, validation=False, covariance="cr2")
     assert res.covariance_blocks.method == "vc"
     a, poses = _a_poses(res)
     _, Sk = view_scores(_models(res), a, poses, res.covariance_blocks.V_inv)
