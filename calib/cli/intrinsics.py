@@ -34,10 +34,11 @@ fit the data. --compare A.yml B.yml instead compares two camera files of one ima
 projection difference over the image (the implied rotation between the two camera frames fitted,
 unless --no-fit-rotation), as a summary, --json and a --plot picture (projection_diff.png).
 
-The reported sigma is the view-clustered sandwich (it holds when errors are shared within a
-view); the summary and the JSON give beside it the sigma of independent pixel errors and the
-leave-one-view-out jackknife, with the prediction of a new view (--no-validation skips the
-refits), and the valid radius of the distortion where it folds over.
+The reported sigma is view-clustered (--covariance; by default cr3, the linearised
+leave-one-view-out jackknife: it holds when errors are shared within a view and when a few
+views pull hard on the fit); the summary and the JSON give beside it the sigma of independent
+pixel errors and the leave-one-view-out jackknife (refitted), with the prediction of a new view
+(--no-validation skips the refits), and the valid radius of the distortion where it folds over.
 """
 
 from __future__ import annotations
@@ -112,8 +113,9 @@ def add_parser(sub) -> None:
                    "fitted alone and compared)")
     p.add_argument("--covariance", choices=COVARIANCE_METHODS, default=DEFAULT_COVARIANCE,
                    help=f"how the sigma of the intrinsics is estimated (default {DEFAULT_COVARIANCE}): cr3, the "
-                   "linearised leave-one-view-out jackknife; cr2, the view-clustered sandwich with the CR2 correction; "
-                   "iid, independent pixel errors; vc, a variance-component model of view jitter (docs/intrinsics.md)")
+                   "linearised leave-one-view-out jackknife (view-clustered); cr2, the view-clustered sandwich with "
+                   "the CR2 correction; iid, independent pixel errors; vc, a variance-component model of view jitter "
+                   "(docs/intrinsics.md)")
     p.add_argument("--distance", type=float, default=None, metavar="MM",
                    help="depth of the projection uncertainty (default: the median view distance)")
     p.add_argument("--json", metavar="OUT", help="write the result as JSON to OUT ('-' for stdout)")

@@ -28,12 +28,30 @@ eliminates it)::
 
 with ``u_k = (I − S_k S⁻¹)^(−1/2) g_k``, Bell and McCaffrey's CR2 correction for the pull of
 each view on the fit (:func:`calib.lsq.cluster_covariance`): unbiased when the errors are in
-fact independent, and growing with the errors shared within views. The poses keep their own
-part ``σ² V_k⁻¹`` and follow the intrinsics through ``Y_k``::
+fact independent, and growing with the errors shared within views.
+
+CR3, the default ("cr3"): the jackknife over the views of the linearised problem. Leaving view
+k out of the fit at its minimum moves the intrinsics by one Gauss-Newton step
+``δ_k = (S − S_k)⁻¹ g_k`` (the other poses follow; view k's own pose drops out, and
+``B_kᵀ r_k = 0`` there), and::
+
+    Σ_aa = (K − 1)/K Σ_k (δ_k − δ̄)(δ_k − δ̄)ᵀ
+
+the delete-one-cluster jackknife that MacKinnon, Nielsen and Webb ("Cluster-robust inference:
+a guide to empirical practice", J. Econometrics 2023; "Fast and reliable jackknife and bootstrap
+methods for cluster-robust inference", J. Appl. Econometrics 2023) recommend over CR1 and CR2
+with few or unequal clusters: a view that holds a term alone pulls on the fit more than CR2's
+``(I − S_k S⁻¹)^(−1/2)`` allows for, and CR3's ``(S − S_k)⁻¹`` follows it in full. It is the
+linearisation of the leave-one-view-out validation (:mod:`calib.intrinsics.validation`, its
+"one-step" method equals it exactly), and slightly conservative with independent errors and
+few views (the Efron-Stein inequality). Its rank is at most K − 1: with fewer views than
+intrinsics + 1 the directions it leaves at zero keep the iid variance (:func:`view_jackknife`).
+
+The poses keep their own part ``σ² V_k⁻¹`` and follow the intrinsics through ``Y_k``::
 
     Σ_ab_k = −Σ_aa Y_k,   Σ_bb_kl = δ_kl σ² V_k⁻¹ + Y_kᵀ Σ_aa Y_l
 
-(the same blocks, with ``σ² S⁻¹`` replaced by the sandwich's ``Σ_aa``).
+(the same blocks, with ``σ² S⁻¹`` replaced by the clustered ``Σ_aa``).
 
 A variance-component model, the route compared with it ("vc"): each view sees intrinsics
 perturbed by its own ``u_k ~ N(0, τ² K S⁻¹)`` (a jitter of the size of one view's own
@@ -53,14 +71,15 @@ from ..lsq import MAX_NORMAL_CONDITION, cluster_covariance
 __all__ = ["ViewBlockCovariance", "view_scores", "COVARIANCE_METHODS", "clustered", "view_jackknife", "MIN_CR3_VIEWS",
            "DEFAULT_COVARIANCE"]
 
-#: How the covariance of the intrinsics is estimated: "cr2", the view-clustered sandwich with
-#: the CR2 correction (the default); "cr3", the linearised delete-one-view jackknife; "iid",
+#: How the covariance of the intrinsics is estimated: "cr3", the linearised delete-one-view
+#: jackknife (the default); "cr2", the view-clustered sandwich with the CR2 correction; "iid",
 #: ``σ² S⁻¹``, independent pixel errors; "vc", the variance-component model of view jitter
 #: (module docstring).
 COVARIANCE_METHODS = ("cr2", "cr3", "iid", "vc")
 #: The default of :func:`calib.calibrate_intrinsics` and ``calib intrinsics --covariance``.
 DEFAULT_COVARIANCE = "cr3"
-#: The fewest views of the "cr3" jackknife (each left-out fit keeps at least two).
+#: The fewest views of the "cr3" jackknife (each left-out fit keeps at least two); it also needs
+#: at least as many views as intrinsics (:func:`clustered`).
 MIN_CR3_VIEWS = 3
 
 
@@ -197,9 +216,13 @@ def clustered(cov: ViewBlockCovariance, models, a: np.ndarray, poses: np.ndarray
     "cr2": the view-clustered sandwich with the CR2 correction (module docstring); "vc": the
     variance-component model of view jitter; with fewer views than intrinsics + 1 (the
     sandwich's rank is at most K − 1) both keep "iid". "cr3": the linearised delete-one-view
-    jackknife (:func:`view_jackknife`), from MIN_CR3_VIEWS views.
+    jackknife (:func:`view_jackknife`), with at least as many views as intrinsics (its rank K − 1
+    then misses one direction at most) and MIN_CR3_VIEWS; with fewer, "iid": a jackknife of a
+    few views over-states the spread many times (the Efron-Stein inequality; 7× for fx with 3
+    views of 8 intrinsics and independent errors, docs/validation/intrinsics-sigma.md).
     """
-    few = cov.n_views < MIN_CR3_VIEWS if method == "cr3" else cov.n_views <= cov.n_intrinsics
+    P, K = cov.n_intrinsics, cov.n_views
+    few = K < max(P, MIN_CR3_VIEWS) if method == "cr3" else K <= P
     if method == "iid" or few:
         return cov.iid()
     scores, blocks = view_scores(models, a, poses, cov.V_inv)
@@ -223,8 +246,9 @@ def view_jackknife(cov: ViewBlockCovariance, scores: np.ndarray, blocks: np.ndar
     the intrinsics when view k is left out, :func:`calib.lsq.cluster_covariance`). Its rank is
     at most K − 1: with fewer views than intrinsics + 1 the directions it leaves at zero keep
     the iid variance (in the metric of ``σ² S⁻¹``: its eigenvalues there below 1 among the
-    P − K + 1 smallest are raised to 1). None when leaving some view out leaves the intrinsics
-    undetermined (``S − S_k`` near-singular): no jackknife exists.
+    P − K + 1 smallest are raised to 1; one with K = P views, as :func:`clustered` uses it).
+    None when leaving some view out leaves the intrinsics undetermined (``S − S_k``
+    near-singular): no jackknife exists.
     """
     S = blocks.sum(axis=0)
     for Sk in blocks:

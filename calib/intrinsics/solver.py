@@ -243,11 +243,12 @@ def calibrate_intrinsics(views, camera: Camera | None = None, *, model: str = "o
         y), fitted flat (with a warning) where the views do not determine the warp; True: the
         views must be so; False: the board is taken as flat (OpenCV's model, as
         cv2.calibrateCamera).
-    covariance : {"cr2", "iid", "vc"}
-        How the covariance of the intrinsics is estimated: "cr2" (default), the view-clustered
-        sandwich with the CR2 correction, which holds when errors are shared within views;
-        "iid", ``σ² (JᵀJ)⁻¹`` of independent pixel errors (the result keeps it too); "vc", a
-        variance-component model of view jitter (:mod:`calib.intrinsics.covariance`).
+    covariance : {"cr3", "cr2", "iid", "vc"}
+        How the covariance of the intrinsics is estimated (:mod:`calib.intrinsics.covariance`):
+        "cr3" (default), the linearised delete-one-view jackknife, which holds when errors are
+        shared within views and when a few views pull hard on the fit; "cr2", the view-clustered
+        sandwich with the CR2 correction; "iid", ``σ² (JᵀJ)⁻¹`` of independent pixel errors (the
+        result keeps it too); "vc", a variance-component model of view jitter.
     validation : bool
         Refit with each view left out: the jackknife σ beside the reported σ, and the
         prediction of a left-out view (:mod:`calib.intrinsics.validation`; ``result.validation``);

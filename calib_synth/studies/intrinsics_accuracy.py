@@ -14,8 +14,10 @@ per intrinsic, the RMSE over the trials over the Cramer-Rao bound at the truth,
 sqrt(diag((J^T J)^-1)) sigma with J the Jacobian of all the projections with respect to the
 intrinsics and every pose (the projection Jacobians of calib.intrinsics.projection: OpenCV's
 cv2.projectPoints, calib.extrinsics.ProjectionModel for tsai), goal at most 1.10; and the
-observed standard deviation of the estimates over the solver's reported sigma (the RMS over
-the trials of sqrt(diag(cov))), goal 0.8-1.25. The same ratio for the projection: the point at
+observed standard deviation of the estimates over the solver's model sigma, sigma^2 (J^T J)^-1
+of independent pixel errors (covariance="iid"; the RMS over the trials of sqrt(diag(cov))),
+goal 0.8-1.25. (The default sigma is view-clustered, which these views of independent noise
+do not need; intrinsics-sigma measures it.) The same ratio for the projection: the point at
 the views' median depth on the ray of the image centre and of the corner where the predicted
 sigma is largest, held fixed in the views' frames (true poses), reprojected through each
 trial's intrinsics and poses and averaged over the views; its observed worst-direction sigma
@@ -161,7 +163,7 @@ def run_case(model: str, target: str, n_views: int, trials: int, sigma_px: float
     exact = [camera.project(p_view @ T[:3, :3].T + T[:3, 3]) for T in poses]
     truth = intrinsic_values(camera, model, names)
     res = calibrate_intrinsics([(p_view, uv) for uv in exact], camera, model=model, estimate=names,
-                               image_size=IMAGE_SIZE, warp=False, validation=False)
+                               image_size=IMAGE_SIZE, warp=False, covariance="iid", validation=False)
     est0 = np.array([res.values[n] for n in names])
     rel = np.abs(est0 - truth) / np.abs(truth)
     bound, cov_true = crlb(camera, model, names, p_view, poses, sigma_px)
@@ -172,7 +174,7 @@ def run_case(model: str, target: str, n_views: int, trials: int, sigma_px: float
         noisy = [(p_view, uv + rng.normal(0.0, sigma_px, uv.shape)) for uv in exact]
         try:
             r = calibrate_intrinsics(noisy, camera, model=model, estimate=names, image_size=IMAGE_SIZE, warp=False,
-                                     validation=False)
+                                     covariance="iid", validation=False)
         except Exception:  # noqa: BLE001 - a failed trial is counted, not fatal
             failures += 1
             continue

@@ -37,7 +37,7 @@ def test_the_halves_are_the_calibrations_of_their_views_alone():
     noisy = [(p, uv + rng.normal(0, 0.3, uv.shape)) for p, uv in vs]
     r = calibrate_intrinsics(noisy, image_size=SIZE, validation=False, warp=False)
     camera, cov = refit_views(r, [0, 2, 4, 6])
-    alone = calibrate_intrinsics(noisy[0::2], image_size=SIZE, validation=False, warp=False)
+    alone = calibrate_intrinsics(noisy[0::2], image_size=SIZE, validation=False, warp=False, covariance="iid")
     names = r.names
     assert np.allclose(intrinsic_values(camera, "opencv", names), intrinsic_values(alone.camera, "opencv", names),
                        rtol=1e-7, atol=1e-9)

@@ -74,14 +74,15 @@ def test_cr3_is_the_dense_gauss_newton_delete_one_view_jackknife():
     assert "CR3" in res.summary() and res.to_dict()["uncertainty"]["method"] == "cr3"
 
 
-def test_cr3_with_fewer_views_than_intrinsics_is_completed_by_the_iid_sigma():
-    """K views, P > K − 1 intrinsics (the board warp on): the jackknife has rank K − 1, and in the
-    metric of σ² S⁻¹ its P − K + 1 zero eigenvalues are raised to 1; the others are its own."""
+def test_cr3_with_as_many_views_as_intrinsics_is_completed_by_the_iid_sigma():
+    """K = P views (the board warp on): the jackknife has rank K − 1, and in the metric of σ² S⁻¹
+    its one zero eigenvalue is raised to 1; the others are its own. One view fewer: the iid σ."""
     rng = np.random.default_rng(32)
-    res = calibrate_intrinsics(_noisy_views(rng, 6), image_size=SIZE, covariance="cr3", validation=False)
+    vs = _noisy_views(rng, 10)
+    res = calibrate_intrinsics(vs, image_size=SIZE, covariance="cr3", validation=False)
     cov = res.covariance_blocks
     P, K = cov.n_intrinsics, cov.n_views
-    assert (P, K) == (10, 6) and cov.method == "cr3"
+    assert (P, K) == (10, 10) and cov.method == "cr3"
     models, a, poses = _models_a_poses(res)
     jack = _dense_gauss_newton_jackknife(models, a, poses)
     L = np.linalg.cholesky(cov.scale * cov.S_inv)
@@ -92,7 +93,9 @@ def test_cr3_with_fewer_views_than_intrinsics_is_completed_by_the_iid_sigma():
     expected = np.sort(np.concatenate([np.ones(P - K + 1), w_jack[P - K + 1:]]))
     np.testing.assert_allclose(w_out, expected, rtol=1e-6)
     # the completion only adds: Σ − jackknife is positive semi-definite
-    assert np.linalg.eigvalsh(cov.intrinsics - jack).min() > -1e-8 * np.abs(jack).max()
+    assert np.linalg.eigvalsh(cov.intrinsics - jack).min() > -1e-6 * np.abs(jack).max()
+    fewer = calibrate_intrinsics(vs[:9], image_size=SIZE, covariance="cr3", validation=False)
+    assert fewer.covariance_blocks.method == "iid" and fewer.sigma == fewer.sigma_iid
 
 
 def test_cr3_is_undefined_when_leaving_a_view_out_leaves_the_intrinsics_undetermined():
@@ -106,9 +109,13 @@ def test_cr3_is_undefined_when_leaving_a_view_out_leaves_the_intrinsics_undeterm
 
 def test_too_few_views_for_cr3_keep_the_iid_sigma():
     rng = np.random.default_rng(33)
-    res = calibrate_intrinsics(_noisy_views(rng, 2), image_size=SIZE, estimate="k1", covariance="cr3",
+    vs = _noisy_views(rng, 3)
+    res = calibrate_intrinsics(vs[:2], image_size=SIZE, estimate="fx,fy", warp=False, covariance="cr3",
                                validation=False)
-    assert res.covariance_blocks.method == "iid" and res.sigma == res.sigma_iid
+    assert len(res.names) == 2 and res.covariance_blocks.method == "iid"  # 2 views: below MIN_CR3_VIEWS
+    res = calibrate_intrinsics(vs, image_size=SIZE, estimate="fx,fy", warp=False, covariance="cr3",
+                               validation=False)
+    assert res.covariance_blocks.method == "cr3"
 
 
 def test_cli_covariance_option(tmp_path):

@@ -183,9 +183,7 @@ def test_validation_off_and_too_few_views():
     vs = _shared_error_views(rng, n_views=4)
     res = calibrate_intrinsics(vs, image_size=SIZE, validation=False)
     assert res.validation is None and "validation" not in res.to_dict()
-    assert res.covariance_blocks.method == "cr3"  # the jackknife, completed by the iid σ (test_intrinsics_cr3.py)
-    # 4 views, 8 intrinsics: too few clusters for the CR2 sandwich, which keeps the iid σ
-    res = calibrate_intrinsics(vs, image_size=SIZE, validation=False, covariance="cr2")
+    # 4 views, 8 intrinsics: too few clusters for the sandwich and the jackknife, which keep the iid σ
     assert res.covariance_blocks.method == "iid" and res.sigma == res.sigma_iid
     res = calibrate_intrinsics(vs[:2], image_size=SIZE, estimate="k1")
     assert "skipped" in res.validation and "skipped" in res.summary()

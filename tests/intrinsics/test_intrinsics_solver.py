@@ -153,7 +153,7 @@ def test_schur_step_and_covariance_equal_the_dense_solution():
     np.testing.assert_allclose(np.concatenate([da, db.ravel()]), dense, rtol=1e-7, atol=1e-10)
     cov, _ = covariance_of(blocks, names, 0.5)
     np.testing.assert_allclose(cov, 0.25 * np.linalg.inv(N), rtol=1e-6, atol=1e-12 * np.abs(cov).max())
-    res = calibrate_intrinsics(noisy, OPENCV_START, warp=False)
+    res = calibrate_intrinsics(noisy, OPENCV_START, warp=False, covariance="iid")
     J, r = _dense([ViewModel("opencv", names, fixed, OPENCV_START, p, uv) for p, uv in noisy], res.x[:8],
                   res.x[8:].reshape(-1, 6))
     sigma2 = r @ r / (len(r) - len(res.x))
