@@ -9,19 +9,20 @@ poses (15-40 deg about an in-plane axis, any spin, 450-650 mm away, every point 
 (a) Noise-free: calib.intrinsics.calibrate_intrinsics on the exact pixels; the largest
 relative error of the intrinsics, |estimate - truth| / |truth| (goal: every one within 1e-9).
 
-(b) --trials copies with Gaussian pixel noise (--sigma, default 0.3 px) of the same views:
-per intrinsic, the RMSE over the trials over the Cramer-Rao bound at the truth,
-sqrt(diag((J^T J)^-1)) sigma with J the Jacobian of all the projections with respect to the
-intrinsics and every pose (the projection Jacobians of calib.intrinsics.projection: OpenCV's
+(b) --trials copies with Gaussian pixel noise (--sigma, default 0.3 px) of the same views: per
+intrinsic, the RMSE over the trials over the Cramer-Rao bound at the truth,
+sqrt(diag((J^T J)^-1)) sigma with J the Jacobian of all the projections with respect to the intrinsics and
+every pose (the projection Jacobians of calib.intrinsics.projection: OpenCV's
 cv2.projectPoints, calib.extrinsics.ProjectionModel for tsai), goal at most 1.10; and the
 observed standard deviation of the estimates over the solver's model sigma, sigma^2 (J^T J)^-1
 of independent pixel errors (covariance="iid"; the RMS over the trials of sqrt(diag(cov))),
-goal 0.8-1.25. (The default sigma is view-clustered, which these views of independent noise
-do not need; intrinsics-sigma measures it.) The same ratio for the projection: the point at
-the views' median depth on the ray of the image centre and of the corner where the predicted
-sigma is largest, held fixed in the views' frames (true poses), reprojected through each
-trial's intrinsics and poses and averaged over the views; its observed worst-direction sigma
-over the trials over the RMS of the reported calib.intrinsics.projection_sigma_px.
+goal 0.8-1.25. (The default sigma is view-clustered, which these views of independent noise do
+not need; intrinsics-sigma measures it; --covariance cr3 shows it here.) The same ratio for the
+projection: the point at the views' median depth on the ray of the image centre and of the
+corner where the predicted sigma is largest, held fixed in the views' frames (true poses),
+reprojected through each trial's intrinsics and poses and averaged over the views; its observed
+worst-direction sigma over the trials over the RMS of the reported
+calib.intrinsics.projection_sigma_px.
 """
 
 from __future__ import annotations
@@ -153,7 +154,7 @@ def worst_sigma(e: np.ndarray) -> float:
     return float(np.sqrt(np.linalg.eigvalsh(d.T @ d / max(len(d) - 1, 1))[-1]))
 
 
-def run_case(model: str, target: str, n_views: int, trials: int, sigma_px: float, rng) -> dict:
+def run_case(model: str, target: str, n_views: int, trials: int, sigma_px: float, rng, covariance: str = "iid") -> dict:
     from calib.intrinsics.projection import intrinsic_values, projection_sigma_px
     from calib.intrinsics.solver import calibrate_intrinsics
 
@@ -174,7 +175,7 @@ def run_case(model: str, target: str, n_views: int, trials: int, sigma_px: float
         noisy = [(p_view, uv + rng.normal(0.0, sigma_px, uv.shape)) for uv in exact]
         try:
             r = calibrate_intrinsics(noisy, camera, model=model, estimate=names, image_size=IMAGE_SIZE, warp=False,
-                                     covariance="iid", validation=False)
+                                     covariance=covariance, validation=False)
         except Exception:  # noqa: BLE001 - a failed trial is counted, not fatal
             failures += 1
             continue
@@ -209,11 +210,11 @@ def run_case(model: str, target: str, n_views: int, trials: int, sigma_px: float
 
 
 def intrinsics_accuracy(trials: int = 200, sigma_px: float = 0.3, views=VIEW_COUNTS, models=MODELS,
-                        targets=TARGETS, seed: int = 0) -> dict:
+                        targets=TARGETS, seed: int = 0, covariance: str = "iid") -> dict:
     """Run every case (module docstring); returns the JSON document."""
     rng = np.random.default_rng(seed)
     with limited_threads(1):
-        cases = [run_case(m, t, k, trials, sigma_px, rng) for m in models for t in targets for k in views]
+        cases = [run_case(m, t, k, trials, sigma_px, rng, covariance) for m in models for t in targets for k in views]
     ratios = [p["rmse_over_crlb"] for c in cases for p in c["parameters"].values()]
     sig = [p["observed_over_predicted"] for c in cases for p in c["parameters"].values()]
     sig += [p["observed_over_predicted"] for c in cases for p in c["projection"].values()]
@@ -229,12 +230,12 @@ def intrinsics_accuracy(trials: int = 200, sigma_px: float = 0.3, views=VIEW_COU
     ]
     return {"study": NAME, "date": datetime.datetime.now(datetime.timezone.utc).isoformat(timespec="seconds"),
             "load_average": load_average(), "trials": trials, "sigma_px": sigma_px, "seed": seed,
-            "image_size": list(IMAGE_SIZE), "cases": cases, "goals": goals}
+            "covariance": covariance, "image_size": list(IMAGE_SIZE), "cases": cases, "goals": goals}
 
 
 def table(data: dict) -> str:
     lines = [f"intrinsics-accuracy: {data['trials']} trials, pixel noise {data['sigma_px']} px, seed {data['seed']}, "
-             f"load average {data['load_average']}",
+             f"sigma {data['covariance']}, load average {data['load_average']}",
              "case                          param    noise-free   RMSE/CRLB   obs/pred sigma"]
     for c in data["cases"]:
         head = f"{c['model']:6s} {c['target']:12s} {c['views']:2d} views"
@@ -260,6 +261,8 @@ def add_parser(sub) -> None:
     p.add_argument("--sigma", type=float, default=0.3, metavar="PX", help="pixel noise sigma, px (default 0.3)")
     p.add_argument("--views", type=int_list, default=list(VIEW_COUNTS), metavar="K1,K2,...",
                    help="numbers of views (default 3,10,40)")
+    p.add_argument("--covariance", choices=("iid", "cr2", "cr3", "vc"), default="iid",
+                   help="the predicted sigma: iid (default), the model sigma the bound is; or a view-clustered one")
     add_seed(p)
     add_json(p)
 
@@ -267,7 +270,8 @@ def add_parser(sub) -> None:
 def run(args) -> int:
     if not args.sigma > 0:
         fail(f"--sigma must be a number > 0, got {args.sigma}")
-    data = intrinsics_accuracy(trials=args.trials, sigma_px=args.sigma, views=args.views, seed=args.seed)
+    data = intrinsics_accuracy(trials=args.trials, sigma_px=args.sigma, views=args.views, seed=args.seed,
+                               covariance=args.covariance)
     print_table(table(data), args)
     emit_json(data, args.json)
     return 0
