@@ -48,3 +48,22 @@ def test_intrinsics_warp_study_recovers_the_bend_and_counts_false_rejections(tmp
     bad = subprocess.run([sys.executable, "-m", "calib_synth.study", "intrinsics-warp", "--bow", "1"], cwd=REPO,
                          capture_output=True, text=True, timeout=300)
     assert bad.returncode != 0 and "--bow" in bad.stderr and "Traceback" not in bad.stderr
+
+
+def test_intrinsics_sigma_study_on_the_left_photos_and_a_small_monte_carlo():
+    """The real-set row with calib's defaults (board warp, outliers dropped): every route's σ, the
+    refitted jackknife over each, CR3 the default and within 0.5-2; and the Monte Carlo rows."""
+    proc = subprocess.run([sys.executable, "-m", "calib_synth.study", "intrinsics-sigma", "--sets", "opencv_left",
+                           "--trials", "3", "--views", "10", "--json", "-"], cwd=REPO, capture_output=True, text=True,
+                          timeout=300)
+    assert proc.returncode == 0, proc.stderr
+    data = json.loads(proc.stdout)
+    (row,) = data["real"]
+    assert row["set"] == "opencv_left" and row["n_views"] == 13 and row["default"] == "cr3"
+    assert set(row["ratio"]) == {"iid", "cr2", "cr3", "vc"}
+    for route, ratios in row["ratio"].items():
+        for n, r in ratios.items():
+            assert math.isclose(r, row["jackknife"][n] / row["sigma"][route][n], rel_tol=1e-12)
+    assert all(0.5 <= r <= 2 for r in row["ratio"]["cr3"].values()), row["ratio"]
+    assert [r["scenario"] for r in data["monte_carlo"]] == ["iid", "bent", "bent-per-view", "view-error"]
+    assert all(r["trials"] == 3 and set(r["ratio_cr3"]) == {"fx", "fy", "cx", "cy"} for r in data["monte_carlo"])
