@@ -1,7 +1,7 @@
 """The "cr3" covariance of the intrinsics, the linearised delete-one-view jackknife: against its
 definition (each view left out, one Gauss-Newton step of the dense problem without it), its
-completion by the iid σ when the views are fewer than the intrinsics + 1, and against the
-refitted jackknife of OpenCV's 13 left photos."""
+completion by the iid σ when the views are as many as the intrinsics, and the CLI option (the
+left photos against the refitted jackknife: test_intrinsics_sigma.py)."""
 
 import json
 
@@ -138,27 +138,3 @@ def test_cli_covariance_option(tmp_path):
     assert sigma["iid"] == pytest.approx(api.sigma_iid, rel=1e-9)
     bad = run_calib("intrinsics", "--points", *paths, "--image-size", "1280,960", "--covariance", "cr9", cwd=tmp_path)
     assert bad.returncode != 0 and "--covariance" in bad.stderr and "Traceback" not in bad.stderr
-
-
-def test_left_photos_cr3_sigma_holds_against_the_refitted_jackknife(left_views_defaults):
-    """OpenCV's 13 left photos with calib's defaults (board warp, outliers dropped): the CR3 σ is
-    the refitted leave-one-view-out jackknife's within 0.5-2 (measured 1.00, 1.00, 1.01, 1.00)."""
-    res = left_views_defaults
-    assert res.covariance_blocks.method == "cr3" and res.board_warp is not None
-    ratio = res.validation["ratio"]
-    assert all(0.5 <= ratio[n] <= 2 for n in TERMS), ratio
-    assert all(abs(ratio[n] - 1) < 0.1 for n in TERMS), ratio  # the linearisation holds on this set
-    assert not any("jackknife" in w for w in res.warnings)
-
-
-@pytest.fixture(scope="module")
-def left_views_defaults():
-    from pathlib import Path
-
-    from calib.targets import detect_all, load_mask, views_from_detections
-
-    folder = Path(__file__).resolve().parents[1] / "data" / "images" / "opencv_chessboard_9x6"
-    mask = load_mask(folder / "mask.yaml")
-    vs, errors = views_from_detections(detect_all(sorted(str(p) for p in folder.glob("left*.jpg")), mask), mask)
-    assert not errors and len(vs) == 13
-    return calibrate_intrinsics(vs, covariance="cr3")

@@ -20,8 +20,9 @@ from calib.intrinsics.projection import projection_sigma_px
 from calib.intrinsics.validation import jackknife_covariance, one_step_intrinsics
 from calib.io import save_points
 
-#: These are tests of the sigma routes and of the fold on a flat board, as measured in
-#: docs/validation/intrinsics-sigma.md; the board warp has its own tests (test_intrinsics_warp.py).
+#: These are tests of the sigma routes' definitions and of the fold on a flat board (the fold table of
+#: docs/validation/intrinsics-sigma.md was measured so); the left photos' σ against the jackknife is
+#: with calib's defaults, as its tables; the board warp has its own tests (test_intrinsics_warp.py).
 calibrate_intrinsics = functools.partial(calibrate_with_defaults, warp=False)
 
 
@@ -300,14 +301,23 @@ def left_views():
 
 
 def test_left_photos_sigma_holds_against_the_jackknife(left_views):
-    """The iid σ of cx is 3.4 times too small against the jackknife; the CR3 σ (the default) is within 0.5-2."""
-    res = calibrate_intrinsics(left_views)
+    """calib's defaults (board warp, outliers dropped), as docs/validation/intrinsics-sigma.md
+    measures: the iid σ of cx is 3.75 times too small against the refitted jackknife; the CR3 σ
+    (the default) is within 0.5-2 of it (1.00, 1.00, 1.01, 1.00), the CR2 σ too (1.04-1.09)."""
+    res = calibrate_with_defaults(left_views)
+    assert res.covariance_blocks.method == "cr3" and res.board_warp is not None
     ratio = res.validation["ratio"]
     assert all(0.5 <= ratio[n] <= 2 for n in ("fx", "fy", "cx", "cy")), ratio
+    assert all(abs(ratio[n] - 1) < 0.1 for n in ("fx", "fy", "cx", "cy")), ratio  # linear over one view's move
     jack = res.validation["sigma"]
     assert jack["cx"] / res.sigma_iid["cx"] > 3
+    a, poses = _a_poses(res)
+    models = [ViewModel(res.model, res.names, res.values, res.camera, v.p_view_mm, v.uv_px, res.board_extent)
+              for v in res.views]
+    cr2 = clustered(res.covariance_blocks, models, a, poses, "cr2").intrinsics.diagonal()
+    assert all(0.5 <= jack[n] / np.sqrt(cr2[i]) <= 2 for i, n in enumerate(("fx", "fy", "cx", "cy")))
     assert not any("jackknife" in w for w in res.warnings)
-    assert res.validation["prediction_rms_px"] == pytest.approx(0.189, abs=0.002)
+    assert res.validation["prediction_rms_px"] == pytest.approx(0.184, abs=0.002)
     assert res.fold == {"folds": False}
 
 
