@@ -43,9 +43,11 @@ methods for cluster-robust inference", J. Appl. Econometrics 2023) recommend ove
 with few or unequal clusters: a view that holds a term alone pulls on the fit more than CR2's
 ``(I − S_k S⁻¹)^(−1/2)`` allows for, and CR3's ``(S − S_k)⁻¹`` follows it in full. It is the
 linearisation of the leave-one-view-out validation (:mod:`calib.intrinsics.validation`, its
-"one-step" method equals it exactly), and slightly conservative with independent errors and
-few views (the Efron-Stein inequality). Its rank is at most K − 1: with fewer views than
-intrinsics + 1 the directions it leaves at zero keep the iid variance (:func:`view_jackknife`).
+"one-step" method equals it exactly), and conservative with independent errors and few views
+(the Efron-Stein inequality: the Monte Carlo spread is 0.76-0.98 of it with 10 views of 10
+intrinsics, 0.88-0.98 with 15). Its rank is at most K − 1: it needs at least as many views as
+intrinsics, the one direction it leaves at zero with K = P keeping the iid variance
+(:func:`view_jackknife`); with fewer views the covariance is the iid one (:func:`clustered`).
 
 The poses keep their own part ``σ² V_k⁻¹`` and follow the intrinsics through ``Y_k``::
 
