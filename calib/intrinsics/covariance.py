@@ -28,12 +28,32 @@ eliminates it)::
 
 with ``u_k = (I − S_k S⁻¹)^(−1/2) g_k``, Bell and McCaffrey's CR2 correction for the pull of
 each view on the fit (:func:`calib.lsq.cluster_covariance`): unbiased when the errors are in
-fact independent, and growing with the errors shared within views. The poses keep their own
-part ``σ² V_k⁻¹`` and follow the intrinsics through ``Y_k``::
+fact independent, and growing with the errors shared within views.
+
+CR3, the default ("cr3"): the jackknife over the views of the linearised problem. Leaving view
+k out of the fit at its minimum moves the intrinsics by one Gauss-Newton step
+``δ_k = (S − S_k)⁻¹ g_k`` (the other poses follow; view k's own pose drops out, and
+``B_kᵀ r_k = 0`` there), and::
+
+    Σ_aa = (K − 1)/K Σ_k (δ_k − δ̄)(δ_k − δ̄)ᵀ
+
+the delete-one-cluster jackknife that MacKinnon, Nielsen and Webb ("Cluster-robust inference:
+a guide to empirical practice", J. Econometrics 2023; "Fast and reliable jackknife and bootstrap
+methods for cluster-robust inference", J. Appl. Econometrics 2023) recommend over CR1 and CR2
+with few or unequal clusters: a view that holds a term alone pulls on the fit more than CR2's
+``(I − S_k S⁻¹)^(−1/2)`` allows for, and CR3's ``(S − S_k)⁻¹`` follows it in full. It is the
+linearisation of the leave-one-view-out validation (:mod:`calib.intrinsics.validation`, its
+"one-step" method equals it exactly), and conservative with independent errors and few views
+(the Efron-Stein inequality: the Monte Carlo spread is 0.76-0.98 of it with 10 views of 10
+intrinsics, 0.88-0.98 with 15). Its rank is at most K − 1: it needs at least as many views as
+intrinsics, the one direction it leaves at zero with K = P keeping the iid variance
+(:func:`view_jackknife`); with fewer views the covariance is the iid one (:func:`clustered`).
+
+The poses keep their own part ``σ² V_k⁻¹`` and follow the intrinsics through ``Y_k``::
 
     Σ_ab_k = −Σ_aa Y_k,   Σ_bb_kl = δ_kl σ² V_k⁻¹ + Y_kᵀ Σ_aa Y_l
 
-(the same blocks, with ``σ² S⁻¹`` replaced by the sandwich's ``Σ_aa``).
+(the same blocks, with ``σ² S⁻¹`` replaced by the clustered ``Σ_aa``).
 
 A variance-component model, the route compared with it ("vc"): each view sees intrinsics
 perturbed by its own ``u_k ~ N(0, τ² K S⁻¹)`` (a jitter of the size of one view's own
@@ -48,14 +68,21 @@ from __future__ import annotations
 
 import numpy as np
 
-from ..lsq import cluster_covariance
+from ..lsq import MAX_NORMAL_CONDITION, cluster_covariance
 
-__all__ = ["ViewBlockCovariance", "view_scores", "COVARIANCE_METHODS", "clustered"]
+__all__ = ["ViewBlockCovariance", "view_scores", "COVARIANCE_METHODS", "clustered", "view_jackknife", "MIN_CR3_VIEWS",
+           "DEFAULT_COVARIANCE"]
 
-#: How the covariance of the intrinsics is estimated: "cr2", the view-clustered sandwich with
-#: the CR2 correction (the default); "iid", ``σ² S⁻¹``, independent pixel errors; "vc", the
-#: variance-component model of view jitter (module docstring).
-COVARIANCE_METHODS = ("cr2", "iid", "vc")
+#: How the covariance of the intrinsics is estimated: "cr3", the linearised delete-one-view
+#: jackknife (the default); "cr2", the view-clustered sandwich with the CR2 correction; "iid",
+#: ``σ² S⁻¹``, independent pixel errors; "vc", the variance-component model of view jitter
+#: (module docstring).
+COVARIANCE_METHODS = ("cr2", "cr3", "iid", "vc")
+#: The default of :func:`calib.calibrate_intrinsics` and ``calib intrinsics --covariance``.
+DEFAULT_COVARIANCE = "cr3"
+#: The fewest views of the "cr3" jackknife (each left-out fit keeps at least two); it also needs
+#: at least as many views as intrinsics (:func:`clustered`).
+MIN_CR3_VIEWS = 3
 
 
 class ViewBlockCovariance:
@@ -82,6 +109,9 @@ class ViewBlockCovariance:
         self.S_inv, self.Y, self.V_inv, self.scale = S_inv, Y, V_inv, float(scale)
         self._aa = S_inv * self.scale if intrinsics is None else np.asarray(intrinsics, dtype=float)
         self.method = method
+        #: True when "cr3" was asked for but leaving some view out leaves the intrinsics
+        #: undetermined (no jackknife exists): the covariance is then the iid one.
+        self.undetermined = False
 
     def with_intrinsics(self, intrinsics: np.ndarray, method: str) -> ViewBlockCovariance:
         """The same blocks with ``Σ_aa`` replaced (module docstring)."""
@@ -187,15 +217,57 @@ def clustered(cov: ViewBlockCovariance, models, a: np.ndarray, poses: np.ndarray
 
     "cr2": the view-clustered sandwich with the CR2 correction (module docstring); "vc": the
     variance-component model of view jitter; with fewer views than intrinsics + 1 (the
-    sandwich's rank is at most K − 1) both keep "iid".
+    sandwich's rank is at most K − 1) both keep "iid". "cr3": the linearised delete-one-view
+    jackknife (:func:`view_jackknife`), with at least as many views as intrinsics (its rank K − 1
+    then misses one direction at most) and MIN_CR3_VIEWS; with fewer, "iid": a jackknife of a
+    few views over-states the spread many times (the Efron-Stein inequality; 7× for fx with 3
+    views of 8 intrinsics and independent errors, docs/validation/intrinsics-sigma.md).
     """
-    if method == "iid" or cov.n_views <= cov.n_intrinsics:
+    P, K = cov.n_intrinsics, cov.n_views
+    few = K < max(P, MIN_CR3_VIEWS) if method == "cr3" else K <= P
+    if method == "iid" or few:
         return cov.iid()
     scores, blocks = view_scores(models, a, poses, cov.V_inv)
+    if method == "cr3":
+        jack = view_jackknife(cov, scores, blocks)
+        if jack is None:
+            out = cov.iid()
+            out.undetermined = True
+            return out
+        return cov.with_intrinsics(jack, method)
     sandwich = cluster_covariance(scores, blocks, correction="cr2")
     if method == "vc":
         return cov.with_intrinsics(_view_jitter(cov, blocks, sandwich), method)
     return cov.with_intrinsics(0.5 * (sandwich + sandwich.T), method)
+
+
+def view_jackknife(cov: ViewBlockCovariance, scores: np.ndarray, blocks: np.ndarray) -> np.ndarray | None:
+    """``Σ_aa`` of CR3, the linearised delete-one-view jackknife (module docstring), (P, P).
+
+    ``(K − 1)/K Σ_k (δ_k − δ̄)(δ_k − δ̄)ᵀ``, ``δ_k = (S − S_k)⁻¹ g_k`` (the Gauss-Newton step of
+    the intrinsics when view k is left out, :func:`calib.lsq.cluster_covariance`). Its rank is
+    at most K − 1: with fewer views than intrinsics + 1 the directions it leaves at zero keep
+    the iid variance (in the metric of ``σ² S⁻¹``: its eigenvalues there below 1 among the
+    P − K + 1 smallest are raised to 1; one with K = P views, as :func:`clustered` uses it).
+    None when leaving some view out leaves the intrinsics undetermined (``S − S_k``
+    near-singular): no jackknife exists.
+    """
+    S = blocks.sum(axis=0)
+    for Sk in blocks:
+        d = 1.0 / np.sqrt(np.maximum(np.diag(S - Sk), 1e-300))
+        if np.linalg.cond((S - Sk) * np.outer(d, d)) > MAX_NORMAL_CONDITION:
+            return None
+    jack = cluster_covariance(scores, blocks, correction="jackknife")
+    jack = 0.5 * (jack + jack.T)
+    P, K = cov.n_intrinsics, cov.n_views
+    if K - 1 >= P:
+        return jack
+    L = np.linalg.cholesky(cov.scale * cov.S_inv)
+    Li = np.linalg.inv(L)
+    w, Q = np.linalg.eigh(Li @ jack @ Li.T)
+    w[:P - K + 1] = np.maximum(w[:P - K + 1], 1.0)
+    out = (L @ Q) * w @ (L @ Q).T
+    return 0.5 * (out + out.T)
 
 
 def _view_jitter(cov: ViewBlockCovariance, blocks: np.ndarray, sandwich: np.ndarray) -> np.ndarray:
