@@ -58,8 +58,12 @@ def test_handeye_sigma_study_json_and_ratios_from_the_records():
     assert "| robot-sigma | study jackknife / reported |" in proc.stderr
     data = json.loads(proc.stdout)
     assert data["study"] == "handeye-sigma" and data["axes"] == ["rx_deg", "ry_deg", "rz_deg", "x_mm", "y_mm", "z_mm"]
-    assert set(data["rows"]) == set(data["records"]) == {"exact", "robot-sigma", "default"}
+    assert set(data["rows"]) == set(data["records"]) == {"exact", "exact+robot", "robot-sigma", "default"}
     assert data["rows"]["robot-sigma"]["kwargs"] == {"robot_sigma": [0.04, 0.7]}
+    # exact+robot is the same robot-exact fit, with its station-cluster σ instead of the pixel-only one
+    for a, b in zip(data["records"]["exact"], data["records"]["exact+robot"]):
+        assert a["error"] == b["error"] and a["reported_sigma"] != b["reported_sigma"]
+    assert data["rows"]["exact+robot"]["robot_model_used"] == {"exact+robot": 3}
     for model, recs in data["records"].items():
         row = data["rows"][model]
         assert row["failures"] == 0 and row["trials"] == len(recs) == 3
@@ -143,6 +147,49 @@ def test_effective_transforms_absorb_a_constant_robot_error_exactly():
     # and the true transform is off by E: 0.08 deg about the flange axis, 0.6 mm along it
     d = transform_error(cell.X, eff["pixels"][0])
     assert abs(np.linalg.norm(d[:3]) - 0.08) < 1e-6 and abs(abs(d[5]) - 0.6) < 1e-6
+
+
+def test_effective_transforms_absorb_a_constant_robot_error_exactly_eye_to_hand():
+    # the same with the camera beside the arm and the mask on the flange: reported = W true E
+    # gives the best world_from_camera W X and flange_from_mask E⁻¹ Y, and the true ones are off
+    from dataclasses import replace
+
+    from calib_synth.cell import IRB4600, KinematicErrors
+    from calib_synth.studies.handeye_sigma import draw_cell, effective_transforms, transform_error
+
+    cell, _ = draw_cell(np.random.default_rng(4), 6, KinematicErrors(0.0, 0.0), eye_to_hand=True)
+    assert not cell.eye_in_hand
+    off = np.radians([0.05, 0, 0, 0, 0, -0.08])
+    arm = replace(IRB4600, theta_offset_rad=IRB4600.theta_offset_rad + off,
+                  d_mm=IRB4600.d_mm + [0.4, 0, 0, 0, 0, 0.6])
+    cell = replace(cell, robot_true=arm)
+    q = cell.joints_rad[0]
+    E = np.linalg.inv(arm.links(q)[5]) @ IRB4600.links(q)[5]
+    W = IRB4600.links(q)[0] @ np.linalg.inv(arm.links(q)[0])
+    eff = effective_transforms(cell, np.random.default_rng(0), 30, distance_mm=(700.0, 1200.0))
+    for kind in ("pixels", "constant"):
+        X_eff, Y_eff = eff[kind]
+        assert np.abs(transform_error(X_eff, W @ cell.X)).max() < 1e-6, kind
+        assert np.abs(transform_error(Y_eff, np.linalg.inv(E) @ cell.Y)).max() < 1e-6, kind
+    # world_from_camera moves with W: 0.05 deg about the base z axis
+    d = transform_error(cell.X, eff["pixels"][0])
+    assert abs(np.linalg.norm(d[:3]) - 0.05) < 1e-6
+
+
+def test_effective_transforms_keep_the_cells_mix_of_wrist_configurations():
+    # the arm reaches 3 of this cell's 10 stations with its wrist flipped (its kinematic errors move
+    # the flange differently there): the further stations of the best transform come in the same mix
+    # as the fitted ones
+    from calib_synth.cell import KinematicErrors
+    from calib_synth.studies.handeye_sigma import draw_cell, effective_transforms
+
+    cell, _ = draw_cell(np.random.default_rng(5), 10, KinematicErrors(0.03, 0.3, encoder_deg=0.002))
+    flipped = np.sin(cell.joints_rad[:, 4]) < 0
+    assert flipped.sum() == 3
+    for n_fitted in (10, 5):
+        f = flipped[:n_fitted].mean()
+        eff = effective_transforms(cell, np.random.default_rng(0), 40, 9, n_fitted=n_fitted)
+        assert eff["wrist_flipped"] == round(40 * f) / 40 and 0 < f < 1
 
 
 def test_handeye_sigma_bad_options():
