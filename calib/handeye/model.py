@@ -40,6 +40,7 @@ from ..transforms import (
     matrix_from_rvec,
     skew,
 )
+from .rig_model import RigCameras
 
 
 def _mv(R: np.ndarray, t: np.ndarray) -> np.ndarray:
@@ -123,6 +124,9 @@ class Station:
         The station's own single-view pose, when it has one (set by the starts).
     single_view_camera : Camera or None
         The intrinsics of that pose when it was solved with f fixed (set by the starts).
+    camera_index : ndarray (N,) of int or None
+        A rig's station (:mod:`calib.handeye.rig_model`): each point's camera; the chain then
+        gives rig_from_mask (camera_from_mask is the rig's).
     """
 
     name: str
@@ -133,10 +137,13 @@ class Station:
     eye_in_hand: bool
     camera_from_mask: np.ndarray | None = None  # its single-view pose, when it has one
     single_view_camera: Camera | None = None  # that pose's intrinsics, when f was fixed
+    camera_index: np.ndarray | None = None  # a rig's station: each point's camera
 
 
 def station_residuals(camera: Camera, camera_from_mask: np.ndarray, s: Station) -> np.ndarray:
-    """Projected minus observed pixels (N, 2) of a station for a given camera_from_mask."""
+    """Projected minus observed pixels (N, 2) of a station for a given camera_from_mask (a rig's: rig_from_mask)."""
+    if isinstance(camera, RigCameras):
+        return camera.residuals(camera_from_mask, s.p_mask, s.uv, s.camera_index)
     return reprojection_residuals(camera, invert_transform(camera_from_mask), s.p_mask, s.uv)
 
 
@@ -246,8 +253,12 @@ def stacked_residuals(x, stations, camera, X0, Y0, lay, intr, sigma_px, correcti
     C = stacked_chain(x, stations, X0, Y0, lay, corrections)
     idx = np.repeat(np.arange(len(stations)), [len(s.p_mask) for s in stations])
     p_cam = np.einsum("nij,nj->ni", C.R[idx], np.concatenate([s.p_mask for s in stations])) + C.t[idx]
-    m = ProjectionModel(camera, ("rx", "ry", "rz", "tx", "ty", "tz", *intr), p_cam)
-    r, Jm = m.residuals_and_jacobian(np.r_[np.zeros(6), x[i0:i0 + n_intr]], np.concatenate([s.uv for s in stations]))
+    uv = np.concatenate([s.uv for s in stations])
+    if isinstance(camera, RigCameras):  # p_cam is in the rig frame; the rig's intrinsics are held
+        r, Jm = camera.residuals_and_jacobian(p_cam, uv, np.concatenate([s.camera_index for s in stations]))
+    else:
+        m = ProjectionModel(camera, ("rx", "ry", "rz", "tx", "ty", "tz", *intr), p_cam)
+        r, Jm = m.residuals_and_jacobian(np.r_[np.zeros(6), x[i0:i0 + n_intr]], uv)
     Jm = Jm.reshape(len(idx), 2, -1)
     # J_ω dφ_k + J_t ([t_k]× dφ_k + dt_k): one (2N_k, 6) @ (6, P) product per station
     dphi = np.broadcast_to(C.dphi, (len(stations), 3, P))
@@ -279,6 +290,8 @@ def joint_residuals(x, stations, camera, X0, Y0, lay, intr, w_prior, sigma_px) -
     """
     if lay["robot"] is None:
         return stacked_residuals(x, stations, camera, X0, Y0, lay, intr, sigma_px)
+    if isinstance(camera, RigCameras):
+        return _rig_joint_residuals(x, stations, camera, X0, Y0, lay, w_prior, sigma_px)
     P = len(x)
     i0, n_intr = lay["intr"], len(intr)
     model_names = ("rx", "ry", "rz", "tx", "ty", "tz", *intr)
@@ -294,6 +307,22 @@ def joint_residuals(x, stations, camera, X0, Y0, lay, intr, w_prior, sigma_px) -
         J_all.append(J / sigma_px)
     if w_prior is not None:
         Jr = np.zeros((len(w_prior), P))
+        Jr[:, lay["robot"]:] = np.diag(w_prior)
+        r_all.append(x[lay["robot"]:] * w_prior)
+        J_all.append(Jr)
+    return np.concatenate(r_all), np.vstack(J_all)
+
+
+def _rig_joint_residuals(x, stations, rig, X0, Y0, lay, w_prior, sigma_px) -> tuple:
+    """:func:`joint_residuals` of a rig's stations with robot corrections: each station's pixel rows
+    by :func:`stacked_residuals` with its own correction's columns, then the prior rows."""
+    r_all, J_all = [], []
+    for k, s in enumerate(stations):
+        r, J = stacked_residuals(x, [s], rig, X0, Y0, dict(lay, robot=lay["robot"] + 6 * k), [], sigma_px)
+        r_all.append(r)
+        J_all.append(J)
+    if w_prior is not None:
+        Jr = np.zeros((len(w_prior), len(x)))
         Jr[:, lay["robot"]:] = np.diag(w_prior)
         r_all.append(x[lay["robot"]:] * w_prior)
         J_all.append(Jr)
@@ -334,7 +363,10 @@ class JointProblem:
                                 list(self.intr), robot)
 
     def model(self) -> ProjectionModel:
-        """The projection model of the estimated intrinsics: start values and the fit's Camera."""
+        """The projection model of the estimated intrinsics: start values and the fit's Camera (a rig:
+        the rig itself, its intrinsics held)."""
+        if isinstance(self.camera, RigCameras):
+            return self.camera
         return ProjectionModel(self.camera, ("rx", "ry", "rz", "tx", "ty", "tz", *self.intr), self.stations[0].p_mask)
 
     def start_vector(self, lay: dict) -> np.ndarray:

@@ -240,7 +240,11 @@ def chain_rms_px(camera: Camera, X: np.ndarray, Y: np.ndarray, stations) -> floa
     T = np.repeat(chain, counts, axis=0)                                      # (N, 4, 4), a pose per point
     p = np.concatenate([s.p_mask for s in stations])
     p_cam = np.einsum("nij,nj->ni", T[:, :3, :3], p) + T[:, :3, 3]
-    return rms_px(camera.project(p_cam) - np.concatenate([s.uv for s in stations]))
+    if stations[0].camera_index is not None:  # a rig (calib.handeye.rig_model): each point in its camera
+        uv = camera.project(p_cam, np.concatenate([s.camera_index for s in stations]))
+    else:
+        uv = camera.project(p_cam)
+    return rms_px(uv - np.concatenate([s.uv for s in stations]))
 
 
 def unknown_mask_start(stations, camera, warnings):

@@ -113,8 +113,11 @@ def single_view_noise(s, observed: np.ndarray, camera) -> tuple:
     pose). Times σ_p² they are what this pose's noise adds to the squared errors of a
     prediction measured against it (:func:`predicted_row`)."""
     R, t = observed[:3, :3], observed[:3, 3]
-    m = ProjectionModel(camera, ("rx", "ry", "rz", "tx", "ty", "tz"), s.p_mask @ R.T)
-    _, J = m.residuals_and_jacobian(np.r_[0.0, 0.0, 0.0, t], s.uv)
+    if s.camera_index is not None:  # a rig's station: its cameras' pixels, rig_from_mask
+        _, J = camera.pose_jacobian(observed, s.p_mask, s.uv, s.camera_index)
+    else:
+        m = ProjectionModel(camera, ("rx", "ry", "rz", "tx", "ty", "tz"), s.p_mask @ R.T)
+        _, J = m.residuals_and_jacobian(np.r_[0.0, 0.0, 0.0, t], s.uv)
     try:
         cov = np.linalg.inv(J.T @ J)
     except np.linalg.LinAlgError:
