@@ -3,9 +3,9 @@ with its camera as the rig's first, and more cameras beside it on the same mount
 
 Eye-in-hand the rig is on the flange (truth flange_from_rig, world_from_mask); eye-to-hand it is
 fixed and the mask is on the flange (world_from_rig, flange_from_mask). The first camera is the
-rig frame and sees the whole mask at every station (the cell's stations); the others, 150 mm to
-its side (and 120 mm above it with three cameras), toed in towards the mask, see it where the
-whole mask falls in their image with a 5 px margin: any subset of the cameras sees a station,
+rig frame and sees the whole mask at every station (the cell's stations); the others, 250 mm to
+its side (and 130 mm above it with three cameras), toed in towards the mask, see it where the
+whole mask falls in their image with a 30 px margin: any subset of the cameras sees a station,
 each camera some. Pixels are each camera's projection of the true
 ``camera_from_rig @ rig_from_mask_k`` at the true robot pose.
 """
@@ -16,17 +16,19 @@ import json
 import os
 from dataclasses import dataclass
 
+import cv2
 import numpy as np
+import yaml
 
 from calib.handeye.rig_model import RigCameras
 from calib.io import write_atomic
 from calib.transforms import apply_transform, invert_transform, make_transform, matrix_from_euler_zyx
-from calib_synth.cell import CELL_CAMERA, CELL_IMAGE_SIZE, Cell, make_cell
+from calib_synth.cell import CELL_CAMERA, Cell, make_cell
 
-__all__ = ["RigCell", "make_rig_cell", "RIG_CELL_OFFSETS"]
+__all__ = ["RigCell", "make_rig_cell", "RIG_CELL_OFFSETS", "render_rig_cell"]
 
 #: rig_from_camera of the cameras after the first: (z-y-x Euler deg, position mm).
-RIG_CELL_OFFSETS = (((0.0, -10.0, 0.0), (150.0, 0.0, 0.0)), ((0.0, 0.0, 8.0), (0.0, -120.0, 0.0)))
+RIG_CELL_OFFSETS = (((0.0, -12.0, 0.0), (250.0, 0.0, 0.0)), ((0.0, 0.0, -9.0), (0.0, -130.0, 0.0)))
 
 
 @dataclass
@@ -50,13 +52,13 @@ class RigCell:
 
     def pixels(self, c: int, k: int) -> np.ndarray | None:
         """Exact pixels (N, 2) of the mask in camera c at station k, or None when the whole mask is
-        not in its image with a 5 px margin (or behind it)."""
+        not in its image with a 30 px margin (or behind it)."""
         cm = self.rig.camera_from_rig[c] @ self.rig_from_mask(k)
         p = apply_transform(cm, self.cell.mask.points_mask())
         if np.any(p[:, 2] <= 0):
             return None
         uv = self.rig.cameras[c].project(p)
-        if (uv.min(axis=0) > 5).all() and (uv.max(axis=0) < np.array(self.cell.image_size) - 5).all():
+        if (uv.min(axis=0) > 30).all() and (uv.max(axis=0) < np.array(self.cell.image_size) - 30).all():
             return uv
         return None
 
@@ -123,23 +125,46 @@ def make_rig_cell(rng: np.random.Generator, n_stations: int = 20, *, n_cameras: 
     return RigCell(cell, RigCameras(names, tuple(cameras), np.array(poses), names[0]))
 
 
-def write_rig_cell(rc: RigCell, out_dir: str, *, noise_px: float = 0.0, seed: int = 0) -> list:
-    """The points dataset of a rig cell in ``out_dir`` (which must exist), for ``calib handeye --rig``:
-    ``NAME-KK.txt`` (Tsai's points format, mask frame) per camera and station it sees, ``poses.csv``
-    (one row ``KK`` per station, as the robot reports it), ``rig.json`` (the rig, as ``calib rig
-    --json`` writes it) and ``truth.json``. Returns the paths written."""
+#: ``calib render --preset rig-handeye``: the seed of its cell and its stations.
+RIG_HANDEYE_SEED, RIG_HANDEYE_STATIONS = 25, 12
+
+
+def render_rig_cell(rc: RigCell, out_dir: str, *, seed: int = 0, blur_px: float = 0.7, vignetting: float = 0.25,
+                    sensor_noise: float = 2.0, supersample: int = 2) -> list:
+    """Write a rig cell's dataset into ``out_dir`` (which must exist) for ``calib handeye --rig``; return
+    the paths written: ``NAME-KK.png`` for every station KK that camera NAME sees, ``poses.csv`` (one row
+    ``KK`` per station, world_from_flange as the robot reports it, 4 × 4 row-major, mm), ``rig.json``
+    (the rig as ``calib rig --json`` writes it), ``mask.yaml`` and ``truth.json``."""
+    from calib_synth.render import render_view
+    from calib_synth.rig import OpenCVLens
+
     rng = np.random.default_rng(seed)
     written = []
-    for k, view in enumerate(rc.views(noise_px, rng)):
-        for name, (p, uv) in view.items():
-            path = os.path.join(out_dir, f"{name}-{k + 1:02d}.txt")
-            write_atomic(path, "".join(f"{a:.6f} {b:.6f} {c:.6f} {u:.9f} {v:.9f}\n" for (a, b, c), (u, v) in
-                                       zip(p, uv)))
+    for k in range(rc.cell.n_stations):
+        for c, name in enumerate(rc.rig.names):
+            if rc.pixels(c, k) is None:
+                continue
+            image, _ = render_view(rc.cell.mask, OpenCVLens(rc.rig.cameras[c]),
+                                   rc.rig.camera_from_rig[c] @ rc.rig_from_mask(k), rc.cell.image_size,
+                                   supersample=supersample, blur_px=blur_px, vignetting=vignetting,
+                                   noise=sensor_noise, rng=rng)
+            path = os.path.join(out_dir, f"{name}-{k + 1:02d}.png")
+            write_atomic(path, cv2.imencode(".png", image)[1].tobytes())
             written.append(path)
     rows = ["image," + ",".join(f"m{i}{j}" for i in range(4) for j in range(4))]
-    rows += [f"{k + 1:02d}," + ",".join(f"{v:.12g}" for v in B.ravel()) for k, B in enumerate(rc.cell.world_from_flange)]
-    for name, text in (("poses.csv", "\n".join(rows) + "\n"), ("rig.json", json.dumps(rc.rig_json(), indent=1) + "\n"),
-                       ("truth.json", json.dumps(rc.truth(), indent=1) + "\n")):
+    rows += [f"{k + 1:02d}," + ",".join(f"{v:.12g}" for v in B.ravel())
+             for k, B in enumerate(rc.cell.world_from_flange)]
+    m = rc.cell.mask
+    mask = {"type": m.type, "rows": m.rows, "cols": m.cols, "spacing_mm": m.spacing_mm, "origin_dot": m.origin_dot}
+    side = "eye-in-hand" if rc.cell.eye_in_hand else "--eye-to-hand"
+    command = ("calib handeye --rig rig.json --mask mask.yaml --robot poses.csv "
+               + " ".join(f"--images {n}='{n}-*.png'" for n in rc.rig.names)
+               + ("" if rc.cell.eye_in_hand else " --eye-to-hand"))
+    for name, text in (("poses.csv", "\n".join(rows) + "\n"),
+                       ("rig.json", json.dumps(rc.rig_json(), indent=1) + "\n"),
+                       ("mask.yaml", f"# calib render --preset rig-handeye ({side})\n"
+                        + yaml.safe_dump(mask, sort_keys=False)),
+                       ("truth.json", json.dumps({**rc.truth(), "command": command}, indent=1) + "\n")):
         path = os.path.join(out_dir, name)
         write_atomic(path, text)
         written.append(path)

@@ -47,6 +47,7 @@ from . import _workpoint
 from ._batch import detect_images, plan_image_outputs, report_failures, split_detections
 from ._output import Outputs
 from ._parsing import add_command, check_jobs, parse_estimate
+from ._rig_handeye import run_rig
 
 EPILOG = """examples:
   calib handeye --camera camera.yaml --mask mask.yaml --robot poses.csv --robot-units m --fix-focal \\
@@ -57,13 +58,22 @@ EPILOG = """examples:
   calib handeye --camera cam.yaml --robot poses.csv --robot-units m --points points/*.txt --json handeye.json
   calib handeye --camera cam.yaml --mask mask.yaml --robot ur_poses.csv --robot-units m \\
                 --robot-rotation rotvec images/*.png          # UR: image,x,y,z,rx,ry,rz (rotation vector, rad)
+  calib handeye --rig rig.json --mask mask.yaml --robot poses.csv \\
+                --images left='left*.png' --images right='right*.png' --json rig_handeye.json
 """
 
 
 def add_parser(sub) -> None:
     """Add ``calib handeye`` to the subcommands ``sub``."""
     he = add_command(sub, "handeye", sys.modules[__name__], epilog=EPILOG)
-    he.add_argument("--camera", required=True, metavar="CAMERA.yaml", help="camera file (as for extrinsics)")
+    he.add_argument("--camera", metavar="CAMERA.yaml", help="camera file (as for extrinsics); or --rig")
+    he.add_argument("--rig", metavar="RIG.json",
+                    help="instead of --camera: a rig of cameras (calib rig --json), each camera's images given as "
+                    "--images NAME='GLOB'; gives flange_from_rig (world_from_rig with --eye-to-hand) and each "
+                    "camera's flange_from_camera from one fit over every camera's pixels")
+    he.add_argument("--images", dest="rig_images", action="append", metavar="NAME=GLOB",
+                    help="with --rig: a camera's images as a quoted glob with a '*' (once per camera); images of "
+                    "the cameras whose '*' parts match are one station")
     he.add_argument("--mask", metavar="MASK.yaml",
                     help="mask file (needed with images); world_from_mask (eye-in-hand) or flange_from_mask "
                     "(eye-to-hand) in it makes the mask pose known")
@@ -206,8 +216,14 @@ def load_station_points(paths: list) -> list:
 
 def run(args) -> bool:
     """Run ``calib handeye``; True when every image (or points file) gave a station."""
-    files = check_station_source(args)
     robot = robot_model_arguments(args)
+    if args.rig:
+        return run_rig(args, robot)
+    if not args.camera:
+        raise UsageError("give --camera CAMERA.yaml (one camera) or --rig RIG.json (a rig of cameras)")
+    if args.rig_images:
+        raise UsageError("--images NAME=GLOB gives a rig camera's images: it needs --rig RIG.json")
+    files = check_station_source(args)
     estimate = parse_estimate(args.estimate, fix_focal=args.fix_focal)
     _workpoint.check_arguments(args, *_workpoint.mount_frame(args.eye_to_hand))
     kind = "points file" if args.points else "image"

@@ -31,7 +31,8 @@ def add_parser(sub) -> None:
     ren = add_command(sub, "render", sys.modules[__name__], epilog=EPILOG)
     ren.add_argument("--preset", required=True,
                      help="tsai-ncc (z-stage, 3 images), tsai-cc (coplanar), or a camera rig: stereo (two cameras, "
-                     "13 placements) or rig4 (four cameras around a station, 30 placements, partial overlap)")
+                     "13 placements) or rig4 (four cameras around a station, 30 placements, partial overlap); or a "
+                     "stereo rig on a robot: rig-handeye (12 stations, poses.csv, rig.json: calib handeye --rig)")
     ren.add_argument("--out", required=True, metavar="DIR", help="output folder (made if missing)")
     ren.add_argument("--seed", type=int, default=0, help="seed of the noise (default 0)")
     ren.add_argument("--noise-px", type=float, default=0.0, metavar="S",
@@ -53,7 +54,7 @@ def run(args) -> bool:
     from calib_synth.presets import preset, render_dataset  # calib_synth is the validation kit: imported only here
     from calib_synth.rig import RIG_PRESETS
 
-    if args.preset in RIG_PRESETS:
+    if args.preset in RIG_PRESETS or args.preset == "rig-handeye":
         return _render_rig(args)
     p = preset(args.preset)
     for name in ("noise_px", "sensor_noise", "blur", "vignetting"):
@@ -86,9 +87,11 @@ def run(args) -> bool:
 
 
 def _render_rig(args) -> bool:
-    """``calib render --preset stereo`` or ``rig4``: the rig's images, camera files, mask and truth."""
+    """``calib render --preset stereo``, ``rig4`` or ``rig-handeye``: the rig's images, camera files (or
+    rig.json and poses.csv), mask and truth."""
     from calib_synth.presets import DEFAULTS
     from calib_synth.rig import render_rig, rig_preset
+    from calib_synth.rig_cell import RIG_HANDEYE_SEED, RIG_HANDEYE_STATIONS, make_rig_cell, render_rig_cell
 
     for name in ("noise_px", "kappa1", "k1", "k2"):
         if getattr(args, name) not in (None, 0.0):
@@ -99,6 +102,11 @@ def _render_rig(args) -> bool:
     outputs = Outputs.plan(args, [], folders=("out",))
     with outputs:
         staged = outputs.stage_folder(args.out)
-        for path in render_rig(rig_preset(args.preset), staged, seed=args.seed, **opts):
+        if args.preset == "rig-handeye":  # a stereo rig on a robot's flange, with the robot poses
+            rc = make_rig_cell(np.random.default_rng(RIG_HANDEYE_SEED), RIG_HANDEYE_STATIONS)
+            paths = render_rig_cell(rc, staged, seed=args.seed, **{**opts, "supersample": args.supersample or 2})
+        else:
+            paths = render_rig(rig_preset(args.preset), staged, seed=args.seed, **opts)
+        for path in paths:
             outputs.add_staged(os.path.join(args.out, os.path.relpath(path, staged)), path)
     return True
