@@ -32,6 +32,7 @@ import calib_synth.studies.intrinsics_warp
 import calib_synth.studies.markers
 import calib_synth.studies.points
 import calib_synth.studies.rig
+import calib_synth.studies.rig_handeye
 import calib_synth.studies.robust
 import calib_synth.studies.scale
 import calib_synth.studies.slit_motion
@@ -45,7 +46,7 @@ STUDIES = tuple(getattr(calib_synth.studies, m) for m in (
     "throughput", "points", "ellipse_bias", "crlb", "speed", "robust", "handeye", "cartesian", "handeye_sigma",
     "handeye_real", "handeye_kinhec", "slit_motion", "slit_sensors", "handeye_speed", "intrinsics",
     "intrinsics_accuracy", "intrinsics_crossval", "intrinsics_sigma", "intrinsics_warp", "markers", "huge",
-    "scale", "fuzz", "rig", "check_drift", "work_point"))
+    "scale", "fuzz", "rig", "check_drift", "work_point", "rig_handeye"))
 #: Study name (the subcommand) -> its module.
 BY_NAME = {study.NAME: study for study in STUDIES}
 
