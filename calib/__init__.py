@@ -24,6 +24,7 @@ __all__ = [
     "Camera", "load_camera", "camera_from_dict",
     "CalibrationError", "DegenerateConfigurationError", "InputError", "PointsBehindCameraError",
     "solve_extrinsics", "solve_extrinsics_from_lines", "calibrate_hand_eye", "HandEyeResult",
+    "calibrate_rig_hand_eye", "RigHandEyeResult",
     "calibrate_intrinsics", "IntrinsicsResult", "calibrate_rig", "RigResult",
     "LineCorrespondences", "lines_from_points", "lines_from_explicit",
     "ExtrinsicsResult", "Result", "IncrementalExtrinsics", "RecursiveLeastSquares",
@@ -33,7 +34,7 @@ __all__ = [
 _CAMERA = ("Camera", "load_camera", "camera_from_dict")
 _EXTRINSICS = ("solve_extrinsics", "solve_extrinsics_from_lines", "LineCorrespondences", "lines_from_points",
                "lines_from_explicit", "ExtrinsicsResult", "Result", "IncrementalExtrinsics", "RecursiveLeastSquares")
-_HANDEYE = ("calibrate_hand_eye", "HandEyeResult")
+_HANDEYE = ("calibrate_hand_eye", "HandEyeResult", "calibrate_rig_hand_eye", "RigHandEyeResult")
 _INTRINSICS = ("calibrate_intrinsics", "IntrinsicsResult")
 _RIG = ("calibrate_rig", "RigResult")
 _TARGETS = ("Mask", "load_mask", "Detection", "detect", "detect_file", "read_image", "ImageError", "MaskNotFoundError")

@@ -25,6 +25,15 @@ points file per station (Tsai's 'xw yw zw Xf Yf' lines in the mask frame, mm, or
 as --points-out writes them), matched to the rows by stem like images (a row pos0.png names
 pos0.txt). --mask is then optional (it only gives a known mask pose); --overlay needs images.
 
+--rig RIG.json (from calib rig --json) instead of --camera calibrates a rig of cameras on the robot:
+each camera's images as --images NAME='GLOB' (quoted), the images of the cameras whose '*' parts
+match one station (left*.png and right*.png make left03.png and right03.png station 03), its row
+of POSES.csv the one that names one of its images or the station. One fit over every camera's
+pixels gives flange_from_rig (world_from_rig with --eye-to-hand) and each camera's
+flange_from_camera (world_from_camera), the rig's intrinsics and rig_from_camera held; the robot
+model, the σ and the validation are as for one camera, a station's robot-pose correction shared
+by all of its cameras (docs/rig.md, "A rig on a robot").
+
 --overlay draws each station's detections and their reprojection through the joint hand-eye
 solution (residuals magnified, the mask's axes); --points-out writes each station's detected
 correspondences (mask frame, mm; pixels) in Tsai's points format. Both name the files by the

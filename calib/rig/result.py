@@ -256,8 +256,12 @@ class RigResult:
             text = f"  {name}: rms {rms:.4f} px; centre in the rig ({t[0]:.4g}, {t[1]:.4g}, {t[2]:.4g}) mm"
             if name in sigmas:
                 s = sigmas[name]
-                text += (f" ± ({', '.join(f'{v:.2g}' for v in s['sigma_position_mm'])}) mm, rotation ± "
-                         f"{max(s['sigma_rotation_deg']):.2g} deg")
+                # the view-clustered σ first (robust to errors shared within a placement), as for intrinsics
+                # and hand-eye; the iid model's without it
+                key = "clustered_" if "clustered_sigma_position_mm" in s else ""
+                text += (f" ± ({', '.join(f'{v:.2g}' for v in s[key + 'sigma_position_mm'])}) mm, rotation ± "
+                         f"{max(s[key + 'sigma_rotation_deg']):.2g} deg "
+                         f"({'placement-clustered' if key else 'from the pixel noise'})")
                 if "jackknife_sigma_position_mm" in s:
                     text += (f" (jackknife ± ({', '.join(f'{v:.2g}' for v in s['jackknife_sigma_position_mm'])}) mm, "
                              f"{max(s['jackknife_sigma_rotation_deg']):.2g} deg)")
