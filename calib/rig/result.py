@@ -260,8 +260,8 @@ class RigResult:
                 # and hand-eye; the iid model's without it
                 key = "clustered_" if "clustered_sigma_position_mm" in s else ""
                 text += (f" ± ({', '.join(f'{v:.2g}' for v in s[key + 'sigma_position_mm'])}) mm, rotation ± "
-                         f"{max(s[key + 'sigma_rotation_deg']):.2g} deg "
-                         f"({'placement-clustered' if key else 'from the pixel noise'})")
+                         f"{max(s[key + 'sigma_rotation_deg']):.2g} deg, "
+                         f"{'placement-clustered' if key else 'from the pixel noise'}")
                 if "jackknife_sigma_position_mm" in s:
                     text += (f" (jackknife ± ({', '.join(f'{v:.2g}' for v in s['jackknife_sigma_position_mm'])}) mm, "
                              f"{max(s['jackknife_sigma_rotation_deg']):.2g} deg)")
