@@ -138,3 +138,12 @@ def test_rig_file_of_the_wrong_kind(tmp_path, stereo_cell):
     rig = load_rig_cameras(good)
     assert rig.names == ("left", "right")
     np.testing.assert_allclose(rig.camera_from_rig, stereo_cell.rig.camera_from_rig, atol=1e-12)
+
+
+@pytest.mark.parametrize("eye_in_hand", [True, False])
+def test_noise_free_with_the_mask_pose_known(eye_in_hand):
+    rc = make_rig_cell(np.random.default_rng(3), 8, eye_in_hand=eye_in_hand)
+    known = {"world_from_mask": rc.cell.Y} if eye_in_hand else {"flange_from_mask": rc.cell.Y}
+    r = calibrate_rig_hand_eye(rc.cell.world_from_flange, rc.views(), rc.rig, eye_to_hand=not eye_in_hand, **known)
+    assert r.initialisation == "eq18-mean" and r.mask_known
+    assert np.abs(transform_delta(r.hand_eye, rc.cell.X)).max() < 1e-9
