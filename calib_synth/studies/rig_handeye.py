@@ -13,10 +13,12 @@ mask pose estimated.
    calib.calibrate_hand_eye on that camera's stations alone (RMSE of the position, mm).
 3. The same with robot-pose noise (--robot-noise DEG,MM per axis, new draws each trial) and the
    default robot model (auto): Monte Carlo sigma / reported sigma.
-Figures are the rms over the 3 axes of rotation and of position.
+Figures are the rms over the 3 axes of rotation and of position. --sections runs a part.
 """
 
 from __future__ import annotations
+
+import argparse
 
 import numpy as np
 
@@ -113,16 +115,21 @@ def monte_carlo(seed: int, stations: int, trials: int, noise_px: float, robot_no
     return rows
 
 
-def rig_handeye(seed: int, stations: int, trials: int, noise_px: float, robot_noise: tuple) -> dict:
-    return {"seed": seed, "noise_free": noise_free(seed, stations),
-            "pixel_noise": monte_carlo(seed, stations, trials, noise_px, (0.0, 0.0)),
-            "robot_noise": monte_carlo(seed, stations, trials, noise_px, tuple(robot_noise)) if any(robot_noise)
-            else []}
+SECTIONS = ("noise-free", "pixel", "robot")
+
+
+def rig_handeye(seed: int, stations: int, trials: int, noise_px: float, robot_noise: tuple,
+                sections=SECTIONS) -> dict:
+    return {"seed": seed, "trials": trials, "sections": list(sections),
+            "noise_free": noise_free(seed, stations) if "noise-free" in sections else [],
+            "pixel_noise": monte_carlo(seed, stations, trials, noise_px, (0.0, 0.0)) if "pixel" in sections else [],
+            "robot_noise": monte_carlo(seed, stations, trials, noise_px, tuple(robot_noise))
+            if any(robot_noise) and "robot" in sections else []}
 
 
 def rig_handeye_table(data: dict) -> str:
     lines = ["noise-free recovery (largest error of the rig's transform and every camera's):",
-             "mount        cameras  stations  rotation deg  position mm     rms px"]
+             "mount        cameras  stations  rotation deg  position mm     rms px"] if data["noise_free"] else []
     for r in data["noise_free"]:
         lines.append(f"{r['mount']:12s} {r['cameras']:7d} {r['stations']:9d} {r['max_rotation_deg']:13.2e} "
                      f"{r['max_position_mm']:12.2e} {r['rms_px']:10.2e}")
@@ -151,11 +158,22 @@ def add_parser(sub) -> None:
     p.add_argument("--noise-px", type=non_negative, default=0.2, metavar="S", help="pixel noise (default 0.2)")
     p.add_argument("--robot-noise", type=deg_mm_levels, default=[(0.01, 0.1)], metavar="DEG,MM",
                    help="robot-pose noise per axis of section 3 (default 0.01,0.1; 0,0 skips it)")
+    p.add_argument("--sections", type=_sections, default=SECTIONS, metavar="LIST",
+                   help="which of noise-free,pixel,robot to run (default all)")
     add_json(p)
 
 
+def _sections(text: str) -> tuple:
+    """argparse type: a comma-separated subset of SECTIONS."""
+    out = tuple(t.strip() for t in text.split(",") if t.strip())
+    if not out or any(t not in SECTIONS for t in out):
+        raise argparse.ArgumentTypeError(f"expected a comma-separated subset of {','.join(SECTIONS)}, got {text!r}")
+    return out
+
+
 def run(args) -> int:
-    data = rig_handeye(args.seed, args.stations, args.trials, args.noise_px, tuple(args.robot_noise[0]))
+    data = rig_handeye(args.seed, args.stations, args.trials, args.noise_px, tuple(args.robot_noise[0]),
+                       args.sections)
     print_table(rig_handeye_table(data), args)
     emit_json(data, args.json)
     return 0
