@@ -277,7 +277,7 @@ def export_text(path, to: str, *, frame: str | None = None, name: str | None = N
     parts = []
     for k, f in enumerate(frames):
         label = name if name is not None else \
-            (f.name if kind == "rig" else fmt.default_names[FRAME_KINDS.index(f.kind)])
+            (f.name if kind == "rig" or len(frames) > 1 else fmt.default_names[FRAME_KINDS.index(f.kind)])
         if not _NAME.fullmatch(label):
             raise InputError(f"frame name {brief(label)} is not a name a controller takes (letters, digits and _, "
                              "starting with a letter, at most 24 characters): give --name")

@@ -5,7 +5,8 @@ is a **tool** (its TCP at the camera's optical centre, z along the optical axis)
 world_from_camera is a **base** (user) frame in the robot base frame. An extrinsics result
 (``calib extrinsics --json``) gives world_from_camera, a base frame in the world (target) frame.
 A rig result (``calib rig --json``) gives each camera's rig_from_camera: base frames in the rig
-frame, or tool frames when the rig frame is the flange.
+frame, or tool frames when the rig frame is the flange. A rig on a robot (``calib handeye --rig
+--json``) gives each camera's hand-eye frame, named by the camera.
 """
 
 from __future__ import annotations
@@ -105,10 +106,26 @@ def _rig(data: dict) -> list:
     return frames
 
 
+def _rig_hand_eye(data: dict) -> list:
+    """A rig on a robot (``calib handeye --rig --json``): each camera's flange_from_camera (a tool)
+    or world_from_camera (a base frame), named by the camera."""
+    eye_in_hand = data.get("eye_in_hand")
+    if not isinstance(eye_in_hand, bool):
+        raise InputError("`eye_in_hand` is not true or false")
+    what = "flange_from_camera" if eye_in_hand else "world_from_camera"
+    frames = []
+    for k, cam in enumerate(_rig(data)):
+        T = check_rigid(data["cameras"][k].get(what), f"cameras[{k}].{what}")
+        frames.append(Frame(cam.name, "tool" if eye_in_hand else "base", T, what, eye_in_hand))
+    return frames
+
+
 def result_frames(data) -> tuple[str, list]:
     """(result kind, frames) of a parsed result: "handeye", "extrinsics" or "rig"; see the module."""
     if not isinstance(data, dict):
         raise InputError("not a calib result (expected a JSON object)")
+    if "cameras" in data and "eye_in_hand" in data:  # a rig on a robot: one hand-eye frame per camera
+        return "handeye", _rig_hand_eye(data)
     if "cameras" in data:
         return "rig", _rig(data)
     if "eye_in_hand" in data:
@@ -149,7 +166,7 @@ def load_frames(path: str | os.PathLike, frame: str | None = None, camera: str |
     try:
         kind, frames = result_frames(load_json(path, source, MAX_RESULT_BYTES))
         if camera is not None:
-            if kind != "rig":
+            if kind != "rig" and len(frames) == 1:
                 raise InputError(f"--camera picks a camera of a rig result; this is a {kind} result")
             frames = [f for f in frames if f.name == camera]
             if not frames:

@@ -26,9 +26,14 @@ def _handeye(*extra):
     return ["handeye", "--rig", "rig.json", "--mask", "mask.yaml", "--robot", "poses.csv", *extra]
 
 
-def test_rendered_rig_against_truth(cell):
+@pytest.fixture(scope="module")
+def result(cell):
     out = cell / "out.json"
-    run = run_calib(*_handeye(*IMAGES, "--json", str(out)), cwd=cell)
+    return run_calib(*_handeye(*IMAGES, "--json", str(out)), cwd=cell), out
+
+
+def test_rendered_rig_against_truth(cell, result):
+    run, out = result
     assert run.returncode == 0, run.stderr
     assert "flange_from_rig =" in run.stdout and "camera right: flange_from_camera" in run.stdout
     data, truth = json.loads(out.read_text()), json.loads((cell / "truth.json").read_text())
@@ -40,6 +45,16 @@ def test_rendered_rig_against_truth(cell):
         t = np.array(truth["cameras"][cam["name"]]["flange_from_camera"])
         assert np.abs(transform_delta(np.array(cam["flange_from_camera"]), t)[3:]).max() < 0.1
     assert data["n_stations"] == 6 and data["rig"] == "rig.json"
+
+
+def test_export_gives_each_camera_its_tool(cell, result):
+    data = json.loads(result[1].read_text())
+    run = run_calib("export", str(result[1]), "--to", "kuka", cwd=cell)
+    assert run.returncode == 0, run.stderr
+    for k, cam in enumerate(data["cameras"]):
+        assert f'TOOL_NAME[{k + 1},]="{cam["name"]}"' in run.stdout
+        x = float(run.stdout.split(f"TOOL_DATA[{k + 1}]={{X ")[1].split(",")[0])
+        assert abs(x - cam["flange_from_camera"][0][3]) < 1e-9
 
 
 def test_camera_not_in_the_rig(cell):
