@@ -75,7 +75,8 @@ def _trial(rc, eih, views, B, robot_model):
     transform from the rig and from the camera alone."""
     r = calibrate_rig_hand_eye(B, views, rc.rig, eye_to_hand=not eih, robot_model=robot_model,
                                validation=robot_model != "exact")
-    out = {"rig": transform_delta(r.hand_eye, rc.cell.X), "sigma": _sigma6(r), "from_rig": [], "alone": []}
+    out = {"rig": transform_delta(r.hand_eye, rc.cell.X), "sigma": _sigma6(r), "from_rig": [], "alone": [],
+           "kind": r.robot_model}
     for c, name in enumerate(rc.rig.names):
         truth = rc.cell.X @ rc.rig.rig_from_camera(c)
         idx = [k for k, v in enumerate(views) if name in v]
@@ -83,7 +84,20 @@ def _trial(rc, eih, views, B, robot_model):
                                     eye_to_hand=not eih, robot_model=robot_model, validation=robot_model != "exact")
         out["from_rig"].append(transform_delta(r.camera_hand_eye(c), truth)[3:])
         out["alone"].append(transform_delta(single.hand_eye, truth)[3:])
+        if c == 0:  # the first camera alone: its error and reported σ, for its Monte Carlo ratio
+            u = single.uncertainty[single_name(eih)]
+            out["first_alone"] = (transform_delta(single.hand_eye, truth), np.r_[u["rotation_deg"], u["position_mm"]])
     return out
+
+
+def single_name(eye_in_hand: bool) -> str:
+    return "flange_from_camera" if eye_in_hand else "world_from_camera"
+
+
+def _mc_ratio(err, sig) -> list:
+    """Monte Carlo σ over the rms reported σ, (rotation, position)."""
+    err, sig = np.asarray(err), np.asarray(sig)
+    return (_rms3(err.std(axis=0, ddof=1)) / _rms3(np.sqrt(np.mean(sig**2, axis=0)))).tolist()
 
 
 def monte_carlo(seed: int, stations: int, trials: int, noise_px: float, robot_noise: tuple) -> list:
@@ -106,7 +120,10 @@ def monte_carlo(seed: int, stations: int, trials: int, noise_px: float, robot_no
         sig = np.array([t["sigma"] for t in runs])
         row = {"mount": mount, "trials": trials, "stations": stations, "noise_px": noise_px,
                "robot_noise": list(robot_noise), "robot_model": model,
-               "mc_over_reported": (_rms3(err.std(axis=0, ddof=1)) / _rms3(np.sqrt(np.mean(sig**2, axis=0)))).tolist()}
+               "mc_over_reported": _mc_ratio(err, sig),
+               "first_camera_alone_mc_over_reported": _mc_ratio([t["first_alone"][0] for t in runs],
+                                                                [t["first_alone"][1] for t in runs]),
+               "rig_models": {k: sum(t["kind"] == k for t in runs) for k in sorted({t["kind"] for t in runs})}}
         if crlb is not None:
             row["rmse_over_crlb"] = (_rms3(np.sqrt(np.mean(err**2, axis=0))) / _rms3(crlb)).tolist()
         row["cameras"] = [{"name": n, **{f"rmse_mm_{k}": float(np.sqrt(np.mean([t[k][c] ** 2 for t in runs])))
@@ -138,11 +155,13 @@ def rig_handeye_table(data: dict) -> str:
             lines.append(f"\n{title}: {r['mount']}, {r['trials']} trials, {r['stations']} stations, "
                          f"{r['noise_px']:g} px, robot {r['robot_noise'][0]:g} deg {r['robot_noise'][1]:g} mm, "
                          f"robot model {r['robot_model']}")
-            q = r["mc_over_reported"]
-            text = f"  Monte Carlo sigma / reported: rotation {q[0]:.3f}, position {q[1]:.3f}"
+            q, q1 = r["mc_over_reported"], r["first_camera_alone_mc_over_reported"]
+            text = (f"  Monte Carlo sigma / reported: rotation {q[0]:.3f}, position {q[1]:.3f} (the first camera "
+                    f"alone: {q1[0]:.3f}, {q1[1]:.3f})")
             if "rmse_over_crlb" in r:
                 text += f"; RMSE / CRLB: rotation {r['rmse_over_crlb'][0]:.3f}, position {r['rmse_over_crlb'][1]:.3f}"
             lines.append(text)
+            lines.append("  the rig's robot model: " + ", ".join(f"{k} {n}" for k, n in r["rig_models"].items()))
             for c in r["cameras"]:
                 a, b = c["rmse_mm_from_rig"], c["rmse_mm_alone"]
                 lines.append(f"  camera {c['name']}: hand-eye position RMSE {a:.4f} mm from the rig, {b:.4f} mm alone "
