@@ -5,6 +5,7 @@ outside any checkout, as an installed wheel is); the studies' functions are thei
 
 from __future__ import annotations
 
+import json
 import os
 import shutil
 import subprocess
@@ -20,7 +21,7 @@ REPO = Path(__file__).resolve().parents[2]
 NAMES = ["throughput", "points", "ellipse-bias", "crlb", "speed", "robust", "handeye", "cartesian", "handeye-sigma",
          "handeye-real", "handeye-kinhec", "slit-motion", "slit-sensors", "handeye-speed", "intrinsics",
          "intrinsics-accuracy", "intrinsics-crossval", "intrinsics-sigma", "intrinsics-warp", "markers", "huge",
-         "scale", "fuzz", "rig", "check-drift", "work-point"]
+         "scale", "fuzz", "rig", "check-drift", "work-point", "rig-handeye"]
 #: The studies that read photos, and a path that their missing-data error names.
 NEED_PHOTOS = {"throughput": "tests/data/images/opencv_chessboard_9x6",
                "handeye-real": "tests/data/images/rosi_charuco", "rig": "opencv_chessboard_9x6",
@@ -122,3 +123,15 @@ def test_the_dispatcher_only_dispatches():
         assert not hasattr(dispatcher, name), name
     assert set(dispatcher.BY_NAME.values()) == set(dispatcher.STUDIES)
     assert studies.__doc__
+
+
+def test_rig_handeye_study_runs_and_writes_its_numbers(tmp_path):
+    """The rig-on-a-robot study, one trial: the noise-free rig recovers the truth to 1e-9."""
+    out = tmp_path / "rh.json"
+    proc = run(["rig-handeye", "--trials", "2", "--stations", "8", "--sections", "noise-free,pixel", "--json", out],
+               tmp_path)
+    assert proc.returncode == 0, proc.stderr
+    data = json.loads(out.read_text())
+    assert all(r["max_position_mm"] < 1e-9 and r["max_rotation_deg"] < 1e-9 for r in data["noise_free"])
+    assert {r["mount"] for r in data["pixel_noise"]} == {"eye-in-hand", "eye-to-hand"}
+    assert "camera left" in proc.stdout

@@ -7,6 +7,7 @@ import json
 import numpy as np
 import pytest
 
+from calib.handeye.rig_model import load_rig_cameras
 from calib.handeye.validation import transform_delta
 from calib_synth.rig_cell import make_rig_cell, render_rig_cell
 from tests.badinput import EXIT_INPUT, EXIT_USAGE, check_clean_failure, run_calib
@@ -88,3 +89,17 @@ def test_camera_and_rig_together(cell):
 def test_images_without_rig(cell):
     args = ["handeye", "--camera", "x.yaml", "--mask", "mask.yaml", "--robot", "poses.csv", *IMAGES]
     check_clean_failure(args, cwd=cell, code=EXIT_USAGE, names="--images", problem="needs --rig")
+
+
+def test_render_preset_rig_handeye(tmp_path):
+    run = run_calib("render", "--preset", "rig-handeye", "--supersample", "1", "--out", "cell", cwd=tmp_path)
+    assert run.returncode == 0, run.stderr
+    d = tmp_path / "cell"
+    truth = json.loads((d / "truth.json").read_text())
+    rig = load_rig_cameras(d / "rig.json")
+    assert rig.names == ("left", "right")
+    for c, name in enumerate(rig.names):
+        assert np.allclose(rig.rig_from_camera(c), truth["cameras"][name]["rig_from_camera"], atol=1e-12)
+    assert len((d / "poses.csv").read_text().splitlines()) == 1 + 12
+    assert len(list(d.glob("left-*.png"))) == 12 and 0 < len(list(d.glob("right-*.png"))) < 12
+    assert truth["command"].startswith("calib handeye --rig rig.json")
