@@ -74,6 +74,9 @@ def calibrate_rig_hand_eye(world_from_flange, views, rig: RigCameras, *, world_f
         A station seen by no camera, too few stations, a singular problem.
     """
     options = _options(robot_model, robot_sigma, pixel_sigma, validation)
+    limits = check_array(robot_sigma_warn, "robot_sigma_warn", (2,))
+    if not np.all(limits > 0):
+        raise InputError(f"`robot_sigma_warn` must be two positive numbers (deg, mm), got {limits.tolist()}")
     if not isinstance(rig, RigCameras):
         raise InputError(f"`rig` must be a RigCameras (load_rig_cameras of a calib rig result), got "
                          f"{type(rig).__name__}")
@@ -104,7 +107,7 @@ def calibrate_rig_hand_eye(world_from_flange, views, rig: RigCameras, *, world_f
                               fit.kind, residuals_px=fit.joint.residuals,
                               robot_exact_rms_px=fit.robot_exact_rms if fit.joint.robot is not None else None,
                               camera_index=[s.camera_index for s in stations])
-    result.warnings = warnings + _warnings(result, fit, check_array(robot_sigma_warn, "robot_sigma_warn", (2,)))
+    result.warnings = warnings + _warnings(result, fit, limits)
     return result
 
 
@@ -135,8 +138,12 @@ def rig_station(k: int, T, view, name: str, rig: RigCameras, eye_to_hand: bool) 
     for c, cname in enumerate(rig.names):
         if cname not in view:
             continue
-        pc = check_array(view[cname][0], f"views[{k}][{cname!r}] points_mask", (None, 3))
-        uc = check_array(view[cname][1], f"views[{k}][{cname!r}] pixels", (None, 2))
+        try:
+            pc, uc = view[cname]
+        except (TypeError, ValueError):
+            raise InputError(f"views[{k}][{cname!r}] ({name}): expected a pair (points_mask, pixels)") from None
+        pc = check_array(pc, f"views[{k}][{cname!r}] points_mask", (None, 3))
+        uc = check_array(uc, f"views[{k}][{cname!r}] pixels", (None, 2))
         if len(pc) != len(uc):
             raise InputError(f"views[{k}] ({name}), camera {cname}: {len(pc)} mask points but {len(uc)} pixels")
         if len(pc) < 4:
