@@ -29,6 +29,7 @@ from ..transforms import (
     mean_transform,
 )
 from .model import Station
+from .rig_model import RigCameras
 
 HAND_EYE_METHODS = {"TSAI": cv2.CALIB_HAND_EYE_TSAI, "PARK": cv2.CALIB_HAND_EYE_PARK,
                     "HORAUD": cv2.CALIB_HAND_EYE_HORAUD, "ANDREFF": cv2.CALIB_HAND_EYE_ANDREFF,
@@ -240,7 +241,7 @@ def chain_rms_px(camera: Camera, X: np.ndarray, Y: np.ndarray, stations) -> floa
     T = np.repeat(chain, counts, axis=0)                                      # (N, 4, 4), a pose per point
     p = np.concatenate([s.p_mask for s in stations])
     p_cam = np.einsum("nij,nj->ni", T[:, :3, :3], p) + T[:, :3, 3]
-    if stations[0].camera_index is not None:  # a rig (calib.handeye.rig_model): each point in its camera
+    if isinstance(camera, RigCameras):  # a rig (calib.handeye.rig_model): each point in its camera
         uv = camera.project(p_cam, np.concatenate([s.camera_index for s in stations]))
     else:
         uv = camera.project(p_cam)

@@ -19,6 +19,7 @@ from ..transforms import (
     skew,
 )
 from .model import JointFit, apply_whitening, fit_joint, station_residuals
+from .rig_model import RigCameras
 from .uncertainty import SIGMA_BOUNDS, scaled_blocks, whitening
 
 # --- leave one station out -----------------------------------------------------------------
@@ -113,7 +114,7 @@ def single_view_noise(s, observed: np.ndarray, camera) -> tuple:
     pose). Times σ_p² they are what this pose's noise adds to the squared errors of a
     prediction measured against it (:func:`predicted_row`)."""
     R, t = observed[:3, :3], observed[:3, 3]
-    if s.camera_index is not None:  # a rig's station: its cameras' pixels, rig_from_mask
+    if isinstance(camera, RigCameras):  # a rig's station: its cameras' pixels, rig_from_mask
         _, J = camera.pose_jacobian(observed, s.p_mask, s.uv, s.camera_index)
     else:
         m = ProjectionModel(camera, ("rx", "ry", "rz", "tx", "ty", "tz"), s.p_mask @ R.T)
