@@ -25,6 +25,15 @@ points file per station (Tsai's 'xw yw zw Xf Yf' lines in the mask frame, mm, or
 as --points-out writes them), matched to the rows by stem like images (a row pos0.png names
 pos0.txt). --mask is then optional (it only gives a known mask pose); --overlay needs images.
 
+--rig RIG.json (from calib rig --json) instead of --camera calibrates a rig of cameras on the robot:
+each camera's images as --images NAME='GLOB' (quoted), the images of the cameras whose '*' parts
+match one station (left*.png and right*.png make left03.png and right03.png station 03), its row
+of POSES.csv the one that names one of its images or the station. One fit over every camera's
+pixels gives flange_from_rig (world_from_rig with --eye-to-hand) and each camera's
+flange_from_camera (world_from_camera), the rig's intrinsics and rig_from_camera held; the robot
+model, the σ and the validation are as for one camera, a station's robot-pose correction shared
+by all of its cameras (docs/rig.md, "A rig on a robot").
+
 --overlay draws each station's detections and their reprojection through the joint hand-eye
 solution (residuals magnified, the mask's axes); --points-out writes each station's detected
 correspondences (mask frame, mm; pixels) in Tsai's points format. Both name the files by the
@@ -47,6 +56,7 @@ from . import _workpoint
 from ._batch import detect_images, plan_image_outputs, report_failures, split_detections
 from ._output import Outputs
 from ._parsing import add_command, check_jobs, parse_estimate
+from ._rig_handeye import run_rig
 
 EPILOG = """examples:
   calib handeye --camera camera.yaml --mask mask.yaml --robot poses.csv --robot-units m --fix-focal \\
@@ -57,13 +67,22 @@ EPILOG = """examples:
   calib handeye --camera cam.yaml --robot poses.csv --robot-units m --points points/*.txt --json handeye.json
   calib handeye --camera cam.yaml --mask mask.yaml --robot ur_poses.csv --robot-units m \\
                 --robot-rotation rotvec images/*.png          # UR: image,x,y,z,rx,ry,rz (rotation vector, rad)
+  calib handeye --rig rig.json --mask mask.yaml --robot poses.csv \\
+                --images left='left*.png' --images right='right*.png' --json rig_handeye.json
 """
 
 
 def add_parser(sub) -> None:
     """Add ``calib handeye`` to the subcommands ``sub``."""
     he = add_command(sub, "handeye", sys.modules[__name__], epilog=EPILOG)
-    he.add_argument("--camera", required=True, metavar="CAMERA.yaml", help="camera file (as for extrinsics)")
+    he.add_argument("--camera", metavar="CAMERA.yaml", help="camera file (as for extrinsics); or --rig")
+    he.add_argument("--rig", metavar="RIG.json",
+                    help="instead of --camera: a rig of cameras (calib rig --json), each camera's images given as "
+                    "--images NAME='GLOB'; gives flange_from_rig (world_from_rig with --eye-to-hand) and each "
+                    "camera's flange_from_camera from one fit over every camera's pixels")
+    he.add_argument("--images", dest="rig_images", action="append", metavar="NAME=GLOB",
+                    help="with --rig: a camera's images as a quoted glob with a '*' (once per camera); images of "
+                    "the cameras whose '*' parts match are one station")
     he.add_argument("--mask", metavar="MASK.yaml",
                     help="mask file (needed with images); world_from_mask (eye-in-hand) or flange_from_mask "
                     "(eye-to-hand) in it makes the mask pose known")
@@ -206,8 +225,14 @@ def load_station_points(paths: list) -> list:
 
 def run(args) -> bool:
     """Run ``calib handeye``; True when every image (or points file) gave a station."""
-    files = check_station_source(args)
     robot = robot_model_arguments(args)
+    if args.rig:
+        return run_rig(args, robot)
+    if not args.camera:
+        raise UsageError("give --camera CAMERA.yaml (one camera) or --rig RIG.json (a rig of cameras)")
+    if args.rig_images:
+        raise UsageError("--images NAME=GLOB gives a rig camera's images: it needs --rig RIG.json")
+    files = check_station_source(args)
     estimate = parse_estimate(args.estimate, fix_focal=args.fix_focal)
     _workpoint.check_arguments(args, *_workpoint.mount_frame(args.eye_to_hand))
     kind = "points file" if args.points else "image"
