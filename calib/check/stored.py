@@ -117,6 +117,9 @@ def calibration_from_dict(data, camera: Camera) -> StoredCalibration:
     if not isinstance(data, dict) or not isinstance(data.get("eye_in_hand"), bool) or "hand_eye" not in data:
         raise InputError("not a result of calib handeye (no eye_in_hand and hand_eye keys): calib check needs "
                          "the JSON that calib handeye --json wrote")
+    if "flange_from_rig" in data or "world_from_rig" in data:
+        raise InputError("is a rig on a robot (calib handeye --rig): calib check takes a single camera's result; "
+                         "check each camera with its own calib handeye result")
     eye_in_hand = data["eye_in_hand"]
     x_name, y_name = TRANSFORM_NAMES[eye_in_hand]
     X = check_transform(data.get(x_name), x_name)

@@ -58,3 +58,14 @@ def test_a_calibration_of_the_wrong_kind(cell_files, tmp_path):
     check_clean_failure(["check", "--calibration", wrong, "--camera", f["camera"], "--robot", f["poses"],
                          "--points", *f["new"]], cwd=tmp_path, code=EXIT_INPUT, names=wrong,
                         problem="not a result of calib handeye", inputs=[wrong])
+
+
+def test_a_rig_on_a_robot_result_is_refused_in_one_line(cell_files, tmp_path):
+    f = cell_files
+    eye = [[1, 0, 0, 0], [0, 1, 0, 0], [0, 0, 1, 0], [0, 0, 0, 1]]
+    rig = tmp_path / "rig_handeye.json"
+    rig.write_text(json.dumps({"eye_in_hand": True, "flange_from_rig": eye, "world_from_mask": eye,
+                               "hand_eye": {"transform": eye}, "cameras": []}))
+    check_clean_failure(["check", "--calibration", rig, "--camera", f["camera"], "--robot", f["poses"],
+                         "--points", *f["new"]], cwd=tmp_path, code=EXIT_INPUT, names=rig,
+                        problem="rig on a robot", inputs=[rig])
