@@ -35,7 +35,7 @@ from .uncertainty import (
     ols_covariance_parts,
     scaled_blocks,
 )
-from .validation import leave_one_out, loo_folds, loo_rms, observed_poses
+from .validation import leave_one_out, loo_comparison, loo_folds, observed_poses
 
 #: ``robot_model`` values of :func:`calib.handeye.calibrate_hand_eye`.
 ROBOT_MODELS = ("auto", "exact", "estimated")
@@ -49,6 +49,15 @@ AUTO_STRUCTURE_P_RANGE = (0.05, 0.25)
 #: ... or when the MAP and the robot-exact estimate differ by more than their σ allow: the mean
 #: over the transforms' axes of (difference / its σ)² above this (:func:`estimate_disagreement`).
 AUTO_DISAGREEMENT = 3.0
+#: ... or when the MAP predicts left-out stations' pixels significantly worse than the robot-exact
+#: fit: the paired z of their per-station squared errors above this (one-sided; a MAP that predicts
+#: as well passes 98% of the time: :func:`calib.handeye.validation.loo_comparison`). The two
+#: predict about equally on independent errors (each held-out station carries its own robot
+#: error, which neither can predict), so a bare "no worse" rejects a right MAP half of the time.
+AUTO_LOO_Z = 2.0
+#: The outcome's guard: when the estimate that "auto" keeps predicts left-out stations' pixels with
+#: an rms over this many times the other estimate's, the choice contradicts the data (a warning).
+AUTO_GUARD_RATIO = 1.25
 
 
 @dataclass(frozen=True)
@@ -209,12 +218,15 @@ def _auto(ref: Refinement) -> ModelChoice:
     m, c2 = ref.map_fit(c)
     checks = map_checks(ref, m, c2, _robust_uncertainty(ref, choice, *choice.robust))
     choice.components = {**c, "auto_checks": checks}
-    if checks["structure_p"] >= checks["structure_level"] and checks["disagreement"] <= AUTO_DISAGREEMENT:
-        loo_m = ref.loo(m, *model_sigma_of(c2))
-        checks["loo_rms_px"], checks["loo_exact_rms_px"] = loo_rms(loo_m), loo_rms(choice.loo_exact)
-        if checks["loo_rms_px"] <= checks["loo_exact_rms_px"]:
-            return ModelChoice(m, "estimated", {**c2, "auto_checks": checks}, model_sigma_of(c2), loo_m,
-                               choice.loo_exact)
+    loo_m = ref.loo(m, *model_sigma_of(c2))
+    checks.update(loo_comparison(loo_m, choice.loo_exact))
+    keep_map = (checks["structure_p"] >= checks["structure_level"] and checks["disagreement"] <= AUTO_DISAGREEMENT
+                and checks["loo_z"] <= AUTO_LOO_Z)
+    # the guard: the kept estimate's held-out px rms over the other's
+    ratio = checks["loo_rms_px"] / max(checks["loo_exact_rms_px"], 1e-300)
+    checks["guard_ratio"] = ratio if keep_map else 1.0 / max(ratio, 1e-300)
+    if keep_map:
+        return ModelChoice(m, "estimated", {**c2, "auto_checks": checks}, model_sigma_of(c2), loo_m, choice.loo_exact)
     return choice
 
 
@@ -228,9 +240,10 @@ def map_checks(ref: Refinement, m: JointFit, c: dict, robust: dict) -> dict:
       transforms; with systematic errors the robot-exact one converges elsewhere).
 
     ``"auto"`` keeps the MAP when ``structure_p`` ≥ ``structure_level`` (AUTO_STRUCTURE_P / K within
-    AUTO_STRUCTURE_P_RANGE), ``disagreement`` ≤
-    AUTO_DISAGREEMENT and it predicts left-out stations no worse than the robot-exact fit in px
-    (``loo_rms_px``, ``loo_exact_rms_px``, added by :func:`_auto`).
+    AUTO_STRUCTURE_P_RANGE), ``disagreement`` ≤ AUTO_DISAGREEMENT and it predicts left-out stations
+    in px not significantly worse than the robot-exact fit: ``loo_z`` ≤ AUTO_LOO_Z (``loo_rms_px``,
+    ``loo_exact_rms_px``, ``loo_z``: :func:`calib.handeye.validation.loo_comparison`, added by
+    :func:`_auto`, with ``guard_ratio``, the kept estimate's ``loo_rms_px`` over the other's).
     """
     s = correction_structure(m.robot, [st.B for st in ref.problem.stations], c["rotation_deg"], c["position_mm"])
     level = float(np.clip(AUTO_STRUCTURE_P / len(ref.problem.stations), *AUTO_STRUCTURE_P_RANGE))

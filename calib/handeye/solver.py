@@ -64,7 +64,7 @@ from ..extrinsics.options import focal_choice
 from ..io import robot_units_warning
 from ..transforms import invert_transform
 from .model import JointProblem, Station, station_residuals
-from .refine import ROBOT_MODELS, HandEyeFit, RefineOptions, refine
+from .refine import AUTO_GUARD_RATIO, ROBOT_MODELS, HandEyeFit, RefineOptions, refine
 from .result import HandEyeResult
 from .starts import (
     CARTESIAN_TOL_DEG,
@@ -347,13 +347,27 @@ def _fit_warnings(fit: HandEyeFit, valid: dict, rows: list, stations: list, came
                    "check the poses' units and accuracy and the intrinsics (e.g. free f or distortion)" +
                    ("" if options.robot_model == "auto" else
                     ", or let calib estimate the robot-pose errors (the default robot_model='auto')"))
-    out += _quality_warnings(fit, valid, camera_file, stations[0].eye_in_hand)
+    out += _quality_warnings(fit, valid, camera_file, stations[0].eye_in_hand) + _auto_guard_warnings(fit)
     med = float(np.median([r["rms_px"] for r in rows]))
     for r in rows:
         if len(rows) >= 3 and r["rms_px"] > OUTLIER_STATION_RATIO * max(med, 0.05):
             out.append(f"station {r['name']}: rms {r['rms_px']:.3g} px is over {OUTLIER_STATION_RATIO:g}× the "
                        f"median {med:.3g} px: check its robot pose and detection")
     return out
+
+
+def _auto_guard_warnings(fit: HandEyeFit) -> list:
+    """The outcome's guard of the "auto" robot model: the estimate it kept predicts left-out stations'
+    pixels far worse (AUTO_GUARD_RATIO) than the one it set aside, against what its checks found."""
+    checks = fit.components.get("auto_checks") or {}
+    if checks.get("guard_ratio", 1.0) <= AUTO_GUARD_RATIO:
+        return []
+    kept, other = ("the robot-error model's MAP", "the robot-exact estimate") if fit.kind == "estimated" else \
+        ("the robot-exact estimate", "the robot-error model's MAP")
+    return [f"the robot model was chosen against the held-out check: {kept} predicts left-out stations with an "
+            f"rms {checks['guard_ratio']:.3g}x that of {other} (structure p {checks['structure_p']:.3g}, "
+            f"disagreement {checks['disagreement']:.3g}); compare both robot models' results before trusting "
+            "either, and report the data set if you can"]
 
 
 def _plausibility_warnings(fit: HandEyeFit, limits) -> list:

@@ -261,6 +261,26 @@ def loo_rms(loo: dict) -> float:
     return float(np.sqrt(sum(r["sq_px"] for r in loo["rows"]) / max(sum(r["n_points"] for r in loo["rows"]), 1)))
 
 
+def loo_comparison(loo_a: dict, loo_b: dict) -> dict:
+    """Held-out pixel prediction of two estimates, paired by station (:func:`leave_one_out` runs).
+
+    ``loo_rms_px``, ``loo_exact_rms_px``: the rms of ``loo_a`` and of ``loo_b`` over the
+    stations both left out; ``loo_z``: the paired z of ``d_k = e_a,k − e_b,k`` (``e`` a station's
+    sum of squared held-out pixel errors), ``mean(d) / (sd(d) / √n)`` over those n stations:
+    above 2, ``loo_a`` predicts significantly worse (about N(0, 1) when both predict alike;
+    0 with fewer than 3 stations or no spread).
+    """
+    a = {r["station"]: r for r in loo_a["rows"]}
+    b = {r["station"]: r for r in loo_b["rows"]}
+    both = [k for k in a if k in b]
+    n_points = max(sum(a[k]["n_points"] for k in both), 1)
+    d = np.array([a[k]["sq_px"] - b[k]["sq_px"] for k in both])
+    sd = float(np.std(d, ddof=1)) if len(d) >= 3 else 0.0
+    z = float(np.mean(d) / (sd / np.sqrt(len(d)))) if sd > 0 else 0.0
+    return {"loo_rms_px": float(np.sqrt(sum(a[k]["sq_px"] for k in both) / n_points)),
+            "loo_exact_rms_px": float(np.sqrt(sum(b[k]["sq_px"] for k in both) / n_points)), "loo_z": z}
+
+
 def observed_poses(stations, camera) -> list:
     """Each station's own single-view camera_from_mask with the calibrated intrinsics kept.
 
