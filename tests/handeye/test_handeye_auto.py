@@ -9,7 +9,8 @@ import pytest
 
 from calib.handeye import calibrate_hand_eye
 from calib.handeye.uncertainty import correction_structure, pose_distances
-from calib.transforms import make_transform, matrix_from_rvec, rvec_from_matrix
+from calib.handeye.validation import loo_comparison
+from calib.transforms import make_transform, matrix_from_rvec, rotation_angle_deg, rvec_from_matrix
 from calib_synth.cell import KinematicErrors, make_cell
 
 
@@ -96,7 +97,7 @@ def test_auto_keeps_the_map_on_independent_robot_errors(K, eye_in_hand):
     np.testing.assert_allclose(auto.hand_eye, m.hand_eye, atol=1e-9)
     checks = auto.validation["auto_checks"]
     assert checks["structure_p"] >= checks["structure_level"] and checks["disagreement"] <= 3.0
-    assert checks["loo_rms_px"] <= checks["loo_exact_rms_px"]
+    assert checks["loo_z"] <= 2.0 and checks["guard_ratio"] <= 1.25
 
 
 @pytest.mark.parametrize("K", [12, 25])
@@ -133,3 +134,65 @@ def test_monte_carlo_sigma_of_auto_on_independent_errors():
     z_rms = np.sqrt(np.mean(np.square(z), axis=0))
     assert used.count("estimated") >= 10, used
     assert np.all(z_rms > 0.6) and np.all(z_rms < 1.6), z_rms
+
+
+def _speed_cell(K, eye_in_hand):
+    """The cells of ``python -m calib_synth.study handeye-speed`` (seed 0) with independent robot errors
+    of 0.02 deg and 0.2 mm per axis and 0.3 px."""
+    rng = np.random.default_rng([0, K, 0 if eye_in_hand else 1])
+    cell = make_cell(rng, K, eye_in_hand=eye_in_hand, robot_noise=(0.02, 0.2))
+    return cell, cell.views(0.3, rng)
+
+
+def _error(T, T_true):
+    return rotation_angle_deg(T[:3, :3], T_true[:3, :3]), float(np.linalg.norm(T[:3, 3] - T_true[:3, 3]))
+
+
+@pytest.mark.parametrize("K, eye_in_hand", [(25, True), (12, False)])
+def test_auto_keeps_the_map_when_it_predicts_about_as_well(K, eye_in_hand):
+    """Independent robot errors where the MAP's held-out px rms is a hair above the robot-exact fit's
+    (1.60 against 1.58 px, 1.09 against 1.07: each left-out station carries its own robot error,
+    which neither predicts): not significantly worse (paired z 0.3-0.4), so the MAP is kept, and it
+    is several times more exact than the robot-exact estimate against the truth."""
+    cell, views = _speed_cell(K, eye_in_hand)
+    kw = {"fix_focal": True, "eye_to_hand": not eye_in_hand}
+    auto = calibrate_hand_eye(cell.world_from_flange, views, cell.camera, **kw)
+    exact = calibrate_hand_eye(cell.world_from_flange, views, cell.camera, robot_model="exact", **kw)
+    checks = auto.validation["auto_checks"]
+    assert checks["loo_rms_px"] > checks["loo_exact_rms_px"]
+    assert 0.0 < checks["loo_z"] < 1.0
+    assert auto.robot_model == "estimated"
+    e_auto, e_exact = _error(auto.hand_eye, cell.X), _error(exact.hand_eye, cell.X)
+    assert e_auto[0] < e_exact[0] / 2.5 and e_auto[1] < e_exact[1] / 3, (e_auto, e_exact)
+    assert not any("held-out check" in w for w in auto.warnings)
+
+
+def test_loo_comparison_is_the_paired_z():
+    rng = np.random.default_rng(7)
+    sq_a, sq_b = rng.uniform(1, 3, 20), rng.uniform(1, 3, 20)
+    rows = [{"rows": [{"station": k, "sq_px": float(v), "n_points": 10} for k, v in enumerate(sq)]}
+            for sq in (sq_a, sq_b)]
+    rows[1]["rows"].append({"station": 20, "sq_px": 100.0, "n_points": 10})  # left out by one run only: not paired
+    out = loo_comparison(*rows)
+    d = sq_a - sq_b
+    assert out["loo_z"] == pytest.approx(d.mean() / (d.std(ddof=1) / np.sqrt(20)), rel=1e-12)
+    assert out["loo_rms_px"] == pytest.approx(np.sqrt(sq_a.sum() / 200), rel=1e-12)
+    assert out["loo_exact_rms_px"] == pytest.approx(np.sqrt(sq_b.sum() / 200), rel=1e-12)
+    same = loo_comparison(rows[0], rows[0])
+    assert same["loo_z"] == 0.0 and same["loo_rms_px"] == same["loo_exact_rms_px"]
+
+
+def test_the_guard_warns_when_the_kept_estimate_predicts_far_worse(monkeypatch):
+    """The guard's plumbing: with its ratio lowered below what the kept estimate shows, the warning
+    names the kept and the other estimate and the checks (at its real level it is silent here)."""
+    import calib.handeye.solver as solver
+
+    cell, B, views = _kinematic_eye_in_hand(2, 12)
+    auto = calibrate_hand_eye(B, views, cell.camera, fix_focal=True)
+    ratio = auto.validation["auto_checks"]["guard_ratio"]
+    assert auto.robot_model == "exact+robot" and 0.5 < ratio < 1.25
+    assert not any("held-out check" in w for w in auto.warnings)
+    monkeypatch.setattr(solver, "AUTO_GUARD_RATIO", ratio / 2)
+    again = calibrate_hand_eye(B, views, cell.camera, fix_focal=True)
+    hit = [w for w in again.warnings if "held-out check" in w]
+    assert len(hit) == 1 and "the robot-exact estimate predicts" in hit[0] and f"{ratio:.3g}x" in hit[0]
