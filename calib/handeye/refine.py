@@ -46,6 +46,11 @@ ROBOT_MODELS = ("auto", "exact", "estimated")
 #: and a strict one with many, where it has power to spare.
 AUTO_STRUCTURE_P = 6.0
 AUTO_STRUCTURE_P_RANGE = (0.05, 0.25)
+#: ... and when that structure is not too weak to matter: the neighbour correlation above its mean
+#: under independence, −1/(K−1), by at least this (``structure_excess``). With hundreds of
+#: stations the test finds the faint likeness (0.04) that the fitted transforms' own error leaves
+#: in independent corrections; a robot's kinematic errors show 0.07–0.8.
+AUTO_STRUCTURE_MIN_EXCESS = 0.05
 #: ... or when the MAP and the robot-exact estimate differ by more than their σ allow: the mean
 #: over the transforms' axes of (difference / its σ)² above this (:func:`estimate_disagreement`).
 AUTO_DISAGREEMENT = 3.0
@@ -220,7 +225,7 @@ def _auto(ref: Refinement) -> ModelChoice:
     choice.components = {**c, "auto_checks": checks}
     loo_m = ref.loo(m, *model_sigma_of(c2))
     checks.update(loo_comparison(loo_m, choice.loo_exact))
-    keep_map = (checks["structure_p"] >= checks["structure_level"] and checks["disagreement"] <= AUTO_DISAGREEMENT
+    keep_map = (not structured(checks) and checks["disagreement"] <= AUTO_DISAGREEMENT
                 and checks["loo_z"] <= AUTO_LOO_Z)
     # the guard: the kept estimate's held-out px rms over the other's
     ratio = checks["loo_rms_px"] / max(checks["loo_exact_rms_px"], 1e-300)
@@ -239,16 +244,28 @@ def map_checks(ref: Refinement, m: JointFit, c: dict, robust: dict) -> dict:
       estimate with its station-cluster σ ``robust`` (under the model both estimate the same
       transforms; with systematic errors the robot-exact one converges elsewhere).
 
-    ``"auto"`` keeps the MAP when ``structure_p`` ≥ ``structure_level`` (AUTO_STRUCTURE_P / K within
-    AUTO_STRUCTURE_P_RANGE), ``disagreement`` ≤ AUTO_DISAGREEMENT and it predicts left-out stations
-    in px not significantly worse than the robot-exact fit: ``loo_z`` ≤ AUTO_LOO_Z (``loo_rms_px``,
-    ``loo_exact_rms_px``, ``loo_z``: :func:`calib.handeye.validation.loo_comparison`, added by
-    :func:`_auto`, with ``guard_ratio``, the kept estimate's ``loo_rms_px`` over the other's).
+    ``"auto"`` keeps the MAP when the corrections show no structure (:func:`structured`:
+    ``structure_p`` ≥ ``structure_level``, AUTO_STRUCTURE_P / K within AUTO_STRUCTURE_P_RANGE,
+    or a ``structure_excess`` under AUTO_STRUCTURE_MIN_EXCESS), ``disagreement`` ≤
+    AUTO_DISAGREEMENT and it predicts left-out stations in px not significantly worse than the
+    robot-exact fit: ``loo_z`` ≤ AUTO_LOO_Z (``loo_rms_px``, ``loo_exact_rms_px``, ``loo_z``:
+    :func:`calib.handeye.validation.loo_comparison`, added by :func:`_auto` with
+    ``guard_ratio``, the kept estimate's ``loo_rms_px`` over the other's).
     """
     s = correction_structure(m.robot, [st.B for st in ref.problem.stations], c["rotation_deg"], c["position_mm"])
-    level = float(np.clip(AUTO_STRUCTURE_P / len(ref.problem.stations), *AUTO_STRUCTURE_P_RANGE))
+    K = len(ref.problem.stations)
+    level = float(np.clip(AUTO_STRUCTURE_P / K, *AUTO_STRUCTURE_P_RANGE))
     return {"structure_p": s["p_value"], "structure_level": level, "neighbour_correlation": s["neighbour_correlation"],
+            "structure_excess": s["neighbour_correlation"] + 1.0 / (K - 1),
             "disagreement": estimate_disagreement(m, ref.exact, m.uncertainty, robust, ref.problem.eye_in_hand)}
+
+
+def structured(checks: dict) -> bool:
+    """Whether :func:`map_checks` found the corrections following the poses: ``structure_p`` below
+    ``structure_level`` and ``structure_excess`` (the neighbour correlation over its mean −1/(K−1)
+    for K independent corrections under the permutations) at least AUTO_STRUCTURE_MIN_EXCESS."""
+    return bool(checks["structure_p"] < checks["structure_level"]
+                and checks["structure_excess"] >= AUTO_STRUCTURE_MIN_EXCESS)
 
 
 def estimate_disagreement(a: JointFit, b: JointFit, sigma_a: dict, sigma_b: dict, eye_in_hand: bool) -> float:

@@ -196,3 +196,20 @@ def test_the_guard_warns_when_the_kept_estimate_predicts_far_worse(monkeypatch):
     again = calibrate_hand_eye(B, views, cell.camera, fix_focal=True)
     hit = [w for w in again.warnings if "held-out check" in w]
     assert len(hit) == 1 and "the robot-exact estimate predicts" in hit[0] and f"{ratio:.3g}x" in hit[0]
+
+
+def test_auto_keeps_the_map_at_300_stations_despite_a_faint_structure():
+    """300 eye-to-hand stations with independent robot errors (0.02 deg, 0.2 mm): the permutation
+    test finds the corrections' faint likeness at nearby poses significant (p 0.016 < 0.05), but
+    it is far below what a robot's kinematic errors show (excess correlation 0.04 < 0.05), so the
+    MAP is kept, several times more exact than the robot-exact estimate."""
+    rng = np.random.default_rng([2, 300, 24, False, False])
+    cell = make_cell(rng, 300, eye_in_hand=False, robot_noise=(0.02, 0.2))
+    views = cell.views(0.3, rng)
+    auto = calibrate_hand_eye(cell.world_from_flange, views, cell.camera, fix_focal=True, eye_to_hand=True)
+    checks = auto.validation["auto_checks"]
+    assert checks["structure_p"] < checks["structure_level"] == 0.05
+    assert 0.0 < checks["structure_excess"] < 0.05
+    assert auto.robot_model == "estimated"
+    e_auto = _error(auto.hand_eye, cell.X)
+    assert e_auto[0] < 0.02 / 4 and e_auto[1] < 0.1, e_auto
