@@ -19,6 +19,7 @@ import calib_synth.studies.crlb
 import calib_synth.studies.ellipse_bias
 import calib_synth.studies.fuzz
 import calib_synth.studies.handeye
+import calib_synth.studies.handeye_auto
 import calib_synth.studies.handeye_kinhec
 import calib_synth.studies.handeye_real
 import calib_synth.studies.handeye_sigma
@@ -45,7 +46,7 @@ STUDIES = tuple(getattr(calib_synth.studies, m) for m in (
     "throughput", "points", "ellipse_bias", "crlb", "speed", "robust", "handeye", "cartesian", "handeye_sigma",
     "handeye_real", "handeye_kinhec", "slit_motion", "slit_sensors", "handeye_speed", "intrinsics",
     "intrinsics_accuracy", "intrinsics_crossval", "intrinsics_sigma", "intrinsics_warp", "markers", "huge",
-    "scale", "fuzz", "rig", "check_drift", "work_point"))
+    "scale", "fuzz", "rig", "check_drift", "work_point", "handeye_auto"))
 #: Study name (the subcommand) -> its module.
 BY_NAME = {study.NAME: study for study in STUDIES}
 

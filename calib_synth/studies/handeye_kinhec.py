@@ -261,7 +261,7 @@ def calib_methods(prob: dict) -> tuple:
     return out, used
 
 
-def _is_pose(T) -> bool:
+def is_pose(T) -> bool:
     """A finite rigid transform (a solver that fails on degenerate motion may return a reflection)."""
     return T is not None and bool(np.all(np.isfinite(T))) and np.linalg.det(T[:3, :3]) > 0.5
 
@@ -272,7 +272,7 @@ def solve_problem(prob: dict) -> dict:
     A, C, t_pnp = _chain(prob)
     calib_rows, used = calib_methods(prob)
     rows = {**calib_rows, **opencv_methods(A, C), **kinhec_methods(prob, C)}
-    out = {name: (*pose_error(T, prob["hand_eye"]), dt) if _is_pose(T) else None for name, (T, dt) in rows.items()}
+    out = {name: (*pose_error(T, prob["hand_eye"]), dt) if is_pose(T) else None for name, (T, dt) in rows.items()}
     return {"errors": out, "solvepnp_s": t_pnp, "auto_used": used, "noise_px": prob["noise_px"],
             "robot": prob["robot"], "n_stations": len(prob["views"])}
 

@@ -20,7 +20,8 @@ REPO = Path(__file__).resolve().parents[2]
 NAMES = ["throughput", "points", "ellipse-bias", "crlb", "speed", "robust", "handeye", "cartesian", "handeye-sigma",
          "handeye-real", "handeye-kinhec", "slit-motion", "slit-sensors", "handeye-speed", "intrinsics",
          "intrinsics-accuracy", "intrinsics-crossval", "intrinsics-sigma", "intrinsics-warp", "markers", "huge",
-         "scale", "fuzz", "rig", "check-drift", "work-point"]
+         "scale", "fuzz", "rig", "check-drift", "work-point",
+         "handeye-auto"]
 #: The studies that read photos, and a path that their missing-data error names.
 NEED_PHOTOS = {"throughput": "tests/data/images/opencv_chessboard_9x6",
                "handeye-real": "tests/data/images/rosi_charuco", "rig": "opencv_chessboard_9x6",

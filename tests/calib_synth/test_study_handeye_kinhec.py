@@ -43,3 +43,26 @@ def test_without_kinhec_one_line(tmp_path):
     assert proc.stderr.strip().splitlines() == ["calib_synth.study: error: the handeye-kinhec study needs KinHEC: "
                                                 "pip install kinhec (or calib[study])"]
     assert proc.stdout == ""
+
+
+def test_track_cells_and_goals_of_the_tracks():
+    """Every track per mount, the noise track per kind of robot error; the stated goals are the noise
+    track's, the other tracks' the same comparison without a goal."""
+    cells = hk.track_cells(tracks=hk.TRACKS)
+    names = [c[0] for c in cells]
+    assert names[:4] == ["eye-in-hand, independent", "eye-in-hand, kinematic", "eye-to-hand, independent",
+                         "eye-to-hand, kinematic"]
+    assert ("eye-to-hand, outliers", "outliers", "independent-r2") in cells and len(cells) == 10
+    assert all(kind in hk.ROBOT_NOISE for _, _, kind in cells)
+    summary = {"methods": {"calib auto (default)": {"rotation_deg_median": 0.01, "position_mm_median": 0.3},
+                           "cv2.SHAH": {"rotation_deg_median": 0.02, "position_mm_median": 0.2}}}
+    out = hk.goals({"eye-in-hand, independent": summary, "eye-in-hand, pnp": summary},
+                   {"eye-in-hand, independent": "noise", "eye-in-hand, pnp": "pnp"})
+    assert [(g["stated"], g["met"]) for g in out] == [(True, True), (True, False), (False, True), (False, False)]
+
+
+def test_a_reflection_is_a_failed_solution():
+    T = np.eye(4)
+    assert hk.is_pose(T)
+    T[2, 2] = -1.0
+    assert not hk.is_pose(T) and not hk.is_pose(None) and not hk.is_pose(np.full((4, 4), np.nan))
