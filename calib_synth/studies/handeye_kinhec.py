@@ -45,7 +45,7 @@ import cv2
 import numpy as np
 
 from calib.camera import Camera
-from calib.errors import CalibrationError
+from calib.errors import CalibrationError, DegenerateConfigurationError
 from calib.handeye import HAND_EYE_METHODS, ROBOT_WORLD_METHODS, calibrate_hand_eye, quiet_opencv
 from calib.transforms import invert_transform, make_transform, rotation_angle_deg
 from calib_synth.studies._common import add_json, add_seed, add_study, emit_json, fail, positive_int, print_table
@@ -248,16 +248,23 @@ def kinhec_methods(prob: dict, C: list) -> dict:
 
 
 def calib_methods(prob: dict) -> tuple:
-    """{"calib MODEL": (hand-eye transform or None, seconds)} and the model "auto" used."""
+    """{"calib MODEL": (hand-eye transform or None, seconds)} and the model "auto" used ("refused
+    (degenerate)" when calib stops on degenerate motion with its explanation, "failed" otherwise)."""
     out, used = {}, None
     for model in CALIB_MODELS:
-        def run(model=model):
-            return calibrate_hand_eye(prob["world_from_flange"], prob["views"], prob["camera"], fix_focal=True,
-                                      eye_to_hand=not prob["eye_in_hand"], robot_model=model)
+        refused = []
+
+        def run(model=model, refused=refused):
+            try:
+                return calibrate_hand_eye(prob["world_from_flange"], prob["views"], prob["camera"], fix_focal=True,
+                                          eye_to_hand=not prob["eye_in_hand"], robot_model=model)
+            except DegenerateConfigurationError:
+                refused.append(model)
+                raise
         r, dt = _timed(run)
         out[f"calib {model}" + (" (default)" if model == "auto" else "")] = (None if r is None else r.hand_eye, dt)
-        if model == "auto" and r is not None:
-            used = r.robot_model
+        if model == "auto":
+            used = r.robot_model if r is not None else "refused (degenerate)" if refused else "failed"
     return out, used
 
 
@@ -290,7 +297,7 @@ def _summary(records: list) -> dict:
                         for s, f in (("median", np.median), ("p90", lambda a: np.percentile(a, 90)))},
                      "time_s_median": float(np.median(v[:, 2])), "failed": len(records) - len(v)}
     out["solvePnP (every station)"] = {"time_s_median": float(np.median([r["solvepnp_s"] for r in records]))}
-    used = [r["auto_used"] for r in records]
+    used = [str(r["auto_used"]) for r in records]
     return {"methods": out, "auto_used": {k: used.count(k) for k in sorted(set(map(str, used)))}}
 
 
