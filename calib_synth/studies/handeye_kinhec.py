@@ -318,9 +318,12 @@ def goals(cells: dict, tracks: dict | None = None) -> list:
         if "rotation_deg_median" not in d or not cv:
             continue
         stated = (tracks or {}).get(key, "noise") == "noise"
+        # calib's median is over the problems it solved (it refuses degenerate motion), OpenCV's over all
+        solved = "" if not d.get("failed") else f" (default: over the {cell['problems'] - d['failed']} of " \
+            f"{cell['problems']} problems it solved)"
         for q in ("rotation_deg_median", "position_mm_median"):
             best = min(v[q] for v in cv.values())
-            out.append({"goal": f"{key}: default {q.replace('_median', '')} median <= best OpenCV's",
+            out.append({"goal": f"{key}: default {q.replace('_median', '')} median <= best OpenCV's{solved}",
                         "value": [d[q], best], "met": d[q] <= best, "stated": stated})
     return out
 
