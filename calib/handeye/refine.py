@@ -49,7 +49,7 @@ AUTO_STRUCTURE_P_RANGE = (0.05, 0.25)
 #: ... and when that structure is not too weak to matter: the neighbour correlation above its mean
 #: under independence, −1/(K−1), by at least this (``structure_excess``). With hundreds of
 #: stations the test finds the faint likeness (0.04) that the fitted transforms' own error leaves
-#: in independent corrections; a robot's kinematic errors 0.07–0.85 at 300 stations.
+#: in independent corrections; a robot's kinematic errors show 0.07–0.85 at 300 stations.
 AUTO_STRUCTURE_MIN_EXCESS = 0.05
 #: ... or when the MAP and the robot-exact estimate differ by more than their σ allow: the mean
 #: over the transforms' axes of (difference / its σ)² above this (:func:`estimate_disagreement`).
