@@ -54,12 +54,15 @@ AUTO_STRUCTURE_MIN_EXCESS = 0.05
 #: ... or when the MAP and the robot-exact estimate differ by more than their σ allow: the mean
 #: over the transforms' axes of (difference / its σ)² above this (:func:`estimate_disagreement`).
 AUTO_DISAGREEMENT = 3.0
-#: ... or when the MAP predicts left-out stations' pixels significantly worse than the robot-exact
-#: fit: the paired z of their per-station squared errors above this (one-sided; a MAP that predicts
-#: as well passes 98% of the time: :func:`calib.handeye.validation.loo_comparison`). The two
-#: predict about equally on independent errors (each held-out station carries its own robot
-#: error, which neither can predict), so a bare "no worse" rejects a right MAP half of the time.
+#: ... or when the MAP predicts left-out stations' pixels worse than the robot-exact fit (the paired
+#: z of their per-station squared errors above 0: :func:`calib.handeye.validation.loo_comparison`).
+#: The two predict about equally on independent errors (each held-out station carries its own
+#: robot error, which neither can predict), so that alone sets a right MAP aside on a coin toss;
+#: a worse prediction that is not significant (z up to AUTO_LOO_Z) is let pass when the structure
+#: test finds the corrections as unstructured as independent ones are half of the time
+#: (``structure_p`` ≥ AUTO_LOO_TIE_P). On the kinematic arm the ties come with less.
 AUTO_LOO_Z = 2.0
+AUTO_LOO_TIE_P = 0.5
 #: The outcome's guard: when the estimate that "auto" keeps predicts left-out stations' pixels with
 #: an rms over this many times the other estimate's, the choice contradicts the data (a warning).
 AUTO_GUARD_RATIO = 1.25
@@ -225,8 +228,9 @@ def _auto(ref: Refinement) -> ModelChoice:
     choice.components = {**c, "auto_checks": checks}
     loo_m = ref.loo(m, *model_sigma_of(c2))
     checks.update(loo_comparison(loo_m, choice.loo_exact))
+    tie = checks["loo_z"] <= AUTO_LOO_Z and checks["structure_p"] >= AUTO_LOO_TIE_P
     keep_map = (not structured(checks) and checks["disagreement"] <= AUTO_DISAGREEMENT
-                and checks["loo_z"] <= AUTO_LOO_Z)
+                and (checks["loo_z"] <= 0.0 or tie))
     # the guard: the kept estimate's held-out px rms over the other's
     ratio = checks["loo_rms_px"] / max(checks["loo_exact_rms_px"], 1e-300)
     checks["guard_ratio"] = ratio if keep_map else 1.0 / max(ratio, 1e-300)
@@ -247,8 +251,9 @@ def map_checks(ref: Refinement, m: JointFit, c: dict, robust: dict) -> dict:
     ``"auto"`` keeps the MAP when the corrections show no structure (:func:`structured`:
     ``structure_p`` ≥ ``structure_level``, AUTO_STRUCTURE_P / K within AUTO_STRUCTURE_P_RANGE,
     or a ``structure_excess`` under AUTO_STRUCTURE_MIN_EXCESS), ``disagreement`` ≤
-    AUTO_DISAGREEMENT and it predicts left-out stations in px not significantly worse than the
-    robot-exact fit: ``loo_z`` ≤ AUTO_LOO_Z (``loo_rms_px``, ``loo_exact_rms_px``, ``loo_z``:
+    AUTO_DISAGREEMENT and it predicts left-out stations in px no worse than the robot-exact fit,
+    ``loo_z`` ≤ 0, or not significantly worse, ``loo_z`` ≤ AUTO_LOO_Z, with ``structure_p`` ≥
+    AUTO_LOO_TIE_P (``loo_rms_px``, ``loo_exact_rms_px``, ``loo_z``:
     :func:`calib.handeye.validation.loo_comparison`, added by :func:`_auto` with
     ``guard_ratio``, the kept estimate's ``loo_rms_px`` over the other's).
     """

@@ -26,7 +26,7 @@ import numpy as np
 
 from calib.errors import CalibrationError
 from calib.handeye import calibrate_hand_eye
-from calib.handeye.refine import AUTO_DISAGREEMENT, AUTO_LOO_Z, structured
+from calib.handeye.refine import AUTO_DISAGREEMENT, AUTO_LOO_TIE_P, AUTO_LOO_Z, structured
 from calib.transforms import make_transform, matrix_from_rvec
 from calib_synth.cell import KinematicErrors, make_cell
 from calib_synth.studies._common import (
@@ -104,6 +104,12 @@ def solve(seed: int, K: int, mount: str, kind: str) -> dict:
             "checks": checks, "rotation_deg": rot, "position_mm": mm}
 
 
+def held_out_passes(checks: dict) -> bool:
+    """Whether the MAP passes the held-out px check of "auto": no worse than the robot-exact fit, or
+    not significantly worse with the corrections' structure p at least AUTO_LOO_TIE_P."""
+    return checks["loo_z"] <= 0.0 or (checks["loo_z"] <= AUTO_LOO_Z and checks["structure_p"] >= AUTO_LOO_TIE_P)
+
+
 def summary(records: list) -> dict:
     """Shares of the models kept and of the checks that set the MAP aside, median errors."""
     n = len(records)
@@ -112,7 +118,7 @@ def summary(records: list) -> dict:
            "estimated_747ed92": sum(r["model_747ed92"] == "estimated" for r in records) / n,
            "structure": np.mean([structured(c) for c in checked]) if checked else None,
            "disagreement": np.mean([c["disagreement"] > AUTO_DISAGREEMENT for c in checked]) if checked else None,
-           "loo_z": np.mean([c["loo_z"] > AUTO_LOO_Z for c in checked]) if checked else None,
+           "loo": np.mean([not held_out_passes(c) for c in checked]) if checked else None,
            "rotation_deg_median": float(np.median([r["rotation_deg"] for r in records])),
            "position_mm_median": float(np.median([r["position_mm"] for r in records]))}
     return {k: float(v) if isinstance(v, np.floating) else v for k, v in out.items()}
@@ -136,10 +142,10 @@ def handeye_auto_table(data: dict) -> str:
              "(right on independent errors, wrong on kinematic ones); the checks' shares of cells where each set "
              "the MAP aside", "",
              "| robot errors | mount | K | MAP kept | MAP kept by the 747ed92 rule | structure | disagreement | "
-             "held-out px (z > 2) | rotation deg median | position mm median |",
+             "held-out px | rotation deg median | position mm median |",
              "|---|---|---|---|---|---|---|---|---|---|"]
     for r in data["rows"]:
-        f = [("" if r[k] is None else f"{r[k]:.2f}") for k in ("structure", "disagreement", "loo_z")]
+        f = [("" if r[k] is None else f"{r[k]:.2f}") for k in ("structure", "disagreement", "loo")]
         lines.append(f"| {r['kind']} | {r['mount']} | {r['stations']} | {r['estimated']:.2f} | "
                      f"{r['estimated_747ed92']:.2f} | {' | '.join(f)} | {r['rotation_deg_median']:.4f} | "
                      f"{r['position_mm_median']:.3f} |")

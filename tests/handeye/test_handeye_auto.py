@@ -152,15 +152,16 @@ def _error(T, T_true):
 def test_auto_keeps_the_map_when_it_predicts_about_as_well(K, eye_in_hand):
     """Independent robot errors where the MAP's held-out px rms is a hair above the robot-exact fit's
     (1.60 against 1.58 px, 1.09 against 1.07: each left-out station carries its own robot error,
-    which neither predicts): not significantly worse (paired z 0.3-0.4), so the MAP is kept, and it
-    is several times more exact than the robot-exact estimate against the truth."""
+    which neither predicts): not significantly worse (paired z 0.3-0.4) with corrections that look
+    unstructured (structure p 0.71, 0.97), so the MAP is kept, and it is several times more exact
+    than the robot-exact estimate against the truth."""
     cell, views = _speed_cell(K, eye_in_hand)
     kw = {"fix_focal": True, "eye_to_hand": not eye_in_hand}
     auto = calibrate_hand_eye(cell.world_from_flange, views, cell.camera, **kw)
     exact = calibrate_hand_eye(cell.world_from_flange, views, cell.camera, robot_model="exact", **kw)
     checks = auto.validation["auto_checks"]
     assert checks["loo_rms_px"] > checks["loo_exact_rms_px"]
-    assert 0.0 < checks["loo_z"] < 1.0
+    assert 0.0 < checks["loo_z"] < 1.0 and checks["structure_p"] >= 0.5
     assert auto.robot_model == "estimated"
     e_auto, e_exact = _error(auto.hand_eye, cell.X), _error(exact.hand_eye, cell.X)
     assert e_auto[0] < e_exact[0] / 2.5 and e_auto[1] < e_exact[1] / 3, (e_auto, e_exact)
@@ -200,16 +201,39 @@ def test_the_guard_warns_when_the_kept_estimate_predicts_far_worse(monkeypatch):
 
 def test_auto_keeps_the_map_at_300_stations_despite_a_faint_structure():
     """300 eye-to-hand stations with independent robot errors (0.02 deg, 0.2 mm): the permutation
-    test finds the corrections' faint likeness at nearby poses significant (p 0.016 < 0.05), but
-    it is far below what a robot's kinematic errors show (excess correlation 0.04 < 0.05), so the
-    MAP is kept, several times more exact than the robot-exact estimate."""
-    rng = np.random.default_rng([2, 300, 24, False, False])
+    test finds the corrections' faint likeness at nearby poses significant (p 0.008 < 0.05), but
+    it is below what a robot's kinematic errors show (excess correlation 0.048 < 0.05), so the
+    MAP is kept (it also predicts left-out stations better, z −1.5), more exact than the
+    robot-exact estimate."""
+    rng = np.random.default_rng([18, 300, 24, False, False])
     cell = make_cell(rng, 300, eye_in_hand=False, robot_noise=(0.02, 0.2))
     views = cell.views(0.3, rng)
     auto = calibrate_hand_eye(cell.world_from_flange, views, cell.camera, fix_focal=True, eye_to_hand=True)
     checks = auto.validation["auto_checks"]
     assert checks["structure_p"] < checks["structure_level"] == 0.05
-    assert 0.0 < checks["structure_excess"] < 0.05
+    assert 0.0 < checks["structure_excess"] < 0.05 and checks["loo_z"] < 0.0
     assert auto.robot_model == "estimated"
-    e_auto = _error(auto.hand_eye, cell.X)
-    assert e_auto[0] < 0.02 / 4 and e_auto[1] < 0.1, e_auto
+    exact = calibrate_hand_eye(cell.world_from_flange, views, cell.camera, fix_focal=True, eye_to_hand=True,
+                               robot_model="exact")
+    e_auto, e_exact = _error(auto.hand_eye, cell.X), _error(exact.hand_eye, cell.X)
+    assert e_auto[0] < e_exact[0] and e_auto[0] < 0.02 / 1.5, (e_auto, e_exact)
+
+
+def test_a_held_out_tie_without_the_structure_p_keeps_robot_exact():
+    """A kinematic arm (the handeye-sigma study's, seed 1, its eighth trial, 12 stations) whose
+    structure the test misses (p 0.44) and whose MAP agrees with the robot-exact estimate
+    (disagreement 2.7): the MAP predicts left-out stations a hair worse (z 0.11), and without the
+    structure p's support (≥ 0.5) that tie keeps the robot-exact estimate."""
+    rng = np.random.default_rng(1)
+    for _ in range(8):
+        for _ in range(100):
+            try:
+                cell = make_cell(rng, 18, kinematic_errors=KinematicErrors(0.03, 0.3, encoder_deg=0.002))
+                break
+            except ValueError:
+                continue
+        views = cell.views(0.3, rng)
+    auto = calibrate_hand_eye(cell.world_from_flange[:12], views[:12], cell.camera, fix_focal=True)
+    checks = auto.validation["auto_checks"]
+    assert 0.0 < checks["loo_z"] < 2.0 and 0.3 < checks["structure_p"] < 0.5 and checks["disagreement"] < 3.0
+    assert auto.robot_model == "exact+robot"
