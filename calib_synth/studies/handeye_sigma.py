@@ -55,6 +55,11 @@ EFFECTIVE_PER_STATION, EFFECTIVE_MIN = 10, 200
 #: robot-exact estimate with robot errors), the per-station prior ``robot_sigma``, and
 #: calibrate_hand_eye's default.
 SIGMA_MODELS = ("exact", "exact+robot", "robot-sigma", "default")
+#: Further models on request (--models): the MAP of the estimated robot-error model
+#: (``robot_model="estimated"``) with its own model σ, and "+cluster": a model's fit with the
+#: station-cluster sandwich of its own estimator instead (``result.validation["sandwich"]``: for
+#: the MAP, CR2 about the MAP with its station weights; for the default, that of the estimate it keeps).
+EXTRA_MODELS = ("estimated", "estimated+cluster", "default+cluster")
 #: Camera-to-mask distances (mm) of the eye-to-hand cells: a camera beside the arm (:func:`side_camera`).
 EYE_TO_HAND_DISTANCE_MM = (700.0, 1200.0)
 AXES = ("rx_deg", "ry_deg", "rz_deg", "x_mm", "y_mm", "z_mm")
@@ -71,9 +76,16 @@ def model_kwargs(model: str, robot_sigma: tuple) -> dict:
         return {"robot_model": "exact"} if _supports_robot_model() else {}
     if model == "robot-sigma":
         return {"robot_sigma": tuple(robot_sigma)}
-    if model == "default":
+    if model in ("default", "default+cluster"):
         return {}
-    raise ValueError(f"unknown robot model {model!r}: expected one of {', '.join(SIGMA_MODELS)}")
+    if model in ("estimated", "estimated+cluster"):
+        return {"robot_model": "estimated"}
+    raise ValueError(f"unknown robot model {model!r}: expected one of {', '.join(SIGMA_MODELS + EXTRA_MODELS)}")
+
+
+def _cluster_sigma_model(model: str) -> bool:
+    """Whether ``model`` reports the station-cluster sandwich of its estimate (not its own σ)."""
+    return model == "exact+robot" or model.endswith("+cluster")
 
 
 def side_camera(rng: np.random.Generator, mask=CELL_MASK) -> tuple:
@@ -159,7 +171,7 @@ def effective_transforms(cell, rng: np.random.Generator, n: int = 200, n_points:
     ``(E⁻¹ X, W Y)`` eye-in-hand and ``(W X, E⁻¹ Y)`` eye-to-hand. Where the error is not the
     same rigid change at every station the two differ, and the first depends on how a fit
     weighs the stations. ``"wrist_flipped"``: the fraction of the further stations with the
-    wrist flipped.
+    wrist flipped; ``"joints_rad"`` (n, 6): the true arm's joints at the further stations.
     """
     from scipy.optimize import least_squares
 
@@ -167,7 +179,7 @@ def effective_transforms(cell, rng: np.random.Generator, n: int = 200, n_points:
     p = cell.mask.points_mask()
     if n_points is not None:
         p = p[np.linspace(0, len(p) - 1, min(n_points, len(p))).round().astype(int)]
-    reported, world_from_flange_true, uv_true = [], [], []
+    reported, world_from_flange_true, uv_true, joints = [], [], [], []
     q_prev = cell.joints_rad[-1]
     flipped = int(round(n * float(np.mean(np.sin(cell.joints_rad[:n_fitted, 4]) < 0))))
     quota = {True: flipped, False: n - flipped}  # stations still wanted with the wrist flipped or not
@@ -183,6 +195,7 @@ def effective_transforms(cell, rng: np.random.Generator, n: int = 200, n_points:
         if quota[flip] == 0:  # enough in this wrist configuration
             continue
         quota[flip] -= 1
+        joints.append(q)
         reported.append(cell.robot_nominal.forward(q))
         world_from_flange_true.append(B)
         uv_true.append(cell.camera.project(apply_transform(cm, p)))
@@ -221,7 +234,8 @@ def effective_transforms(cell, rng: np.random.Generator, n: int = 200, n_points:
         constant = (invert_transform(E) @ X, Y if mask_known else W @ Y)
     else:
         constant = (W @ X, Y if mask_known else invert_transform(E) @ Y)
-    return {"pixels": transforms(fit.x), "constant": constant, "wrist_flipped": flipped / n}
+    return {"pixels": transforms(fit.x), "constant": constant, "wrist_flipped": flipped / n,
+            "joints_rad": np.array(joints)}
 
 
 def heldout_errors(result, cell, stations: list) -> dict:
@@ -306,10 +320,11 @@ def sigma_summary(records: list) -> dict:
 def _record(r, cell, model: str, stations: int, heldout: int, X_eff, X_const, jk) -> dict:
     """One trial's figures of one model's result ``r``: its hand-eye transform's error against the
     truth, the best transform ``X_eff`` and the constant-error one ``X_const``, its reported σ (for
-    "exact+robot" the station-cluster one), the jackknife σ and the held-out prediction."""
+    "exact+robot" and the "+cluster" models the station-cluster one), the jackknife σ and the held-out
+    prediction."""
     X_name = "flange_from_camera" if cell.eye_in_hand else "world_from_camera"
     v = getattr(r, "validation", None) or {}
-    u = (v.get("sandwich") or {}).get(X_name) if model == "exact+robot" else r.uncertainty[X_name]
+    u = (v.get("sandwich") or {}).get(X_name) if _cluster_sigma_model(model) else r.uncertainty[X_name]
     if u is None:
         return None
     lib = (v.get("jackknife") or {}).get(X_name)
@@ -526,9 +541,10 @@ def robot_sigma_pair(text: str) -> tuple:
 def model_list(text: str) -> list:
     """argparse type: a comma-separated list of :data:`SIGMA_MODELS`."""
     names = [m.strip() for m in text.split(",") if m.strip()]
-    bad = [m for m in names if m not in SIGMA_MODELS]
+    bad = [m for m in names if m not in SIGMA_MODELS + EXTRA_MODELS]
     if bad or not names:
-        raise argparse.ArgumentTypeError(f"expected a comma-separated list of {', '.join(SIGMA_MODELS)}, got {text!r}")
+        raise argparse.ArgumentTypeError(f"expected a comma-separated list of "
+                                         f"{', '.join(SIGMA_MODELS + EXTRA_MODELS)}, got {text!r}")
     return names
 
 
@@ -554,7 +570,8 @@ def add_parser(sub) -> None:
     hs.add_argument("--jackknife-trials", type=int, default=d["jackknife_trials"], metavar="J",
                     help="trials that also get the study's own leave-one-station-out jackknife (default 5; 0: none)")
     hs.add_argument("--models", type=model_list, default=list(SIGMA_MODELS), metavar="M1,M2",
-                    help="robot models to compare (default exact,exact+robot,robot-sigma,default)")
+                    help="robot models to compare (default exact,exact+robot,robot-sigma,default; also estimated, "
+                    "estimated+cluster, default+cluster: the MAP fit, and a fit with its own station-cluster sigma)")
     hs.add_argument("--effective-stations", type=int, default=d["effective_stations"], metavar="S",
                     help="stations over which the best transform for each robot's reported poses is found (default "
                     f"{EFFECTIVE_PER_STATION} per fitted station, at least {EFFECTIVE_MIN}; 0: errors against the true "
