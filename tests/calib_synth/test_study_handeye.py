@@ -190,10 +190,37 @@ def test_effective_transforms_keep_the_cells_mix_of_wrist_configurations():
         f = flipped[:n_fitted].mean()
         eff = effective_transforms(cell, np.random.default_rng(0), 40, 9, n_fitted=n_fitted)
         assert eff["wrist_flipped"] == round(40 * f) / 40 and 0 < f < 1
+        # the joints it returns are the true arm's at those stations, in that mix
+        q = eff["joints_rad"]
+        assert q.shape == (40, 6) and np.mean(np.sin(q[:, 4]) < 0) == eff["wrist_flipped"]
+
+
+def test_handeye_sigma_map_and_its_own_cluster_sigma():
+    # "estimated" is the MAP fit with its model σ; "+cluster" is the same fit with the station-cluster
+    # sandwich of its own estimate (result.validation["sandwich"]): the same errors, another σ
+    from calib.handeye import calibrate_hand_eye
+    from calib_synth.studies.handeye_sigma import draw_cell, handeye_sigma
+
+    models = ["estimated", "estimated+cluster", "default", "default+cluster"]
+    data = handeye_sigma(2, 10, 2, jackknife_trials=0, models=models, seed=3, independent=(0.01, 0.1))
+    rec = data["records"]
+    for a, b in (("estimated", "estimated+cluster"), ("default", "default+cluster")):
+        for ra, rb in zip(rec[a], rec[b]):
+            assert ra["error"] == rb["error"] and ra["reported_sigma"] != rb["reported_sigma"]
+    assert data["rows"]["estimated"]["robot_model_used"] == {"estimated": 2}
+    # the first trial's cell again: its MAP fit's sandwich is what the +cluster row reports
+    rng = np.random.default_rng(3)
+    cell, _ = draw_cell(rng, 12, None, (0.01, 0.1))
+    views = cell.views(0.3, rng)
+    r = calibrate_hand_eye(cell.world_from_flange[:10], views[:10], cell.camera, fix_focal=True,
+                           robot_model="estimated")
+    u = r.validation["sandwich"]["flange_from_camera"]
+    assert np.allclose(rec["estimated+cluster"][0]["reported_sigma"], list(u["rotation_deg"]) + list(u["position_mm"]))
 
 
 def test_handeye_sigma_bad_options():
-    for args in (["--robot-sigma", "x"], ["--robot-sigma", "0,1"], ["--models", "exact,nope"], ["--trials", "0"],
+    for args in (["--robot-sigma", "x"], ["--robot-sigma", "0,1"], ["--models", "exact,nope"], ["--models", "x+cluster"],
+                 ["--trials", "0"],
                  ["--joint-deg", "-1"]):
         proc = run_study("handeye-sigma", *args)
         assert proc.returncode == 2 and "usage:" in proc.stderr, args
