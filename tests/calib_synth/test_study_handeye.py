@@ -219,8 +219,7 @@ def test_handeye_sigma_map_and_its_own_cluster_sigma():
 
 
 def test_handeye_sigma_bad_options():
-    for args in (["--robot-sigma", "x"], ["--robot-sigma", "0,1"], ["--models", "exact,nope"], ["--models", "x+cluster"],
-                 ["--trials", "0"],
-                 ["--joint-deg", "-1"]):
+    for args in (["--robot-sigma", "x"], ["--robot-sigma", "0,1"], ["--models", "exact,nope"],
+                 ["--models", "x+cluster"], ["--trials", "0"], ["--joint-deg", "-1"]):
         proc = run_study("handeye-sigma", *args)
         assert proc.returncode == 2 and "usage:" in proc.stderr, args
