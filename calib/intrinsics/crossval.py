@@ -150,16 +150,19 @@ class CrossValidation:
         """How the deciding split groups the views, in words."""
         return "in order" if self.split == "order" else "central against outer views"
 
-    def warning(self) -> str | None:
-        """One line when :attr:`flagged`, else None."""
+    def warning(self, warp_estimated: bool = False) -> str | None:
+        """One line when :attr:`flagged`, else None; ``warp_estimated``: the fit has the board warp
+        already, so the line does not suggest it."""
         if not self.flagged:
             return None
         s = next(s for s in self.splits if s["split"] == self.split)
+        warp = "" if warp_estimated else ", a board warp (--warp)"
         return (f"the lens model (or the board) does not fit the data: fits of disjoint groups of the views "
                 f"({self.split_label}) differ by {self.ratio:.3g} times their sigma (chi-square {s['chi2']:.3g} on "
-                f"{s['dof']} lens terms) and project {self.observed_rms_px:.3g} px apart (rms where the views have "
-                f"points; {self.predicted_rms_px:.3g} px predicted); try more terms (--estimate, e.g. k3 or rational), "
-                "another --model, a board warp (--warp), or views that cover the image better")
+                f"{s['dof']} lens terms, each direction against its own sigma) and project {self.observed_rms_px:.3g} "
+                f"px apart where the views have points ({self.predicted_rms_px:.3g} px rms expected from their sigma "
+                f"alone); try more terms (--estimate, e.g. k3 or rational), another --model{warp}, or views that "
+                "cover the image better")
 
     def summary_line(self) -> str:
         what = "two halves" if self.folds == 2 else f"{self.folds} groups"

@@ -275,7 +275,7 @@ def calibrate_intrinsics(views, camera: Camera | None = None, *, model: str = "o
         result = _calibrate(views, camera, model, estimate, robust, image_size, warp, covariance, validation)
         if validation:
             result.cross_validation = cross_validate(result)
-            check = result.cross_validation.warning()
+            check = result.cross_validation.warning(warp_estimated=result.board_warp is not None)
             result.warnings += [check] if check else []
         return result
 

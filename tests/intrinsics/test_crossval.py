@@ -81,7 +81,9 @@ def test_a_lens_the_model_cannot_follow_is_flagged_with_one_line():
     assert r.to_dict()["cross_validation"]["restored_points"] == len(r.rejected["points"])
     assert r.cross_validation.ratio > RATIO_LIMIT
     lines = [w for w in r.warnings if w.startswith("the lens model (or the board) does not fit the data")]
-    assert len(lines) == 1 and "--estimate" in lines[0] and "--model" in lines[0] and "--warp" in lines[0]
+    assert len(lines) == 1 and "--estimate" in lines[0] and "--model" in lines[0]
+    assert "--warp" not in lines[0]  # the warp is estimated already: the line does not suggest it
+    assert "--warp" in r.cross_validation.warning(warp_estimated=False)
     assert "does NOT fit" in r.summary()
     # without the points taken back the check would see about half of the misfit
     kept = cross_validate_fits(r, lambda idx: refit_views(r, idx))
