@@ -7,7 +7,11 @@
 2. The renders (calib_synth.rig: stereo, and rig4, four cameras with partial overlap): noise-free
    recovery; RMSE / CRLB and Monte Carlo sigma / reported sigma of every camera's pose over noisy
    trials; calibrateMultiview on the same points of rig4 (both against the truth).
-3. Speed, as ratios measured in this run (median of interleaved rounds, one thread): calib.calibrate_rig
+3. rig4 with the intrinsics free in both (fx, fy, cx, cy, k1, k2, p1, p2), from the same camera files:
+   calib's joint fit against calibrateMultiview (which calibrates each camera alone on its own views,
+   then holds those intrinsics while it fits the poses); RMSE against the truth of every camera pose
+   and fx, fy, cx, cy, and both sums of squares.
+4. Speed, as ratios measured in this run (median of interleaved rounds, one thread): calib.calibrate_rig
    (without the leave-one-out refits) over stereoCalibrate at the 13 pairs, and over
    calibrateMultiview at rig4's 4 cameras x 30 placements.
 """
@@ -203,6 +207,115 @@ def _multiview(p, views, inputs=None) -> np.ndarray:
                            for c in range(1, n)])
 
 
+FREE_FLAGS = cv2.CALIB_FIX_K3  # fx, fy, cx, cy, k1, k2, p1, p2 free, as calib's estimate_intrinsics
+
+
+def _multiview_free(p, views):
+    """calibrateMultiview with the intrinsics free: without CALIB_USE_INTRINSIC_GUESS it calibrates each
+    camera alone (calibrateCamera on that camera's views, CALIB_FIX_K3, its own start; OpenCV 5.1 refuses
+    a guess there), then holds those intrinsics in its joint fit of the poses. Returns each camera's
+    (K, D) and camera_from_rig (4, 4) mm."""
+    obj, uv, sizes, mask, Ks, Ds = _multiview_inputs(p, views)
+    n = len(Ks)
+    _, Ks, Ds, Rs, Ts = cv2.calibrateMultiview(obj, uv, sizes, mask, np.zeros(n, np.uint8), Ks, Ds, None, None,
+                                               np.full(n, FREE_FLAGS, np.int32), 0, TIGHT)
+    poses = [np.eye(4)] + [np.vstack([np.hstack([cv2.Rodrigues(np.asarray(Rs[c]).ravel())[0],
+                                                 1000.0 * np.asarray(Ts[c]).reshape(3, 1)]), [0, 0, 0, 1]])
+                           for c in range(1, n)]
+    return [(np.asarray(Ks[c], float), np.asarray(Ds[c], float).ravel()) for c in range(n)], poses
+
+
+def _guess_moves(p, views, start) -> float:
+    """How far calibrateMultiview moves the intrinsics from a guess (CALIB_USE_INTRINSIC_GUESS in both
+    its flags and the cameras' flags, CALIB_FIX_K3): the largest change of any K entry, px."""
+    obj, uv, sizes, mask, _, _ = _multiview_inputs(p, views)
+    Ks = [c.camera_matrix() for c in start]
+    Ds = [np.array(c.dist_coeffs, float).reshape(1, -1) for c in start]
+    flags = np.full(len(Ks), FREE_FLAGS | cv2.CALIB_USE_INTRINSIC_GUESS, np.int32)
+    out = cv2.calibrateMultiview(obj, uv, sizes, mask, np.zeros(len(Ks), np.uint8), [K.copy() for K in Ks],
+                                 [D.copy() for D in Ds], None, None, flags, cv2.CALIB_USE_INTRINSIC_GUESS, TIGHT)[1]
+    return float(max(np.abs(np.asarray(K) - K0).max() for K, K0 in zip(out, Ks)))
+
+
+def sum_of_squares(cameras, poses, views) -> float:
+    """The sum of squared pixel residuals (px²) of a rig's cameras ((K, D) each) and camera_from_rig
+    poses, every placement's rig_from_board at its least-squares best for them (so at most the
+    sum at the solver's own placements)."""
+    from scipy.optimize import least_squares
+
+    names = list(views)
+    total = 0.0
+    for key in sorted({k for n in names for k in views[n]}):
+        seen = [(c, views[n][key]) for c, n in enumerate(names) if key in views[n]]
+        c0, (p_board, uv0) = seen[0]
+        _, r0, t0 = cv2.solvePnP(p_board, uv0, *cameras[c0])
+        T0 = np.linalg.inv(poses[c0]) @ np.vstack([np.hstack([cv2.Rodrigues(r0)[0], t0]), [0, 0, 0, 1]])
+
+        x = least_squares(_placement_residuals, np.concatenate([cv2.Rodrigues(T0[:3, :3])[0].ravel(), T0[:3, 3]]),
+                          method="lm", xtol=1e-15, ftol=1e-15, gtol=1e-15, args=(seen, cameras, poses)).x
+        total += float(np.sum(_placement_residuals(x, seen, cameras, poses) ** 2))
+    return total
+
+
+def _placement_residuals(x, seen, cameras, poses):
+    """Pixel residuals of one placement (rig_from_board as rvec, tvec mm) in every camera that sees it."""
+    rig_from_board = np.vstack([np.hstack([cv2.Rodrigues(x[:3])[0], x[3:, None]]), [0, 0, 0, 1]])
+    return np.concatenate([(cv2.projectPoints(p_board, *_pose_rt(poses[c] @ rig_from_board), *cameras[c])[0]
+                            .reshape(-1, 2) - uv).ravel() for c, (p_board, uv) in seen])
+
+
+def _pose_rt(T):
+    return cv2.Rodrigues(T[:3, :3])[0], T[:3, 3].copy()
+
+
+def intrinsics_free(trials: int, noise_px: float, seed: int) -> dict:
+    """rig4 with the intrinsics free in both, from the same camera files (the truth 1 % off): calib's
+    joint fit against calibrateMultiview (each camera's intrinsics from its own views, then held);
+    RMSE against the truth of every camera pose and of fx, fy, cx, cy; both sums of squares."""
+    from calib.rig import calibrate_rig
+    from calib_synth.rig import rig_preset, rig_views
+
+    p = rig_preset("rig4")
+    names = list(p.cameras)
+    start = {n: _off(c, 0.01) for n, c in p.cameras.items()}
+    truth_K = np.array([_kvec(p.cameras[n].camera_matrix()) for n in names])
+    rng = np.random.default_rng(seed)
+    err = {"calib": [], "opencv": []}  # per trial: (cameras, 6) rot deg, pos mm, fx, fy, cx, cy errors
+    ss = {"calib": [], "opencv": []}
+    for _ in range(trials):
+        views = rig_views(p, noise_px, rng)
+        r = calibrate_rig(start, views, estimate_intrinsics=True, validation=False)
+        ours = ([r.opencv_camera(c) for c in range(len(names))], [r.camera_from_rig(c) for c in range(len(names))])
+        for label, (cams, poses) in (("calib", ours), ("opencv", _multiview_free(p, views))):
+            ss[label].append(sum_of_squares(cams, poses, views))
+            err[label].append([[_rotation_deg(T, p.camera_from_rig[n]),
+                                float(np.linalg.norm(T[:3, 3] - p.camera_from_rig[n][:3, 3])),
+                                *(_kvec(K) - truth_K[c])] for c, (n, (K, _), T) in enumerate(zip(names, cams, poses))])
+    seen = {n: len(v) for n, v in rig_views(p).items()}
+    rows = []
+    for c, n in enumerate(names):
+        row = {"camera": n, "placements": seen[n]}
+        for label in err:
+            e = np.array(err[label])[:, c]
+            for j, key in enumerate(("rotation_deg", "position_mm", "fx_px", "fy_px", "cx_px", "cy_px")):
+                row[f"{label}_{key}"] = float(np.sqrt(np.mean(e[:, j] ** 2)))
+        rows.append(row)
+    a, b = np.array(ss["calib"]), np.array(ss["opencv"])
+    return {"preset": "rig4", "trials": trials, "noise_px": noise_px, "rows": rows,
+            "opencv_guess_K_moved_px": _guess_moves(p, views, [start[n] for n in names]),
+            "calib_ss_mean_px2": float(a.mean()), "opencv_ss_mean_px2": float(b.mean()),
+            "ss_calib_minus_opencv_max_px2": float((a - b).max()),
+            "calib_at_or_below": int(np.sum(a <= b * (1 + 1e-9)))}
+
+
+def _kvec(K):
+    return np.array([K[0, 0], K[1, 1], K[0, 2], K[1, 2]])
+
+
+def _rotation_deg(A, B):
+    return float(np.degrees(np.linalg.norm(cv2.Rodrigues(A[:3, :3] @ B[:3, :3].T)[0])))
+
+
 def speed(cameras, views, repeat: int) -> list:
     """Median times (ms) of calib and OpenCV, interleaved, and their ratio."""
     from calib.rig import calibrate_rig
@@ -263,11 +376,28 @@ def tables(data: dict) -> str:
                    f"{min(ratio):.3f}-{max(ratio):.3f} | "
                    + (f"{min(jk):.2f}-{max(jk):.2f}" if jk else "-") + " | "
                    + (f"{max(mv):.3f} | {r['multiview_minus_calib_in_sigma_max']:.3f} |" if mv else "- | - |"))
+    out += _free_table(data["intrinsics_free"])
     out += ["", "Speed (median of interleaved rounds, one thread)", "",
             "| case | calib ms | peer | peer ms | ratio |", "|---|---|---|---|---|"]
     for r in data["speed"]:
         out.append(f"| {r['case']} | {r['calib_ms']:.1f} | {r['peer']} | {r['peer_ms']:.1f} | {r['ratio']:.2f} |")
     return "\n".join(out)
+
+
+def _free_table(d: dict) -> list:
+    keys = ("rotation_deg", "position_mm", "fx_px", "fy_px", "cx_px", "cy_px")
+    out = ["", f"{d['preset']}, intrinsics free in both ({d['trials']} trials, {d['noise_px']} px): RMSE against "
+           "the truth, calib rig --estimate-intrinsics / calibrateMultiview", "",
+           "| camera | placements seen | rotation deg | position mm | fx px | fy px | cx px | cy px |",
+           "|---|---|---|---|---|---|---|---|"]
+    for r in d["rows"]:
+        out.append(f"| {r['camera']} | {r['placements']} | "
+                   + " | ".join(f"{r['calib_' + k]:.3f} / {r['opencv_' + k]:.3f}" for k in keys) + " |")
+    out += ["", f"Sum of squares px² (mean over trials): calib {d['calib_ss_mean_px2']:.2f}, calibrateMultiview "
+            f"{d['opencv_ss_mean_px2']:.2f}; calib at or below in {d['calib_at_or_below']} of {d['trials']} "
+            f"(largest calib - OpenCV {d['ss_calib_minus_opencv_max_px2']:.3f}); calibrateMultiview with "
+            f"CALIB_USE_INTRINSIC_GUESS moves K from the start by {d['opencv_guess_K_moved_px']:.1e} px"]
+    return out
 
 
 def add_parser(sub) -> None:
@@ -276,6 +406,8 @@ def add_parser(sub) -> None:
     sp = add_study(sub, NAME, __doc__)
     sp.add_argument("--trials", type=int, default=200, metavar="N", help="Monte Carlo trials per preset (default 200)")
     sp.add_argument("--noise-px", type=float, default=0.3, metavar="S", help="pixel noise of the trials (default 0.3)")
+    sp.add_argument("--free-trials", type=int, default=40, metavar="N",
+                    help="trials of rig4 with the intrinsics free (default 40)")
     sp.add_argument("--repeat", type=int, default=9, metavar="R", help="timed rounds (default 9)")
     add_seed(sp, "seed of the trials (default 0)")
     add_data(sp, f"{PAIRS}/ (OpenCV's stereo pairs)")
@@ -283,8 +415,8 @@ def add_parser(sub) -> None:
 
 
 def run(args) -> int:
-    if args.trials < 5 or args.repeat < 1 or not args.noise_px > 0:
-        fail("--trials must be >= 5, --repeat >= 1 and --noise-px > 0")
+    if args.trials < 5 or args.free_trials < 2 or args.repeat < 1 or not args.noise_px > 0:
+        fail("--trials must be >= 5, --free-trials >= 2, --repeat >= 1 and --noise-px > 0")
     try:
         folder = data_folder(args.data) / PAIRS
         with limited_threads(1):
@@ -297,6 +429,7 @@ def run(args) -> int:
                 "noise_free": noise_free(("stereo", "rig4")),
                 "monte_carlo": [monte_carlo("stereo", args.trials, args.noise_px, args.seed, False),
                                 monte_carlo("rig4", args.trials, args.noise_px, args.seed + 1, True)],
+                "intrinsics_free": intrinsics_free(args.free_trials, args.noise_px, args.seed + 2),
                 "speed": speed(cameras, views, args.repeat)}
     print_table(tables(data), args)
     emit_json(data, args.json)
