@@ -133,7 +133,7 @@ def noise_free(presets) -> list:
     for name in presets:
         p = rig_preset(name)
         for estimate in (False, True):
-            cams = {n: _off(c, 0.01) for n, c in p.cameras.items()} if estimate else p.cameras
+            cams = {n: off_start(c, 0.01) for n, c in p.cameras.items()} if estimate else p.cameras
             r = calibrate_rig(cams, rig_views(p), estimate_intrinsics=estimate, validation=False)
             err = max(np.abs(r.camera_from_rig(c) - p.camera_from_rig[n]).max() for c, n in enumerate(p.cameras))
             k_err = max(np.abs(r.opencv_camera(c)[0] - p.cameras[n].camera_matrix()).max()
@@ -143,7 +143,7 @@ def noise_free(presets) -> list:
     return rows
 
 
-def _off(camera, scale):
+def off_start(camera, scale):
     K = camera.camera_matrix() * [[1 + scale, 1, 1], [1, 1 - scale, 1], [1, 1, 1]]
     return camera.from_camera_matrix(K, np.array(camera.dist_coeffs) * (1 + scale))
 
@@ -183,7 +183,7 @@ def monte_carlo(name: str, trials: int, noise_px: float, seed: int, multiview: b
     return out
 
 
-def _multiview_inputs(p, views):
+def multiview_inputs(p, views):
     names = list(p.cameras)
     keys = sorted({k for n in names for k in views[n]})
     mask = np.array([[k in views[n] for k in keys] for n in names], np.uint8)
@@ -197,7 +197,7 @@ def _multiview_inputs(p, views):
 
 def _multiview(p, views, inputs=None) -> np.ndarray:
     """calibrateMultiview's camera poses (rvec, tvec mm of camera c ≥ 2 from camera 1), intrinsics held."""
-    obj, uv, sizes, mask, Ks, Ds = inputs or _multiview_inputs(p, views)
+    obj, uv, sizes, mask, Ks, Ds = inputs or multiview_inputs(p, views)
     n = len(Ks)
     _, _, _, Rs, Ts = cv2.calibrateMultiview(obj, uv, sizes, mask, np.zeros(n, np.uint8), [K.copy() for K in Ks],
                                              [D.copy() for D in Ds], None, None,
@@ -210,12 +210,12 @@ def _multiview(p, views, inputs=None) -> np.ndarray:
 FREE_FLAGS = cv2.CALIB_FIX_K3  # fx, fy, cx, cy, k1, k2, p1, p2 free, as calib's estimate_intrinsics
 
 
-def _multiview_free(p, views):
+def multiview_free(p, views):
     """calibrateMultiview with the intrinsics free: without CALIB_USE_INTRINSIC_GUESS it calibrates each
     camera alone (calibrateCamera on that camera's views, CALIB_FIX_K3, its own start; OpenCV 5.1 refuses
     a guess there), then holds those intrinsics in its joint fit of the poses. Returns each camera's
     (K, D) and camera_from_rig (4, 4) mm."""
-    obj, uv, sizes, mask, Ks, Ds = _multiview_inputs(p, views)
+    obj, uv, sizes, mask, Ks, Ds = multiview_inputs(p, views)
     n = len(Ks)
     _, Ks, Ds, Rs, Ts = cv2.calibrateMultiview(obj, uv, sizes, mask, np.zeros(n, np.uint8), Ks, Ds, None, None,
                                                np.full(n, FREE_FLAGS, np.int32), 0, TIGHT)
@@ -225,10 +225,10 @@ def _multiview_free(p, views):
     return [(np.asarray(Ks[c], float), np.asarray(Ds[c], float).ravel()) for c in range(n)], poses
 
 
-def _guess_moves(p, views, start) -> float:
+def multiview_guess_moves(p, views, start) -> float:
     """How far calibrateMultiview moves the intrinsics from a guess (CALIB_USE_INTRINSIC_GUESS in both
     its flags and the cameras' flags, CALIB_FIX_K3): the largest change of any K entry, px."""
-    obj, uv, sizes, mask, _, _ = _multiview_inputs(p, views)
+    obj, uv, sizes, mask, _, _ = multiview_inputs(p, views)
     Ks = [c.camera_matrix() for c in start]
     Ds = [np.array(c.dist_coeffs, float).reshape(1, -1) for c in start]
     flags = np.full(len(Ks), FREE_FLAGS | cv2.CALIB_USE_INTRINSIC_GUESS, np.int32)
@@ -277,7 +277,7 @@ def intrinsics_free(trials: int, noise_px: float, seed: int) -> dict:
 
     p = rig_preset("rig4")
     names = list(p.cameras)
-    start = {n: _off(c, 0.01) for n, c in p.cameras.items()}
+    start = {n: off_start(c, 0.01) for n, c in p.cameras.items()}
     truth_K = np.array([_kvec(p.cameras[n].camera_matrix()) for n in names])
     rng = np.random.default_rng(seed)
     err = {"calib": [], "opencv": []}  # per trial: (cameras, 6) rot deg, pos mm, fx, fy, cx, cy errors
@@ -286,7 +286,7 @@ def intrinsics_free(trials: int, noise_px: float, seed: int) -> dict:
         views = rig_views(p, noise_px, rng)
         r = calibrate_rig(start, views, estimate_intrinsics=True, validation=False)
         ours = ([r.opencv_camera(c) for c in range(len(names))], [r.camera_from_rig(c) for c in range(len(names))])
-        for label, (cams, poses) in (("calib", ours), ("opencv", _multiview_free(p, views))):
+        for label, (cams, poses) in (("calib", ours), ("opencv", multiview_free(p, views))):
             ss[label].append(sum_of_squares(cams, poses, views))
             err[label].append([[_rotation_deg(T, p.camera_from_rig[n]),
                                 float(np.linalg.norm(T[:3, 3] - p.camera_from_rig[n][:3, 3])),
@@ -302,7 +302,7 @@ def intrinsics_free(trials: int, noise_px: float, seed: int) -> dict:
         rows.append(row)
     a, b = np.array(ss["calib"]), np.array(ss["opencv"])
     return {"preset": "rig4", "trials": trials, "noise_px": noise_px, "rows": rows,
-            "opencv_guess_K_moved_px": _guess_moves(p, views, [start[n] for n in names]),
+            "opencv_guess_K_moved_px": multiview_guess_moves(p, views, [start[n] for n in names]),
             "calib_ss_mean_px2": float(a.mean()), "opencv_ss_mean_px2": float(b.mean()),
             "ss_calib_minus_opencv_max_px2": float((a - b).max()),
             "calib_at_or_below": int(np.sum(a <= b * (1 + 1e-9)))}
@@ -323,7 +323,7 @@ def speed(cameras, views, repeat: int) -> list:
 
     p = rig_preset("rig4")
     v4 = rig_views(p, 0.3, np.random.default_rng(1))
-    inputs = _multiview_inputs(p, v4)
+    inputs = multiview_inputs(p, v4)
     default = (cv2.TERM_CRITERIA_COUNT + cv2.TERM_CRITERIA_EPS, 30, 1e-6)  # stereoCalibrate's own
     cases = [("13 stereo pairs, intrinsics held", lambda: calibrate_rig(cameras, views, validation=False),
               "stereoCalibrate", lambda: _stereo_calibrate(cameras, views, cv2.CALIB_FIX_INTRINSIC, default)),
