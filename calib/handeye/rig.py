@@ -31,10 +31,16 @@ from ..errors import CalibrationError, DegenerateConfigurationError, InputError
 from ..io import robot_units_warning
 from ..transforms import invert_transform, mean_transform, skew
 from .model import JointProblem, Station
-from .refine import ROBOT_MODELS, RefineOptions, refine
+from .refine import refine
 from .result import ROBOT_MODEL_WORDS, pose_summary, sigma_text
 from .rig_model import RigCameras, rig_pose
-from .solver import JACKKNIFE_RATIO, NEAR_SINGULAR_CONDITION, OUTLIER_STATION_RATIO, ROBOT_SIGMA_WARN
+from .solver import (
+    JACKKNIFE_RATIO,
+    NEAR_SINGULAR_CONDITION,
+    OUTLIER_STATION_RATIO,
+    ROBOT_SIGMA_WARN,
+    check_options,
+)
 from .starts import unknown_mask_start
 from .uncertainty import ROBOT_LR_THRESHOLD
 from .validation import validation_summary
@@ -73,7 +79,7 @@ def calibrate_rig_hand_eye(world_from_flange, views, rig: RigCameras, *, world_f
     DegenerateConfigurationError
         A station seen by no camera, too few stations, a singular problem.
     """
-    options = _options(robot_model, robot_sigma, pixel_sigma, validation)
+    options = check_options(robot_model, robot_sigma, pixel_sigma, validation)
     limits = check_array(robot_sigma_warn, "robot_sigma_warn", (2,))
     if not np.all(limits > 0):
         raise InputError(f"`robot_sigma_warn` must be two positive numbers (deg, mm), got {limits.tolist()}")
@@ -109,19 +115,6 @@ def calibrate_rig_hand_eye(world_from_flange, views, rig: RigCameras, *, world_f
                               camera_index=[s.camera_index for s in stations])
     result.warnings = warnings + _warnings(result, fit, limits)
     return result
-
-
-def _options(robot_model, robot_sigma, pixel_sigma, validation) -> RefineOptions:
-    """The robot model's arguments, checked."""
-    if robot_model not in ROBOT_MODELS:
-        raise InputError(f"`robot_model` must be one of {', '.join(ROBOT_MODELS)}, got {robot_model!r}")
-    if robot_sigma is not None:
-        robot_sigma = check_array(robot_sigma, "robot_sigma", (2,))
-        if np.any(robot_sigma <= 0):
-            raise InputError(f"`robot_sigma` must be two positive numbers (deg, mm), got {robot_sigma.tolist()}")
-    if pixel_sigma is not None and not pixel_sigma > 0:
-        raise InputError(f"`pixel_sigma` must be > 0 px, got {pixel_sigma!r}")
-    return RefineOptions(robot_model, robot_sigma, pixel_sigma, validation)
 
 
 def rig_station(k: int, T, view, name: str, rig: RigCameras, eye_to_hand: bool) -> Station:

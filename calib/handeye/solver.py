@@ -203,7 +203,7 @@ def calibrate_hand_eye(world_from_flange, views, camera: Camera, *, world_from_m
         Too few stations, stations without enough rotation when the mask pose is
         unknown, or a singular joint problem (with its condition number).
     """
-    options = _check_options(robot_model, robot_sigma, pixel_sigma, validation)
+    options = check_options(robot_model, robot_sigma, pixel_sigma, validation)
     robot_sigma_warn = check_array(robot_sigma_warn, "robot_sigma_warn", (2,))
     if not np.all(robot_sigma_warn > 0):
         raise InputError(f"`robot_sigma_warn` must be two positive numbers (deg, mm), got {robot_sigma_warn.tolist()}")
@@ -223,8 +223,8 @@ def calibrate_hand_eye(world_from_flange, views, camera: Camera, *, world_from_m
     return _report(setup, start, fit, valid, rows, warnings)
 
 
-def _check_options(robot_model, robot_sigma, pixel_sigma, validation) -> RefineOptions:
-    """The robot model's arguments of :func:`calibrate_hand_eye`, checked."""
+def check_options(robot_model, robot_sigma, pixel_sigma, validation) -> RefineOptions:
+    """The robot model's arguments of :func:`calibrate_hand_eye` (and of the rig's), checked."""
     if robot_model not in ROBOT_MODELS:
         raise InputError(f"`robot_model` must be one of {', '.join(ROBOT_MODELS)}, got {robot_model!r}")
     if robot_sigma is not None:
