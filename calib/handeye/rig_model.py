@@ -11,7 +11,6 @@ points from the rig frame to each camera and projects them there.
 
 from __future__ import annotations
 
-import json
 import os
 from dataclasses import dataclass
 
@@ -21,7 +20,8 @@ import numpy as np
 from ..camera.files import camera_from_dict
 from ..camera.projection import ProjectionModel
 from ..errors import CalibrationError, InputError
-from ..transforms import invert_transform, make_transform, matrix_from_rvec, skew
+from ..io.read import load_json
+from ..transforms import apply_transform, invert_transform, make_transform, matrix_from_rvec, skew
 
 __all__ = ["RigCameras", "load_rig_cameras", "rig_pose"]
 
@@ -71,8 +71,7 @@ class RigCameras:
         for c, cam in enumerate(self.cameras):
             sel = which == c
             if np.any(sel):
-                T = self.camera_from_rig[c]
-                uv[sel] = cam.project(p_rig[sel] @ T[:3, :3].T + T[:3, 3])
+                uv[sel] = cam.project(apply_transform(self.camera_from_rig[c], p_rig[sel]))
         return uv
 
     def residuals_and_jacobian(self, p_rig: np.ndarray, uv: np.ndarray, which: np.ndarray) -> tuple:
@@ -88,7 +87,7 @@ class RigCameras:
             if not len(sel):
                 continue
             T = self.camera_from_rig[c]
-            m = ProjectionModel(cam, _POSE, p_rig[sel] @ T[:3, :3].T + T[:3, 3])
+            m = ProjectionModel(cam, _POSE, apply_transform(T, p_rig[sel]))
             rc, Jc = m.residuals_and_jacobian(np.zeros(6), uv[sel])
             Jt = Jc.reshape(-1, 2, 6)[:, :, 3:] @ T[:3, :3]
             r[sel] = rc.reshape(-1, 2)
@@ -99,15 +98,13 @@ class RigCameras:
     def pose_jacobian(self, rig_from_mask: np.ndarray, p_mask: np.ndarray, uv: np.ndarray, which: np.ndarray):
         """Residuals (2N,) and their derivative (2N, 6) with respect to a left rotation increment
         and a translation of rig_from_mask (``δR = [φ]× R``, ``δt``), the points p_mask (N, 3) mm."""
-        R, t = rig_from_mask[:3, :3], rig_from_mask[:3, 3]
-        r, J = self.residuals_and_jacobian(p_mask @ R.T + t, uv, which)
-        J[:, :3] += J[:, 3:] @ skew(t)
+        r, J = self.residuals_and_jacobian(apply_transform(rig_from_mask, p_mask), uv, which)
+        J[:, :3] += J[:, 3:] @ skew(rig_from_mask[:3, 3])
         return r, J
 
     def residuals(self, rig_from_mask: np.ndarray, p_mask: np.ndarray, uv: np.ndarray, which: np.ndarray):
         """Projected minus observed pixels (N, 2) of a station through rig_from_mask (4, 4)."""
-        p_rig = p_mask @ rig_from_mask[:3, :3].T + rig_from_mask[:3, 3]
-        return self.project(p_rig, which) - uv
+        return self.project(apply_transform(rig_from_mask, p_mask), which) - uv
 
     @classmethod
     def from_rig_result(cls, result) -> RigCameras:
@@ -127,13 +124,7 @@ def load_rig_cameras(path: str | os.PathLike) -> RigCameras:
         Not a JSON file, or not a rig result (naming what is missing), or a bad camera.
     """
     source = os.fspath(path)
-    try:
-        with open(path, encoding="utf-8") as f:
-            data = json.load(f)
-    except OSError as exc:
-        raise InputError(f"cannot read it: {exc.strerror or exc}", source) from None
-    except (UnicodeDecodeError, json.JSONDecodeError) as exc:
-        raise InputError(f"not a JSON file ({exc})", source) from None
+    data = load_json(path, source)  # strict JSON under calib's size and nesting limits
     cams = data.get("cameras") if isinstance(data, dict) else None
     if not isinstance(cams, list) or not cams or not all(isinstance(c, dict) and "rig_from_camera" in c for c in cams):
         kind = _kind(data)
