@@ -31,6 +31,7 @@ from .uncertainty import (
     ROBOT_LR_THRESHOLD,
     cluster_covariance,
     correction_structure,
+    correction_trend,
     estimate_error_model,
     ols_covariance_parts,
     robot_weighted_blocks,
@@ -258,11 +259,14 @@ def map_checks(ref: Refinement, m: JointFit, c: dict, robust: dict) -> dict:
     :func:`calib.handeye.validation.loo_comparison`, added by :func:`_auto` with
     ``guard_ratio``, the kept estimate's ``loo_rms_px`` over the other's).
     """
-    s = correction_structure(m.robot, [st.B for st in ref.problem.stations], c["rotation_deg"], c["position_mm"])
+    B = [st.B for st in ref.problem.stations]
+    s = correction_structure(m.robot, B, c["rotation_deg"], c["position_mm"])
+    t = correction_trend(m.robot, B, c["rotation_deg"], c["position_mm"])
     K = len(ref.problem.stations)
     level = float(np.clip(AUTO_STRUCTURE_P / K, *AUTO_STRUCTURE_P_RANGE))
     return {"structure_p": s["p_value"], "structure_level": level, "neighbour_correlation": s["neighbour_correlation"],
             "structure_excess": s["neighbour_correlation"] + 1.0 / (K - 1),
+            "trend_p": t["p_value"], "trend_share": t["trend_share"],
             "disagreement": estimate_disagreement(m, ref.exact, m.uncertainty, robust, ref.problem.eye_in_hand)}
 
 
@@ -270,8 +274,8 @@ def structured(checks: dict) -> bool:
     """Whether :func:`map_checks` found the corrections following the poses: ``structure_p`` below
     ``structure_level`` and ``structure_excess`` (the neighbour correlation over its mean −1/(K−1)
     for K independent corrections under the permutations) at least AUTO_STRUCTURE_MIN_EXCESS."""
-    return bool(checks["structure_p"] < checks["structure_level"]
-                and checks["structure_excess"] >= AUTO_STRUCTURE_MIN_EXCESS)
+    nearby = checks["structure_p"] < checks["structure_level"] and checks["structure_excess"] >= AUTO_STRUCTURE_MIN_EXCESS
+    return bool(nearby or checks.get("trend_p", 1.0) < checks["structure_level"])
 
 
 def estimate_disagreement(a: JointFit, b: JointFit, sigma_a: dict, sigma_b: dict, eye_in_hand: bool) -> float:

@@ -10,7 +10,7 @@ from ..lsq import cluster_covariance, equilibrated_inverse
 
 __all__ = ["cluster_covariance", "estimate_error_model", "ols_covariance", "ols_covariance_parts", "profiled_reml",
            "reml_terms", "robot_weighted_blocks", "scaled_blocks", "whitening", "pose_distances",
-           "correction_structure", "SIGMA_BOUNDS", "ROBOT_LR_THRESHOLD"]
+           "correction_structure", "correction_trend", "SIGMA_BOUNDS", "ROBOT_LR_THRESHOLD"]
 
 # --- the robot-pose error model, estimated from the data ------------------------------------
 #
@@ -305,4 +305,44 @@ def correction_structure(corrections, world_from_flange: list, deg: float, mm: f
     perms = np.random.default_rng(0).permuted(np.tile(np.arange(K), (STRUCTURE_PERMUTATIONS, 1)), axis=1)
     null = G[perms[:, i], perms[:, j]].sum(axis=1) / scale
     return {"neighbour_correlation": float(stat),
+            "p_value": float((1 + np.sum(null >= stat - 1e-12 * abs(stat))) / (STRUCTURE_PERMUTATIONS + 1))}
+
+
+def correction_trend(corrections, world_from_flange: list, deg: float, mm: float) -> dict:
+    """How much of the robot-pose corrections a linear function of the flange position explains, against chance.
+
+    A robot's link-length and joint-offset errors move the flange by amounts that grow with its
+    reach, so over a cell's stations the corrections carry a trend in the flange position that a
+    comparison of nearby stations (:func:`correction_structure`) sees only through their few
+    nearest neighbours. The statistic is the least-squares R² of all six corrections (each in
+    σ, less its mean) on the three flange position coordinates (less their mean), pooled:
+    ``‖Qᵀz‖² / ‖z‖²`` with Q an orthonormal basis of the centred positions; about 3/(K − 1)
+    for K independent corrections. Its p-value is the same permutation test as
+    :func:`correction_structure`'s (STRUCTURE_PERMUTATIONS seeded relabellings of the stations).
+
+    Parameters
+    ----------
+    corrections : sequence of ndarray (6,)
+        Each station's estimated robot-pose correction (ω rad, τ mm).
+    world_from_flange : list of ndarray (4, 4)
+        The stations' reported flange poses, mm.
+    deg, mm : float
+        The estimated robot σ: each correction is divided by it per axis.
+
+    Returns
+    -------
+    dict
+        ``trend_share``: the R² above; ``p_value``: the fraction of the relabellings (and the
+        data) at least as high (small: the corrections follow the flange position).
+    """
+    z = np.asarray(corrections, dtype=float) / np.r_[np.full(3, np.radians(deg)), np.full(3, mm)]
+    z = z - z.mean(axis=0)
+    p = np.array([B[:3, 3] for B in world_from_flange], dtype=float)
+    Q, _ = np.linalg.qr(p - p.mean(axis=0))
+    K = len(z)
+    total = max(float(np.sum(z * z)), 1e-300)
+    stat = float(np.sum((Q.T @ z) ** 2)) / total
+    perms = np.random.default_rng(0).permuted(np.tile(np.arange(K), (STRUCTURE_PERMUTATIONS, 1)), axis=1)
+    null = np.sum(np.einsum("nki,kj->nij", Q[perms], z) ** 2, axis=(1, 2)) / total
+    return {"trend_share": stat,
             "p_value": float((1 + np.sum(null >= stat - 1e-12 * abs(stat))) / (STRUCTURE_PERMUTATIONS + 1))}
