@@ -45,7 +45,13 @@ ROBOT_MODELS = ("auto", "exact", "estimated")
 #: have alike corrections with a permutation p-value below AUTO_STRUCTURE_P / K (K stations),
 #: within AUTO_STRUCTURE_P_RANGE (:func:`calib.handeye.uncertainty.correction_structure`): a
 #: loose level with few stations, where the test has little power and a wrong MAP costs its σ,
-#: and a strict one with many, where it has power to spare.
+#: and a strict one with many, where it has power to spare. The same level applies to the trend
+#: test (:func:`calib.handeye.uncertainty.correction_trend`: corrections that grow with the flange
+#: position, as link-length errors make them): either test below it sets the MAP aside. On the
+#: handeye-sigma study's kinematic arm it sets aside cells whose corrections show no likeness
+#: between nearby stations (the MAP kept on 4 of 40 instead of 7 at 25 stations eye-in-hand, 13
+#: instead of 20 eye-to-hand at 12), at the cost of 0-10 points of the MAP's share on
+#: independent errors (most at 12 stations eye-in-hand, none at 100 and 300).
 AUTO_STRUCTURE_P = 6.0
 AUTO_STRUCTURE_P_RANGE = (0.05, 0.25)
 #: ... and when that structure is not too weak to matter: the neighbour correlation above its mean
@@ -246,13 +252,16 @@ def map_checks(ref: Refinement, m: JointFit, c: dict, robust: dict) -> dict:
 
     - ``structure_p``: the permutation p-value of alike corrections at nearby poses
       (:func:`calib.handeye.uncertainty.correction_structure`; small for systematic errors);
+    - ``trend_p``, ``trend_share``: the permutation p-value and R² of the corrections' linear
+      trend in the flange position (:func:`calib.handeye.uncertainty.correction_trend`);
     - ``disagreement``: :func:`estimate_disagreement` of the MAP ``m`` against the robot-exact
       estimate with its station-cluster σ ``robust`` (under the model both estimate the same
       transforms; with systematic errors the robot-exact one converges elsewhere).
 
     ``"auto"`` keeps the MAP when the corrections show no structure (:func:`structured`:
     ``structure_p`` ≥ ``structure_level``, AUTO_STRUCTURE_P / K within AUTO_STRUCTURE_P_RANGE,
-    or a ``structure_excess`` under AUTO_STRUCTURE_MIN_EXCESS), ``disagreement`` ≤
+    or a ``structure_excess`` under AUTO_STRUCTURE_MIN_EXCESS; and ``trend_p`` ≥
+    ``structure_level``), ``disagreement`` ≤
     AUTO_DISAGREEMENT and it predicts left-out stations in px no worse than the robot-exact fit,
     ``loo_z`` ≤ 0, or not significantly worse, ``loo_z`` ≤ AUTO_LOO_Z, with ``structure_p`` ≥
     AUTO_LOO_TIE_P (``loo_rms_px``, ``loo_exact_rms_px``, ``loo_z``:
@@ -273,9 +282,11 @@ def map_checks(ref: Refinement, m: JointFit, c: dict, robust: dict) -> dict:
 def structured(checks: dict) -> bool:
     """Whether :func:`map_checks` found the corrections following the poses: ``structure_p`` below
     ``structure_level`` and ``structure_excess`` (the neighbour correlation over its mean −1/(K−1)
-    for K independent corrections under the permutations) at least AUTO_STRUCTURE_MIN_EXCESS."""
-    nearby = checks["structure_p"] < checks["structure_level"] and checks["structure_excess"] >= AUTO_STRUCTURE_MIN_EXCESS
-    return bool(nearby or checks.get("trend_p", 1.0) < checks["structure_level"])
+    for K independent corrections under the permutations) at least AUTO_STRUCTURE_MIN_EXCESS, or
+    ``trend_p`` below ``structure_level`` (checks without it, from older results, count on the first)."""
+    level = checks["structure_level"]
+    nearby = checks["structure_p"] < level and checks["structure_excess"] >= AUTO_STRUCTURE_MIN_EXCESS
+    return bool(nearby or checks.get("trend_p", 1.0) < level)
 
 
 def estimate_disagreement(a: JointFit, b: JointFit, sigma_a: dict, sigma_b: dict, eye_in_hand: bool) -> float:
