@@ -72,3 +72,21 @@ def test_structured_by_either_test():
     assert structured({**base, "structure_p": 0.01, "structure_excess": 0.1})
     assert not structured({**base, "structure_p": 0.01, "structure_excess": 0.01})
     assert not structured({k: v for k, v in base.items() if k != "trend_p"})
+
+
+def test_a_kinematic_cell_without_neighbour_likeness_found_by_its_trend():
+    """The handeye-auto study's kinematic cell (seed 3, 12 stations, eye-in-hand; the IRB4600 arm
+    with joint offsets 0.03°, link lengths 0.3 mm): its MAP corrections show no likeness between
+    nearby stations (structure p 0.39 at a level of 0.25), and the rule without the trend test
+    kept the MAP; 62% of the corrections' spread is a linear function of the flange position
+    (p at the floor), so the robot-exact estimate with the station-cluster σ is kept."""
+    from calib.handeye import calibrate_hand_eye
+    from calib_synth.studies.handeye_auto import auto_cell
+
+    cell, views = auto_cell(3, 12, "eye-in-hand", "kinematic")
+    r = calibrate_hand_eye(cell.world_from_flange, views, cell.camera, fix_focal=True)
+    checks = r.validation["auto_checks"]
+    assert checks["structure_level"] == 0.25
+    assert checks["structure_p"] > 0.3 and checks["disagreement"] <= 3.0
+    assert checks["trend_p"] <= 0.002 and 0.55 < checks["trend_share"] < 0.7
+    assert r.robot_model == "exact+robot"
