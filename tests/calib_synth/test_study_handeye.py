@@ -206,8 +206,12 @@ def test_handeye_sigma_map_and_its_own_cluster_sigma():
     rec = data["records"]
     for a, b in (("estimated", "estimated+cluster"), ("default", "default+cluster")):
         for ra, rb in zip(rec[a], rec[b]):
-            assert ra["error"] == rb["error"] and ra["reported_sigma"] != rb["reported_sigma"]
+            # where the default keeps the robot-exact estimate it reports that estimate's sandwich already
+            same = ra["robot_model_used"] == "exact+robot"
+            assert ra["error"] == rb["error"] and (ra["reported_sigma"] == rb["reported_sigma"]) == same
     assert data["rows"]["estimated"]["robot_model_used"] == {"estimated": 2}
+    # the second cell's corrections have a trend in the flange position (p 0.09 at a level of 0.25)
+    assert [t["robot_model_used"] for t in rec["default"]] == ["estimated", "exact+robot"]
     # the first trial's cell again: its MAP fit's sandwich is what the +cluster row reports
     rng = np.random.default_rng(3)
     cell, _ = draw_cell(rng, 12, None, (0.01, 0.1))
