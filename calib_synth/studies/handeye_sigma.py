@@ -140,6 +140,102 @@ def station_jackknife(world_from_flange: list, views: list, camera, full: np.nda
     return np.sqrt((n - 1) / n * np.sum((d - d.mean(axis=0)) ** 2, axis=0))
 
 
+def _flange_pose(cell, camera_from_mask: np.ndarray) -> np.ndarray:
+    """The true world_from_flange (4, 4), mm, at which the cell's camera sees the mask at ``camera_from_mask``."""
+    X, Y = cell.X, cell.Y
+    if cell.eye_in_hand:
+        return Y @ invert_transform(camera_from_mask) @ invert_transform(X)
+    return X @ camera_from_mask @ invert_transform(Y)
+
+
+def best_transforms(cell, world_from_flange: list, camera_from_mask: list, n_points: int | None = None, *,
+                    mask_known: bool = False) -> tuple:
+    """The hand-eye transform X and mask pose Y (as ``cell.X``, ``cell.Y``; (4, 4), mm) that best predict
+    the true ``camera_from_mask`` (list of (4, 4)) from the ``world_from_flange`` (list of (4, 4),
+    mm) the robot reports at the same stations: least squares in pixels over ``n_points`` of the
+    mask's points (evenly spread; default all), the poses taken as exact, from the truth. With
+    ``mask_known`` Y stays at the truth."""
+    from scipy.optimize import least_squares
+
+    X, Y = cell.X, cell.Y
+    p = cell.mask.points_mask()
+    if n_points is not None:
+        p = p[np.linspace(0, len(p) - 1, min(n_points, len(p))).round().astype(int)]
+    # camera_from_mask = X⁻¹ F Y with F = B⁻¹ (eye-in-hand) or B (eye-to-hand)
+    F = np.array([invert_transform(B) if cell.eye_in_hand else B for B in world_from_flange])
+    uv_true = np.concatenate([cell.camera.project(apply_transform(cm, p)) for cm in camera_from_mask])
+
+    def transforms(x):
+        if mask_known:
+            x = np.r_[x, np.zeros(6)]
+        return (make_transform(matrix_from_rvec(x[:3]) @ X[:3, :3], X[:3, 3] + x[3:6]),
+                make_transform(matrix_from_rvec(x[6:9]) @ Y[:3, :3], Y[:3, 3] + x[9:]))
+
+    def residuals(x):
+        Xe, Ye = transforms(x)
+        p_y = apply_transform(Ye, p)
+        p_f = np.einsum("kij,mj->kmi", F[:, :3, :3], p_y) + F[:, None, :3, 3]
+        p_camera = apply_transform(invert_transform(Xe), p_f.reshape(-1, 3))
+        return (cell.camera.project(p_camera) - uv_true).ravel()
+
+    scale = np.tile(np.r_[np.full(3, 1e-3), np.ones(3)], 1 if mask_known else 2)
+    return transforms(least_squares(residuals, np.zeros(len(scale)), x_scale=scale, xtol=1e-12, ftol=1e-12).x)
+
+
+def whole_chains(cell, rng: np.random.Generator, n_chains: int, n: int, distance_mm: tuple) -> list:
+    """``n_chains`` further station sets of ``n`` stations each, drawn as :func:`make_cell` draws a
+    cell's, for the cell's own robot and transforms: random views (camera-to-mask distances
+    ``distance_mm``, the first tilted from 0 deg), and the true arm's joints found along one chain
+    of inverse kinematics (each station seeded from the one before, the first from the arm's
+    default seeds), a pose out of reach drawn again. The arm's wrist configuration then persists
+    along a chain, as in the cell. Returns ``[(joints_rad (n, 6), [camera_from_mask (4, 4)] * n)]``."""
+    arm, out = cell.robot_true, []
+    for _ in range(n_chains):
+        joints, cms = [], []
+        while len(cms) < n:
+            cm = draw_camera_from_mask(rng, cell.mask, cell.camera, cell.image_size, distance_mm, first=not cms)
+            B = _flange_pose(cell, cm)
+            try:
+                joints.append(arm.inverse(B, joints[-1:] + arm.seeds(B)))
+            except ValueError:
+                continue
+            cms.append(cm)
+        out.append((np.array(joints), cms))
+    return out
+
+
+def chain_spread(cell, rng: np.random.Generator, n_chains: int, n_fitted: int, distance_mm: tuple, *,
+                 mask_known: bool = False, n_points: int | None = None) -> dict:
+    """The spread of a K-station calibration over station sets of the cell's own kind: the
+    noise-free :func:`best_transforms` of ``n_chains`` (at least 3) :func:`whole_chains` of
+    ``n_fitted`` stations, reported by the nominal arm without encoder noise: the Monte Carlo σ of
+    the robot-error part of the error for this robot, which a station-cluster σ of the cell should
+    match (the pixel and encoder noise add the cell's fit minus ``"own"``).
+
+    Returns ``{"sd": (6,), "sd_given_mix": (6,), "mix_sd": float, "own": (X, Y)}``: the per-axis sd
+    (deg, mm, as :func:`transform_error`) of the chains' X; the same about a straight-line fit in
+    each chain's fraction of stations with the wrist flipped (the spread at a given mix of wrist
+    configurations); the sd of that fraction; and the noise-free best transforms for the cell's own
+    first ``n_fitted`` stations.
+    """
+    if n_chains < 3:
+        raise ValueError(f"chain_spread needs at least 3 chains, got {n_chains}")
+    nominal = cell.robot_nominal
+
+    def fit(joints, cms):
+        return best_transforms(cell, [nominal.forward(q) for q in joints], cms, n_points, mask_known=mask_known)
+
+    chains = whole_chains(cell, rng, n_chains, n_fitted, distance_mm)
+    d = np.array([transform_error(fit(q, cms)[0], cell.X) for q, cms in chains])
+    mix = np.array([np.mean(np.sin(q[:, 4]) < 0) for q, _ in chains])
+    A = np.c_[np.ones(n_chains), mix]
+    coef, _, rank, _ = np.linalg.lstsq(A, d, rcond=None)
+    resid = d - A @ coef
+    own = fit(cell.joints_rad[:n_fitted], [cell.camera_from_mask(k) for k in range(n_fitted)])
+    return {"sd": d.std(axis=0, ddof=1), "sd_given_mix": np.sqrt(np.sum(resid ** 2, axis=0) / (n_chains - rank)),
+            "mix_sd": float(mix.std(ddof=1)), "own": own}
+
+
 def effective_transforms(cell, rng: np.random.Generator, n: int = 200, n_points: int | None = None, *,
                          mask_known: bool = False, distance_mm: tuple = (700.0, 950.0),
                          n_fitted: int | None = None) -> dict:
@@ -176,16 +272,13 @@ def effective_transforms(cell, rng: np.random.Generator, n: int = 200, n_points:
     from scipy.optimize import least_squares
 
     X, Y, true_arm, eih = cell.X, cell.Y, cell.robot_true, cell.eye_in_hand
-    p = cell.mask.points_mask()
-    if n_points is not None:
-        p = p[np.linspace(0, len(p) - 1, min(n_points, len(p))).round().astype(int)]
-    reported, world_from_flange_true, uv_true, joints = [], [], [], []
+    reported, world_from_flange_true, cms, joints = [], [], [], []
     q_prev = cell.joints_rad[-1]
     flipped = int(round(n * float(np.mean(np.sin(cell.joints_rad[:n_fitted, 4]) < 0))))
     quota = {True: flipped, False: n - flipped}  # stations still wanted with the wrist flipped or not
-    while len(uv_true) < n:
+    while len(cms) < n:
         cm = draw_camera_from_mask(rng, cell.mask, cell.camera, cell.image_size, distance_mm)
-        B = Y @ invert_transform(cm) @ invert_transform(X) if eih else X @ cm @ invert_transform(Y)
+        B = _flange_pose(cell, cm)
         try:
             q = true_arm.inverse(B, [q_prev] + true_arm.seeds(B))
         except ValueError:
@@ -198,26 +291,8 @@ def effective_transforms(cell, rng: np.random.Generator, n: int = 200, n_points:
         joints.append(q)
         reported.append(cell.robot_nominal.forward(q))
         world_from_flange_true.append(B)
-        uv_true.append(cell.camera.project(apply_transform(cm, p)))
-    # camera_from_mask = X⁻¹ F Y with F = B⁻¹ (eye-in-hand) or B (eye-to-hand)
-    F = np.array([invert_transform(B) if eih else B for B in reported])
-    uv_true = np.concatenate(uv_true)
-
-    def transforms(x):
-        if mask_known:
-            x = np.r_[x, np.zeros(6)]
-        return (make_transform(matrix_from_rvec(x[:3]) @ X[:3, :3], X[:3, 3] + x[3:6]),
-                make_transform(matrix_from_rvec(x[6:9]) @ Y[:3, :3], Y[:3, 3] + x[9:]))
-
-    def residuals(x):
-        Xe, Ye = transforms(x)
-        p_y = apply_transform(Ye, p)
-        p_f = np.einsum("kij,mj->kmi", F[:, :3, :3], p_y) + F[:, None, :3, 3]
-        p_camera = apply_transform(invert_transform(Xe), p_f.reshape(-1, 3))
-        return (cell.camera.project(p_camera) - uv_true).ravel()
-
-    scale = np.tile(np.r_[np.full(3, 1e-3), np.ones(3)], 1 if mask_known else 2)
-    fit = least_squares(residuals, np.zeros(len(scale)), x_scale=scale, xtol=1e-12, ftol=1e-12)
+        cms.append(cm)
+    pixels = best_transforms(cell, reported, cms, n_points, mask_known=mask_known)
     Bt, Br = np.array(world_from_flange_true), np.array([invert_transform(B) for B in reported])
 
     def constant_residuals(x):
@@ -234,7 +309,7 @@ def effective_transforms(cell, rng: np.random.Generator, n: int = 200, n_points:
         constant = (invert_transform(E) @ X, Y if mask_known else W @ Y)
     else:
         constant = (W @ X, Y if mask_known else invert_transform(E) @ Y)
-    return {"pixels": transforms(fit.x), "constant": constant, "wrist_flipped": flipped / n,
+    return {"pixels": pixels, "constant": constant, "wrist_flipped": flipped / n,
             "joints_rad": np.array(joints)}
 
 
@@ -292,6 +367,13 @@ def sigma_summary(records: list) -> dict:
         const = _rms(np.array([r["error_constant"] for r in ok]), 0)
         out["monte_carlo_sigma_constant"] = const.tolist()
         out["mc_constant_over_reported"] = (const / rep).tolist()
+    if all(r.get("chain_sd") is not None for r in ok):
+        # the robot-error part's spread over whole chains of this robot, plus the Monte Carlo of the
+        # pixel and encoder noise alone (the fit against the noise-free fit to its own stations)
+        noise = _rms(np.array([r["error_own"] for r in ok]), 0)
+        for key in ("chain_sd", "chain_sd_given_mix"):
+            out[f"{key}_over_reported"] = (np.hypot(_rms(np.array([r[key] for r in ok]), 0), noise) / rep).tolist()
+        out["chain_mix_sd_median"] = float(np.median([r["chain_mix_sd"] for r in ok]))
     lib = [r for r in ok if r.get("library_jackknife_sigma") is not None]
     if lib:
         jks = _rms(np.array([r["library_jackknife_sigma"] for r in lib]), 0)
@@ -317,11 +399,11 @@ def sigma_summary(records: list) -> dict:
     return out
 
 
-def _record(r, cell, model: str, stations: int, heldout: int, X_eff, X_const, jk) -> dict:
+def _record(r, cell, model: str, stations: int, heldout: int, X_eff, X_const, jk, spread=None) -> dict:
     """One trial's figures of one model's result ``r``: its hand-eye transform's error against the
     truth, the best transform ``X_eff`` and the constant-error one ``X_const``, its reported σ (for
     "exact+robot" and the "+cluster" models the station-cluster one), the jackknife σ and the held-out
-    prediction."""
+    prediction; with the :func:`chain_spread` ``spread``, its sd and the error against its ``"own"``."""
     X_name = "flange_from_camera" if cell.eye_in_hand else "world_from_camera"
     v = getattr(r, "validation", None) or {}
     u = (v.get("sandwich") or {}).get(X_name) if _cluster_sigma_model(model) else r.uncertainty[X_name]
@@ -336,14 +418,18 @@ def _record(r, cell, model: str, stations: int, heldout: int, X_eff, X_const, jk
             "library_jackknife_sigma": None if lib is None else list(lib["rotation_deg"]) + list(lib["position_mm"]),
             "robot_model_used": "exact+robot" if model == "exact+robot" else v.get("robot_model"),
             "heldout": heldout_errors(r, cell, range(stations, stations + heldout)),
-            "rms_px": r.rms_px, "warnings": len(r.warnings)}
+            "rms_px": r.rms_px, "warnings": len(r.warnings),
+            **({} if spread is None else {"chain_sd": spread["sd"].tolist(),
+                                          "chain_sd_given_mix": spread["sd_given_mix"].tolist(),
+                                          "chain_mix_sd": spread["mix_sd"],
+                                          "error_own": transform_error(r.hand_eye, spread["own"][0]).tolist()})}
 
 
 def handeye_sigma(trials: int = 100, stations: int = 12, heldout: int = 6, noise_px: float = 0.3,
                   joint_deg: float = 0.03, link_mm: float = 0.3, encoder_deg: float = 0.002,
                   robot_sigma: tuple = (0.04, 0.7), jackknife_trials: int = 20, mask_known: bool = False,
                   models=SIGMA_MODELS, seed: int = 0, effective_stations: int | None = None,
-                  independent: tuple | None = None, eye_to_hand: bool = False) -> dict:
+                  independent: tuple | None = None, eye_to_hand: bool = False, chains: int = 0) -> dict:
     """Reported σ of the hand-eye transform against its Monte Carlo and jackknife σ, and held-out
     prediction, on cells whose robot has kinematic errors (``calib_synth.cell``).
 
@@ -363,6 +449,11 @@ def handeye_sigma(trials: int = 100, stations: int = 12, heldout: int = 6, noise
     With ``independent`` (deg, mm) the robot has no kinematic errors: its reported poses are the
     true ones with independent Gaussian errors of that σ per axis at each station (the truth is
     then the best transform, and ``effective_stations`` is not used).
+
+    With ``chains`` (at least 3) each trial also draws that many further station sets of the
+    cell's own kind for the same robot (:func:`chain_spread`): the Monte Carlo σ of a calibration
+    of this robot over many more station sets than trials, at any mix of wrist configurations
+    and at the cell's.
     """
     errors = KinematicErrors(joint_deg=joint_deg, link_mm=link_mm, encoder_deg=encoder_deg)
     if effective_stations is None:
@@ -388,6 +479,9 @@ def handeye_sigma(trials: int = 100, stations: int = 12, heldout: int = 6, noise
             X_eff, X_const = eff["pixels"][0], eff["constant"][0]
             true_minus_effective.append(transform_error(cell.X, X_eff))
             true_minus_constant.append(transform_error(cell.X, X_const))
+        spread = None if not chains or independent is not None else chain_spread(
+            cell, np.random.default_rng([seed, t, 1]), chains, stations, mask_known=mask_known,
+            distance_mm=EYE_TO_HAND_DISTANCE_MM if eye_to_hand else (700.0, 950.0))
         done = {}
         mask = {"flange_from_mask" if eye_to_hand else "world_from_mask": cell.Y if mask_known else None}
         for m in models:
@@ -402,7 +496,7 @@ def handeye_sigma(trials: int = 100, stations: int = 12, heldout: int = 6, noise
                 except CalibrationError:
                     r = jk = None
                 done[key] = r, jk
-            rec = None if r is None else _record(r, cell, m, stations, heldout, X_eff, X_const, jk)
+            rec = None if r is None else _record(r, cell, m, stations, heldout, X_eff, X_const, jk, spread)
             failures[m] += rec is None
             records[m].append(rec)
     rows = {m: {**sigma_summary(records[m]), "failures": failures[m], "kwargs": _jsonable(model_kwargs(m, robot_sigma))}
@@ -419,7 +513,7 @@ def handeye_sigma(trials: int = 100, stations: int = 12, heldout: int = 6, noise
             else None,
             "true_minus_constant_rms": _rms(np.array(true_minus_constant), 0).tolist() if true_minus_constant
             else None,
-            "robot_sigma": list(robot_sigma), "jackknife_trials": min(jackknife_trials, trials),
+            "robot_sigma": list(robot_sigma), "jackknife_trials": min(jackknife_trials, trials), "chains": chains,
             "default_has_robot_model": _supports_robot_model(), "rows": rows, "goals": sigma_goals(rows),
             "records": records}
 
@@ -495,6 +589,11 @@ def handeye_sigma_table(data: dict) -> str:
                          r["z_rms_effective"], "{:.2f}"))
             figs.append(("MC σ / reported (against the truth with the constant part of the robot error removed)",
                          r["mc_constant_over_reported"], "{:.2f}"))
+        if "chain_sd_over_reported" in r:
+            figs.append((f"{data['chains']} whole chains of the cell's kind per robot: spread / reported",
+                         r["chain_sd_over_reported"], "{:.2f}"))
+            figs.append(("the same at the cell's mix of wrist configurations", r["chain_sd_given_mix_over_reported"],
+                         "{:.2f}"))
         if "library_jackknife_sigma" in r:
             figs.append(("calib jackknife σ", r["library_jackknife_sigma"], "{:.4f}"))
             figs.append(("calib jackknife / reported", r["library_jackknife_over_reported"], "{:.2f}"))
@@ -522,7 +621,7 @@ def handeye_sigma_table(data: dict) -> str:
 def run(args) -> int:
     data = handeye_sigma(args.trials, args.stations, args.heldout, args.noise_px, args.joint_deg, args.link_mm,
                          args.encoder_deg, args.robot_sigma, args.jackknife_trials, args.mask_known, args.models,
-                         args.seed, args.effective_stations, args.independent, args.eye_to_hand)
+                         args.seed, args.effective_stations, args.independent, args.eye_to_hand, args.chains)
     print_table(handeye_sigma_table(data), args)
     if not args.records:
         data.pop("records")
@@ -536,6 +635,17 @@ def robot_sigma_pair(text: str) -> tuple:
     if len(levels) != 1 or min(levels[0]) <= 0:
         raise argparse.ArgumentTypeError(f"expected two positive numbers DEG,MM, got {text!r}")
     return levels[0]
+
+
+def chain_count(text: str) -> int:
+    """argparse type: 0 or an integer of at least 3."""
+    try:
+        n = int(text)
+    except ValueError:
+        n = -1
+    if n != 0 and n < 3:
+        raise argparse.ArgumentTypeError(f"expected 0 or an integer of at least 3, got {text!r}")
+    return n
 
 
 def model_list(text: str) -> list:
@@ -582,6 +692,10 @@ def add_parser(sub) -> None:
     hs.add_argument("--independent", type=robot_sigma_pair, default=None, metavar="DEG,MM",
                     help="a robot without kinematic errors, its reported poses off by independent errors of this "
                     "sigma per axis at each station (instead of --joint-deg, --link-mm, --encoder-deg)")
+    hs.add_argument("--chains", type=chain_count, default=0, metavar="N",
+                    help="per robot, N further station sets of the cell's kind (whole inverse-kinematics chains of "
+                    "the same robot), fitted noise-free: their spread against the reported sigma (default 0: none; "
+                    "at least 3)")
     add_seed(hs)
     hs.add_argument("--records", action="store_true", help="include the per-trial records in the JSON")
     add_json(hs)

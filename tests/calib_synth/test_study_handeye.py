@@ -195,6 +195,62 @@ def test_effective_transforms_keep_the_cells_mix_of_wrist_configurations():
         assert q.shape == (40, 6) and np.mean(np.sin(q[:, 4]) < 0) == eff["wrist_flipped"]
 
 
+def test_whole_chains_reach_their_stations_along_one_chain_of_inverse_kinematics():
+    # further station sets drawn as a cell's: the true arm reaches every view, each station seeded
+    # from the one before, so the wrist configuration persists along a chain as in the cell
+    from calib_synth.cell import KinematicErrors
+    from calib_synth.studies.handeye_sigma import draw_cell, whole_chains
+
+    cell, _ = draw_cell(np.random.default_rng(4), 6, KinematicErrors(0.03, 0.3), eye_to_hand=True)
+    chains = whole_chains(cell, np.random.default_rng(1), 2, 7, (700.0, 1200.0))
+    assert len(chains) == 2
+    for q, cms in chains:
+        assert q.shape == (7, 6) and len(cms) == 7
+        for qk, cm in zip(q, cms):
+            assert np.allclose(cell.robot_true.forward(qk), cell.X @ cm @ np.linalg.inv(cell.Y), atol=1e-7)
+        assert not np.allclose(q[0], q[1])
+
+
+def test_chain_spread_is_nil_for_a_constant_robot_error():
+    # with errors of joints 1 and 6 only, every station set's best transform is exactly E⁻¹ X (the
+    # test above): the chains' spread is zero and the cell's own noise-free fit is E⁻¹ X
+    from dataclasses import replace
+
+    from calib_synth.cell import IRB4600, KinematicErrors, make_cell, robot_joints
+    from calib_synth.studies.handeye_sigma import chain_spread, transform_error
+
+    cell = make_cell(np.random.default_rng(3), 6, kinematic_errors=KinematicErrors(0.0, 0.0))
+    arm = replace(IRB4600, theta_offset_rad=IRB4600.theta_offset_rad + np.radians([0.05, 0, 0, 0, 0, -0.08]),
+                  d_mm=IRB4600.d_mm + [0.4, 0, 0, 0, 0, 0.6])
+    cell = replace(cell, robot_true=arm, joints_rad=robot_joints(arm, cell.world_from_flange_true))
+    q = cell.joints_rad[0]
+    E = np.linalg.inv(arm.links(q)[5]) @ IRB4600.links(q)[5]
+    s = chain_spread(cell, np.random.default_rng(0), 3, 6, (700.0, 950.0))
+    assert np.abs(transform_error(s["own"][0], np.linalg.inv(E) @ cell.X)).max() < 1e-7
+    assert s["sd"].shape == s["sd_given_mix"].shape == (6,)
+    assert s["sd"].max() < 1e-7 and s["sd_given_mix"].max() < 1e-7
+
+
+def test_handeye_sigma_chain_spread_from_the_records():
+    # --chains: per robot the spread of noise-free fits over further station sets of its kind, with the
+    # Monte Carlo of the noise (the fit against its own stations' noise-free fit) added, over the reported σ
+    from calib_synth.studies.handeye_sigma import handeye_sigma
+
+    data = handeye_sigma(trials=2, stations=8, heldout=2, jackknife_trials=0, models=("exact", "exact+robot"),
+                         chains=3)
+    for model in ("exact", "exact+robot"):
+        recs, row = data["records"][model], data["rows"][model]
+        sig = np.array([r["reported_sigma"] for r in recs])
+        noise = _rms(np.array([r["error_own"] for r in recs]))
+        for key in ("chain_sd", "chain_sd_given_mix"):
+            sd = np.array([r[key] for r in recs])
+            assert sd.shape == (2, 6) and np.all(sd > 0)
+            assert np.allclose(row[f"{key}_over_reported"], np.hypot(_rms(sd), noise) / _rms(sig), rtol=1e-12)
+    # the same fits: the same chains and errors, another σ
+    assert data["records"]["exact"][0]["chain_sd"] == data["records"]["exact+robot"][0]["chain_sd"]
+    assert min(data["rows"]["exact"]["chain_sd_over_reported"]) > 1.5  # the pixel-only σ is far too small
+
+
 def test_handeye_sigma_map_and_its_own_cluster_sigma():
     # "estimated" is the MAP fit with its model σ; "+cluster" is the same fit with the station-cluster
     # sandwich of its own estimate (result.validation["sandwich"]): the same errors, another σ
@@ -220,6 +276,7 @@ def test_handeye_sigma_map_and_its_own_cluster_sigma():
 
 def test_handeye_sigma_bad_options():
     for args in (["--robot-sigma", "x"], ["--robot-sigma", "0,1"], ["--models", "exact,nope"],
-                 ["--models", "x+cluster"], ["--trials", "0"], ["--joint-deg", "-1"]):
+                 ["--models", "x+cluster"], ["--trials", "0"], ["--joint-deg", "-1"], ["--chains", "2"],
+                 ["--chains", "x"]):
         proc = run_study("handeye-sigma", *args)
         assert proc.returncode == 2 and "usage:" in proc.stderr, args
