@@ -1,15 +1,18 @@
 """The joint hand-eye model: stations, the chain ``camera_from_mask_k = inv(X) @ A_k @ Y``
 with its analytic Jacobian, and the Levenberg–Marquardt fit over all stations' pixels.
 
-:class:`JointProblem` holds the problem (the stations, the start X0, Y0 and camera, which
+:class:`JointProblem` holds the problem (the stations, the start X0, Y0 and the sensor, which
 intrinsics are estimated: the layout) with its residuals, Jacobian and linearisation;
-:func:`fit_joint` solves it into a :class:`JointFit`.
+:func:`fit_joint` solves it into a :class:`JointFit`. The sensor is one camera or a rig of
+cameras (:mod:`calib.handeye.sensor`): the chain then gives camera_from_mask or rig_from_mask,
+and the sensor projects the points in its frame; the model calls its methods, never asks which.
 
 Jacobian: poses are carried with their derivatives (:class:`DifferentiablePose`) as left
 rotation increments ``δR = [φ]× R`` and translation increments ``δt``, through products and
-inverses; the projection's derivative is :class:`calib.extrinsics.refine.ProjectionModel`'s
-analytic one at a zero rotation vector on pre-rotated points, so no rotation-vector Jacobian
-is singular at 180° (a camera looking down at a mask on a table sits near there).
+inverses; the projection's derivative is the sensor's analytic one
+(:class:`calib.camera.projection.ProjectionModel`'s) at a zero pose on the points in its frame,
+so no rotation-vector Jacobian is singular at 180° (a camera looking down at a mask on a table
+sits near there).
 
 Parameter vector (:func:`parameter_layout`): X's (ω, τ) increments (6), Y's (6, when Y is
 estimated), the intrinsics, then per station a correction (6) of the reported robot pose
@@ -26,13 +29,10 @@ from dataclasses import dataclass, replace
 import numpy as np
 from scipy.optimize import least_squares
 
-from ..camera import Camera
-from ..camera.points import reprojection_residuals
-from ..camera.projection import ProjectionModel
 from ..errors import DegenerateConfigurationError
 from ..lsq import schur_levenberg_marquardt
 from ..transforms import (
-    invert_transform,
+    apply_transform,
     left_jacobian_so3,
     left_jacobians_so3,
     make_transform,
@@ -40,7 +40,6 @@ from ..transforms import (
     matrix_from_rvec,
     skew,
 )
-from .rig_model import RigCameras
 
 
 def _mv(R: np.ndarray, t: np.ndarray) -> np.ndarray:
@@ -122,8 +121,10 @@ class Station:
     eye_in_hand : bool
     camera_from_mask : ndarray (4, 4) or None
         The station's own single-view pose, when it has one (set by the starts).
-    single_view_camera : Camera or None
-        The intrinsics of that pose when it was solved with f fixed (set by the starts).
+    single_view_camera : Camera or RigCameras or None
+        The intrinsics of that pose when it was solved with f fixed (set by the starts; a rig's
+        station: the rig). The sensor's ``observed_pose`` (:mod:`calib.handeye.sensor`) keeps the
+        pose when they are its own.
     camera_index : ndarray (N,) of int or None
         A rig's station (:mod:`calib.handeye.rig_model`): each point's camera; the chain then
         gives rig_from_mask (camera_from_mask is the rig's).
@@ -136,15 +137,24 @@ class Station:
     A: np.ndarray            # inv(B) (eye-in-hand) or B
     eye_in_hand: bool
     camera_from_mask: np.ndarray | None = None  # its single-view pose, when it has one
-    single_view_camera: Camera | None = None  # that pose's intrinsics, when f was fixed
+    single_view_camera: object | None = None  # that pose's intrinsics, when f was fixed (a rig's: the rig)
     camera_index: np.ndarray | None = None  # a rig's station: each point's camera
 
 
-def station_residuals(camera: Camera, camera_from_mask: np.ndarray, s: Station) -> np.ndarray:
-    """Projected minus observed pixels (N, 2) of a station for a given camera_from_mask (a rig's: rig_from_mask)."""
-    if isinstance(camera, RigCameras):
-        return camera.residuals(camera_from_mask, s.p_mask, s.uv, s.camera_index)
-    return reprojection_residuals(camera, invert_transform(camera_from_mask), s.p_mask, s.uv)
+def station_residuals(sensor, sensor_from_mask: np.ndarray, s: Station) -> np.ndarray:
+    """Projected minus observed pixels (N, 2) of station s through sensor_from_mask (4, 4), mm
+    (camera_from_mask, a rig's rig_from_mask), by the chain's sensor (:mod:`calib.handeye.sensor`)."""
+    return sensor.points_residuals(apply_transform(sensor_from_mask, s.p_mask), s.uv, [s])
+
+
+def pose_jacobian(sensor, sensor_from_mask: np.ndarray, s: Station) -> tuple:
+    """Station s's residuals r (2N,) through sensor_from_mask (4, 4), px, and their derivative J (2N, 6)
+    with respect to its left rotation increment and translation (``δR = [φ]× R``, ``δt``, rad and
+    mm), the sensor's intrinsics held: the sensor's derivative at a zero pose on the points in its
+    frame, ``J_ω + J_t [t]×`` for the rotation (its increment is about the sensor's origin)."""
+    r, J = sensor.points_jacobian(apply_transform(sensor_from_mask, s.p_mask), s.uv, [s], (), np.zeros(0))
+    J[:, :3] += J[:, 3:] @ skew(sensor_from_mask[:3, 3])
+    return r, J
 
 
 def uncertainty_summary(cov, lay, intr, eye_in_hand, sigma_px) -> dict:
@@ -237,12 +247,13 @@ def stacked_chain(x, stations, X0, Y0, lay, corrections=None) -> DifferentiableP
     return Xi @ A @ Yp
 
 
-def stacked_residuals(x, stations, camera, X0, Y0, lay, intr, sigma_px, corrections=None) -> tuple:
+def stacked_residuals(x, stations, sensor, X0, Y0, lay, intr, sigma_px, corrections=None) -> tuple:
     """The pixel rows of :func:`joint_residuals` of all stations in one projection (no prior rows).
 
     The chain of every station comes from :func:`stacked_chain` (so ``lay`` has no robot
     corrections, or one station's correction shared as there). Each point is taken to the
-    camera frame, ``p_cam = R_k p + t_k``, and projected at a zero pose; the derivative with
+    sensor's frame, ``p_cam = R_k p + t_k``, and projected there by the sensor at a zero pose
+    (:mod:`calib.handeye.sensor`: one camera, or a rig's cameras); the derivative with
     respect to the left rotation increment of C_k is then ``J_ω + J_t [t_k]×`` (the projection's
     rotation derivative is about the camera's origin, C_k's about its translation). Returns
     r (M,) and J (M, P), the rows in the order of :func:`joint_residuals`. ``corrections``: as
@@ -254,11 +265,7 @@ def stacked_residuals(x, stations, camera, X0, Y0, lay, intr, sigma_px, correcti
     idx = np.repeat(np.arange(len(stations)), [len(s.p_mask) for s in stations])
     p_cam = np.einsum("nij,nj->ni", C.R[idx], np.concatenate([s.p_mask for s in stations])) + C.t[idx]
     uv = np.concatenate([s.uv for s in stations])
-    if isinstance(camera, RigCameras):  # p_cam is in the rig frame; the rig's intrinsics are held
-        r, Jm = camera.residuals_and_jacobian(p_cam, uv, np.concatenate([s.camera_index for s in stations]))
-    else:
-        m = ProjectionModel(camera, ("rx", "ry", "rz", "tx", "ty", "tz", *intr), p_cam)
-        r, Jm = m.residuals_and_jacobian(np.r_[np.zeros(6), x[i0:i0 + n_intr]], uv)
+    r, Jm = sensor.points_jacobian(p_cam, uv, stations, intr, x[i0:i0 + n_intr])
     Jm = Jm.reshape(len(idx), 2, -1)
     # J_ω dφ_k + J_t ([t_k]× dφ_k + dt_k): one (2N_k, 6) @ (6, P) product per station
     dphi = np.broadcast_to(C.dphi, (len(stations), 3, P))
@@ -280,45 +287,20 @@ def _by_station(A: np.ndarray, M: np.ndarray, counts: list) -> np.ndarray:
                            for k, (e, n) in enumerate(zip(ends, counts))])
 
 
-def joint_residuals(x, stations, camera, X0, Y0, lay, intr, w_prior, sigma_px) -> tuple:
+def joint_residuals(x, stations, sensor, X0, Y0, lay, intr, w_prior, sigma_px) -> tuple:
     """Weighted residuals and their analytic Jacobian for the joint refinement.
 
     Pixel residuals (projected − observed, px) of every station divided by ``sigma_px``,
     then, with the robot prior (``w_prior`` (6K,) = 1/σ per correction), the prior
-    residuals. Returns r (M,) and J (M, P). Without robot corrections all stations are
-    projected at once (:func:`stacked_residuals`).
+    residuals. Returns r (M,) and J (M, P). ``sensor``: the chain's sensor
+    (:mod:`calib.handeye.sensor`). Without robot corrections all stations are projected at once
+    (:func:`stacked_residuals`); with them each station is, with its own correction's columns.
     """
     if lay["robot"] is None:
-        return stacked_residuals(x, stations, camera, X0, Y0, lay, intr, sigma_px)
-    if isinstance(camera, RigCameras):
-        return _rig_joint_residuals(x, stations, camera, X0, Y0, lay, w_prior, sigma_px)
-    P = len(x)
-    i0, n_intr = lay["intr"], len(intr)
-    model_names = ("rx", "ry", "rz", "tx", "ty", "tz", *intr)
-    r_all, J_all = [], []
-    for s, C in zip(stations, chain_poses(x, stations, X0, Y0, lay)):
-        # the projection's derivative at a zero rotation vector on the pre-rotated points is
-        # its derivative with respect to a left rotation increment of C
-        m = ProjectionModel(camera, model_names, s.p_mask @ C.R.T)
-        r, Jm = m.residuals_and_jacobian(np.r_[0.0, 0.0, 0.0, C.t, x[i0:i0 + n_intr]], s.uv)
-        J = Jm[:, :3] @ C.dphi + Jm[:, 3:6] @ C.dt
-        J[:, i0:i0 + n_intr] += Jm[:, 6:]
-        r_all.append(r / sigma_px)
-        J_all.append(J / sigma_px)
-    if w_prior is not None:
-        Jr = np.zeros((len(w_prior), P))
-        Jr[:, lay["robot"]:] = np.diag(w_prior)
-        r_all.append(x[lay["robot"]:] * w_prior)
-        J_all.append(Jr)
-    return np.concatenate(r_all), np.vstack(J_all)
-
-
-def _rig_joint_residuals(x, stations, rig, X0, Y0, lay, w_prior, sigma_px) -> tuple:
-    """:func:`joint_residuals` of a rig's stations with robot corrections: each station's pixel rows
-    by :func:`stacked_residuals` with its own correction's columns, then the prior rows."""
+        return stacked_residuals(x, stations, sensor, X0, Y0, lay, intr, sigma_px)
     r_all, J_all = [], []
     for k, s in enumerate(stations):
-        r, J = stacked_residuals(x, [s], rig, X0, Y0, dict(lay, robot=lay["robot"] + 6 * k), [], sigma_px)
+        r, J = stacked_residuals(x, [s], sensor, X0, Y0, dict(lay, robot=lay["robot"] + 6 * k), intr, sigma_px)
         r_all.append(r)
         J_all.append(J)
     if w_prior is not None:
@@ -331,13 +313,14 @@ def _rig_joint_residuals(x, stations, rig, X0, Y0, lay, w_prior, sigma_px) -> tu
 
 @dataclass(frozen=True)
 class JointProblem:
-    """The joint hand-eye problem: the stations, the start, the layout and the camera.
+    """The joint hand-eye problem: the stations, the start, the layout and the sensor.
 
     Attributes
     ----------
     stations : list of Station
-    camera : Camera
-        The start's intrinsics (and the model of the estimated ones).
+    sensor : CameraSensor or RigCameras
+        The chain's sensor (:mod:`calib.handeye.sensor`) with the start's intrinsics: one camera
+        (:class:`calib.handeye.sensor.CameraSensor`) or a rig (:class:`calib.handeye.rig_model.RigCameras`).
     X0, Y0 : ndarray (4, 4)
         The start: the hand-eye transform and the mask pose (module docstring), mm.
     fix_y : bool
@@ -347,7 +330,7 @@ class JointProblem:
     """
 
     stations: list
-    camera: Camera
+    sensor: object
     X0: np.ndarray
     Y0: np.ndarray
     fix_y: bool
@@ -362,29 +345,24 @@ class JointProblem:
         return parameter_layout(len(self.stations) if n_stations is None else n_stations, self.fix_y,
                                 list(self.intr), robot)
 
-    def model(self) -> ProjectionModel:
-        """The projection model of the estimated intrinsics: start values and the fit's Camera (a rig:
-        the rig itself, its intrinsics held)."""
-        if isinstance(self.camera, RigCameras):
-            return self.camera
-        return ProjectionModel(self.camera, ("rx", "ry", "rz", "tx", "ty", "tz", *self.intr), self.stations[0].p_mask)
-
     def start_vector(self, lay: dict) -> np.ndarray:
         """The parameter vector of the start (zero increments, the intrinsics' values) for ``lay``."""
-        start = self.model().camera_values
         x = np.zeros(len(lay["names"]))
-        for i, n in enumerate(self.intr):
-            x[lay["intr"] + i] = start[n]
+        x[lay["intr"]:lay["intr"] + len(self.intr)] = self.sensor.intrinsic_values(self.intr)
         return x
+
+    def sensor_at(self, values: np.ndarray):
+        """The sensor with the estimated intrinsics at ``values`` (n,) (a fit's)."""
+        return self.sensor.with_intrinsics(self.intr, values)
 
     def residuals(self, x, lay, w_prior, sigma_px) -> tuple:
         """:func:`joint_residuals` at parameters x."""
-        return joint_residuals(x, self.stations, self.camera, self.X0, self.Y0, lay, list(self.intr), w_prior,
+        return joint_residuals(x, self.stations, self.sensor, self.X0, self.Y0, lay, list(self.intr), w_prior,
                                sigma_px)
 
     def stacked(self, x, lay, sigma_px, corrections=None) -> tuple:
         """:func:`stacked_residuals` at parameters x."""
-        return stacked_residuals(x, self.stations, self.camera, self.X0, self.Y0, lay, list(self.intr), sigma_px,
+        return stacked_residuals(x, self.stations, self.sensor, self.X0, self.Y0, lay, list(self.intr), sigma_px,
                                  corrections)
 
     def linearise(self) -> dict:
@@ -411,8 +389,8 @@ class JointProblem:
         return {k: (v if k in ("J", "r", "G") else np.array(v)) for k, v in out.items()}
 
     def restart(self, fit: JointFit) -> JointProblem:
-        """The same problem started from a fit's X, Y and camera."""
-        return replace(self, camera=fit.camera, X0=fit.X, Y0=fit.Y)
+        """The same problem started from a fit's X, Y and sensor."""
+        return replace(self, sensor=fit.sensor, X0=fit.X, Y0=fit.Y)
 
     def without(self, k: int) -> JointProblem:
         """The problem without station k."""
@@ -427,8 +405,9 @@ class JointFit:
     ----------
     X, Y : ndarray (4, 4)
         The hand-eye transform and the mask pose, mm.
-    camera : Camera
-        With the fitted intrinsics.
+    sensor : CameraSensor or RigCameras
+        The chain's sensor with the fitted intrinsics (:mod:`calib.handeye.sensor`; a camera's
+        ``sensor.camera``).
     residuals : list of ndarray (N_k, 2) or None
         Projected minus observed px per station (None for a ``light`` fit, as below).
     sigma_px : float or None
@@ -449,7 +428,7 @@ class JointFit:
 
     X: np.ndarray
     Y: np.ndarray
-    camera: Camera
+    sensor: object
     residuals: list | None = None
     sigma_px: float | None = None
     uncertainty: dict | None = None
@@ -463,7 +442,7 @@ class JointFit:
 def fit_joint(problem: JointProblem, robot_sigma, sigma_px, *, given_sigma=False, light=False, whiten=None,
               dense=False) -> JointFit:
     """Levenberg–Marquardt of the joint problem from its start. ``light``: only the solution (X, Y,
-    camera), without the covariance, for leave-one-out refits. ``whiten``: per station
+    sensor), without the covariance, for leave-one-out refits. ``whiten``: per station
     (U (2N_k, 6), c (6,)) of :func:`calib.handeye.uncertainty.whitening`: the robot-pose errors
     integrated out (generalised least squares with V_k fixed at a linearisation) instead of
     estimated per station; it needs ``robot_sigma`` None and ``sigma_px`` = σ_p of the whitening.
@@ -489,7 +468,7 @@ def fit_joint(problem: JointProblem, robot_sigma, sigma_px, *, given_sigma=False
     x, r, J, nfev = _minpack_fit(problem, lay, w_prior, sigma_px, whiten)
     X = DifferentiablePose.leaf(problem.X0, x, 0, P).matrix()
     Y = problem.Y0 if lay["y"] is None else DifferentiablePose.leaf(problem.Y0, x, lay["y"], P).matrix()
-    cam = problem.model().camera_for(np.r_[np.zeros(6), x[lay["intr"]:lay["intr"] + len(problem.intr)]])
+    cam = problem.sensor_at(x[lay["intr"]:lay["intr"] + len(problem.intr)])
     if light:
         return JointFit(X, Y, cam)
     cond, cov, est_sigma = _dense_covariance(r, J, n_obs, sigma_px, lay["names"],
@@ -548,11 +527,10 @@ def _minpack_fit(problem, lay, w_prior, sigma_px, whiten) -> tuple:
             cache["r"], cache["J"] = r, J
         return cache["r"], cache["J"]
 
-    start = problem.model().camera_values
     x0 = problem.start_vector(lay)
     scale = np.ones(len(x0))
     for i, n in enumerate(problem.intr):
-        scale[lay["intr"] + i] = max(abs(start[n]), 1e-3) if n != "kappa1" else 1e-4
+        scale[lay["intr"] + i] = max(abs(x0[lay["intr"] + i]), 1e-3) if n != "kappa1" else 1e-4
     sol = least_squares(lambda x: evaluate(x)[0], x0, jac=lambda x: evaluate(x)[1], method="lm",
                         x_scale=scale, xtol=1e-12, ftol=1e-12, gtol=1e-12, max_nfev=200)
     r, J = evaluate(sol.x)
@@ -599,7 +577,7 @@ def _check_condition(cond, names) -> None:
             "fewer parameters", condition_number=cond)
 
 
-def map_normal_blocks(stations, camera, X0, Y0, lay1, intr, prior_w2, sigma_px, a, b) -> tuple:
+def map_normal_blocks(stations, sensor, X0, Y0, lay1, intr, prior_w2, sigma_px, a, b) -> tuple:
     """The normal equations of the MAP at shared parameters a and corrections b, by station.
 
     Parameters
@@ -624,7 +602,7 @@ def map_normal_blocks(stations, camera, X0, Y0, lay1, intr, prior_w2, sigma_px, 
         The weighted sum of squares, prior included.
     """
     P0 = len(a)
-    r, J = stacked_residuals(np.r_[a, np.zeros(6)], stations, camera, X0, Y0, lay1, intr, sigma_px, b)
+    r, J = stacked_residuals(np.r_[a, np.zeros(6)], stations, sensor, X0, Y0, lay1, intr, sigma_px, b)
     M = np.concatenate([J, r[:, None]], axis=1)
     n = [2 * len(s.uv) for s in stations]
     if len(set(n)) == 1:
@@ -693,7 +671,7 @@ def _fit_map(problem, lay, prior_w2, sigma_px, n_obs, light) -> JointFit:
     a0 = problem.start_vector(lay)[:P0]
 
     def linear(a, b):
-        return map_normal_blocks(stations, problem.camera, X0, Y0, lay1, intr, prior_w2, sigma_px, a, b)
+        return map_normal_blocks(stations, problem.sensor, X0, Y0, lay1, intr, prior_w2, sigma_px, a, b)
 
     scale = np.r_[np.abs(a0), np.zeros(6 * K)] + 1e-12
     a, b, (r, blocks, _), nfev = schur_levenberg_marquardt(
@@ -702,7 +680,7 @@ def _fit_map(problem, lay, prior_w2, sigma_px, n_obs, light) -> JointFit:
     C = stacked_chain(np.r_[a, np.zeros(6)], stations, X0, Y0, lay1, b)
     X = DifferentiablePose.leaf(X0, a, 0, P0).matrix()
     Y = Y0 if lay["y"] is None else DifferentiablePose.leaf(Y0, a, lay["y"], P0).matrix()
-    cam = problem.model().camera_for(np.r_[np.zeros(6), a[lay["intr"]:]])
+    cam = problem.sensor_at(a[lay["intr"]:])
     if light:
         return JointFit(X, Y, cam)
     cond, Sinv, Vinv, Yk = bordered_condition_number(blocks)

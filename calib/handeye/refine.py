@@ -152,7 +152,7 @@ class Refinement:
             components = estimate_error_model(lin)
         K = len(problem.stations)
         folds = loo_folds(K) if K >= (3 if problem.fix_y else 4) else []
-        observed = observed_poses(problem.stations, exact.camera) if folds else None
+        observed = observed_poses(problem.stations, exact.sensor) if folds else None
         return cls(problem, options, exact, lin, components, folds, observed)
 
     def loo(self, fit: JointFit, sigma_r, sigma_px) -> dict:

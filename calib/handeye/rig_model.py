@@ -6,7 +6,9 @@ The joint hand-eye model (:mod:`calib.handeye.model`) carries a rig station as o
 :class:`~calib.handeye.model.Station` whose points are every camera's, in camera order, with
 ``camera_index`` naming each point's camera; the chain then gives ``rig_from_mask_k = inv(X) @ A_k @ Y``
 (X = flange_from_rig or world_from_rig) and :meth:`RigCameras.residuals_and_jacobian` takes the
-points from the rig frame to each camera and projects them there.
+points from the rig frame to each camera and projects them there. :class:`RigCameras` is the
+chain's sensor as one camera's :class:`calib.handeye.sensor.CameraSensor` is (the methods of
+:mod:`calib.handeye.sensor`), its intrinsics held.
 """
 
 from __future__ import annotations
@@ -44,7 +46,7 @@ class RigCameras:
         The camera whose frame is the rig's.
 
     Equality is identity: a station's start pose was solved with these very cameras
-    (:func:`calib.handeye.validation.observed_poses`).
+    (:meth:`observed_pose`).
     """
 
     names: tuple
@@ -52,14 +54,34 @@ class RigCameras:
     camera_from_rig: np.ndarray
     reference: str | None = None
 
-    @property
-    def camera_values(self) -> dict:
-        """No intrinsic is estimated (the JointProblem's projection model's start values)."""
-        return {}
+    def intrinsic_values(self, intr) -> np.ndarray:
+        """No intrinsic is estimated: (0,) (the sensor interface, :mod:`calib.handeye.sensor`)."""
+        if len(intr):
+            raise InputError(f"a rig's intrinsics are held: cannot estimate {', '.join(intr)}")
+        return np.zeros(0)
 
-    def camera_for(self, x) -> RigCameras:
-        """The rig itself: its intrinsics are held (the JointProblem's projection model)."""
+    def with_intrinsics(self, intr, values) -> RigCameras:
+        """The rig itself: its intrinsics are held."""
         return self
+
+    def points_jacobian(self, p_sensor, uv, stations, intr, values) -> tuple:
+        """r (2N,) and J (2N, 6) of points p_sensor (N, 3) (rig frame, mm) observed at uv (N, 2), the
+        points of ``stations`` in order, each in its camera (:meth:`residuals_and_jacobian`)."""
+        return self.residuals_and_jacobian(p_sensor, uv, np.concatenate([s.camera_index for s in stations]))
+
+    def points_residuals(self, p_sensor, uv, stations) -> np.ndarray:
+        """Projected minus observed pixels (N, 2) of points p_sensor (N, 3) (rig frame, mm) of ``stations``."""
+        return self.project(p_sensor, np.concatenate([s.camera_index for s in stations])) - uv
+
+    def observed_pose(self, s) -> np.ndarray | None:
+        """Station s's own rig_from_mask (4, 4) from all its cameras (:func:`rig_pose`; its start pose,
+        solved with this rig), or None when no camera gives one."""
+        if s.camera_from_mask is not None and s.single_view_camera is self:
+            return s.camera_from_mask
+        try:
+            return rig_pose(self, s.p_mask, s.uv, s.camera_index)
+        except CalibrationError:
+            return None
 
     def rig_from_camera(self, c: int) -> np.ndarray:
         """rig_from_camera (4, 4) of camera c, mm."""

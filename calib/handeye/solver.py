@@ -66,6 +66,7 @@ from ..transforms import invert_transform
 from .model import JointProblem, Station, station_residuals
 from .refine import AUTO_GUARD_RATIO, ROBOT_MODELS, HandEyeFit, RefineOptions, refine
 from .result import HandEyeResult
+from .sensor import CameraSensor
 from .starts import (
     CARTESIAN_TOL_DEG,
     cartesian_groups,
@@ -213,7 +214,7 @@ def calibrate_hand_eye(world_from_flange, views, camera: Camera, *, world_from_m
     start = _start(setup, camera, cartesian_tol_deg, warnings)
     warnings += robot_units_warning([s.B for s in setup.stations], [s.camera_from_mask for s in setup.stations],
                                     setup.eye_in_hand)
-    problem = JointProblem(setup.stations, start.camera, start.X0, start.Y0, setup.known is not None,
+    problem = JointProblem(setup.stations, CameraSensor(start.camera), start.X0, start.Y0, setup.known is not None,
                            _estimated_intrinsics(setup, start))
     fit = refine(problem, options)
     valid = validation_summary(fit, setup.eye_in_hand)
@@ -286,7 +287,7 @@ def _start(setup: Setup, camera: Camera, cartesian_tol_deg: float, warnings: lis
     stations = setup.stations
     if setup.known is None:
         camera = single_view_poses(stations, camera, setup.fix_focal, warnings)
-        X0, Y0, candidates, initialisation = unknown_mask_start(stations, camera, warnings)
+        X0, Y0, candidates, initialisation = unknown_mask_start(stations, CameraSensor(camera), warnings)
         return Start(X0, Y0, camera, initialisation, None, candidates, [])
     groups = cartesian_groups(stations, cartesian_tol_deg)
     X0, camera, paper, used, auto_sx = known_mask_start(stations, camera, setup.known, setup.eye_in_hand, groups,
@@ -319,7 +320,7 @@ def _station_rows(fit: HandEyeFit, stations: list) -> list:
 
 def _report(setup: Setup, start: Start, fit: HandEyeFit, valid: dict, rows: list, warnings: list) -> HandEyeResult:
     """The :class:`HandEyeResult` of a refined fit."""
-    X, Y, camera, eye_in_hand = fit.joint.X, fit.joint.Y, fit.joint.camera, setup.eye_in_hand
+    X, Y, camera, eye_in_hand = fit.joint.X, fit.joint.Y, fit.joint.sensor.camera, setup.eye_in_hand
     all_r = np.concatenate(fit.joint.residuals)
     return HandEyeResult(
         eye_in_hand=eye_in_hand,
@@ -339,7 +340,7 @@ def _fit_warnings(fit: HandEyeFit, valid: dict, rows: list, stations: list, came
     """The joint fit against the single views, the quality of the estimate, outlier stations."""
     out = []
     rms = rms_px(np.concatenate(fit.joint.residuals))
-    single = [rms_px(station_residuals(fit.joint.camera, s.camera_from_mask, s)) for s in stations
+    single = [rms_px(station_residuals(fit.joint.sensor, s.camera_from_mask, s)) for s in stations
               if s.camera_from_mask is not None]
     if fit.kind == "exact" and single and rms > ROBOT_EXACT_RATIO * float(np.median(single)) + 0.05:
         out.append(f"the joint fit's rms {rms:.3g} px is over {ROBOT_EXACT_RATIO:g}× the median single-view rms "
@@ -386,7 +387,7 @@ def _plausibility_warnings(fit: HandEyeFit, limits) -> list:
 
 def _quality_warnings(fit: HandEyeFit, valid: dict, camera_file: Camera, eye_in_hand: bool) -> list:
     """Ill-determined intrinsics, a near-singular system, f far from the file's, σ against the jackknife."""
-    out, unc, cam = [], fit.uncertainty, fit.joint.camera
+    out, unc, cam = [], fit.uncertainty, fit.joint.sensor.camera
     values = {"focal_length": ("f", cam.focal_mm), "sx": ("S_x", cam.sx), "cx": ("the centre's cx", cam.cx),
               "cy": ("the centre's cy", cam.cy)}
     for key, (what, value) in values.items():

@@ -29,7 +29,6 @@ from ..transforms import (
     mean_transform,
 )
 from .model import Station
-from .rig_model import RigCameras
 
 HAND_EYE_METHODS = {"TSAI": cv2.CALIB_HAND_EYE_TSAI, "PARK": cv2.CALIB_HAND_EYE_PARK,
                     "HORAUD": cv2.CALIB_HAND_EYE_HORAUD, "ANDREFF": cv2.CALIB_HAND_EYE_ANDREFF,
@@ -225,13 +224,14 @@ def spread_stations(A_list: list, n: int) -> list:
     return sorted(chosen)
 
 
-def chain_rms_px(camera: Camera, X: np.ndarray, Y: np.ndarray, stations) -> float:
+def chain_rms_px(sensor, X: np.ndarray, Y: np.ndarray, stations) -> float:
     """Pixel RMS over all stations of the chain ``camera_from_mask_k = inv(X) A_k Y``, as
     :func:`calib.handeye.model.station_residuals` of every station gives it, in one projection.
 
     Parameters
     ----------
-    camera : Camera
+    sensor : CameraSensor or RigCameras
+        The chain's sensor (:mod:`calib.handeye.sensor`): the chain gives its sensor_from_mask.
     X, Y : ndarray (4, 4)
         The hand-eye transform and the mask pose (module docstring), mm.
     stations : list of Station
@@ -241,15 +241,12 @@ def chain_rms_px(camera: Camera, X: np.ndarray, Y: np.ndarray, stations) -> floa
     T = np.repeat(chain, counts, axis=0)                                      # (N, 4, 4), a pose per point
     p = np.concatenate([s.p_mask for s in stations])
     p_cam = np.einsum("nij,nj->ni", T[:, :3, :3], p) + T[:, :3, 3]
-    if isinstance(camera, RigCameras):  # a rig (calib.handeye.rig_model): each point in its camera
-        uv = camera.project(p_cam, np.concatenate([s.camera_index for s in stations]))
-    else:
-        uv = camera.project(p_cam)
-    return rms_px(uv - np.concatenate([s.uv for s in stations]))
+    return rms_px(sensor.points_residuals(p_cam, np.concatenate([s.uv for s in stations]), stations))
 
 
-def unknown_mask_start(stations, camera, warnings):
-    """X from OpenCV's hand-eye solvers (best pixel RMS), Y by the SE(3) mean.
+def unknown_mask_start(stations, sensor, warnings):
+    """X from OpenCV's hand-eye solvers (best pixel RMS of the chain through ``sensor``,
+    :mod:`calib.handeye.sensor`), Y by the SE(3) mean.
 
     The solvers see at most START_STATIONS stations, spread in rotation
     (:func:`spread_stations`); Y and the pixel RMS that ranks their answers use all.
@@ -295,7 +292,7 @@ def unknown_mask_start(stations, camera, warnings):
             candidates[name] = "failed: returned NaN or not a rotation"
             continue
         Y, _ = mean_transform([invert_transform(s.A) @ X @ s.camera_from_mask for s in good])
-        rms = chain_rms_px(camera, X, Y, stations)
+        rms = chain_rms_px(sensor, X, Y, stations)
         candidates[name] = rms
         if best is None or rms < best[0]:
             best = (rms, name, X, Y)

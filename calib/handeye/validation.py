@@ -6,9 +6,7 @@ from __future__ import annotations
 import numpy as np
 
 from ..camera.points import rms_px
-from ..camera.projection import ProjectionModel
-from ..errors import CalibrationError, DegenerateConfigurationError
-from ..extrinsics.solve import solve_extrinsics
+from ..errors import DegenerateConfigurationError
 from ..transforms import (
     apply_transform,
     invert_transform,
@@ -18,8 +16,7 @@ from ..transforms import (
     rvec_from_matrix,
     skew,
 )
-from .model import JointFit, apply_whitening, fit_joint, station_residuals
-from .rig_model import RigCameras
+from .model import JointFit, apply_whitening, fit_joint, pose_jacobian, station_residuals
 from .uncertainty import SIGMA_BOUNDS, scaled_blocks, whitening
 
 # --- leave one station out -----------------------------------------------------------------
@@ -97,7 +94,7 @@ def leave_one_out(problem, fit, robot_sigma, sigma_px, observed, folds, lin=None
 def predicted_row(k, s, f, observed) -> dict:
     """A left-out station's prediction through the refit f: pixels, and the pose against its own."""
     pred = invert_transform(f.X) @ s.A @ f.Y
-    r = station_residuals(f.camera, pred, s)
+    r = station_residuals(f.sensor, pred, s)
     row = {"station": k, "name": s.name, "rms_px": rms_px(r), "sq_px": float(np.sum(r**2)), "n_points": len(s.uv)}
     if observed is not None:
         c = s.p_mask.mean(axis=0)
@@ -106,19 +103,16 @@ def predicted_row(k, s, f, observed) -> dict:
     return row
 
 
-def single_view_noise(s, observed: np.ndarray, camera) -> tuple:
-    """The noise of station s's own single-view pose ``observed`` (camera_from_mask, the
-    intrinsics ``camera`` kept) at a pixel σ of 1 px: (E|δc|² mm², E θ² rad²) of the position of
-    the mask points' centroid c and of the rotation angle, from the pose's covariance
-    ``(JᵀJ)⁻¹`` (J: the station's pixels by a left rotation increment and a translation of the
-    pose). Times σ_p² they are what this pose's noise adds to the squared errors of a
-    prediction measured against it (:func:`predicted_row`)."""
-    R, t = observed[:3, :3], observed[:3, 3]
-    if isinstance(camera, RigCameras):  # a rig's station: its cameras' pixels, rig_from_mask
-        _, J = camera.pose_jacobian(observed, s.p_mask, s.uv, s.camera_index)
-    else:
-        m = ProjectionModel(camera, ("rx", "ry", "rz", "tx", "ty", "tz"), s.p_mask @ R.T)
-        _, J = m.residuals_and_jacobian(np.r_[0.0, 0.0, 0.0, t], s.uv)
+def single_view_noise(s, observed: np.ndarray, sensor) -> tuple:
+    """The noise of station s's own single-view pose ``observed`` (sensor_from_mask: camera_from_mask,
+    a rig's rig_from_mask; the intrinsics of ``sensor``, :mod:`calib.handeye.sensor`, kept) at a
+    pixel σ of 1 px: (E|δc|² mm², E θ² rad²) of the position of the mask points' centroid c and
+    of the rotation angle, from the pose's covariance ``(JᵀJ)⁻¹`` (J: the station's pixels by a
+    left rotation increment and a translation of the pose, :func:`calib.handeye.model.pose_jacobian`).
+    Times σ_p² they are what this pose's noise adds to the squared errors of a prediction
+    measured against it (:func:`predicted_row`)."""
+    R = observed[:3, :3]
+    _, J = pose_jacobian(sensor, observed, s)
     try:
         cov = np.linalg.inv(J.T @ J)
     except np.linalg.LinAlgError:
@@ -136,7 +130,7 @@ def _whitening_of(problem, robot_sigma, sigma_px, lin) -> list | None:
 
 def exact_refits(problem, robot_sigma, sigma_px, folds, lin=None) -> dict:
     """The leave-one-out solutions of :func:`leave_one_out` by full Levenberg–Marquardt refits from
-    the start of ``problem`` (the full fit): {k: JointFit (X, Y, camera)}."""
+    the start of ``problem`` (the full fit): {k: JointFit (X, Y, sensor)}."""
     whiten = _whitening_of(problem, robot_sigma, sigma_px, lin)
     out = {}
     for k in folds:
@@ -156,7 +150,7 @@ def one_step_refits(problem, robot_sigma, sigma_px, folds, lin=None) -> dict:
     ``δ_k = −(H − H_k)⁻¹ (g − g_k)``, ``H_k = J_kᵀ V_k⁻¹ J_k``, ``g_k = J_kᵀ V_k⁻¹ r_k``
     (``V_k = σ_p² I``, or with ``robot_sigma`` the robot-pose errors integrated out as in the
     refits' whitening): the full fit's normal blocks serve every fold. Returns {k: JointFit
-    (X, Y, camera)} for the folds whose problem stays non-singular. ``lin``:
+    (X, Y, sensor)} for the folds whose problem stays non-singular. ``lin``:
     ``problem.linearise()``, when the caller has it.
     """
     if lin is None:
@@ -178,7 +172,7 @@ def two_step_refits(problem, robot_sigma, sigma_px, folds, lin=None) -> dict:
     """:func:`one_step_refits`, then a second Gauss–Newton step on each left-out problem,
     relinearised at its first step (its own Jacobian and residuals; with ``robot_sigma`` the
     weights of the refits' whitening, fixed at the full fit as in :func:`exact_refits`).
-    {k: JointFit (X, Y, camera)}."""
+    {k: JointFit (X, Y, sensor)}."""
     if lin is None:
         lin = problem.linearise()
     whiten = _whitening_of(problem, robot_sigma, sigma_px, lin)
@@ -207,17 +201,15 @@ def _gauss_newton_delta(H: np.ndarray, g: np.ndarray) -> np.ndarray | None:
 
 
 def _stepped(problem, delta: np.ndarray) -> JointFit:
-    """The solution (X, Y, camera) at the start of ``problem`` moved by the increments ``delta``
+    """The solution (X, Y, sensor) at the start of ``problem`` moved by the increments ``delta``
     (X's, Y's when estimated, the intrinsics: :func:`~calib.handeye.model.parameter_layout`)."""
     lay = problem.layout()
-    model = problem.model()
-    x_intr = np.array([model.camera_values[n] for n in problem.intr])
+    x_intr = problem.sensor.intrinsic_values(problem.intr)
     X0, Y0 = problem.X0, problem.Y0
     X = make_transform(matrix_from_rvec(delta[0:3]) @ X0[:3, :3], X0[:3, 3] + delta[3:6])
     Y = Y0 if lay["y"] is None else make_transform(matrix_from_rvec(delta[6:9]) @ Y0[:3, :3],
                                                    Y0[:3, 3] + delta[9:12])
-    cam = model.camera_for(np.r_[np.zeros(6), x_intr + delta[lay["intr"]:lay["intr"] + len(problem.intr)]])
-    return JointFit(X, Y, cam)
+    return JointFit(X, Y, problem.sensor_at(x_intr + delta[lay["intr"]:lay["intr"] + len(problem.intr)]))
 
 
 def loo_summary(loo: dict, n_stations: int, n_folds: int) -> dict:
@@ -285,23 +277,10 @@ def loo_comparison(loo_a: dict, loo_b: dict) -> dict:
             "loo_exact_rms_px": float(np.sqrt(sum(b[k]["sq_px"] for k in both) / n_points)), "loo_z": z}
 
 
-def observed_poses(stations, camera) -> list:
-    """Each station's own single-view camera_from_mask with the calibrated intrinsics kept.
-
-    A station whose start pose was solved with f fixed and came out with exactly these
-    intrinsics (S_x not moved either) keeps that pose: solving again is the same problem.
-    """
-    out = []
-    for s in stations:
-        if s.camera_from_mask is not None and s.single_view_camera is not None and s.single_view_camera == camera:
-            out.append(s.camera_from_mask)
-            continue
-        try:
-            out.append(solve_extrinsics(s.p_mask, s.uv, camera, method="refined", fix_focal=True,
-                                        fix_sx=True).camera_from_world)
-        except CalibrationError:
-            out.append(None)
-    return out
+def observed_poses(stations, sensor) -> list:
+    """Each station's own single-view sensor_from_mask (4, 4) or None, with the calibrated intrinsics
+    of ``sensor`` kept (its ``observed_pose``, :mod:`calib.handeye.sensor`)."""
+    return [sensor.observed_pose(s) for s in stations]
 
 
 def validation_summary(fit, eye_in_hand) -> dict:
@@ -351,7 +330,7 @@ def _single_view_noise(fit, loo: dict, stations: list, observed: list | None) ->
     rows = [r for r in loo["stations"] if "rotation_deg" in r]
     if observed is None or not rows:
         return None
-    v = np.array([single_view_noise(stations[r["station"]], observed[r["station"]], fit.joint.camera)
+    v = np.array([single_view_noise(stations[r["station"]], observed[r["station"]], fit.joint.sensor)
                   for r in rows])
     mm, rad = np.sqrt(np.mean(v, axis=0)) * px
     return {"translation_mm": float(mm), "rotation_deg": float(np.degrees(rad)), "pixel_sigma_px": px,
