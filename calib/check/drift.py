@@ -32,6 +32,7 @@ import numpy as np
 from ..checks import check_array, check_transform
 from ..errors import DegenerateConfigurationError, InputError
 from ..handeye.model import JointProblem, Station
+from ..handeye.sensor import CameraSensor
 from ..handeye.uncertainty import robot_weighted_blocks, scaled_blocks
 from ..transforms import invert_transform, make_transform, matrix_from_rvec, rotation_angle_deg
 from .stored import StoredCalibration
@@ -208,7 +209,7 @@ def check_drift(cal: StoredCalibration, world_from_flange, views, *, confidence:
     if not 0.0 < confidence < 1.0:
         raise InputError(f"confidence must be between 0 and 1, got {confidence!r}")
     stations = new_stations(cal, world_from_flange, views, names)
-    lin = JointProblem(stations, cal.camera, cal.X, cal.Y, False, cal.intrinsics).linearise()
+    lin = JointProblem(stations, CameraSensor(cal.camera), cal.X, cal.Y, False, cal.intrinsics).linearise()
     JVJ, JVr, rVr, A, cov_g = _score_covariance(cal, lin)
     g = JVr.sum(axis=0)[:12]
     stat, dof = _score_test(g, cov_g)

@@ -17,6 +17,7 @@ import calib
 from calib.errors import DegenerateConfigurationError, InputError
 from calib.handeye import calibrate_hand_eye, joint_residuals, rotation_diversity
 from calib.handeye.model import DifferentiablePose, Station, parameter_layout
+from calib.handeye.sensor import CameraSensor
 from calib.io import load_robot_poses
 from calib.targets.detection import detect_file
 from calib.transforms import (
@@ -182,13 +183,13 @@ def test_joint_jacobian_against_finite_differences(eye_in_hand):
     x = rng.normal(size=len(lay["names"])) * 1e-3
     x[lay["intr"]:lay["intr"] + 5] = [12.1, 1.01, 650.0, 512.0, -2.2e-4]
     w = np.tile(np.r_[np.full(3, 1 / np.radians(0.05)), np.full(3, 1 / 0.2)], 3)
-    _, J = joint_residuals(x, stations, cam, cell.X, cell.Y, lay, intr, w, 0.5)
+    _, J = joint_residuals(x, stations, CameraSensor(cam), cell.X, cell.Y, lay, intr, w, 0.5)
     for k in range(len(x)):
         h = 1e-6 * max(1.0, abs(x[k])) if lay["names"][k] != "kappa1" else 1e-10
         e = np.zeros(len(x))
         e[k] = h
-        rp, _ = joint_residuals(x + e, stations, cam, cell.X, cell.Y, lay, intr, w, 0.5)
-        rm, _ = joint_residuals(x - e, stations, cam, cell.X, cell.Y, lay, intr, w, 0.5)
+        rp, _ = joint_residuals(x + e, stations, CameraSensor(cam), cell.X, cell.Y, lay, intr, w, 0.5)
+        rm, _ = joint_residuals(x - e, stations, CameraSensor(cam), cell.X, cell.Y, lay, intr, w, 0.5)
         fd = (rp - rm) / (2 * h)
         scale = max(1.0, np.abs(fd).max())
         assert np.abs(fd - J[:, k]).max() / scale < 1e-5, lay["names"][k]

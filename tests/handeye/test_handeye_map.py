@@ -9,6 +9,7 @@ import pytest
 
 from calib.handeye import joint_residuals
 from calib.handeye.model import JointProblem, Station, fit_joint, parameter_layout
+from calib.handeye.sensor import CameraSensor
 from calib.transforms import (
     invert_transform,
     left_jacobian_so3,
@@ -49,10 +50,10 @@ def dense_normal_matrix(fit, stations, cam0, X0, Y0, fix_y, intr, sigma_px):
     K = len(stations)
     lay = parameter_layout(K, fix_y, intr, True)
     x = np.r_[increment(fit.X, X0), [] if fix_y else increment(fit.Y, Y0),
-              [fit.camera.focal_mm if n == "f" else getattr(fit.camera, n) for n in intr],
+              [fit.sensor.camera.focal_mm if n == "f" else getattr(fit.sensor.camera, n) for n in intr],
               np.concatenate(fit.robot)]
     w_prior = np.tile(np.r_[np.full(3, 1 / np.radians(ROBOT_SIGMA[0])), np.full(3, 1 / ROBOT_SIGMA[1])], K)
-    r, J = joint_residuals(x, stations, cam0, X0, Y0, lay, intr, w_prior, sigma_px)
+    r, J = joint_residuals(x, stations, CameraSensor(cam0), X0, Y0, lay, intr, w_prior, sigma_px)
     return J.T @ J, r
 
 
@@ -67,8 +68,9 @@ def test_map_schur_equals_dense(eye_in_hand, fix_y):
     X0, Y0 = perturbed(cell.X, 0.3, 2.0, rng), cell.Y if fix_y else perturbed(cell.Y, 0.3, 2.0, rng)
     cam0 = cell.camera.replace(focal_mm=cell.camera.focal_mm * 1.003)
     intr, sigma_px = ["f"], 0.3
-    new = fit_joint(JointProblem(stations, cam0, X0, Y0, fix_y, tuple(intr)), ROBOT_SIGMA, sigma_px)
-    ref = fit_joint(JointProblem(stations, cam0, X0, Y0, fix_y, tuple(intr)), ROBOT_SIGMA, sigma_px, dense=True)
+    problem = JointProblem(stations, CameraSensor(cam0), X0, Y0, fix_y, tuple(intr))
+    new = fit_joint(problem, ROBOT_SIGMA, sigma_px)
+    ref = fit_joint(problem, ROBOT_SIGMA, sigma_px, dense=True)
     JtJ, r = dense_normal_matrix(ref, stations, cam0, X0, Y0, fix_y, intr, sigma_px)
     d = 1 / np.sqrt(np.diag(JtJ))
     cov = np.linalg.inv(JtJ * np.outer(d, d)) * np.outer(d, d)  # unit σ_p: residuals are in σ_p
@@ -78,7 +80,7 @@ def test_map_schur_equals_dense(eye_in_hand, fix_y):
     assert np.all(np.abs(increment(new.X, ref.X)) / sd[:6] < 1e-6)
     if not fix_y:
         assert np.all(np.abs(increment(new.Y, ref.Y)) / sd[6:12] < 1e-6)
-    assert abs(new.camera.focal_mm - ref.camera.focal_mm) / sd[P0 - 1] < 1e-6
+    assert abs(new.sensor.camera.focal_mm - ref.sensor.camera.focal_mm) / sd[P0 - 1] < 1e-6
     robot_new, robot_ref = np.array(new.robot), np.array(ref.robot)
     assert np.all(np.abs(robot_new - robot_ref) / sd[P0:].reshape(K, 6) < 1e-6)
     assert np.abs(robot_ref).max() > 1e-4  # the corrections are not trivially zero
@@ -98,7 +100,7 @@ def test_map_schur_equals_dense(eye_in_hand, fix_y):
     cond = np.linalg.cond(JtJ * np.outer(d, d))
     assert new.condition_number == pytest.approx(cond, rel=1e-8)
     assert ref.condition_number == pytest.approx(cond, rel=1e-8)
-    light = fit_joint(JointProblem(stations, cam0, X0, Y0, fix_y, tuple(intr)), ROBOT_SIGMA, sigma_px, light=True)
+    light = fit_joint(problem, ROBOT_SIGMA, sigma_px, light=True)
     assert np.array_equal(light.X, new.X) and np.array_equal(light.Y, new.Y)
 
 
@@ -109,11 +111,11 @@ def test_map_noise_free_recovers_truth(eye_in_hand):
     cell, stations = noisy_cell(5, 8, eye_in_hand, robot_noise=(0.0, 0.0), noise_px=0.0)
     rng = np.random.default_rng(8)
     X0, Y0 = perturbed(cell.X, 0.3, 2.0, rng), perturbed(cell.Y, 0.3, 2.0, rng)
-    fit = fit_joint(JointProblem(stations, cell.camera.replace(focal_mm=cell.camera.focal_mm * 1.003), X0, Y0, False,
-                                 ("f",)), ROBOT_SIGMA, 0.3)
+    start = CameraSensor(cell.camera.replace(focal_mm=cell.camera.focal_mm * 1.003))
+    fit = fit_joint(JointProblem(stations, start, X0, Y0, False, ("f",)), ROBOT_SIGMA, 0.3)
     assert np.abs(increment(fit.X, cell.X)).max() < 1e-9
     assert np.abs(increment(fit.Y, cell.Y)).max() < 1e-9
-    assert fit.camera.focal_mm == pytest.approx(cell.camera.focal_mm, rel=1e-11)
+    assert fit.sensor.camera.focal_mm == pytest.approx(cell.camera.focal_mm, rel=1e-11)
     assert np.abs(np.array(fit.robot)).max() < 1e-11
     assert np.abs(np.concatenate(fit.residuals)).max() < 1e-8
 

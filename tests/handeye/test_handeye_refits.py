@@ -19,6 +19,7 @@ from calib.handeye import ROBOT_SIGMA_WARN, calibrate_hand_eye
 from calib.handeye.model import JointProblem, Station
 from calib.handeye.refine import Refinement, RefineOptions
 from calib.handeye.result import sigma_text
+from calib.handeye.sensor import CameraSensor
 from calib.transforms import apply_transform, invert_transform, rotation_angle_deg
 from calib_synth.cell import make_cell
 
@@ -32,7 +33,7 @@ def _refinement(n, eye_in_hand, robot_noise, seed):
     cell = make_cell(rng, n, eye_in_hand=eye_in_hand, robot_noise=robot_noise)
     stations = [Station(str(k), p, uv, B, invert_transform(B) if eye_in_hand else B, eye_in_hand)
                 for k, ((p, uv), B) in enumerate(zip(cell.views(0.3, rng), cell.world_from_flange))]
-    problem = JointProblem(stations, cell.camera, cell.X, cell.Y, False, ())
+    problem = JointProblem(stations, CameraSensor(cell.camera), cell.X, cell.Y, False, ())
     return Refinement.start(problem, RefineOptions())
 
 
@@ -98,7 +99,7 @@ def test_single_view_noise_matches_monte_carlo():
     true = cell.camera_from_mask(k)
     p, uv = cell.views(0.0)[k]
     station = type("S", (), {"p_mask": p, "uv": uv})
-    mm2, rad2 = validation.single_view_noise(station, true, cell.camera)
+    mm2, rad2 = validation.single_view_noise(station, true, CameraSensor(cell.camera))
     c = p.mean(axis=0)
     d_mm, d_deg = [], []
     for _ in range(400):

@@ -140,10 +140,11 @@ def test_one_step_leave_one_out_matches_the_refits(monkeypatch, kwargs):
 
 
 def test_chain_rms_in_one_projection_equals_the_per_station_residuals():
-    """The start's ranking RMS (all stations in one projection) against station_residuals of
-    each station, for a chain that is off the truth (asymmetric errors in X and Y)."""
-    from calib.camera.points import rms_px
-    from calib.handeye.model import Station, station_residuals
+    """The start's ranking RMS (all stations in one projection) against each station's own
+    reprojection, for a chain that is off the truth (asymmetric errors in X and Y)."""
+    from calib.camera.points import reprojection_residuals, rms_px
+    from calib.handeye.model import Station
+    from calib.handeye.sensor import CameraSensor
     from calib.transforms import invert_transform
 
     rng = np.random.default_rng([5, 40])
@@ -152,7 +153,8 @@ def test_chain_rms_in_one_projection_equals_the_per_station_residuals():
                 for k, ((p, uv), B) in enumerate(zip(cell.views(0.3, rng), cell.world_from_flange))]
     X = cell.X @ make_transform(matrix_from_rvec(np.radians([0.3, -0.2, 0.1])), np.array([1.5, -0.7, 2.0]))
     Y = cell.Y @ make_transform(matrix_from_rvec(np.radians([-0.1, 0.25, 0.05])), np.array([-2.0, 0.4, 1.1]))
-    reference = rms_px(np.concatenate([station_residuals(cell.camera, invert_transform(X) @ s.A @ Y, s)
-                                       for s in stations]))
+    mask_from_camera = [invert_transform(invert_transform(X) @ s.A @ Y) for s in stations]
+    reference = rms_px(np.concatenate([reprojection_residuals(cell.camera, T, s.p_mask, s.uv)
+                                       for T, s in zip(mask_from_camera, stations)]))
     assert reference > 1.0  # the chain is off: the test compares real residuals
-    assert starts.chain_rms_px(cell.camera, X, Y, stations) == pytest.approx(reference, rel=1e-12)
+    assert starts.chain_rms_px(CameraSensor(cell.camera), X, Y, stations) == pytest.approx(reference, rel=1e-12)

@@ -8,6 +8,7 @@ import numpy as np
 import pytest
 from scipy.optimize import minimize
 
+from calib.camera.points import reprojection_residuals
 from calib.handeye import calibrate_hand_eye, estimate_error_model, joint_residuals
 from calib.handeye.model import (
     DifferentiablePose,
@@ -15,8 +16,8 @@ from calib.handeye.model import (
     Station,
     parameter_layout,
     stacked_residuals,
-    station_residuals,
 )
+from calib.handeye.sensor import CameraSensor
 from calib.handeye.uncertainty import SIGMA_BOUNDS, profiled_reml, scaled_blocks
 from calib.transforms import invert_transform
 from calib_synth.cell import make_cell
@@ -35,34 +36,43 @@ def cell_stations(seed, K, eye_in_hand=True, robot_noise=(0.0, 0.0)):
 @pytest.mark.parametrize("kappa1", [0.0, -2e-4])
 def test_stacked_residuals_are_the_per_station_ones(eye_in_hand, kappa1):
     """r against each station's own reprojection; J against central differences, and the shared
-    robot-correction columns against the per-station robot layout (one station at a time)."""
+    robot-correction columns against the per-station robot layout (one station at a time) and
+    central differences."""
     cell, _, stations = cell_stations(3, 5, eye_in_hand)
     cam = cell.camera.replace(kappa1=kappa1)
+    sensor = CameraSensor(cam)
     intr = ["f", "sx", "cx", "cy", "kappa1"]
     lay = parameter_layout(1, False, intr, False)
     rng = np.random.default_rng(1)
     x = rng.normal(size=len(lay["names"])) * 1e-3
     x[lay["intr"]:] = [cam.focal_mm * 1.01, cam.sx * 1.002, cam.cx + 3.0, cam.cy - 2.0, kappa1 * 1.1]
-    r, J = joint_residuals(x, stations, cam, cell.X, cell.Y, lay, intr, None, 0.5)
+    r, J = joint_residuals(x, stations, sensor, cell.X, cell.Y, lay, intr, None, 0.5)
     X = DifferentiablePose.leaf(cell.X, x, 0, len(x)).matrix()  # X and Y at x, for each station's own chain
     Y = DifferentiablePose.leaf(cell.Y, x, 6, len(x)).matrix()
     cam_x = cam.replace(focal_mm=x[12], sx=x[13], cx=x[14], cy=x[15], kappa1=x[16])
-    ref = np.concatenate([station_residuals(cam_x, invert_transform(X) @ s.A @ Y, s).ravel() for s in stations])
+    ref = np.concatenate([reprojection_residuals(cam_x, invert_transform(invert_transform(X) @ s.A @ Y), s.p_mask,
+                                                 s.uv).ravel() for s in stations])
     assert np.abs(r * 0.5 - ref).max() < 1e-9
     for k in range(len(x)):
         h = 1e-6 * max(1.0, abs(x[k])) if lay["names"][k] != "kappa1" else 1e-10
         e = np.zeros(len(x))
         e[k] = h
-        fd = (joint_residuals(x + e, stations, cam, cell.X, cell.Y, lay, intr, None, 0.5)[0] -
-              joint_residuals(x - e, stations, cam, cell.X, cell.Y, lay, intr, None, 0.5)[0]) / (2 * h)
+        fd = (joint_residuals(x + e, stations, sensor, cell.X, cell.Y, lay, intr, None, 0.5)[0] -
+              joint_residuals(x - e, stations, sensor, cell.X, cell.Y, lay, intr, None, 0.5)[0]) / (2 * h)
         assert np.abs(fd - J[:, k]).max() / max(1.0, np.abs(fd).max()) < 1e-5, lay["names"][k]
     lay1 = parameter_layout(1, False, intr, True)
     x1 = np.r_[x, rng.normal(size=6) * 1e-3]
-    r1, J1 = stacked_residuals(x1, stations, cam, cell.X, cell.Y, lay1, intr, 0.5)
-    one = [joint_residuals(x1, [s], cam, cell.X, cell.Y, lay1, intr, None, 0.5) for s in stations]
+    r1, J1 = stacked_residuals(x1, stations, sensor, cell.X, cell.Y, lay1, intr, 0.5)
+    one = [joint_residuals(x1, [s], sensor, cell.X, cell.Y, lay1, intr, None, 0.5) for s in stations]
     assert np.abs(r1 - np.concatenate([o[0] for o in one])).max() < 1e-9
     Jref = np.vstack([o[1] for o in one])
     assert np.abs(J1 - Jref).max() < 1e-9 * np.abs(Jref).max()
+    for k in range(len(x), len(x1)):  # the shared correction's columns against central differences
+        e = np.zeros(len(x1))
+        e[k] = 1e-6
+        fd = (stacked_residuals(x1 + e, stations, sensor, cell.X, cell.Y, lay1, intr, 0.5)[0] -
+              stacked_residuals(x1 - e, stations, sensor, cell.X, cell.Y, lay1, intr, 0.5)[0]) / 2e-6
+        assert np.abs(fd - J1[:, k]).max() / max(1.0, np.abs(fd).max()) < 1e-5, lay1["names"][k]
 
 
 def reference_criterion(lin, px, rad, mm):
@@ -76,7 +86,8 @@ def fitted_lin(seed, K, robot_noise):
     cell, views, stations = cell_stations(seed, K, robot_noise=robot_noise)
     res = calibrate_hand_eye(cell.world_from_flange, views, cell.camera, fix_focal=True, robot_model="exact",
                              validation=False)
-    return JointProblem(stations, res.camera, res.flange_from_camera, res.world_from_mask, False, ()).linearise()
+    problem = JointProblem(stations, CameraSensor(res.camera), res.flange_from_camera, res.world_from_mask, False, ())
+    return problem.linearise()
 
 
 @pytest.fixture(scope="module")
