@@ -7,8 +7,9 @@ and its fit), :mod:`~calib.handeye.refine` (one fit per robot model),
 :mod:`~calib.handeye.uncertainty` (robot-pose error model, cluster covariance),
 :mod:`~calib.handeye.validation` (leave one station out), :mod:`~calib.handeye.result`
 (:class:`HandEyeResult`), :mod:`~calib.handeye.overlay` (per-station pictures and points files),
-:mod:`~calib.handeye.rig` (:func:`calibrate_rig_hand_eye`: a rig of cameras on a robot) and
-:mod:`~calib.handeye.rig_model` (the rig's cameras as the chain's sensor).
+:mod:`~calib.handeye.rig` (:func:`calibrate_rig_hand_eye`: a rig of cameras on a robot),
+:mod:`~calib.handeye.rig_model` (the rig's cameras as the chain's sensor) and
+:mod:`~calib.handeye.sensor` (the sensor's interface, and one camera's :class:`CameraSensor`).
 """
 
 from .model import joint_residuals
@@ -17,6 +18,7 @@ from .refine import AUTO_DISAGREEMENT, AUTO_STRUCTURE_P, AUTO_STRUCTURE_P_RANGE,
 from .result import HandEyeResult, pose_summary
 from .rig import RigHandEyeResult, calibrate_rig_hand_eye
 from .rig_model import RigCameras, load_rig_cameras
+from .sensor import CameraSensor
 from .solver import (
     FOCAL_SHIFT_SIGMAS,
     ILL_DETERMINED_FRACTION,
@@ -40,7 +42,7 @@ from .uncertainty import ROBOT_LR_THRESHOLD, SIGMA_BOUNDS, cluster_covariance, e
 from .validation import MAX_LOO_FOLDS
 
 __all__ = [
-    "HAND_EYE_METHODS", "ROBOT_MODELS", "HandEyeResult", "calibrate_hand_eye",
+    "HAND_EYE_METHODS", "ROBOT_MODELS", "CameraSensor", "HandEyeResult", "calibrate_hand_eye",
     "RigCameras", "RigHandEyeResult", "calibrate_rig_hand_eye", "load_rig_cameras",
     "cluster_covariance", "estimate_error_model", "joint_residuals", "pose_summary", "quiet_opencv",
     "rotation_diversity",
