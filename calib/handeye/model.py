@@ -255,7 +255,7 @@ def stacked_residuals(x, stations, sensor, X0, Y0, lay, intr, sigma_px, correcti
     sensor's frame, ``p_cam = R_k p + t_k``, and projected there by the sensor at a zero pose
     (:mod:`calib.handeye.sensor`: one camera, or a rig's cameras); the derivative with
     respect to the left rotation increment of C_k is then ``J_ω + J_t [t_k]×`` (the projection's
-    rotation derivative is about the camera's origin, C_k's about its translation). Returns
+    rotation derivative is about the sensor's origin, C_k's about its translation). Returns
     r (M,) and J (M, P), the rows in the order of :func:`joint_residuals`. ``corrections``: as
     in :func:`stacked_chain`.
     """
