@@ -58,6 +58,8 @@ class CameraSensor:
 
     def intrinsic_values(self, intr) -> np.ndarray:
         """(n,) the camera's values of the intrinsics ``intr`` (f mm, S_x, cx and cy px, κ1 1/mm², k1, k2)."""
+        if not len(intr):
+            return np.zeros(0)
         start = self._model(intr, np.zeros((0, 3))).camera_values
         return np.array([start[n] for n in intr], dtype=float)
 
