@@ -387,8 +387,13 @@ class JointProblem:
         return stacked_residuals(x, self.stations, self.camera, self.X0, self.Y0, lay, list(self.intr), sigma_px,
                                  corrections)
 
-    def linearise(self) -> dict:
+    def linearise(self, corrections=None) -> dict:
         """Per-station blocks of the linearised model at the start (robot poses as reported).
+
+        With ``corrections`` (K, 6: each station's ω rad, τ mm, a MAP's ``JointFit.robot``) the
+        model is linearised at the corrected poses instead, and ``r`` is the working residual
+        ``r(b̂) − G b̂`` (Lindstrom and Bates 1990): the residual at the reported poses again, to
+        first order about b̂ instead of about zero, so that large robot errors stay linear.
 
         Returns a dict of stacked arrays: ``JtJ`` (K, P, P), ``GtJ`` (K, 6, P), ``GtG`` (K, 6, 6),
         ``Jtr`` (K, P), ``Gtr`` (K, 6), ``rtr`` (K,), ``n`` (K,) pixel coordinates, and ``J``,
@@ -398,12 +403,15 @@ class JointProblem:
         """
         lay = self.layout(robot=True, n_stations=1)
         P0 = lay["robot"]
-        r_all, J_all = self.stacked(self.start_vector(lay), lay, 1.0)
+        b = None if corrections is None else np.asarray(corrections, float).reshape(-1, 6)
+        r_all, J_all = self.stacked(self.start_vector(lay), lay, 1.0, b)
         out = {k: [] for k in ("JtJ", "GtJ", "GtG", "Jtr", "Gtr", "rtr", "n", "J", "r", "G")}
         i = 0
-        for s in self.stations:
+        for k, s in enumerate(self.stations):
             n = 2 * len(s.uv)
             r, J, G = r_all[i:i + n], J_all[i:i + n, :P0], J_all[i:i + n, P0:]
+            if b is not None:
+                r = r - G @ b[k]
             i += n
             for key, v in (("JtJ", J.T @ J), ("GtJ", G.T @ J), ("GtG", G.T @ G), ("Jtr", J.T @ r),
                            ("Gtr", G.T @ r), ("rtr", r @ r), ("n", n), ("J", J), ("r", r), ("G", G)):
@@ -463,7 +471,7 @@ class JointFit:
 def fit_joint(problem: JointProblem, robot_sigma, sigma_px, *, given_sigma=False, light=False, whiten=None,
               dense=False) -> JointFit:
     """Levenberg–Marquardt of the joint problem from its start. ``light``: only the solution (X, Y,
-    camera), without the covariance, for leave-one-out refits. ``whiten``: per station
+    camera, and the MAP's robot corrections), without the covariance, for leave-one-out refits. ``whiten``: per station
     (U (2N_k, 6), c (6,)) of :func:`calib.handeye.uncertainty.whitening`: the robot-pose errors
     integrated out (generalised least squares with V_k fixed at a linearisation) instead of
     estimated per station; it needs ``robot_sigma`` None and ``sigma_px`` = σ_p of the whitening.
@@ -704,7 +712,7 @@ def _fit_map(problem, lay, prior_w2, sigma_px, n_obs, light) -> JointFit:
     Y = Y0 if lay["y"] is None else DifferentiablePose.leaf(Y0, a, lay["y"], P0).matrix()
     cam = problem.model().camera_for(np.r_[np.zeros(6), a[lay["intr"]:]])
     if light:
-        return JointFit(X, Y, cam)
+        return JointFit(X, Y, cam, robot=list(b.copy()))
     cond, Sinv, Vinv, Yk = bordered_condition_number(blocks)
     _check_condition(cond, lay["names"])
     # pixel degrees of freedom n − tr(J_pixᵀJ_pix H⁻¹) = n − P + Σ_k tr(Λ (H⁻¹)_kk), Λ the prior's

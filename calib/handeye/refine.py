@@ -67,6 +67,10 @@ AUTO_LOO_TIE_P = 0.5
 #: The outcome's guard: when the estimate that "auto" keeps predicts left-out stations' pixels with
 #: an rms over this many times the other estimate's, the choice contradicts the data (a warning).
 AUTO_GUARD_RATIO = 1.25
+#: The MAP and the error model estimated at it are iterated (:meth:`Refinement.map_fit`) at most this
+#: many times, until no σ changes by more than MAP_SIGMA_TOL (relative).
+MAP_REML_ITERATIONS = 8
+MAP_SIGMA_TOL = 0.02
 
 
 @dataclass(frozen=True)
@@ -161,10 +165,19 @@ class Refinement:
                              self.lin if fit is self.exact else None)
 
     def map_fit(self, c: dict) -> tuple:
-        """The MAP of the estimated error model c, its σ re-estimated once at its own solution."""
-        f = fit_joint(self.problem.restart(self.exact), *model_sigma_of(c), light=True)
-        with np.errstate(all="ignore"):
-            c = estimate_error_model(self.problem.restart(f).linearise())
+        """The MAP of the estimated error model c, and the error model re-estimated at the MAP's solution and
+        its robot corrections (:meth:`~calib.handeye.model.JointProblem.linearise`), in turn until the σ
+        agree to MAP_SIGMA_TOL (Lindstrom and Bates 1990): the first estimate is linearised at the
+        robot-exact fit, where large robot errors are far from linear, and falls short of them."""
+        f = self.exact
+        for _ in range(MAP_REML_ITERATIONS):
+            f = fit_joint(self.problem.restart(f), *model_sigma_of(c), light=True)
+            with np.errstate(all="ignore"):
+                c_new = estimate_error_model(self.problem.restart(f).linearise(f.robot))
+            change = max(abs(np.log(c_new[k] / c[k])) for k in ("pixel_sigma_px", "rotation_deg", "position_mm"))
+            c = c_new
+            if change < MAP_SIGMA_TOL:
+                break
         return fit_joint(self.problem.restart(f), *model_sigma_of(c)), c
 
 
