@@ -65,7 +65,7 @@ from ..io import robot_units_warning
 from ..transforms import invert_transform
 from .model import JointProblem, Station, station_residuals
 from .refine import AUTO_GUARD_RATIO, ROBOT_MODELS, HandEyeFit, RefineOptions, refine
-from .result import HandEyeResult
+from .result import HandEyeResult, sigma_text
 from .starts import (
     CARTESIAN_TOL_DEG,
     cartesian_groups,
@@ -219,7 +219,7 @@ def calibrate_hand_eye(world_from_flange, views, camera: Camera, *, world_from_m
     valid = validation_summary(fit, setup.eye_in_hand)
     rows = _station_rows(fit, setup.stations)
     warnings += _fit_warnings(fit, valid, rows, setup.stations, camera, options)
-    warnings += _plausibility_warnings(fit, robot_sigma_warn)
+    warnings += _plausibility_warnings(fit, valid, robot_sigma_warn)
     return _report(setup, start, fit, valid, rows, warnings)
 
 
@@ -370,14 +370,16 @@ def _auto_guard_warnings(fit: HandEyeFit) -> list:
             "either, and report the data set if you can"]
 
 
-def _plausibility_warnings(fit: HandEyeFit, limits) -> list:
+def _plausibility_warnings(fit: HandEyeFit, valid: dict, limits) -> list:
     """Robot errors found in the data (the likelihood-ratio test) above ``limits`` (deg, mm per axis):
-    more than the robot's class makes plausible, so most likely another cause."""
-    c = fit.components
+    more than the robot's class makes plausible, so most likely another cause. An estimate at its
+    bound (``valid["at_bound"]``) is said as one ("> 5 deg")."""
+    c, bound = fit.components, valid.get("at_bound") or {}
     if c["lr"] <= ROBOT_LR_THRESHOLD or (c["rotation_deg"] <= limits[0] and c["position_mm"] <= limits[1]):
         return []
-    return [f"the robot's reported poses are off by an estimated σ of {c['rotation_deg']:.3g} deg and "
-            f"{c['position_mm']:.3g} mm per axis, more than a robot of this class should be (the "
+    deg, mm = (sigma_text(c[k], unit, bound.get(k)) for k, unit in (("rotation_deg", "deg"), ("position_mm", "mm")))
+    return [f"the robot's reported poses are off by an estimated σ of {deg} and "
+            f"{mm} per axis, more than a robot of this class should be (the "
             f"robot_sigma_warn limits {limits[0]:g} deg, {limits[1]:g} mm): check the timing of poses and images "
             "(the robot still moving, a pose recorded before or after its image, rows matched to the wrong "
             "images), the units of the poses and their rotation form, the robot's own calibration (its "

@@ -157,14 +157,13 @@ def estimate_error_model(lin) -> dict:
 
     σ_p is profiled out in closed form (:func:`profiled_reml`), so the search is over the two
     ratios σ_r/σ_p and σ_t/σ_p only (log scale, Nelder–Mead from the best of a grid of
-    RATIO_GRID_DEG_PER_PX × RATIO_GRID_MM_PER_PX), within the ratios SIGMA_BOUNDS allow at any
-    σ_p within its own (robot upper bound over pixel lower bound, and the reverse); the
-    reported σ are clipped to SIGMA_BOUNDS. The pixel-only (null) model is the criterion at the
-    robot σ's lower bounds, at the σ_p of that model.
+    RATIO_GRID_DEG_PER_PX × RATIO_GRID_MM_PER_PX): from the lower bounds of SIGMA_BOUNDS over the
+    pixel-only model's σ_p (that model, the null, is the criterion there) up to the upper bounds
+    over the pixel σ's lower bound; the reported σ are clipped to SIGMA_BOUNDS.
 
-    The ratios are not bounded at the pixel-only model's σ_p: with robot errors that σ_p holds
-    them (tens of px against a pixel noise of tenths), and ratio bounds taken there cut a robot
-    error of 0.5 deg / 5 mm down to a tenth of it.
+    The upper ratios are not taken at the pixel-only model's σ_p: with robot errors that σ_p
+    holds them (tens of px against a pixel noise of tenths), and bounds taken there cut a robot
+    error of 0.5 deg / 5 mm per axis down to a tenth of it.
 
     Returns ``pixel_sigma_px``, ``rotation_deg``, ``position_mm``, ``lr`` (the drop of −2 log L
     against the pixel-only model), ``pixel_only_sigma_px`` (σ_p of that model) and
@@ -181,7 +180,7 @@ def estimate_error_model(lin) -> dict:
     if not np.isfinite(sp0):
         raise np.linalg.LinAlgError("the pixel-only model has no finite REML estimate")
     sp0 = float(np.clip(sp0, np.exp(lo[0]), np.exp(hi[0])))
-    zlo, zhi = lo[1:] - hi[0], hi[1:] - lo[0]
+    zlo, zhi = lo[1:] - np.log(sp0), hi[1:] - lo[0]
 
     def profiled(z):
         z = np.clip(z, zlo, zhi)
@@ -192,7 +191,7 @@ def estimate_error_model(lin) -> dict:
         v = profiled(z)[0]
         return v if np.isfinite(v) else 1e300
 
-    null_value, null_px = profiled(lo[1:] - np.log(sp0))  # the pixel-only model
+    null_value, null_px = profiled(zlo)  # the pixel-only model
     null = null_value if np.isfinite(null_value) else 1e300
     z0 = min((np.log([r, m]) for r in RATIO_GRID_DEG_PER_PX for m in RATIO_GRID_MM_PER_PX), key=cost)
     best = minimize(cost, z0, method="Nelder-Mead", options={"xatol": 1e-4, "fatol": 1e-6, "maxiter": 2000})
@@ -200,7 +199,7 @@ def estimate_error_model(lin) -> dict:
     _, px = profiled(z)
     deg, mm = np.exp(z) * px
     clipped = not (lo[1] < np.log(deg) < hi[1] and lo[2] < np.log(mm) < hi[2])
-    px, deg, mm = (float(np.clip(v, np.exp(lo[i]), np.exp(hi[i]))) for i, v in enumerate((px, deg, mm)))
+    px, deg, mm = (float(np.clip(v, *SIGMA_BOUNDS[k])) for k, v in zip(("px", "deg", "mm"), (px, deg, mm)))
     return {"pixel_sigma_px": px, "rotation_deg": deg, "position_mm": mm,
             "lr": float(null - best.fun), "pixel_only_sigma_px": float(null_px),
             "log_sigma_covariance": None if clipped else _log_sigma_covariance(cost, z, zlo, zhi)}
