@@ -22,6 +22,7 @@ import calib_synth.studies.handeye
 import calib_synth.studies.handeye_auto
 import calib_synth.studies.handeye_kinhec
 import calib_synth.studies.handeye_real
+import calib_synth.studies.handeye_reml
 import calib_synth.studies.handeye_sigma
 import calib_synth.studies.handeye_speed
 import calib_synth.studies.huge
@@ -47,7 +48,8 @@ STUDIES = tuple(getattr(calib_synth.studies, m) for m in (
     "throughput", "points", "ellipse_bias", "crlb", "speed", "robust", "handeye", "cartesian", "handeye_sigma",
     "handeye_real", "handeye_kinhec", "slit_motion", "slit_sensors", "handeye_speed", "intrinsics",
     "intrinsics_accuracy", "intrinsics_crossval", "intrinsics_sigma", "intrinsics_warp", "markers", "huge",
-    "scale", "fuzz", "rig", "check_drift", "work_point", "rig_handeye", "handeye_auto"))
+    "scale", "fuzz", "rig", "check_drift", "work_point", "rig_handeye", "handeye_auto",
+    "handeye_reml"))
 #: Study name (the subcommand) -> its module.
 BY_NAME = {study.NAME: study for study in STUDIES}
 
