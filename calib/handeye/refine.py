@@ -35,6 +35,7 @@ from .uncertainty import (
     ols_covariance_parts,
     robot_weighted_blocks,
     scaled_blocks,
+    station_corrections,
 )
 from .validation import leave_one_out, loo_comparison, loo_folds, observed_poses
 
@@ -148,12 +149,17 @@ class Refinement:
 
     @classmethod
     def start(cls, problem: JointProblem, options: RefineOptions) -> Refinement:
-        """The robot-exact fit (a given pixel σ only scales the weights and the covariance) and the rest."""
+        """The robot-exact fit (a given pixel σ only scales the weights and the covariance) and the rest. When
+        robot errors are found, the error model is estimated again linearised at each station's likely
+        robot correction (:func:`calib.handeye.uncertainty.station_corrections`): at the reported poses
+        errors of 1 deg and 10 mm per axis are far from linear, and their estimate 10-100% too large."""
         px = options.pixel_sigma
         exact = fit_joint(problem, None, px or 1.0, given_sigma=px is not None)
         lin = problem.restart(exact).linearise()
         with np.errstate(all="ignore"):
             components = estimate_error_model(lin)
+            if components["lr"] > ROBOT_LR_THRESHOLD:
+                components = _relinearised(problem.restart(exact), lin, components)
         K = len(problem.stations)
         folds = loo_folds(K) if K >= (3 if problem.fix_y else 4) else []
         observed = observed_poses(problem.stations, exact.camera) if folds else None
@@ -174,11 +180,29 @@ class Refinement:
             f = fit_joint(self.problem.restart(f), *model_sigma_of(c), light=True)
             with np.errstate(all="ignore"):
                 c_new = estimate_error_model(self.problem.restart(f).linearise(f.robot))
-            change = max(abs(np.log(c_new[k] / c[k])) for k in ("pixel_sigma_px", "rotation_deg", "position_mm"))
-            c = c_new
+            change, c = _sigma_change(c, c_new), c_new
             if change < MAP_SIGMA_TOL:
                 break
         return fit_joint(self.problem.restart(f), *model_sigma_of(c)), c
+
+
+def _sigma_change(a: dict, b: dict) -> float:
+    """The largest relative change (log) of the σ of two error models."""
+    return max(abs(np.log(b[k] / a[k])) for k in ("pixel_sigma_px", "rotation_deg", "position_mm"))
+
+
+def _relinearised(problem: JointProblem, lin: dict, c: dict) -> dict:
+    """The error model estimated again linearised at each station's likely robot correction under it
+    (:func:`calib.handeye.uncertainty.station_corrections`, a Gauss–Newton step of the corrections
+    from the working residual each time), in turn until the σ agree to MAP_SIGMA_TOL, at most
+    MAP_REML_ITERATIONS times; the calibration stays at ``problem``'s start."""
+    for _ in range(MAP_REML_ITERATIONS):
+        lin = problem.linearise(station_corrections(lin, c))
+        c_new = estimate_error_model(lin)
+        change, c = _sigma_change(c, c_new), c_new
+        if change < MAP_SIGMA_TOL:
+            break
+    return c
 
 
 @dataclass

@@ -10,7 +10,7 @@ from ..lsq import cluster_covariance, equilibrated_inverse
 
 __all__ = ["cluster_covariance", "estimate_error_model", "ols_covariance", "ols_covariance_parts", "profiled_reml",
            "reml_terms", "robot_weighted_blocks", "scaled_blocks", "whitening", "pose_distances",
-           "correction_structure", "SIGMA_BOUNDS", "ROBOT_LR_THRESHOLD"]
+           "correction_structure", "station_corrections", "SIGMA_BOUNDS", "ROBOT_LR_THRESHOLD"]
 
 # --- the robot-pose error model, estimated from the data ------------------------------------
 #
@@ -203,6 +203,17 @@ def estimate_error_model(lin) -> dict:
     return {"pixel_sigma_px": px, "rotation_deg": deg, "position_mm": mm,
             "lr": float(null - best.fun), "pixel_only_sigma_px": float(null_px),
             "log_sigma_covariance": None if clipped else _log_sigma_covariance(cost, z, zlo, zhi)}
+
+
+def station_corrections(lin, components: dict) -> np.ndarray:
+    """Each station's robot-pose correction (K, 6: ω rad, τ mm) most likely under the error model
+    ``components`` (:func:`estimate_error_model`) with the calibration held at the linearisation:
+    ``b_k = −(G_kᵀG_k + σ_p² D⁻¹)⁻¹ G_kᵀ r_k`` (``r_k ≈ r_k(0) + G_k b``; the mode of b_k given
+    r_k, a ridge step per station). Where :meth:`~calib.handeye.model.JointProblem.linearise`
+    relinearises the error model when the robot errors are large."""
+    d2 = np.r_[np.full(3, np.radians(components["rotation_deg"])), np.full(3, components["position_mm"])] ** 2
+    M = lin["GtG"] + np.diag(components["pixel_sigma_px"] ** 2 / d2)
+    return -np.linalg.solve(M, lin["Gtr"][:, :, None])[:, :, 0]
 
 
 #: The start grid of :func:`estimate_error_model`: robot rotation σ (deg) and position σ (mm) per px of
