@@ -179,7 +179,7 @@ class Refinement:
         for _ in range(MAP_REML_ITERATIONS):
             f = fit_joint(self.problem.restart(f), *model_sigma_of(c), light=True)
             with np.errstate(all="ignore"):
-                c_new = estimate_error_model(self.problem.restart(f).linearise(f.robot))
+                c_new = estimate_error_model(self.problem.restart(f).linearise(f.robot), c)
             change, c = _sigma_change(c, c_new), c_new
             if change < MAP_SIGMA_TOL:
                 break
@@ -198,7 +198,7 @@ def _relinearised(problem: JointProblem, lin: dict, c: dict) -> dict:
     MAP_REML_ITERATIONS times; the calibration stays at ``problem``'s start."""
     for _ in range(MAP_REML_ITERATIONS):
         lin = problem.linearise(station_corrections(lin, c))
-        c_new = estimate_error_model(lin)
+        c_new = estimate_error_model(lin, c)
         change, c = _sigma_change(c, c_new), c_new
         if change < MAP_SIGMA_TOL:
             break

@@ -152,7 +152,7 @@ def profiled_reml(lin, ratio_rad: float, ratio_mm: float, terms: dict | None = N
     return float(dof * (np.log(sp) + 1.0) + logdet_w + logdet_h - 2 * np.log(dsc).sum()), float(np.sqrt(sp))
 
 
-def estimate_error_model(lin) -> dict:
+def estimate_error_model(lin, start: dict | None = None) -> dict:
     """REML estimate of (σ_p px, σ_r deg, σ_t mm) from :meth:`~calib.handeye.model.JointProblem.linearise` blocks.
 
     σ_p is profiled out in closed form (:func:`profiled_reml`), so the search is over the two
@@ -164,6 +164,9 @@ def estimate_error_model(lin) -> dict:
     The upper ratios are not taken at the pixel-only model's σ_p: with robot errors that σ_p
     holds them (tens of px against a pixel noise of tenths), and bounds taken there cut a robot
     error of 0.5 deg / 5 mm per axis down to a tenth of it.
+
+    ``start``: an error model (a dict as returned) near this one, e.g. from the same data linearised
+    elsewhere: the search starts at its ratios instead of the grid's best.
 
     Returns ``pixel_sigma_px``, ``rotation_deg``, ``position_mm``, ``lr`` (the drop of −2 log L
     against the pixel-only model), ``pixel_only_sigma_px`` (σ_p of that model) and
@@ -193,7 +196,10 @@ def estimate_error_model(lin) -> dict:
 
     null_value, null_px = profiled(zlo)  # the pixel-only model
     null = null_value if np.isfinite(null_value) else 1e300
-    z0 = min((np.log([r, m]) for r in RATIO_GRID_DEG_PER_PX for m in RATIO_GRID_MM_PER_PX), key=cost)
+    if start is None:
+        z0 = min((np.log([r, m]) for r in RATIO_GRID_DEG_PER_PX for m in RATIO_GRID_MM_PER_PX), key=cost)
+    else:
+        z0 = np.clip(np.log([start["rotation_deg"], start["position_mm"]]) - np.log(start["pixel_sigma_px"]), zlo, zhi)
     best = minimize(cost, z0, method="Nelder-Mead", options={"xatol": 1e-4, "fatol": 1e-6, "maxiter": 2000})
     z = np.clip(best.x, zlo, zhi)
     _, px = profiled(z)
