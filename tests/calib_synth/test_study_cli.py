@@ -22,7 +22,8 @@ NAMES = ["throughput", "points", "ellipse-bias", "crlb", "speed", "robust", "han
          "handeye-real", "handeye-kinhec", "slit-motion", "slit-sensors", "handeye-speed", "intrinsics",
          "intrinsics-accuracy", "intrinsics-crossval", "intrinsics-sigma", "intrinsics-warp", "markers", "huge",
          "scale", "fuzz", "rig", "check-drift", "work-point", "rig-handeye",
-         "handeye-auto"]
+         "handeye-auto",
+         "handeye-reml"]
 #: The studies that read photos, and a path that their missing-data error names.
 NEED_PHOTOS = {"throughput": "tests/data/images/opencv_chessboard_9x6",
                "handeye-real": "tests/data/images/rosi_charuco", "rig": "opencv_chessboard_9x6",

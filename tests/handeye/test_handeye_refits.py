@@ -157,13 +157,15 @@ def test_implausible_robot_errors_warn(robot_noise, warns):
 
 def test_warnings_speak_the_cli_s_words_on_the_command_line(tmp_path):
     """The ROS-Industrial 10x10 set read without --robot-units m: the units warning and the
-    plausibility warning (its Kinect-on-a-robot poses are off by about 0.9 deg and 18 mm) in the
-    CLI's words, none of the API's; --robot-sigma-warn raises the limits."""
+    plausibility warning (its Kinect-on-a-robot poses, read in mm, are off by more than the
+    estimate's bounds, shown as bounds) in the CLI's words, none of the API's; --robot-sigma-warn
+    raises the limits."""
     common = ["handeye", "--camera", ROSI / "camera.yaml", "--mask", ROSI / "mask.yaml", "--robot",
               ROSI / "poses.csv", "--fix-focal", *sorted(ROSI.glob("*.png")), "--json", tmp_path / "he.json"]
     proc = run_calib(*common, cwd=tmp_path)
     assert proc.returncode == 0, proc.stderr
     assert "give --robot-units m" in proc.stderr and "the --robot-sigma-warn limits 0.1 deg, 1 mm" in proc.stderr
+    assert re.search(r"off by an estimated σ of [0-9.]+ deg and > 100 mm per axis", proc.stderr)
     for api in ("units='", "load_robot_poses", "robot_sigma_warn", "robot_model=", "fix_focal=", "result."):
         assert api not in proc.stderr and api not in proc.stdout
     api_warnings = json.loads((tmp_path / "he.json").read_text())["warnings"]
