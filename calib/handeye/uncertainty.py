@@ -213,10 +213,11 @@ def estimate_error_model(lin, start: dict | None = None) -> dict:
 
 def station_corrections(lin, components: dict) -> np.ndarray:
     """Each station's robot-pose correction (K, 6: ω rad, τ mm) most likely under the error model
-    ``components`` (:func:`estimate_error_model`) with the calibration held at the linearisation:
-    ``b_k = −(G_kᵀG_k + σ_p² D⁻¹)⁻¹ G_kᵀ r_k`` (``r_k ≈ r_k(0) + G_k b``; the mode of b_k given
-    r_k, a ridge step per station). Where :meth:`~calib.handeye.model.JointProblem.linearise`
-    relinearises the error model when the robot errors are large."""
+    ``components`` (:func:`estimate_error_model`), the calibration held at the linearisation ``lin``:
+    ``b_k = −(G_kᵀG_k + σ_p² D⁻¹)⁻¹ G_kᵀ r_k``, the minimum of ``|r_k + G_k b|² + σ_p² bᵀD⁻¹b``
+    (a Gauss–Newton step of the corrections; with ``lin`` linearised at corrections, whose ``r``
+    is the working residual, the next step). :meth:`~calib.handeye.model.JointProblem.linearise`
+    at them is where the error model is estimated again when the robot errors are large."""
     d2 = np.r_[np.full(3, np.radians(components["rotation_deg"])), np.full(3, components["position_mm"])] ** 2
     M = lin["GtG"] + np.diag(components["pixel_sigma_px"] ** 2 / d2)
     return -np.linalg.solve(M, lin["Gtr"][:, :, None])[:, :, 0]
