@@ -36,6 +36,7 @@ from .uncertainty import (
     ols_covariance_parts,
     robot_weighted_blocks,
     scaled_blocks,
+    station_corrections,
 )
 from .validation import leave_one_out, loo_comparison, loo_folds, observed_poses
 
@@ -74,6 +75,10 @@ AUTO_LOO_TIE_P = 0.5
 #: The outcome's guard: when the estimate that "auto" keeps predicts left-out stations' pixels with
 #: an rms over this many times the other estimate's, the choice contradicts the data (a warning).
 AUTO_GUARD_RATIO = 1.25
+#: The MAP and the error model estimated at it are iterated (:meth:`Refinement.map_fit`) at most this
+#: many times, until no σ changes by more than MAP_SIGMA_TOL (relative).
+MAP_REML_ITERATIONS = 8
+MAP_SIGMA_TOL = 0.02
 
 
 @dataclass(frozen=True)
@@ -151,12 +156,17 @@ class Refinement:
 
     @classmethod
     def start(cls, problem: JointProblem, options: RefineOptions) -> Refinement:
-        """The robot-exact fit (a given pixel σ only scales the weights and the covariance) and the rest."""
+        """The robot-exact fit (a given pixel σ only scales the weights and the covariance) and the rest. When
+        robot errors are found, the error model is estimated again linearised at each station's likely
+        robot correction (:func:`calib.handeye.uncertainty.station_corrections`): at the reported poses
+        errors of 1 deg and 10 mm per axis are far from linear, and their estimate 10-100% too large."""
         px = options.pixel_sigma
         exact = fit_joint(problem, None, px or 1.0, given_sigma=px is not None)
         lin = problem.restart(exact).linearise()
         with np.errstate(all="ignore"):
             components = estimate_error_model(lin)
+            if components["lr"] > ROBOT_LR_THRESHOLD:
+                components = _relinearised(problem.restart(exact), lin, components)
         K = len(problem.stations)
         folds = loo_folds(K) if K >= (3 if problem.fix_y else 4) else []
         observed = observed_poses(problem.stations, exact.sensor) if folds else None
@@ -168,11 +178,38 @@ class Refinement:
                              self.lin if fit is self.exact else None)
 
     def map_fit(self, c: dict) -> tuple:
-        """The MAP of the estimated error model c, its σ re-estimated once at its own solution."""
-        f = fit_joint(self.problem.restart(self.exact), *model_sigma_of(c), light=True)
-        with np.errstate(all="ignore"):
-            c = estimate_error_model(self.problem.restart(f).linearise())
+        """The MAP of the estimated error model c, and the error model re-estimated at the MAP's solution and
+        its robot corrections (:meth:`~calib.handeye.model.JointProblem.linearise`), in turn until the σ
+        agree to MAP_SIGMA_TOL (Lindstrom and Bates 1990): the first estimate is linearised at the
+        robot-exact fit, where large robot errors are far from linear, and falls short of them."""
+        f = self.exact
+        for _ in range(MAP_REML_ITERATIONS):
+            f = fit_joint(self.problem.restart(f), *model_sigma_of(c), light=True)
+            with np.errstate(all="ignore"):
+                c_new = estimate_error_model(self.problem.restart(f).linearise(f.robot), c)
+            change, c = _sigma_change(c, c_new), c_new
+            if change < MAP_SIGMA_TOL:
+                break
         return fit_joint(self.problem.restart(f), *model_sigma_of(c)), c
+
+
+def _sigma_change(a: dict, b: dict) -> float:
+    """The largest relative change (log) of the σ of two error models."""
+    return max(abs(np.log(b[k] / a[k])) for k in ("pixel_sigma_px", "rotation_deg", "position_mm"))
+
+
+def _relinearised(problem: JointProblem, lin: dict, c: dict) -> dict:
+    """The error model estimated again linearised at each station's likely robot correction under it
+    (:func:`calib.handeye.uncertainty.station_corrections`, a Gauss–Newton step of the corrections
+    from the working residual each time), in turn until the σ agree to MAP_SIGMA_TOL, at most
+    MAP_REML_ITERATIONS times; the calibration stays at ``problem``'s start."""
+    for _ in range(MAP_REML_ITERATIONS):
+        lin = problem.linearise(station_corrections(lin, c))
+        c_new = estimate_error_model(lin, c)
+        change, c = _sigma_change(c, c_new), c_new
+        if change < MAP_SIGMA_TOL:
+            break
+    return c
 
 
 @dataclass

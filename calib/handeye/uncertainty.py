@@ -10,7 +10,8 @@ from ..lsq import cluster_covariance, equilibrated_inverse
 
 __all__ = ["cluster_covariance", "estimate_error_model", "ols_covariance", "ols_covariance_parts", "profiled_reml",
            "reml_terms", "robot_weighted_blocks", "scaled_blocks", "whitening", "pose_distances",
-           "correction_structure", "correction_trend", "SIGMA_BOUNDS", "ROBOT_LR_THRESHOLD"]
+           "correction_structure", "correction_trend", "station_corrections", "SIGMA_BOUNDS",
+           "ROBOT_LR_THRESHOLD"]
 
 # --- the robot-pose error model, estimated from the data ------------------------------------
 #
@@ -152,16 +153,25 @@ def profiled_reml(lin, ratio_rad: float, ratio_mm: float, terms: dict | None = N
     return float(dof * (np.log(sp) + 1.0) + logdet_w + logdet_h - 2 * np.log(dsc).sum()), float(np.sqrt(sp))
 
 
-def estimate_error_model(lin) -> dict:
+def estimate_error_model(lin, start: dict | None = None) -> dict:
     """REML estimate of (σ_p px, σ_r deg, σ_t mm) from :meth:`~calib.handeye.model.JointProblem.linearise` blocks.
 
     σ_p is profiled out in closed form (:func:`profiled_reml`), so the search is over the two
-    ratios σ_r/σ_p and σ_t/σ_p only (log scale, Nelder–Mead from the best of a 4 × 4 grid),
-    within SIGMA_BOUNDS taken at the pixel-only model's σ_p; the reported σ are clipped to
-    SIGMA_BOUNDS. The pixel-only (null) model is the same criterion at the lower bounds.
+    ratios σ_r/σ_p and σ_t/σ_p only (log scale, Nelder–Mead from the best of a grid of
+    RATIO_GRID_DEG_PER_PX × RATIO_GRID_MM_PER_PX): from the lower bounds of SIGMA_BOUNDS over the
+    pixel-only model's σ_p (that model, the null, is the criterion there) up to the upper bounds
+    over the pixel σ's lower bound; the reported σ are clipped to SIGMA_BOUNDS.
+
+    The upper ratios are not taken at the pixel-only model's σ_p: with robot errors that σ_p
+    holds them (tens of px against a pixel noise of tenths), and bounds taken there cut a robot
+    error of 0.5 deg / 5 mm per axis down to a tenth of it.
+
+    ``start``: an error model (a dict as returned) near this one, e.g. from the same data linearised
+    elsewhere: the search starts at its ratios instead of the grid's best.
 
     Returns ``pixel_sigma_px``, ``rotation_deg``, ``position_mm``, ``lr`` (the drop of −2 log L
-    against the pixel-only model) and ``pixel_only_sigma_px`` (σ_p of that model).
+    against the pixel-only model), ``pixel_only_sigma_px`` (σ_p of that model) and
+    ``log_sigma_covariance`` (:func:`_log_sigma_covariance`).
     """
     from scipy.optimize import minimize
 
@@ -174,7 +184,7 @@ def estimate_error_model(lin) -> dict:
     if not np.isfinite(sp0):
         raise np.linalg.LinAlgError("the pixel-only model has no finite REML estimate")
     sp0 = float(np.clip(sp0, np.exp(lo[0]), np.exp(hi[0])))
-    zlo, zhi = lo[1:] - np.log(sp0), hi[1:] - np.log(sp0)
+    zlo, zhi = lo[1:] - np.log(sp0), hi[1:] - lo[0]
 
     def profiled(z):
         z = np.clip(z, zlo, zhi)
@@ -187,17 +197,37 @@ def estimate_error_model(lin) -> dict:
 
     null_value, null_px = profiled(zlo)  # the pixel-only model
     null = null_value if np.isfinite(null_value) else 1e300
-    starts = [np.clip(np.r_[np.log(deg), np.log(mm)] - np.log(sp0), zlo, zhi)
-              for deg in (1e-3, 0.01, 0.1, 1.0) for mm in (1e-2, 0.1, 1.0, 10.0)]
-    z0 = min(starts, key=cost)
+    if start is None:
+        z0 = min((np.log([r, m]) for r in RATIO_GRID_DEG_PER_PX for m in RATIO_GRID_MM_PER_PX), key=cost)
+    else:
+        z0 = np.clip(np.log([start["rotation_deg"], start["position_mm"]]) - np.log(start["pixel_sigma_px"]), zlo, zhi)
     best = minimize(cost, z0, method="Nelder-Mead", options={"xatol": 1e-4, "fatol": 1e-6, "maxiter": 2000})
     z = np.clip(best.x, zlo, zhi)
     _, px = profiled(z)
     deg, mm = np.exp(z) * px
-    px, deg, mm = (float(np.clip(v, np.exp(lo[i]), np.exp(hi[i]))) for i, v in enumerate((px, deg, mm)))
+    clipped = not (lo[1] < np.log(deg) < hi[1] and lo[2] < np.log(mm) < hi[2])
+    px, deg, mm = (float(np.clip(v, *SIGMA_BOUNDS[k])) for k, v in zip(("px", "deg", "mm"), (px, deg, mm)))
     return {"pixel_sigma_px": px, "rotation_deg": deg, "position_mm": mm,
             "lr": float(null - best.fun), "pixel_only_sigma_px": float(null_px),
-            "log_sigma_covariance": _log_sigma_covariance(cost, z, zlo, zhi)}
+            "log_sigma_covariance": None if clipped else _log_sigma_covariance(cost, z, zlo, zhi)}
+
+
+def station_corrections(lin, components: dict) -> np.ndarray:
+    """Each station's robot-pose correction (K, 6: ω rad, τ mm) most likely under the error model
+    ``components`` (:func:`estimate_error_model`), the calibration held at the linearisation ``lin``:
+    ``b_k = −(G_kᵀG_k + σ_p² D⁻¹)⁻¹ G_kᵀ r_k``, the minimum of ``|r_k + G_k b|² + σ_p² bᵀD⁻¹b``
+    (a Gauss–Newton step of the corrections; with ``lin`` linearised at corrections, whose ``r``
+    is the working residual, the next step). :meth:`~calib.handeye.model.JointProblem.linearise`
+    at them is where the error model is estimated again when the robot errors are large."""
+    d2 = np.r_[np.full(3, np.radians(components["rotation_deg"])), np.full(3, components["position_mm"])] ** 2
+    M = lin["GtG"] + np.diag(components["pixel_sigma_px"] ** 2 / d2)
+    return -np.linalg.solve(M, lin["Gtr"][:, :, None])[:, :, 0]
+
+
+#: The start grid of :func:`estimate_error_model`: robot rotation σ (deg) and position σ (mm) per px of
+#: pixel σ, a decade apart (a robot of 1e-3 deg, 0.01 mm to 1 deg, 10 mm at 0.1 px to 1 px of noise).
+RATIO_GRID_DEG_PER_PX = (1e-3, 1e-2, 0.1, 1.0, 10.0)
+RATIO_GRID_MM_PER_PX = (1e-2, 0.1, 1.0, 10.0, 100.0)
 
 
 #: Step (natural log) of the finite-difference Hessian of the REML criterion.
