@@ -299,6 +299,22 @@ def pose_distances(world_from_flange: list) -> np.ndarray:
     return np.hypot(dp / max(np.median(dp[off]), 1e-12), dr / max(np.median(dr[off]), 1e-12))
 
 
+def _centred_in_sigma(corrections, deg: float, mm: float) -> np.ndarray:
+    """(K, 6) robot-pose corrections (ω rad, τ mm) in units of the robot σ per axis, less their mean."""
+    z = np.asarray(corrections, dtype=float) / np.r_[np.full(3, np.radians(deg)), np.full(3, mm)]
+    return z - z.mean(axis=0)
+
+
+def _relabellings(K: int) -> np.ndarray:
+    """(STRUCTURE_PERMUTATIONS, K) seeded permutations of the K stations."""
+    return np.random.default_rng(0).permuted(np.tile(np.arange(K), (STRUCTURE_PERMUTATIONS, 1)), axis=1)
+
+
+def _permutation_p(null: np.ndarray, stat: float) -> float:
+    """The permutation p-value: the share of the relabellings ``null`` (and the data) at least ``stat``."""
+    return float((1 + np.sum(null >= stat - 1e-12 * abs(stat))) / (STRUCTURE_PERMUTATIONS + 1))
+
+
 def correction_structure(corrections, world_from_flange: list, deg: float, mm: float) -> dict:
     """How much the robot-pose corrections of stations with nearby poses agree, against chance.
 
@@ -321,8 +337,7 @@ def correction_structure(corrections, world_from_flange: list, deg: float, mm: f
         errors, towards 1 for smooth ones. ``p_value``: the fraction of STRUCTURE_PERMUTATIONS
         relabellings (and the data) at least as high (small: the corrections follow the poses).
     """
-    z = np.asarray(corrections, dtype=float) / np.r_[np.full(3, np.radians(deg)), np.full(3, mm)]
-    z = z - z.mean(axis=0)
+    z = _centred_in_sigma(corrections, deg, mm)
     K = len(z)
     D = pose_distances(world_from_flange) + np.diag(np.full(K, np.inf))
     near = np.argsort(D, axis=1)[:, :STRUCTURE_NEIGHBOURS]
@@ -332,10 +347,10 @@ def correction_structure(corrections, world_from_flange: list, deg: float, mm: f
     G = z @ z.T
     scale = max(np.trace(G) / K, 1e-300) * len(i)
     stat = G[i, j].sum() / scale
-    perms = np.random.default_rng(0).permuted(np.tile(np.arange(K), (STRUCTURE_PERMUTATIONS, 1)), axis=1)
+    perms = _relabellings(K)
     null = G[perms[:, i], perms[:, j]].sum(axis=1) / scale
     return {"neighbour_correlation": float(stat),
-            "p_value": float((1 + np.sum(null >= stat - 1e-12 * abs(stat))) / (STRUCTURE_PERMUTATIONS + 1))}
+            "p_value": _permutation_p(null, stat)}
 
 
 def correction_trend(corrections, world_from_flange: list, deg: float, mm: float) -> dict:
@@ -365,14 +380,13 @@ def correction_trend(corrections, world_from_flange: list, deg: float, mm: float
         ``trend_share``: the R² above; ``p_value``: the fraction of the relabellings (and the
         data) at least as high (small: the corrections follow the flange position).
     """
-    z = np.asarray(corrections, dtype=float) / np.r_[np.full(3, np.radians(deg)), np.full(3, mm)]
-    z = z - z.mean(axis=0)
+    z = _centred_in_sigma(corrections, deg, mm)
     p = np.array([B[:3, 3] for B in world_from_flange], dtype=float)
     Q, _ = np.linalg.qr(p - p.mean(axis=0))
     K = len(z)
     total = max(float(np.sum(z * z)), 1e-300)
     stat = float(np.sum((Q.T @ z) ** 2)) / total
-    perms = np.random.default_rng(0).permuted(np.tile(np.arange(K), (STRUCTURE_PERMUTATIONS, 1)), axis=1)
+    perms = _relabellings(K)
     null = np.sum(np.einsum("nki,kj->nij", Q[perms], z) ** 2, axis=(1, 2)) / total
     return {"trend_share": stat,
-            "p_value": float((1 + np.sum(null >= stat - 1e-12 * abs(stat))) / (STRUCTURE_PERMUTATIONS + 1))}
+            "p_value": _permutation_p(null, stat)}
