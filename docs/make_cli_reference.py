@@ -78,10 +78,11 @@ commands compute is described in [extrinsics](extrinsics.md), [handeye](handeye.
     number (130, 143, 129), nothing staged left and no output. A signal ignored when calib
     starts (`nohup`) stays ignored.
   - A symbolic link is written through (its target is replaced, the link stays a link),
-    except a link in a world-writable sticky folder (`/tmp`) owned by neither the user
-    running calib nor the folder's owner, as the kernel's `protected_symlinks` rule does:
-    `calib: error: output /tmp/x.json: cannot write: /tmp/x.json is a symbolic link owned by
-    another user (uid 1001) in the world-writable sticky folder /tmp: not followed`. A
+    except a link in a world-writable sticky folder (such as the system's temporary folder)
+    owned by neither the user running calib nor the folder's owner, as the kernel's
+    `protected_symlinks` rule does: `calib: error: output /srv/drop/x.json: cannot write:
+    /srv/drop/x.json is a symbolic link owned by another user (uid 1001) in the world-writable
+    sticky folder /srv/drop: not followed`. A
     FIFO or device (`/dev/null`, `/dev/fd/N`) is written in place, never replaced; a regular
     file keeps its permissions. A write error names the output:
     `calib: error: output /dev/full: cannot write: No space left on device`.
@@ -122,7 +123,7 @@ Real messages:
 ```
 calib: error: points file bad.dat: line 1: expected 5 columns (xw yw zw Xf Yf), got 4
 calib: error: camera file badkey.yaml: unknown key 'focus' for model: tsai (allowed: ncx, nfx, sensor_dx_mm, sensor_dy_mm, cx, cy, sx, focal_mm, kappa1, dist_coeffs, image_size, name)
-calib: error: output nodir/x.json: folder /home/ana/cell/nodir does not exist
+calib: error: output nodir/x.json: folder /srv/cell/nodir does not exist
 calib: error: points file flat.dat: degenerate configuration: the mask is within 1.7e-06° of parallel to the image plane, so f and the distance cannot be told apart: fix the focal length (--fix-focal / fix_focal=True with focal_mm in the camera file), tilt the mask, or add points off its plane
 calib: error: one of the arguments --points --mask is required (see calib extrinsics --help)
 ```
